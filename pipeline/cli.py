@@ -1,0 +1,56 @@
+"""The `pipeline` command: one subcommand per module in :mod:`pipeline.commands`.
+
+Every error a user can cause prints one line, ``pipeline CMD: error: WHERE: WHAT``, and exits
+with the command's bad-input code (cli.md); tracebacks are for bugs only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+
+from estimators.errors import MwdError
+from pipeline import __version__
+
+COMMANDS = ("simulate", "survey", "reference")
+
+
+def _modules() -> list[ModuleType]:
+    return [importlib.import_module(f"pipeline.commands.{name}") for name in COMMANDS]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pipeline",
+        description="MWD directional-sensor pipeline: calibration, surveys, "
+        "drift tracking, monitoring and shock diagnosis.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for mod in _modules():
+        cmd = mod.register(sub)
+        cmd.set_defaults(_module=mod)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    mod: ModuleType = args._module
+    bad_input: int = getattr(mod, "BAD_INPUT", 2)
+    try:
+        code: int = mod.run(args)
+    except MwdError as exc:
+        print(f"pipeline {args.command}: error: {exc}", file=sys.stderr)
+        return bad_input
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        print(f"pipeline {args.command}: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
+        return bad_input
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

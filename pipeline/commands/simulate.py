@@ -1,0 +1,132 @@
+"""`pipeline simulate`: the built-in simulated tool, a downhole run or a calibration stand."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any, cast
+
+from estimators.errors import InputError
+from pipeline.benchcsv import write_columns
+from pipeline.calfile import save_calibration
+from pipeline.messages import info
+from pipeline.sim import FAULT_KINDS, FaultSpec, ImpactSpec, Scenario, simulate_run, simulate_stand
+from pipeline.sim.outputs import DEFAULT_OUTPUTS, WRITERS, write_outputs
+from pipeline.sim.run import scenario_reference
+from pipeline.sim.scenario import FaultKind
+from pipeline.sim.stand import stand_grid
+from pipeline.sim.tool import draw_tool
+
+BAD_INPUT = 2
+
+
+def register(sub: Any) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "simulate",
+        help="simulate a tool: a downhole run, or a calibration stand",
+        description="Simulate an MWD tool with known truth. A run writes station averages "
+        "(bench CSV), truth.json and the true and nominal calibrations.",
+    )
+    p.add_argument("-o", "--out", required=True, type=Path, metavar="DIR", help="output folder")
+    p.add_argument("--kind", choices=("run", "stand"), default="run")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--serial", type=int, default=4242)
+    p.add_argument("--quiet", action="store_true")
+    r = p.add_argument_group("run")
+    r.add_argument("--stations", type=int, default=48, help="number of survey stations")
+    r.add_argument("--no-drift", action="store_true", help="hold every coefficient constant")
+    r.add_argument(
+        "--impact-after",
+        type=int,
+        action="append",
+        default=[],
+        metavar="K",
+        help="a jar impact in the drilling stretch after station K (repeatable)",
+    )
+    r.add_argument("--impact-peak", type=float, default=1000.0, metavar="G")
+    r.add_argument(
+        "--fault",
+        metavar="SENSOR:KIND[:SIZE]",
+        help=f"damage from the first impact on: KIND one of {', '.join(FAULT_KINDS)}; "
+        "SIZE in g or nT (bias_jump), relative (scale_change), x noise (noisy)",
+    )
+    r.add_argument(
+        "--outputs",
+        default=",".join(DEFAULT_OUTPUTS),
+        help=f"comma-separated, of: {', '.join(sorted(WRITERS))}",
+    )
+    s = p.add_argument_group("stand")
+    s.add_argument("--tilts", default="0,45,90,135", help="stand tilts, deg")
+    s.add_argument("--rolls", type=int, default=12, help="roll positions per tilt")
+    s.add_argument("--temps", default="25,36,47,58,69,80", help="temperatures, degC")
+    s.add_argument("--heading", type=float, default=30.0, help="stand heading (magnetic), deg")
+    s.add_argument("--noise-g", type=float, default=20e-6)
+    s.add_argument("--noise-nt", type=float, default=3.0)
+    return p
+
+
+def _floats(text: str, flag: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"{flag} {text!r} is not a comma-separated list of numbers") from None
+
+
+def parse_fault(text: str) -> FaultSpec:
+    parts = text.split(":")
+    if len(parts) not in (2, 3):
+        raise InputError(f"--fault {text!r} is not SENSOR:KIND[:SIZE]")
+    size = 0.0
+    if len(parts) == 3:
+        try:
+            size = float(parts[2])
+        except ValueError:
+            raise InputError(f"--fault size {parts[2]!r} is not a number") from None
+    return FaultSpec(parts[0].upper(), cast(FaultKind, parts[1]), size)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.kind == "stand":
+        return _stand(args)
+    outputs = tuple(o.strip() for o in args.outputs.split(",") if o.strip())
+    unknown = [o for o in outputs if o not in WRITERS]
+    if unknown:
+        raise InputError(f"unknown output {unknown[0]!r}; choose from {', '.join(sorted(WRITERS))}")
+    sc = Scenario(
+        seed=args.seed,
+        serial=args.serial,
+        n_stations=args.stations,
+        impacts=tuple(ImpactSpec(k, peak_g=args.impact_peak) for k in args.impact_after),
+        fault=parse_fault(args.fault) if args.fault else None,
+    )
+    if args.no_drift:
+        sc = sc.without_drift()
+    result = simulate_run(sc)
+    written = write_outputs(result, args.out, outputs)
+    info(
+        "simulate",
+        f"{len(result.samples)} samples, {len(result.stations)} stations, "
+        f"{result.samples.t_s[-1]:.0f} s; wrote " + ", ".join(str(w) for w in written),
+        args.quiet,
+    )
+    return 0
+
+
+def _stand(args: argparse.Namespace) -> int:
+    tool = draw_tool(args.seed, args.serial)
+    ref = scenario_reference(Scenario(seed=args.seed))
+    tilt, roll, azi, temp = stand_grid(
+        _floats(args.tilts, "--tilts"), args.rolls, _floats(args.temps, "--temps"), args.heading
+    )
+    rows = simulate_stand(tool, tilt, roll, azi, temp, ref, args.noise_g, args.noise_nt, args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_columns(args.out / "bench.csv", rows.columns())
+    save_calibration(tool.calibration(), args.out / "cal_true.json")
+    info(
+        "simulate",
+        f"{len(rows)} stand rows; wrote {args.out / 'bench.csv'} and "
+        f"{args.out / 'cal_true.json'} (reference {ref.field_nt:.0f} nT, "
+        f"dip {ref.dip_deg:.2f} deg)",
+        args.quiet,
+    )
+    return 0

@@ -1,0 +1,137 @@
+"""`pipeline survey`: bench-style rows and a calibration to survey rows (bench-csv.md)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from estimators.errors import CsvFormatError
+from estimators.reference import Tolerances, qc_flags, qc_text
+from estimators.survey import compute_surveys, true_azimuth_deg
+from pipeline.benchcsv import (
+    ACCEL_COLUMNS,
+    MAG_COLUMNS,
+    SURVEY_COLUMNS,
+    read_bench_csv,
+    write_rows,
+)
+from pipeline.calfile import load_calibration
+from pipeline.messages import info, warn
+from pipeline.refargs import add_reference_args, reference_from_args
+
+BAD_INPUT = 2
+EXTRA_COLUMNS = ("md_m", "azi_true_deg", "mtf_deg", "note")
+
+
+def register(sub: Any) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "survey",
+        help="bench-style rows + calibration -> surveys",
+        description="Turn rows of sensor voltages into inclination, azimuth, toolface, G_L, H_L "
+        "and dip, with field QC against the references.",
+    )
+    p.add_argument("csv", type=Path, metavar="RAW.csv")
+    p.add_argument("--cal", required=True, type=Path, metavar="CAL.json")
+    p.add_argument("-o", "--out", default="-", metavar="OUT.csv", help="default: stdout")
+    p.add_argument(
+        "--min-inc",
+        type=float,
+        default=0.05,
+        metavar="DEG",
+        help="below this inclination azimuth and gravity toolface are undefined",
+    )
+    p.add_argument("--tol-gl", type=float, default=Tolerances.gl_g, metavar="G")
+    p.add_argument("--tol-hl", type=float, default=Tolerances.hl_nt, metavar="NT")
+    p.add_argument("--tol-dip", type=float, default=Tolerances.dip_deg, metavar="DEG")
+    add_reference_args(p)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    ref = reference_from_args(args)
+    cal = load_calibration(args.cal)
+    cal.require("accel", str(args.cal))
+    table = read_bench_csv(args.csv, required=ACCEL_COLUMNS)
+    for problem in table.problems:
+        warn("survey", problem.text(str(args.csv)))
+    if len(table) == 0:
+        raise CsvFormatError("no usable rows", where=str(args.csv))
+    has_mag = table.has(*MAG_COLUMNS)
+    if not has_mag:
+        warn("survey", f"{args.csv}: no v_x, v_y, v_z columns: azimuth, H_L and dip not computed")
+    elif cal.mag is None:
+        warn("survey", f"{args.cal}: no 'mag' section: azimuth, H_L and dip not computed")
+        has_mag = False
+    if table.has("temp_c"):
+        temp = table.get("temp_c")
+    else:
+        temp = np.full(len(table), cal.T_C)
+        if _has_temperature_terms(cal):
+            warn(
+                "survey",
+                f"{args.csv}: no temp_c column: the calibration's temperature terms "
+                f"are evaluated at T_C = {cal.T_C} degC",
+            )
+    G = cal.gravity(table.stack(ACCEL_COLUMNS), temp)
+    H = cal.field(table.stack(MAG_COLUMNS), temp) if has_mag else np.full_like(G, np.nan)
+    sv = compute_surveys(G, H, args.min_inc)
+    if not ref.has_field:
+        warn(
+            "survey",
+            "no field reference (--ref-field and --ref-dip, or --site and --date): "
+            "hl and dip not checked",
+        )
+    tol = Tolerances(args.tol_gl, args.tol_hl, args.tol_dip)
+    flags = qc_flags(sv.gl_g, sv.hl_nt, sv.dip_deg, ref, tol)
+    if not has_mag:
+        flags = {k: v for k, v in flags.items() if k == "gl"}
+    qc = qc_text(flags)
+    rows = []
+    for i in range(len(table)):
+        note = ""
+        if np.isnan(sv.gtf_deg[i]):
+            note = f"inclination below {args.min_inc:g} deg: azimuth and gravity toolface undefined"
+        rows.append(
+            {
+                "station": table.station[i],
+                "time_s": table.get("time_s")[i] if table.has("time_s") else None,
+                "md_m": table.get("md_m")[i] if table.has("md_m") else None,
+                "inc_deg": sv.inc_deg[i],
+                "azi_deg": sv.azi_deg[i],
+                "gtf_deg": sv.gtf_deg[i],
+                "gl_g": sv.gl_g[i],
+                "hl_nt": sv.hl_nt[i],
+                "dip_deg": sv.dip_deg[i],
+                "temp_c": temp[i],
+                "inc_bench_deg": sv.inc_deg[i],
+                "azi_bench_deg": sv.azi_deg[i],
+                "qc": qc[i],
+                "azi_true_deg": true_azimuth_deg(sv.azi_deg[i : i + 1], ref.declination_deg)[0],
+                "mtf_deg": sv.mtf_deg[i],
+                "note": note,
+            }
+        )
+    columns = SURVEY_COLUMNS + EXTRA_COLUMNS
+    if args.out == "-":
+        write_rows(sys.stdout, columns, rows)
+    else:
+        with open(args.out, "w", encoding="utf-8", newline="") as f:
+            write_rows(f, columns, rows)
+    failed = sum(q != "pass" for q in qc)
+    info(
+        "survey",
+        f"{len(rows)} surveys{'' if args.out == '-' else ' written to ' + args.out}; "
+        f"{failed} fail QC; {len(table.problems)} bad rows left out",
+    )
+    return BAD_INPUT if table.problems else 0
+
+
+def _has_temperature_terms(cal: Any) -> bool:
+    return any(
+        t is not None and (np.any(t.sf[:, 1:]) or np.any(t.bias[:, 1:]))
+        for t in (cal.accel, cal.mag)
+    )

@@ -1,0 +1,91 @@
+"""A simulated calibration stand: static readings at known tilt, roll, heading and temperature."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from estimators.attitude import earth_field_ned, tool_vectors
+from estimators.model import FloatArray
+from estimators.reference import Reference
+from pipeline.sim.tool import SimulatedTool
+
+
+@dataclass(frozen=True)
+class StandRows:
+    """One row per stand position, columns named as bench-csv.md."""
+
+    tilt_deg: FloatArray
+    toolface_deg: FloatArray
+    azimuth_deg: FloatArray
+    temp_c: FloatArray
+    v: FloatArray  # (N, 6) volts A, B, C, X, Y, Z
+    g_ref: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.tilt_deg)
+
+    def columns(self) -> dict[str, FloatArray]:
+        cols = {
+            "station": np.arange(1, len(self) + 1, dtype=np.float64),
+            "tilt_deg": self.tilt_deg,
+            "azimuth_deg": self.azimuth_deg,
+            "toolface_deg": self.toolface_deg,
+            "temp_c": self.temp_c,
+        }
+        for j, name in enumerate(("v_a", "v_b", "v_c", "v_x", "v_y", "v_z")):
+            cols[name] = self.v[:, j]
+        cols["g_ref"] = self.g_ref
+        return cols
+
+
+def stand_grid(
+    tilts_deg: ArrayLike = (0, 45, 90, 135),
+    n_rolls: int = 12,
+    temps_c: ArrayLike = (25, 36, 47, 58, 69, 80),
+    azimuth_deg: float = 30.0,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Every tilt x roll x temperature, rolls evenly spaced: (tilt, roll, azimuth, temp) arrays."""
+    tilt, roll, temp = np.meshgrid(
+        np.asarray(tilts_deg, float),
+        np.arange(n_rolls) * 360.0 / n_rolls,
+        np.asarray(temps_c, float),
+        indexing="ij",
+    )
+    return tilt.ravel(), roll.ravel(), np.full(tilt.size, azimuth_deg), temp.ravel()
+
+
+def simulate_stand(
+    tool: SimulatedTool,
+    tilt_deg: ArrayLike,
+    toolface_deg: ArrayLike,
+    azimuth_deg: ArrayLike,
+    temp_c: ArrayLike,
+    reference: Reference,
+    noise_g: float = 20e-6,
+    noise_nt: float = 3.0,
+    seed: int = 0,
+) -> StandRows:
+    """Averaged stand readings with white noise of the given size on each axis."""
+    if reference.field_nt is None or reference.dip_deg is None:
+        raise ValueError("a stand simulation needs the field and dip at the lab")
+    tilt, roll, azi, temp = (
+        np.atleast_1d(np.asarray(a, dtype=np.float64))
+        for a in np.broadcast_arrays(tilt_deg, toolface_deg, azimuth_deg, temp_c)
+    )
+    rng = np.random.default_rng([seed, 0x57A9D])
+    G, H = tool_vectors(
+        np.radians(tilt),
+        np.radians(azi),
+        np.radians(roll),
+        reference.gravity_g,
+        earth_field_ned(reference.field_nt, reference.dip_deg),
+    )
+    G = G + rng.standard_normal(G.shape) * noise_g
+    H = H + rng.standard_normal(H.shape) * noise_nt
+    v = np.column_stack(
+        [tool.accel.to_volts(G, temp, tool.T_C), tool.mag.to_volts(H, temp, tool.T_C)]
+    )
+    return StandRows(tilt, roll, azi, temp, v, np.full(tilt.size, reference.gravity_g))

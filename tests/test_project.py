@@ -1,0 +1,54 @@
+"""The project's own promises: static checks clean, README and CI agree on the test command."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from tests.conftest import ROOT
+
+
+def _readme_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    block = text.split("```sh\n", 1)[1].split("```", 1)[0]
+    return [line for line in block.splitlines() if line.strip()]
+
+
+def test_readme_opens_with_the_two_commands_and_ci_runs_the_second() -> None:
+    text = (ROOT / "README.md").read_text()
+    assert text.index("```sh") < 40, "the two commands come first"
+    main_job, tests = _readme_commands()[:2]
+    assert "pipeline" in main_job
+    assert "pytest" in tests
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert tests in ci
+
+
+def _run(*cmd: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", *cmd],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
+    )
+
+
+def test_ruff_clean() -> None:
+    r = _run("ruff", "check", ".")
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = _run("ruff", "format", "--check", ".")
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_mypy_clean() -> None:
+    r = _run("mypy")
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_estimators_import_neither_pipeline_nor_transports() -> None:
+    for path in (ROOT / "estimators").rglob("*.py"):
+        text = path.read_text()
+        for banned in ("import pipeline", "from pipeline", "import transports", "from transports"):
+            assert banned not in text, f"{path.relative_to(ROOT)} has {banned!r}"

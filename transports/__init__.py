@@ -1,0 +1,1 @@
+"""Everything that moves bytes: CAN, mud-pulse over Zenoh, MCAP recordings."""
