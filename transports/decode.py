@@ -1,0 +1,64 @@
+"""The decoding stage: raw frames in, samples and station readings out, problems counted.
+
+Each kind of raw frame has a decoder registered by channel prefix (``"can"``, ``"mudpulse/"``);
+the runtime hands every block of frames to the decoder of its channel. A decoder never raises
+on bad frames: it counts them in ``Decoded.problems`` (the raw frames are already recorded).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from estimators.samples import Samples
+from estimators.stations import StationReading
+from transports.base import RawFrame
+
+
+@dataclass(frozen=True)
+class FrameProblem:
+    """A frame that could not be used: where it was (time, index) and what was wrong."""
+
+    t_s: float
+    what: str  # short class: "unknown_id", "dlc", "range", "crc", "timing", "lost" ...
+    detail: str = ""
+    index: int = -1  # position in the source (frame number, line), -1 if not known
+
+
+@dataclass
+class Decoded:
+    """What one block of frames decoded into."""
+
+    samples: Samples = field(default_factory=Samples.empty)
+    stations: list[StationReading] = field(default_factory=list)
+    problems: list[FrameProblem] = field(default_factory=list)
+    counters: dict[str, int] = field(default_factory=dict)
+
+
+class Decoder(Protocol):
+    """Stateful across blocks (a sample may straddle two blocks); one instance per stream."""
+
+    def decode(self, frames: Sequence[RawFrame]) -> Decoded: ...
+
+    def flush(self) -> Decoded:
+        """Whatever is held back at the end of input."""
+        ...
+
+
+DecoderFactory = Callable[[str], Decoder]  # stream -> a fresh decoder
+_DECODERS: dict[str, DecoderFactory] = {}
+
+
+def register_decoder(channel_prefix: str) -> Callable[[DecoderFactory], DecoderFactory]:
+    def deco(factory: DecoderFactory) -> DecoderFactory:
+        _DECODERS[channel_prefix] = factory
+        return factory
+
+    return deco
+
+
+def decoder_for(channel: str, stream: str) -> Decoder | None:
+    """A new decoder for a channel (longest registered prefix wins), or None if none fits."""
+    best = max((p for p in _DECODERS if channel.startswith(p)), key=len, default=None)
+    return None if best is None else _DECODERS[best](stream)
