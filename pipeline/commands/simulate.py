@@ -14,7 +14,7 @@ from pipeline.sim import FAULT_KINDS, FaultSpec, ImpactSpec, Scenario, simulate_
 from pipeline.sim.outputs import DEFAULT_OUTPUTS, WRITERS, write_outputs
 from pipeline.sim.run import scenario_reference
 from pipeline.sim.scenario import FaultKind
-from pipeline.sim.stand import stand_grid
+from pipeline.sim.stand import random_attitudes, stand_grid
 from pipeline.sim.tool import draw_tool
 
 BAD_INPUT = 2
@@ -62,6 +62,32 @@ def register(sub: Any) -> argparse.ArgumentParser:
     s.add_argument("--heading", type=float, default=30.0, help="stand heading (magnetic), deg")
     s.add_argument("--noise-g", type=float, default=20e-6)
     s.add_argument("--noise-nt", type=float, default=3.0)
+    s.add_argument(
+        "--random",
+        type=int,
+        metavar="N",
+        help="N random attitudes (uniform over the sphere, any heading) instead of the grid: "
+        "an independent validation set",
+    )
+    s.add_argument(
+        "--temp-range",
+        default="24,81",
+        metavar="LO,HI",
+        help="temperature range of --random, degC",
+    )
+    s.add_argument(
+        "--noise-seed",
+        type=int,
+        metavar="S",
+        help="seed of the stand's reading noise (default --seed): give a validation set its own",
+    )
+    s.add_argument(
+        "--offset",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="shift a true coefficient, e.g. B_A=0.005 (a 5 mG bias shift); repeatable",
+    )
     return p
 
 
@@ -112,13 +138,36 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def parse_offsets(items: list[str]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            out[name.strip()] = out.get(name.strip(), 0.0) + float(value)
+        except ValueError:
+            raise InputError(f"--offset {item!r} is not NAME=VALUE") from None
+        if not sep:
+            raise InputError(f"--offset {item!r} is not NAME=VALUE")
+    return out
+
+
 def _stand(args: argparse.Namespace) -> int:
-    tool = draw_tool(args.seed, args.serial)
+    tool = draw_tool(args.seed, args.serial).with_offsets(parse_offsets(args.offset))
     ref = scenario_reference(Scenario(seed=args.seed))
-    tilt, roll, azi, temp = stand_grid(
-        _floats(args.tilts, "--tilts"), args.rolls, _floats(args.temps, "--temps"), args.heading
-    )
-    rows = simulate_stand(tool, tilt, roll, azi, temp, ref, args.noise_g, args.noise_nt, args.seed)
+    if args.random is not None:
+        lo_hi = _floats(args.temp_range, "--temp-range")
+        if len(lo_hi) != 2 or args.random < 1:
+            raise InputError("--random N needs N >= 1 and --temp-range LO,HI")
+        tilt, roll, azi, temp = random_attitudes(args.random, args.seed, (lo_hi[0], lo_hi[1]))
+    else:
+        tilt, roll, azi, temp = stand_grid(
+            _floats(args.tilts, "--tilts"),
+            args.rolls,
+            _floats(args.temps, "--temps"),
+            args.heading,
+        )
+    noise_seed = args.seed if args.noise_seed is None else args.noise_seed
+    rows = simulate_stand(tool, tilt, roll, azi, temp, ref, args.noise_g, args.noise_nt, noise_seed)
     args.out.mkdir(parents=True, exist_ok=True)
     write_columns(args.out / "bench.csv", rows.columns())
     save_calibration(tool.calibration(), args.out / "cal_true.json")

@@ -7,7 +7,7 @@ turn a run into files; transports register more writers there.
 
 from pipeline.sim.run import SimulatedRun, simulate_run
 from pipeline.sim.scenario import FAULT_KINDS, FaultSpec, ImpactSpec, InterferenceSpec, Scenario
-from pipeline.sim.stand import StandRows, simulate_stand, stand_grid
+from pipeline.sim.stand import StandRows, random_attitudes, simulate_stand, stand_grid
 from pipeline.sim.tool import SimulatedTool, draw_tool
 
 __all__ = [
@@ -20,6 +20,7 @@ __all__ = [
     "SimulatedTool",
     "StandRows",
     "draw_tool",
+    "random_attitudes",
     "simulate_run",
     "simulate_stand",
     "stand_grid",

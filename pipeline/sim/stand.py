@@ -57,6 +57,23 @@ def stand_grid(
     return tilt.ravel(), roll.ravel(), np.full(tilt.size, azimuth_deg), temp.ravel()
 
 
+def random_attitudes(
+    n: int,
+    seed: int = 0,
+    temp_range_c: tuple[float, float] = (24.0, 81.0),
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Attitudes uniform over the sphere (any roll, any heading), temperatures uniform in range.
+
+    For validation sets independent of any stand grid: (tilt, roll, azimuth, temp) arrays.
+    """
+    rng = np.random.default_rng([seed, 0xA771])
+    tilt = np.degrees(np.arccos(rng.uniform(-1.0, 1.0, n)))
+    roll = rng.uniform(0.0, 360.0, n)
+    azi = rng.uniform(0.0, 360.0, n)
+    temp = rng.uniform(temp_range_c[0], temp_range_c[1], n)
+    return tilt, roll, azi, temp
+
+
 def simulate_stand(
     tool: SimulatedTool,
     tilt_deg: ArrayLike,

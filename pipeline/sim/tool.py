@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from estimators.calibration import Calibration
-from estimators.model import DEFAULT_T_C, TriadCoefficients, TriadKind
+from estimators.errors import InputError
+from estimators.model import DEFAULT_T_C, TriadCoefficients, TriadKind, coefficient_names
 from estimators.sheets import SHEETS, SensorSheet
 
 # Higher temperature powers are scaled so that each contributes at most what the linear
@@ -26,6 +28,20 @@ class SimulatedTool:
         return Calibration(
             self.accel, self.mag, self.T_C, {"serial": str(self.serial), "source": source}
         )
+
+    def with_offsets(self, offsets: Mapping[str, float]) -> SimulatedTool:
+        """The same tool with coefficients shifted, e.g. ``{"B_A": 0.005}`` (a 5 mG bias shift)."""
+        out = self
+        for name, delta in offsets.items():
+            kind: TriadKind = "accel" if name in coefficient_names("accel") else "mag"
+            names = coefficient_names(kind)
+            if name not in names:
+                raise InputError(f"unknown coefficient {name!r} (e.g. B_A, SF_X, m_AB)")
+            x = (out.accel if kind == "accel" else out.mag).to_vector()
+            x[names.index(name)] += delta
+            coeffs = TriadCoefficients.from_vector(kind, x)
+            out = replace(out, accel=coeffs) if kind == "accel" else replace(out, mag=coeffs)
+        return out
 
 
 def draw_triad(

@@ -1,0 +1,451 @@
+"""`pipeline calibrate`: stand rows to a calibration file by the paper's damped Newton-Raphson.
+
+The accelerometers are fitted first (E_g and E_T, eqs 16-20, plus the stand's roll position
+where the file has ``toolface_deg``); the magnetometers then use the calibrated G for their dip
+and azimuth residuals. Each fit looks for gross errors (a misread tilt) by its residuals and
+reports them; ``--drop-outliers`` leaves them out. With ``--no-stand`` the input is a raw time
+series (:mod:`pipeline.rawseries`) and the fit is the magnitude-only stand-free check.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import hashlib
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from estimators.bench_fit import TriadFit, fit_triad
+from estimators.calibration import Calibration
+from estimators.errors import (
+    InputError,
+    InsufficientDataError,
+    NotConvergedError,
+    ReferenceValueError,
+)
+from estimators.model import DEFAULT_T_C, FloatArray, TriadCoefficients, TriadKind
+from estimators.outliers import Outlier, find_outliers
+from estimators.reference import Reference
+from estimators.sheets import FLUXGATE, JA5M36, SHEETS
+from estimators.stand_data import AccelStand, MagStand, Noise, Stand
+from estimators.stand_free import stand_free_fit
+from pipeline.benchcsv import ACCEL_COLUMNS, MAG_COLUMNS, BenchTable, read_bench_csv
+from pipeline.calfile import load_calibration, save_calibration
+from pipeline.fitstats import fit_mapping, outlier_text, summary_lines
+from pipeline.messages import info, warn
+from pipeline.rawseries import read_raw_series
+from pipeline.refargs import add_reference_args, reference_from_args
+
+BAD_INPUT = 2
+NOT_FITTED = 1
+CMD = "calibrate"
+
+
+def register(sub: Any) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(
+        CMD,
+        help="fit the paper's model to bench rows (damped Newton-Raphson)",
+        description="Fit the 12- or 30-coefficient model of each triad to calibration-stand "
+        "rows by the paper's damped Newton-Raphson, and write the calibration with its fit "
+        "statistics. Exit 0 fitted; 1 not converged or not enough data; 2 bad input.",
+    )
+    p.add_argument("bench", type=Path, metavar="BENCH.csv")
+    p.add_argument("--params", type=int, choices=(12, 30), required=True)
+    p.add_argument(
+        "--sensors",
+        choices=("accel", "mag", "both"),
+        help="default: both when the file has magnetometer columns and a field reference is "
+        "given, else accel",
+    )
+    p.add_argument("-o", "--out", required=True, type=Path, metavar="CAL.json")
+    p.add_argument(
+        "--tc",
+        type=float,
+        default=DEFAULT_T_C,
+        metavar="DEGC",
+        help=f"T_C, the nominal temperature of the polynomials (default {DEFAULT_T_C:g})",
+    )
+    p.add_argument(
+        "--noise-g",
+        type=float,
+        default=JA5M36.noise,
+        metavar="G",
+        help=f"accelerometer noise per axis of one reading, the weights' basis (default "
+        f"{JA5M36.noise:g}, the {JA5M36.name} sheet)",
+    )
+    p.add_argument(
+        "--noise-nt",
+        type=float,
+        default=FLUXGATE.noise,
+        metavar="NT",
+        help=f"magnetometer noise per axis of one reading (default {FLUXGATE.noise:g})",
+    )
+    p.add_argument(
+        "--exclude",
+        action="append",
+        default=[],
+        metavar="STATIONS",
+        help="comma-separated station ids to leave out (repeatable)",
+    )
+    p.add_argument(
+        "--drop-outliers",
+        action="store_true",
+        help="leave out the positions found to have gross errors, and refit",
+    )
+    p.add_argument("--plot", type=Path, metavar="DIR", help="write PNG figures here")
+    p.add_argument("--serial", help="tool serial number for the calibration file")
+    p.add_argument(
+        "--cal",
+        type=Path,
+        metavar="CAL.json",
+        help="with --sensors mag: take G from this calibration's accelerometers "
+        "(default: fit them from the same rows)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no summary on stdout")
+    ns = p.add_argument_group("stand-free check")
+    ns.add_argument(
+        "--no-stand",
+        action="store_true",
+        help="BENCH is a raw time series (t_s and three sensor columns, volts; see the README): "
+        "find the still intervals and fit the magnitude-only model (9 coefficients)",
+    )
+    ns.add_argument(
+        "--init-s",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="the tool is still for this long at the start (threshold basis; default 30)",
+    )
+    ns.add_argument("--window", type=int, default=101, metavar="N", help="variance window, samples")
+    ns.add_argument(
+        "--min-still-s",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="shortest still interval used (default 1 s)",
+    )
+    add_reference_args(p)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        return _stand_free(args) if args.no_stand else _stand(args)
+    except (InsufficientDataError, NotConvergedError) as exc:
+        print(f"pipeline {CMD}: error: {exc}", file=sys.stderr)
+        return NOT_FITTED
+
+
+@dataclass
+class _Result:
+    fit: TriadFit
+    outliers: list[Outlier]
+    dropped: bool
+
+
+def _fit_checked(stand: Stand, n_params: int, T_C: float, noise: Noise, drop: bool) -> _Result:
+    outliers, keep, _ = find_outliers(stand, n_params=n_params, T_C=T_C, noise=noise)
+    if outliers and drop:
+        return _Result(fit_triad(stand.select(keep), n_params, T_C, noise), outliers, True)
+    return _Result(fit_triad(stand, n_params, T_C, noise), outliers, False)
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _exclude(table: BenchTable, items: list[str]) -> tuple[BenchTable, list[str]]:
+    ids = [s.strip() for item in items for s in item.split(",") if s.strip()]
+    unknown = [s for s in ids if s not in table.station]
+    if unknown:
+        raise InputError(f"--exclude: no station {unknown[0]!r} in the file", where=table.path)
+    keep = [s not in ids for s in table.station]
+    return table.select(keep), ids
+
+
+def _stand(args: argparse.Namespace) -> int:
+    ref = reference_from_args(args)
+    path = str(args.bench)
+    sensors = args.sensors
+    need_accel_fit = sensors != "mag" or args.cal is None
+    required: list[str] = []
+    if need_accel_fit:
+        required += ["tilt_deg", *ACCEL_COLUMNS]
+    elif sensors == "mag":
+        required += list(ACCEL_COLUMNS)
+    if sensors in ("mag", "both"):
+        required += list(MAG_COLUMNS)
+    if args.params == 30:
+        required.append("temp_c")
+    table = read_bench_csv(args.bench, required=required)
+    for problem in table.problems:
+        warn(CMD, problem.text(path))
+    table, excluded = _exclude(table, args.exclude)
+    if sensors is None:
+        sensors = "both" if table.has(*MAG_COLUMNS) and ref.has_field else "accel"
+        if table.has(*MAG_COLUMNS) and not ref.has_field:
+            warn(
+                CMD,
+                "magnetometer columns but no field reference (--ref-field and --ref-dip, or "
+                "--site and --date): calibrating the accelerometers only",
+            )
+    if sensors in ("mag", "both") and not ref.has_field:
+        raise ReferenceValueError(
+            "magnetometer calibration needs the field and dip: --ref-field NT --ref-dip DEG, "
+            "or --site LAT,LON --date YYYY-MM-DD"
+        )
+    n = len(table)
+    if n == 0:
+        raise InsufficientDataError("no usable rows", where=path)
+    T_C = args.tc
+    if table.has("temp_c"):
+        temp = table.get("temp_c")
+    else:
+        temp = np.full(n, T_C)
+        warn(CMD, f"{path}: no temp_c column: the rows are taken at T_C = {T_C:g} degC")
+    if args.params == 12 and np.ptp(temp) > 5.0:
+        warn(
+            CMD,
+            f"the rows span {np.ptp(temp):.0f} degC but the 12-parameter model has no "
+            "temperature terms: its coefficients average over that span (use --params 30)",
+        )
+    g_ref = table.get("g_ref") if table.has("g_ref") else np.full(n, ref.gravity_g)
+    optional = {c: table.get(c) if table.has(c) else None for c in ("toolface_deg", "azimuth_deg")}
+    tilt = table.get("tilt_deg") if table.has("tilt_deg") else None
+    fits: dict[str, _Result] = {}
+    Gs: dict[str, FloatArray] = {}
+    gravity_from = ""
+    if need_accel_fit:
+        stand = AccelStand(table.stack(ACCEL_COLUMNS), temp, g_ref, tilt, optional["toolface_deg"])
+        fits["accel"] = _fit_checked(
+            stand, args.params, T_C, Noise(args.noise_g), args.drop_outliers
+        )
+        G = fits["accel"].fit.coefficients.to_vector_frame(stand.volts, temp, T_C)
+        gravity_from = "the accelerometer fit of the same rows"
+    else:
+        prior = load_calibration(args.cal)
+        G = prior.gravity(table.stack(ACCEL_COLUMNS), temp)
+        gravity_from = f"the accelerometers of {args.cal}"
+    Gs["accel"] = G
+    if sensors in ("mag", "both"):
+        assert ref.field_nt is not None
+        mstand = MagStand(
+            table.stack(MAG_COLUMNS),
+            temp,
+            G,
+            ref.field_nt,
+            ref.dip_deg,
+            optional["azimuth_deg"],
+            tilt,
+        )
+        fits["mag"] = _fit_checked(
+            mstand, args.params, T_C, Noise(args.noise_nt, args.noise_g), args.drop_outliers
+        )
+    written = [k for k in ("accel", "mag") if k in fits and (k != "accel" or sensors != "mag")]
+    magnitude = {"accel": float(np.median(g_ref)), "mag": ref.field_nt or 0.0}
+    kinds: tuple[TriadKind, ...] = ("accel", "mag")
+    starts = {
+        k: f"manufacturer's values ({SHEETS[k].name} sheet; paper Table 1): SF "
+        f"{SHEETS[k].sf_nominal:g} {'V/g' if k == 'accel' else 'V/nT'}, B 0, m 0"
+        for k in kinds
+    }
+    extra: dict[str, Any] = {
+        "serial": args.serial,
+        "source": "pipeline calibrate",
+        "created": dt.date.today().isoformat(),
+        "bench": {
+            "file": path,
+            "sha256": _digest(args.bench),
+            "rows_used": n,
+            "rows_left_out": [{"line": p.line, "problem": p.message} for p in table.problems],
+            "excluded_stations": excluded,
+        },
+        "reference": ref.to_mapping(),
+        "gravity_for_magnetometers": gravity_from if "mag" in fits else None,
+        "fit": {
+            k: fit_mapping(
+                fits[k].fit,
+                table.station,
+                table.lines,
+                magnitude[k],
+                fits[k].outliers,
+                fits[k].dropped,
+                starts[k],
+            )
+            for k in written
+        },
+    }
+    if args.serial is None:
+        del extra["serial"]
+    cal = Calibration(
+        fits["accel"].fit.coefficients if "accel" in written else None,
+        fits["mag"].fit.coefficients if "mag" in written else None,
+        T_C,
+        extra,
+    )
+    save_calibration(cal, args.out)
+    _report(args, fits, written, table, magnitude)
+    if args.plot is not None:
+        _plots(args, table, temp, g_ref, tilt, optional["azimuth_deg"], fits, Gs, ref)
+    info(CMD, f"wrote {args.out}", args.quiet)
+    return BAD_INPUT if table.problems else 0
+
+
+def _report(
+    args: argparse.Namespace,
+    fits: dict[str, _Result],
+    written: Sequence[str],
+    table: BenchTable,
+    magnitude: dict[str, float],
+) -> None:
+    for k in written:
+        res = fits[k]
+        for o in res.outliers:
+            action = (
+                "left out (--drop-outliers)"
+                if res.dropped
+                else f"leave it out with --exclude {table.station[o.position]} or --drop-outliers"
+            )
+            warn(CMD, f"{k}: {outlier_text(o, table.station, table.lines, magnitude[k])}; {action}")
+        if res.fit.undetermined is not None:
+            warn(
+                CMD,
+                f"{k}: not determined by these positions, held at the data-sheet prior: "
+                f"{', '.join(res.fit.undetermined.parameters)} (positions that would determine "
+                "them are in the summary and the calibration file)",
+            )
+        if not args.quiet:
+            print("\n".join(summary_lines(res.fit, magnitude[k])))
+
+
+def _plots(
+    args: argparse.Namespace,
+    table: BenchTable,
+    temp: FloatArray,
+    g_ref: FloatArray,
+    tilt: FloatArray | None,
+    azimuth: FloatArray | None,
+    fits: dict[str, _Result],
+    Gs: dict[str, FloatArray],
+    ref: Reference,
+) -> None:
+    # matplotlib takes longer to import than a fit takes to run: only when figures are asked for
+    from pipeline.calplots import plot_accel, plot_mag  # noqa: PLC0415
+
+    T_C = args.tc
+    written: list[Path] = []
+    if "accel" in fits:
+        before = TriadCoefficients.nominal("accel", JA5M36.sf_nominal)
+        v = table.stack(ACCEL_COLUMNS)
+        written += plot_accel(
+            args.plot,
+            tilt,
+            temp,
+            before.to_vector_frame(v, temp, T_C),
+            Gs["accel"],
+            g_ref,
+            args.params,
+        )
+    if "mag" in fits and ref.field_nt is not None:
+        before = TriadCoefficients.nominal("mag", FLUXGATE.sf_nominal)
+        v = table.stack(MAG_COLUMNS)
+        written += plot_mag(
+            args.plot,
+            temp,
+            Gs["accel"],
+            before.to_vector_frame(v, temp, T_C),
+            fits["mag"].fit.coefficients.to_vector_frame(v, temp, T_C),
+            ref.field_nt,
+            ref.dip_deg,
+            azimuth,
+            args.params,
+        )
+    info(CMD, f"figures: {', '.join(str(p) for p in written)}", args.quiet)
+
+
+def _stand_free(args: argparse.Namespace) -> int:
+    ref = reference_from_args(args)
+    if args.sensors == "both":
+        raise InputError("--no-stand fits one triad at a time: --sensors accel or mag")
+    kind: TriadKind = "mag" if args.sensors == "mag" else "accel"
+    series = read_raw_series(args.bench, kind)
+    if args.params == 30 and series.temp_c is None:
+        raise InputError("a 30-parameter fit needs a temp_c column", where=str(args.bench))
+    if kind == "mag":
+        if ref.field_nt is None:
+            raise ReferenceValueError("the stand-free magnetometer fit needs --ref-field")
+        magnitude = ref.field_nt
+    else:
+        magnitude = ref.gravity_g
+    rate = series.rate_hz
+    n_init = round(args.init_s * rate)
+    min_samples = round(args.min_still_s * rate)
+    result = stand_free_fit(
+        series.v,
+        kind,
+        magnitude,
+        series.temp_c,
+        args.params,
+        args.tc,
+        n_init=n_init,
+        window=args.window,
+        min_samples=min_samples,
+    )
+    fit = result.fit
+    stations = [str(i + 1) for i in range(len(result.intervals))]
+    lines = [0] * len(stations)
+    stats = fit_mapping(
+        fit,
+        stations,
+        lines,
+        magnitude,
+        start="the hand method: per axis SF = "
+        "(V_max - V_min) / 2g and B = (V_max + V_min) / (2 SF) over the still intervals",
+    )
+    stats["still_intervals"] = {
+        "method": "imu_tk: norm of the per-axis variance over a centred window below "
+        "multiplier x its value over the initial still period",
+        "window_samples": args.window,
+        "init_samples": n_init,
+        "min_samples": min_samples,
+        "multiplier": result.multiplier,
+        "threshold": result.threshold,
+        "tried": result.tried,
+        "intervals": [
+            {"start_s": float(series.t_s[s]), "end_s": float(series.t_s[e - 1]), "samples": e - s}
+            for s, e in result.intervals
+        ],
+    }
+    unit = "g" if kind == "accel" else "nT"
+    stats["magnitude_residual_rms"] = {"value": result.residual_rms, "unit": unit}
+    extra: dict[str, Any] = {
+        "source": "pipeline calibrate --no-stand",
+        "created": dt.date.today().isoformat(),
+        "bench": {"file": str(args.bench), "sha256": _digest(args.bench), "samples": len(series)},
+        "reference": ref.to_mapping(),
+        "fit": {kind: stats},
+    }
+    if args.serial is not None:
+        extra["serial"] = args.serial
+    cal = Calibration(
+        fit.coefficients if kind == "accel" else None,
+        fit.coefficients if kind == "mag" else None,
+        args.tc,
+        extra,
+    )
+    save_calibration(cal, args.out)
+    if not args.quiet:
+        print(
+            f"{kind}: {len(result.intervals)} still intervals in {len(series)} samples at "
+            f"{rate:.4g} Hz (threshold multiplier {result.multiplier:g}); RMS of "
+            f"|{'G' if kind == 'accel' else 'H'}| - {magnitude:g} over them: "
+            f"{result.residual_rms:.3g} {unit}"
+        )
+        print("\n".join(summary_lines(fit, magnitude)))
+    info(CMD, f"wrote {args.out}", args.quiet)
+    return 0
