@@ -21,8 +21,9 @@ held at their prior by adding the residual ``q_j`` (the prior value with the she
 as its sigma). SF and B, without which no calibration exists, are never held at a prior: when the
 data cannot determine them the fit fails, saying how many positions are needed.
 
-Standard errors come from ``s^2 (J^T J)^{-1}`` at the solution, ``s^2`` the reduced chi-square;
-the condition number is that of the scaled ``J``.
+Standard errors come from ``s^2 (J^T J)^{-1}`` at the solution with ``s^2 = max(1, chi^2_red)``:
+the expected noise sets them, and residuals larger than that noise inflate them. The condition
+number is that of the tolerance-scaled ``J``.
 """
 
 from __future__ import annotations
@@ -271,25 +272,38 @@ def _needs_text(stand: Stand, n_params: int) -> str:
     return base
 
 
-def fit_triad(
+@dataclass(frozen=True)
+class PreparedFit:
+    """A triad's bench problem with its gauge fixed and its priors chosen, ready to solve."""
+
+    problem: TriadProblem
+    gauge: list[GaugeAxis]
+    held: IntArray  # q indices held at the prior
+    x_floor: FloatArray  # eq (22) denominators' floor, per coefficient
+
+    @property
+    def q0(self) -> FloatArray:
+        return np.zeros(self.problem.param.size)
+
+    @property
+    def n_positions(self) -> int:
+        return len(self.problem.stand)
+
+
+def prepare_fit(
     stand: Stand,
     n_params: int = 30,
     T_C: float = 30.0,
     noise: Noise | None = None,
     x_start: FloatArray | None = None,
     sheet: SensorSheet | None = None,
-    eps: float = EPS_PAPER,
-    max_iter: int = 50,
-    design: bool = True,
-) -> TriadFit:
-    """Fit one triad's 12 or 30 coefficients to stand data (see the module docstring).
+) -> PreparedFit:
+    """Steps 1-2 of a fit: the gauge and the weak directions (see the module docstring).
 
     Raises
     ------
     InsufficientDataError
         Too few positions, or SF/B not determined by them (the message says what is needed).
-    NotConvergedError
-        Eq (22) not met within ``max_iter`` iterations.
     """
     kind = stand.kind
     sheet = sheet or SHEETS[kind]
@@ -334,12 +348,36 @@ def fit_triad(
             f"{', '.join(core)} cannot be determined from these {n} positions: "
             + _needs_text(stand, n_params)
         )
-
-    # 3. the fit
     problem = TriadProblem(stand, param, T_C, noise, held)
-    floor = EQ22_FLOOR * scale
+    return PreparedFit(problem, gauge, held, EQ22_FLOOR * scale)
+
+
+def fit_triad(
+    stand: Stand,
+    n_params: int = 30,
+    T_C: float = 30.0,
+    noise: Noise | None = None,
+    x_start: FloatArray | None = None,
+    sheet: SensorSheet | None = None,
+    eps: float = EPS_PAPER,
+    max_iter: int = 50,
+    design: bool = True,
+) -> TriadFit:
+    """Fit one triad's 12 or 30 coefficients to stand data (see the module docstring).
+
+    Raises
+    ------
+    InsufficientDataError
+        Too few positions, or SF/B not determined by them (the message says what is needed).
+    NotConvergedError
+        Eq (22) not met within ``max_iter`` iterations.
+    """
+    prep = prepare_fit(stand, n_params, T_C, noise, x_start, sheet)
+    problem, param, held, gauge = prep.problem, prep.problem.param, prep.held, prep.gauge
+    kind, n, noise = stand.kind, len(stand), problem.noise
+    labels = param.labels()
     result = damped_newton(
-        problem.residuals, np.zeros(param.size), n, param.x, floor, eps=eps, max_iter=max_iter
+        problem.residuals, prep.q0, n, param.x, prep.x_floor, eps=eps, max_iter=max_iter
     )
     if not result.converged:
         raise NotConvergedError(f"{kind} fit did not converge: {result.reason}")
@@ -349,7 +387,9 @@ def fit_triad(
     dof = max(r.size - param.size, 1)
     chi2_red = float(r @ r) / dof
     JtJ_inv = np.linalg.pinv(J.T @ J)
-    cov_q = chi2_red * JtJ_inv
+    # expected noise sets the errors; residuals larger than it (model error, a noisier bench)
+    # inflate them, smaller ones never shrink them below what the noise allows
+    cov_q = max(1.0, chi2_red) * JtJ_inv
     T = param.Z
     cov_x = T @ cov_q @ T.T
     x_hat = param.x(result.q)
@@ -382,7 +422,7 @@ def fit_triad(
         coefficients=TriadCoefficients.from_vector(kind, x_hat),
         std_errors=np.sqrt(np.clip(np.diag(cov_x), 0.0, None)),
         covariance=cov_x,
-        fitted=[names[i] for i in free],
+        fitted=[names[i] for i in free_indices(n_params)],
         iterations=result.iterations,
         converged=result.converged,
         reason=result.reason,
