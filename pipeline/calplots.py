@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from estimators.model import FloatArray
+from estimators.stand_data import AZIMUTH_MIN_SIN
 from estimators.survey import compute_surveys, inclination_rad, wrap_deg
 
 
@@ -118,6 +119,7 @@ def plot_mag(
     dip_deg: float | None,
     azimuth_deg: FloatArray | None,
     n_params: int,
+    tilt_deg: FloatArray | None = None,
 ) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     k = np.arange(1, len(H_after) + 1)
@@ -138,6 +140,8 @@ def plot_mag(
         )
     if azimuth_deg is not None:
         ok = np.isfinite(sb.azi_deg) & np.isfinite(sa.azi_deg)
+        if tilt_deg is not None:  # azimuth means nothing at vertical: left out, as in the fit
+            ok &= np.abs(np.sin(np.radians(tilt_deg))) > AZIMUTH_MIN_SIN
         series.append(
             (
                 "azimuth",

@@ -144,13 +144,21 @@ def _outlier(
 
 
 def outlier_text(
-    o: Outlier, stations: Sequence[str], lines: Sequence[int], magnitude: float
+    o: Outlier,
+    stations: Sequence[str],
+    lines: Sequence[int],
+    magnitude: float,
+    stand_tilt_deg: float | None = None,
 ) -> str:
     unit = RESIDUALS[o.residual][1]
     value = display(o.residual, o.value, magnitude)
     what = {"tilt": "a misread tilt?", "toolface": "a misread roll position?"}.get(
         o.residual, "a gross error?"
     )
+    if o.residual == "tilt" and stand_tilt_deg is not None:
+        # a vertical row's tilt residual is a magnitude: say what the tool reads either way
+        reads = stand_tilt_deg + value if 0.0 < stand_tilt_deg < 180.0 else abs(value)
+        what = f"the tool reads {reads:.2f} deg where the row says {stand_tilt_deg:g}: {what}"
     return (
         f"station {stations[o.position]} (line {lines[o.position]}): {o.residual} residual "
         f"{value:+.4g} {unit} = {abs(o.sigmas):.0f} sigma at the fit without it ({what})"

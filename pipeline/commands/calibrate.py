@@ -303,15 +303,16 @@ def _report(
     table: BenchTable,
     magnitude: dict[str, float],
 ) -> None:
-    for k in written:
-        res = fits[k]
+    for k, res in fits.items():  # a triad fitted only to give G still reports its outliers
         for o in res.outliers:
             action = (
                 "left out (--drop-outliers)"
                 if res.dropped
                 else f"leave it out with --exclude {table.station[o.position]} or --drop-outliers"
             )
-            warn(CMD, f"{k}: {outlier_text(o, table.station, table.lines, magnitude[k])}; {action}")
+            tilt = float(table.get("tilt_deg")[o.position]) if table.has("tilt_deg") else None
+            text = outlier_text(o, table.station, table.lines, magnitude[k], tilt)
+            warn(CMD, f"{k}: {text}; {action}")
         if res.fit.undetermined is not None:
             warn(
                 CMD,
@@ -319,7 +320,7 @@ def _report(
                 f"{', '.join(res.fit.undetermined.parameters)} (positions that would determine "
                 "them are in the summary and the calibration file)",
             )
-        if not args.quiet:
+        if not args.quiet and k in written:
             print("\n".join(summary_lines(res.fit, magnitude[k])))
 
 
@@ -364,6 +365,7 @@ def _plots(
             ref.dip_deg,
             azimuth,
             args.params,
+            tilt,
         )
     info(CMD, f"figures: {', '.join(str(p) for p in written)}", args.quiet)
 
