@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators.bench_fit import TriadFit, fit_triad, station_residuals
+from estimators.bench_fit import TriadFit, fit_triad
+from estimators.bench_problem import station_residuals
 from estimators.errors import InsufficientDataError
 from estimators.model import FloatArray
 from estimators.stand_data import Stand
