@@ -115,9 +115,10 @@ def damped_newton(
         alpha = 1.0
         while True:
             q_try = q + alpha * step
-            r_try, _ = fun(q_try, False)
+            with np.errstate(all="ignore"):  # a trial step may overflow: E is then not finite
+                r_try, _ = fun(q_try, False)
+                E_try = float(r_try @ r_try) / n_terms
             evaluations += 1
-            E_try = float(r_try @ r_try) / n_terms
             if np.isfinite(E_try) and E_try <= E + armijo * alpha * slope:
                 break
             alpha *= 0.5

@@ -313,6 +313,15 @@ def _report(
             tilt = float(table.get("tilt_deg")[o.position]) if table.has("tilt_deg") else None
             text = outlier_text(o, table.station, table.lines, magnitude[k], tilt)
             warn(CMD, f"{k}: {text}; {action}")
+        conventions = [g for g in res.fit.gauge if g.fixed_by.startswith("convention")]
+        if conventions and len(res.fit.references) > 1:
+            warn(
+                CMD,
+                f"{k}: the rows do not show the triad's rotation about the "
+                f"{', '.join(g.axis for g in conventions)}: fixed by "
+                f"{'; '.join(g.fixed_by for g in conventions)}; toolface from this calibration "
+                "carries that unknown roll offset (a toolface_deg column would remove it)",
+            )
         if res.fit.undetermined is not None:
             warn(
                 CMD,
