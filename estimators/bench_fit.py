@@ -13,12 +13,15 @@ The objective over N stand positions, with every residual divided by its expecte
 (1)-(8): 12 (SF, B, m; ``n_params=12``) or 30 (with the cubic temperature terms), solved in
 tolerance-scaled coordinates from the manufacturer's values (:mod:`estimators.bench_problem`).
 
-Before the fit the data's Jacobian at ``x_0`` is examined (:mod:`estimators.observability`):
-rotations the residuals cannot see are fixed by convention, and parameters in directions the
-data determine less well than the sheet (Fisher information below 1 in tolerance units) are
-held at their prior by adding the residual ``q_j`` (the prior value with the sheet's tolerance
-as its sigma). SF and B, without which no calibration exists, are never held at a prior: when the
-data cannot determine them the fit fails, saying how many positions are needed.
+Before the fit (:mod:`estimators.observability`) each rotation of the triad's output is tried
+on the coefficients at ``x_0``; a rotation that leaves every position's squared residuals
+unchanged is an exact symmetry of E (magnitude alone: all three; magnitude and tilt: the one
+about the tool axis) and is fixed by convention. Then the Fisher information ``J^T J`` at
+``x_0`` in tolerance units is examined: parameters in directions it puts below 1 (the data
+determine them less well than the sheet) are held at their prior by adding the residual ``q_j``
+(the prior value with the sheet's tolerance as its sigma). SF and B, without which no
+calibration exists, are never held at a prior: when the data cannot determine them the fit
+fails, saying how many positions are needed.
 
 Standard errors come from ``s^2 (J^T J)^{-1}`` at the solution with ``s^2 = max(1, chi^2_red)``:
 the expected noise sets them, and residuals larger than that noise inflate them. The condition

@@ -10,9 +10,12 @@ generator, ``K' = D K D``, ``A = K' (I - m)`` and ``delta_j = A_jj``, the tangen
     \\delta m_{ij} = -(A_{ij} + m_{ij} \\delta_j), \\quad
     \\delta SF_{jk} = -SF_{jk} \\delta_j, \\quad \\delta B_{jk} = B_{jk} \\delta_j .
 
-Where the residuals do not see that direction (the data's Jacobian maps it to ~0) the gauge is
-fixed by convention: ``m_ij = m_ji`` for the pair of axes across the rotation axis (the triad's
-frame is then the one in which its non-orthogonality is symmetric, i.e. has no net rotation).
+:func:`rotate_coefficients` applies a finite rotation exactly. Where it leaves every position's
+squared residuals unchanged, the data cannot see that rotation (the test is on E, not on the
+Jacobian: a vertical position's two-component tilt residual turns under a roll without changing
+its length) and the gauge is fixed by convention: ``m_ij = m_ji`` for the pair of axes across the
+rotation axis (the triad's frame is then the one in which its non-orthogonality is symmetric,
+i.e. has no net rotation).
 
 Weak directions. In coordinates scaled by the data-sheet tolerance, ``F = J^T J`` is the Fisher
 information of the weighted data; an eigenvalue ``lambda < 1`` means the data determine that
