@@ -3,7 +3,9 @@
 The problem is the acceptance stand (tilts 0/45/90/135 x 12 rolls x six temperatures, 20 ug and
 3 nT noise): the weighted residuals and analytic Jacobian of :class:`TriadProblem`, gauge and
 priors already fixed, from the manufacturer's values. Both solvers get the same callables; the
-rows time the solve alone and compare the final E it reaches.
+rows time the solve alone and compare the final E it reaches. E(q) itself is only defined to
+about 1e-12 relative (perturbing q by 1e-12 moves it by +-2e-12: the residuals carry rounding
+of that size), so "equal" means equal to that precision.
 """
 
 from __future__ import annotations
@@ -68,7 +70,7 @@ def _rows(label: str, stand: Stand) -> Iterable[Row]:
     prep = prepare_fit(stand, 30)
     ours, peer = _solvers(prep)
     E_ours = ours()
-    runs: tuple[tuple[Method, int], ...] = (("lm", 5), ("trf", 3))
+    runs: tuple[tuple[Method, int], ...] = (("lm", 10), ("trf", 5))
     for method, repeat in runs:
         name = f"least_squares {method}"
         yield Row(
@@ -78,7 +80,7 @@ def _rows(label: str, stand: Stand) -> Iterable[Row]:
             best_of(peer(method), repeat),
             goal="< 1",
         )
-        # E agrees to ~1e-12 relative between solvers, below what a 3-digit ratio shows
+        # E agrees to its own rounding (~1e-12), below what a 3-digit ratio shows
         E_peer = peer(method)()
         yield Row(
             f"{label} 30-parameter fit: final E (ours/peer - 1 = {E_ours / E_peer - 1:+.1e})",
@@ -86,7 +88,7 @@ def _rows(label: str, stand: Stand) -> Iterable[Row]:
             name,
             E_peer,
             unit="",
-            goal="<= 1 (+1e-9)",
+            goal="<= 1 (to 1e-12)",
         )
 
 

@@ -141,7 +141,8 @@ class TriadProblem:
         if dV is None:
             return r, None
         Jx = np.concatenate([np.einsum("mi,mix->mx", b.de_dv, dV[b.station]) for b in blocks])
-        J = np.vstack([(Jx @ self.param.Z) / self.sigma[:, None], np.eye(len(q))[self.prior_q]])
+        Jq = np.einsum("mx,xq->mq", Jx, self.param.Z)  # einsum: see estimators.newton
+        J = np.vstack([Jq / self.sigma[:, None], np.eye(len(q))[self.prior_q]])
         return r, J
 
 

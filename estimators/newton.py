@@ -38,6 +38,7 @@ import scipy.linalg
 from estimators.model import FloatArray
 
 EPS_PAPER = 1.5e-6
+E_ROUNDING = 1e-12  # relative: how finely E(q) can be resolved (residuals carry ~1e-12 noise)
 
 ResidualFn = Callable[[FloatArray, bool], tuple[FloatArray, FloatArray | None]]
 """``fun(q, want_jacobian) -> (r, J or None)``."""
@@ -70,8 +71,10 @@ def relative_change(x_new: FloatArray, x_old: FloatArray, x_floor: FloatArray) -
 
 
 def _newton_step(J: FloatArray, r: FloatArray, n: int) -> tuple[FloatArray, FloatArray]:
-    grad = (2.0 / n) * (J.T @ r)
-    H = (2.0 / n) * (J.T @ J)
+    # einsum, not BLAS: products this small gain nothing from BLAS threads, and on a loaded
+    # machine those threads' contention made the solve 10-20x slower
+    grad = (2.0 / n) * np.einsum("ki,k->i", J, r)
+    H = (2.0 / n) * np.einsum("ki,kj->ij", J, J)
     step: FloatArray
     try:
         step = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(H), grad)
@@ -113,18 +116,29 @@ def damped_newton(
         x_old = to_x(q)
         slope = float(grad @ step)
         alpha = 1.0
+        J_try: FloatArray | None = None
+        change_full = relative_change(to_x(q + step), x_old, x_floor)
         while True:
             q_try = q + alpha * step
+            # the full step is nearly always taken: evaluate its Jacobian with it, once
             with np.errstate(all="ignore"):  # a trial step may overflow: E is then not finite
-                r_try, _ = fun(q_try, False)
+                r_try, J_try = fun(q_try, alpha == 1.0)
                 E_try = float(r_try @ r_try) / n_terms
             evaluations += 1
             if np.isfinite(E_try) and E_try <= E + armijo * alpha * slope:
                 break
+            if alpha == 1.0 and change_full < eps and E_try <= E * (1.0 + E_ROUNDING):
+                # A step already below eq (22) moves E by rounding only: nothing to search.
+                # Converged; of the two points, the one with the lower E is returned.
+                history.append(Iteration(min(E, E_try), 1.0, change_full))
+                reason = f"eq (22) met: max relative change {change_full:.2e} < {eps:g}"
+                if E_try < E:
+                    assert J_try is not None
+                    q, r, J, E = q_try, r_try, J_try, E_try
+                return NewtonResult(q, E, it, True, reason, r, J, history, evaluations)
             alpha *= 0.5
             if alpha < min_alpha:
                 break
-        change_full = relative_change(to_x(q + step), x_old, x_floor)
         if alpha < min_alpha:
             # No decrease along the Newton direction: either E is at its floor in rounding
             # (the full step changes nothing that matters) or the problem is not smooth here.
@@ -135,11 +149,12 @@ def damped_newton(
                 else "line search found no decrease of E along the Newton direction"
             )
             return NewtonResult(q, E, it - 1, converged, reason, r, J, history, evaluations)
-        q = q_try
-        r, J = fun(q, True)
-        evaluations += 1
-        assert J is not None
-        E = float(r @ r) / n_terms
+        q, r, E = q_try, r_try, E_try
+        if J_try is None:
+            r, J_try = fun(q, True)
+            evaluations += 1
+        assert J_try is not None
+        J = J_try
         change = relative_change(to_x(q), x_old, x_floor)
         history.append(Iteration(E, alpha, change))
         if change < eps:
