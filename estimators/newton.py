@@ -25,6 +25,11 @@ relative change of every parameter below ``eps`` (1.5e-6),
 measured on the physical parameters ``x(q)``. A parameter whose value is near zero would make
 the ratio meaningless (0/0), so its denominator is floored at ``x_floor`` (a small fraction of
 its data-sheet tolerance), which the caller supplies.
+
+Near the end E can only be resolved to about 1e-12 relative (the residuals carry rounding of
+that size), so the Armijo test is meaningless for a Newton step that is itself below eq (22):
+such a step ends the iteration without a line search, and of the two points the one with the
+lower E is returned.
 """
 
 from __future__ import annotations
