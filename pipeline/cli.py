@@ -15,7 +15,7 @@ from types import ModuleType
 from estimators.errors import MwdError
 from pipeline import __version__
 
-COMMANDS = ("simulate", "survey", "reference")
+COMMANDS = ("simulate", "survey", "reference", "mudpulse_decode")
 
 
 def _modules() -> list[ModuleType]:

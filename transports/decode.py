@@ -7,7 +7,7 @@ on bad frames: it counts them in ``Decoded.problems`` (the raw frames are alread
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -26,6 +26,17 @@ class FrameProblem:
     index: int = -1  # position in the source (frame number, line), -1 if not known
 
 
+@dataclass(frozen=True)
+class FrameEvent:
+    """Something the tool reported that is neither a sample nor a station (mud-pulse TOOLFACE,
+    SHOCK frames): ``kind`` names it, ``values`` holds its fields in physical units."""
+
+    t_s: float
+    kind: str
+    stream: str = ""
+    values: Mapping[str, float | int | str | None] = field(default_factory=dict)
+
+
 @dataclass
 class Decoded:
     """What one block of frames decoded into."""
@@ -34,6 +45,7 @@ class Decoded:
     stations: list[StationReading] = field(default_factory=list)
     problems: list[FrameProblem] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
+    events: list[FrameEvent] = field(default_factory=list)
 
 
 class Decoder(Protocol):

@@ -18,6 +18,7 @@ from estimators.calibration import Calibration
 from estimators.model import FloatArray
 from pipeline.benchcsv import write_columns
 from pipeline.calfile import save_calibration
+from pipeline.sim import mudpulse
 from pipeline.sim.run import SimulatedRun
 
 Writer = Callable[[SimulatedRun, Path], list[Path]]
@@ -87,3 +88,9 @@ def write_outputs(
     for name in names:
         written += WRITERS[name](run, folder)
     return written
+
+
+@register("mudpulse")
+def write_mudpulse(run: SimulatedRun, folder: Path) -> list[Path]:
+    """``mudpulse.npz``: standpipe pressure of the mud-pulse telemetry; ``mudpulse_truth.json``."""
+    return mudpulse.write_mudpulse(run, folder)

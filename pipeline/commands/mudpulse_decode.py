@@ -1,0 +1,182 @@
+"""`pipeline mudpulse-decode`: the surface decoder, standpipe pressure to frames on Zenoh.
+
+Reads pressure from a file (``.npz`` as ``pipeline simulate --outputs mudpulse`` writes it, or a
+``time_s,pressure_psi`` CSV), from the built-in simulated tool (``sim``), or leading-edge times
+(``--pulses``). Publishes raw pressure blocks at ``mwd/<rig>/<tool>/pressure`` and every decoded
+frame, valid or not, at ``mwd/<rig>/<tool>/frames/<type>`` (mudpulse.md), and/or writes the
+frames as JSON lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from estimators.errors import InputError
+from pipeline.messages import info
+from pipeline.sim import Scenario, simulate_run
+from pipeline.sim.mudpulse import simulate_mudpulse
+from transports.base import RawFrame
+from transports.mudpulse.decoder import MudpulseDecoder
+from transports.mudpulse.frames import frame_json
+from transports.mudpulse.pressurefile import PressureRecord, load_pressure, load_pulse_times
+from transports.mudpulse.timing import decode_pulse_times
+from transports.zenohbus import PRESSURE_CHANNEL, ZenohTransport, pressure_block
+
+BAD_INPUT = 2
+
+
+def register(sub: Any) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "mudpulse-decode",
+        help="decode mud-pulse standpipe pressure into frames and publish them on Zenoh",
+        description="The surface decoder: pressure (or pulse times) in, mud-pulse frames out, "
+        "CRC checked, published on Zenoh at the keys of mudpulse.md.",
+    )
+    p.add_argument(
+        "source",
+        help="sim, PRESSURE.npz, PRESSURE.csv, or (with --pulses) a file of leading-edge times",
+    )
+    p.add_argument("--pulses", action="store_true", help="SOURCE holds leading-edge times, s")
+    z = p.add_argument_group("zenoh")
+    z.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    z.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    z.add_argument("--mode", choices=("client", "peer", "router"), default="client")
+    z.add_argument("--rig", default="rig1")
+    z.add_argument("--tool", help="tool name in the keys (default: the record's, else tool1)")
+    z.add_argument("--no-pressure", action="store_true", help="do not publish raw pressure")
+    z.add_argument(
+        "--linger-s",
+        type=float,
+        default=0.5,
+        help="keep the session open this long after the last frame",
+    )
+    o = p.add_argument_group("pacing and output")
+    o.add_argument("--block-s", type=float, default=1.0, help="pressure block length, s")
+    o.add_argument(
+        "--speed",
+        type=float,
+        default=0.0,
+        help="replay at this multiple of real time (0: as fast as possible)",
+    )
+    o.add_argument("--frames", type=Path, metavar="OUT.jsonl", help="write the frames here")
+    o.add_argument("--json", action="store_true", help="print the frames on stdout")
+    o.add_argument("--quiet", action="store_true")
+    s = p.add_argument_group("sim source")
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--serial", type=int, default=4242)
+    s.add_argument("--stations", type=int, default=10)
+    return p
+
+
+def _record(args: argparse.Namespace) -> PressureRecord:
+    if args.source == "sim":
+        run = simulate_run(Scenario(seed=args.seed, serial=args.serial, n_stations=args.stations))
+        mp = simulate_mudpulse(run)
+        return PressureRecord(mp.t_start_s, mp.rate_hz, mp.pressure_psi, str(run.tool.serial))
+    return load_pressure(args.source)
+
+
+class _Out:
+    """Where frames go: Zenoh, a JSON-lines file, stdout."""
+
+    def __init__(self, args: argparse.Namespace, tool: str) -> None:
+        self.stream = f"{args.rig}/{tool}"
+        self.zenoh: ZenohTransport | None = None
+        if args.connect or args.listen:
+            self.zenoh = ZenohTransport(
+                args.connect, listen=args.listen, mode=args.mode, subscribe=False
+            )
+            self.zenoh.open()
+        self.files: list[IO[str]] = []
+        if args.frames:
+            args.frames.parent.mkdir(parents=True, exist_ok=True)
+            self.files.append(args.frames.open("w", encoding="utf-8"))
+        if args.json:
+            self.files.append(sys.stdout)
+        self.counts: Counter[str] = Counter()
+
+    def pressure(self, t0: float, rate: float, block: np.ndarray) -> None:
+        if self.zenoh is not None:
+            data = pressure_block(t0, rate, block)
+            self.zenoh.send(RawFrame(t0, PRESSURE_CHANNEL, data, stream=self.stream))
+
+    def frames(self, frames: list[dict[str, Any]]) -> None:
+        for f in frames:
+            data = frame_json(f)
+            self.counts[f["error"] or "valid"] += 1
+            if self.zenoh is not None:
+                channel = f"mudpulse/{f['type']}"
+                self.zenoh.send(RawFrame(f["time_s"], channel, data, stream=self.stream))
+            for fh in self.files:
+                fh.write(data.decode() + "\n")
+
+    def close(self, linger_s: float) -> None:
+        for fh in self.files:
+            fh.flush()
+            if fh is not sys.stdout:
+                fh.close()
+        if self.zenoh is not None:
+            time.sleep(max(0.0, linger_s))  # let the last samples leave before the link closes
+            self.zenoh.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.block_s > 0:
+        raise InputError(f"--block-s {args.block_s} must be positive")
+    if args.pulses:
+        times = load_pulse_times(args.source)
+        out = _Out(args, args.tool or "tool1")
+        try:
+            out.frames(decode_pulse_times(times))
+        finally:
+            out.close(args.linger_s)
+        _summary(args, out, f"{times.size} pulse times")
+        return 0
+    rec = _record(args)
+    out = _Out(args, args.tool or rec.tool or "tool1")
+    dec = MudpulseDecoder(rec.rate_hz, rec.t_start_s)
+    n = max(1, round(args.block_s * rec.rate_hz))
+    wall0 = time.monotonic()
+    try:
+        for i0 in range(0, rec.pressure_psi.size, n):
+            block = rec.pressure_psi[i0 : i0 + n]
+            t0 = rec.t_start_s + i0 / rec.rate_hz
+            if args.speed > 0:
+                ahead = (i0 + block.size) / rec.rate_hz / args.speed - (time.monotonic() - wall0)
+                time.sleep(max(0.0, ahead))
+            if not args.no_pressure:
+                out.pressure(t0, rec.rate_hz, block)
+            out.frames(dec.push(block))
+        out.frames(dec.flush())
+    except KeyboardInterrupt:
+        pass
+    finally:
+        out.close(args.linger_s)
+    dur = rec.pressure_psi.size / rec.rate_hz
+    _summary(args, out, f"{dur:.0f} s of pressure at {rec.rate_hz:g} Hz, {dec.n_pulses} pulses")
+    return 0
+
+
+def _summary(args: argparse.Namespace, out: _Out, what: str) -> None:
+    c = out.counts
+    total = sum(c.values())
+    bad = ", ".join(f"{k} {v}" for k, v in sorted(c.items()) if k != "valid") or "none"
+    where = f"; published on {', '.join(args.connect + args.listen)}" if out.zenoh else ""
+    info(
+        "mudpulse-decode",
+        f"{what}: {total} frames, {c['valid']} valid, invalid: {bad}{where}",
+        args.quiet,
+    )
