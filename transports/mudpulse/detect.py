@@ -49,6 +49,8 @@ from estimators.errors import InputError
 from estimators.model import FloatArray
 
 BoolArray = NDArray[np.bool_]
+MAX_PSI = 1e5
+MIN_RATE_HZ = 8.0  # above twice the top of the ripple band, a few samples per pulse
 
 
 @dataclass(frozen=True)
@@ -210,6 +212,8 @@ def _fit_windows(
 def detect_block(p_psi: ArrayLike, fs: float, t0_s: float, cfg: DetectorConfig) -> BlockPulses:
     """Leading edges of the pulses in one block of pressure samples."""
     p = np.nan_to_num(np.asarray(p_psi, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    # no standpipe reads beyond this; clipping keeps garbage from overflowing the fit
+    p = np.clip(p, -MAX_PSI, MAX_PSI)
     empty = np.zeros(0)
     if p.size < _n(2 * cfg.fit_window_s, fs):
         z = np.zeros(p.size, dtype=np.bool_)
@@ -309,8 +313,11 @@ class PulseDetector:
 
     def __post_init__(self) -> None:
         fs = self.rate_hz
-        if not (np.isfinite(fs) and fs > 0):
-            raise InputError(f"sample rate {fs!r} Hz is not a positive number")
+        if not (np.isfinite(fs) and fs >= MIN_RATE_HZ):
+            raise InputError(
+                f"pressure sampled at {fs!r} Hz: decoding 0.5 s pulses against 3 Hz ripple "
+                f"needs at least {MIN_RATE_HZ:g} Hz"
+            )
         self._ch = _Chunking(_n(self.config.chunk_s, fs), _n(self.config.context_s, fs))
         self._buf = np.zeros(0)
         self._buf0 = 0  # absolute index of _buf[0]

@@ -170,8 +170,10 @@ def _check_nibbles(doc: dict[str, Any], kind: str, where: str) -> None:
     if not nib:
         raise _BadFrameError("json", f"{where}: nibbles {hex_text!r} are not hex")
     again = parse_frame(nib)
-    if not again["valid"] or again["type"] != kind:
+    if not again["valid"]:
         raise _BadFrameError("crc", f"{where}: its nibbles fail the check ({again['error']})")
+    if again["type"] != kind:
+        raise _BadFrameError("mismatch", f"{where}: its nibbles are a {again['type']} frame")
     for f in ("seq", *(fl.name for fl in BY_NAME[kind].fields)):
         if doc.get(f) != again[f]:
             raise _BadFrameError(

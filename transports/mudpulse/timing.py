@@ -9,7 +9,9 @@ The encoder sends frames back to back: one opening pulse, then for every frame a
 from the previous pulse and the frame's nibbles. The :class:`FrameAssembler` is the inverse: a
 small state machine over leading-edge times that closes a frame when it is complete (CRC
 checked), when a sync or a silence longer than the sync window cuts it short ("truncated"), or
-when an interval fits no slot ("timing").
+when an interval fits no slot ("timing"). Two or more nibble intervals that no sync opened (the
+sync pulse was lost, or they are the rest of a cut frame) are published too, as an invalid
+frame of type "unknown" with error "timing"; a single one is an opening pulse, not a frame.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ def classify_intervals(dt_s: ArrayLike) -> NDArray[np.int64]:
     ``v = round((dt - 1.00) / 0.25)`` is a nibble if ``0 <= v <= 15`` and
     ``|dt - (1.00 + 0.25 v)| <= 0.10``; NaN intervals are ``BAD``.
     """
-    dt = np.asarray(dt_s, dtype=np.float64)
+    dt = np.clip(np.asarray(dt_s, dtype=np.float64), -1e3, 1e3)  # NaN stays NaN
     with np.errstate(invalid="ignore"):
         v = np.rint((dt - NIBBLE_BASE_S) / NIBBLE_STEP_S)
         fits = (
@@ -109,6 +111,7 @@ class _Open:
     pulses: list[float]
     nibbles: list[int] = field(default_factory=list)
     expected: int | None = None  # total nibbles, once the type nibble is known
+    synced: bool = True  # False: nibble intervals that no sync opened (a sync was lost)
 
 
 class FrameAssembler:
@@ -145,8 +148,21 @@ class FrameAssembler:
         if fr is None:
             if code == SYNC:
                 self._open = _Open([t])
-            elif self._last is not None and code != GAP:
+            elif self._last is not None and code >= 0:
+                # pulses that carry nibbles without a sync before them: a frame whose sync
+                # pulse was lost, or the rest of a frame cut short; published as invalid
+                self._open = _Open([self._last, t], [code], synced=False)
+            elif self._last is not None and code == BAD:
                 self.stats.stray_pulses += 1
+            return
+        if not fr.synced:
+            if code >= 0 and len(fr.nibbles) < MAX_UNKNOWN_NIBBLES:
+                fr.nibbles.append(code)
+                fr.pulses.append(t)
+                return
+            self._close_unsynced(out)
+            if code == SYNC:
+                self._open = _Open([t])
             return
         if code >= 0:
             fr.nibbles.append(code)
@@ -167,9 +183,28 @@ class FrameAssembler:
             fr.pulses.append(t)
             self._close(out, "timing", f"interval {dt:.3f} s after pulse {len(fr.pulses) - 1}")
 
+    def _close_unsynced(self, out: list[dict[str, Any]]) -> None:
+        fr = self._open
+        assert fr is not None
+        self._open = None
+        if len(fr.nibbles) < 2:  # one interval before a sync: a legitimate opening pulse
+            self.stats.stray_pulses += len(fr.nibbles)
+            return
+        frame: dict[str, Any] = {"type": "unknown", "seq": None, "time_s": fr.pulses[-1]}
+        frame |= {"valid": False, "error": "timing", "type_nibble": None}
+        frame["nibbles"] = "".join(f"{v:x}" for v in fr.nibbles)
+        frame |= {"t_first_s": fr.pulses[0], "n_pulses": len(fr.pulses)}
+        frame["detail"] = f"{len(fr.nibbles)} nibble intervals with no sync before them"
+        self.stats.frames += 1
+        self.stats.invalid += 1
+        out.append(frame)
+
     def _close_cut(self, out: list[dict[str, Any]], why: str) -> None:
         fr = self._open
         assert fr is not None
+        if not fr.synced:
+            self._close_unsynced(out)
+            return
         # an unknown type has no length of its own: a sync or silence is its normal end
         self._close(out, None if fr.expected is None and fr.nibbles else "truncated", why)
 
@@ -202,7 +237,9 @@ class FrameAssembler:
     def flush(self) -> list[dict[str, Any]]:
         """At the end of input: a frame still open is truncated."""
         out: list[dict[str, Any]] = []
-        if self._open is not None:
+        if self._open is not None and not self._open.synced:
+            self._close_unsynced(out)
+        elif self._open is not None:
             self._close(out, "truncated", "input ended")
         return out
 

@@ -1,0 +1,194 @@
+"""Mud-pulse decoding of a simulated hour of standpipe pressure (issue 4 acceptance).
+
+Every frame of an hour decodes with its CRC correct at the noise levels of mudpulse.md (the
+defaults draw pulse height, ripple and baseline within the spec's ranges; the worst cases hold
+the smallest pulse against the largest ripple at 1, 2 and 3 Hz). With pulses dropped or
+shifted, the damaged frames come out invalid, the others intact, and only intact SURVEY frames
+become stations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+from estimators.survey import compute_surveys
+from pipeline.sim import Scenario, simulate_run
+from pipeline.sim.mudpulse import MudpulseRun, SentFrameTruth, simulate_mudpulse
+from pipeline.sim.run import SimulatedRun
+from transports.base import RawFrame
+from transports.decode import decoder_for
+from transports.mudpulse import MudpulseDecoder, decode_pressure
+from transports.mudpulse.frames import frame_json
+from transports.mudpulse.timing import SLOT_TOLERANCE_S
+from transports.mudpulse.waveform import PressureSpec, synthesize_pressure
+
+HOUR = Scenario(seed=7, n_stations=11)  # 10 x 360 s + 60 s of run, then the last survey
+EDGE_TOLERANCE_S = 0.05  # half the slot tolerance: what an edge may be off by
+
+
+@pytest.fixture(scope="module")
+def hour() -> SimulatedRun:
+    return simulate_run(HOUR)
+
+
+def _match(
+    sent: list[SentFrameTruth], got: list[dict[str, Any]]
+) -> tuple[list[tuple[SentFrameTruth, dict[str, Any]]], list[dict[str, Any]]]:
+    """Pairs (sent, decoded) with the same nibbles and last pulse, and decoded frames left over."""
+    left = list(got)
+    pairs = []
+    for s in sent:
+        for f in left:
+            if f["nibbles"] == s.nibbles and abs(f["time_s"] - s.time_s) < EDGE_TOLERANCE_S:
+                pairs.append((s, f))
+                left.remove(f)
+                break
+    return pairs, left
+
+
+SPECS = {
+    "spec ranges": PressureSpec(),
+    "50 psi vs 20 psi at 1 Hz": PressureSpec().worst_case(1.0),
+    "50 psi vs 20 psi at 2 Hz": PressureSpec().worst_case(2.0),
+    "50 psi vs 20 psi at 3 Hz": PressureSpec().worst_case(3.0),
+}
+
+
+@pytest.mark.parametrize("name", list(SPECS))
+def test_every_frame_of_a_simulated_hour_decodes_with_its_crc_correct(
+    hour: SimulatedRun, name: str
+) -> None:
+    mp = simulate_mudpulse(hour, SPECS[name])
+    assert mp.pressure_psi.size / mp.rate_hz >= 3600.0
+    kinds = {f.type for f in mp.frames}
+    assert kinds == {"survey", "toolface", "shock"}
+    got = decode_pressure(mp.pressure_psi, mp.rate_hz, mp.t_start_s)
+    pairs, extra = _match(mp.frames, got)
+    assert len(pairs) == len(mp.frames), f"{len(mp.frames) - len(pairs)} frames lost"
+    assert extra == []  # nothing invented, nothing invalid
+    assert all(f["valid"] and f["error"] is None for _, f in pairs)
+    # the decoded fields are the sent ones exactly (the CRC covers them)
+    for s, f in pairs:
+        assert {k: f[k] for k in s.values} == s.values
+    edge_err = max(
+        max(abs(f["time_s"] - s.time_s), abs(f["t_first_s"] - s.t_first_s)) for s, f in pairs
+    )
+    assert edge_err < EDGE_TOLERANCE_S < SLOT_TOLERANCE_S
+
+
+def test_decoding_does_not_depend_on_how_the_pressure_is_split(hour: SimulatedRun) -> None:
+    mp = simulate_mudpulse(dataclasses.replace(hour, stations=hour.stations[:3]))
+    whole = decode_pressure(mp.pressure_psi, mp.rate_hz)
+    dec = MudpulseDecoder(mp.rate_hz)
+    rng = np.random.default_rng(3)
+    cuts = np.sort(rng.integers(0, mp.pressure_psi.size, 40))
+    parts: list[dict[str, Any]] = []
+    for block in np.split(mp.pressure_psi, cuts):
+        parts += dec.push(block)
+    assert parts + dec.flush() == whole
+
+
+def _damage(
+    mp: MudpulseRun, rng: np.random.Generator
+) -> tuple[np.ndarray, list[tuple[SentFrameTruth, str]]]:
+    """Drop or shift one pulse in about a third of the frames. Returns edges and what was done.
+
+    Shifts of 0.125 s put an interval between slots (timing error); 0.25 s or 0.5 s move it
+    to another slot (a wrong nibble: the CRC must catch it). Drops merge two intervals.
+    """
+    edges = mp.edges_s.copy()
+    done = []
+    drop = np.zeros(edges.size, dtype=bool)
+    for k, s in enumerate(mp.frames):
+        if k % 3 != 1:
+            continue
+        idx = np.flatnonzero(np.isin(edges, [s.t_first_s, s.time_s]))
+        first, last = int(idx[0]), int(idx[-1])
+        i = int(rng.integers(first, last + 1))  # any pulse of the frame, first and last too
+        how = ["drop", "shift 0.125", "shift -0.125", "shift 0.25", "shift -0.25", "shift 0.5"][
+            k % 6
+        ]
+        if how == "drop":
+            drop[i] = True
+        else:
+            edges[i] += float(how.split()[1])
+        done.append((s, how))
+    return np.sort(edges[~drop]), done
+
+
+def test_dropped_or_shifted_pulses_make_invalid_frames_that_never_reach_the_surveys(
+    hour: SimulatedRun,
+) -> None:
+    mp = simulate_mudpulse(hour)
+    edges, damaged = _damage(mp, np.random.default_rng(11))
+    rng = np.random.default_rng([HOUR.seed, 0x4D50])
+    t_end = mp.pressure_psi.size / mp.rate_hz
+    _, p = synthesize_pressure(edges, mp.pumping, t_end, mp.spec, rng)
+    got = decode_pressure(p, mp.rate_hz)
+
+    bad = {id(s) for s, _ in damaged}
+    intact = [s for s in mp.frames if id(s) not in bad]
+    pairs, rest = _match(intact, got)
+    assert len(pairs) == len(intact), "a frame next to a damaged one was lost"
+    assert all(f["valid"] for _, f in pairs)
+    assert all(not f["valid"] for f in rest), "a damaged frame passed as valid"
+    for s, how in damaged:
+        over = [
+            f for f in rest if f["t_first_s"] <= s.time_s + 0.1 and f["time_s"] >= s.t_first_s - 0.1
+        ]
+        assert over, f"{s.type} seq {s.seq} ({how}) left no invalid frame"
+    errors = {f["error"] for f in rest}
+    assert errors <= {"crc", "timing", "truncated", "type"}
+    assert {"crc", "timing"} <= errors
+
+    # through the pipeline's stage: only intact surveys become stations
+    stage = decoder_for("mudpulse/survey", "rig1/4242")
+    assert stage is not None
+    raws = [
+        RawFrame(f["time_s"], f"mudpulse/{f['type']}", frame_json(f), stream="rig1/4242")
+        for f in got
+    ]
+    out = stage.decode(raws)
+    want = [s for s in intact if s.type == "survey"]
+    assert [st.seq for st in out.stations] == [s.seq for s in want]
+    assert len(out.problems) == len(rest)
+    assert {pr.what for pr in out.problems} <= {"crc", "timing", "truncated", "type"}
+    assert all(st.source == "mudpulse" for st in out.stations)
+    n_events = sum(s.type != "survey" for s in intact)
+    assert len(out.events) == n_events
+    lost_surveys = [s for s, _ in damaged if s.type == "survey"]
+    assert lost_surveys, "the damage should hit at least one survey"
+    assert not {s.station for s in lost_surveys} & {s.station for s in want}
+
+
+def test_survey_frames_give_the_stations_surveys_to_quantisation(hour: SimulatedRun) -> None:
+    mp = simulate_mudpulse(hour)
+    got = decode_pressure(mp.pressure_psi, mp.rate_hz)
+    stage = decoder_for("mudpulse/survey", "rig1/4242")
+    assert stage is not None
+    raws = [
+        RawFrame(f["time_s"], f"mudpulse/{f['type']}", frame_json(f), stream="rig1/4242")
+        for f in got
+    ]
+    stations = stage.decode(raws).stations
+    assert len(stations) == len(hour.stations)
+    cal = hour.tool.calibration()
+    v = np.array([s.v for s in stations])
+    temp = np.array([s.temp_c for s in stations])
+    ours = compute_surveys(cal.gravity(v[:, :3], temp), cal.field(v[:, 3:], temp))
+    v0, temp0 = hour.station_means()
+    ref = compute_surveys(cal.gravity(v0[:, :3], temp0), cal.field(v0[:, 3:], temp0))
+    # half steps of 0.4 mV and 0.16 mV are ~70 ug and ~1 nT: 1e-4 rad of inclination, and
+    # 1e-4 / sin(inc) rad of azimuth (near vertical the azimuth is that much more sensitive)
+    np.testing.assert_allclose(ours.inc_deg, ref.inc_deg, atol=np.degrees(2e-4))
+    azi_tol = np.degrees(2e-4 / np.sin(np.radians(ref.inc_deg)) + 1e-4)
+    assert np.all(np.abs(ours.azi_deg - ref.azi_deg) <= azi_tol)
+    # the survey window: the pumps-off stretch the decoder saw, within seconds of the truth
+    mids = np.array([s.t_mid_s for s in stations])
+    true_mids = np.array([s.t_mid_s for s in hour.stations])
+    assert np.all(np.abs(mids[1:] - true_mids[1:]) < 3.0)  # station 0 starts the record
+    assert all(s.t_start_s < s.t_end_s for s in stations)

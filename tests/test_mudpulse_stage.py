@@ -1,0 +1,198 @@
+"""The pipeline's mud-pulse stage: frame JSON to stations and events; garbage never raises."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from transports.base import RawFrame
+from transports.decode import decoder_for
+from transports.mudpulse import MudpulseDecoder
+from transports.mudpulse.frames import encode_frame, frame_json
+from transports.mudpulse.stage import MudpulseStage
+from transports.mudpulse.timing import decode_pulse_times, pulse_train
+
+SURVEY_VALUES = {
+    "v_a": 0.1204,
+    "v_b": -0.3,
+    "v_c": -2.9,
+    "v_x": 1.2,
+    "v_y": -0.4,
+    "v_z": 3.1,
+    "temp_c": 71.35,
+    "status": 0b0011,
+}
+STREAM = "rig1/4242"
+
+
+def _frames() -> list[dict[str, Any]]:
+    nib = [
+        encode_frame("shock", 0, {"peak_g": 640.0, "count": 2}),
+        encode_frame("toolface", 0, {"tf_deg": 45.0, "tf_kind": "gravity"}),
+        encode_frame("survey", 9, SURVEY_VALUES),
+        encode_frame("shock", 1, {"peak_g": 120.0, "count": 1}),
+        encode_frame("survey", 10, SURVEY_VALUES),
+    ]
+    times, _ = pulse_train(nib, 500.0)
+    return decode_pulse_times(times)
+
+
+def _raw(f: dict[str, Any], data: bytes | None = None) -> RawFrame:
+    return RawFrame(f["time_s"], f"mudpulse/{f['type']}", data or frame_json(f), stream=STREAM)
+
+
+def test_registered_for_the_mudpulse_channels() -> None:
+    assert isinstance(decoder_for("mudpulse/survey", STREAM), MudpulseStage)
+    assert isinstance(decoder_for("mudpulse/pressure", STREAM), MudpulseStage)
+
+
+def test_survey_frames_become_station_readings_and_the_rest_events() -> None:
+    frames = _frames()
+    out = MudpulseStage(STREAM).decode([_raw(f) for f in frames])
+    assert out.problems == []
+    assert [s.seq for s in out.stations] == [9, 10]
+    s = out.stations[0]
+    assert s.source == "mudpulse"
+    assert s.stream == STREAM
+    assert s.n_samples == 0
+    np.testing.assert_allclose(
+        s.v, [SURVEY_VALUES[k] for k in ("v_a", "v_b", "v_c", "v_x", "v_y", "v_z")], atol=1e-12
+    )
+    assert abs(s.temp_c - 71.35) <= 0.025
+    assert s.status == 0b0011
+    assert s.v_std is not None
+    assert np.all(np.isnan(s.v_std))
+    # no pressure was decoded here, so no pumps-off stretch: the convention is the frame time
+    assert s.t_start_s == s.t_end_s == frames[2]["time_s"]
+    assert s.shock_max_g == 640.0
+    assert out.stations[1].shock_max_g == 120.0
+    assert [(e.kind, e.values["seq"]) for e in out.events] == [
+        ("shock", 0),
+        ("toolface", 0),
+        ("shock", 1),
+    ]
+    assert out.events[1].values["tf_deg"] == 45.0
+    assert out.events[1].values["tf_kind"] == "gravity"
+    assert out.counters["mudpulse_survey"] == 2
+    assert out.counters["mudpulse_frames"] == 5
+
+
+def test_the_pumps_off_stretch_sets_the_station_window() -> None:
+    f = _frames()[2] | {"pumps_off_s": [300.0, 360.0]}
+    s = MudpulseStage(STREAM).decode([_raw(f)]).stations[0]
+    assert (s.t_start_s, s.t_end_s, s.t_mid_s) == (300.0, 360.0, 330.0)
+
+
+def test_invalid_or_tampered_frames_are_problems_never_stations() -> None:
+    good = _frames()[2]
+    bad_crc = good | {"valid": False, "error": "crc", "detail": "CRC mismatch"}
+    flipped = good | {
+        "nibbles": good["nibbles"][:-1] + f"{(int(good['nibbles'][-1], 16) + 1) % 16:x}"
+    }
+    edited = good | {"v_a": 9.0}  # the fields no longer match the CRC-checked nibbles
+    wrong_key = RawFrame(good["time_s"], "mudpulse/toolface", frame_json(good), stream=STREAM)
+    frames = [
+        _raw(bad_crc),
+        _raw(flipped),
+        _raw(edited),
+        wrong_key,
+        _raw(good, b"{not json"),
+        _raw(good, b"[1, 2]"),
+        _raw(good, json.dumps(good | {"v_b": "x"}).encode()),
+        _raw(good, json.dumps({k: v for k, v in good.items() if k != "time_s"}).encode()),
+    ]
+    out = MudpulseStage(STREAM).decode(frames)
+    assert out.stations == []
+    assert [p.what for p in out.problems] == [
+        "crc",
+        "crc",
+        "mismatch",
+        "mismatch",
+        "json",
+        "json",
+        "mismatch",
+        "json",
+    ]
+    assert [p.index for p in out.problems] == list(range(8))
+    assert "survey frame seq 9" in out.problems[0].detail
+
+
+def test_pressure_blocks_are_counted_not_decoded() -> None:
+    dec = MudpulseDecoder(20.0)
+    assert dec.push(np.full(40, 2000.0)) == []
+    doc = {"t_start_s": 0.0, "rate_hz": 20.0, "pressure_psi": [2000.0] * 40}
+    raw = RawFrame(0.0, "mudpulse/pressure", json.dumps(doc).encode(), stream=STREAM)
+    out = MudpulseStage(STREAM).decode(
+        [raw, RawFrame(1.0, "mudpulse/pressure", b"\xff", stream=STREAM)]
+    )
+    assert out.counters["pressure_blocks"] == 2
+    assert out.counters["pressure_samples"] == 40
+    assert [p.what for p in out.problems] == ["json"]
+
+
+FRAMES = _frames()
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    lambda kids: (
+        st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=8), kids, max_size=6)
+    ),
+    max_leaves=20,
+)
+frame_keys = st.sampled_from(
+    [
+        "type",
+        "seq",
+        "time_s",
+        "valid",
+        "error",
+        "v_a",
+        "v_b",
+        "v_c",
+        "v_x",
+        "v_y",
+        "v_z",
+        "temp_c",
+        "status",
+        "nibbles",
+        "pumps_off_s",
+        "tf_deg",
+        "tf_kind",
+        "peak_g",
+        "count",
+    ]
+)
+
+
+@settings(max_examples=100)
+@given(
+    channel=st.sampled_from(
+        [
+            "mudpulse/survey",
+            "mudpulse/toolface",
+            "mudpulse/shock",
+            "mudpulse/pressure",
+            "mudpulse/unknown",
+            "mudpulse/",
+        ]
+    ),
+    doc=st.dictionaries(frame_keys, json_values, max_size=19),
+    base=st.integers(0, 4),
+    raw_bytes=st.one_of(st.none(), st.binary(max_size=64)),
+)
+def test_fuzzed_frame_json_never_raises(
+    channel: str, doc: dict[str, Any], base: int, raw_bytes: bytes | None
+) -> None:
+    frame = FRAMES[base] | doc  # mostly plausible frames with fuzzed fields
+    try:
+        data = raw_bytes if raw_bytes is not None else json.dumps(frame).encode()
+    except ValueError:
+        data = b"\x00"
+    out = MudpulseStage(STREAM).decode([RawFrame(0.0, channel, data, stream=STREAM)])
+    for s in out.stations:
+        assert np.all(np.isfinite(s.v))
+        assert np.isfinite(s.temp_c)
+    assert len(out.stations) + len(out.events) + len(out.problems) <= 1
