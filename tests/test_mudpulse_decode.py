@@ -35,6 +35,13 @@ def hour() -> SimulatedRun:
     return simulate_run(HOUR)
 
 
+@pytest.fixture(scope="module")
+def decoded_hour(hour: SimulatedRun) -> tuple[MudpulseRun, list[dict[str, Any]]]:
+    """The hour's pressure at the spec's ranges, and what the decoder makes of it."""
+    mp = simulate_mudpulse(hour)
+    return mp, decode_pressure(mp.pressure_psi, mp.rate_hz, mp.t_start_s)
+
+
 def _match(
     sent: list[SentFrameTruth], got: list[dict[str, Any]]
 ) -> tuple[list[tuple[SentFrameTruth, dict[str, Any]]], list[dict[str, Any]]]:
@@ -60,13 +67,16 @@ SPECS = {
 
 @pytest.mark.parametrize("name", list(SPECS))
 def test_every_frame_of_a_simulated_hour_decodes_with_its_crc_correct(
-    hour: SimulatedRun, name: str
+    hour: SimulatedRun, decoded_hour: tuple[MudpulseRun, list[dict[str, Any]]], name: str
 ) -> None:
-    mp = simulate_mudpulse(hour, SPECS[name])
+    if name == "spec ranges":
+        mp, got = decoded_hour
+    else:
+        mp = simulate_mudpulse(hour, SPECS[name])
+        got = decode_pressure(mp.pressure_psi, mp.rate_hz, mp.t_start_s)
     assert mp.pressure_psi.size / mp.rate_hz >= 3600.0
     kinds = {f.type for f in mp.frames}
     assert kinds == {"survey", "toolface", "shock"}
-    got = decode_pressure(mp.pressure_psi, mp.rate_hz, mp.t_start_s)
     pairs, extra = _match(mp.frames, got)
     assert len(pairs) == len(mp.frames), f"{len(mp.frames) - len(pairs)} frames lost"
     assert extra == []  # nothing invented, nothing invalid
@@ -165,9 +175,10 @@ def test_dropped_or_shifted_pulses_make_invalid_frames_that_never_reach_the_surv
     assert not {s.station for s in lost_surveys} & {s.station for s in want}
 
 
-def test_survey_frames_give_the_stations_surveys_to_quantisation(hour: SimulatedRun) -> None:
-    mp = simulate_mudpulse(hour)
-    got = decode_pressure(mp.pressure_psi, mp.rate_hz)
+def test_survey_frames_give_the_stations_surveys_to_quantisation(
+    hour: SimulatedRun, decoded_hour: tuple[MudpulseRun, list[dict[str, Any]]]
+) -> None:
+    _, got = decoded_hour
     stage = decoder_for("mudpulse/survey", "rig1/4242")
     assert stage is not None
     raws = [

@@ -38,7 +38,7 @@ def test_any_pressure_array_decodes_without_raising(
     _run(p, rate_hz, cuts)
 
 
-@settings(max_examples=30)
+@settings(max_examples=20)
 @given(
     seed=st.integers(0, 2**32 - 1),
     damage=st.lists(

@@ -64,11 +64,13 @@ class DetectorConfig:
     settle_s: float = 2.0
     fit_window_s: float = 30.0
     ripple_band_hz: tuple[float, float] = (0.8, 3.2)
-    chunk_s: float = 60.0
+    chunk_s: float = 20.0
+    lookahead_s: float = 12.0
     refits: int = 2
 
     @property
     def context_s(self) -> float:
+        """History kept before a chunk: every window that reaches into it, and the settling."""
         return self.fit_window_s + 2 * self.settle_s
 
 
@@ -146,27 +148,29 @@ def _frequencies(X: FloatArray, W: FloatArray, fs: float, cfg: DetectorConfig) -
 
 
 def _solve(D: FloatArray, W: FloatArray, X: FloatArray) -> FloatArray:
-    """Weighted least squares per window: ``argmin_beta sum_l W (X - D beta)^2``."""
-    DtW = np.swapaxes(D * W[:, :, None], 1, 2)
-    A = DtW @ D
-    rhs = (DtW @ X[:, :, None])[:, :, 0]
+    """Weighted least squares per window: ``argmin_beta sum_l W (X - beta . D)^2``.
+
+    ``D`` is ``(windows, columns, samples)``: each column contiguous, as the products want it.
+    """
+    DW = D * W[:, None, :]
+    A = DW @ np.swapaxes(D, 1, 2)
+    rhs = (DW @ X[:, :, None])[:, :, 0]
     ridge = 1e-9 * np.trace(A, axis1=1, axis2=2) + 1e-6  # empty windows stay solvable
-    A += ridge[:, None, None] * np.eye(D.shape[2])
+    A += ridge[:, None, None] * np.eye(D.shape[1])
     return np.asarray(np.linalg.solve(A, rhs[..., None])[..., 0], dtype=np.float64)
 
 
-def _design(omega: FloatArray, tau_s: FloatArray, ts: FloatArray, drift: bool) -> FloatArray:
-    """Columns: cubic baseline, ripple and its 2nd harmonic, [drifting ripple amplitude]."""
+def _design(omega: FloatArray, tau_s: FloatArray, poly: FloatArray, drift: bool) -> FloatArray:
+    """Columns: cubic baseline (``poly``, 4 rows), ripple and its 2nd harmonic, [drifting
+    ripple amplitude]; ``(windows, columns, samples)``."""
     ph = omega[:, None] * tau_s[None, :]
     cos, sin = np.cos(ph), np.sin(ph)
-    k = 10 if drift else 8
-    D = np.empty((*ph.shape, k))
-    for j in range(4):
-        D[:, :, j] = ts**j
-    D[:, :, 4], D[:, :, 5] = cos, sin
-    D[:, :, 6], D[:, :, 7] = 2 * cos * cos - 1, 2 * sin * cos  # cos 2ph, sin 2ph
+    D = np.empty((ph.shape[0], 10 if drift else 8, ph.shape[1]))
+    D[:, :4, :] = poly[None, :, :]
+    D[:, 4], D[:, 5] = cos, sin
+    D[:, 6], D[:, 7] = 2 * cos * cos - 1, 2 * sin * cos  # cos 2ph, sin 2ph
     if drift:
-        D[:, :, 8], D[:, :, 9] = ts * cos, ts * sin
+        D[:, 8], D[:, 9] = poly[1] * cos, poly[1] * sin
     return D
 
 
@@ -186,19 +190,20 @@ def _fit_windows(
     tau = (np.arange(L) - L / 2) / fs  # s from the window centre
     half_s = L / (2 * fs)
     ts = tau / half_s  # [-1, 1) for conditioning
+    poly = np.stack([ts**j for j in range(4)])
     omega = 2 * np.pi * _frequencies(X, W, fs, cfg)
     lo_w, hi_w = (2 * np.pi * f for f in cfg.ripple_band_hz)
     for _ in range(3):
         # Gauss-Newton on the frequency: an error delta shows as ts-proportional terms
-        beta = _solve(_design(omega, tau, ts, True), W, X)
+        beta = _solve(_design(omega, tau, poly, True), W, X)
         a, b, c, d = beta[:, 4], beta[:, 5], beta[:, 8], beta[:, 9]
         r2 = a**2 + b**2
         step = np.where(r2 > 1.0, (b * c - a * d) / np.maximum(r2, 1e-12), 0.0) / half_s
         omega = np.clip(omega + np.clip(step, -0.3, 0.3), lo_w, hi_w)
     # the final fit holds the ripple's amplitude over the window: a drifting amplitude would
     # also fit a run of pulses phase-locked to the ripple
-    D = _design(omega, tau, ts, False)
-    model = (D @ _solve(D, W, X)[:, :, None])[:, :, 0]
+    D = _design(omega, tau, poly, False)
+    model = (_solve(D, W, X)[:, None, :] @ D)[:, 0, :]
     enough = W.sum(axis=1) >= 0.1 * L
     hann = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(L) / L)
     wt = (hann[None, :] * enough[:, None] * inside).ravel()
@@ -215,21 +220,25 @@ def detect_block(p_psi: ArrayLike, fs: float, t0_s: float, cfg: DetectorConfig) 
     # no standpipe reads beyond this; clipping keeps garbage from overflowing the fit
     p = np.clip(p, -MAX_PSI, MAX_PSI)
     empty = np.zeros(0)
-    if p.size < _n(2 * cfg.fit_window_s, fs):
+    if p.size < max(16, _n(2 * cfg.pulse_width_s, fs)):  # no room for a pulse and a gap
         z = np.zeros(p.size, dtype=np.bool_)
         return BlockPulses(empty, empty, z, z)
     on, steady = pump_state(p, fs, cfg)
     coarse = _coarse_mask(p, fs, steady, cfg)
     mask = coarse
-    k = np.ones(2 * _n(0.15, fs) + 1, bool)
+    k = np.ones(2 * _n(0.1, fs) + 1, bool)
     for it in range(cfg.refits + 1):
         model, support = _fit_windows(p, (steady & ~mask).astype(np.float64), fs, cfg)
         y = ndimage.uniform_filter1d(p - model, 3)
-        if it < cfg.refits:
-            # what the fit leaves above 0.4 of a pulse is a pulse the coarse pass missed: mask
-            # it too (masking more never biases the fit, missing a pulse does)
-            hit = (y > 0.4 * cfg.min_pulse_psi) & steady & (support > 0.3)
-            mask = coarse | np.asarray(ndimage.binary_dilation(hit, k), dtype=np.bool_)
+        if it == cfg.refits:
+            break
+        # what the fit leaves above 0.4 of a pulse is a pulse the coarse pass missed: mask it
+        # too and fit again (masking more never biases the fit, missing a pulse does)
+        hit = (y > 0.4 * cfg.min_pulse_psi) & steady & (support > 0.3)
+        grown = mask | np.asarray(ndimage.binary_dilation(hit, k), dtype=np.bool_)
+        if np.array_equal(grown, mask):
+            break
+        mask = grown
     usable = steady & (support > 0.3)
     y[~usable] = 0.0
     edges, height = _edges(y, usable, fs, cfg)
@@ -296,7 +305,8 @@ class PumpWindow:
 @dataclass
 class _Chunking:
     core: int
-    context: int
+    context: int  # before the core
+    ahead: int  # after it: how long a pulse waits for its frame to be decoded
 
 
 @dataclass
@@ -318,7 +328,8 @@ class PulseDetector:
                 f"pressure sampled at {fs!r} Hz: decoding 0.5 s pulses against 3 Hz ripple "
                 f"needs at least {MIN_RATE_HZ:g} Hz"
             )
-        self._ch = _Chunking(_n(self.config.chunk_s, fs), _n(self.config.context_s, fs))
+        cfg = self.config
+        self._ch = _Chunking(_n(cfg.chunk_s, fs), _n(cfg.context_s, fs), _n(cfg.lookahead_s, fs))
         self._buf = np.zeros(0)
         self._buf0 = 0  # absolute index of _buf[0]
         self._next_core = 0  # absolute index where the next core starts
@@ -333,7 +344,7 @@ class PulseDetector:
         self._buf = np.concatenate([self._buf, block])
         self.n_samples += block.size
         out = []
-        while self._buf0 + self._buf.size >= self._next_core + self._ch.core + self._ch.context:
+        while self._buf0 + self._buf.size >= self._next_core + self._ch.core + self._ch.ahead:
             out.append(self._process(self._next_core + self._ch.core))
         return np.concatenate(out) if out else np.zeros(0)
 
@@ -348,7 +359,7 @@ class PulseDetector:
         fs = self.rate_hz
         core0 = self._next_core
         lo = max(self._buf0, core0 - self._ch.context)
-        hi = min(self._buf0 + self._buf.size, core_end + self._ch.context)
+        hi = min(self._buf0 + self._buf.size, core_end + self._ch.ahead)
         seg = self._buf[lo - self._buf0 : hi - self._buf0]
         t_lo = self.t_start_s + lo / fs
         res = detect_block(seg, fs, t_lo, self.config)
