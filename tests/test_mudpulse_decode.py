@@ -102,16 +102,24 @@ def test_decoding_does_not_depend_on_how_the_pressure_is_split(hour: SimulatedRu
     assert parts + dec.flush() == whole
 
 
+HOW = ("drop", "shift 0.125", "shift -0.125", "shift 0.25", "shift -0.25", "shift 0.5")
+
+
 def _damage(
     mp: MudpulseRun, rng: np.random.Generator
-) -> tuple[np.ndarray, list[tuple[SentFrameTruth, str]]]:
-    """Drop or shift one pulse in about a third of the frames. Returns edges and what was done.
+) -> tuple[np.ndarray, list[tuple[SentFrameTruth, str]], set[int]]:
+    """Drop or shift one pulse in every third frame: the edges, what was done to which frame,
+    and the frames next to one that may lose their sync with it.
 
     Shifts of 0.125 s put an interval between slots (timing error); 0.25 s or 0.5 s move it
-    to another slot (a wrong nibble: the CRC must catch it). Drops merge two intervals.
+    to another slot (a wrong nibble: the CRC must catch it); a 0.5 s shift goes the way that
+    keeps the neighbouring sync inside its window. Drops merge two intervals; the frame's last
+    pulse also opens the next frame's sync, so dropping it may cost that frame too (not when
+    the last nibble is 0: 1 s + 6 s is still a sync).
     """
     edges = mp.edges_s.copy()
-    done = []
+    done: list[tuple[SentFrameTruth, str]] = []
+    at_risk: set[int] = set()
     drop = np.zeros(edges.size, dtype=bool)
     for k, s in enumerate(mp.frames):
         if k % 3 != 1:
@@ -119,33 +127,39 @@ def _damage(
         idx = np.flatnonzero(np.isin(edges, [s.t_first_s, s.time_s]))
         first, last = int(idx[0]), int(idx[-1])
         i = int(rng.integers(first, last + 1))  # any pulse of the frame, first and last too
-        how = ["drop", "shift 0.125", "shift -0.125", "shift 0.25", "shift -0.25", "shift 0.5"][
-            k % 6
-        ]
+        how = HOW[len(done) % len(HOW)]
         if how == "drop":
             drop[i] = True
+            if i == last and k + 1 < len(mp.frames):
+                at_risk.add(id(mp.frames[k + 1]))
         else:
-            edges[i] += float(how.split()[1])
+            shift = float(how.split()[1])
+            edges[i] += -shift if shift == 0.5 and i == last else shift
         done.append((s, how))
-    return np.sort(edges[~drop]), done
+    return np.sort(edges[~drop]), done, at_risk
 
 
 def test_dropped_or_shifted_pulses_make_invalid_frames_that_never_reach_the_surveys(
     hour: SimulatedRun,
 ) -> None:
     mp = simulate_mudpulse(hour)
-    edges, damaged = _damage(mp, np.random.default_rng(11))
+    edges, damaged, at_risk = _damage(mp, np.random.default_rng(11))
+    assert {how for _, how in damaged} == set(HOW)
     rng = np.random.default_rng([HOUR.seed, 0x4D50])
     t_end = mp.pressure_psi.size / mp.rate_hz
     _, p = synthesize_pressure(edges, mp.pumping, t_end, mp.spec, rng)
     got = decode_pressure(p, mp.rate_hz)
 
     bad = {id(s) for s, _ in damaged}
-    intact = [s for s in mp.frames if id(s) not in bad]
+    intact = [s for s in mp.frames if id(s) not in bad | at_risk]
     pairs, rest = _match(intact, got)
-    assert len(pairs) == len(intact), "a frame next to a damaged one was lost"
+    assert len(pairs) == len(intact), "a frame away from the damage was lost"
     assert all(f["valid"] for _, f in pairs)
-    assert all(not f["valid"] for f in rest), "a damaged frame passed as valid"
+    # a frame whose sync pulse was dropped may still be decoded whole: then it is the real one
+    risky = [s for s in mp.frames if id(s) in at_risk - bad]
+    survived, rest = _match(risky, [f for f in rest if f["valid"]])
+    rest = [f for f in got if not f["valid"]]
+    assert len(pairs) + len(survived) + len(rest) == len(got), "a damaged frame passed as valid"
     for s, how in damaged:
         over = [
             f for f in rest if f["t_first_s"] <= s.time_s + 0.1 and f["time_s"] >= s.t_first_s - 0.1
@@ -155,7 +169,7 @@ def test_dropped_or_shifted_pulses_make_invalid_frames_that_never_reach_the_surv
     assert errors <= {"crc", "timing", "truncated", "type"}
     assert {"crc", "timing"} <= errors
 
-    # through the pipeline's stage: only intact surveys become stations
+    # through the pipeline's stage: only surveys that arrived whole become stations
     stage = decoder_for("mudpulse/survey", "rig1/4242")
     assert stage is not None
     raws = [
@@ -163,16 +177,19 @@ def test_dropped_or_shifted_pulses_make_invalid_frames_that_never_reach_the_surv
         for f in got
     ]
     out = stage.decode(raws)
-    want = [s for s in intact if s.type == "survey"]
-    assert [st.seq for st in out.stations] == [s.seq for s in want]
+    whole = sorted(
+        (s for s, _ in [*pairs, *survived] if s.type == "survey"), key=lambda s: s.time_s
+    )
+    assert [st.seq for st in out.stations] == [s.seq for s in whole]
+    for st, s in zip(out.stations, whole, strict=True):
+        assert st.temp_c == s.values["temp_c"]
+        assert st.v.tolist() == [s.values[k] for k in ("v_a", "v_b", "v_c", "v_x", "v_y", "v_z")]
     assert len(out.problems) == len(rest)
     assert {pr.what for pr in out.problems} <= {"crc", "timing", "truncated", "type"}
-    assert all(st.source == "mudpulse" for st in out.stations)
-    n_events = sum(s.type != "survey" for s in intact)
-    assert len(out.events) == n_events
     lost_surveys = [s for s, _ in damaged if s.type == "survey"]
     assert lost_surveys, "the damage should hit at least one survey"
-    assert not {s.station for s in lost_surveys} & {s.station for s in want}
+    assert not {s.station for s in lost_surveys} & {s.station for s in whole}
+    assert len(out.events) == sum(s.type != "survey" for s, _ in [*pairs, *survived])
 
 
 def test_survey_frames_give_the_stations_surveys_to_quantisation(

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from transports.base import RawFrame
-from transports.decode import decoder_for
+from transports.decode import decoder_for, decoder_prefix
 from transports.mudpulse import MudpulseDecoder
 from transports.mudpulse.frames import encode_frame, frame_json
 from transports.mudpulse.stage import MudpulseStage
@@ -48,6 +48,10 @@ def _raw(f: dict[str, Any], data: bytes | None = None) -> RawFrame:
 def test_registered_for_the_mudpulse_channels() -> None:
     assert isinstance(decoder_for("mudpulse/survey", STREAM), MudpulseStage)
     assert isinstance(decoder_for("mudpulse/pressure", STREAM), MudpulseStage)
+    # one stage per stream for all of them: its surveys carry the shocks reported before
+    assert {decoder_prefix(f"mudpulse/{t}") for t in ("survey", "shock", "pressure")} == {
+        "mudpulse/"
+    }
 
 
 def test_survey_frames_become_station_readings_and_the_rest_events() -> None:

@@ -70,7 +70,16 @@ def register_decoder(channel_prefix: str) -> Callable[[DecoderFactory], DecoderF
     return deco
 
 
+def decoder_prefix(channel: str) -> str | None:
+    """The registered prefix that decodes a channel (longest wins), or None.
+
+    Channels with the same prefix share one decoder per stream (a mud-pulse SURVEY needs the
+    SHOCK frames before it): key decoder instances by ``(decoder_prefix(channel), stream)``.
+    """
+    return max((p for p in _DECODERS if channel.startswith(p)), key=len, default=None)
+
+
 def decoder_for(channel: str, stream: str) -> Decoder | None:
     """A new decoder for a channel (longest registered prefix wins), or None if none fits."""
-    best = max((p for p in _DECODERS if channel.startswith(p)), key=len, default=None)
+    best = decoder_prefix(channel)
     return None if best is None else _DECODERS[best](stream)
