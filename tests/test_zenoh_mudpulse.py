@@ -119,6 +119,8 @@ def test_zenoh_source_through_a_router_session(router: str) -> None:
         finally:
             pub.close()
         got = _drain(source, 0.5)
+    assert source.at_end  # closed: a live source ends, iteration stops
+    assert list(source) == []
     assert [(f.channel, f.stream, f.data) for f in got] == [
         ("mudpulse/toolface", "rig1/t7", b'{"a":1}'),
         ("mudpulse/pressure", "rig1/t7", b'{"a":3}'),

@@ -150,6 +150,11 @@ class ZenohTransport(Transport):
         except queue.Empty:
             return None
 
+    @property
+    def at_end(self) -> bool:
+        """A live subscription ends only when closed."""
+        return self._closed
+
     def send(self, frame: RawFrame) -> None:
         self.publish(channel_to_key(frame.channel, frame.stream), frame.data)
 

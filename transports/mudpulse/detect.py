@@ -31,8 +31,9 @@ detector removes baseline and ripple by a fit, then times the edges on what is l
    crossing is the leading edge. Runs narrower or wider than a pulse are rejected.
 
 Everything is vectorised over samples and windows. :class:`PulseDetector` streams: it works on
-chunks fixed by absolute sample index with context on both sides, so its output does not depend
-on how the input was split into blocks.
+chunks of ``chunk_s`` fixed by absolute sample index, with ``context_s`` of history before and
+``lookahead_s`` after, so its output does not depend on how the input was split into blocks;
+a pulse is reported between ``lookahead_s`` and ``chunk_s + lookahead_s`` after it arrived.
 """
 
 from __future__ import annotations
