@@ -27,6 +27,13 @@ class SensorSheet:
     noise : white noise of one averaged static reading, g or nT (1 sigma)
     range : full scale, g or nT
     sf_plausible : (low, high) range of SF values accepted in a calibration file at all
+    bias_walk_per_sqrt_h : in-run bias drift as a random walk, g/sqrt(h) or nT/sqrt(h) (1 sigma)
+    sf_walk_per_sqrt_h : in-run relative SF drift as a random walk, 1/sqrt(h) (1 sigma)
+
+    The two drift figures are not on the manufacturers' sheets; they are the project's assumption
+    for these sensors downhole (temperature history, ageing), chosen so that a five-hour run
+    drifts by a few mG, a few hundred nT and a few hundred ppm (1 sigma), as MWD tools are
+    observed to between calibrations. They set the drift tracker's process noise.
     """
 
     name: str
@@ -41,6 +48,8 @@ class SensorSheet:
     noise: float
     range: float
     sf_plausible: tuple[float, float]
+    bias_walk_per_sqrt_h: float = 0.0
+    sf_walk_per_sqrt_h: float = 0.0
 
 
 JA5M36 = SensorSheet(
@@ -56,6 +65,8 @@ JA5M36 = SensorSheet(
     noise=20e-6,
     range=4.0,
     sf_plausible=(0.5, 20.0),
+    bias_walk_per_sqrt_h=1.0e-3,
+    sf_walk_per_sqrt_h=150e-6,
 )
 
 FLUXGATE = SensorSheet(
@@ -71,6 +82,8 @@ FLUXGATE = SensorSheet(
     noise=3.0,
     range=65000.0,
     sf_plausible=(8.0e-6, 8.0e-4),
+    bias_walk_per_sqrt_h=100.0,
+    sf_walk_per_sqrt_h=150e-6,
 )
 
 SHEETS: dict[TriadKind, SensorSheet] = {"accel": JA5M36, "mag": FLUXGATE}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -41,3 +42,25 @@ def run_cli(
         timeout=timeout,
         check=False,
     )
+
+
+# Numbers a test wants seen in the ordinary test output (acceptance figures), printed at the end.
+_NUMBERS: list[str] = []
+
+
+@pytest.fixture(scope="session")
+def report() -> Callable[[str], None]:
+    """``report(line)``: print the line now (``-s``) and again in the end-of-run summary."""
+
+    def add(line: str) -> None:
+        print(line)
+        _NUMBERS.append(line)
+
+    return add
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    if _NUMBERS:
+        terminalreporter.section("reported numbers")
+        for line in _NUMBERS:
+            terminalreporter.write_line(line)

@@ -39,7 +39,6 @@ from pipeline.sim.tool import SimulatedTool, draw_tool
 from pipeline.sim.trajectory import Trajectory, build_trajectory
 
 STATIC, ROTARY, SLIDE = 0, 1, 2
-_DRIFT_KNOT_S = 600.0
 _THERMAL_STEP_S = 1.0
 
 
@@ -216,17 +215,18 @@ def _random_walks(
 ) -> tuple[FloatArray, FloatArray]:
     """Bias (g | nT) and relative SF deviations per sample, ``(N, 6)`` each.
 
-    A random walk at knots ``_DRIFT_KNOT_S`` apart, joined by a cubic spline: drift that wanders
-    over hours but is smooth over a station, as temperature history and ageing are.
+    A random walk at knots ``sc.drift_knot_s`` apart, joined by a cubic spline: drift that
+    wanders over hours but is smooth over a station, as temperature history and ageing are.
     """
-    knots = np.arange(0.0, t_end + _DRIFT_KNOT_S, _DRIFT_KNOT_S)
+    knot_s = sc.drift_knot_s
+    knots = np.arange(0.0, t_end + knot_s, knot_s)
     totals = np.array(
         [
             [sc.drift_accel_bias_g] * 3 + [sc.drift_mag_bias_nt] * 3,
             [sc.drift_accel_sf] * 3 + [sc.drift_mag_sf] * 3,
         ]
     )
-    steps = rng.standard_normal((2, knots.size - 1, 6)) * np.sqrt(_DRIFT_KNOT_S / knots[-1])
+    steps = rng.standard_normal((2, knots.size - 1, 6)) * np.sqrt(knot_s / knots[-1])
     walk = np.concatenate([np.zeros((2, 1, 6)), np.cumsum(steps, axis=1)], axis=1)
     walk *= totals[:, None, :]
     if knots.size < 3:
@@ -284,6 +284,17 @@ def simulate_run(sc: Scenario) -> SimulatedRun:
     tf_deg[sl] += 5.0 * np.sin(2 * np.pi * tau[sl] / 120.0)
 
     field_ned = np.tile(earth_field_ned(ref.field_nt, ref.dip_deg), (n, 1))
+    gravity_scale = np.ones(n)
+    if sc.ref_noise_gravity_g or sc.ref_noise_field_nt or sc.ref_noise_dip_deg:
+        # its own generator: the other random streams stay as they were without it
+        ref_rng = np.random.default_rng([sc.seed, 0x2EF])
+        dg, dF, ddip = ref_rng.standard_normal((3, sc.n_stations)) * np.array(
+            [[sc.ref_noise_gravity_g], [sc.ref_noise_field_nt], [sc.ref_noise_dip_deg]]
+        )
+        for k in range(sc.n_stations):
+            mask = (kind == STATIC) & (segs.station[seg] == k)
+            field_ned[mask] = earth_field_ned(ref.field_nt + dF[k], ref.dip_deg + ddip[k])
+            gravity_scale[mask] = 1.0 + dg[k] / sc.gravity_g
     interfered = np.zeros(len(segs.kind), dtype=bool)
     for interference in sc.interference:
         for k in interference.stations:
@@ -293,6 +304,7 @@ def simulate_run(sc: Scenario) -> SimulatedRun:
     G, H = tool_vectors(
         np.radians(inc_deg), np.radians(azi_deg), np.radians(tf_deg), sc.gravity_g, field_ned
     )
+    G *= gravity_scale[:, None]
 
     # dynamics: vibration while drilling, the impact bursts on top
     moving = kind != STATIC

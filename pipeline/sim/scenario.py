@@ -90,6 +90,7 @@ class Scenario:
     drift_accel_sf: float = 300e-6
     drift_mag_bias_nt: float = 200.0
     drift_mag_sf: float = 300e-6
+    drift_knot_s: float = 600.0  # spacing of the random-walk knots the spline joins
     # references
     site_lat_deg: float = 31.32
     site_lon_deg: float = 48.68
@@ -99,6 +100,11 @@ class Scenario:
     field_nt: float | None = None  # explicit values override the IGRF ones
     dip_deg: float | None = None
     declination_deg: float | None = None
+    # station-to-station variation of the true gravity, total field and dip about the
+    # reference (diurnal, along-hole gradients), 1 sigma, white over stations
+    ref_noise_gravity_g: float = 0.0
+    ref_noise_field_nt: float = 0.0
+    ref_noise_dip_deg: float = 0.0
     # events
     impacts: tuple[ImpactSpec, ...] = ()
     fault: FaultSpec | None = None

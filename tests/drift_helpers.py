@@ -1,0 +1,146 @@
+"""Shared pieces of the drift-tracking tests: scenarios, bench solutions, truth, one tracked run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from estimators.calibration import Calibration
+from estimators.drift_filter import DriftTracker, TrackedRotation, TrackedSurvey, TrackerConfig
+from estimators.drift_model import BIAS_SCALE, SF_SCALE, walk_sigma_per_sqrt_h
+from estimators.model import FloatArray, TriadCoefficients
+from estimators.rotation import rotation_reading
+from estimators.sheets import SHEETS
+from estimators.survey import wrap_deg
+from pipeline.sim.readings import drilling_samples, station_readings
+from pipeline.sim.run import SimulatedRun
+from pipeline.sim.scenario import Scenario
+
+FIELD_NT, DIP_DEG, DECLINATION_DEG = 46639.0, 49.01, 4.09  # the example site, as IGRF gives it
+
+
+def scenario(seed: int, **knobs: Any) -> Scenario:
+    """A simulated run at the example site, its field given (no IGRF evaluation per run)."""
+    return Scenario(
+        seed=seed,
+        field_nt=FIELD_NT,
+        dip_deg=DIP_DEG,
+        declination_deg=DECLINATION_DEG,
+        **knobs,
+    )
+
+
+def perturbed(cal: Calibration, e: FloatArray) -> Calibration:
+    """A bench solution off the truth by the deviation ``e`` (state units): truth = bench + e."""
+    triads = []
+    for j0, c in ((0, cal.require("accel")), (3, cal.require("mag"))):
+        bias = c.bias.copy()
+        bias[:, 0] -= BIAS_SCALE[j0 : j0 + 3] * e[j0 : j0 + 3]
+        sf = c.sf / (1.0 + SF_SCALE * e[6 + j0 : 9 + j0])[:, None]
+        triads.append(TriadCoefficients(c.kind, sf, bias, c.m))
+    return Calibration(triads[0], triads[1], cal.T_C, {"source": "perturbed bench"})
+
+
+def truth_states(run: SimulatedRun, bench: Calibration) -> FloatArray:
+    """The true deviation of the tool from ``bench`` at every station, ``(K, 12)``."""
+    accel, mag = bench.require("accel"), bench.require("mag")
+    out = []
+    for st in run.stations:
+        a = TriadCoefficients.from_vector("accel", st.coefficients[:30])
+        m = TriadCoefficients.from_vector("mag", st.coefficients[30:])
+        bias = np.concatenate([a.bias[:, 0] - accel.bias[:, 0], m.bias[:, 0] - mag.bias[:, 0]])
+        sf = np.concatenate([a.sf[:, 0] / accel.sf[:, 0], m.sf[:, 0] / mag.sf[:, 0]]) - 1.0
+        out.append(np.concatenate([bias / BIAS_SCALE, sf / SF_SCALE]))
+    return np.array(out)
+
+
+def matched_scenario(seed: int, station_s: float = 20.0, drill_s: float = 30.0) -> Scenario:
+    """A short run whose truth is what the filter assumes, for consistency statistics.
+
+    Drift a random walk at the sheets' rates (knots 10 s apart, finer than the stations),
+    averaged-reading noise as the sheets say, the references varying from station to station
+    by the tracker's default ``ReferenceSigma``.
+    """
+    ref = TrackerConfig().reference_sigma
+    n = 48
+    knot_s = 10.0
+    t_end = n * station_s + (n - 1) * drill_s
+    last_knot = np.arange(0.0, t_end + knot_s, knot_s)[-1]
+    hours = np.sqrt(last_knot / 3600.0)
+    walk = walk_sigma_per_sqrt_h()
+    per_station = np.sqrt(station_s * 10.0)  # samples averaged at 10 Hz
+    return scenario(
+        seed,
+        station_s=station_s,
+        drill_s=drill_s,
+        drift_knot_s=knot_s,
+        drift_accel_bias_g=walk[0] * BIAS_SCALE[0] * hours,
+        drift_mag_bias_nt=walk[3] * hours,
+        drift_accel_sf=walk[6] * SF_SCALE * hours,
+        drift_mag_sf=walk[9] * SF_SCALE * hours,
+        noise_accel_g=SHEETS["accel"].noise * per_station,
+        noise_mag_nt=SHEETS["mag"].noise * per_station,
+        ref_noise_gravity_g=ref.gravity_g,
+        ref_noise_field_nt=ref.field_nt,
+        ref_noise_dip_deg=ref.dip_deg,
+    )
+
+
+@dataclass
+class Tracked:
+    run: SimulatedRun
+    bench: Calibration
+    tracker: DriftTracker
+    filtered: list[TrackedSurvey]
+    smoothed: list[TrackedSurvey]
+    rotations: list[TrackedRotation]
+
+    def errors(self, which: str) -> tuple[FloatArray, FloatArray]:
+        """Inclination and azimuth errors (deg) per station: 'bench', 'filtered', 'smoothed'."""
+        recs = self.smoothed if which == "smoothed" else self.filtered
+        attr = "bench" if which == "bench" else "corrected"
+        inc = np.array([getattr(r, attr).inc_deg for r in recs])
+        azi = np.array([getattr(r, attr).azi_deg for r in recs])
+        inc_t = np.array([s.inc_deg for s in self.run.stations])
+        azi_t = np.array([s.azi_deg for s in self.run.stations])
+        return inc - inc_t, wrap_deg(azi - azi_t)
+
+
+def track(
+    run: SimulatedRun,
+    bench: Calibration | None = None,
+    config: TrackerConfig | None = None,
+    rotation: bool = True,
+    circle_floor_nt: float | None = None,
+) -> Tracked:
+    """The tracker over a simulated run as the runtime will drive it: station, stretch, ..."""
+    bench = bench or run.tool.calibration()
+    tracker = DriftTracker(bench, run.reference, config)
+    stretches = drilling_samples(run)
+    filtered, rotations = [], []
+    for k, reading in enumerate(station_readings(run)):
+        filtered.append(tracker.update(reading))
+        if rotation and k < len(stretches):
+            rot = (
+                rotation_reading(stretches[k], bench)
+                if circle_floor_nt is None
+                else rotation_reading(stretches[k], bench, floor_nt=circle_floor_nt)
+            )
+            if rot is not None:
+                rotations.append(tracker.update_rotation(rot))
+    return Tracked(run, bench, tracker, filtered, tracker.smooth(), rotations)
+
+
+def prior_draw(seed: int, config: TrackerConfig | None = None) -> FloatArray:
+    """A bench-solution error drawn from the tracker's prior, reproducibly per seed."""
+    sigma = np.asarray((config or TrackerConfig()).prior_sigma)
+    draw: FloatArray = np.random.default_rng([seed, 77]).standard_normal(sigma.size) * sigma
+    return draw
+
+
+def rms(a: FloatArray) -> float:
+    a = np.asarray(a, dtype=np.float64)
+    a = a[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a**2)))
