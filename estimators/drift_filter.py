@@ -1,10 +1,12 @@
 """Drift tracking: an extended Kalman filter (filterpy) around the bench calibration.
 
 ``DriftTracker.update(station)`` runs once per survey station, in time order, and returns the
-corrected survey with the bench-only one beside it; ``DriftTracker.smooth()`` runs once at the
-end (replay) and returns every station again, corrected with a Rauch-Tung-Striebel pass over the
-whole run. The state, process and measurement models are in :mod:`estimators.drift_model`; the
-guarded update in :mod:`estimators.drift_update`.
+corrected survey with the bench-only one beside it; ``DriftTracker.update_rotation(circle)``
+takes the rotating stretch between two stations when the raw samples are at hand
+(:mod:`estimators.rotation`); ``DriftTracker.smooth()`` runs once at the end (replay) and
+returns every station again, corrected with a Rauch-Tung-Striebel pass over the whole run. The
+state, process and measurement models are in :mod:`estimators.drift_model`, the guarded update
+in :mod:`estimators.drift_update`. One tracker per tool (``StationReading.stream``).
 
 At each station, in this order:
 
@@ -21,13 +23,16 @@ At each station, in this order:
      have shifted, learning is *frozen* for this station and ``freeze_stations_after_shock - 1``
      more, the survey carried on the pre-shock state; so is any :meth:`DriftTracker.hold`.
    - ``NIS = y^T S^-1 y`` above the chi-square quantile of 3 degrees of freedom at
-     ``gate_confidence`` (11.34 at 99 %): interference, a bad reading. *Rejected.*
+     ``gate_confidence`` (11.34 at 99 %): interference, a bad reading. *Rejected.* After
+     ``reopen_after_rejections`` in a row the next failing station is taken with ``P`` scaled
+     until its NIS is 3 (the filter is then what is off), and that is recorded too.
 
 4. **Update**, Joseph form, with the states the station's geometry does not excite (excitation
    below ``consider_fraction``, see :func:`estimators.drift_update.innovation`) as Schmidt
    consider states: near vertical the lateral accelerometers carry no gravity, so their scale
-   factors are held, not left to wander on correlations. ``P`` is symmetrised and checked
-   positive definite (repaired and recorded if ever not).
+   factors are held (not moved, variance growing by ``Q`` only), not left to wander on
+   correlations; rotating-stretch updates keep holding them. ``P`` is symmetrised and checked
+   positive definite (repaired and counted in ``repairs`` if ever not).
 """
 
 from __future__ import annotations
@@ -108,6 +113,8 @@ class TrackerConfig:
     walk_per_sqrt_h : random-walk intensity per state, state units per sqrt(h) (default: sheets)
     gate_confidence : NIS gate, chi-square with 3 degrees of freedom
     shock_limit_g : a shock peak above this since the previous station freezes learning
+        (100 g: the "severe" shock level of MWD tools; drilling vibration stays well below it,
+        jar impacts are hundreds to thousands of g)
     freeze_stations_after_shock : stations frozen by one shock, the first included
     reopen_after_rejections : after this many consecutive gate rejections the next failing
         reading is taken after all, with ``P`` scaled up until its NIS is its expected value
@@ -123,7 +130,7 @@ class TrackerConfig:
     prior_sigma: tuple[float, ...] = ISCWSA_PRIOR_SIGMA
     walk_per_sqrt_h: tuple[float, ...] | None = None
     gate_confidence: float = 0.99
-    shock_limit_g: float = 50.0
+    shock_limit_g: float = 100.0
     freeze_stations_after_shock: int = 1
     reopen_after_rejections: int = 5
     consider_fraction: float = 1e-3
@@ -308,6 +315,9 @@ class DriftTracker:
         self._freeze_reason = ""
         self._hold_reason: str | None = None
         self._gate_streak: dict[str, int] = {}
+        self._gates = {
+            dof: float(chi2.ppf(self.config.gate_confidence, dof)) for dof in (2, N_MEASUREMENTS)
+        }
         self._stream: str | None = None
         self._held = np.zeros(N_STATES, dtype=bool)
         self._history: list[TrackedSurvey] = []
@@ -358,9 +368,8 @@ class DriftTracker:
         self._stream = station.stream
         Q = self._predict(t)
         x, P = self.x, self.P
-        h = self.model.measure(terms, x)[0]
-        Hj = self.model.jacobian(terms, x)[0]
-        J_u = self.model.axes_jacobian(terms, x)[0]
+        h_all, H_all, J_u_all = self.model.linearise(terms, x)
+        h, Hj, J_u = h_all[0], H_all[0], J_u_all[0]
         v_std = np.full(6, np.nan) if station.v_std is None else station.v_std
         sigma_u = axis_noise(terms, v_std[None, :], station.n_samples)[0]
         R = J_u @ np.diag(sigma_u**2) @ J_u.T + self._R_ref
@@ -373,7 +382,8 @@ class DriftTracker:
             status, reason = "rejected", f"saturated ({', '.join(saturated)} overflow)"
         elif station.shock_max_g > self.config.shock_limit_g:
             self._freeze_left = max(self.config.freeze_stations_after_shock, 1)
-            self._freeze_reason = f"shock of {station.shock_max_g:.0f} g before station {index}"
+            number = station.seq if station.seq >= 0 else index
+            self._freeze_reason = f"shock of {station.shock_max_g:.0f} g before station {number}"
         if status == "accepted":
             status, reason, inn = self._guard(inn, Hj, R, "station")
         inhibited = self._apply(inn, Hj, R) if status == "accepted" else ()
@@ -394,6 +404,8 @@ class DriftTracker:
         index = len(self._rotations)
         t = reading.t_mid_s
         problem = self._order_problem(t)
+        if problem is None and self._stream is not None and reading.stream != self._stream:
+            problem = f"stream {reading.stream!r} is not this tracker's {self._stream!r}"
         if problem is None and not np.all(np.isfinite(reading.centre_nt)):
             problem = "no usable circle"
         if problem is not None:
@@ -454,7 +466,7 @@ class DriftTracker:
         if self._hold_reason is not None:
             return "frozen", f"learning held: {self._hold_reason}", inn
         dof = inn.y.size
-        gate = float(chi2.ppf(self.config.gate_confidence, dof))
+        gate = self._gates[dof]
         streak = self._gate_streak.get(kind, 0)
         if inn.nis <= gate:
             self._gate_streak[kind] = 0

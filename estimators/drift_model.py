@@ -177,18 +177,24 @@ class DriftModel:
 
     def axes_jacobian(self, t: StationTerms, x: ArrayLike) -> FloatArray:
         """``dz/du``, ``(N, 3, 6)``: how each axis reading moves each measurement."""
-        G, H = self.vectors(t, x)
-        dz_dG, dz_dH = _dz_dvectors(G, H)
-        return np.concatenate([dz_dG @ self._M_a, dz_dH @ self._M_m], axis=2)
+        return self.linearise(t, x)[2]
 
     def jacobian(self, t: StationTerms, x: ArrayLike) -> FloatArray:
         """``H = dh/dx``, ``(N, 3, 12)``, analytic (the chain rule of the module docstring)."""
+        return self.linearise(t, x)[1]
+
+    def linearise(self, t: StationTerms, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``h(x)`` (N, 3), ``H = dh/dx`` (N, 3, 12) and ``dz/du`` (N, 3, 6) in one pass."""
         u, _, b = self._axes(t, x)
-        J_u = self.axes_jacobian(t, x)
+        G = axes_to_vector(u[:, :3], self.accel.m, SIGN["accel"])
+        H = axes_to_vector(u[:, 3:], self.mag.m, SIGN["mag"])
+        dz_dG, dz_dH = _dz_dvectors(G, H)
+        J_u = np.concatenate([dz_dG @ self._M_a, dz_dH @ self._M_m], axis=2)
         X = _rows(x, len(t))
         du_db = -BIAS_SCALE  # (6,)
         du_ds = -SF_SCALE * (u + b) / (1.0 + SF_SCALE * X[:, 6:])  # (N, 6)
-        return np.concatenate([J_u * du_db, J_u * du_ds[:, None, :]], axis=2)
+        J = np.concatenate([J_u * du_db, J_u * du_ds[:, None, :]], axis=2)
+        return np_measure(G, H), J, J_u
 
     def corrected(self, x: ArrayLike) -> Calibration:
         """The bench calibration with the deviations ``x`` folded into its coefficients."""

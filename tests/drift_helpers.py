@@ -114,6 +114,7 @@ def track(
     config: TrackerConfig | None = None,
     rotation: bool = True,
     circle_floor_nt: float | None = None,
+    smooth: bool = True,
 ) -> Tracked:
     """The tracker over a simulated run as the runtime will drive it: station, stretch, ..."""
     bench = bench or run.tool.calibration()
@@ -130,7 +131,8 @@ def track(
             )
             if rot is not None:
                 rotations.append(tracker.update_rotation(rot))
-    return Tracked(run, bench, tracker, filtered, tracker.smooth(), rotations)
+    smoothed = tracker.smooth() if smooth else []
+    return Tracked(run, bench, tracker, filtered, smoothed, rotations)
 
 
 def prior_draw(seed: int, config: TrackerConfig | None = None) -> FloatArray:

@@ -144,7 +144,7 @@ def test_consistency_over_50_seeded_runs(report: Report) -> None:
     for seed in range(CONSISTENCY_RUNS):
         run = simulate_run(matched_scenario(seed))
         bench = perturbed(run.tool.calibration(), prior_draw(seed))
-        t = track(run, bench, circle_floor_nt=0.0)  # the simulator has no whirl
+        t = track(run, bench, circle_floor_nt=0.0, smooth=False)  # the simulator has no whirl
         truth = truth_states(run, bench)
         for rec, x_true in zip(t.filtered, truth, strict=True):
             nis.append(rec.nis)
