@@ -88,8 +88,9 @@ class ReferenceSigma:
 
     What changes between two stations 30 m and some minutes apart: diurnal variation of the
     field, its gradient along the hole, the gravity gradient with depth. An offset of the whole
-    reference over the run is not white: it is not separable from the sensor deviations by
-    this or any multi-station method, and is not modelled here.
+    reference over the run is not white and is not modelled here: at these measurements it
+    looks much like a sensor deviation (a total-field offset like a common magnetometer scale
+    change) and would be absorbed as one.
     """
 
     gravity_g: float = 20e-6
@@ -291,8 +292,7 @@ class DriftTracker:
         self.config = config or TrackerConfig()
         if not reference.has_field:
             raise ReferenceValueError(
-                "drift tracking needs a field reference (total field and dip): give "
-                "--ref-field and --ref-dip, or --site and --date"
+                "drift tracking needs a field reference (total field and dip)"
             )
         self.reference = reference
         self.model = DriftModel(bench)
@@ -304,6 +304,8 @@ class DriftTracker:
             self.kf.P = np.array(P0, dtype=np.float64)
         if self.kf.P.shape != (N_STATES, N_STATES):
             raise ValueError(f"P0 must be ({N_STATES}, {N_STATES}), not {self.kf.P.shape}")
+        if not np.allclose(self.kf.P, self.kf.P.T) or ensure_positive_definite(self.kf.P)[1]:
+            raise ValueError("P0 must be symmetric positive definite")
         self.kf.F = np.eye(N_STATES)
         self.kf.Q = np.zeros((N_STATES, N_STATES))
         self._z_ref = reference_vector(reference)

@@ -32,8 +32,8 @@ class SensorSheet:
 
     The two drift figures are not on the manufacturers' sheets; they are the project's assumption
     for these sensors downhole (temperature history, ageing), chosen so that a five-hour run
-    drifts by a few mG, a few hundred nT and a few hundred ppm (1 sigma), as MWD tools are
-    observed to between calibrations. They set the drift tracker's process noise.
+    drifts by a few mG, a few hundred nT and a few hundred ppm (1 sigma), the drift the
+    simulator's default run has. They set the drift tracker's process noise.
     """
 
     name: str

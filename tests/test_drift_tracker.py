@@ -472,6 +472,12 @@ def test_hold_and_resume() -> None:
     assert cal.extra["source"] == "bench calibration + tracked drift"
 
 
-def test_no_field_reference_is_a_clear_error() -> None:
+def test_no_field_reference_and_a_bad_prior_are_clear_errors() -> None:
+    bench = simulate_run(scenario(1, n_stations=2)).tool.calibration()
     with pytest.raises(ReferenceValueError, match="field reference"):
-        DriftTracker(simulate_run(scenario(1, n_stations=2)).tool.calibration(), Reference())
+        DriftTracker(bench, Reference())
+    ref = Reference(1.0, 46639.0, 49.0)
+    with pytest.raises(ValueError, match="positive definite"):
+        DriftTracker(bench, ref, P0=-np.eye(N_STATES))
+    tracker = DriftTracker(bench, ref, P0=np.eye(N_STATES) * 4.0)
+    np.testing.assert_array_equal(tracker.P, np.eye(N_STATES) * 4.0)
