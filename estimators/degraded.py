@@ -1,0 +1,322 @@
+"""Surveying on with one failed sensor: the missing component from two constraints.
+
+With one failed component ``i`` of a vector ``V`` (G or H) and the other triad ``W`` healthy, two
+equations hold at a static station:
+
+.. math::
+
+    V_i^2 = R^2 - \\sum_{j \\ne i} V_j^2 \\qquad \\text{(magnitude: } R = g
+    \\text{ or the reference total field } F)
+
+    V_i W_i = g F \\sin(dip) - \\sum_{j \\ne i} V_j W_j \\qquad \\text{(dip: } G \\cdot H
+    = g F \\sin(dip))
+
+The magnitude gives ``|V_i|`` and is ill-conditioned where ``V_i`` is near 0 (its error is
+``sigma / |V_i|``); the dip gives ``V_i`` with its sign and is ill-conditioned where ``W_i`` is
+near 0. Both are linearised with the error budget and fused by inverse variance; the sign of
+the magnitude solution is the dip solution's, or, for the axial accelerometer C when the dip
+cannot tell, that of a tool pointing downhole (inclination below 90 deg).
+
+For a failed magnetometer this is the short-collar idea: the dip route for Z fails near
+horizontal (``G_C = cos I``) and the magnitude route where the tool axis is across the field,
+and whatever error the reconstructed ``H_Z`` keeps moves azimuth by about
+``dH_Z sin I sin Azi / (F cos dip)``: the classic breakdown near east-west at high inclination.
+For a failed cross-axis accelerometer, inclination comes from ``G_C`` alone,
+``I = acos(G_C / g)``, whose error ``dG_C / (g sin I)`` grows near vertical; its toolface needs
+the sign of the missing component.
+
+The errors of inclination, azimuth and toolface are propagated numerically through the whole
+reconstruction (every healthy component and every reference perturbed by its sigma), so they
+hold the correlations. The solution *holds* at a station where ``k_sigma`` errors stay within
+the limits, the sign is resolved and the two constraints agree; elsewhere the reason is given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from estimators.model import ALL_SENSORS, SENSORS, FloatArray, triad_of
+from estimators.reference import Reference
+from estimators.survey import (
+    azimuth_rad,
+    gravity_toolface_rad,
+    inclination_rad,
+    wrap_deg,
+)
+
+_TINY = 1e-12
+
+
+@dataclass(frozen=True)
+class ErrorBudget:
+    """1-sigma errors the degraded solution is propagated with (g, nT, deg)."""
+
+    accel_g: float = 0.5e-3  # each healthy accelerometer component (bias drift, calibration)
+    mag_nt: float = 50.0  # each healthy magnetometer component
+    gravity_g: float = 0.3e-3  # reference gravity
+    field_nt: float = 50.0  # reference total field
+    dip_deg: float = 0.05  # reference dip
+
+
+@dataclass(frozen=True)
+class DegradedLimits:
+    inc_deg: float = 0.2
+    azi_deg: float = 1.0
+    gtf_deg: float = 5.0
+    k_sigma: float = 2.5  # errors are checked at this many sigma
+    ambiguity_k: float = 2.5
+
+
+@dataclass(frozen=True)
+class DegradedSurveys:
+    """Surveys without one failed sensor, per station, with errors (1 sigma) and validity."""
+
+    sensor: str
+    method: str
+    inc_deg: FloatArray
+    azi_deg: FloatArray
+    gtf_deg: FloatArray
+    inc_err_deg: FloatArray
+    azi_err_deg: FloatArray
+    gtf_err_deg: FloatArray
+    component: FloatArray  # the reconstructed component, g or nT
+    component_err: FloatArray
+    holds: NDArray[np.bool_]
+    gtf_holds: NDArray[np.bool_]
+    reasons: tuple[str, ...]  # "" where it holds
+
+    @property
+    def breaks_down(self) -> str:
+        """Where the method fails, in words."""
+        return BREAKDOWN[self.sensor]
+
+
+BREAKDOWN = {
+    "A": "inclination near vertical (from G_C alone); toolface near 90/270 deg, where the sign "
+    "of G_A needs the dip constraint and H_X",
+    "B": "inclination near vertical (from G_C alone); toolface near 0/180 deg, where the sign "
+    "of G_B needs the dip constraint and H_Y",
+    "C": "near horizontal (inclination ~90 deg): G_C is then near 0, its size ill-conditioned "
+    "and its sign unknown",
+    "X": "where both H_X and G_A are near 0 (near vertical with X across the field)",
+    "Y": "where both H_Y and G_B are near 0 (near vertical with Y across the field)",
+    "Z": "high inclination near east-west (magnetic), where the axial field carries the "
+    "azimuth and the dip constraint (divided by G_C = cos I) is weak",
+}
+
+
+def _method(sensor: str) -> str:
+    kind = triad_of(sensor)
+    others = "".join(s for s in SENSORS[kind] if s != sensor)
+    if kind == "accel":
+        return (
+            f"G_{sensor} from {others[0]}, {others[1]} with |G| = g and the dip (G.H = g F sin dip)"
+        )
+    return (
+        f"H_{sensor} from {others[0]}, {others[1]} with the reference total field and dip "
+        "(short-collar)"
+    )
+
+
+def _reconstruct(
+    V: FloatArray,
+    W: FloatArray,
+    i: int,
+    R: FloatArray,
+    g: FloatArray,
+    F: FloatArray,
+    dip_rad: FloatArray,
+    sign: FloatArray | None,
+    sig_V: float,
+    sig_W: float,
+    sig_R: float,
+    sig_dot: FloatArray,
+    downhole_default: bool,
+    ambiguity_k: float,
+) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
+    """The missing component: value, variance, sign used, ambiguous, constraints disagree."""
+    others = [j for j in range(3) if j != i]
+    rest2 = (V[:, others] ** 2).sum(axis=1)
+    x_mag = np.sqrt(np.maximum(R**2 - rest2, 0.0))
+    var_mag = (R**2 * sig_R**2 + rest2 * sig_V**2) / np.maximum(x_mag**2, _TINY)
+    dot = g * F * np.sin(dip_rad)
+    Wi = W[:, i]
+    x_lin = (dot - (V[:, others] * W[:, others]).sum(axis=1)) / np.where(
+        np.abs(Wi) > _TINY, Wi, _TINY
+    )
+    var_lin = (
+        sig_dot**2 + sig_V**2 * (W[:, others] ** 2).sum(axis=1) + sig_W**2 * (rest2 + x_mag**2)
+    ) / np.maximum(Wi**2, _TINY)
+    resolved = x_mag > ambiguity_k * np.sqrt(var_lin)
+    if sign is None:
+        sign = np.where(x_lin >= 0, 1.0, -1.0)
+        if downhole_default:
+            sign = np.where(resolved, sign, 1.0)
+    matters = x_mag > ambiguity_k * np.sqrt(var_mag)
+    ambiguous = matters & ~resolved & (not downhole_default)
+    w_mag, w_lin = 1.0 / var_mag, 1.0 / var_lin
+    x = (sign * x_mag * w_mag + x_lin * w_lin) / (w_mag + w_lin)
+    var = 1.0 / (w_mag + w_lin)
+    disagree = np.abs(sign * x_mag - x_lin) > 4.0 * np.sqrt(var_mag + var_lin)
+    return x, var, sign, np.asarray(ambiguous), np.asarray(disagree & ~ambiguous)
+
+
+def degraded_surveys(
+    G: FloatArray,
+    H: FloatArray,
+    failed: str,
+    ref: Reference,
+    budget: ErrorBudget = ErrorBudget(),
+    limits: DegradedLimits = DegradedLimits(),
+) -> DegradedSurveys:
+    """Inclination, azimuth and toolface without sensor ``failed``, at each station.
+
+    ``G`` (g) and ``H`` (nT) are ``(K, 3)`` from the calibration; the failed component's column
+    is ignored. Needs the field reference (total field and dip).
+    """
+    if failed not in ALL_SENSORS:
+        raise ValueError(f"unknown sensor {failed!r}")
+    if ref.field_nt is None or ref.dip_deg is None:
+        raise ValueError("degraded surveying needs the field reference (total field and dip)")
+    G = np.atleast_2d(np.asarray(G, dtype=np.float64))
+    H = np.atleast_2d(np.asarray(H, dtype=np.float64))
+    kind = triad_of(failed)
+    i = SENSORS[kind].index(failed)
+    K = len(G)
+    sig_V, sig_W = (
+        (budget.accel_g, budget.mag_nt) if kind == "accel" else (budget.mag_nt, budget.accel_g)
+    )
+    sig_R = budget.gravity_g if kind == "accel" else budget.field_nt
+    # inputs: the two healthy V components, the three W components, g, F, dip
+    others = [j for j in range(3) if j != i]
+    V0 = G if kind == "accel" else H
+    W0 = H if kind == "accel" else G
+    base = np.column_stack(
+        [
+            V0[:, others],
+            W0,
+            np.full(K, ref.gravity_g),
+            np.full(K, ref.field_nt),
+            np.full(K, np.radians(ref.dip_deg)),
+        ]
+    )
+    dip_sigma = float(np.radians(budget.dip_deg))
+    sigmas = np.array(
+        [sig_V, sig_V, sig_W, sig_W, sig_W, budget.gravity_g, budget.field_nt, dip_sigma]
+    )
+
+    def solve(
+        x_in: FloatArray, sign: FloatArray | None
+    ) -> tuple[
+        FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_]
+    ]:
+        V = np.zeros((K, 3))
+        V[:, others] = x_in[:, :2]
+        W = x_in[:, 2:5]
+        g, F, dip = x_in[:, 5], x_in[:, 6], x_in[:, 7]
+        R = g if kind == "accel" else F
+        sig_dot = np.sqrt(
+            (F * np.sin(dip) * budget.gravity_g) ** 2
+            + (g * np.sin(dip) * budget.field_nt) ** 2
+            + (g * F * np.cos(dip) * np.radians(budget.dip_deg)) ** 2
+        )
+        comp, var, used, amb, dis = _reconstruct(
+            V, W, i, R, g, F, dip, sign, sig_V, sig_W, sig_R, sig_dot,
+            downhole_default=failed == "C", ambiguity_k=limits.ambiguity_k,
+        )  # fmt: skip
+        V[:, i] = comp
+        Gs, Hs = (V, W) if kind == "accel" else (W, V)
+        angles = np.column_stack(
+            [
+                np.degrees(inclination_rad(Gs)),
+                np.degrees(azimuth_rad(Gs, Hs)),
+                np.degrees(gravity_toolface_rad(Gs)),
+            ]
+        )
+        return angles, comp, var, used, amb, dis
+
+    angles, comp, var, sign, ambiguous, disagree = solve(base, None)
+    err2 = np.zeros((K, 3))
+    for n, s in enumerate(sigmas):
+        x = base.copy()
+        x[:, n] += s
+        shifted = solve(x, sign)[0]
+        err2 += wrap_deg(shifted - angles) ** 2
+    err = np.sqrt(err2)
+    k = limits.k_sigma
+    azi_ok = (k * err[:, 1] <= limits.azi_deg) | np.isnan(angles[:, 1])
+    holds = (
+        (k * err[:, 0] <= limits.inc_deg)
+        & azi_ok
+        & ~np.isnan(angles[:, 1])
+        & ~ambiguous
+        & ~disagree
+        & np.isfinite(comp)
+    )
+    gtf_holds = holds & (k * err[:, 2] <= limits.gtf_deg)
+    reasons = tuple(
+        ""
+        if holds[n]
+        else _reason(failed, angles[n], err[n], bool(ambiguous[n]), bool(disagree[n]), limits)
+        for n in range(K)
+    )
+    return DegradedSurveys(
+        sensor=failed,
+        method=_method(failed),
+        inc_deg=angles[:, 0],
+        azi_deg=angles[:, 1],
+        gtf_deg=angles[:, 2],
+        inc_err_deg=err[:, 0],
+        azi_err_deg=err[:, 1],
+        gtf_err_deg=err[:, 2],
+        component=comp,
+        component_err=np.sqrt(var),
+        holds=np.asarray(holds),
+        gtf_holds=np.asarray(gtf_holds),
+        reasons=reasons,
+    )
+
+
+def _geometry(sensor: str, inc: float, azi: float, gtf: float) -> str:
+    notes = []
+    if inc < 10.0 or inc > 170.0:
+        notes.append(f"near vertical (inclination {inc:.1f} deg)")
+    elif 75.0 <= inc <= 105.0:
+        notes.append(f"near horizontal (inclination {inc:.1f} deg)")
+    if sensor == "Z" and inc > 45.0 and abs(np.sin(np.radians(azi))) > 0.7:
+        notes.append(f"near east-west (azimuth {azi:.0f} deg) at inclination {inc:.0f} deg")
+    if sensor == "A" and abs(np.cos(np.radians(gtf))) < 0.3:
+        notes.append(f"toolface {gtf:.0f} deg (G_A near 0)")
+    if sensor == "B" and abs(np.sin(np.radians(gtf))) < 0.3:
+        notes.append(f"toolface {gtf:.0f} deg (G_B near 0)")
+    return "; ".join(notes)
+
+
+def _reason(
+    sensor: str,
+    angles: FloatArray,
+    err: FloatArray,
+    ambiguous: bool,
+    disagree: bool,
+    limits: DegradedLimits,
+) -> str:
+    inc, azi, gtf = (float(a) for a in angles)
+    parts = []
+    geometry = _geometry(sensor, inc, azi, gtf)
+    if geometry:
+        parts.append(geometry)
+    if ambiguous:
+        parts.append(f"sign of the reconstructed {sensor} component ambiguous")
+    if disagree:
+        parts.append("magnitude and dip constraints disagree (another sensor or the reference)")
+    k = limits.k_sigma
+    if np.isnan(azi):
+        parts.append("azimuth undefined")
+    if k * err[0] > limits.inc_deg:
+        parts.append(f"inclination +-{k * err[0]:.2f} deg > {limits.inc_deg:g}")
+    if np.isfinite(err[1]) and k * err[1] > limits.azi_deg:
+        parts.append(f"azimuth +-{k * err[1]:.1f} deg > {limits.azi_deg:g}")
+    return "; ".join(parts) or "outside the limits"
