@@ -45,6 +45,7 @@ class ChannelVerdict:
     ratio: float
     level_v: float
     follows: bool | None  # follows toolface while rotating (cross-axis channels), None if unknown
+    summary: str = ""
 
 
 def _phi(z: float) -> float:
@@ -94,7 +95,7 @@ def channel_verdicts(
         if n_after == 0 or not np.isfinite(post_noise):
             out[sensor] = ChannelVerdict(
                 sensor, None, 0.0, "no station after the impact to judge it by", normal,
-                post_noise, np.nan, level, follows,
+                post_noise, np.nan, level, follows, "not judged: no station after",
             )  # fmt: skip
             continue
         ratio = post_noise / normal if normal > 0 else np.inf
@@ -114,20 +115,24 @@ def channel_verdicts(
         if at_rail or overflow_after[j]:
             fault = "saturated"
             conf = 0.99
+            summary = f"pinned at the rail ({level:+.2f} V)"
             text = (
                 f"pinned at its rail ({level:+.3f} V, full scale {abs(rail_v[j]):.2f} V) at "
                 f"{n_txt}" + ("; ADC overflow flagged at the stations" if overflow_after[j] else "")
             )
         elif pinned and at_zero:
             fault, conf = "dead", 0.99
+            summary = "reads 0 V, no noise"
             text = f"reads {level:+.4f} V with no noise at all at {n_txt} ({noise_txt}){rot}"
         elif at_zero:
             fault, conf = "dead", 0.95
+            summary = "reads 0 V"
             text = f"reads 0 V (|mean| < {limits.zero_v * 1e3:g} mV) at {n_txt}; {noise_txt}{rot}"
         elif pinned:
             fault = "stuck"
             conf = 0.99 if flat else 0.95
             what = "the same value with no noise at all" if flat else "an almost constant value"
+            summary = f"stuck at {level:+.4f} V" + (", no noise" if flat else "")
             text = (
                 f"holds {level:+.4f} V, {what}, at {n_txt} whatever the attitude ({noise_txt}){rot}"
             )
@@ -145,11 +150,17 @@ def channel_verdicts(
                 "mostly at low frequency (the output wanders)" if coloured else "white spectrum"
             )
             text = f"{noise_txt} ({ratio:.1f}x), {spectrum}{rot}"
+            summary = f"noise {ratio:.1f}x" + (", wandering" if coloured else "")
         else:
             conf = _ok_confidence(ratio, limits)
             text = f"noise {ratio:.2g}x {versus.replace('of the other', 'the other')}{rot}"
+            summary = f"noise {ratio:.2g}x" + (
+                ", follows toolface"
+                if follows
+                else (", does NOT follow toolface" if follows is False else "")
+            )
         out[sensor] = ChannelVerdict(
-            sensor, fault, conf, text, normal, post_noise, ratio, level, follows
+            sensor, fault, conf, text, normal, post_noise, ratio, level, follows, summary
         )
     return out
 

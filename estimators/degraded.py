@@ -84,7 +84,8 @@ class DegradedSurveys:
     gtf_err_deg: FloatArray
     component: FloatArray  # the reconstructed component, g or nT
     component_err: FloatArray
-    holds: NDArray[np.bool_]
+    holds: NDArray[np.bool_]  # inclination and azimuth within the limits
+    inc_holds: NDArray[np.bool_]  # inclination alone (a sign ambiguity does not touch it)
     gtf_holds: NDArray[np.bool_]
     reasons: tuple[str, ...]  # "" where it holds
 
@@ -256,6 +257,7 @@ def degraded_surveys(
         & ~disagree
         & np.isfinite(comp)
     )
+    inc_holds = (k * err[:, 0] <= limits.inc_deg) & ~disagree & np.isfinite(comp)
     gtf_holds = holds & (k * err[:, 2] <= limits.gtf_deg)
     reasons = tuple(
         ""
@@ -275,6 +277,7 @@ def degraded_surveys(
         component=comp,
         component_err=np.sqrt(var),
         holds=np.asarray(holds),
+        inc_holds=np.asarray(inc_holds),
         gtf_holds=np.asarray(gtf_holds),
         reasons=reasons,
     )

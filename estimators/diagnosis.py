@@ -108,6 +108,7 @@ class SensorJudgement:
     evidence: str
     correction: Correction | None = None
     t_s: float | None = None  # the impact after which it was found
+    summary: str = ""  # a few words for the table; ``evidence`` tells the whole story
 
     def to_mapping(self) -> dict[str, Any]:
         return {
@@ -182,6 +183,7 @@ class Diagnosis:
                         "azi_err_deg": _r(d.azi_err_deg[n], 2),
                         "gtf_err_deg": _r(d.gtf_err_deg[n], 1),
                         "holds": bool(d.holds[n]),
+                        "inc_holds": bool(d.inc_holds[n]),
                         "reason": d.reasons[n],
                     }
                     for n, k in enumerate(self.degraded_stations)
@@ -232,6 +234,7 @@ _CLASS_WORDS = {
     "scale_change": "a scale-factor change",
     "misalignment": "an axis tilt (misalignment)",
 }
+_SHORT = {"bias_jump": "bias shift", "scale_change": "scale change", "misalignment": "axis tilt"}
 
 
 # --- the judgement ------------------------------------------------------------------------------
@@ -602,20 +605,23 @@ def _judge_episode(
         cv = verdicts[s]
         if s in failed_before and cv.fault is None:
             sensors[s] = SensorJudgement(
-                s, "ok", None, 0.5, "failed at an earlier impact; " + cv.evidence, None, t0
-            )
+                s, "ok", None, 0.5, "failed at an earlier impact; " + cv.evidence, None, t0,
+                "failed earlier",
+            )  # fmt: skip
             continue
         if cv.fault is not None and cv.fault != "noisy":
             sensors[s] = SensorJudgement(
-                s, "failed", cv.fault, cv.confidence, cv.evidence, None, t0
+                s, "failed", cv.fault, cv.confidence, cv.evidence, None, t0, cv.summary
             )
             continue
         if cv.fault == "noisy":
             status: Status = _noise_status(s, cv, ch, after_idx, _rails(cal)[1], cfg, ref)
             extra_txt = f"; residuals also suggest {residual_text[s]}" if s in residual_text else ""
+            usable_txt = "averages still good" if status == "degraded" else "too noisy to use"
             sensors[s] = SensorJudgement(
-                s, status, "noisy", cv.confidence, cv.evidence + extra_txt, None, t0
-            )
+                s, status, "noisy", cv.confidence, cv.evidence + extra_txt, None, t0,
+                f"{cv.summary}, station {usable_txt}",
+            )  # fmt: skip
             continue
         if s in residual_fault:
             finding = residual_fault[s]
@@ -639,19 +645,30 @@ def _judge_episode(
                 text += "; compensate with the fitted change (the drift tracker can follow it)"
             elif not unexplained:
                 text += "; too large to trust the sensor after it"
-            sensors[s] = SensorJudgement(s, status, fault, conf, text, fit.correction(t0), t0)
+            words = "unexplained change, closest" if unexplained else _SHORT[fit.fault]
+            summary = f"{words} {size_text(s, fit.fault, fit.params, fit.sigma)}, {in_tol:.1f}x tol"
+            sensors[s] = SensorJudgement(
+                s, status, fault, conf, text, fit.correction(t0), t0, summary
+            )
             continue
         if n_after == 0:
-            sensors[s] = SensorJudgement(s, "ok", None, 0.0, cv.evidence, None, t0)
+            sensors[s] = SensorJudgement(
+                s, "ok", None, 0.0, cv.evidence, None, t0, "not judged: no station after"
+            )
             continue
         if not usable[triad_of(s)]:
             why = ", ".join(sorted(set(SENSORS[triad_of(s)]) & broken))
             text = f"{cv.evidence}; residual check not possible while {why} is failed"
-            sensors[s] = SensorJudgement(s, "ok", None, min(cv.confidence, 0.8), text, None, t0)
+            sensors[s] = SensorJudgement(
+                s, "ok", None, min(cv.confidence, 0.8), text, None, t0,
+                f"{cv.summary}; residuals not checkable",
+            )  # fmt: skip
             continue
         conf = min(cv.confidence, ok_conf.get(s, 0.99))
         text = f"no change at {when}: {_ok_residual_text(s, ranking, cfg, ref)}; {cv.evidence}"
-        sensors[s] = SensorJudgement(s, "ok", None, conf, text, None, t0)
+        sensors[s] = SensorJudgement(
+            s, "ok", None, conf, text, None, t0, f"no change, {cv.summary}"
+        )
     return Episode(members, t0, before_idx, after_idx, sensors, verdicts, ranking, tuple(found))
 
 
@@ -754,7 +771,7 @@ def _accumulate(episodes: Sequence[Episode]) -> dict[str, SensorJudgement]:
             chosen = SensorJudgement(
                 s, chosen.status, chosen.fault, chosen.confidence,
                 f"[impact at {chosen.t_s:.1f} s] {chosen.evidence}", chosen.correction,
-                chosen.t_s,
+                chosen.t_s, chosen.summary,
             )  # fmt: skip
         out[s] = chosen
     return out

@@ -72,10 +72,20 @@ def write_cals(run: SimulatedRun, folder: Path) -> list[Path]:
 
 @register("raw")
 def write_raw(run: SimulatedRun, folder: Path) -> list[Path]:
-    """``samples.npz``: every raw sample (t_s, v, temp_c, shock_g, status)."""
+    """``samples.npz``: every raw sample (t_s, v, temp_c, shock_g, status), and the tool's
+    serial (what CAN TOOL_ID frames carry) so a reader can check the calibration against it."""
     path = folder / "samples.npz"
     s = run.samples
-    np.savez_compressed(path, t_s=s.t_s, v=s.v, temp_c=s.temp_c, shock_g=s.shock_g, status=s.status)
+    np.savez_compressed(
+        path,
+        t_s=s.t_s,
+        v=s.v,
+        temp_c=s.temp_c,
+        shock_g=s.shock_g,
+        status=s.status,
+        serial=np.array(str(run.tool.serial)),
+        format=np.array("mwd-samples/1"),
+    )
     return [path]
 
 

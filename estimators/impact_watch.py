@@ -1,0 +1,152 @@
+"""The doctor live: alerts as soon as a shock is seen, and a judgement after each station.
+
+Feed :class:`ImpactWatch` whatever arrives (blocks of samples, new station readings); it
+returns alerts:
+
+- ``impact``: right away, from the samples: time, peak, duration, saturated channels;
+- ``judgement``: at each of the first ``max_after`` stations after an impact, the same
+  :func:`estimators.diagnosis.diagnose` as ``pipeline doctor`` on everything kept so far, so
+  the verdict firms up station by station (one station after can already show a dead or stuck
+  channel; a bias or scale change needs a few at different toolfaces).
+
+It keeps the samples of the last ``keep_s`` seconds and every station; nothing is written.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from estimators.calibration import Calibration
+from estimators.diagnosis import Diagnosis, DoctorConfig, diagnose
+from estimators.fault_fit import EvidenceBlock
+from estimators.impacts import Impact, detect_impacts
+from estimators.reference import Reference
+from estimators.samples import Samples
+from estimators.sheets import SHEETS
+from estimators.stations import StationReading
+
+AlertKind = Literal["impact", "judgement"]
+
+
+@dataclass(frozen=True)
+class Alert:
+    kind: AlertKind
+    t_s: float  # the time of the data that raised it
+    impact: Impact
+    text: str
+    diagnosis: Diagnosis | None = None
+    stations_after: int = 0
+
+
+@dataclass
+class ImpactWatch:
+    """Live impact detection and sensor judgement (see the module docstring).
+
+    ``evidence`` is called at every judgement for extra evidence blocks (for instance the
+    drift filter's coefficient jumps across the impact).
+    """
+
+    cal: Calibration
+    ref: Reference
+    config: DoctorConfig = field(default_factory=DoctorConfig)
+    evidence: Callable[[], Sequence[EvidenceBlock]] | None = None
+    max_after: int = 6
+    keep_s: float = 6 * 3600.0
+    _blocks: list[Samples] = field(default_factory=list)
+    _stations: list[StationReading] = field(default_factory=list)
+    _impacts: list[Impact] = field(default_factory=list)
+    _scanned_to: float = -np.inf
+    _latest: Diagnosis | None = None
+
+    @property
+    def impacts(self) -> list[Impact]:
+        return list(self._impacts)
+
+    @property
+    def latest(self) -> Diagnosis | None:
+        """The last judgement made, if any."""
+        return self._latest
+
+    def push(
+        self, samples: Samples | None = None, stations: Sequence[StationReading] = ()
+    ) -> list[Alert]:
+        alerts: list[Alert] = []
+        if samples is not None and len(samples):
+            self._blocks.append(samples)
+            alerts += self._scan()
+        for st in sorted(stations, key=lambda s: s.t_start_s):
+            self._stations.append(st)
+            alerts += self._judge(st)
+        return alerts
+
+    def _buffer(self) -> Samples:
+        buf = Samples.concatenate(self._blocks)
+        if len(buf) and buf.t_s[-1] - buf.t_s[0] > self.keep_s:
+            buf = buf.select(buf.t_s >= buf.t_s[-1] - self.keep_s)
+        self._blocks = [buf]
+        return buf
+
+    def _scan(self) -> list[Alert]:
+        buf = self._buffer()
+        cfg = self.config.impact
+        # look again a little before the last scan so an event across two blocks is whole
+        start = self._scanned_to - 2 * cfg.merge_s
+        tail = buf.select(buf.t_s >= start)
+        self._scanned_to = float(buf.t_s[-1])
+        sf = np.abs(self.cal.require("accel").sf[:, 0])
+        found = detect_impacts(tail, sf * SHEETS["accel"].range, cfg)
+        alerts = []
+        for imp in found:
+            # an event still going on at the end of the block is reported when it is over
+            if imp.t_end_s > self._scanned_to - cfg.merge_s:
+                self._scanned_to = min(self._scanned_to, imp.time_s - 1e-9)
+                continue
+            if any(abs(imp.time_s - old.time_s) < cfg.merge_s for old in self._impacts):
+                continue
+            self._impacts.append(imp)
+            sat = (
+                f"; {', '.join(imp.saturated)} saturated {imp.saturated_s:.2f} s"
+                if imp.saturated
+                else ""
+            )
+            alerts.append(
+                Alert(
+                    "impact",
+                    imp.t_end_s,
+                    imp,
+                    f"{imp.kind} at {imp.time_s:.2f} s: peak {imp.peak_g:.0f} g, "
+                    f"{imp.duration_s * 1e3:.0f} ms{sat}; judging the sensors at the next "
+                    "stations",
+                )
+            )
+        return alerts
+
+    def _judge(self, station: StationReading) -> list[Alert]:
+        if not self._impacts:
+            return []
+        last = self._impacts[-1]
+        after = [s for s in self._stations if s.t_start_s > last.t_end_s]
+        if station.t_start_s <= last.t_end_s or len(after) > self.max_after:
+            return []
+        samples = self._buffer() if self._blocks else None
+        extra = list(self.evidence()) if self.evidence is not None else []
+        d = diagnose(
+            samples, self._stations, self.cal, self.ref, impacts=self._impacts,
+            evidence=extra, config=self.config,
+        )  # fmt: skip
+        self._latest = d
+        flagged = [
+            f"{s} {j.status} ({j.fault}, {j.confidence:.0%})"
+            for s, j in d.sensors.items()
+            if j.status != "ok"
+        ]
+        what = "; ".join(flagged) if flagged else "every sensor ok"
+        text = (
+            f"after the {last.kind} at {last.time_s:.1f} s, {len(after)} station"
+            f"{'s' if len(after) != 1 else ''}: {d.verdict.upper()}: {what}. {d.next_step}"
+        )
+        return [Alert("judgement", station.t_end_s, last, text, d, len(after))]
