@@ -123,14 +123,15 @@ def _method(sensor: str) -> str:
 
 
 def _reconstruct(
-    V: FloatArray,
+    V0: FloatArray,
+    c: FloatArray,
     W: FloatArray,
     i: int,
     R: FloatArray,
     g: FloatArray,
     F: FloatArray,
     dip_rad: FloatArray,
-    sign: FloatArray | None,
+    root: FloatArray | None,
     sig_V: float,
     sig_W: float,
     sig_R: float,
@@ -138,31 +139,48 @@ def _reconstruct(
     downhole_default: bool,
     ambiguity_k: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
-    """The missing component: value, variance, sign used, ambiguous, constraints disagree."""
+    """The failed axis' reading ``x`` in ``V = V0 + x c``: value, variance, root used
+    (+1 or -1), ambiguous, constraints disagree.
+
+    Magnitude: ``|V0 + x c|^2 = R^2``, roots ``x = (-V0.c +- sqrt(d)) / c.c`` with
+    ``d = (V0.c)^2 - c.c (|V0|^2 - R^2)``; dip: ``x = (g F sin dip - V0.W) / (c.W)``.
+    """
     others = [j for j in range(3) if j != i]
-    rest2 = (V[:, others] ** 2).sum(axis=1)
-    x_mag = np.sqrt(np.maximum(R**2 - rest2, 0.0))
-    var_mag = (R**2 * sig_R**2 + rest2 * sig_V**2) / np.maximum(x_mag**2, _TINY)
+    a = np.einsum("ij,ij->i", c, c)
+    b = np.einsum("ij,ij->i", V0, c)
+    disc = np.maximum(b**2 - a * (np.einsum("ij,ij->i", V0, V0) - R**2), 0.0)
+    half = np.sqrt(disc) / a  # half the distance between the two roots
     dot = g * F * np.sin(dip_rad)
-    Wi = W[:, i]
-    x_lin = (dot - (V[:, others] * W[:, others]).sum(axis=1)) / np.where(
-        np.abs(Wi) > _TINY, Wi, _TINY
-    )
+    cW = np.einsum("ij,ij->i", c, W)
+    cW = np.where(np.abs(cW) > _TINY, cW, _TINY)
+    x_lin = (dot - np.einsum("ij,ij->i", V0, W)) / cW
+    if root is None:
+        x_plus = (-b + np.sqrt(disc)) / a
+        x_minus = (-b - np.sqrt(disc)) / a
+        root = np.where(np.abs(x_plus - x_lin) <= np.abs(x_minus - x_lin), 1.0, -1.0)
+    x_mag = (-b + root * np.sqrt(disc)) / a
+    V = V0 + x_mag[:, None] * c
+    rest2 = (V[:, others] ** 2).sum(axis=1)
+    var_mag = (R**2 * sig_R**2 + rest2 * sig_V**2) / np.maximum(disc, _TINY)
     var_lin = (
-        sig_dot**2 + sig_V**2 * (W[:, others] ** 2).sum(axis=1) + sig_W**2 * (rest2 + x_mag**2)
-    ) / np.maximum(Wi**2, _TINY)
-    resolved = x_mag > ambiguity_k * np.sqrt(var_lin)
-    if sign is None:
-        sign = np.where(x_lin >= 0, 1.0, -1.0)
-        if downhole_default:
-            sign = np.where(resolved, sign, 1.0)
-    matters = x_mag > ambiguity_k * np.sqrt(var_mag)
+        sig_dot**2
+        + sig_V**2 * (W[:, others] ** 2).sum(axis=1)
+        + sig_W**2 * np.einsum("ij,ij->i", V, V)
+    ) / cW**2
+    resolved = half > ambiguity_k * np.sqrt(var_lin)
+    if downhole_default:
+        # the axial accelerometer: without the dip to tell, the tool points downhole (G_C > 0)
+        g_c = V0[:, 2] + ((-b + np.sqrt(disc)) / a) * c[:, 2]
+        down = np.where(g_c >= 0, 1.0, -1.0)
+        root = np.where(resolved, root, down)
+        x_mag = (-b + root * np.sqrt(disc)) / a
+    matters = half > ambiguity_k * np.sqrt(var_mag)
     ambiguous = matters & ~resolved & (not downhole_default)
     w_mag, w_lin = 1.0 / var_mag, 1.0 / var_lin
-    x = (sign * x_mag * w_mag + x_lin * w_lin) / (w_mag + w_lin)
+    x = (x_mag * w_mag + x_lin * w_lin) / (w_mag + w_lin)
     var = 1.0 / (w_mag + w_lin)
-    disagree = np.abs(sign * x_mag - x_lin) > 4.0 * np.sqrt(var_mag + var_lin)
-    return x, var, sign, np.asarray(ambiguous), np.asarray(disagree & ~ambiguous)
+    disagree = np.abs(x_mag - x_lin) > 4.0 * np.sqrt(var_mag + var_lin)
+    return x, var, root, np.asarray(ambiguous), np.asarray(disagree & ~ambiguous)
 
 
 def degraded_surveys(
@@ -172,11 +190,17 @@ def degraded_surveys(
     ref: Reference,
     budget: ErrorBudget = ErrorBudget(),
     limits: DegradedLimits = DegradedLimits(),
+    column: FloatArray | None = None,
 ) -> DegradedSurveys:
     """Inclination, azimuth and toolface without sensor ``failed``, at each station.
 
-    ``G`` (g) and ``H`` (nT) are ``(K, 3)`` from the calibration; the failed component's column
-    is ignored. Needs the field reference (total field and dip).
+    ``G`` (g) and ``H`` (nT) are ``(K, 3)``. Without ``column`` the failed sensor's component
+    is simply ignored (orthogonal axes). With it, the failed triad's vector is
+    ``V = V0 + x c``: ``G`` (or ``H``) is ``V0``, computed with the failed axis reading set to 0,
+    and ``column`` is ``c``, ``(3,)`` or ``(K, 3)``, what one unit of that reading adds
+    (``D (I - m)[:, i]``): the non-orthogonality terms carry the failed axis into the other
+    components, so it must be solved for as an axis reading, not as a component.
+    Needs the field reference (total field and dip).
     """
     if failed not in ALL_SENSORS:
         raise ValueError(f"unknown sensor {failed!r}")
@@ -191,13 +215,19 @@ def degraded_surveys(
         (budget.accel_g, budget.mag_nt) if kind == "accel" else (budget.mag_nt, budget.accel_g)
     )
     sig_R = budget.gravity_g if kind == "accel" else budget.field_nt
-    # inputs: the two healthy V components, the three W components, g, F, dip
     others = [j for j in range(3) if j != i]
-    V0 = G if kind == "accel" else H
+    V_in = (G if kind == "accel" else H).copy()
     W0 = H if kind == "accel" else G
+    if column is None:
+        V_in[:, i] = 0.0
+        c = np.zeros((K, 3))
+        c[:, i] = 1.0
+    else:
+        c = np.broadcast_to(np.asarray(column, dtype=np.float64), (K, 3)).copy()
+    # inputs: the two healthy V components, the three W components, g, F, dip
     base = np.column_stack(
         [
-            V0[:, others],
+            V_in[:, others],
             W0,
             np.full(K, ref.gravity_g),
             np.full(K, ref.field_nt),
@@ -210,25 +240,25 @@ def degraded_surveys(
     )
 
     def solve(
-        x_in: FloatArray, sign: FloatArray | None
+        x_in: FloatArray, root: FloatArray | None
     ) -> tuple[
         FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_]
     ]:
-        V = np.zeros((K, 3))
-        V[:, others] = x_in[:, :2]
+        V0 = V_in.copy()
+        V0[:, others] = x_in[:, :2]
         W = x_in[:, 2:5]
         g, F, dip = x_in[:, 5], x_in[:, 6], x_in[:, 7]
         R = g if kind == "accel" else F
         sig_dot = np.sqrt(
             (F * np.sin(dip) * budget.gravity_g) ** 2
             + (g * np.sin(dip) * budget.field_nt) ** 2
-            + (g * F * np.cos(dip) * np.radians(budget.dip_deg)) ** 2
+            + (g * F * np.cos(dip) * dip_sigma) ** 2
         )
-        comp, var, used, amb, dis = _reconstruct(
-            V, W, i, R, g, F, dip, sign, sig_V, sig_W, sig_R, sig_dot,
+        x, var, used, amb, dis = _reconstruct(
+            V0, c, W, i, R, g, F, dip, root, sig_V, sig_W, sig_R, sig_dot,
             downhole_default=failed == "C", ambiguity_k=limits.ambiguity_k,
         )  # fmt: skip
-        V[:, i] = comp
+        V = V0 + x[:, None] * c
         Gs, Hs = (V, W) if kind == "accel" else (W, V)
         angles = np.column_stack(
             [
@@ -237,14 +267,14 @@ def degraded_surveys(
                 np.degrees(gravity_toolface_rad(Gs)),
             ]
         )
-        return angles, comp, var, used, amb, dis
+        return angles, V[:, i], var * c[:, i] ** 2, used, amb, dis
 
-    angles, comp, var, sign, ambiguous, disagree = solve(base, None)
+    angles, comp, var, root, ambiguous, disagree = solve(base, None)
     err2 = np.zeros((K, 3))
     for n, s in enumerate(sigmas):
         x = base.copy()
         x[:, n] += s
-        shifted = solve(x, sign)[0]
+        shifted = solve(x, root)[0]
         err2 += wrap_deg(shifted - angles) ** 2
     err = np.sqrt(err2)
     k = limits.k_sigma

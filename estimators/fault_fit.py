@@ -141,7 +141,9 @@ class StationBlock:
         return np.asarray((r / self.sigma[:, self.use]).ravel())
 
     @cached_property
-    def _projection(self) -> FloatArray:
+    def _nuisance(self) -> tuple[FloatArray, list[str], FloatArray]:
+        """Jacobian ``A`` of the whitened residuals w.r.t. the nuisance in prior units, the
+        sensors of its bias columns (after the offset columns), and their prior sigmas."""
         y0 = self._whitened(())
         cols: list[FloatArray] = []
         k_used = np.flatnonzero(self.use)
@@ -149,6 +151,8 @@ class StationBlock:
             col = np.zeros((len(self.t_s), len(k_used)))
             col[:, n] = self.offset_sigma[j] / self.sigma[:, j]
             cols.append(col.ravel())
+        sensors: list[str] = []
+        priors: list[float] = []
         if self.bias_sigma is not None:
             for sensor in ALL_SENSORS:
                 kind = triad_of(sensor)
@@ -157,10 +161,32 @@ class StationBlock:
                 col = shifted - y0
                 if np.any(col != 0.0):
                     cols.append(col)
+                    sensors.append(sensor)
+                    priors.append(s)
         A = np.column_stack(cols) if cols else np.zeros((y0.size, 0))
+        return A, sensors, np.array(priors)
+
+    @cached_property
+    def _projection(self) -> FloatArray:
+        A = self._nuisance[0]
         p = A.shape[1]
         solve = np.linalg.solve(A.T @ A + np.eye(p), A.T)  # b = -solve @ y
-        return np.asarray(np.vstack([np.eye(y0.size) - A @ solve, -solve]), dtype=np.float64)
+        return np.asarray(np.vstack([np.eye(A.shape[0]) - A @ solve, -solve]), dtype=np.float64)
+
+    def common_biases(self) -> tuple[list[str], FloatArray, FloatArray]:
+        """The per-axis bias error the readings show (no change hypothesised): sensors, the
+        estimate (g or nT) and its posterior covariance, from ``b = -(A^T A + I)^{-1} A^T y``
+        (linearised; in prior units, then scaled)."""
+        A, sensors, priors = self._nuisance
+        if not sensors:
+            return [], np.zeros(0), np.zeros((0, 0))
+        n_off = A.shape[1] - len(sensors)
+        y = self._whitened(())
+        P = np.linalg.inv(A.T @ A + np.eye(A.shape[1]))
+        b = -P @ A.T @ y
+        scale = priors
+        cov = P[n_off:, n_off:] * np.outer(scale, scale)
+        return sensors, b[n_off:] * scale, cov
 
     def residuals(self, corrections: Sequence[Correction]) -> FloatArray:
         return np.asarray(self._projection @ self._whitened(corrections))

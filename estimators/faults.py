@@ -150,3 +150,25 @@ def corrected_calibration(cal: Calibration, corrections: Sequence[Correction]) -
             m[i, others] += k.params
         out = out.with_triad(k.kind, type(triad)(k.kind, sf, bias, m))
     return out
+
+
+def vectors_without_axis(
+    cal: Calibration,
+    kind: TriadKind,
+    volts: FloatArray,
+    temp_c: FloatArray,
+    t_s: FloatArray,
+    corrections: Sequence[Correction],
+    axis: int,
+) -> tuple[FloatArray, FloatArray]:
+    """``V0`` (the vectors with axis ``axis``'s reading set to 0) and ``c`` (what one unit of
+    that reading adds), both ``(N, 3)``: ``V = V0 + u_axis c`` (eqs 3-8 are linear in ``u``)."""
+    u, bias_star = triad_axes(cal, kind, volts, temp_c)
+    m = cal.require(kind).m
+    mine = [k for k in corrections if k.kind == kind and k.index != axis]
+    u0 = u.copy()
+    u0[:, axis] = 0.0
+    V0 = vectors_from_axes(kind, u0, bias_star, m, t_s, mine)
+    u1 = u0.copy()
+    u1[:, axis] = 1.0
+    return V0, vectors_from_axes(kind, u1, bias_star, m, t_s, mine) - V0

@@ -1,0 +1,78 @@
+"""Short simulated runs for the doctor's tests, and the fault sizes they use.
+
+A short run keeps what the judgement needs (10 stations of 30 s, 60 s drilling stretches,
+4 stations before the impact and 6 after, a build from 15 to 60 deg so the stations differ in
+attitude) and the *rate* of drift of the default 5-hour run: the drift totals are scaled by
+the square root of the duration, as a random walk's are.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from estimators.calibration import Calibration
+from estimators.diagnosis import Diagnosis, diagnose
+from estimators.quiet_stations import quiet_stations
+from estimators.reference import Tolerances
+from pipeline.sim import FaultSpec, ImpactSpec, Scenario, simulate_run
+from pipeline.sim.run import SimulatedRun
+
+DEFAULT = Scenario()
+DEFAULT_S = DEFAULT.n_stations * DEFAULT.station_s + (DEFAULT.n_stations - 1) * DEFAULT.drill_s
+FIELD_NT = 46639.0  # the scenario site's IGRF total field, for tolerances of magnetometer scale
+
+# the QC tolerance each fault size is a multiple of (conventions.md, Tolerances)
+TOLERANCE = {
+    ("accel", "bias_jump"): Tolerances.gl_g,
+    ("mag", "bias_jump"): Tolerances.hl_nt,
+    ("accel", "scale_change"): Tolerances.gl_g,
+    ("mag", "scale_change"): Tolerances.hl_nt / FIELD_NT,
+    ("accel", "noisy"): 2.5,  # the doctor's noise tolerance: 2.5x the channel's own noise
+    ("mag", "noisy"): 2.5,
+}
+MULTIPLES = (1.3, 3.0, 10.0, 30.0)  # just above the tolerance ... gross
+
+
+def short_scenario(
+    seed: int,
+    fault: FaultSpec | None = None,
+    impact: bool = True,
+    azimuth_deg: float | None = None,
+) -> Scenario:
+    n, station_s, drill_s = 10, 30.0, 60.0
+    duration = n * station_s + (n - 1) * drill_s
+    k = float(np.sqrt(duration / DEFAULT_S))
+    azi = (
+        float(np.random.default_rng([seed, 77]).uniform(0, 360))
+        if azimuth_deg is None
+        else azimuth_deg
+    )
+    return dataclasses.replace(
+        DEFAULT,
+        seed=seed,
+        n_stations=n,
+        station_s=station_s,
+        drill_s=drill_s,
+        inc_start_deg=15.0,
+        inc_end_deg=60.0,
+        azi_start_deg=azi,
+        azi_end_deg=azi + 20.0,
+        drift_accel_bias_g=DEFAULT.drift_accel_bias_g * k,
+        drift_accel_sf=DEFAULT.drift_accel_sf * k,
+        drift_mag_bias_nt=DEFAULT.drift_mag_bias_nt * k,
+        drift_mag_sf=DEFAULT.drift_mag_sf * k,
+        impacts=(ImpactSpec(3),) if impact else (),
+        fault=fault,
+    )
+
+
+def run_doctor(run: SimulatedRun, cal: Calibration | None = None) -> Diagnosis:
+    """What ``pipeline doctor`` does with a recording: find the stations, then judge."""
+    stations = quiet_stations(run.samples)
+    return diagnose(run.samples, stations, cal or run.tool.calibration(), run.reference)
+
+
+def simulate(scenario: Scenario) -> SimulatedRun:
+    return simulate_run(scenario)
