@@ -52,10 +52,13 @@ _TINY = 1e-12
 
 @dataclass(frozen=True)
 class ErrorBudget:
-    """1-sigma errors the degraded solution is propagated with (g, nT, deg)."""
+    """1-sigma errors the degraded solution is propagated with (g, nT, deg).
 
-    accel_g: float = 0.5e-3  # each healthy accelerometer component (bias drift, calibration)
-    mag_nt: float = 50.0  # each healthy magnetometer component
+    The sensor errors may also be ``(K,)`` arrays, one per station (drift grows with time).
+    """
+
+    accel_g: float | FloatArray = 0.5e-3  # each healthy accelerometer component
+    mag_nt: float | FloatArray = 50.0  # each healthy magnetometer component
     gravity_g: float = 0.3e-3  # reference gravity
     field_nt: float = 50.0  # reference total field
     dip_deg: float = 0.05  # reference dip
@@ -66,7 +69,7 @@ class DegradedLimits:
     inc_deg: float = 0.2
     azi_deg: float = 1.0
     gtf_deg: float = 5.0
-    k_sigma: float = 2.5  # errors are checked at this many sigma
+    k_sigma: float = 3.0  # errors are checked at this many sigma
     ambiguity_k: float = 2.5
 
 
@@ -84,10 +87,12 @@ class DegradedSurveys:
     gtf_err_deg: FloatArray
     component: FloatArray  # the reconstructed component, g or nT
     component_err: FloatArray
-    holds: NDArray[np.bool_]  # inclination and azimuth within the limits
+    holds: NDArray[np.bool_]  # the geometry holds: inclination and azimuth within the limits
     inc_holds: NDArray[np.bool_]  # inclination alone (a sign ambiguity does not touch it)
     gtf_holds: NDArray[np.bool_]
+    within_limits: NDArray[np.bool_]  # ... and with the tool's actual errors, drift included
     reasons: tuple[str, ...]  # "" where it holds
+    k_sigma: float = 3.0  # the multiple of the errors that ``holds`` checks against the limits
 
     @property
     def breaks_down(self) -> str:
@@ -132,8 +137,8 @@ def _reconstruct(
     F: FloatArray,
     dip_rad: FloatArray,
     root: FloatArray | None,
-    sig_V: float,
-    sig_W: float,
+    sig_V: FloatArray,
+    sig_W: FloatArray,
     sig_R: float,
     sig_dot: FloatArray,
     downhole_default: bool,
@@ -191,6 +196,7 @@ def degraded_surveys(
     budget: ErrorBudget = ErrorBudget(),
     limits: DegradedLimits = DegradedLimits(),
     column: FloatArray | None = None,
+    geometry_budget: ErrorBudget = ErrorBudget(),
 ) -> DegradedSurveys:
     """Inclination, azimuth and toolface without sensor ``failed``, at each station.
 
@@ -200,8 +206,68 @@ def degraded_surveys(
     and ``column`` is ``c``, ``(3,)`` or ``(K, 3)``, what one unit of that reading adds
     (``D (I - m)[:, i]``): the non-orthogonality terms carry the failed axis into the other
     components, so it must be solved for as an axis reading, not as a component.
+
+    The errors are propagated with ``budget`` (the tool's actual state: calibration error and
+    drift); whether the method's *geometry* holds is judged with ``geometry_budget`` (a
+    freshly calibrated tool), so drift the tracker follows is not mistaken for a geometry
+    that breaks down; ``within_limits`` says whether the actual errors meet the limits too.
     Needs the field reference (total field and dip).
     """
+    angles, comp, var, ambiguous, disagree, err = _propagate(
+        G, H, failed, ref, budget, limits, column
+    )
+    err_geo = _propagate(G, H, failed, ref, geometry_budget, limits, column)[5]
+    k = limits.k_sigma
+    defined = ~np.isnan(angles[:, 1]) & np.isfinite(comp)
+
+    def meets(e: FloatArray) -> NDArray[np.bool_]:
+        return np.asarray((k * e[:, 0] <= limits.inc_deg) & (k * e[:, 1] <= limits.azi_deg))
+
+    holds = meets(err_geo) & defined & ~ambiguous & ~disagree
+    within = meets(err) & defined & ~ambiguous & ~disagree
+    inc_holds = (k * err_geo[:, 0] <= limits.inc_deg) & ~disagree & np.isfinite(comp)
+    gtf_holds = holds & (k * err[:, 2] <= limits.gtf_deg)
+    reasons = tuple(
+        _reason(failed, angles[n], err_geo[n], bool(ambiguous[n]), bool(disagree[n]), limits)
+        if not holds[n]
+        else (
+            ""
+            if within[n]
+            else f"geometry holds; the other sensors' drift since: +-{k * err[n, 0]:.2f} deg "
+            f"inclination, +-{k * err[n, 1]:.1f} deg azimuth"
+        )
+        for n in range(len(comp))
+    )
+    return DegradedSurveys(
+        sensor=failed,
+        method=_method(failed),
+        inc_deg=angles[:, 0],
+        azi_deg=angles[:, 1],
+        gtf_deg=angles[:, 2],
+        inc_err_deg=err[:, 0],
+        azi_err_deg=err[:, 1],
+        gtf_err_deg=err[:, 2],
+        component=comp,
+        component_err=np.sqrt(var),
+        holds=np.asarray(holds),
+        inc_holds=np.asarray(inc_holds),
+        gtf_holds=np.asarray(gtf_holds),
+        within_limits=np.asarray(within),
+        reasons=reasons,
+        k_sigma=limits.k_sigma,
+    )
+
+
+def _propagate(
+    G: FloatArray,
+    H: FloatArray,
+    failed: str,
+    ref: Reference,
+    budget: ErrorBudget,
+    limits: DegradedLimits,
+    column: FloatArray | None,
+) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_], FloatArray]:
+    """Angles (K, 3), component, its variance, ambiguous, disagree, angle errors (K, 3)."""
     if failed not in ALL_SENSORS:
         raise ValueError(f"unknown sensor {failed!r}")
     if ref.field_nt is None or ref.dip_deg is None:
@@ -211,9 +277,9 @@ def degraded_surveys(
     kind = triad_of(failed)
     i = SENSORS[kind].index(failed)
     K = len(G)
-    sig_V, sig_W = (
-        (budget.accel_g, budget.mag_nt) if kind == "accel" else (budget.mag_nt, budget.accel_g)
-    )
+    acc = np.broadcast_to(np.asarray(budget.accel_g, dtype=np.float64), (K,))
+    mag = np.broadcast_to(np.asarray(budget.mag_nt, dtype=np.float64), (K,))
+    sig_V, sig_W = (acc, mag) if kind == "accel" else (mag, acc)
     sig_R = budget.gravity_g if kind == "accel" else budget.field_nt
     others = [j for j in range(3) if j != i]
     V_in = (G if kind == "accel" else H).copy()
@@ -235,9 +301,9 @@ def degraded_surveys(
         ]
     )
     dip_sigma = float(np.radians(budget.dip_deg))
-    sigmas = np.array(
-        [sig_V, sig_V, sig_W, sig_W, sig_W, budget.gravity_g, budget.field_nt, dip_sigma]
-    )
+    ones = np.ones(K)
+    sigmas = [sig_V, sig_V, sig_W, sig_W, sig_W, budget.gravity_g * ones, budget.field_nt * ones]
+    sigmas.append(dip_sigma * ones)
 
     def solve(
         x_in: FloatArray, root: FloatArray | None
@@ -276,41 +342,7 @@ def degraded_surveys(
         x[:, n] += s
         shifted = solve(x, root)[0]
         err2 += wrap_deg(shifted - angles) ** 2
-    err = np.sqrt(err2)
-    k = limits.k_sigma
-    azi_ok = (k * err[:, 1] <= limits.azi_deg) | np.isnan(angles[:, 1])
-    holds = (
-        (k * err[:, 0] <= limits.inc_deg)
-        & azi_ok
-        & ~np.isnan(angles[:, 1])
-        & ~ambiguous
-        & ~disagree
-        & np.isfinite(comp)
-    )
-    inc_holds = (k * err[:, 0] <= limits.inc_deg) & ~disagree & np.isfinite(comp)
-    gtf_holds = holds & (k * err[:, 2] <= limits.gtf_deg)
-    reasons = tuple(
-        ""
-        if holds[n]
-        else _reason(failed, angles[n], err[n], bool(ambiguous[n]), bool(disagree[n]), limits)
-        for n in range(K)
-    )
-    return DegradedSurveys(
-        sensor=failed,
-        method=_method(failed),
-        inc_deg=angles[:, 0],
-        azi_deg=angles[:, 1],
-        gtf_deg=angles[:, 2],
-        inc_err_deg=err[:, 0],
-        azi_err_deg=err[:, 1],
-        gtf_err_deg=err[:, 2],
-        component=comp,
-        component_err=np.sqrt(var),
-        holds=np.asarray(holds),
-        inc_holds=np.asarray(inc_holds),
-        gtf_holds=np.asarray(gtf_holds),
-        reasons=reasons,
-    )
+    return angles, comp, var, ambiguous, disagree, np.sqrt(err2)
 
 
 def _geometry(sensor: str, inc: float, azi: float, gtf: float) -> str:

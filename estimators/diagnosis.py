@@ -188,6 +188,7 @@ class Diagnosis:
                         "gtf_err_deg": _r(d.gtf_err_deg[n], 1),
                         "holds": bool(d.holds[n]),
                         "inc_holds": bool(d.inc_holds[n]),
+                        "within_limits": bool(d.within_limits[n]),
                         "reason": d.reasons[n],
                     }
                     for n, k in enumerate(self.degraded_stations)
@@ -818,13 +819,13 @@ def _degraded(
     budget = ErrorBudget()
     if len(ep.before) >= 2:
         common, budget = _common_biases(
-            sensor, ep, cal, ref, v, temp, t_mid, earlier, float(t_mid[idx[-1]]),
-            float(t_mid[0]), cfg,
-        )  # fmt: skip
+            sensor, ep, cal, ref, v, temp, t_mid, earlier, t_mid[idx], float(t_mid[0]), cfg
+        )
     else:
         notes.append(
             "no stations before the failure to estimate the other sensors' bias errors: the "
-            f"degraded survey assumes {budget.accel_g * 1e3:.1f} mg and {budget.mag_nt:.0f} nT"
+            f"degraded survey assumes {ErrorBudget.accel_g * 1e3:.1f} mg and "
+            f"{ErrorBudget.mag_nt:.0f} nT"
         )
     every = [*common, *found]
     kind = triad_of(sensor)
@@ -849,7 +850,7 @@ def _common_biases(
     temp: FloatArray,
     t_mid: FloatArray,
     fixed: Sequence[Correction],
-    t_latest: float,
+    t_after: FloatArray,
     t_first: float,
     cfg: DoctorConfig,
 ) -> tuple[list[Correction], ErrorBudget]:
@@ -857,7 +858,7 @@ def _common_biases(
 
     Prior per axis: the calibration's error (``cal_bias_sigma``) grown by drift from the first
     station to those before the failure; the stations update it; then it drifts on to the
-    latest station surveyed without the failed sensor.
+    stations surveyed without the failed sensor.
     """
     pre = ep.before
     k = len(pre)
@@ -884,20 +885,20 @@ def _common_biases(
     names, b, cov = block.common_biases()
     keep = [n for n, s in enumerate(names) if s != failed]
     corrections = [Correction(names[n], "bias_jump", (float(b[n]),), -np.inf) for n in keep]
-    dt = max(t_latest - t_pre, 0.0)
+    dt = np.maximum(t_after - t_pre, 0.0)
     floor = ErrorBudget()
 
-    def spread(kind: TriadKind, drift: float, least: float) -> float:
+    def spread(kind: TriadKind, drift: float, least: float) -> FloatArray:
         var = [cov[n, n] for n in keep if triad_of(names[n]) == kind]
         worst = float(np.sqrt(max(var))) if var else least
         # a floor for what no model here holds (temperature, hysteresis after the shock)
-        return float(np.hypot(max(worst, 0.2 * least), drift * np.sqrt(dt)))
+        return np.asarray(np.hypot(max(worst, 0.2 * least), drift * np.sqrt(dt)))
 
     corrected = block.raw_residuals(corrections)
     rms = np.sqrt(np.nanmean((corrected - np.nanmean(corrected, axis=0)) ** 2, axis=0))
     budget = ErrorBudget(
-        accel_g=spread("accel", cfg.drift_accel_g_rt_s, floor.accel_g),
-        mag_nt=spread("mag", cfg.drift_mag_nt_rt_s, floor.mag_nt),
+        accel_g=spread("accel", cfg.drift_accel_g_rt_s, float(floor.accel_g)),
+        mag_nt=spread("mag", cfg.drift_mag_nt_rt_s, float(floor.mag_nt)),
         gravity_g=floor.gravity_g,
         field_nt=max(floor.field_nt, float(np.nan_to_num(rms[1]))),
         dip_deg=max(floor.dip_deg, float(np.nan_to_num(rms[2]))),

@@ -9,8 +9,9 @@ the hypothesis is right). A hypothesis ``h`` is one sensor with one fittable cla
 
     \\chi^2_h = \\min_\\theta \\sum_{blocks} \\lVert y(\\theta) \\rVert^2
 
-found by Gauss-Newton with a numerical Jacobian ``J`` (1 or 2 parameters); the size's
-covariance is ``P = (J^T J)^{-1}`` scaled by the reduced chi-square when that exceeds 1.
+found by damped Gauss-Newton with a numerical Jacobian ``J`` (1 or 2 parameters); the size's
+covariance is ``P = (J^T J + I / s_p^2)^{-1}`` (a weak prior ``s_p`` keeps a direction the data
+do not see finite but huge) scaled by the reduced chi-square when that exceeds 1.
 
 :class:`StationBlock` is the station residuals (G_L, H_L and dip against the references),
 before and after the change, with a constant offset per residual (reference error, drift so
@@ -43,7 +44,7 @@ from estimators.faults import (
     triad_axes,
     vectors_from_axes,
 )
-from estimators.model import ALL_SENSORS, FloatArray, TriadKind, triad_of
+from estimators.model import ALL_SENSORS, SENSORS, FloatArray, TriadKind, triad_of
 from estimators.reference import Reference
 from estimators.survey import total, wrap_deg
 
@@ -215,15 +216,13 @@ class CoefficientJumps:
     def predicted(self, corrections: Sequence[Correction]) -> FloatArray:
         out = np.zeros(len(self.names))
         for c in corrections:
-            kind = c.kind
-            others = [s for s in ("ABC" if kind == "accel" else "XYZ") if s != c.sensor]
-            want = {
-                "bias_jump": {f"B_{c.sensor}": c.params[0]},
-                "scale_change": {f"SF_{c.sensor}": c.params[0]},
-                "misalignment": {
-                    f"m_{c.sensor}{o}": p for o, p in zip(others, c.params, strict=True)
-                },
-            }[c.fault]
+            others = [s for s in SENSORS[c.kind] if s != c.sensor]
+            if c.fault == "bias_jump":
+                want = {f"B_{c.sensor}": c.params[0]}
+            elif c.fault == "scale_change":
+                want = {f"SF_{c.sensor}": c.params[0]}
+            else:
+                want = {f"m_{c.sensor}{o}": p for o, p in zip(others, c.params, strict=True)}
             for i, name in enumerate(self.names):
                 out[i] += want.get(name, 0.0)
         return out
@@ -291,24 +290,30 @@ def fit_hypothesis(
             dx = np.zeros(n)
             dx[j] = h
             J[:, j] = (resid(theta + dx) - y) / h
-        JTJ = J.T @ J + 1e-12 * np.eye(n)
-        delta = -np.linalg.solve(JTJ, J.T @ y)
+        JTJ = J.T @ J
+        # damped relative to the problem's own scale: a direction the data do not see (two
+        # tilt terms from one station) must not send the step to infinity
+        JTJ_d = JTJ + (1e-9 * float(np.max(np.diag(JTJ), initial=0.0)) + 1e-30) * np.eye(n)
+        delta = -np.linalg.solve(JTJ_d, J.T @ y)
         lam = 1.0
         improved = False
+        gain = 0.0
         for _ in range(8):
             cand = theta + lam * delta
             y_c = resid(cand)
             chi2_c = float(y_c @ y_c)
-            if chi2_c <= chi2:
+            if np.isfinite(chi2_c) and chi2_c <= chi2:
                 gain = chi2 - chi2_c
                 theta, y, chi2, improved = cand, y_c, chi2_c, True
                 break
             lam *= 0.5
         # converged: the step is far below the size's own uncertainty, or nothing left to gain
-        tiny = np.abs(lam * delta) < 1e-3 / np.sqrt(np.diag(JTJ))
+        tiny = np.abs(lam * delta) < 1e-3 / np.sqrt(np.diag(JTJ_d))
         if not improved or np.all(tiny) or gain < 1e-6 * (1.0 + chi2):
             break
-    cov = np.linalg.inv(J.T @ J + 1e-12 * np.eye(n))
+    # a weak prior on the size keeps a direction the data do not see finite but huge
+    prior = 1.0 if fault != "bias_jump" or triad_of(sensor) == "accel" else 1e5
+    cov = np.linalg.inv(J.T @ J + np.eye(n) / prior**2)
     dof = max(y.size - n, 1)
     cov *= max(1.0, chi2 / dof)
     return HypothesisFit(sensor, fault, theta, cov, chi2, int(y.size))

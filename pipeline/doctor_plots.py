@@ -156,16 +156,17 @@ def _degraded(d: Diagnosis, path: Path) -> Path:
         (axes[0], g.inc_deg, g.inc_err_deg, "inclination (deg)"),
         (axes[1], g.azi_deg, g.azi_err_deg, "azimuth (deg)"),
     ):
-        ax.errorbar(t[g.holds], val[g.holds], 2.5 * err[g.holds], fmt="o", label="holds")
+        ks = g.k_sigma
+        ax.errorbar(t[g.holds], val[g.holds], ks * err[g.holds], fmt="o", label="holds")
         ax.errorbar(
-            t[~g.holds], val[~g.holds], 2.5 * err[~g.holds], fmt="x", color="tab:red",
+            t[~g.holds], val[~g.holds], ks * err[~g.holds], fmt="x", color="tab:red",
             label="does not hold",
         )  # fmt: skip
         _mark_impacts(ax, d)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("time (s); error bars 2.5 sigma")
+    axes[-1].set_xlabel(f"time (s); error bars {g.k_sigma:g} sigma")
     fig.suptitle(f"survey without {g.sensor}: {g.method}", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=90)

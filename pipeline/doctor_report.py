@@ -74,14 +74,17 @@ def render(d: Diagnosis, recording: str, serial: str | None, verbose: bool = Fal
         )
         for n, k in enumerate(d.degraded_stations):
             inc_only = " (inclination holds)" if g.inc_holds[n] else ""
-            note = "yes" if g.holds[n] else f"NO{inc_only}: {g.reasons[n]}"
+            note = "yes" if g.holds[n] else f"NO{inc_only}"
+            if g.reasons[n]:
+                note += f": {g.reasons[n]}"
+            ks = g.k_sigma
             lines.append(
                 f"  {d.station_t_s[k]:9.1f} {_f(g.inc_deg[n], 3):>8}"
-                f" {_f(2.5 * g.inc_err_deg[n], 3):>6}"
-                f" {_f(g.azi_deg[n], 2):>8} {_f(2.5 * g.azi_err_deg[n], 2):>6}"
-                f" {_f(g.gtf_deg[n], 1):>6} {_f(2.5 * g.gtf_err_deg[n], 1):>5}  {note}"
+                f" {_f(ks * g.inc_err_deg[n], 3):>6}"
+                f" {_f(g.azi_deg[n], 2):>8} {_f(ks * g.azi_err_deg[n], 2):>6}"
+                f" {_f(g.gtf_deg[n], 1):>6} {_f(ks * g.gtf_err_deg[n], 1):>5}  {note}"
             )
-        lines.append("  (+- are 2.5 sigma; degrees)")
+        lines.append(f"  (+- are {g.k_sigma:g} sigma; degrees)")
     for note in d.notes:
         lines.append(_wrap(f"note: {note}", ""))
     return "\n".join(lines) + "\n"

@@ -78,18 +78,23 @@ def read_samples_npz(path: Path) -> Recording:
     """``samples.npz`` of the simulator: arrays ``t_s, v, temp_c, shock_g, status`` (+ serial)."""
     where = str(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            names = set(z.files)
-            missing = sorted(set(_ARRAYS) - names)
-            if missing:
-                raise RecordingError(
-                    f"not a samples recording: no {', '.join(missing)} "
-                    f"(has {', '.join(sorted(names)) or 'nothing'})",
-                    where=where,
-                )
-            arrays = {k: z[k] for k in _ARRAYS}
-            serial = str(z["serial"]) if "serial" in names else None
-            fmt = str(z["format"]) if "format" in names else SAMPLES_FORMAT
+        # our own handle: np.load leaves its file open when it fails on a truncated zip
+        with open(path, "rb") as f:
+            if f.read(4) != b"PK\x03\x04":
+                raise RecordingError("not a samples recording (not an .npz archive)", where=where)
+            f.seek(0)
+            with np.load(f, allow_pickle=False) as z:
+                names = set(z.files)
+                missing = sorted(set(_ARRAYS) - names)
+                if missing:
+                    raise RecordingError(
+                        f"not a samples recording: no {', '.join(missing)} "
+                        f"(has {', '.join(sorted(names)) or 'nothing'})",
+                        where=where,
+                    )
+                arrays = {k: z[k] for k in _ARRAYS}
+                serial = str(z["serial"]) if "serial" in names else None
+                fmt = str(z["format"]) if "format" in names else SAMPLES_FORMAT
     except RecordingError:
         raise
     except (zipfile.BadZipFile, EOFError) as exc:

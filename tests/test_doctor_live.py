@@ -1,0 +1,91 @@
+"""The doctor live (ImpactWatch, for ``pipeline monitor``) and on station readings alone."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.diagnosis import diagnose
+from estimators.impact_watch import Alert, ImpactWatch
+from estimators.quiet_stations import quiet_stations
+from estimators.stations import StationReading
+from pipeline.sim import FaultSpec, simulate_run
+from pipeline.sim.run import SimulatedRun
+from tests.doctor_cases import short_scenario
+
+
+def _replay(run: SimulatedRun, watch: ImpactWatch, block_s: float = 20.0) -> list[Alert]:
+    """Feed the run as it would arrive: sample blocks, and each station once it has ended."""
+    stations = quiet_stations(run.samples)
+    t = run.samples.t_s
+    alerts = []
+    sent = 0
+    for t0 in np.arange(0.0, t[-1] + block_s, block_s):
+        block = run.samples.select((t >= t0) & (t < t0 + block_s))
+        ready = [s for s in stations[sent:] if s.t_end_s < t0 + block_s]
+        sent += len(ready)
+        alerts += watch.push(block, ready)
+    return alerts
+
+
+def test_live_alert_at_the_impact_then_a_judgement_at_each_station_after() -> None:
+    run = simulate_run(short_scenario(8101, FaultSpec("Y", "dead")))
+    watch = ImpactWatch(run.tool.calibration(), run.reference, max_after=4)
+    alerts = _replay(run, watch)
+    impacts = [a for a in alerts if a.kind == "impact"]
+    judgements = [a for a in alerts if a.kind == "judgement"]
+    assert len(impacts) == 1
+    truth = run.impacts[0].time_s
+    assert abs(impacts[0].impact.time_s - truth) < 0.01
+    assert impacts[0].t_s - truth < 20.0 + 1.0  # raised with the block that holds it
+    assert "jar" in impacts[0].text
+    assert [a.stations_after for a in judgements] == [1, 2, 3, 4]
+    # a dead channel shows at the first station already
+    for a in judgements:
+        assert a.diagnosis is not None
+        assert a.diagnosis.flagged == ["Y"]
+        assert a.diagnosis.sensors["Y"].fault == "dead"
+        assert "Y failed (dead" in a.text
+    assert watch.latest is judgements[-1].diagnosis
+
+
+def test_live_judgement_firms_up_a_bias_shift_within_a_few_stations() -> None:
+    run = simulate_run(short_scenario(8102, FaultSpec("A", "bias_jump", 0.009)))
+    watch = ImpactWatch(run.tool.calibration(), run.reference)
+    judgements = [a for a in _replay(run, watch) if a.kind == "judgement"]
+    last = judgements[-1].diagnosis
+    assert last is not None
+    assert last.flagged == ["A"]
+    assert last.sensors["A"].fault == "bias_jump"
+    named_at = next(
+        a.stations_after for a in judgements if a.diagnosis and a.diagnosis.flagged == ["A"]
+    )
+    assert named_at <= 3
+
+
+def test_live_quiet_run_raises_nothing() -> None:
+    run = simulate_run(short_scenario(8103, impact=False))
+    watch = ImpactWatch(run.tool.calibration(), run.reference)
+    assert _replay(run, watch) == []
+    assert watch.impacts == []
+
+
+def test_station_readings_alone_are_enough_for_residual_faults() -> None:
+    """A mud-pulse source has no raw samples: survey averages, their spread and the largest
+    shock since the previous station. The impact and a bias shift still come out."""
+    run = simulate_run(short_scenario(8104, FaultSpec("Z", "bias_jump", 900.0)))
+    found = quiet_stations(run.samples)
+    readings = []
+    for k, st in enumerate(found):
+        t = run.samples.t_s
+        prev = found[k - 1].t_end_s if k else -1.0
+        since = run.samples.shock_g[(t > prev) & (t <= st.t_end_s)]
+        reading = StationReading(
+            "", st.t_start_s, st.t_end_s, st.v, st.temp_c, 0, st.v_std, st.status,
+            float(since.max()), "mudpulse", k,
+        )  # fmt: skip
+        readings.append(reading)
+    d = diagnose(None, readings, run.tool.calibration(), run.reference)
+    assert len(d.impacts) == 1
+    assert readings[3].t_end_s < d.impacts[0].time_s < readings[4].t_start_s
+    assert d.flagged == ["Z"]
+    assert d.sensors["Z"].fault == "bias_jump"
