@@ -93,7 +93,7 @@ def detect_impacts(
         return []
     t = samples.t_s
     shock = np.nan_to_num(samples.shock_g, nan=0.0)
-    over = accel_overflow(samples, rail_v)
+    over = _drop_long_runs(accel_overflow(samples, rail_v), t, config.max_saturation_s)
     any_over = over.any(axis=1)
     hit = (shock >= config.shock_g) | any_over
     dt_typ = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
@@ -131,6 +131,20 @@ def detect_impacts(
             )
         )
     return events
+
+
+def _drop_long_runs(
+    flags: NDArray[np.bool_], t_s: FloatArray, longest_s: float
+) -> NDArray[np.bool_]:
+    """Clear each channel's runs of flags lasting longer than ``longest_s``: a channel held at
+    its rail is a sensor fault for the channel checks, not part of a shock."""
+    out = flags.copy()
+    for j in range(flags.shape[1]):
+        edges = np.diff(flags[:, j].astype(np.int8), prepend=0, append=0)
+        for lo, hi in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+            if t_s[hi - 1] - t_s[lo] > longest_s:
+                out[lo:hi, j] = False
+    return out
 
 
 def _covered_s(times: FloatArray, dt_typ: float) -> float:

@@ -19,7 +19,9 @@ from estimators.faults import (
 )
 from estimators.model import ALL_SENSORS, triad_of
 from estimators.quiet_stations import quiet_stations
+from estimators.reference import Reference
 from estimators.rotation_fit import conic_statistics
+from estimators.stations import StationReading
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.tool import draw_tool
 from tests.doctor_cases import short_scenario
@@ -172,3 +174,49 @@ def test_rotation_circle_shows_bias_scale_and_tilt_of_x_and_y() -> None:
     building[:, 2] = np.linspace(18000, 22000, len(phi))
     building[:, :2] *= (np.sqrt(F**2 - building[:, 2] ** 2) / R)[:, None]
     np.testing.assert_allclose(conic_statistics(building, F), 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("sensor", ["A", "Y"])
+def test_an_axis_tilt_is_named_misalignment(sensor: str) -> None:
+    """Readings from the forward model with one sensor's row of m changed after the impact."""
+    cal = draw_tool(6).calibration()
+    ref = Reference(1.0, FIELD_NT, DIP_DEG, 0.0)
+    n = 12
+    rng = np.random.default_rng(17)
+    inc = np.linspace(20, 60, n)
+    G, H = tool_vectors(
+        np.radians(inc), np.radians(np.full(n, 40.0)), np.radians(rng.uniform(0, 360, n)), 1.0,
+        earth_field_ned(FIELD_NT, DIP_DEG),
+    )  # fmt: skip
+    temp = np.full(n, 45.0)
+    kind = triad_of(sensor)
+    tilt = (0.006, -0.004) if kind == "accel" else (0.012, -0.008)
+    changed = corrected_calibration(cal, [Correction(sensor, "misalignment", tilt)])
+    va = cal.require("accel").to_volts(G, temp, cal.T_C)
+    vm = cal.require("mag").to_volts(H, temp, cal.T_C)
+    after = np.arange(n) >= 5
+    new = changed.require(kind).to_volts(G if kind == "accel" else H, temp, cal.T_C)
+    if kind == "accel":
+        va[after] = new[after]
+    else:
+        vm[after] = new[after]
+    std = np.array([3e-4] * 3 + [1.6e-3] * 3)
+    readings = [
+        StationReading(
+            stream="",
+            t_start_s=360.0 * k,
+            t_end_s=360.0 * k + 60.0,
+            v=np.concatenate([va[k], vm[k]]),
+            temp_c=45.0,
+            n_samples=600,
+            v_std=std,
+            shock_max_g=900.0 if k == 5 else 2.0,
+        )
+        for k in range(n)
+    ]
+    d = diagnose(None, readings, cal, ref)
+    assert d.flagged == [sensor]
+    assert d.sensors[sensor].fault == "misalignment"
+    corr = d.sensors[sensor].correction
+    assert corr is not None
+    np.testing.assert_allclose(corr.params, tilt, atol=0.1 * max(abs(t) for t in tilt))

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from estimators.diagnosis import diagnose
 from estimators.impacts import detect_impacts, impacts_from_readings
 from estimators.quiet_stations import quiet_stations
 from estimators.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
@@ -103,3 +104,22 @@ def test_a_noisy_channel_does_not_hide_the_stations() -> None:
     run = simulate_run(short_scenario(6, FaultSpec("A", "noisy", 300.0)))
     assert len(quiet_stations(run.samples)) == len(run.stations)
     assert quiet_stations(Samples.empty()) == []
+
+
+def test_a_channel_pinned_at_its_rail_after_the_impact_is_saturated_not_a_longer_impact() -> None:
+    run = simulate_run(short_scenario(12))
+    s = run.samples
+    ti = run.impacts[0].time_s
+    after = s.t_s > ti + 0.5
+    rail = abs(run.tool.accel.sf[0, 0]) * 4.0
+    s.v[after, 0] = rail
+    s.status[after] |= OVERFLOW_BITS["A"]
+    found = detect_impacts(s)
+    assert len(found) == 1
+    assert found[0].t_end_s < ti + 1.0
+    d = diagnose(s, quiet_stations(s), run.tool.calibration(), run.reference)
+    assert d.flagged == ["A"]
+    assert d.sensors["A"].fault == "saturated"
+    assert d.sensors["A"].status == "failed"
+    assert d.degraded is not None
+    assert d.verdict == "degraded"

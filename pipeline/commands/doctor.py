@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         warn(
             "doctor",
             "no field reference (--ref-field and --ref-dip, or --site and --date): total field "
-            "and dip judged against their level before the impact; no degraded azimuth",
+            "and dip judged against their own level before the impact",
         )
     stations = rec.stations
     if stations is None:
