@@ -46,6 +46,7 @@ class ChannelVerdict:
     level_v: float
     follows: bool | None  # follows toolface while rotating (cross-axis channels), None if unknown
     summary: str = ""
+    overflow: bool = False  # its ADC overflow flag was set at a station after the impact
 
 
 def _phi(z: float) -> float:
@@ -112,7 +113,7 @@ def channel_verdicts(
         )
         fault: FaultClass | None = None
         conf = 0.0
-        if at_rail or overflow_after[j]:
+        if at_rail:
             fault = "saturated"
             conf = 0.99
             summary = f"pinned at the rail ({level:+.2f} V)"
@@ -151,6 +152,16 @@ def channel_verdicts(
             )
             text = f"{noise_txt} ({ratio:.1f}x), {spectrum}{rot}"
             summary = f"noise {ratio:.1f}x" + (", wandering" if coloured else "")
+            if overflow_after[j]:
+                text += "; so noisy that its ADC overflows at the stations"
+                summary += ", overflowing"
+        elif overflow_after[j]:
+            fault, conf = "saturated", 0.9
+            summary = "ADC overflows at the stations"
+            text = (
+                f"its ADC overflow flag is set at the stations after the impact, though it reads "
+                f"{level:+.3f} V (full scale {abs(rail_v[j]):.2f} V) with {noise_txt}{rot}"
+            )
         else:
             conf = _ok_confidence(ratio, limits)
             text = f"noise {ratio:.2g}x {versus.replace('of the other', 'the other')}{rot}"
@@ -160,8 +171,9 @@ def channel_verdicts(
                 else (", does NOT follow toolface" if follows is False else "")
             )
         out[sensor] = ChannelVerdict(
-            sensor, fault, conf, text, normal, post_noise, ratio, level, follows, summary
-        )
+            sensor, fault, conf, text, normal, post_noise, ratio, level, follows, summary,
+            bool(overflow_after[j]),
+        )  # fmt: skip
     return out
 
 

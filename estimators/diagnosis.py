@@ -358,12 +358,20 @@ def _verdict(
         else:
             why = "a sensor failed in each triad: neither can be rebuilt from the other"
         return "failed", f"pull the tool: {what} failed; {why}"
-    fixes = [f"{s} ({sensors[s].fault})" for s in degraded_s]
-    fix_txt = (
-        f"apply the fitted corrections ({', '.join(fixes)}) and let the drift tracker follow them"
-        if fixes
-        else ""
-    )
+    fixes = [f"{s} {sensors[s].fault}" for s in degraded_s if sensors[s].correction is not None]
+    noisy = [s for s in degraded_s if sensors[s].fault == "noisy"]
+    parts = []
+    if fixes:
+        parts.append(
+            f"apply the fitted corrections ({', '.join(fixes)}; `--corrected-cal`) and let "
+            "the drift tracker follow them"
+        )
+    if noisy:
+        parts.append(
+            f"average {', '.join(noisy)} over whole stations (noisy; station averages still "
+            "good), and do not steer on its toolface while drilling"
+        )
+    fix_txt = "; ".join(parts)
     if failed:
         s = failed[0]
         if degraded is None:

@@ -115,6 +115,13 @@ def judge_episode(
     rotation: tuple[tuple[Stretch, ...], tuple[Stretch, ...]],
     cfg: DoctorConfig,
 ) -> Episode:
+    """Judge every sensor across one impact at ``t0``.
+
+    ``before_idx``/``after_idx`` index the station arrays ``v``, ``temp``, ``t_mid``;
+    ``verdicts`` are the channel checks; ``fixed`` the changes found at earlier impacts and
+    ``failed_before`` the sensors already failed; ``extra`` more evidence blocks (drift
+    filter); ``rotation`` the rotating stretches (before, after) nearest the impact.
+    """
     sensors: dict[str, SensorJudgement] = {}
     n_after = len(after_idx)
     when = f"the impact at {t0:.1f} s" if np.isfinite(t0) else "the start of the recording"
@@ -312,7 +319,8 @@ def _noise_status(
     per_sample = cv.noise_after_v * per_v
     averaged = per_sample / np.sqrt(max(n, 1.0))
     tol = tolerance(sensor, "bias_jump", cfg, ref)
-    return "degraded" if averaged <= 0.2 * tol and per_sample <= 20 * tol else "failed"
+    quiet_enough = averaged <= 0.2 * tol and per_sample <= 20 * tol
+    return "degraded" if quiet_enough and not cv.overflow else "failed"
 
 
 def _residual_evidence(
