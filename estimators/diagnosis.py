@@ -238,12 +238,11 @@ def diagnose(
         verdicts = channel_verdicts(
             ch, before, after, rail_v, sf, overflow_after, sw_before, sw_after, config.channel
         )
-        window = (prev_end, next_start)
-        blocks_extra = [
-            b
-            for b in evidence
-            if getattr(b, "t_s", None) is None or window[0] < float(b.t_s) < window[1]  # type: ignore[attr-defined]
-        ]
+        # a block measured across an impact joins that impact's judgement only: its time lies
+        # between the last station before and the first station after
+        lo = float(t_end[before_idx[-1]]) if before_idx.size else prev_end
+        hi = float(t_start[after_idx[0]]) if after_idx.size else next_start
+        blocks_extra = [b for b in evidence if _joins(b, lo, hi)]
         used_after = after_idx[: config.max_after]
         t_last = float(t_end[used_after[-1]]) if used_after.size else t1
         nearest = config.max_stretches
@@ -288,6 +287,11 @@ def diagnose(
         compensated=corrected_calibration(cal, found),
         notes=tuple(notes),
     )
+
+
+def _joins(block: EvidenceBlock, lo: float, hi: float) -> bool:
+    t_s = getattr(block, "t_s", None)
+    return t_s is None or lo <= float(t_s) <= hi
 
 
 def _self_reference(

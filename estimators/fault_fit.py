@@ -206,12 +206,14 @@ class CoefficientJumps:
     before the impact.
 
     ``names`` are coefficient names (``B_A`` in g or nT, ``SF_A`` as a *relative* jump
-    ``dSF / SF``, ``m_AB`` in rad); ``jump`` and ``sigma`` are ``(n,)``.
+    ``dSF / SF``, ``m_AB`` in rad); ``jump`` and ``sigma`` are ``(n,)``; ``t_s``, when given,
+    ties the block to the impact it was measured across (it joins only that judgement).
     """
 
     names: tuple[str, ...]
     jump: FloatArray
     sigma: FloatArray
+    t_s: float | None = None
 
     def predicted(self, corrections: Sequence[Correction]) -> FloatArray:
         out = np.zeros(len(self.names))

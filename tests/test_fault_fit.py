@@ -136,14 +136,22 @@ def test_the_fitted_change_is_the_simulated_one(sensor: str) -> None:
 def test_coefficient_jumps_from_a_drift_filter_settle_what_stations_cannot() -> None:
     """The hook for issue 5: at near-constant inclination an axial bias and an axial scale
     change look alike at the stations; the filter's state jump tells them apart."""
-    run = simulate_run(short_scenario(7055, FaultSpec("Z", "scale_change", -0.008362)))
+    run = simulate_run(short_scenario(7044, FaultSpec("Z", "scale_change", -0.008362)))
     stations = quiet_stations(run.samples)
     cal, ref = run.tool.calibration(), run.reference
     plain = diagnose(run.samples, stations, cal, ref)
     t0 = run.impacts[0].time_s
-    jump = CoefficientJumps(("SF_Z", "B_Z"), np.array([-0.0082, 5.0]), np.array([0.0008, 30.0]))
+    jump = CoefficientJumps(
+        ("SF_Z", "B_Z"), np.array([-0.0082, 5.0]), np.array([0.0008, 30.0]), t_s=t0
+    )
     helped = diagnose(run.samples, stations, cal, ref, evidence=[jump])
+    # a block measured across another time joins no judgement here
+    elsewhere = CoefficientJumps(jump.names, jump.jump, jump.sigma, t_s=t0 + 1e5)
+    assert diagnose(run.samples, stations, cal, ref, evidence=[elsewhere]).sensors["Z"].fault == (
+        plain.sensors["Z"].fault
+    )
     assert plain.sensors["Z"].status != "ok"
+    assert plain.sensors["Z"].fault == "bias_jump"  # the stations alone get it wrong
     assert helped.sensors["Z"].fault == "scale_change"
     assert helped.flagged == ["Z"]
     # the other way round: a jump that says "bias" moves the verdict to bias
