@@ -7,11 +7,15 @@ Everything downstream (surveys, drift tracking, QC, doctor) works on ``StationRe
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from estimators.model import FloatArray
+from estimators.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
+from estimators.sheets import FLUXGATE, JA5M36
 
 
 @dataclass(frozen=True)
@@ -55,3 +59,204 @@ class StationReading:
         object.__setattr__(self, "v", v)
         std = np.full(6, np.nan) if self.v_std is None else np.asarray(self.v_std, np.float64)
         object.__setattr__(self, "v_std", std)
+
+
+# --- station detection ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StationCriteria:
+    """What makes a stretch of raw samples a static survey station.
+
+    A *candidate* sample has the pumps off (FLOW bit clear), sensor power good, no ADC
+    overflow and a shock peak below ``max_shock_g``. Within a run of candidates the tool is
+    *still* at a sample when, over the ``window_s`` centred on it, every accelerometer's
+    standard deviation is below ``accel_std_max_v`` and every magnetometer's below
+    ``mag_std_max_v``, and the tool turns slower than ``max_rotation_deg_s`` about its axis
+    (the angle of the X-Y magnetometer pair and of the A-B accelerometer pair, each where its
+    amplitude exceeds ``min_rotation_amplitude_v`` so that the angle means something). Each
+    still span, less ``trim_s`` at both ends (settling; symmetric so the mid-time stays put),
+    of at least ``min_duration_s`` and ``min_samples`` is one station. A gap of more than
+    ``max_gap_s`` without samples ends a run.
+
+    Defaults: 5 mg and 150 nT at the sheets' nominal scale factors (3 V/g, 8e-5 V/nT): far above
+    sensor noise, far below drilling vibration or any rotation.
+    """
+
+    require_pumps_off: bool = True
+    require_power_good: bool = True
+    max_shock_g: float = 5.0
+    window_s: float = 2.0
+    accel_std_max_v: float = 5e-3 * JA5M36.sf_nominal
+    mag_std_max_v: float = 150.0 * FLUXGATE.sf_nominal
+    max_rotation_deg_s: float = 0.5
+    min_rotation_amplitude_v: float = 0.1
+    trim_s: float = 2.0
+    min_duration_s: float = 15.0
+    min_samples: int = 10
+    max_gap_s: float = 5.0
+
+
+def candidates(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
+    """Samples that could belong to a station by their flags and shock alone."""
+    ok = samples.shock_g <= c.max_shock_g
+    if c.require_pumps_off:
+        ok &= (samples.status & FLOW) == 0
+    if c.require_power_good:
+        ok &= (samples.status & POWER_GOOD) != 0
+    overflow = 0
+    for bit in OVERFLOW_BITS.values():
+        overflow |= bit
+    ok &= (samples.status & overflow) == 0
+    return np.asarray(ok)
+
+
+def _window_std(
+    t: FloatArray, x: FloatArray, lo: NDArray[np.intp], hi: NDArray[np.intp]
+) -> FloatArray:
+    """Standard deviation of each column of ``x`` over the windows ``[lo, hi)`` (cumsums)."""
+    x = x - x.mean(axis=0)  # centred: keeps the cumulative sums well conditioned
+    s1 = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+    s2 = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x * x, axis=0)])
+    n = (hi - lo)[:, None].astype(np.float64)
+    mean = (s1[hi] - s1[lo]) / n
+    var = (s2[hi] - s2[lo]) / n - mean * mean
+    return np.asarray(np.sqrt(np.maximum(var, 0.0)), dtype=np.float64)
+
+
+def _rotation_ok(
+    t: FloatArray,
+    xy: FloatArray,
+    lo: NDArray[np.intp],
+    hi: NDArray[np.intp],
+    c: StationCriteria,
+) -> NDArray[np.bool_]:
+    """Turn rate about the tool axis from the angle of a sensor pair, where it is measurable."""
+    amplitude = np.hypot(xy[:, 0], xy[:, 1])
+    angle = np.degrees(np.unwrap(np.arctan2(xy[:, 1], xy[:, 0])))
+    span = t[hi - 1] - t[lo]
+    rate = np.abs(angle[hi - 1] - angle[lo]) / np.where(span > 0, span, np.inf)
+    measurable = np.minimum(amplitude[lo], amplitude[hi - 1]) >= c.min_rotation_amplitude_v
+    return np.asarray(~measurable | (rate <= c.max_rotation_deg_s))
+
+
+def still_mask(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
+    """Where, within one run of candidate samples, the tool is still (see StationCriteria)."""
+    t = samples.t_s
+    lo = np.searchsorted(t, t - 0.5 * c.window_s, side="left")
+    hi = np.searchsorted(t, t + 0.5 * c.window_s, side="right")
+    std = _window_std(t, samples.v, lo, hi)
+    ok = (std[:, :3].max(axis=1) <= c.accel_std_max_v) & (std[:, 3:].max(axis=1) <= c.mag_std_max_v)
+    ok &= _rotation_ok(t, samples.v[:, 3:5], lo, hi, c)
+    ok &= _rotation_ok(t, samples.v[:, 0:2], lo, hi, c)
+    return np.asarray(ok)
+
+
+def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """``[start, stop)`` of every run of True."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+
+
+def stations_in_run(
+    run: Samples, c: StationCriteria, stream: str = "", shock_max_g: float = 0.0
+) -> list[StationReading]:
+    """The stations of one complete run of candidate samples: its still spans, trimmed."""
+    out: list[StationReading] = []
+    if len(run) < c.min_samples:
+        return out
+    for a, b in _runs(still_mask(run, c)):
+        t = run.t_s[a:b]
+        keep = (t >= t[0] + c.trim_s) & (t <= t[-1] - c.trim_s)
+        if keep.sum() < c.min_samples:
+            continue
+        s = run.select(slice(a, b)).select(keep)
+        if s.t_s[-1] - s.t_s[0] < c.min_duration_s:
+            continue
+        out.append(
+            StationReading(
+                stream=stream,
+                t_start_s=float(s.t_s[0]),
+                t_end_s=float(s.t_s[-1]),
+                v=s.v.mean(axis=0),
+                temp_c=float(s.temp_c.mean()),
+                n_samples=len(s),
+                v_std=s.v.std(axis=0, ddof=1),
+                status=int(np.bitwise_or.reduce(s.status)),
+                shock_max_g=shock_max_g,
+                source="can",
+            )
+        )
+    return out
+
+
+class StationDetector:
+    """Station detection over a stream of sample blocks (live) or one array (batch).
+
+    ``feed`` returns the stations whose run of candidate samples ended in that block (a
+    station is known once the pumps come back on, as the tool itself knows it); ``flush``
+    closes the open run at the end of input. Samples of an open run are held until it ends, so
+    where the blocks are cut never changes a station. ``shock_max_g`` of a station is the
+    largest shock peak since the previous station's run ended.
+    """
+
+    def __init__(self, criteria: StationCriteria | None = None, stream: str = "") -> None:
+        self.criteria = criteria or StationCriteria()
+        self.stream = stream
+        self._run: list[Samples] = []
+        self._last_t: float | None = None
+        self._shock = 0.0
+
+    @property
+    def pending_s(self) -> float:
+        """How long the open run of quiet samples has lasted (0 when none is open)."""
+        if not self._run:
+            return 0.0
+        return float(self._run[-1].t_s[-1] - self._run[0].t_s[0])
+
+    def _close(self) -> list[StationReading]:
+        if not self._run:
+            return []
+        run = Samples.concatenate(self._run)
+        self._run = []
+        found = stations_in_run(run, self.criteria, self.stream, self._shock)
+        if found:
+            self._shock = 0.0
+        return found
+
+    def feed(self, samples: Samples) -> list[StationReading]:
+        n = len(samples)
+        if n == 0:
+            return []
+        out: list[StationReading] = []
+        t = samples.t_s
+        ok = candidates(samples, self.criteria)
+        prev = t[0] if self._last_t is None else self._last_t
+        gap = np.diff(t, prepend=prev) > self.criteria.max_gap_s
+        self._last_t = float(t[-1])
+        # pieces: runs of candidates, cut at gaps
+        edges = sorted(
+            {0, n, *np.flatnonzero(gap).tolist(), *(np.flatnonzero(np.diff(ok)) + 1).tolist()}
+        )
+        for a, b in itertools.pairwise(edges):
+            piece_shock = float(samples.shock_g[a:b].max())
+            if gap[a]:
+                out += self._close()
+            if ok[a]:
+                self._run.append(samples.select(slice(a, b)))
+                self._shock = max(self._shock, piece_shock)
+            else:
+                out += self._close()
+                self._shock = max(self._shock, piece_shock)
+        return out
+
+    def flush(self) -> list[StationReading]:
+        return self._close()
+
+
+def detect_stations(
+    samples: Samples, criteria: StationCriteria | None = None, stream: str = ""
+) -> list[StationReading]:
+    """Every station of a whole recording's samples (batch form of StationDetector)."""
+    det = StationDetector(criteria, stream)
+    return det.feed(samples) + det.flush()

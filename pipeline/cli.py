@@ -15,7 +15,7 @@ from types import ModuleType
 from estimators.errors import MwdError
 from pipeline import __version__
 
-COMMANDS = ("simulate", "survey", "reference")
+COMMANDS = ("simulate", "survey", "reference", "replay", "recover", "record")
 
 
 def _modules() -> list[ModuleType]:

@@ -12,13 +12,25 @@ A source spec is ``SCHEME:REST`` (cli.md): ``can:INTERFACE:CHANNEL``, ``zenoh:EN
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import ClassVar, Self
 
+import numpy as np
+from numpy.typing import NDArray
+
 from estimators.errors import TransportError
+
+# CAN identifier flags in ``RawFrame.can_id`` / ``FrameBlock.can_id``, as Linux SocketCAN puts
+# them in ``can_id``: a frame that is not a standard data frame can never match an 11-bit id.
+CAN_EFF_FLAG = 0x80000000  # 29-bit extended identifier
+CAN_RTR_FLAG = 0x40000000  # remote transmission request
+CAN_ERR_FLAG = 0x20000000  # error frame
+CAN_ID_MASK = 0x1FFFFFFF
+# FrameBlock.flags bits: what SocketCAN keeps outside the id
+FLAG_FD, FLAG_BRS, FLAG_ESI, FLAG_TX = 1, 2, 4, 8
 
 
 @dataclass(frozen=True)
@@ -39,6 +51,119 @@ class RawFrame:
     data: bytes
     can_id: int = -1
     stream: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class FrameBlock:
+    """A block of CAN frames of one stream, column-wise: what the fast paths move.
+
+    Reading a log, replaying an MCAP file or draining a live bus yields blocks of thousands of
+    frames, so that decoding is a few numpy operations per block instead of Python per frame.
+    A block is exactly equivalent to ``frames()``; ``from_frames`` is its inverse.
+
+    Attributes
+    ----------
+    t_s : (N,) float64 receive times on the source's clock
+    can_id : (N,) uint32 arbitration ids with the ``CAN_*_FLAG`` bits
+    dlc : (N,) uint8 payload lengths in bytes (0..64)
+    data : (N, W) uint8 payloads, zero-padded to W >= 8 bytes
+    flags : (N,) uint8 ``FLAG_FD | FLAG_BRS | FLAG_ESI | FLAG_TX``
+    stream : which tool (bus channel), as ``RawFrame.stream``
+    channel : the frame channel, ``"can"``
+    index : (N,) int64 position of each frame in the source (line number of a log), or None
+    """
+
+    t_s: NDArray[np.float64]
+    can_id: NDArray[np.uint32]
+    dlc: NDArray[np.uint8]
+    data: NDArray[np.uint8]
+    flags: NDArray[np.uint8]
+    stream: str = ""
+    channel: str = "can"
+    index: NDArray[np.int64] | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.t_s)
+        if not (len(self.can_id) == len(self.dlc) == len(self.flags) == self.data.shape[0] == n):
+            raise ValueError("FrameBlock columns disagree in length")
+        if self.data.ndim != 2 or self.data.shape[1] < 8:
+            raise ValueError("FrameBlock.data must be (N, W) with W >= 8")
+        if self.index is not None and len(self.index) != n:
+            raise ValueError("FrameBlock.index disagrees in length")
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @property
+    def t_first_s(self) -> float:
+        return float(self.t_s[0])
+
+    def frames(self) -> list[RawFrame]:
+        """The block as ``RawFrame`` objects (the slow path; flags other than the id's are lost)."""
+        return [
+            RawFrame(float(t), self.channel, bytes(d[:n]), int(i), self.stream)
+            for t, i, n, d in zip(self.t_s, self.can_id, self.dlc, self.data, strict=True)
+        ]
+
+    def select(self, keep: NDArray[np.bool_] | NDArray[np.intp] | slice) -> FrameBlock:
+        return FrameBlock(
+            self.t_s[keep],
+            self.can_id[keep],
+            self.dlc[keep],
+            self.data[keep],
+            self.flags[keep],
+            self.stream,
+            self.channel,
+            None if self.index is None else self.index[keep],
+        )
+
+    @classmethod
+    def from_frames(cls, frames: Sequence[RawFrame]) -> FrameBlock:
+        """One block from frames of one (channel, stream); the first frame names both."""
+        n = len(frames)
+        width = max([8, *(len(f.data) for f in frames)])
+        data = np.zeros((n, width), dtype=np.uint8)
+        for k, f in enumerate(frames):
+            data[k, : len(f.data)] = np.frombuffer(f.data, dtype=np.uint8)
+        return cls(
+            np.array([f.t_s for f in frames], dtype=np.float64),
+            np.array([f.can_id & 0xFFFFFFFF for f in frames], dtype=np.uint32),
+            np.array([len(f.data) for f in frames], dtype=np.uint8),
+            data,
+            np.zeros(n, dtype=np.uint8),
+            frames[0].stream if frames else "",
+            frames[0].channel if frames else "can",
+        )
+
+    @classmethod
+    def concatenate(cls, blocks: Sequence[FrameBlock]) -> FrameBlock:
+        """Blocks of one stream joined end to end (payload width: the widest)."""
+        width = max(b.data.shape[1] for b in blocks)
+        data = np.concatenate(
+            [np.pad(b.data, ((0, 0), (0, width - b.data.shape[1]))) for b in blocks]
+        )
+        index = (
+            None
+            if any(b.index is None for b in blocks)
+            else np.concatenate([b.index for b in blocks if b.index is not None])
+        )
+        return cls(
+            np.concatenate([b.t_s for b in blocks]),
+            np.concatenate([b.can_id for b in blocks]),
+            np.concatenate([b.dlc for b in blocks]),
+            data,
+            np.concatenate([b.flags for b in blocks]),
+            blocks[0].stream,
+            blocks[0].channel,
+            index,
+        )
+
+
+Item = RawFrame | FrameBlock  # what a batch from a transport holds, in arrival order
+
+
+def item_time(item: Item) -> float:
+    return item.t_s if isinstance(item, RawFrame) else float(item.t_s[0])
 
 
 class Transport(ABC):
@@ -63,6 +188,25 @@ class Transport(ABC):
 
     def send(self, frame: RawFrame) -> None:
         raise TransportError(f"the {self.scheme or type(self).__name__} transport cannot send")
+
+    def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
+        """Whatever has arrived, up to about ``max_frames``: the runtime's fast path.
+
+        Waits up to ``timeout_s`` for the first frame, then takes what is ready without waiting.
+        Transports that read in bulk (logs, MCAP, a busy bus) override this to return
+        ``FrameBlock`` objects; items keep their arrival order. Empty: nothing arrived (or the
+        input ended: see ``at_end``).
+        """
+        first = self.receive(timeout_s)
+        if first is None:
+            return []
+        out: list[Item] = [first]
+        while len(out) < max_frames:
+            frame = self.receive(0.0)
+            if frame is None:
+                break
+            out.append(frame)
+        return out
 
     def __enter__(self) -> Self:
         self.open()

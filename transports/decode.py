@@ -7,9 +7,9 @@ on bad frames: it counts them in ``Decoded.problems`` (the raw frames are alread
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 from estimators.samples import Samples
 from estimators.stations import StationReading
@@ -26,14 +26,35 @@ class FrameProblem:
     index: int = -1  # position in the source (frame number, line), -1 if not known
 
 
+@dataclass(frozen=True)
+class Event:
+    """Something worth a line in the log and a message on the events channel.
+
+    ``kind``: ``"tool"`` (identity seen or changed), ``"rate"`` (sample rate changed),
+    ``"station"``, ``"survey"``, ``"warning"``, ``"problems"`` ... ``data`` is JSON-able.
+    """
+
+    t_s: float
+    kind: str
+    text: str
+    stream: str = ""
+    data: Mapping[str, Any] = field(default_factory=dict)
+
+
 @dataclass
 class Decoded:
-    """What one block of frames decoded into."""
+    """What one block of frames decoded into.
+
+    ``counters`` are the counts of this block only (the runtime adds them up); ``problems``
+    may be capped by the decoder (the counters never are); ``events`` report what changed
+    (tool identity, sample rate). Times are on the source's clock, as the frames' ``t_s``.
+    """
 
     samples: Samples = field(default_factory=Samples.empty)
     stations: list[StationReading] = field(default_factory=list)
     problems: list[FrameProblem] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
 
 
 class Decoder(Protocol):
@@ -58,7 +79,16 @@ def register_decoder(channel_prefix: str) -> Callable[[DecoderFactory], DecoderF
     return deco
 
 
+def decoder_key(channel: str) -> str | None:
+    """The registered prefix that decodes ``channel`` (longest wins), or None.
+
+    The runtime keeps one decoder per (key, stream): all channels of one prefix and one tool
+    (``mudpulse/survey``, ``mudpulse/shock`` ...) share a decoder.
+    """
+    return max((p for p in _DECODERS if channel.startswith(p)), key=len, default=None)
+
+
 def decoder_for(channel: str, stream: str) -> Decoder | None:
     """A new decoder for a channel (longest registered prefix wins), or None if none fits."""
-    best = max((p for p in _DECODERS if channel.startswith(p)), key=len, default=None)
+    best = decoder_key(channel)
     return None if best is None else _DECODERS[best](stream)

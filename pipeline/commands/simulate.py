@@ -11,6 +11,7 @@ from pipeline.benchcsv import write_columns
 from pipeline.calfile import save_calibration
 from pipeline.messages import info
 from pipeline.sim import FAULT_KINDS, FaultSpec, ImpactSpec, Scenario, simulate_run, simulate_stand
+from pipeline.sim.can_outputs import send_run
 from pipeline.sim.outputs import DEFAULT_OUTPUTS, WRITERS, write_outputs
 from pipeline.sim.run import scenario_reference
 from pipeline.sim.scenario import FaultKind
@@ -36,6 +37,12 @@ def register(sub: Any) -> argparse.ArgumentParser:
     r.add_argument("--stations", type=int, default=48, help="number of survey stations")
     r.add_argument("--no-drift", action="store_true", help="hold every coefficient constant")
     r.add_argument(
+        "--station-s", type=float, default=Scenario.station_s, metavar="S", help="static dwell"
+    )
+    r.add_argument(
+        "--drill-s", type=float, default=Scenario.drill_s, metavar="S", help="drilling stretch"
+    )
+    r.add_argument(
         "--impact-after",
         type=int,
         action="append",
@@ -54,6 +61,19 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "--outputs",
         default=",".join(DEFAULT_OUTPUTS),
         help=f"comma-separated, of: {', '.join(sorted(WRITERS))}",
+    )
+    r.add_argument(
+        "--send",
+        metavar="SRC",
+        help="also play the run's CAN frames onto a live bus, e.g. can:slcan:/dev/pts/3 or "
+        "can:virtual:bench",
+    )
+    r.add_argument(
+        "--speed",
+        type=float,
+        default=0.0,
+        metavar="X",
+        help="with --send: X times real time (default 0: as fast as the bus takes them)",
     )
     s = p.add_argument_group("stand")
     s.add_argument("--tilts", default="0,45,90,135", help="stand tilts, deg")
@@ -96,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         serial=args.serial,
         n_stations=args.stations,
+        station_s=args.station_s,
+        drill_s=args.drill_s,
         impacts=tuple(ImpactSpec(k, peak_g=args.impact_peak) for k in args.impact_after),
         fault=parse_fault(args.fault) if args.fault else None,
     )
@@ -109,6 +131,9 @@ def run(args: argparse.Namespace) -> int:
         f"{result.samples.t_s[-1]:.0f} s; wrote " + ", ".join(str(w) for w in written),
         args.quiet,
     )
+    if args.send:
+        sent = send_run(result, args.send, args.speed)
+        info("simulate", f"sent {sent} frames on {args.send}", args.quiet)
     return 0
 
 

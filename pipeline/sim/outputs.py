@@ -87,3 +87,6 @@ def write_outputs(
     for name in names:
         written += WRITERS[name](run, folder)
     return written
+
+
+# writers of the transports (CAN logs, MCAP): imported here so that they register

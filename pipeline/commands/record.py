@@ -1,0 +1,93 @@
+"""`pipeline record`: record a live source to MCAP (raw first), surveying it on the way."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from estimators.reference import Tolerances
+from estimators.stations import StationCriteria
+from pipeline.calfile import load_calibration
+from pipeline.messages import info, warn
+from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink, TerminalSink
+from pipeline.runtime.report import count_text
+from pipeline.runtime.sinks import Sink
+from pipeline.runtime.stages import StageFactory, StationDetection, default_stages
+from transports.base import open_transport
+
+BAD_INPUT = 2
+COMMAND = "record"
+
+
+def register(sub: Any) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "record",
+        help="record a live source (CAN bus ...) to MCAP, surveying it with --cal",
+        description="Record a live source to MCAP: every raw frame first, as it arrives, then "
+        "samples, stations and (with --cal) surveys beside it. The file is flushed every "
+        "--flush-s seconds, so a crash loses at most that much. Stops on Ctrl-C, after "
+        "--duration, or after --idle-timeout seconds without frames.",
+    )
+    p.add_argument("source", metavar="SRC", help="can:INTERFACE:CHANNEL (cli.md), memory:NAME ...")
+    p.add_argument("-o", "--out", required=True, type=Path, metavar="OUT.mcap")
+    p.add_argument("--cal", type=Path, metavar="CAL.json", help="survey the stations with it")
+    p.add_argument("--surveys", metavar="OUT.csv", help="survey rows, as they come (needs --cal)")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--idle-timeout", type=float, metavar="S", help="stop after S s without frames")
+    p.add_argument("--flush-s", type=float, default=2.0, metavar="S")
+    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
+    p.add_argument("--quiet", action="store_true")
+    add_reference_args(p)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    ref = reference_from_args(args)
+    cal = load_calibration(args.cal) if args.cal else None
+    if cal is not None:
+        cal.require("accel", str(args.cal))
+    if args.surveys and cal is None:
+        warn(COMMAND, "--surveys needs --cal: no surveys will be written")
+    stages: list[StageFactory] = default_stages() if cal is not None else [StationDetection]
+    source = open_transport(args.source)
+    ctx = RunContext(
+        calibration=cal,
+        reference=ref,
+        tolerances=Tolerances(),
+        min_inc_deg=args.min_inc,
+        station_criteria=StationCriteria(),
+        source=args.source,
+        command="pipeline record",
+        live=True,
+    )
+    mcap = McapSink(args.out, flush_interval_s=args.flush_s)
+    sinks: list[Sink] = [mcap]
+    if args.surveys and cal is not None:
+        sinks.append(SurveyCsvSink(args.surveys))
+    sinks.append(TerminalSink(prefix=f"pipeline {COMMAND}", quiet=args.quiet))
+    stop = threading.Event()
+
+    def on_term(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_term)
+    info(COMMAND, f"listening on {args.source}, recording to {args.out}")
+    runtime = Runtime(ctx, stages=stages, sinks=sinks, taps=[mcap])
+    with source:
+        summary = runtime.run(
+            source, stop, idle_timeout_s=args.idle_timeout, duration_s=args.duration
+        )
+    counts = count_text(summary)
+    if counts:
+        warn(COMMAND, f"{args.source}: {counts}")
+    info(
+        COMMAND,
+        f"{summary.frames} frames, {summary.counter('samples')} samples, "
+        f"{len(summary.surveys)} surveys recorded to {args.out}",
+    )
+    return 0

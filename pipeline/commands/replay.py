@@ -1,0 +1,157 @@
+"""`pipeline replay`: a recording (MCAP, or a CAN log in any format python-can reads) through
+the same processing as a live run: stations, bench surveys, QC, optionally re-recorded."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from estimators.errors import InputError, RecordingError
+from estimators.reference import Tolerances
+from estimators.stations import StationCriteria
+from pipeline.calfile import load_calibration
+from pipeline.messages import info, warn
+from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink, TerminalSink
+from pipeline.runtime.report import bad_input, count_text, examples
+from pipeline.runtime.sinks import Sink
+from transports.base import open_transport
+from transports.can_logs import TEXT_FORMATS, CanLogTransport
+
+BAD_INPUT = 2
+COMMAND = "replay"
+
+
+def register(sub: Any) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "replay",
+        help="replay a recording (MCAP or CAN log) through the pipeline",
+        description="Replay a recording through the same processing as a live run: decode the "
+        "raw frames, find the static survey stations, survey them with the calibration, QC "
+        "them. RECORDING is an MCAP file the pipeline recorded, or a CAN log in any format "
+        "python-can reads (.log candump, .asc, .blf, .trc, .csv; also .gz). Bad input (garbage "
+        "lines, unknown ids, wrong DLC, a cut file) is counted and reported; the good part is "
+        "replayed and the exit code is 2.",
+    )
+    p.add_argument("recording", type=Path, metavar="RECORDING")
+    p.add_argument("--cal", required=True, type=Path, metavar="CAL.json")
+    p.add_argument(
+        "--surveys", metavar="OUT.csv", help="survey rows (bench-csv.md columns); '-' for stdout"
+    )
+    p.add_argument(
+        "--record",
+        type=Path,
+        metavar="OUT.mcap",
+        help="record the replay: raw frames and derived channels",
+    )
+    p.add_argument(
+        "--rrd",
+        type=Path,
+        metavar="OUT.rrd",
+        help="rerun recording: not available yet (it comes with the rerun sink of "
+        "`pipeline monitor`); --record OUT.mcap opens in Foxglove meanwhile",
+    )
+    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
+    p.add_argument("--tol-gl", type=float, default=Tolerances.gl_g, metavar="G")
+    p.add_argument("--tol-hl", type=float, default=Tolerances.hl_nt, metavar="NT")
+    p.add_argument("--tol-dip", type=float, default=Tolerances.dip_deg, metavar="DEG")
+    p.add_argument(
+        "--min-station-s",
+        type=float,
+        default=StationCriteria.min_duration_s,
+        metavar="S",
+        help="shortest static window surveyed as a station",
+    )
+    p.add_argument("--quiet", action="store_true", help="no line per survey")
+    add_reference_args(p)
+    return p
+
+
+def check_recording(path: Path) -> None:
+    text = str(path)
+    if ":" in text.split("/", maxsplit=1)[0] and not path.exists():
+        raise InputError(
+            f"{text!r} is a live source, not a recording: `pipeline record` takes live sources"
+        )
+    if not path.exists():
+        raise RecordingError("no such file", where=text)
+    if path.is_dir():
+        raise RecordingError("a folder, not a recording", where=text)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.rrd is not None:
+        raise InputError(
+            "--rrd is not available yet: the rerun sink comes with `pipeline monitor`; "
+            "use --record OUT.mcap (Foxglove opens it)"
+        )
+    ref = reference_from_args(args)
+    cal = load_calibration(args.cal)
+    cal.require("accel", str(args.cal))
+    check_recording(args.recording)
+    if not ref.has_field:
+        warn(
+            COMMAND,
+            "no field reference (--ref-field and --ref-dip, or --site and --date): "
+            "hl and dip not checked",
+        )
+    if cal.mag is None:
+        warn(COMMAND, f"{args.cal}: no 'mag' section: azimuth, H_L and dip not computed")
+    source = open_transport(str(args.recording))
+    ctx = RunContext(
+        calibration=cal,
+        reference=ref,
+        tolerances=Tolerances(args.tol_gl, args.tol_hl, args.tol_dip),
+        min_inc_deg=args.min_inc,
+        station_criteria=StationCriteria(min_duration_s=args.min_station_s),
+        source=str(args.recording),
+        command="pipeline replay",
+    )
+    sinks: list[Sink] = []
+    taps = []
+    if args.record is not None:
+        if args.record.resolve() == args.recording.resolve():
+            raise InputError(
+                "--record would overwrite the recording being replayed", where=str(args.record)
+            )
+        mcap = McapSink(args.record, flush_interval_s=None)
+        sinks.append(mcap)
+        taps.append(mcap)
+    if args.surveys:
+        sinks.append(SurveyCsvSink(args.surveys))
+    sinks.append(TerminalSink(prefix=f"pipeline {COMMAND}", quiet=args.quiet))
+    runtime = Runtime(ctx, sinks=sinks, taps=taps)
+    with source:
+        summary = runtime.run(source)
+    return report(args, summary, source)
+
+
+def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
+    where = str(args.recording)
+    line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
+    for line in examples(summary, where, line_numbers):
+        warn(COMMAND, line)
+    counts = count_text(summary)
+    if counts:
+        warn(COMMAND, f"{where}: {counts}; the good frames were replayed")
+    samples = summary.counter("samples")
+    surveys = list(summary.surveys.values())
+    failed = sum(s.qc != "pass" for s in surveys)
+    wrote = []
+    if args.surveys and args.surveys != "-":
+        wrote.append(f"surveys to {args.surveys}")
+    if args.record is not None:
+        wrote.append(f"recording to {args.record}")
+    info(
+        COMMAND,
+        f"{summary.frames} frames, {samples} samples, {len(surveys)} surveys "
+        f"({failed} fail QC) from {where} in {summary.wall_s:.1f} s"
+        + (f"; wrote {' and '.join(wrote)}" if wrote else ""),
+    )
+    if summary.frames == 0:
+        raise RecordingError("no frames: nothing to replay", where=where)
+    if samples == 0:
+        warn(COMMAND, f"{where}: no samples decoded (is this the tool's bus?)")
+        return BAD_INPUT
+    return BAD_INPUT if bad_input(summary) else 0

@@ -1,0 +1,266 @@
+"""The runtime: one code path for a live run and a replay.
+
+    source transport --> raw taps (MCAP: recorded first, before anything can reject a frame)
+                     --> decoder per (decoder key, stream)   [transports.decode registry]
+                     --> stages per stream                   [stations, survey, qc, ...]
+                     --> sinks                               [MCAP derived, CSV, terminal ...]
+
+A live monitor and a replay differ only in their source (a bus that never ends, a file that
+does) and their sinks. ``Runtime.feed`` is the push form (tests, embedding); ``Runtime.run``
+pulls from a transport until it ends, a stop event is set, Ctrl-C, an idle timeout or a
+duration. Every stream (tool) gets its own decoders and its own chain of stages; sinks see all
+streams.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Iterable, Sequence
+
+from estimators.samples import Samples
+from pipeline.runtime.model import RunContext, RunSummary, StreamBatch, StreamState
+from pipeline.runtime.sinks import RawTap, Sink
+from pipeline.runtime.stages import Stage, StageFactory, default_stages
+from transports.base import FrameBlock, Item, RawFrame, Transport, item_time
+from transports.decode import Decoded, Decoder, decoder_for, decoder_key
+
+MAX_PROBLEMS_KEPT = 1000  # per run, in the summary (counters are never capped)
+
+
+def coalesce(items: Iterable[Item]) -> list[Item]:
+    """Consecutive CAN ``RawFrame`` objects of one stream joined into ``FrameBlock`` objects,
+    so that recording and decoding see blocks whatever the source delivered."""
+    out: list[Item] = []
+    run: list[RawFrame] = []
+    for item in items:
+        if isinstance(item, RawFrame) and item.channel == "can":
+            if run and run[-1].stream != item.stream:
+                out.append(FrameBlock.from_frames(run))
+                run = []
+            run.append(item)
+            continue
+        if run:
+            out.append(FrameBlock.from_frames(run))
+            run = []
+        out.append(item)
+    if run:
+        out.append(FrameBlock.from_frames(run))
+    return out
+
+
+class Runtime:
+    """Wires a source through decoders and per-stream stages into sinks."""
+
+    def __init__(
+        self,
+        ctx: RunContext,
+        stages: Sequence[StageFactory] | None = None,
+        sinks: Sequence[Sink] = (),
+        taps: Sequence[RawTap] = (),
+    ) -> None:
+        self.ctx = ctx
+        self.stages = list(default_stages() if stages is None else stages)
+        self.sinks = list(sinks)
+        self.taps = list(taps)
+        self.summary = RunSummary()
+        self._decoders: dict[tuple[str, str], Decoder] = {}
+        self._chains: dict[str, list[Stage]] = {}
+        self._started = False
+        self._finished = False
+        self._t_wall = 0.0
+        columns: list[str] = []
+        for f in self.stages:
+            columns += [c for c in getattr(f, "extra_columns", ()) if c not in columns]
+        ctx.options.setdefault("survey_columns", tuple(columns))
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def start(self) -> None:
+        if not self._started:
+            self._started = True
+            self._t_wall = time.perf_counter()
+            for sink in self.sinks:
+                sink.open(self.ctx)
+
+    def finish(self) -> RunSummary:
+        """End of input: decoders flushed, stages finished, sinks closed. Idempotent."""
+        if self._finished:
+            return self.summary
+        self.start()
+        self._finished = True
+        try:
+            for (_, stream), dec in list(self._decoders.items()):
+                self._dispatch(stream, dec.flush())
+            for stream, chain in self._chains.items():
+                batch = StreamBatch(stream, final=True)
+                for stage in chain:
+                    stage.finish(batch)
+                self._deliver(batch)
+        finally:
+            self.summary.wall_s = time.perf_counter() - self._t_wall
+            self.summary.t0_s = self.ctx.t0_s
+            for sink in self.sinks:
+                sink.close(self.summary)
+        return self.summary
+
+    # --- push ------------------------------------------------------------------------------
+    def feed(self, items: Sequence[Item]) -> None:
+        """One batch of raw items from a source, in arrival order."""
+        self.start()
+        batch = coalesce(items)
+        if not batch:
+            return
+        if self.ctx.t0_s is None:
+            self.ctx.t0_s = item_time(batch[0])
+        for tap in self.taps:
+            tap.record(batch)
+        self.summary.items += len(batch)
+        group: list[RawFrame] = []
+        group_key: tuple[str, str] | None = None
+        for item in batch:
+            if isinstance(item, FrameBlock):
+                self.summary.frames += len(item)
+                self.summary.t_last_s = float(item.t_s[-1])
+                if group:
+                    self._decode_frames(group_key, group)
+                    group, group_key = [], None
+                self._decode_block(item)
+                continue
+            self.summary.frames += 1
+            self.summary.t_last_s = item.t_s
+            key = (decoder_key(item.channel) or f"?{item.channel}", item.stream)
+            if group and key != group_key:
+                self._decode_frames(group_key, group)
+                group = []
+            group.append(item)
+            group_key = key
+        if group:
+            self._decode_frames(group_key, group)
+
+    def _decoder(self, key: tuple[str, str], channel: str) -> Decoder | None:
+        dec = self._decoders.get(key)
+        if dec is None and not key[0].startswith("?"):
+            dec = decoder_for(channel, key[1])
+            if dec is not None:
+                self._decoders[key] = dec
+        return dec
+
+    def _no_decoder(self, stream: str, channel: str, n: int) -> None:
+        state = self._state(stream)
+        state.counters[f"no_decoder[{channel}]"] += n
+
+    def _decode_block(self, block: FrameBlock) -> None:
+        key = (decoder_key(block.channel) or f"?{block.channel}", block.stream)
+        dec = self._decoder(key, block.channel)
+        if dec is None:
+            self._no_decoder(block.stream, block.channel, len(block))
+            return
+        fast = getattr(dec, "decode_block", None)
+        decoded = fast(block) if fast is not None else dec.decode(block.frames())
+        self._dispatch(block.stream, decoded)
+
+    def _decode_frames(self, key: tuple[str, str] | None, frames: list[RawFrame]) -> None:
+        assert key is not None
+        dec = self._decoder(key, frames[0].channel)
+        if dec is None:
+            self._no_decoder(frames[0].stream, frames[0].channel, len(frames))
+            return
+        self._dispatch(frames[0].stream, dec.decode(frames))
+
+    # --- per stream ------------------------------------------------------------------------
+    def _state(self, stream: str) -> StreamState:
+        state = self.summary.streams.get(stream)
+        if state is None:
+            state = self.summary.streams[stream] = StreamState(stream)
+        return state
+
+    def _chain(self, stream: str) -> list[Stage]:
+        chain = self._chains.get(stream)
+        if chain is None:
+            state = self._state(stream)
+            chain = self._chains[stream] = [f(self.ctx, state) for f in self.stages]
+        return chain
+
+    def _dispatch(self, stream: str, decoded: Decoded) -> None:
+        """A decoder's output, on the recording's time base, through the stream's stages."""
+        t0 = self.ctx.t0_s or 0.0
+        s = decoded.samples
+        samples = (
+            Samples(s.t_s - t0, s.v, s.temp_c, s.shock_g, s.status) if len(s) else Samples.empty()
+        )
+        batch = StreamBatch(
+            stream,
+            samples,
+            [
+                dataclasses.replace(st, t_start_s=st.t_start_s - t0, t_end_s=st.t_end_s - t0)
+                for st in decoded.stations
+            ],
+            [],
+            [dataclasses.replace(e, t_s=e.t_s - t0) for e in decoded.events],
+            [dataclasses.replace(p, t_s=p.t_s - t0) for p in decoded.problems],
+            dict(decoded.counters),
+        )
+        state = self._state(stream)
+        state.counters.update(decoded.counters)
+        for e in batch.events:
+            if e.kind in ("tool", "rate"):
+                state.tool = dict(e.data)
+        for stage in self._chain(stream):
+            stage.process(batch)
+        self._deliver(batch)
+
+    def _deliver(self, batch: StreamBatch) -> None:
+        room = MAX_PROBLEMS_KEPT - len(self.summary.problems)
+        if room > 0:
+            self.summary.problems += [(batch.stream, p) for p in batch.problems[:room]]
+        for sv in batch.surveys:
+            self.summary.surveys[sv.key] = sv
+        self.summary.events += [e for e in batch.events if e.kind != "survey"]
+        for sink in self.sinks:
+            sink.write(batch)
+
+    # --- pull ------------------------------------------------------------------------------
+    def run(
+        self,
+        source: Transport,
+        stop: threading.Event | None = None,
+        *,
+        max_frames: int = 16384,
+        poll_s: float = 0.2,
+        idle_timeout_s: float | None = None,
+        duration_s: float | None = None,
+    ) -> RunSummary:
+        """Pull from ``source`` until it ends (or stop / Ctrl-C / idle / duration), then finish.
+
+        ``idle_timeout_s`` ends a live run that has been quiet that long after its first frame.
+        Sinks are closed whatever happens, so a recording is always left readable.
+        """
+        self.start()
+        t_start = time.monotonic()
+        last_data = t_start
+        try:
+            while not (stop is not None and stop.is_set()):
+                items = source.receive_batch(max_frames, poll_s)
+                now = time.monotonic()
+                if items:
+                    last_data = now
+                    self.feed(items)
+                elif source.at_end:
+                    break
+                else:
+                    for sink in self.sinks:
+                        sink.tick()
+                    if (
+                        idle_timeout_s is not None
+                        and self.summary.frames
+                        and now - last_data > idle_timeout_s
+                    ):
+                        break
+                if duration_s is not None and now - t_start >= duration_s:
+                    break
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.finish()
+        return self.summary
