@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import cantools
 import numpy as np
@@ -21,7 +22,7 @@ def test_packaged_dbc_is_the_spec() -> None:
 
 def _check_against_cantools(path: Path, n: int = 400) -> None:
     ours = CanDatabase.load(path)
-    theirs = cantools.database.load_file(str(path))
+    theirs: Any = cantools.database.load_file(str(path))
     rng = np.random.default_rng(7)
     for name, m in ours.messages.items():
         ref_msg = theirs.get_message_by_name(name)
@@ -31,7 +32,9 @@ def _check_against_cantools(path: Path, n: int = 400) -> None:
         raw, in_range = m.raw_matrix(le, be)
         phys = m.physical_matrix(raw)
         for i in range(n):
-            ref = ref_msg.decode(bytes(data[i, : m.length]), scaling=True, decode_choices=False)
+            ref: Any = ref_msg.decode(
+                bytes(data[i, : m.length]), scaling=True, decode_choices=False
+            )
             for j, s in enumerate(m.signals):
                 assert phys[j, i] == pytest.approx(ref[s.name], abs=1e-9, rel=1e-12), (name, s.name)
                 lo, hi = (

@@ -170,6 +170,7 @@ class Transport(ABC):
     """A source of raw frames (and, where the medium allows, a sink: ``send``)."""
 
     scheme: ClassVar[str] = ""
+    _deferred_error: TransportError | None = None
 
     def open(self) -> None:  # noqa: B027 - optional hook, most transports open in __init__
         """Acquire the medium (bus, session, file). Idempotent."""
@@ -197,12 +198,20 @@ class Transport(ABC):
         ``FrameBlock`` objects; items keep their arrival order. Empty: nothing arrived (or the
         input ended: see ``at_end``).
         """
+        deferred: TransportError | None = getattr(self, "_deferred_error", None)
+        if deferred is not None:
+            self._deferred_error = None
+            raise deferred
         first = self.receive(timeout_s)
         if first is None:
             return []
         out: list[Item] = [first]
         while len(out) < max_frames:
-            frame = self.receive(0.0)
+            try:
+                frame = self.receive(0.0)
+            except TransportError as exc:  # hand over what arrived, fail on the next call
+                self._deferred_error = exc
+                break
             if frame is None:
                 break
             out.append(frame)

@@ -203,8 +203,25 @@ def _python_can_items(path: Path, fmt: str, block_frames: int) -> Iterator[Item]
                 source: Any = path
                 if path.suffix.lower() == ".gz":
                     source = stack.enter_context(gzip.open(path, "rb"))
-                for msg in reader_cls(source):
+                reader = reader_cls(source)
+                for msg in reader:
                     yield from add(msg, count + 1)
+                # BLF says in its header how big it is and how many frames it holds
+                expected_size = getattr(reader, "file_size", None)
+                actual = path.stat().st_size
+                if (
+                    isinstance(expected_size, int)
+                    and path.suffix.lower() != ".gz"
+                    and actual < expected_size
+                ):
+                    yield problem_frame(
+                        last_t,
+                        where,
+                        "truncated",
+                        f"the file has {actual} of its {expected_size} bytes: read {count} "
+                        f"frames of {getattr(reader, 'object_count', '?')}",
+                        offset=actual,
+                    )
         except ImportError as exc:
             raise RecordingError(
                 f"reading {fmt} logs needs an extra package: {exc}", where=where

@@ -45,7 +45,11 @@ class Stage(ABC):
         """Read what earlier stages put in ``batch``, add or correct what this stage knows."""
 
     def finish(self, batch: StreamBatch) -> None:
-        """End of input (``batch.final``): flush held-back data; by default, ``process``."""
+        """End of input (``batch.final``): flush held-back data; by default, ``process``.
+
+        The final batch may carry what earlier stages flushed (the last station, its survey):
+        a stage that overrides ``finish`` processes the batch too.
+        """
         self.process(batch)
 
 

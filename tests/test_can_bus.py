@@ -1,0 +1,111 @@
+"""A live python-can bus as a source: spec forms, python-can's own configuration, blocks."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from estimators.errors import TransportError
+from pipeline.runtime import CollectSink, RunContext, Runtime
+from pipeline.sim import Scenario, simulate_run
+from pipeline.sim.can_outputs import run_frames
+from transports.base import FrameBlock, RawFrame, open_transport
+from transports.can_bus import CanBusTransport, parse_can_spec
+from transports.memory import MemoryTransport
+
+
+def test_spec_forms() -> None:
+    assert parse_can_spec("socketcan:can0") == ("socketcan", "can0", {})
+    assert parse_can_spec("slcan:/dev/ttyACM0?bitrate=500000&sleep_after_open=0.5") == (
+        "slcan",
+        "/dev/ttyACM0",
+        {"bitrate": 500000, "sleep_after_open": 0.5},
+    )
+    assert parse_can_spec("slcan:socket://host:2000") == ("slcan", "socket://host:2000", {})
+    assert parse_can_spec("") == (None, None, {})
+    assert parse_can_spec("default?context=rig") == (None, None, {"context": "rig"})
+    with pytest.raises(TransportError, match="KEY=VALUE"):
+        parse_can_spec("virtual:x?oops")
+
+
+def test_bad_interface_is_a_clear_error() -> None:
+    with pytest.raises(TransportError, match="can:nosuchthing:x: cannot open the bus"):
+        open_transport("can:nosuchthing:x")
+
+
+def _drain(t: CanBusTransport, n: int) -> list[FrameBlock]:
+    got: list[FrameBlock] = []
+    while sum(len(b) for b in got) < n:
+        items = t.receive_batch(timeout_s=1.0)
+        assert items, "the bus went quiet"
+        got += [i for i in items if isinstance(i, FrameBlock)]
+    return got
+
+
+def test_virtual_bus_delivers_blocks_in_order() -> None:
+    with (
+        open_transport("can:virtual:t-order?batch_s=0.05") as rx,
+        open_transport("can:virtual:t-order") as tx,
+    ):
+        assert isinstance(rx, CanBusTransport)
+        frames = [
+            RawFrame(float(i), "can", bytes([i % 256] * 8), 0x110 + i % 3) for i in range(500)
+        ]
+        for f in frames:
+            tx.send(f)
+        got = FrameBlock.concatenate(_drain(rx, 500))
+    assert got.stream == "t-order"  # python-can's virtual bus names its channel
+    assert [int(i) for i in got.can_id] == [f.can_id for f in frames]
+    np.testing.assert_array_equal(got.data[:, 0], [i % 256 for i in range(500)])
+
+
+def test_python_can_environment_and_config_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    monkeypatch.setenv("CAN_CHANNEL", "from-env")
+    with open_transport("can:") as rx, open_transport("can:virtual:from-env") as tx:
+        tx.send(RawFrame(0.0, "can", b"\x01" * 8, 0x120))
+        assert rx.receive(timeout_s=1.0) is not None
+    monkeypatch.delenv("CAN_INTERFACE")
+    monkeypatch.delenv("CAN_CHANNEL")
+    monkeypatch.setenv("HOME", str(tmp_path))
+    (tmp_path / "can.conf").write_text("[default]\ninterface = virtual\nchannel = from-file\n")
+    with open_transport("can:?stream=tool7") as rx, open_transport("can:virtual:from-file") as tx:
+        tx.send(RawFrame(0.0, "can", b"\x02" * 8, 0x120))
+        frame = rx.receive(timeout_s=1.0)
+    assert frame is not None
+    assert frame.stream == "tool7"
+
+
+def _surveys(c: CollectSink) -> list[tuple[float, ...]]:
+    return [(s.inc_deg, s.azi_deg, s.gtf_deg, s.gl_g, s.hl_nt, s.temp_c) for s in c.survey_list()]
+
+
+def test_live_virtual_bus_gives_the_surveys_of_the_in_memory_path() -> None:
+    run = simulate_run(Scenario(n_stations=3, station_s=30.0, drill_s=30.0))
+    frames = run_frames(run, stream="").frames()
+    ctx = RunContext(calibration=run.tool.calibration(), reference=run.reference)
+    memory = CollectSink()
+    Runtime(ctx, sinks=[memory]).run(MemoryTransport(frames))
+
+    live = CollectSink()
+    rx = open_transport("can:virtual:live-test?stream=")
+    tx = open_transport("can:virtual:live-test")
+    stop = threading.Event()
+    runtime = Runtime(
+        RunContext(calibration=run.tool.calibration(), reference=run.reference), sinks=[live]
+    )
+    worker = threading.Thread(target=runtime.run, args=(rx, stop), kwargs={"idle_timeout_s": 1.0})
+    worker.start()
+    for f in frames:
+        tx.send(f)
+    worker.join(timeout=60)
+    tx.close()
+    rx.close()
+    assert not worker.is_alive()
+    assert len(memory.survey_list()) == 3
+    assert _surveys(live) == _surveys(memory)

@@ -1,0 +1,220 @@
+"""The runtime's interfaces: per-stream decoders and stages, ready-made stations, stage
+insertion and survey revisions, sinks closed whatever happens."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from estimators.errors import TransportError
+from estimators.stations import StationReading
+from estimators.survey import compute_surveys
+from pipeline.runtime import (
+    CollectSink,
+    McapSink,
+    RunContext,
+    Runtime,
+    Stage,
+    StreamBatch,
+    SurveyCsvSink,
+    coalesce,
+    default_stages,
+    insert_before,
+)
+from pipeline.sim import Scenario, simulate_run
+from pipeline.sim.can_outputs import run_frames
+from pipeline.sim.run import SimulatedRun
+from transports.base import FrameBlock, Item, RawFrame, Transport
+from transports.decode import Decoded, register_decoder
+from transports.mcap_source import McapTransport
+from transports.memory import MemoryTransport
+
+
+@functools.cache
+def sim(seed: int = 1) -> SimulatedRun:
+    return simulate_run(Scenario(seed=seed, n_stations=3, station_s=30.0, drill_s=30.0))
+
+
+def ctx_for(run: SimulatedRun) -> RunContext:
+    return RunContext(calibration=run.tool.calibration(), reference=run.reference)
+
+
+class ReadyMadeDecoder:
+    """A decoder whose frames are whole stations (as mud-pulse SURVEY frames are)."""
+
+    def __init__(self, stream: str) -> None:
+        self.stream = stream
+
+    def decode(self, frames: Sequence[RawFrame]) -> Decoded:
+        out = Decoded()
+        for f in frames:
+            doc = json.loads(f.data)
+            out.stations.append(
+                StationReading(
+                    self.stream,
+                    f.t_s - 10.0,
+                    f.t_s,
+                    np.array(doc["v"]),
+                    doc["temp_c"],
+                    source="ready",
+                    seq=doc["seq"],
+                )
+            )
+        return out
+
+    def flush(self) -> Decoded:
+        return Decoded()
+
+
+register_decoder("test-ready/")(ReadyMadeDecoder)
+
+
+def test_stations_from_a_decoder_are_surveyed_like_detected_ones() -> None:
+    run = sim()
+    v, temp = run.station_means()
+    t0 = 1000.0
+    frames = [
+        RawFrame(
+            t0 + st.t_end_s,
+            "test-ready/survey",
+            json.dumps({"v": v[k].tolist(), "temp_c": float(temp[k]), "seq": k}).encode(),
+            -1,
+            "rig/t1",
+        )
+        for k, st in enumerate(run.stations)
+    ]
+    got = CollectSink()
+    Runtime(ctx_for(run), sinks=[got]).run(MemoryTransport(frames))
+    surveys = got.survey_list("rig/t1")
+    assert [s.station for s in surveys] == [0, 1, 2]
+    assert [s.reading.source for s in surveys] == ["ready"] * 3
+    # on the recording's time base: the first frame is time 0
+    assert surveys[0].reading.t_end_s == pytest.approx(0.0)
+    cal = run.tool.calibration()
+    want = compute_surveys(cal.gravity(v[:, :3], temp), cal.field(v[:, 3:], temp), 0.05)
+    np.testing.assert_array_equal([s.inc_bench_deg for s in surveys], want.inc_deg)
+    np.testing.assert_array_equal([s.azi_bench_deg for s in surveys], want.azi_deg)
+    assert [s.qc for s in surveys] == ["pass"] * 3
+
+
+def _interleave(a: FrameBlock, b: FrameBlock) -> list[Item]:
+    step = 700
+    out: list[Item] = []
+    for i in range(0, max(len(a), len(b)), step):
+        out += [x for x in (a.select(slice(i, i + step)), b.select(slice(i, i + step))) if len(x)]
+    return out
+
+
+def test_many_tools_at_once_each_with_its_own_state() -> None:
+    one, two = sim(1), sim(2)
+    items = _interleave(run_frames(one, "tool-a"), run_frames(two, "tool-b"))
+    got = CollectSink()
+    ctx = ctx_for(one)
+    rt = Runtime(ctx, sinks=[got])
+    rt.feed(items)
+    summary = rt.finish()
+    assert set(summary.streams) == {"tool-a", "tool-b"}
+    assert [s.station for s in got.survey_list("tool-a")] == [0, 1, 2]
+    assert [s.station for s in got.survey_list("tool-b")] == [0, 1, 2]
+    assert summary.streams["tool-a"].tool == {"serial": 4242, "fw_version": 1, "rate_hz": 10}
+    # each stream's samples are its own tool's
+    alone = CollectSink()
+    Runtime(ctx_for(one), sinks=[alone]).run(MemoryTransport(run_frames(one, "tool-a").frames()))
+    np.testing.assert_array_equal(got.all_samples("tool-a").v, alone.all_samples("tool-a").v)
+
+
+class Nudge(Stage):
+    """Corrects every survey's best estimate, and revises them all at the end."""
+
+    name = "nudge"
+    extra_columns = ("nudged",)
+
+    def process(self, batch: StreamBatch) -> None:
+        for s in batch.surveys:
+            s.inc_deg += 0.5
+            s.extra["nudged"] = "yes"
+        if batch.surveys:
+            self.state.data.setdefault("nudge", []).extend(batch.surveys)
+
+    def finish(self, batch: StreamBatch) -> None:
+        self.process(batch)  # the final batch may hold the last station's survey
+        for s in self.state.data.get("nudge", []):
+            batch.surveys.append(
+                dataclasses.replace(
+                    s, inc_deg=s.inc_bench_deg + 0.25, revision=1, extra={"nudged": "smoothed"}
+                )
+            )
+
+
+def test_a_stage_inserted_before_qc_and_its_revisions(tmp_path: Path) -> None:
+    run = sim()
+    stages = insert_before(default_stages(), "qc", Nudge)
+    assert [getattr(s, "name", "") for s in stages] == ["stations", "survey", "nudge", "qc"]
+    out = tmp_path / "s.csv"
+    got = CollectSink()
+    Runtime(ctx_for(run), stages=stages, sinks=[SurveyCsvSink(out), got]).run(
+        MemoryTransport(run_frames(run, "").frames())
+    )
+    with out.open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 3
+    for r in rows:
+        assert float(r["inc_deg"]) == pytest.approx(float(r["inc_bench_deg"]) + 0.25, abs=2e-5)
+        assert r["nudged"] == "smoothed"
+        assert r["qc"] == "pass"
+    assert all(s.revision == 1 for s in got.survey_list())
+
+
+def test_frames_nothing_decodes_are_counted() -> None:
+    run = sim()
+    frames: list[Item] = [
+        RawFrame(0.0, "nobody/home", b"{}", -1, "x"),
+        *run_frames(run).frames()[:300],
+    ]
+    rt = Runtime(ctx_for(run))
+    rt.feed(frames)
+    s = rt.finish()
+    assert s.streams["x"].counters["no_decoder[nobody/home]"] == 1
+    assert s.frames == 301
+
+
+def test_coalesce_makes_blocks_of_can_frames_per_stream() -> None:
+    f = [RawFrame(float(i), "can", b"\x00" * 8, 0x110, "a" if i < 3 else "b") for i in range(5)]
+    other = RawFrame(9.0, "mudpulse/survey", b"{}")
+    out = coalesce([*f[:2], other, *f[2:]])
+    assert [type(i).__name__ for i in out] == ["FrameBlock", "RawFrame", "FrameBlock", "FrameBlock"]
+    assert [len(i) for i in out if isinstance(i, FrameBlock)] == [2, 1, 2]
+
+
+class Breaks(Transport):
+    """A bus that delivers some frames and then fails."""
+
+    def __init__(self, frames: list[RawFrame]) -> None:
+        self.frames = frames
+
+    def receive(self, timeout_s: float | None = None) -> RawFrame | None:
+        if not self.frames:
+            raise TransportError("the cable was pulled")
+        return self.frames.pop(0)
+
+
+def test_a_failing_source_still_leaves_a_readable_recording(tmp_path: Path) -> None:
+    run = sim()
+    frames = run_frames(run).frames()
+    path = tmp_path / "r.mcap"
+    sink = McapSink(path)
+    with pytest.raises(TransportError, match="cable"):
+        Runtime(ctx_for(run), sinks=[sink], taps=[sink]).run(Breaks(list(frames)))
+    t = McapTransport(path)
+    n = 0
+    while not t.at_end:
+        n += sum(len(i) for i in t.receive_batch() if isinstance(i, FrameBlock))
+    assert t.status.complete
+    assert n == len(frames)
