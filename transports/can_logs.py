@@ -36,7 +36,14 @@ from transports.base import (
     Transport,
     register,
 )
-from transports.candump import BlockBuilder, open_text, read_candump, stream_name, write_candump
+from transports.candump import (
+    BlockBuilder,
+    open_text,
+    pending_blocks,
+    read_candump,
+    stream_name,
+    write_candump,
+)
 from transports.unparsed import problem_frame
 
 TEXT_FORMATS = (".asc", ".trc", ".csv")
@@ -186,6 +193,7 @@ def _python_can_items(path: Path, fmt: str, block_frames: int) -> Iterator[Item]
                         yield from add(msg, lines.line_no)
                     break
                 except Exception as exc:
+                    yield from pending_blocks(builders)  # keep the file's order
                     yield problem_frame(
                         last_t,
                         where,
@@ -227,6 +235,7 @@ def _python_can_items(path: Path, fmt: str, block_frames: int) -> Iterator[Item]
                 f"reading {fmt} logs needs an extra package: {exc}", where=where
             ) from None
         except Exception as exc:
+            yield from pending_blocks(builders)
             yield problem_frame(
                 last_t,
                 where,
@@ -234,9 +243,7 @@ def _python_can_items(path: Path, fmt: str, block_frames: int) -> Iterator[Item]
                 f"python-can stops after frame {count} ({type(exc).__name__}: {exc})",
                 line=None,
             )
-    for b in builders.values():
-        if len(b):
-            yield b.build()
+    yield from pending_blocks(builders)
 
 
 def _resume(lines: _Lines, header: list[str]) -> _Lines:

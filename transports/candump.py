@@ -152,6 +152,7 @@ def read_candump(path: str | Path, block_frames: int = 16384) -> Iterator[Item]:
                 if not text:
                     continue
                 if not line.endswith("\n"):
+                    yield from pending_blocks(builders)
                     yield problem_frame(
                         last_t,
                         where,
@@ -164,6 +165,7 @@ def read_candump(path: str | Path, block_frames: int = 16384) -> Iterator[Item]:
                 try:
                     t_s, stream, can_id, payload, flags = parse_line(text)
                 except ValueError as exc:
+                    yield from pending_blocks(builders)  # keep the file's order
                     yield problem_frame(
                         last_t,
                         where,
@@ -181,6 +183,7 @@ def read_candump(path: str | Path, block_frames: int = 16384) -> Iterator[Item]:
                 if len(b) >= block_frames:
                     yield b.build()
         except (EOFError, OSError, gzip.BadGzipFile) as exc:
+            yield from pending_blocks(builders)
             yield problem_frame(
                 last_t,
                 where,
@@ -188,6 +191,11 @@ def read_candump(path: str | Path, block_frames: int = 16384) -> Iterator[Item]:
                 f"cannot read on after line {line_no}: {exc}",
                 line=line_no,
             )
+    yield from pending_blocks(builders)
+
+
+def pending_blocks(builders: dict[str, BlockBuilder]) -> Iterator[FrameBlock]:
+    """The frames gathered so far, so that what follows comes after them."""
     for b in builders.values():
         if len(b):
             yield b.build()

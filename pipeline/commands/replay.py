@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from estimators.errors import InputError, RecordingError
+from estimators.errors import InputError, RecordingError, TransportError
 from estimators.reference import Tolerances
 from estimators.stations import StationCriteria
 from pipeline.calfile import load_calibration
@@ -90,6 +90,14 @@ def run(args: argparse.Namespace) -> int:
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
     check_recording(args.recording)
+    try:
+        source = open_transport(str(args.recording))
+    except TransportError:
+        raise RecordingError(
+            "not a recording the pipeline replays: MCAP (.mcap) or a CAN log in a format "
+            "python-can reads (.log, .asc, .blf, .trc, .csv, .db; also .gz)",
+            where=str(args.recording),
+        ) from None
     if not ref.has_field:
         warn(
             COMMAND,
@@ -98,7 +106,6 @@ def run(args: argparse.Namespace) -> int:
         )
     if cal.mag is None:
         warn(COMMAND, f"{args.cal}: no 'mag' section: azimuth, H_L and dip not computed")
-    source = open_transport(str(args.recording))
     ctx = RunContext(
         calibration=cal,
         reference=ref,

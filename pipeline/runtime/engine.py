@@ -25,6 +25,7 @@ from pipeline.runtime.sinks import RawTap, Sink
 from pipeline.runtime.stages import Stage, StageFactory, default_stages
 from transports.base import FrameBlock, Item, RawFrame, Transport, item_time
 from transports.decode import Decoded, Decoder, decoder_for, decoder_key
+from transports.unparsed import CHANNEL as UNPARSED
 
 MAX_PROBLEMS_KEPT = 1000  # per run, in the summary (counters are never capped)
 
@@ -127,7 +128,8 @@ class Runtime:
                     group, group_key = [], None
                 self._decode_block(item)
                 continue
-            self.summary.frames += 1
+            if item.channel != UNPARSED:  # a bad line is counted as a problem, not a frame
+                self.summary.frames += 1
             self.summary.t_last_s = item.t_s
             key = (decoder_key(item.channel) or f"?{item.channel}", item.stream)
             if group and key != group_key:

@@ -90,3 +90,4 @@ def write_outputs(
 
 
 # writers of the transports (CAN logs, MCAP): imported here so that they register
+from pipeline.sim import can_outputs as _can_outputs  # noqa: E402, F401
