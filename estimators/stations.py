@@ -131,12 +131,18 @@ def _rotation_ok(
     hi: NDArray[np.intp],
     c: StationCriteria,
 ) -> NDArray[np.bool_]:
-    """Turn rate about the tool axis from the angle of a sensor pair, where it is measurable."""
-    amplitude = np.hypot(xy[:, 0], xy[:, 1])
-    angle = np.degrees(np.unwrap(np.arctan2(xy[:, 1], xy[:, 0])))
+    """Turn rate about the tool axis from the angle of a sensor pair, where it is measurable.
+
+    The angle turned over a window is ``arg(z_end conj(z_start))`` with ``z = x + i y``: no
+    unwrapping. A turn of half a revolution or more within ``window_s`` can alias here, but it
+    never passes the standard-deviation test that ``still_mask`` applies with it.
+    """
+    z = xy[:, 0] + 1j * xy[:, 1]
+    a, b = z[lo], z[hi - 1]
+    turned = np.degrees(np.abs(np.angle(b * np.conj(a))))
     span = t[hi - 1] - t[lo]
-    rate = np.abs(angle[hi - 1] - angle[lo]) / np.where(span > 0, span, np.inf)
-    measurable = np.minimum(amplitude[lo], amplitude[hi - 1]) >= c.min_rotation_amplitude_v
+    rate = turned / np.where(span > 0, span, np.inf)
+    measurable = np.minimum(np.abs(a), np.abs(b)) >= c.min_rotation_amplitude_v
     return np.asarray(~measurable | (rate <= c.max_rotation_deg_s))
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -99,10 +100,14 @@ def test_live_virtual_bus_gives_the_surveys_of_the_in_memory_path() -> None:
     runtime = Runtime(
         RunContext(calibration=run.tool.calibration(), reference=run.reference), sinks=[live]
     )
-    worker = threading.Thread(target=runtime.run, args=(rx, stop), kwargs={"idle_timeout_s": 1.0})
+    worker = threading.Thread(target=runtime.run, args=(rx, stop))
     worker.start()
     for f in frames:
         tx.send(f)
+    deadline = time.monotonic() + 60
+    while runtime.summary.frames < len(frames) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    stop.set()  # as Ctrl-C would: the run finishes cleanly
     worker.join(timeout=60)
     tx.close()
     rx.close()

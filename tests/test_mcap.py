@@ -3,8 +3,8 @@ channel, replayable when cut anywhere, recoverable, and crash-safe to the last f
 
 from __future__ import annotations
 
-import base64
 import functools
+import io
 import json
 import os
 import signal
@@ -14,13 +14,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
+from mcap.reader import NonSeekingReader, make_reader
 
 from estimators.errors import RecordingError
 from pipeline.sim import Scenario, simulate_run
 from tests.conftest import ROOT
 from transports.base import FrameBlock, Item, RawFrame
 from transports.can_encoder import encode_samples
+from transports.mcap_format import decode_can_block, encode_can_block
 from transports.mcap_recorder import McapRecorder
 from transports.mcap_source import McapTransport, recover
 
@@ -109,7 +110,7 @@ def test_opens_with_the_indexed_reader_every_channel_with_a_schema(tmp_path: Pat
     assert n == summary.statistics.message_count
 
 
-def test_a_raw_block_decodes_with_nothing_but_json_and_base64(tmp_path: Path) -> None:
+def test_a_raw_block_decodes_with_nothing_but_json_and_hex(tmp_path: Path) -> None:
     path = tmp_path / "r.mcap"
     block = sim_block().select(slice(0, 100))
     with McapRecorder(path) as rec:
@@ -117,9 +118,10 @@ def test_a_raw_block_decodes_with_nothing_but_json_and_base64(tmp_path: Path) ->
     with path.open("rb") as f:
         (_, _, msg), *_ = make_reader(f).iter_messages()
     doc = json.loads(msg.data)
-    t = np.frombuffer(base64.b64decode(doc["t_s"]), "<f8")
-    ids = np.frombuffer(base64.b64decode(doc["can_id"]), "<u4")
-    data = np.frombuffer(base64.b64decode(doc["data"]), "u1").reshape(doc["count"], doc["width"])
+    t = np.frombuffer(bytes.fromhex(doc["t_s"]), "<f8")
+    ids = np.frombuffer(bytes.fromhex(doc["can_id"]), "<u4")
+    data = np.frombuffer(bytes.fromhex(doc["data"]), "u1").reshape(doc["count"], doc["width"])
+    assert doc["data"][:16] == block.data[0].tobytes().hex()  # as candump prints it
     np.testing.assert_array_equal(t, block.t_s)
     np.testing.assert_array_equal(ids, block.can_id)
     np.testing.assert_array_equal(data, block.data)
@@ -137,18 +139,18 @@ def test_cut_anywhere_replays_everything_before_the_cut(tmp_path: Path, seed: in
     want = _frames(items)
     frames = _frames(got)
     assert frames == want[: len(frames)]  # a prefix, in order, nothing invented
-    # every message whose chunk ended before the cut is there
+    # every raw message of the chunks that ended before the cut is there (mcap's stream reader)
     with whole.open("rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None
-    complete = [c for c in summary.chunk_indexes if c.chunk_start_offset + c.chunk_length <= cut_at]
-    with whole.open("rb") as f:
-        n_before = sum(
-            1
-            for _, ch, m in make_reader(f).iter_messages(log_time_order=False)
-            if any(c.message_start_time <= m.log_time <= c.message_end_time for c in complete)
-            and ch.topic.startswith("/raw")
-        )
+    ends = [c.chunk_start_offset + c.chunk_length for c in summary.chunk_indexes]
+    prefix = data[: max([e for e in ends if e <= cut_at], default=0)]
+    n_before = 0
+    try:
+        for _, ch, _ in NonSeekingReader(io.BytesIO(prefix)).iter_messages(log_time_order=False):
+            n_before += ch.topic.startswith("/raw")
+    except Exception:  # mcap's reader ends a cut file with an error
+        pass
     assert t.raw_messages >= n_before
     probs = _problems(got)
     assert [p["what"] for p in probs] == ["truncated"]
@@ -189,6 +191,7 @@ def test_not_an_mcap_file(tmp_path: Path) -> None:
 CHILD = """
 import sys, time
 from transports.base import RawFrame
+from transports.mcap_format import decode_can_block, encode_can_block
 from transports.mcap_recorder import McapRecorder
 rec = McapRecorder(sys.argv[1], flush_interval_s=float(sys.argv[2]))
 i = 0
@@ -226,3 +229,16 @@ def test_a_crash_loses_at_most_the_last_flush_interval(tmp_path: Path) -> None:
     per_interval = flush_s / 0.02
     assert n >= last - 2 * per_interval
     assert [f[0] for f in _frames(got)] == [float(i) for i in range(n)]
+
+
+def test_block_messages_from_another_writer_decode_the_same() -> None:
+    block = sim_block().select(slice(0, 300))
+    ours = encode_can_block(block)
+    theirs = json.dumps(dict(reversed(list(json.loads(ours).items()))), indent=1).encode()
+    for data in (ours, theirs):
+        got = decode_can_block(data)
+        np.testing.assert_array_equal(got.t_s, block.t_s)
+        np.testing.assert_array_equal(got.data, block.data)
+        assert got.stream == "can0"
+    with pytest.raises(RecordingError, match="column 'data'"):
+        decode_can_block(ours.replace(b'"data":"', b'"data":"zz'))

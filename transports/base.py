@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 from typing import ClassVar, Self
@@ -71,6 +71,8 @@ class FrameBlock:
     stream : which tool (bus channel), as ``RawFrame.stream``
     channel : the frame channel, ``"can"``
     index : (N,) int64 position of each frame in the source (line number of a log), or None
+    encoded : the recorded message this block was read from, if any: re-recording writes it
+        unchanged instead of encoding the block again (any derived block drops it)
     """
 
     t_s: NDArray[np.float64]
@@ -81,6 +83,7 @@ class FrameBlock:
     stream: str = ""
     channel: str = "can"
     index: NDArray[np.int64] | None = None
+    encoded: bytes | None = field(default=None, repr=False)  # as read from a recording
 
     def __post_init__(self) -> None:
         n = len(self.t_s)

@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,7 +37,7 @@ from transports.base import (
     FrameBlock,
     RawFrame,
 )
-from transports.dbc import CanDatabase, MessageLayout, mwd_database, words
+from transports.dbc import CanDatabase, MessageLayout, mwd_database, words_le
 from transports.decode import Decoded, Event, FrameProblem, register_decoder
 
 ACC, MAG, AUX, TOOL = 0, 1, 2, 3
@@ -136,14 +137,14 @@ class CanDecoder:
         self._frames_seen += n
         counters: dict[str, int] = {"frames": n}
         kind = self._classify(block, index, counters, out)
-        word_le, word_be = words(block.data)
+        word_le = words_le(block.data)
 
         decoded: dict[int, tuple[NDArray[np.intp], NDArray[np.int64]]] = {}
         for k, m in enumerate(self.layouts):
             rows = np.flatnonzero(kind == k)
             if rows.size == 0:
                 continue
-            raw, in_range = m.raw_matrix(word_le[rows], word_be[rows])
+            raw, in_range = m.raw_matrix(word_le[rows])
             ok = in_range.all(axis=0)
             if not ok.all():
                 bad = np.flatnonzero(~ok)
@@ -335,7 +336,7 @@ class CanDecoder:
                 aux_vals = layout.physical_matrix(raw[sel], sel)
                 aux_vals[3] = raw[sel[3]]  # TICK stays in counts
             else:
-                volts[p] = layout.physical_matrix(raw[sel], sel).T
+                volts[p] = layout.physical_rows(raw[sel].T, sel)
 
         is_aux = kinds == AUX
         aux = np.flatnonzero(is_aux)
@@ -377,11 +378,12 @@ class CanDecoder:
         cum = self._tool_clock(seqs[aux], aux_vals[3].astype(np.int64), t_aux, counters)
         if n_done == 0:
             return Samples.empty()
-        done = np.flatnonzero(complete) if n_done < n_aux else np.arange(n_aux)
+        done: NDArray[np.intp] | slice = np.flatnonzero(complete) if n_done < n_aux else slice(None)
         if self._anchor is None:
-            self._anchor = (float(t[acc[done[0]]]), int(cum[done[0]]))
+            first = int(np.argmax(complete))
+            self._anchor = (float(t[acc[first]]), int(cum[first]))
         t0, ms0 = self._anchor
-        v = np.empty((done.size, 6))
+        v = np.empty((n_done, 6))
         v[:, :3] = volts[acc[done]]
         v[:, 3:] = volts[mag[done]]
         return Samples(
@@ -443,12 +445,15 @@ class CanDecoder:
             prev_seq, prev_tick, prev_t = int(aux_seq[0]) - 1, int(tick[0]), float(t_aux[0])
         else:
             prev_seq, prev_tick, prev_t = self._prev_aux
-        gaps = (np.diff(aux_seq, prepend=prev_seq) - 1) % _SEQ_MOD
+        gaps = (_diff(aux_seq, prev_seq) - 1) % _SEQ_MOD
         _add(counters, "seq_gap", int(gaps.sum()))
-        step = np.diff(tick, prepend=prev_tick) % _TICK_WRAP_MS
-        dr_ms = np.diff(t_aux, prepend=prev_t) * 1000.0
-        wraps = np.maximum(0, np.rint((dr_ms - step) / _TICK_WRAP_MS)).astype(np.int64)
-        cum = self._cum_ms + np.cumsum(step + wraps * _TICK_WRAP_MS)
+        step = _diff(tick, prev_tick) % _TICK_WRAP_MS
+        dr_ms = _diff(t_aux, prev_t) * 1000.0
+        long_gaps = np.flatnonzero(dr_ms > _TICK_WRAP_MS / 2)  # only there can ticks have wrapped
+        if long_gaps.size:
+            wraps = np.rint((dr_ms[long_gaps] - step[long_gaps]) / _TICK_WRAP_MS)
+            step[long_gaps] += np.maximum(0, wraps).astype(np.int64) * _TICK_WRAP_MS
+        cum = self._cum_ms + np.cumsum(step)
         self._cum_ms = int(cum[-1])
         self._prev_aux = (int(aux_seq[-1]), int(tick[-1]), float(t_aux[-1]))
         return cum
@@ -470,6 +475,14 @@ class CanDecoder:
             kinds, seqs, t = kinds[-_MAX_CARRY:], seqs[-_MAX_CARRY:], t[-_MAX_CARRY:]
             volts, idx = volts[-_MAX_CARRY:], idx[-_MAX_CARRY:]
         self._pending = _Pending(kinds, seqs, t, volts, idx)
+
+
+def _diff(x: NDArray[Any], before: float) -> NDArray[Any]:
+    """``np.diff(x, prepend=before)``, without the copy."""
+    out = np.empty_like(x)
+    out[0] = x[0] - before
+    np.subtract(x[1:], x[:-1], out=out[1:])
+    return out
 
 
 def _add(counters: dict[str, int], key: str, n: int) -> None:

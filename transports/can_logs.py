@@ -259,7 +259,7 @@ class CanLogTransport(Transport):
 
     scheme = "can-log"
 
-    def __init__(self, path: str | Path, block_frames: int = 16384) -> None:
+    def __init__(self, path: str | Path, block_frames: int = 65536) -> None:
         self.path = Path(path)
         if not self.path.is_file():
             raise RecordingError("no such file", where=str(self.path))

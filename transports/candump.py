@@ -138,7 +138,7 @@ def open_text(path: Path) -> IO[str]:
     return path.open(encoding="utf-8", errors="replace", newline="")
 
 
-def read_candump(path: str | Path, block_frames: int = 16384) -> Iterator[Item]:
+def read_candump(path: str | Path, block_frames: int = 65536) -> Iterator[Item]:
     """Every frame of a candump log in blocks per stream; problems as ``unparsed`` frames."""
     path = Path(path)
     where = str(path)

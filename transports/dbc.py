@@ -106,27 +106,50 @@ class MessageLayout:
     @cached_property
     def _columns(self) -> tuple[NDArray[Any], ...]:
         sig = self.signals
+        narrow = any((s.raw_min, s.raw_max) != _type_bounds(s) for s in sig)
         return (
             np.array([s.shift for s in sig], dtype=np.uint64)[:, None],
             np.array([(1 << s.length) - 1 for s in sig], dtype=np.uint64)[:, None],
-            np.array([s.length if s.signed else 64 for s in sig], dtype=np.int64)[:, None],
+            np.array([s.little_endian for s in sig], dtype=bool)[:, None],
+            # sign extension as (raw ^ half) - half, half = 2^(n-1) for signed signals, else 0
+            np.array([1 << (s.length - 1) if s.signed else 0 for s in sig], dtype=np.int64)[
+                :, None
+            ],
+            np.array([narrow]),
             np.array([s.raw_min for s in sig], dtype=np.int64)[:, None],
             np.array([s.raw_max for s in sig], dtype=np.int64)[:, None],
-            np.array([s.little_endian for s in sig], dtype=bool)[:, None],
         )
 
     def raw_matrix(
-        self, word_le: NDArray[np.uint64], word_be: NDArray[np.uint64]
+        self, word_le: NDArray[np.uint64], word_be: NDArray[np.uint64] | None = None
     ) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-        """Counts of every signal ``(n_signals, N)``, sign-extended, and which are in range."""
-        shift, mask, sign_len, lo, hi, little = self._columns
-        w = word_le[None, :] if bool(little.all()) else np.where(little, word_le, word_be)
+        """Counts of every signal ``(n_signals, N)``, sign-extended, and which are in range.
+
+        ``word_be`` (the big-endian words) is only needed, and only made, for Motorola signals.
+        """
+        shift, mask, little, half, narrow, lo, hi = self._columns
+        if bool(little.all()):
+            w = word_le[None, :]
+        else:
+            w = np.where(little, word_le, word_le.byteswap() if word_be is None else word_be)
         raw = ((w >> shift) & mask).astype(np.int64)
-        signed = sign_len < 64
-        if signed.any():
-            top = np.where(signed, sign_len - 1, 0)
-            raw -= np.where(signed, ((raw >> top) & 1) << np.where(signed, sign_len, 0), 0)
-        return raw, np.asarray((raw >= lo) & (raw <= hi))
+        raw ^= half
+        raw -= half
+        if bool(narrow[0]):
+            ok = raw >= lo
+            ok &= raw <= hi
+        else:
+            ok = np.ones(raw.shape, dtype=bool)
+        return raw, ok
+
+    def physical_rows(self, raw_t: NDArray[np.int64], columns: list[int]) -> NDArray[np.float64]:
+        """Physical values of ``raw_t`` ``(N, k)``: counts of the signals ``columns``, per frame."""
+        scale = np.array([self.signals[c].scale for c in columns])
+        offset = np.array([self.signals[c].offset for c in columns])
+        out = raw_t * scale
+        if offset.any():
+            out += offset
+        return np.asarray(out, dtype=np.float64)
 
     def physical_matrix(
         self, raw: NDArray[np.int64], rows: list[int] | None = None
@@ -156,12 +179,22 @@ class MessageLayout:
         return np.ascontiguousarray(out[:, : self.length])
 
 
+def _type_bounds(s: SignalLayout) -> tuple[int, int]:
+    if s.signed:
+        return -(1 << (s.length - 1)), (1 << (s.length - 1)) - 1
+    return 0, (1 << s.length) - 1
+
+
+def words_le(data: NDArray[np.uint8]) -> NDArray[np.uint64]:
+    """The first 8 bytes of every frame as a little-endian 64-bit word."""
+    first8 = np.ascontiguousarray(data[:, :8])
+    return first8.view("<u8").reshape(-1).astype(np.uint64, copy=False)
+
+
 def words(data: NDArray[np.uint8]) -> tuple[NDArray[np.uint64], NDArray[np.uint64]]:
     """The first 8 bytes of every frame as little- and big-endian 64-bit words."""
-    first8 = np.ascontiguousarray(data[:, :8])
-    le = first8.view("<u8").reshape(-1)
-    be = first8.view(">u8").reshape(-1)
-    return le.astype(np.uint64, copy=False), be.astype(np.uint64)
+    le = words_le(data)
+    return le, le.byteswap()
 
 
 def _raw_bounds(sig: cantools.database.can.Signal) -> tuple[int, int]:

@@ -1,12 +1,14 @@
 """How raw frames are written in MCAP: JSON-schema channels, CAN frames in packed blocks.
 
 Every channel has a JSON schema and JSON messages, so Foxglove (or any MCAP tool) opens every
-channel; byte columns use the JSON-schema ``contentEncoding: base64`` that Foxglove decodes to
-byte arrays. Raw CAN frames travel as blocks (``mwd.RawCanBlock``): one message holds a
-column of receive times, ids, lengths, flags and payloads, so that a replay reads a few large
-messages rather than one per frame (a Python JSON parse per frame could not reach a million
-samples a second). Other raw frames (mud-pulse JSON, the ``unparsed`` channel) are one message
-each (``mwd.RawFrame``), their bytes kept exactly: as text when they are UTF-8, else base64.
+channel. Raw CAN frames travel as blocks (``mwd.RawCanBlock``): one message holds a column of
+receive times, ids, lengths, flags and payloads, so that a replay reads a few large messages
+rather than one per frame (a Python JSON parse per frame could not reach a million samples a
+second). The columns are hexadecimal (JSON-schema ``contentEncoding: base16``) of
+little-endian arrays: four times faster to decode than base64, smaller once compressed
+(byte-aligned), and the payload column reads as candump prints payloads. Other raw frames
+(mud-pulse JSON, the ``unparsed`` channel) are one message each (``mwd.RawFrame``), their bytes
+kept exactly: as text when they are UTF-8, else base64.
 
 Raw channels are named ``/raw/<channel>[/<stream>]`` and carry their channel and stream in the
 channel metadata (``mwd.channel``, ``mwd.stream``, ``mwd.kind = raw``), so a reader never
@@ -30,13 +32,15 @@ RAW_KIND = "raw"
 CAN_BLOCK_FORMAT = "mwd-raw-can-block/1"
 RAW_FRAME_FORMAT = "mwd-raw-frame/1"
 
+_HEX = {"type": "string", "contentEncoding": "base16"}
 _B64 = {"type": "string", "contentEncoding": "base64"}
 
 RAW_CAN_BLOCK_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "mwd.RawCanBlock",
     "description": "A block of raw CAN frames of one stream exactly as received, column-wise. "
-    "Columns are base64 of little-endian arrays of `count` values.",
+    "Columns are hexadecimal (base16) of little-endian arrays of `count` values: `data` reads "
+    "as candump prints payloads, `width` bytes a frame.",
     "type": "object",
     "properties": {
         "format": {"type": "string", "const": CAN_BLOCK_FORMAT},
@@ -46,14 +50,14 @@ RAW_CAN_BLOCK_SCHEMA: dict[str, Any] = {
         "t_first_s": {"type": "number", "description": "receive time of the first frame, s"},
         "t_last_s": {"type": "number", "description": "receive time of the last frame, s"},
         "width": {"type": "integer", "description": "payload bytes per frame in `data` (>= 8)"},
-        "t_s": {**_B64, "description": "float64 receive times, s (source clock)"},
+        "t_s": {**_HEX, "description": "float64 receive times, s (source clock)"},
         "can_id": {
-            **_B64,
+            **_HEX,
             "description": "uint32 ids; bit 31 extended, bit 30 remote, bit 29 error (SocketCAN)",
         },
-        "dlc": {**_B64, "description": "uint8 payload lengths, bytes"},
-        "flags": {**_B64, "description": "uint8: 1 CAN FD, 2 bit-rate switch, 4 ESI, 8 sent"},
-        "data": {**_B64, "description": "uint8 payloads, `width` bytes each, zero-padded"},
+        "dlc": {**_HEX, "description": "uint8 payload lengths, bytes"},
+        "flags": {**_HEX, "description": "uint8: 1 CAN FD, 2 bit-rate switch, 4 ESI, 8 sent"},
+        "data": {**_HEX, "description": "uint8 payloads, `width` bytes each, zero-padded"},
     },
     "required": ["format", "stream", "count", "t_s", "can_id", "dlc", "flags", "width", "data"],
 }
@@ -80,8 +84,8 @@ def raw_topic(channel: str, stream: str) -> str:
     return f"/raw/{channel}" + (f"/{stream}" if stream else "")
 
 
-def _b64(a: np.ndarray) -> str:
-    return base64.b64encode(np.ascontiguousarray(a).tobytes()).decode("ascii")
+def _hex(a: np.ndarray) -> str:
+    return np.ascontiguousarray(a).tobytes().hex()
 
 
 def encode_can_block(block: FrameBlock) -> bytes:
@@ -98,17 +102,17 @@ def encode_can_block(block: FrameBlock) -> bytes:
         }
     )
     cols = (
-        f'"t_s":"{_b64(block.t_s.astype("<f8", copy=False))}",'
-        f'"can_id":"{_b64(block.can_id.astype("<u4", copy=False))}",'
-        f'"dlc":"{_b64(block.dlc)}","flags":"{_b64(block.flags)}",'
-        f'"data":"{_b64(block.data)}"'
+        f'"t_s":"{_hex(block.t_s.astype("<f8", copy=False))}",'
+        f'"can_id":"{_hex(block.can_id.astype("<u4", copy=False))}",'
+        f'"dlc":"{_hex(block.dlc)}","flags":"{_hex(block.flags)}",'
+        f'"data":"{_hex(block.data)}"'
     )
     return (head[:-1] + "," + cols + "}").encode("ascii")
 
 
 def _column(doc: dict[str, Any], key: str, dtype: str, count: int) -> np.ndarray:
     try:
-        raw = binascii.a2b_base64(doc[key])
+        raw = binascii.unhexlify(doc[key])
     except (KeyError, TypeError, binascii.Error) as exc:
         raise RecordingError(f"raw CAN block: column {key!r} unreadable ({exc})") from None
     a = np.frombuffer(raw, dtype=dtype)
@@ -117,10 +121,41 @@ def _column(doc: dict[str, Any], key: str, dtype: str, count: int) -> np.ndarray
     return a
 
 
+_COLUMNS = ("t_s", "can_id", "dlc", "flags", "data")
+
+
+def _split_columns(data: bytes) -> dict[str, Any] | None:
+    """The header parsed and the hex columns sliced out, without a JSON parse of the columns.
+
+    The writer puts the small header first and the five columns last, in ``_COLUMNS`` order;
+    hex holds no quote or escape, so each column ends at the next quote. Anything else (a
+    message from another writer) returns None and is parsed as plain JSON.
+    """
+    start = data.find(b',"t_s":"')
+    if start < 0 or not data.endswith(b'"}'):
+        return None
+    try:
+        doc: dict[str, Any] = json.loads(data[:start] + b"}")
+    except ValueError:
+        return None
+    pos = start + 1
+    for key in _COLUMNS:
+        tag = b'"' + key.encode() + b'":"'
+        if data[pos : pos + len(tag)] != tag:
+            return None
+        end = data.find(b'"', pos + len(tag))
+        if end < 0:
+            return None
+        doc[key] = data[pos + len(tag) : end]
+        pos = end + 2  # past '",'
+    return doc
+
+
 def decode_can_block(data: bytes | memoryview) -> FrameBlock:
     """The block of an ``mwd.RawCanBlock`` message; RecordingError if it is damaged."""
+    raw = bytes(data)
     try:
-        doc = json.loads(bytes(data))
+        doc = _split_columns(raw) or json.loads(raw)
         n = int(doc["count"])
         width = int(doc["width"])
     except (ValueError, KeyError, TypeError) as exc:
@@ -139,6 +174,7 @@ def decode_can_block(data: bytes | memoryview) -> FrameBlock:
         _column(doc, "flags", "u1", n),
         str(doc.get("stream", "")),
         str(doc.get("channel", "can")),
+        encoded=raw,
     )
 
 

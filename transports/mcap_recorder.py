@@ -125,7 +125,8 @@ class McapRecorder:
             if isinstance(item, FrameBlock):
                 if len(item):
                     cid = self._raw_channel(item.channel, item.stream, block=True)
-                    self._add(cid, item.t_first_s, encode_can_block(item))
+                    data = item.encoded if item.encoded is not None else encode_can_block(item)
+                    self._add(cid, item.t_first_s, data)
             else:
                 cid = self._raw_channel(item.channel, item.stream, block=False)
                 self._add(cid, item.t_s, encode_raw_frame(item))

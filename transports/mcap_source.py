@@ -14,7 +14,7 @@ from __future__ import annotations
 import itertools
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Container, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -162,8 +162,13 @@ def _parse(op: int, body: memoryview) -> Record | None:
     return None
 
 
-def _inner(data: bytes, status: ScanStatus, partial: bool) -> Iterator[Record]:
-    """The records of a chunk's decompressed data (of a partial chunk: the whole ones)."""
+def _inner(
+    data: bytes, status: ScanStatus, partial: bool, wanted: Container[int] | None
+) -> Iterator[Record]:
+    """The records of a chunk's decompressed data (of a partial chunk: the whole ones).
+
+    Messages of channels not ``wanted`` are counted but not parsed (None: every channel).
+    """
     buf = memoryview(data)
     pos, end = 0, len(buf)
     while pos + 9 <= end:
@@ -173,6 +178,13 @@ def _inner(data: bytes, status: ScanStatus, partial: bool) -> Iterator[Record]:
             if not partial:
                 status.problems.append(f"chunk record at {pos} runs past the chunk's end")
             return
+        if op == OP_MESSAGE and wanted is not None and n >= 2:
+            (cid,) = _U16.unpack_from(buf, pos + 9)
+            if cid not in wanted:
+                status.messages += 1
+                status.salvaged += partial
+                pos += 9 + n
+                continue
         try:
             rec = _parse(op, buf[pos + 9 : pos + 9 + n])
         except _TruncatedError:
@@ -201,7 +213,11 @@ def _decompress(compression: str, data: bytes, size: int | None) -> bytes:
 
 
 def _chunk(
-    body: memoryview, status: ScanStatus, partial: bool, validate_crc: bool
+    body: memoryview,
+    status: ScanStatus,
+    partial: bool,
+    validate_crc: bool,
+    wanted: Container[int] | None = None,
 ) -> Iterator[Record]:
     try:
         _, _, size, crc = struct.unpack_from("<QQQI", body, 0)
@@ -219,11 +235,20 @@ def _chunk(
         status.problems.append("chunk fails its CRC check (damaged): left out")
         return
     status.chunks += 1
-    yield from _inner(data, status, partial)
+    yield from _inner(data, status, partial, wanted)
 
 
-def scan(f: IO[bytes], status: ScanStatus, validate_crc: bool = True) -> Iterator[Record]:
-    """Every record a replay needs, in file order; ``status`` says how the walk ended."""
+def scan(
+    f: IO[bytes],
+    status: ScanStatus,
+    validate_crc: bool = True,
+    wanted: Container[int] | None = None,
+) -> Iterator[Record]:
+    """Every record a replay needs, in file order; ``status`` says how the walk ended.
+
+    ``wanted``: the channel ids whose messages to parse (a live set: the caller may add ids
+    as their channel records go by); None for all.
+    """
     head = f.read(len(MAGIC))
     if head != MAGIC:
         raise RecordingError("not an MCAP file (no MCAP magic at the start)")
@@ -247,7 +272,14 @@ def scan(f: IO[bytes], status: ScanStatus, validate_crc: bool = True) -> Iterato
         body = f.read(n)
         whole = len(body) == n
         if op == OP_CHUNK:
-            yield from _chunk(memoryview(body), status, not whole, validate_crc)
+            yield from _chunk(memoryview(body), status, not whole, validate_crc, wanted)
+        elif (
+            whole
+            and op == OP_MESSAGE
+            and wanted is not None
+            and _U16.unpack_from(body, 0)[0] not in wanted
+        ):
+            status.messages += 1
         elif whole and op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_METADATA, OP_ATTACHMENT):
             try:
                 rec = _parse(op, memoryview(body))
@@ -296,13 +328,13 @@ class McapTransport(Transport):
         self._f = self.path.open("rb")
         self.status = ScanStatus(size=self.path.stat().st_size)
         try:
-            self._records = scan(self._f, self.status, validate_crc)
+            self._raw: dict[int, tuple[str, str, bool]] = {}  # id -> channel, stream, block?
+            self._records = scan(self._f, self.status, validate_crc, self._raw)
             first = next(self._records, None)
         except RecordingError as exc:
             self._f.close()
             raise RecordingError(exc.message, where=str(self.path)) from None
         self._pushback = [first] if first is not None else []
-        self._raw: dict[int, tuple[str, str, bool]] = {}  # channel id -> channel, stream, block?
         self.channels: dict[int, Channel] = {}
         self.schemas: dict[int, Schema] = {}
         self.metadata: list[Metadata] = []

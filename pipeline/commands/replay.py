@@ -13,10 +13,18 @@ from estimators.stations import StationCriteria
 from pipeline.calfile import load_calibration
 from pipeline.messages import info, warn
 from pipeline.refargs import add_reference_args, reference_from_args
-from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink, TerminalSink
+from pipeline.runtime import (
+    McapSink,
+    RunContext,
+    RunSummary,
+    Runtime,
+    SurveyCsvSink,
+    TerminalSink,
+)
 from pipeline.runtime.report import bad_input, count_text, examples
 from pipeline.runtime.sinks import Sink
-from transports.base import open_transport
+from pipeline.runtime.stages import StageFactory
+from transports.base import Transport, open_transport
 from transports.can_logs import TEXT_FORMATS, CanLogTransport
 
 BAD_INPUT = 2
@@ -115,23 +123,43 @@ def run(args: argparse.Namespace) -> int:
         source=str(args.recording),
         command="pipeline replay",
     )
-    sinks: list[Sink] = []
-    taps = []
-    if args.record is not None:
-        if args.record.resolve() == args.recording.resolve():
-            raise InputError(
-                "--record would overwrite the recording being replayed", where=str(args.record)
-            )
-        mcap = McapSink(args.record, flush_interval_s=None)
-        sinks.append(mcap)
-        taps.append(mcap)
-    if args.surveys:
-        sinks.append(SurveyCsvSink(args.surveys))
-    sinks.append(TerminalSink(prefix=f"pipeline {COMMAND}", quiet=args.quiet))
-    runtime = Runtime(ctx, sinks=sinks, taps=taps)
-    with source:
-        summary = runtime.run(source)
+    if args.record is not None and args.record.resolve() == args.recording.resolve():
+        raise InputError(
+            "--record would overwrite the recording being replayed", where=str(args.record)
+        )
+    summary = replay(source, ctx, record=args.record, surveys=args.surveys, terminal=not args.quiet)
     return report(args, summary, source)
+
+
+def replay(
+    source: Transport,
+    ctx: RunContext,
+    *,
+    record: Path | None = None,
+    surveys: str | Path | None = None,
+    terminal: bool = False,
+    stages: list[StageFactory] | None = None,
+    sinks: list[Sink] | None = None,
+) -> RunSummary:
+    """A recording through the runtime (what the command does, for scripts and benchmarks).
+
+    ``record``: MCAP re-recording (raw first, derived beside); ``surveys``: CSV path or '-';
+    ``stages``: the chain (default: stations, survey, qc); ``sinks``: more sinks.
+    """
+    out: list[Sink] = []
+    taps = []
+    if record is not None:
+        mcap = McapSink(record, flush_interval_s=None)  # a replay's file: the same bytes each time
+        out.append(mcap)
+        taps.append(mcap)
+    if surveys:
+        out.append(SurveyCsvSink(surveys))
+    out += sinks or []
+    if terminal:
+        out.append(TerminalSink(prefix=f"pipeline {COMMAND}"))
+    runtime = Runtime(ctx, stages=stages, sinks=out, taps=taps)
+    with source:
+        return runtime.run(source)
 
 
 def report(args: argparse.Namespace, summary: Any, source: Any) -> int:

@@ -228,7 +228,7 @@ class Runtime:
         source: Transport,
         stop: threading.Event | None = None,
         *,
-        max_frames: int = 16384,
+        max_frames: int = 65536,
         poll_s: float = 0.2,
         idle_timeout_s: float | None = None,
         duration_s: float | None = None,

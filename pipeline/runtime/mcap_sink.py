@@ -2,9 +2,9 @@
 
 Derived channels (JSON schema, JSON messages; Foxglove plots any numeric field):
 
-- ``/samples/<stream>``: one message per second of samples, the means of that second (volts,
-  temperature), its largest shock and the OR of its status words: a plot-ready view of the
-  raw data; the exact samples are always recomputable from the raw channels.
+- ``/samples/<stream>``: one message per ``samples_period_s`` (10 s) of samples: their means
+  (volts, temperature), the largest shock and the OR of the status words: a plot-ready view of
+  a long run; the exact samples are always recomputable from the raw channels.
 - ``/surveys/<stream>``: every survey (and every revision of one), all its fields.
 - ``/events``: tool identity and rate changes, surveys, warnings (one line of text each).
 - ``/problems/<stream>``: per decoding step that had bad frames, the counts and the first
@@ -33,21 +33,21 @@ _NUM = {"type": ["number", "null"]}
 
 SAMPLES_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": "mwd.SampleSecond",
-    "description": "One second of raw samples of one stream, averaged (volts, degC, g).",
+    "title": "mwd.SamplePeriod",
+    "description": "A period of raw samples of one stream, averaged (volts, degC, g).",
     "type": "object",
     "properties": {
         "stream": {"type": "string"},
         "time_s": {
             "type": "number",
-            "description": "start of the second, s since the first message",
+            "description": "start of the period, s since the first message",
         },
-        "n": {"type": "integer", "description": "samples in the second"},
+        "n": {"type": "integer", "description": "samples in the period"},
         **{f"v_{c}": {**_NUM, "description": f"mean V_{c.upper()}, V"} for c in "abcxyz"},
         "temp_c": {**_NUM, "description": "mean temperature, degC"},
         "shock_max_g": {**_NUM, "description": "largest shock peak, g"},
         "status": {"type": "integer", "description": "OR of the status words"},
-        "flow": {"type": "boolean", "description": "pumps on during the second"},
+        "flow": {"type": "boolean", "description": "pumps on during the period"},
     },
     "required": ["stream", "time_s", "n"],
 }
@@ -149,7 +149,14 @@ def _topic(base: str, stream: str) -> str:
 class McapSink(Sink):
     """Records a run: ``record`` (raw tap) first, then the derived channels as batches pass."""
 
-    def __init__(self, path: str | Path, *, flush_interval_s: float | None = 2.0) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        flush_interval_s: float | None = 2.0,
+        samples_period_s: float = 10.0,
+    ) -> None:
+        self.samples_period_s = samples_period_s
         self.recorder = McapRecorder(path, flush_interval_s=flush_interval_s)
         self.path = Path(path)
         self._t0 = 0.0
@@ -177,12 +184,12 @@ class McapSink(Sink):
     def _abs(self, time_s: float) -> float:
         return (self._ctx.t0_s or 0.0) + time_s
 
-    def _seconds(self, stream: str, samples: Samples, final: bool) -> None:
+    def _periods(self, stream: str, samples: Samples, final: bool) -> None:
         carry = self._carry.pop(stream, None)
         s = Samples.concatenate([carry, samples]) if carry is not None else samples
         if len(s) == 0:
             return
-        sec = np.floor(s.t_s).astype(np.int64)
+        sec = np.floor(s.t_s / self.samples_period_s).astype(np.int64)
         done = len(s) if final else int(np.searchsorted(sec, sec[-1], side="left"))
         if done < len(s):
             self._carry[stream] = s.select(slice(done, None))
@@ -206,7 +213,7 @@ class McapSink(Sink):
             strict=True,
         )
         for t_int, n, vk, tk, sk, st in rows:
-            t = float(t_int)
+            t = float(t_int) * self.samples_period_s
             msg = (
                 f'{{"stream":{name},"time_s":{t!r},"n":{n},'
                 f'"v_a":{vk[0]!r},"v_b":{vk[1]!r},"v_c":{vk[2]!r},'
@@ -220,7 +227,7 @@ class McapSink(Sink):
 
     def write(self, batch: StreamBatch) -> None:
         if len(batch.samples) or batch.final:
-            self._seconds(batch.stream, batch.samples, batch.final)
+            self._periods(batch.stream, batch.samples, batch.final)
         for s in batch.surveys:
             self.recorder.write_json(
                 _topic("/surveys", s.stream), SURVEY_SCHEMA, self._abs(s.time_s), s.to_json()
@@ -260,7 +267,7 @@ class McapSink(Sink):
     def close(self, summary: RunSummary) -> None:
         for stream, carry in list(self._carry.items()):
             self._carry.pop(stream)
-            self._seconds(stream, carry, True)
+            self._periods(stream, carry, True)
         totals = {k: str(v) for k, v in sorted(summary.totals.items())}
         self.recorder.add_metadata(
             "mwd.summary",

@@ -1,0 +1,130 @@
+"""Replay throughput (issue 4): a full replay against a bare read of the same file.
+
+One simulated 48-station run (drilling stretches, one jar impact: 171,780 samples, 532,320 CAN
+frames) is written as a candump log; replaying it with ``--record`` gives the MCAP file. Rows:
+
+- full replay of the CAN log (decode, stations, surveys, record) vs a bare python-can
+  ``LogReader`` pass over the same log;
+- full replay of the MCAP file (the same, re-recorded) vs a bare ``mcap`` ``iter_messages``
+  pass over it; and without ``--record``;
+- samples per second replayed from MCAP (goal: at least a million), against the bare pass's.
+
+A bare ``iter_messages`` pass over block-packed raw channels does nothing but decompress: the
+1.5x goal is measured against that floor. For scale, the last row times the same bare pass over
+the same frames recorded one message per frame (what a per-frame JSON channel would cost just
+to read, before decoding any of it).
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+
+import can
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from benchmarks.harness import Row, best_of
+from pipeline.commands.replay import replay
+from pipeline.runtime import RunContext
+from pipeline.sim import ImpactSpec, Scenario, simulate_run
+from pipeline.sim.can_outputs import run_frames
+from pipeline.sim.outputs import write_outputs
+from transports.base import open_transport
+
+
+def _replay(path: Path, cal: object, record: Path | None) -> int:
+    ctx = RunContext(calibration=cal, source=str(path))  # type: ignore[arg-type]
+    summary = replay(open_transport(str(path)), ctx, record=record)
+    return summary.counter("samples")
+
+
+def _bare_log(path: Path) -> int:
+    with can.LogReader(str(path)) as reader:
+        return sum(1 for _ in reader)
+
+
+def _bare_mcap(path: Path) -> int:
+    with path.open("rb") as f:
+        return sum(1 for _ in make_reader(f).iter_messages())
+
+
+def rows() -> Iterable[Row]:
+    run = simulate_run(Scenario(impacts=(ImpactSpec(20),)))
+    cal = run.tool.calibration()
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        write_outputs(run, folder, ("can-log",))
+        log = folder / "run.log"
+        mcap = folder / "replay.mcap"
+        samples = _replay(log, cal, mcap)
+        frames = len(run_frames(run))
+        label = f"{frames} frames, {samples} samples"
+
+        ours = best_of(lambda: _replay(log, cal, folder / "again.mcap"), repeat=2)
+        peer = best_of(lambda: _bare_log(log), repeat=2)
+        yield Row(
+            f"replay CAN log, record MCAP ({label})",
+            ours,
+            "python-can LogReader pass",
+            peer,
+            goal="<= 1.5",
+        )
+
+        ours_rec = best_of(lambda: _replay(mcap, cal, folder / "again.mcap"), repeat=5)
+        ours_plain = best_of(lambda: _replay(mcap, cal, None), repeat=5)
+        bare = best_of(lambda: _bare_mcap(mcap), repeat=5)
+        yield Row(
+            f"replay MCAP, record MCAP ({label})",
+            ours_rec,
+            "mcap iter_messages pass",
+            bare,
+            goal="<= 1.5",
+        )
+        yield Row(
+            f"replay MCAP, no record ({label})",
+            ours_plain,
+            "mcap iter_messages pass",
+            bare,
+            goal="<= 1.5",
+        )
+        yield Row(
+            "replay MCAP throughput, no record",
+            samples / ours_plain,
+            "iter_messages pass, same file",
+            samples / bare,
+            unit="samples/s",
+            goal=">= 1e6 samples/s",
+            higher_is_better=True,
+        )
+        yield Row(
+            "replay MCAP throughput, record MCAP",
+            samples / ours_rec,
+            "iter_messages pass, same file",
+            samples / bare,
+            unit="samples/s",
+            goal=">= 1e6 samples/s",
+            higher_is_better=True,
+        )
+
+        per_frame = folder / "per-frame.mcap"
+        block = run_frames(run)
+        with per_frame.open("wb") as f:
+            w = Writer(f)
+            w.start()
+            sid = w.register_schema("mwd.CanFrame", "jsonschema", b'{"type": "object"}')
+            cid = w.register_channel("/raw/can/can0", "json", sid)
+            for k in range(len(block)):
+                ns = int(block.t_s[k] * 1e9)
+                msg = {"id": int(block.can_id[k]), "data": block.data[k].tobytes().hex()}
+                w.add_message(cid, ns, json.dumps(msg).encode(), ns)
+            w.finish()  # type: ignore[no-untyped-call]
+        yield Row(
+            "replay MCAP (blocks), no record",
+            ours_plain,
+            "iter_messages, one message a frame",
+            best_of(lambda: _bare_mcap(per_frame), repeat=2),
+            goal="< 1",
+        )
