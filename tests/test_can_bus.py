@@ -12,7 +12,7 @@ import pytest
 from estimators.errors import TransportError
 from pipeline.runtime import CollectSink, RunContext, Runtime
 from pipeline.sim import Scenario, simulate_run
-from pipeline.sim.can_outputs import run_frames
+from pipeline.sim.can_outputs import run_frames, send_run
 from transports.base import FrameBlock, RawFrame, open_transport
 from transports.can_bus import CanBusTransport, parse_can_spec
 from transports.memory import MemoryTransport
@@ -95,21 +95,18 @@ def test_live_virtual_bus_gives_the_surveys_of_the_in_memory_path() -> None:
 
     live = CollectSink()
     rx = open_transport("can:virtual:live-test?stream=")
-    tx = open_transport("can:virtual:live-test")
     stop = threading.Event()
     runtime = Runtime(
         RunContext(calibration=run.tool.calibration(), reference=run.reference), sinks=[live]
     )
     worker = threading.Thread(target=runtime.run, args=(rx, stop))
     worker.start()
-    for f in frames:
-        tx.send(f)
+    assert send_run(run, "can:virtual:live-test") == len(frames)  # the simulated tool, live
     deadline = time.monotonic() + 60
     while runtime.summary.frames < len(frames) and time.monotonic() < deadline:
         time.sleep(0.05)
     stop.set()  # as Ctrl-C would: the run finishes cleanly
     worker.join(timeout=60)
-    tx.close()
     rx.close()
     assert not worker.is_alive()
     assert len(memory.survey_list()) == 3

@@ -218,3 +218,13 @@ def test_a_failing_source_still_leaves_a_readable_recording(tmp_path: Path) -> N
         n += sum(len(i) for i in t.receive_batch() if isinstance(i, FrameBlock))
     assert t.status.complete
     assert n == len(frames)
+
+
+def test_a_calibration_for_another_tool_is_a_warning() -> None:
+    run = sim()
+    cal = dataclasses.replace(run.tool.calibration(), extra={"serial": "1111"})
+    rt = Runtime(RunContext(calibration=cal, reference=run.reference))
+    rt.feed(run_frames(run).frames()[:100])
+    summary = rt.finish()
+    warnings = [e.text for e in summary.events if e.kind == "warning"]
+    assert warnings == ["the calibration is for serial 1111, but the tool on can0 says serial 4242"]

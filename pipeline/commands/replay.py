@@ -165,6 +165,10 @@ def replay(
 def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
     where = str(args.recording)
     line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
+    if args.quiet:  # otherwise the terminal sink has shown them as they came
+        for e in summary.events:
+            if e.kind == "warning":
+                warn(COMMAND, f"{e.stream + ': ' if e.stream else ''}{e.text}")
     for line in examples(summary, where, line_numbers):
         warn(COMMAND, line)
     counts = count_text(summary)
