@@ -47,7 +47,7 @@ def describe(doc: dict[str, Any]) -> str:
     place = str(doc.get("where") or "")
     if doc.get("line") is not None:
         place += f":{doc['line']}"
-    elif doc.get("offset") is not None:
+    elif doc.get("offset") is not None and f"byte {doc['offset']}" not in str(doc.get("detail")):
         place += f": byte {doc['offset']}"
     text = f": {doc['text']!r}" if doc.get("text") else ""
     return f"{place}: {doc.get('detail', '')}{text}"
