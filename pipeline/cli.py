@@ -15,7 +15,18 @@ from types import ModuleType
 from estimators.errors import MwdError
 from pipeline import __version__
 
-COMMANDS = ("simulate", "survey", "reference", "calibrate", "qc", "mudpulse_decode", "doctor")
+COMMANDS = (
+    "simulate",
+    "survey",
+    "reference",
+    "calibrate",
+    "qc",
+    "record",
+    "replay",
+    "recover",
+    "mudpulse_decode",
+    "doctor",
+)
 
 
 def _modules() -> list[ModuleType]:

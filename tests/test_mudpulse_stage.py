@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from transports.base import RawFrame
-from transports.decode import decoder_for, decoder_prefix
+from transports.decode import decoder_for, decoder_key
 from transports.mudpulse import MudpulseDecoder
 from transports.mudpulse.frames import encode_frame, frame_json
 from transports.mudpulse.stage import MudpulseStage
@@ -49,9 +49,7 @@ def test_registered_for_the_mudpulse_channels() -> None:
     assert isinstance(decoder_for("mudpulse/survey", STREAM), MudpulseStage)
     assert isinstance(decoder_for("mudpulse/pressure", STREAM), MudpulseStage)
     # one stage per stream for all of them: its surveys carry the shocks reported before
-    assert {decoder_prefix(f"mudpulse/{t}") for t in ("survey", "shock", "pressure")} == {
-        "mudpulse/"
-    }
+    assert {decoder_key(f"mudpulse/{t}") for t in ("survey", "shock", "pressure")} == {"mudpulse/"}
 
 
 def test_survey_frames_become_station_readings_and_the_rest_events() -> None:
@@ -74,13 +72,13 @@ def test_survey_frames_become_station_readings_and_the_rest_events() -> None:
     assert s.t_start_s == s.t_end_s == frames[2]["time_s"]
     assert s.shock_max_g == 640.0
     assert out.stations[1].shock_max_g == 120.0
-    assert [(e.kind, e.values["seq"]) for e in out.events] == [
+    assert [(e.kind, e.data["seq"]) for e in out.events] == [
         ("shock", 0),
         ("toolface", 0),
         ("shock", 1),
     ]
-    assert out.events[1].values["tf_deg"] == 45.0
-    assert out.events[1].values["tf_kind"] == "gravity"
+    assert out.events[1].data["tf_deg"] == 45.0
+    assert out.events[1].data["tf_kind"] == "gravity"
     assert out.counters["mudpulse_survey"] == 2
     assert out.counters["mudpulse_frames"] == 5
 

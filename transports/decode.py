@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 from estimators.samples import Samples
 from estimators.stations import StationReading
@@ -27,25 +27,34 @@ class FrameProblem:
 
 
 @dataclass(frozen=True)
-class FrameEvent:
-    """Something the tool reported that is neither a sample nor a station (mud-pulse TOOLFACE,
-    SHOCK frames): ``kind`` names it, ``values`` holds its fields in physical units."""
+class Event:
+    """Something worth a line in the log and a message on the events channel.
+
+    ``kind``: ``"tool"`` (identity seen or changed), ``"rate"`` (sample rate changed),
+    ``"station"``, ``"survey"``, ``"warning"``, ``"problems"`` ... ``data`` is JSON-able.
+    """
 
     t_s: float
     kind: str
+    text: str
     stream: str = ""
-    values: Mapping[str, float | int | str | None] = field(default_factory=dict)
+    data: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass
 class Decoded:
-    """What one block of frames decoded into."""
+    """What one block of frames decoded into.
+
+    ``counters`` are the counts of this block only (the runtime adds them up); ``problems``
+    may be capped by the decoder (the counters never are); ``events`` report what changed
+    (tool identity, sample rate). Times are on the source's clock, as the frames' ``t_s``.
+    """
 
     samples: Samples = field(default_factory=Samples.empty)
     stations: list[StationReading] = field(default_factory=list)
     problems: list[FrameProblem] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
-    events: list[FrameEvent] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
 
 
 class Decoder(Protocol):
@@ -70,16 +79,16 @@ def register_decoder(channel_prefix: str) -> Callable[[DecoderFactory], DecoderF
     return deco
 
 
-def decoder_prefix(channel: str) -> str | None:
-    """The registered prefix that decodes a channel (longest wins), or None.
+def decoder_key(channel: str) -> str | None:
+    """The registered prefix that decodes ``channel`` (longest wins), or None.
 
-    Channels with the same prefix share one decoder per stream (a mud-pulse SURVEY needs the
-    SHOCK frames before it): key decoder instances by ``(decoder_prefix(channel), stream)``.
+    The runtime keeps one decoder per (key, stream): all channels of one prefix and one tool
+    (``mudpulse/survey``, ``mudpulse/shock`` ...) share a decoder.
     """
     return max((p for p in _DECODERS if channel.startswith(p)), key=len, default=None)
 
 
 def decoder_for(channel: str, stream: str) -> Decoder | None:
     """A new decoder for a channel (longest registered prefix wins), or None if none fits."""
-    best = decoder_prefix(channel)
+    best = decoder_key(channel)
     return None if best is None else _DECODERS[best](stream)

@@ -104,3 +104,7 @@ def write_outputs(
 def write_mudpulse(run: SimulatedRun, folder: Path) -> list[Path]:
     """``mudpulse.npz``: standpipe pressure of the mud-pulse telemetry; ``mudpulse_truth.json``."""
     return mudpulse.write_mudpulse(run, folder)
+
+
+# writers of the transports (CAN logs, MCAP): imported here so that they register
+from pipeline.sim import can_outputs as _can_outputs  # noqa: E402, F401

@@ -2,7 +2,7 @@
 
 Registered for channels ``mudpulse/...``. A valid SURVEY frame becomes a
 :class:`StationReading` (``source="mudpulse"``); TOOLFACE and SHOCK frames become counted
-:class:`FrameEvent` s; pressure blocks are counted (they are recorded raw, decoding them is the
+:class:`Event` s; pressure blocks are counted (they are recorded raw, decoding them is the
 decoder process's job). Anything else is a :class:`FrameProblem`: invalid frames (``what`` is
 their ``error``), JSON that does not parse or lacks fields, a frame whose ``nibbles`` fail the
 CRC or disagree with its fields. Nothing here raises on bad input, and an invalid frame never
@@ -26,7 +26,7 @@ import numpy as np
 
 from estimators.stations import StationReading
 from transports.base import RawFrame
-from transports.decode import Decoded, FrameEvent, FrameProblem, register_decoder
+from transports.decode import Decoded, Event, FrameProblem, register_decoder
 from transports.mudpulse.frames import BY_NAME, nibbles_from_hex, parse_frame
 
 PRESSURE_CHANNEL = "mudpulse/pressure"
@@ -114,7 +114,9 @@ class MudpulseStage:
                 if peak is None:
                     raise _BadFrameError("json", f"{where}: peak_g is {doc.get('peak_g')!r}")
                 self._shock_max_g = max(self._shock_max_g, peak)
-            out.events.append(FrameEvent(t, kind, self.stream or raw.stream, values))
+            out.events.append(
+                Event(t, kind, _event_text(kind, values), self.stream or raw.stream, values)
+            )
 
     def _station(self, doc: dict[str, Any], t: float, where: str) -> StationReading:
         v = [_number(doc, k) for k in SURVEY_VOLTS]
@@ -184,3 +186,16 @@ def _check_nibbles(doc: dict[str, Any], kind: str, where: str) -> None:
 @register_decoder("mudpulse/")
 def _factory(stream: str) -> MudpulseStage:
     return MudpulseStage(stream)
+
+
+def _event_text(kind: str, values: dict[str, Any]) -> str:
+    """One log line for a TOOLFACE or SHOCK frame."""
+    if kind == "toolface":
+        tf, tf_kind, seq = values.get("tf_deg"), values.get("tf_kind"), values.get("seq")
+        return f"toolface {tf} deg ({tf_kind}), seq {seq}"
+    if kind == "shock":
+        return (
+            f"shock peak {values.get('peak_g')} g, {values.get('count')} over 100 g, "
+            f"seq {values.get('seq')}"
+        )
+    return f"{kind} frame, seq {values.get('seq')}"
