@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -14,9 +16,15 @@ from estimators.drift_model import N_MEASUREMENTS, N_STATES, process_noise
 from estimators.drift_update import innovation, schmidt_joseph_update
 from estimators.model import FloatArray
 from estimators.stations import StationReading
+from pipeline.commands.replay import replay
+from pipeline.runtime import RunContext
+from pipeline.runtime.drift_stage import tracking_stages
+from pipeline.sim import ImpactSpec
+from pipeline.sim.outputs import write_outputs
 from pipeline.sim.readings import station_readings
 from pipeline.sim.run import simulate_run
 from pipeline.sim.scenario import Scenario
+from transports.base import open_transport
 
 REPEATS = 200  # station updates per timing
 
@@ -83,3 +91,31 @@ def rows() -> Iterable[Row]:
         t_bare,
         goal="<= 2",
     )
+
+    yield from _replay_rows()
+
+
+def _replay_rows() -> Iterable[Row]:
+    """A whole 48-station CAN log replayed with drift tracking (and the RTS pass) and without."""
+    run = simulate_run(Scenario(impacts=(ImpactSpec(20),)))
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        write_outputs(run, folder, ("can-log",))
+        log = folder / "run.log"
+
+        def once(track: bool) -> None:
+            ctx = RunContext(
+                calibration=run.tool.calibration(),
+                reference=run.reference,
+                source=str(log),
+                options={"smooth": True},
+            )
+            replay(open_transport(str(log)), ctx, stages=tracking_stages(track))
+
+        yield Row(
+            f"replay of a 48-station CAN log ({len(run.samples)} samples), tracking + RTS on",
+            best_of(lambda: once(True), repeat=3),
+            "the same replay, tracking off",
+            best_of(lambda: once(False), repeat=3),
+            goal="<= 1.2",
+        )

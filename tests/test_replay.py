@@ -143,9 +143,13 @@ def test_the_record_opens_with_the_indexed_reader_every_channel_with_a_schema(fu
             assert c.schema_id in summary.schemas
             assert summary.schemas[c.schema_id].encoding == "jsonschema"
             assert summary.schemas[c.schema_id].data
-        n_surveys = sum(1 for _ in reader.iter_messages(topics=["/surveys/can0"]))
+        revisions = [
+            json.loads(m.data)["revision"]
+            for _, _, m in reader.iter_messages(topics=["/surveys/can0"])
+        ]
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
-    assert n_surveys == 48
+    # every station as it was surveyed, then once more after the RTS pass of the drift tracker
+    assert revisions.count(0) == revisions.count(1) == 48
     assert meta["mwd.run"]["command"] == "pipeline replay"
     assert "mwd.calibration" in meta
 
@@ -186,8 +190,25 @@ def test_a_recording_cut_anywhere_replays_what_came_before_with_a_warning(
     assert n >= frames_before > 0
     whole = rows(full.csv)
     got = rows(out)
-    # surveys of stations wholly before the cut are the uncut ones, byte for byte
-    assert got[:-1] == whole[: len(got) - 1]
+    # surveys of stations wholly before the cut are the uncut ones, byte for byte (what the
+    # station and the bench calibration give; the RTS-smoothed best estimate uses every station
+    # of the run, so it rightly changes when the run is cut)
+    fixed = (
+        "station",
+        "time_s",
+        "inc_bench_deg",
+        "azi_bench_deg",
+        "temp_c",
+        "t_start_s",
+        "t_end_s",
+        "n_samples",
+        "shock_max_g",
+    )
+
+    def part(rs: list[dict[str, str]]) -> list[list[str]]:
+        return [[r[k] for k in fixed] for r in rs]
+
+    assert part(got[:-1]) == part(whole[: len(got) - 1])
 
 
 def test_a_damaged_can_log_replays_its_good_frames_and_counts_the_bad(full: Full) -> None:

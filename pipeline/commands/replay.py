@@ -21,6 +21,7 @@ from pipeline.runtime import (
     SurveyCsvSink,
     TerminalSink,
 )
+from pipeline.runtime.drift_stage import tracking_stages
 from pipeline.runtime.report import bad_input, count_text, examples
 from pipeline.runtime.sinks import Sink
 from pipeline.runtime.stages import StageFactory
@@ -71,6 +72,16 @@ def register(sub: Any) -> argparse.ArgumentParser:
         metavar="S",
         help="shortest static window surveyed as a station",
     )
+    p.add_argument(
+        "--no-track",
+        action="store_true",
+        help="bench calibration only: no drift tracking (it needs a field reference)",
+    )
+    p.add_argument(
+        "--no-smooth",
+        action="store_true",
+        help="keep the filtered (causal) drift estimate: no RTS pass over the whole run",
+    )
     p.add_argument("--quiet", action="store_true", help="no line per survey")
     add_reference_args(p)
     return p
@@ -110,8 +121,9 @@ def run(args: argparse.Namespace) -> int:
         warn(
             COMMAND,
             "no field reference (--ref-field and --ref-dip, or --site and --date): "
-            "hl and dip not checked",
+            "hl and dip not checked, drift not tracked",
         )
+    track = ref.has_field and not args.no_track
     if cal.mag is None:
         warn(COMMAND, f"{args.cal}: no 'mag' section: azimuth, H_L and dip not computed")
     ctx = RunContext(
@@ -122,12 +134,20 @@ def run(args: argparse.Namespace) -> int:
         station_criteria=StationCriteria(min_duration_s=args.min_station_s),
         source=str(args.recording),
         command="pipeline replay",
+        options={"smooth": not args.no_smooth},
     )
     if args.record is not None and args.record.resolve() == args.recording.resolve():
         raise InputError(
             "--record would overwrite the recording being replayed", where=str(args.record)
         )
-    summary = replay(source, ctx, record=args.record, surveys=args.surveys, terminal=not args.quiet)
+    summary = replay(
+        source,
+        ctx,
+        record=args.record,
+        surveys=args.surveys,
+        terminal=not args.quiet,
+        stages=tracking_stages(track),
+    )
     return report(args, summary, source)
 
 

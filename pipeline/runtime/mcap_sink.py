@@ -6,6 +6,8 @@ Derived channels (JSON schema, JSON messages; Foxglove plots any numeric field):
   (volts, temperature), the largest shock and the OR of the status words: a plot-ready view of
   a long run; the exact samples are always recomputable from the raw channels.
 - ``/surveys/<stream>``: every survey (and every revision of one), all its fields.
+- ``/drift/<stream>``: where drift tracking ran, per survey (and revision): the state (bias
+  mG / nT, scale factor ppm per sensor), its 1-sigma, NIS, and accepted / rejected / frozen.
 - ``/events``: tool identity and rate changes, surveys, warnings (one line of text each).
 - ``/problems/<stream>``: per decoding step that had bad frames, the counts and the first
   few descriptions.
@@ -93,6 +95,25 @@ SURVEY_SCHEMA: dict[str, Any] = {
         "revision": {"type": "integer"},
     },
     "required": ["station", "stream", "time_s", "qc"],
+}
+
+DRIFT_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mwd.DriftState",
+    "description": "The drift tracker after one station: deviations from the bench calibration "
+    "(b_* in mG or nT, sf_*_ppm), their 1-sigma (*_sigma), NIS; revision 1 is RTS-smoothed.",
+    "type": "object",
+    "properties": {
+        "station": {"type": "integer"},
+        "stream": {"type": "string"},
+        "time_s": {"type": "number"},
+        "drift": {"type": "string", "enum": ["accepted", "rejected", "frozen"]},
+        "drift_reason": {"type": "string"},
+        "nis": _NUM,
+        "revision": {"type": "integer"},
+    },
+    "additionalProperties": _NUM,
+    "required": ["station", "stream", "time_s", "drift"],
 }
 
 EVENT_SCHEMA: dict[str, Any] = {
@@ -229,9 +250,18 @@ class McapSink(Sink):
         if len(batch.samples) or batch.final:
             self._periods(batch.stream, batch.samples, batch.final)
         for s in batch.surveys:
+            doc = s.to_json()
             self.recorder.write_json(
-                _topic("/surveys", s.stream), SURVEY_SCHEMA, self._abs(s.time_s), s.to_json()
+                _topic("/surveys", s.stream), SURVEY_SCHEMA, self._abs(s.time_s), doc
             )
+            if "drift" in s.extra:
+                keys = ("station", "stream", "time_s", "revision", *s.extra)
+                self.recorder.write_json(
+                    _topic("/drift", s.stream),
+                    DRIFT_SCHEMA,
+                    self._abs(s.time_s),
+                    {k: doc[k] for k in keys},
+                )
         for e in batch.events:
             self.recorder.write_json(
                 "/events",
