@@ -31,7 +31,7 @@ from tests.conftest import ROOT, run_cli
 from transports.base import RawFrame, Transport, open_transport
 from transports.decode import decoder_for
 from transports.memory import MemoryTransport
-from transports.mudpulse import decode_pressure
+from transports.mudpulse import MudpulseStage, decode_pressure
 from transports.mudpulse.frames import frame_json
 from transports.mudpulse.waveform import synthesize_pressure
 from transports.zenohbus import ZenohTransport, key_to_channel, open_session
@@ -95,11 +95,14 @@ def _drain(source: Transport, idle_s: float = 1.0) -> list[RawFrame]:
     return out
 
 
-def _stations(frames: list[RawFrame]) -> tuple[list[StationReading], int]:
+def _stations(frames: list[RawFrame]) -> tuple[list[StationReading], int, float]:
+    """The stations of the frames, their problems, and the stage's clock offset (source clock
+    minus decoder clock: the publisher's stamps over Zenoh, 0 for frames stamped with their
+    decoder's times)."""
     stage = decoder_for("mudpulse/survey", STREAM)
-    assert stage is not None
+    assert isinstance(stage, MudpulseStage)
     out = stage.decode([f for f in frames if f.channel.startswith("mudpulse/")])
-    return out.stations, len(out.problems)
+    return out.stations, len(out.problems), stage.clock_offset_s or 0.0
 
 
 def test_keys_map_to_channels_and_streams() -> None:
@@ -198,8 +201,11 @@ def test_decoder_process_to_pipeline_process_same_surveys_as_in_memory(
     memory = MemoryTransport(
         RawFrame(f["time_s"], f"mudpulse/{f['type']}", frame_json(f), stream=STREAM) for f in frames
     )
-    mem_stations, mem_problems = _stations(list(memory))
-    zen_stations, zen_problems = _stations(got)
+    mem_stations, mem_problems, mem_offset = _stations(list(memory))
+    zen_stations, zen_problems, zen_offset = _stations(got)
+    assert mem_offset == 0.0
+    # stamped by the publisher on the wall clock: the offset is when the decoder ran
+    assert abs(zen_offset - time.time()) < 600
     assert [s.seq for s in zen_stations] == intact_seqs  # the damaged survey never arrives
     assert zen_problems == mem_problems == len(invalid)
 
@@ -212,9 +218,13 @@ def test_decoder_process_to_pipeline_process_same_surveys_as_in_memory(
         return np.column_stack([sv.inc_deg, sv.azi_deg, sv.gtf_deg, sv.gl_g, sv.hl_nt])
 
     assert np.array_equal(surveys(zen_stations), surveys(mem_stations))
-    assert [(s.t_start_s, s.t_end_s, s.status, s.shock_max_g) for s in zen_stations] == [
-        (s.t_start_s, s.t_end_s, s.status, s.shock_max_g) for s in mem_stations
+    assert [(s.status, s.shock_max_g) for s in zen_stations] == [
+        (s.status, s.shock_max_g) for s in mem_stations
     ]
+    # the same times on the source's clock: the decoder's, shifted by one offset
+    for z, m in zip(zen_stations, mem_stations, strict=True):
+        assert z.t_start_s - zen_offset == pytest.approx(m.t_start_s, abs=1e-6)
+        assert z.t_end_s - zen_offset == pytest.approx(m.t_end_s, abs=1e-6)
     lines = (tmp_path / "frames.jsonl").read_text().splitlines()
     assert [ln.encode() for ln in lines] == [frame_json(f) for f in frames]
 

@@ -13,6 +13,14 @@ stretch the decoder saw before the frame: the tool surveyed then); without it, b
 frame's ``time_s``. ``status`` is the SURVEY STATUS nibble as mudpulse.md defines it (bit 0
 shock over 100 g, 1 ADC overflow, 2 low battery), not the CAN status word.
 ``shock_max_g`` is the largest SHOCK PEAK since the previous survey on the stream.
+
+Clock: a frame's ``time_s`` is on the surface decoder's clock (the pressure record's), the raw
+frame's ``t_s`` on the source's (the publisher's stamp over Zenoh, a recording's log time).
+Times out of the stage are on the source's clock, as every decoder's are: the decoder's clock
+shifted by one offset per stream, ``t_s - time_s`` of the stream's first valid frame, so the tool's
+own spacing of stations is kept exactly (network jitter never moves a station) and several
+tools, each decoder starting its clock anywhere, share one time base. Where the frames carry
+their decoder's times as ``t_s`` (a recorded JSON-lines file) the offset is 0.
 """
 
 from __future__ import annotations
@@ -58,6 +66,7 @@ class MudpulseStage:
         self.stream = stream
         self._index = -1
         self._shock_max_g = 0.0
+        self.clock_offset_s: float | None = None  # source clock - decoder clock
 
     def decode(self, frames: Sequence[RawFrame]) -> Decoded:
         out = Decoded()
@@ -101,9 +110,12 @@ class MudpulseStage:
         if t is None:
             raise _BadFrameError("json", f"{kind} frame without a time_s")
         _check_nibbles(doc, kind, where)
+        if self.clock_offset_s is None:  # the first valid frame fixes the stream's clock
+            self.clock_offset_s = raw.t_s - t
+        shift = self.clock_offset_s
         _count(out, f"mudpulse_{kind}")
         if kind == "survey":
-            out.stations.append(self._station(doc, t, where))
+            out.stations.append(self._station(doc, t, where, shift))
         else:
             values = {k: doc.get(k) for k in ("seq", *(f.name for f in BY_NAME[kind].fields))}
             for k, v in values.items():
@@ -115,10 +127,12 @@ class MudpulseStage:
                     raise _BadFrameError("json", f"{where}: peak_g is {doc.get('peak_g')!r}")
                 self._shock_max_g = max(self._shock_max_g, peak)
             out.events.append(
-                Event(t, kind, _event_text(kind, values), self.stream or raw.stream, values)
+                Event(t + shift, kind, _event_text(kind, values), self.stream or raw.stream, values)
             )
 
-    def _station(self, doc: dict[str, Any], t: float, where: str) -> StationReading:
+    def _station(
+        self, doc: dict[str, Any], t: float, where: str, shift: float = 0.0
+    ) -> StationReading:
         v = [_number(doc, k) for k in SURVEY_VOLTS]
         temp = _number(doc, "temp_c")
         status, seq = doc.get("status"), doc.get("seq")
@@ -137,8 +151,8 @@ class MudpulseStage:
         shock, self._shock_max_g = self._shock_max_g, 0.0
         return StationReading(
             stream=self.stream,
-            t_start_s=t0,
-            t_end_s=t1,
+            t_start_s=t0 + shift,
+            t_end_s=t1 + shift,
             v=np.array(v, dtype=np.float64),
             temp_c=temp,
             n_samples=0,
