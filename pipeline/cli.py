@@ -26,6 +26,7 @@ COMMANDS = (
     "recover",
     "mudpulse_decode",
     "doctor",
+    "monitor",
 )
 
 

@@ -129,6 +129,8 @@ class StreamBatch:
     Stages read what the earlier ones left and add their own: station detection adds
     ``stations``, the survey stage ``surveys``, a drift tracker corrects ``surveys``, QC sets
     their ``qc`` ... ``final`` is set on the batch of ``Stage.finish`` (end of input).
+    ``extra`` carries what a stage derives for the sinks beyond these (by the stage's name:
+    the monitor's decimated live attitude, for instance).
     """
 
     stream: str
@@ -139,6 +141,7 @@ class StreamBatch:
     problems: list[FrameProblem] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
     final: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def empty(self) -> bool:
@@ -149,6 +152,7 @@ class StreamBatch:
             or self.events
             or self.problems
             or self.counters
+            or self.extra
         )
 
 

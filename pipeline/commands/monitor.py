@@ -1,0 +1,397 @@
+"""`pipeline monitor`: the live run, the view a directional driller watches.
+
+Telemetry in (the built-in simulated tool, a CAN bus, or every tool on a Zenoh router), the
+whole chain per tool (decoding, stations, bench survey, drift tracking, QC, shock detection),
+everything recorded to MCAP (raw frames first), and rerun: a ``.rrd`` file per tool, the native
+viewer (``--spawn``) or the web viewer on 127.0.0.1 (``--serve``). Without an output flag the
+``.rrd`` and the ``.mcap`` (and the surveys as CSV) go into a timestamped folder under
+``runs/``. Ctrl-C stops cleanly: files flushed and closed, summary printed, exit 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import signal
+import threading
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from estimators.errors import InputError
+from estimators.reference import Tolerances
+from estimators.stations import StationCriteria
+from pipeline.calfile import save_calibration
+from pipeline.commands.simulate import parse_fault
+from pipeline.messages import info, warn
+from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink
+from pipeline.runtime.drift_stage import tracking_stages
+from pipeline.runtime.latency import LatencyProbe
+from pipeline.runtime.live_attitude import LiveAttitude
+from pipeline.runtime.model import RunSummary
+from pipeline.runtime.report import count_text
+from pipeline.runtime.rerun_sink import RerunSink, RerunTarget, slug
+from pipeline.runtime.rerun_viewer import ViewerServer, spawn_viewer
+from pipeline.runtime.sinks import RawTap, Sink
+from pipeline.runtime.stages import StageFactory, insert_after
+from pipeline.runtime.status import MonitorTerminal
+from pipeline.runtime.tools import CalibrationBook, ToolChains
+from pipeline.sim import ImpactSpec, Scenario, simulate_run
+from pipeline.sim.live import SimulatedSource
+from transports.base import Transport, open_transport
+
+BAD_INPUT = 2
+COMMAND = "monitor"
+DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
+CAN_BATCH_S = 0.005  # gather CAN frames this long at most: latency before block size
+
+
+def monitor_stages(track: bool) -> list[StageFactory]:
+    """Each tool's chain: stations, bench survey, drift tracking (``track``), QC, live view.
+
+    The one place the monitor's processing is listed: a stage that raises alerts (``Event``
+    kind ``"alert"``: the rerun sink and the terminal show them, in the log and as markers)
+    goes in here, e.g. ``insert_after(stages, "qc", ImpactAlerts)``.
+    """
+    return insert_after(tracking_stages(track), "qc", LiveAttitude)
+
+
+def register(sub: Any) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "monitor",
+        help="live run: telemetry in, surveys, drift tracking, QC and alerts out, in rerun",
+        description="Monitor a live run: telemetry in (the built-in simulated tool by default, "
+        "a CAN bus, or every tool on a Zenoh router), stations surveyed with each tool's "
+        "calibration, drift tracked, QC'd, shocks and alerts raised; everything recorded to "
+        "MCAP and shown in rerun. Without --rrd/--spawn/--serve a .rrd and an .mcap are "
+        "saved in a timestamped folder. Ctrl-C stops cleanly (exit 0).",
+    )
+    p.add_argument(
+        "--source",
+        default="sim",
+        metavar="SRC",
+        help="sim (the built-in simulated tool, default), can:INTERFACE:CHANNEL, "
+        "zenoh:ENDPOINT (every tool under mwd/**)",
+    )
+    p.add_argument(
+        "--cal",
+        action="append",
+        type=Path,
+        default=[],
+        metavar="CAL.json|DIR",
+        help="calibration (repeatable), or a folder of them: each tool gets the one whose "
+        "'serial' is its serial; default for sim: the simulated tool's true bench calibration",
+    )
+    p.add_argument("--record", type=Path, metavar="OUT.mcap", help="the MCAP recording")
+    view = p.add_mutually_exclusive_group()
+    view.add_argument(
+        "--rrd",
+        type=Path,
+        metavar="OUT.rrd",
+        help="rerun recording to this file (one tool; with several, OUT-<tool>.rrd each)",
+    )
+    view.add_argument("--spawn", action="store_true", help="show it in the native rerun viewer")
+    view.add_argument(
+        "--serve", action="store_true", help="serve the web viewer on 127.0.0.1 (URL printed)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="folder for what no other flag places (default runs/monitor-YYYYMMDD-HHMMSS)",
+    )
+    p.add_argument("--surveys", metavar="OUT.csv", help="survey rows (default DIR/surveys.csv)")
+    p.add_argument("--grpc-port", type=int, default=9876, metavar="PORT")
+    p.add_argument("--web-port", type=int, default=9090, metavar="PORT")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--idle-timeout", type=float, metavar="S", help="stop after S s without frames")
+    p.add_argument("--quiet", action="store_true", help="no live lines, only the summary")
+    p.add_argument("--no-track", action="store_true", help="bench calibration only")
+    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
+    p.add_argument("--tol-gl", type=float, default=Tolerances.gl_g, metavar="G")
+    p.add_argument("--tol-hl", type=float, default=Tolerances.hl_nt, metavar="NT")
+    p.add_argument("--tol-dip", type=float, default=Tolerances.dip_deg, metavar="DEG")
+    p.add_argument(
+        "--min-station-s",
+        type=float,
+        default=StationCriteria.min_duration_s,
+        metavar="S",
+        help="shortest static window surveyed as a station",
+    )
+    p.add_argument(
+        "--md-start",
+        type=float,
+        metavar="M",
+        help="measured depth of the first station (default 0; sim: the scenario's)",
+    )
+    p.add_argument(
+        "--course-m",
+        type=float,
+        metavar="M",
+        help="measured depth between stations, one stand (default 30; sim: the scenario's)",
+    )
+    p.add_argument(
+        "--view-rate",
+        type=float,
+        default=2.0,
+        metavar="HZ",
+        help="live values shown per second of tool time (raw samples reduced to it)",
+    )
+    s = p.add_argument_group("the simulated tool (--source sim)")
+    s.add_argument(
+        "--speed",
+        type=float,
+        default=DEFAULT_SPEED,
+        metavar="X",
+        help=f"X times real time (default {DEFAULT_SPEED:g}; 1 real time, 0 as fast as it goes)",
+    )
+    s.add_argument("--stations", type=int, default=Scenario.n_stations)
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--serial", type=int, default=Scenario.serial)
+    s.add_argument("--station-s", type=float, default=Scenario.station_s, metavar="S")
+    s.add_argument("--drill-s", type=float, default=Scenario.drill_s, metavar="S")
+    s.add_argument("--impact-after", type=int, action="append", default=[], metavar="K")
+    s.add_argument("--impact-peak", type=float, default=1000.0, metavar="G")
+    s.add_argument("--fault", metavar="SENSOR:KIND[:SIZE]")
+    s.add_argument("--no-drift", action="store_true")
+    add_reference_args(p)
+    return p
+
+
+# --- the source ------------------------------------------------------------------------------
+def _scenario(args: argparse.Namespace) -> Scenario:
+    sc = Scenario(
+        seed=args.seed,
+        serial=args.serial,
+        n_stations=args.stations,
+        station_s=args.station_s,
+        drill_s=args.drill_s,
+        impacts=tuple(ImpactSpec(k, peak_g=args.impact_peak) for k in args.impact_after),
+        fault=parse_fault(args.fault) if args.fault else None,
+    )
+    return sc.without_drift() if args.no_drift else sc
+
+
+def _no_reference_flags(args: argparse.Namespace) -> bool:
+    return all(
+        getattr(args, k) is None for k in ("site", "date", "ref_field", "ref_dip", "declination")
+    )
+
+
+def _open_live(spec: str) -> Transport:
+    scheme = spec.partition(":")[0]
+    if scheme == "can" and "batch_s=" not in spec:
+        spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
+    if scheme not in ("can", "zenoh", "memory"):
+        if Path(spec).exists():
+            raise InputError(f"{spec!r} is a recording: `pipeline replay` takes recordings")
+        raise InputError(f"--source {spec!r}: sim, can:INTERFACE:CHANNEL or zenoh:ENDPOINT")
+    return open_transport(spec)
+
+
+# --- outputs -----------------------------------------------------------------------------------
+class _Outputs:
+    """Where everything goes: flags first, the run's folder for the rest (made on demand)."""
+
+    def __init__(self, args: argparse.Namespace, multi_tool: bool) -> None:
+        stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        self.folder = args.out or Path("runs") / f"monitor-{stamp}"
+        self.multi_tool = multi_tool
+        self.record = args.record or self.folder / "run.mcap"
+        self.surveys = args.surveys or str(self.folder / "surveys.csv")
+        self.rrd: Path | None = None
+        if not (args.spawn or args.serve):
+            self.rrd = args.rrd or self.folder / "run.rrd"
+        for path in (self.record, Path(self.surveys), self.rrd):
+            if path is not None and str(path) != "-":
+                path.parent.mkdir(parents=True, exist_ok=True)
+
+    def rrd_for(self, stream: str) -> Path:
+        assert self.rrd is not None
+        if not self.multi_tool:
+            return self.rrd
+        return self.rrd.with_name(f"{self.rrd.stem}-{slug(stream)}{self.rrd.suffix or '.rrd'}")
+
+
+def _signals(stop: threading.Event) -> dict[int, Any]:
+    """Ctrl-C (and SIGTERM) ask the run to stop; a second Ctrl-C interrupts at once."""
+    old: dict[int, Any] = {}
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        if stop.is_set() and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        old[sig] = signal.signal(sig, on_signal)
+    return old
+
+
+# --- the command -------------------------------------------------------------------------------
+def run(args: argparse.Namespace) -> int:
+    if not args.view_rate > 0:
+        raise InputError(f"--view-rate {args.view_rate} must be positive")
+    sim = args.source == "sim" or args.source.startswith("sim:")
+    if args.source.startswith("sim:"):
+        raise InputError("--source sim takes its settings from flags (--stations, --speed ...)")
+    scenario = _scenario(args) if sim else None
+    if scenario is not None and _no_reference_flags(args):
+        args.site = f"{scenario.site_lat_deg},{scenario.site_lon_deg}"
+        args.date = scenario.date
+    ref = reference_from_args(args)
+    if not sim and not args.cal:
+        raise InputError(f"--cal CAL.json (or a folder of them) is needed for {args.source}")
+    book = CalibrationBook.load(args.cal) if args.cal else None
+
+    source: Transport
+    run_truth = None
+    if scenario is not None:
+        run_truth = simulate_run(scenario)
+        source = SimulatedSource(run_truth, args.speed)
+        if book is None:
+            book = CalibrationBook(
+                [("the simulated tool's true bench calibration", run_truth.tool.calibration())]
+            )
+        md_start = scenario.md_start_m if args.md_start is None else args.md_start
+        course = scenario.stand_m if args.course_m is None else args.course_m
+    else:
+        source = _open_live(args.source)
+        md_start = args.md_start or 0.0
+        course = args.course_m or 30.0
+    assert book is not None
+    if not ref.has_field:
+        warn(
+            COMMAND,
+            "no field reference (--ref-field and --ref-dip, or --site and --date): "
+            "H_L and dip not checked, drift not tracked",
+        )
+    track = ref.has_field and not args.no_track
+    multi_tool = args.source.startswith("zenoh")
+    out = _Outputs(args, multi_tool)
+    if run_truth is not None:
+        save_calibration(run_truth.tool.calibration(), out.folder / "cal_true.json")
+        (out.folder / "truth.json").write_text(
+            json.dumps(run_truth.truth_mapping(), indent=1) + "\n", encoding="utf-8"
+        )
+
+    ctx = RunContext(
+        calibration=book.single,
+        reference=ref,
+        tolerances=Tolerances(args.tol_gl, args.tol_hl, args.tol_dip),
+        min_inc_deg=args.min_inc,
+        station_criteria=StationCriteria(min_duration_s=args.min_station_s),
+        source=args.source,
+        command="pipeline monitor",
+        live=True,
+        options={
+            "smooth": False,
+            "md_start_m": md_start,
+            "course_m": course,
+            "view_dt_s": 1.0 / args.view_rate,
+        },
+    )
+    viewer: ViewerServer | None = None
+    url: str | None = None
+    if args.serve:
+        viewer = ViewerServer(args.grpc_port, args.web_port, out.folder / "rerun-server.log")
+        viewer.start()
+        url = viewer.grpc_url
+    elif args.spawn:
+        url = spawn_viewer(args.grpc_port)
+
+    mcap = McapSink(out.record, flush_interval_s=2.0)
+    for where, cal in book.entries if book.single is None else []:
+        mcap.recorder.add_metadata(
+            f"mwd.calibration.{cal.serial}",
+            {"json": json.dumps(cal.to_mapping(), sort_keys=True), "file": where},
+        )
+    rerun_sink = RerunSink(
+        RerunTarget(
+            rrd=out.rrd_for if out.rrd is not None else None,
+            url=url,
+            run_id=f"monitor-{dt.datetime.now():%Y%m%d-%H%M%S}",
+        )
+    )
+    terminal = MonitorTerminal(quiet=args.quiet)
+    latency = LatencyProbe(wall_clock_stamps=not sim)
+    sinks: list[Sink] = [mcap, SurveyCsvSink(out.surveys), rerun_sink, terminal, latency]
+    taps: list[RawTap] = [mcap, terminal, latency]
+    runtime = Runtime(ctx, stages=[ToolChains(book, monitor_stages(track))], sinks=sinks, taps=taps)
+
+    stop = threading.Event()
+    old = _signals(stop)
+    try:
+        where = (
+            f"the simulated tool (serial {scenario.serial}, {scenario.n_stations} stations, "
+            f"{_speed(args.speed)})"
+            if scenario is not None
+            else args.source
+        )
+        info(COMMAND, f"listening on {where}", args.quiet and not viewer)
+        if viewer is not None:
+            info(COMMAND, f"web viewer: {viewer.web_url}")
+        with source:
+            summary = runtime.run(
+                source,
+                stop,
+                max_frames=65536,
+                poll_s=0.1,
+                idle_timeout_s=args.idle_timeout,
+                duration_s=args.duration,
+            )
+        if viewer is not None and not stop.is_set():
+            info(COMMAND, f"the run has ended; still serving {viewer.web_url} (Ctrl-C to stop)")
+            while not stop.wait(0.5):
+                pass
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if viewer is not None:
+            viewer.stop()
+    _summary(args, summary, latency, out, rerun_sink, stop.is_set())
+    return 0
+
+
+def _speed(speed: float) -> str:
+    if speed <= 0:
+        return "as fast as it goes"
+    return "real time" if speed == 1 else f"{speed:g}x real time"
+
+
+def _summary(
+    args: argparse.Namespace,
+    summary: RunSummary,
+    latency: LatencyProbe,
+    out: _Outputs,
+    rerun_sink: RerunSink,
+    stopped: bool,
+) -> None:
+    for e in summary.events:
+        if e.kind in ("warning", "alert") and args.quiet:
+            warn(COMMAND, f"{e.stream + ': ' if e.stream else ''}{e.text}")
+    counts = count_text(summary)
+    if counts:
+        warn(COMMAND, f"{args.source}: {counts}")
+    surveys = list(summary.surveys.values())
+    for stream, state in sorted(summary.streams.items()):
+        mine = [s for s in surveys if s.stream == stream]
+        fails = sum(bool(s.qc and s.qc != "pass") for s in mine)
+        rejected = sum(s.extra.get("drift") == "rejected" for s in mine)
+        cal = state.data.get("calibration", "-")
+        info(
+            COMMAND,
+            f"{stream or 'tool'}: {len(mine)} surveys ({fails} fail QC, {rejected} rejected), "
+            f"{state.counters.get('samples', 0)} samples; calibration {cal}",
+        )
+    why = "stopped" if stopped else "end of input"
+    lat = latency.text()
+    info(
+        COMMAND,
+        f"{why}: {len(summary.streams)} tool(s), {summary.frames} frames, {len(surveys)} surveys "
+        f"in {summary.wall_s:.1f} s" + (f"; latency {lat}" if lat else ""),
+    )
+    wrote = [str(p) for p in rerun_sink.files.values()]
+    wrote += [str(out.record), str(out.surveys)]
+    info(COMMAND, "wrote " + ", ".join(wrote))

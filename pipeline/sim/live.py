@@ -1,0 +1,138 @@
+"""The built-in simulated tool as a live source: its CAN frames played out in time (``sim``).
+
+The run's samples become the frames the tool's firmware sends (``can_outputs.run_frames``, on
+the rig logger's clock: midnight UTC of the scenario's date at t = 0), and the source hands them
+out as a bus would: a frame is released once ``speed`` times the wall time since the first one
+has passed its tool time (``speed`` 1 is real time, 300 plays a five-hour run in a minute, 0 as
+fast as the pipeline takes them). Blocks come out column-wise (``FrameBlock``), so the runtime
+sees exactly what a recording of the same bus would give it.
+
+Source spec ``sim[:KEY=VALUE&...]`` with keys ``stations``, ``seed``, ``serial``, ``speed``,
+``station_s``, ``drill_s``, ``impact_after`` (comma-separated stations), ``no_drift``;
+``pipeline monitor`` builds the source from its own flags instead.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from estimators.errors import InputError, TransportError
+from pipeline.sim.can_outputs import STREAM, run_frames
+from pipeline.sim.run import SimulatedRun, simulate_run
+from pipeline.sim.scenario import ImpactSpec, Scenario
+from transports.base import FrameBlock, Item, RawFrame, Transport, register
+
+
+class SimulatedSource(Transport):
+    """The frames of one simulated run, released at ``speed`` times real time."""
+
+    scheme = "sim"
+
+    def __init__(self, run: SimulatedRun, speed: float = 0.0, stream: str = STREAM) -> None:
+        if not speed >= 0:
+            raise InputError(f"--speed {speed} must be 0 (as fast as possible) or positive")
+        self.run = run
+        self.speed = float(speed)
+        self.stream = stream
+        self.frames = run_frames(run, stream)
+        self._next = 0
+        self._wall0: float | None = None
+        self._closed = False
+        self._pending: list[RawFrame] = []
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.frames)
+
+    def wall_time_of(self, t_s: float) -> float | None:
+        """When (``time.monotonic``) the frame of tool time ``t_s`` is due, once started."""
+        if self._wall0 is None or self.speed <= 0 or not len(self.frames):
+            return None
+        return self._wall0 + (t_s - float(self.frames.t_s[0])) / self.speed
+
+    def _due(self, now: float) -> int:
+        if self.speed <= 0:
+            return len(self.frames)
+        assert self._wall0 is not None
+        t_due = float(self.frames.t_s[0]) + (now - self._wall0) * self.speed
+        return int(np.searchsorted(self.frames.t_s, t_due, side="right"))
+
+    def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
+        """The frames due now (at most ``max_frames``), waiting up to ``timeout_s`` for one."""
+        if self._closed or self._next >= len(self.frames):
+            return []
+        now = time.monotonic()
+        if self._wall0 is None:
+            self._wall0 = now
+        deadline = now + (timeout_s or 0.0)
+        while True:
+            end = min(self._due(now), self._next + max(1, max_frames))
+            if end > self._next:
+                block = self.frames.select(slice(self._next, end))
+                self._next = end
+                return [block]
+            due = self.wall_time_of(float(self.frames.t_s[self._next]))
+            assert due is not None
+            if due > deadline:
+                time.sleep(max(0.0, deadline - now))
+                return []
+            time.sleep(max(0.0, due - now))
+            now = time.monotonic()
+
+    def receive(self, timeout_s: float | None = None) -> RawFrame | None:
+        if not self._pending:
+            for item in self.receive_batch(256, timeout_s):
+                if isinstance(item, FrameBlock):
+                    self._pending += item.frames()
+                else:
+                    self._pending.append(item)
+        return self._pending.pop(0) if self._pending else None
+
+    @property
+    def at_end(self) -> bool:
+        return self._closed or (self._next >= len(self.frames) and not self._pending)
+
+    def close(self) -> None:
+        self._closed = True
+
+
+def parse_sim_spec(rest: str) -> tuple[Scenario, float]:
+    """``KEY=VALUE&...`` of a ``sim:`` spec -> the scenario and the speed."""
+    opts: dict[str, str] = {}
+    for pair in filter(None, rest.split("&")):
+        key, eq, value = pair.partition("=")
+        if not eq or not key:
+            raise TransportError(f"sim:{rest}: option {pair!r} is not KEY=VALUE")
+        opts[key] = value
+    known = {"stations", "seed", "serial", "speed", "station_s", "drill_s", "impact_after"}
+    unknown = sorted(set(opts) - known - {"no_drift"})
+    if unknown:
+        raise TransportError(f"sim:{rest}: unknown option {unknown[0]!r} (known: {sorted(known)})")
+    try:
+        kw: dict[str, Any] = {}
+        if "stations" in opts:
+            kw["n_stations"] = int(opts["stations"])
+        for key in ("seed", "serial"):
+            if key in opts:
+                kw[key] = int(opts[key])
+        for key in ("station_s", "drill_s"):
+            if key in opts:
+                kw[key] = float(opts[key])
+        if opts.get("impact_after"):
+            kw["impacts"] = tuple(ImpactSpec(int(k)) for k in opts["impact_after"].split(","))
+        speed = float(opts.get("speed", "0"))
+    except ValueError as exc:
+        raise TransportError(f"sim:{rest}: {exc}") from None
+    sc = Scenario(**kw)
+    if opts.get("no_drift", "false").lower() in ("", "1", "true", "yes"):
+        sc = sc.without_drift()
+    return sc, speed
+
+
+@register("sim")
+def _open(rest: str) -> SimulatedSource:
+    scenario, speed = parse_sim_spec(rest)
+    return SimulatedSource(simulate_run(scenario), speed)
