@@ -180,14 +180,16 @@ def _no_reference_flags(args: argparse.Namespace) -> bool:
     )
 
 
-def _open_live(spec: str) -> Transport:
-    scheme = spec.partition(":")[0]
-    if scheme == "can" and "batch_s=" not in spec:
-        spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
-    if scheme not in ("can", "zenoh", "memory"):
+def _check_live(spec: str) -> None:
+    if spec.partition(":")[0] not in ("can", "zenoh", "memory"):
         if Path(spec).exists():
             raise InputError(f"{spec!r} is a recording: `pipeline replay` takes recordings")
         raise InputError(f"--source {spec!r}: sim, can:INTERFACE:CHANNEL or zenoh:ENDPOINT")
+
+
+def _open_live(spec: str) -> Transport:
+    if spec.startswith("can:") and "batch_s=" not in spec:
+        spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
     return open_transport(spec)
 
 
@@ -241,6 +243,8 @@ def run(args: argparse.Namespace) -> int:
         args.site = f"{scenario.site_lat_deg},{scenario.site_lon_deg}"
         args.date = scenario.date
     ref = reference_from_args(args)
+    if not sim:
+        _check_live(args.source)
     if not sim and not args.cal:
         raise InputError(f"--cal CAL.json (or a folder of them) is needed for {args.source}")
     book = CalibrationBook.load(args.cal) if args.cal else None
@@ -351,6 +355,7 @@ def run(args: argparse.Namespace) -> int:
         if viewer is not None:
             viewer.stop()
     _summary(args, summary, latency, out, rerun_sink, stop.is_set())
+    _summary_json(args, summary, latency, out, rerun_sink, terminal, stop.is_set())
     return 0
 
 
@@ -393,5 +398,47 @@ def _summary(
         f"in {summary.wall_s:.1f} s" + (f"; latency {lat}" if lat else ""),
     )
     wrote = [str(p) for p in rerun_sink.files.values()]
-    wrote += [str(out.record), str(out.surveys)]
+    wrote += [str(out.record), str(out.surveys), str(out.folder / "summary.json")]
     info(COMMAND, "wrote " + ", ".join(wrote))
+
+
+def _summary_json(
+    args: argparse.Namespace,
+    summary: RunSummary,
+    latency: LatencyProbe,
+    out: _Outputs,
+    rerun_sink: RerunSink,
+    terminal: MonitorTerminal,
+    stopped: bool,
+) -> None:
+    """``DIR/summary.json``: the run's totals per tool, latency, files (for scripts)."""
+    surveys = list(summary.surveys.values())
+    streams: dict[str, Any] = {}
+    for stream, state in sorted(summary.streams.items()):
+        mine = [s for s in surveys if s.stream == stream]
+        seen = terminal.tools.get(stream)
+        streams[stream] = {
+            "serial": (state.tool or {}).get("serial"),
+            "calibration": state.data.get("calibration"),
+            "frames": seen.frames if seen is not None else None,
+            "surveys": len(mine),
+            "qc_fail": sum(bool(s.qc and s.qc != "pass") for s in mine),
+            "rejected": sum(s.extra.get("drift") == "rejected" for s in mine),
+            "counters": dict(sorted(state.counters.items())),
+            "latency_ms": {"survey": latency.percentiles("survey", stream)},
+            "rrd": str(rerun_sink.files[stream]) if stream in rerun_sink.files else None,
+        }
+    doc = {
+        "format": "mwd-monitor-summary/1",
+        "source": args.source,
+        "stopped": stopped,
+        "wall_s": summary.wall_s,
+        "frames": summary.frames,
+        "surveys": len(surveys),
+        "latency_ms": {k: latency.percentiles(k) for k in ("survey", "batch")},
+        "streams": streams,
+        "files": {"mcap": str(out.record), "surveys": str(out.surveys)},
+    }
+    path = out.folder / "summary.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")

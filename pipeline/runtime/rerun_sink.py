@@ -257,11 +257,9 @@ class ToolRecording:
         rows = batch.extra.get("attitude")
         if isinstance(rows, AttitudeRows) and len(rows):
             self._rows(rows)
-        new = list(batch.surveys)
-        for s in new:
+        for s in batch.surveys:
             self._survey(s)
-        if new:
-            self._path(new[-1].time_s)
+            self._path(s.time_s)  # at each station's time: scrubbing back shows the well then
         for e in batch.events:
             self._event(e)
         counts = {k: v for k, v in batch.counters.items() if _is_problem(k)}
@@ -356,8 +354,8 @@ class ToolRecording:
         self._scalar(f"{bp.MARKS}/{kind}", float(bp.MARK_KINDS.index(kind)))
 
     def _path(self, t_s: float) -> None:
-        """The well so far, minimum curvature through every station's best estimate."""
-        stations = [self.surveys[k] for k in sorted(self.surveys)]
+        """The well up to ``t_s``, minimum curvature through every station's best estimate."""
+        stations = [self.surveys[k] for k in sorted(self.surveys) if self.surveys[k].time_s <= t_s]
         md0 = float(self.ctx.options.get("md_start_m", 0.0))
         course = float(self.ctx.options.get("course_m", 30.0))
         md = md0 + course * np.array([s.station for s in stations], dtype=np.float64)

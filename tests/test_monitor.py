@@ -1,0 +1,297 @@
+"""`pipeline monitor` on the built-in simulated tool (issue 6 acceptance).
+
+The README's first command, as a fresh checkout runs it (here as fast as it goes: ``--speed
+0``): a whole simulated run to its end, a ``.rrd`` that ``rerun rrd verify`` accepts and that
+rerun's own reader finds every entity of the blueprint in, with the number of points the run
+implies, and an MCAP recording whose channels hold what they should and that replays to the
+same surveys byte for byte. Ctrl-C (SIGINT to the process) stops cleanly, files readable.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+import shlex
+import signal
+import subprocess
+import sys
+from collections import defaultdict
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rerun.chunk import RrdReader
+
+from estimators.calibration import Calibration
+from pipeline.calfile import save_calibration
+from pipeline.cli import main
+from pipeline.runtime import rerun_blueprint as bp
+from pipeline.runtime.rerun_viewer import rerun_cli
+from pipeline.sim import Scenario, simulate_run
+from pipeline.sim.can_outputs import run_frames
+from tests.conftest import ROOT, run_cli
+from transports.base import FrameBlock, open_transport
+
+SITE = ("--site", "31.32,48.68", "--date", "2026-12-01")
+
+
+def readme_main_job() -> list[str]:
+    """The arguments of ``pipeline`` in the README's first command."""
+    text = (ROOT / "README.md").read_text()
+    first = text.split("```sh\n", 1)[1].splitlines()[0]
+    command = shlex.split(first.split("&&")[-1])
+    assert command[0].endswith("bin/pipeline"), first
+    return command[1:]
+
+
+@pytest.fixture(scope="module")
+def readme_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    cwd = tmp_path_factory.mktemp("readme")
+    args = readme_main_job()
+    assert args[0] == "monitor"
+    r = run_cli(*args, "--speed", "0", cwd=cwd, timeout=600)
+    assert r.returncode == 0, r.stderr
+    folders = list((cwd / "runs").glob("monitor-*"))
+    assert len(folders) == 1, r.stderr
+    return {"folder": folders[0], "stderr": r.stderr, "run": simulate_run(Scenario())}
+
+
+def test_readme_main_job_runs_the_simulated_run_to_its_end(readme_run: dict[str, Any]) -> None:
+    folder, err = readme_run["folder"], readme_run["stderr"]
+    assert "end of input: 1 tool(s)" in err
+    assert f"wrote runs/{folder.name}/run.rrd, runs/{folder.name}/run.mcap" in err
+    assert (folder / "run.rrd").stat().st_size > 0
+    lines = (folder / "surveys.csv").read_text().splitlines()
+    assert len(lines) == 1 + Scenario().n_stations
+
+
+def test_rerun_rrd_verify_accepts_the_recording(readme_run: dict[str, Any]) -> None:
+    r = subprocess.run(
+        [rerun_cli(), "rrd", "verify", str(readme_run["folder"] / "run.rrd")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "verified without error" in r.stdout + r.stderr
+
+
+def test_the_mcap_replays_to_the_same_surveys(
+    readme_run: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = readme_run["folder"]
+    out = tmp_path / "replayed.csv"
+    args = ["replay", str(folder / "run.mcap"), "--cal", str(folder / "cal_true.json"), *SITE]
+    code = main([*args, "--no-smooth", "--surveys", str(out), "--quiet"])
+    capsys.readouterr()
+    assert code == 0
+    assert out.read_bytes() == (folder / "surveys.csv").read_bytes()
+
+
+def _mcap(path: Path) -> tuple[dict[str, int], dict[str, dict[str, str]]]:
+    counts: dict[str, int] = defaultdict(int)
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        for _, channel, _ in reader.iter_messages():
+            counts[channel.topic] += 1
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    return counts, meta
+
+
+def test_the_mcap_channels(readme_run: dict[str, Any]) -> None:
+    folder, run = readme_run["folder"], readme_run["run"]
+    counts, meta = _mcap(folder / "run.mcap")
+    n = Scenario().n_stations
+    assert set(counts) == {
+        "/raw/can/can0",
+        "/samples/can0",
+        "/surveys/can0",
+        "/drift/can0",
+        "/events",
+    }
+    assert counts["/surveys/can0"] == counts["/drift/can0"] == n
+    periods = np.unique(np.floor(run.samples.t_s / 10.0)).size
+    assert counts["/samples/can0"] == periods
+    assert meta["mwd.run"]["command"] == "pipeline monitor"
+    assert meta["mwd.run"]["live"] == "true"
+    assert "mwd.calibration" in meta
+    assert int(meta["mwd.summary"]["frames"]) == len(run_frames(run))
+    # every raw frame, in order, exactly as the simulated tool sent it
+    with open_transport(str(folder / "run.mcap")) as source:
+        blocks = [i for i in source.receive_batch(10**7) if isinstance(i, FrameBlock)]
+    got = FrameBlock.concatenate(blocks)
+    sent = run_frames(run)
+    assert np.array_equal(got.t_s, sent.t_s)
+    assert np.array_equal(got.can_id, sent.can_id)
+    assert np.array_equal(got.data, sent.data)
+
+
+# --- the rerun recording read back ------------------------------------------------------------
+def _rows(path: Path) -> dict[str, list[dict[str, Any]]]:
+    """Every logged row of every entity: its time (``None`` if static) and components."""
+    out: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for chunk in RrdReader(path).stream().to_chunks():
+        table = chunk.to_record_batch().to_pydict()
+        times = table.get(bp.TIMELINE, [None] * chunk.num_rows)
+        for k in range(chunk.num_rows):
+            row = {name: col[k] for name, col in table.items() if ":" in name}
+            row["time"] = times[k]
+            out[chunk.entity_path].append(row)
+    return out
+
+
+def _latest(rows: list[dict[str, Any]], component: str) -> list[Any]:
+    timed = [r for r in rows if r.get(component) is not None]
+    return max(timed, key=lambda r: r["time"] or 0)[component]
+
+
+def test_the_rrd_read_back_holds_every_blueprint_entity(readme_run: dict[str, Any]) -> None:
+    path = readme_run["folder"] / "run.rrd"
+    reader = RrdReader(path)
+    assert len(reader.recordings()) == 1
+    assert [b.application_id for b in reader.blueprints()] == [bp.APPLICATION_ID]
+    rows = _rows(path)
+    missing = [e for e in bp.expected_entities() if e not in rows]
+    assert not missing, missing
+
+    run = readme_run["run"]
+    n = len(run.stations)
+    intervals = np.unique(np.floor(run.samples.t_s / 0.5)).size  # 2 rows a second of tool time
+    # the well: every station on the path, one segment per course, the tool over it
+    assert len(_latest(rows[bp.STATIONS], "Points3D:positions")) == n
+    assert len(_latest(rows[bp.PATH], "LineStrips3D:strips")) == n - 1
+    assert len(_latest(rows[bp.AXES], "Arrows3D:vectors")) == 3
+    assert len(rows[bp.TOOL]) == intervals + n  # live attitude, and at each survey
+    for e in (bp.TOOL_BODY, bp.TOOL_FACE):
+        assert all(r["time"] is None for r in rows[e])  # static, in the tool's frame
+    # one point per survey
+    per_survey = [f"{bp.INC}/survey", f"{bp.INC}/bench", f"{bp.AZI}/survey", f"{bp.AZI}/bench"]
+    per_survey += [f"{bp.TOOLFACE}/survey", f"{bp.TEMP}/station", f"{bp.SHOCK}/limit"]
+    per_survey += [f"{q}/{p}" for q in (bp.GL, bp.HL, bp.DIP) for p in ("value", "bench")]
+    per_survey += [f"{q}/{p}" for q in (bp.GL, bp.HL, bp.DIP) for p in ("upper", "lower")]
+    per_survey += [
+        bp.drift_path(g, s, p)
+        for g, ss in bp.DRIFT_GROUPS.items()
+        for s in ss
+        for p in ("value", "hi", "lo")
+    ]
+    per_survey += [f"{bp.NIS}/value", f"{bp.NIS}/gate", f"{bp.MARKS}/station"]
+    for e in per_survey:
+        timed = [r for r in rows[e] if r["time"] is not None]
+        assert len(timed) == n, (e, len(timed))
+    # the live series: one row per half second of tool time (inclination only when quiet)
+    for e in (f"{bp.TOOLFACE}/live", f"{bp.TEMP}/live", f"{bp.SHOCK}/peak"):
+        assert len([r for r in rows[e] if r["time"] is not None]) == intervals, e
+    static_dwell = n * Scenario().station_s / 0.5
+    quiet = len([r for r in rows[f"{bp.INC}/live"] if r["time"] is not None])
+    assert 0.9 * static_dwell <= quiet <= static_dwell + n
+    # QC bands at the tolerances, drift bands one sigma either side, the gate at 11.34
+    gl_up = [r["Scalars:scalars"][0] for r in rows[f"{bp.GL}/upper"] if r["time"] is not None]
+    assert gl_up == pytest.approx([3.0] * n)
+    gate = [r["Scalars:scalars"][0] for r in rows[f"{bp.NIS}/gate"] if r["time"] is not None]
+    assert gate == pytest.approx([11.3449] * n, abs=1e-3)  # chi-square, 3 dof, 99 %
+    with (readme_run["folder"] / "surveys.csv").open() as f:
+        table = list(csv.DictReader(f))
+
+    def scalars(entity: str) -> np.ndarray:
+        return np.array([r["Scalars:scalars"][0] for r in rows[entity] if r["time"] is not None])
+
+    for g, sensors in bp.DRIFT_GROUPS.items():
+        for sensor in sensors:
+            key = {"accel_bias": "b_{}_mg", "mag_bias": "b_{}_nt"}.get(g, "sf_{}_ppm")
+            sigma = np.array([float(r[key.format(sensor) + "_sigma"]) for r in table])
+            x = scalars(bp.drift_path(g, sensor))
+            np.testing.assert_allclose(
+                scalars(bp.drift_path(g, sensor, "hi")) - x, sigma, rtol=1e-6
+            )
+            np.testing.assert_allclose(
+                x - scalars(bp.drift_path(g, sensor, "lo")), sigma, rtol=1e-6
+            )
+    # the events: a line per survey at least, and the status document after each
+    assert len([r for r in rows[bp.EVENTS_LOG] if "survey" in r["TextLog:text"][0]]) >= n
+    assert len(rows[bp.STATUS]) >= n
+    assert f"Station {n - 1}" in _latest(rows[bp.STATUS], "TextDocument:text")[0]
+
+
+# --- Ctrl-C -----------------------------------------------------------------------------------
+@pytest.fixture
+def monitor_process(tmp_path: Path) -> Iterator[tuple[subprocess.Popen[str], Path]]:
+    out = tmp_path / "live"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", "monitor", "--speed", "200", "--out", str(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    try:
+        yield proc, out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=30)
+        if proc.stderr is not None:
+            proc.stderr.close()
+
+
+def test_ctrl_c_stops_cleanly_with_files_closed_and_a_summary(
+    monitor_process: tuple[subprocess.Popen[str], Path], tmp_path: Path
+) -> None:
+    proc, out = monitor_process
+    assert proc.stderr is not None
+    seen = []
+    for line in proc.stderr:
+        seen.append(line)
+        if "station 2 at" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    rest = proc.stderr.read()  # to its end: the process has closed it
+    proc.wait(timeout=60)
+    err = "".join(seen) + rest
+    assert proc.returncode == 0, err
+    assert "stopped: 1 tool(s)" in err
+    assert "Traceback" not in err
+    done = int(re.search(r"(\d+) surveys in", err).group(1))  # type: ignore[union-attr]
+    assert 3 <= done < Scenario().n_stations
+    verify = subprocess.run(
+        [rerun_cli(), "rrd", "verify", str(out / "run.rrd")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert verify.returncode == 0, verify.stdout + verify.stderr
+    counts, meta = _mcap(out / "run.mcap")  # indexed and complete: no `pipeline recover`
+    assert counts["/surveys/can0"] == done
+    assert int(meta["mwd.summary"]["surveys"]) == done
+    assert len((out / "surveys.csv").read_text().splitlines()) == 1 + done
+    rows = _rows(out / "run.rrd")
+    assert len(_latest(rows[bp.STATIONS], "Points3D:positions")) == done
+
+
+# --- bad input --------------------------------------------------------------------------------
+def test_bad_input_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def fails(*args: object) -> str:
+        assert main(["monitor", *map(str, args), "--out", str(tmp_path / "x")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1, err
+        assert err.startswith("pipeline monitor: error: ")
+        return err
+
+    assert "--cal" in fails("--source", "can:virtual:nocal")
+    rec = tmp_path / "run.mcap"
+    rec.write_bytes(b"")
+    assert "pipeline replay" in fails("--source", rec, "--cal", tmp_path / "none.json")
+    assert "none.json" in fails("--source", "can:virtual:x", "--cal", tmp_path / "none.json")
+    cal = tmp_path / "cal.json"
+    save_calibration(Calibration.nominal(), cal)
+    assert "Zenoh" in fails("--source", "zenoh:tcp/127.0.0.1:1", "--cal", cal)
+    assert "--view-rate" in fails("--view-rate", "0")
+    assert "--speed" in fails("--speed", "-1")
