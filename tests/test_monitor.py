@@ -147,7 +147,8 @@ def _rows(path: Path) -> dict[str, list[dict[str, Any]]]:
 
 def _latest(rows: list[dict[str, Any]], component: str) -> list[Any]:
     timed = [r for r in rows if r.get(component) is not None]
-    return max(timed, key=lambda r: r["time"] or 0)[component]
+    latest: list[Any] = max(timed, key=lambda r: r["time"] or 0)[component]
+    return latest
 
 
 def test_the_rrd_read_back_holds_every_blueprint_entity(readme_run: dict[str, Any]) -> None:

@@ -72,14 +72,15 @@ def simulate_fleet(n_tools: int) -> list[ToolTelemetry]:
 
 def write_messages(fleet: list[ToolTelemetry], path: Path, stagger_s: float = 3.7) -> int:
     """All tools' messages in one time order, tool k starting ``k * stagger_s`` later."""
-    rows = []
-    for k, tool in enumerate(fleet):
-        for t, key, data in tool.messages:
-            rows.append((t + k * stagger_s, tool.stream, key, data.decode()))
+    rows = [
+        (t + k * stagger_s, tool.stream, key, payload.decode())
+        for k, tool in enumerate(fleet)
+        for t, key, payload in tool.messages
+    ]
     rows.sort(key=lambda r: r[0])
     with path.open("w", encoding="utf-8") as f:
-        for t, stream, key, data in rows:
-            f.write(json.dumps({"t": t, "stream": stream, "key": key, "data": data}) + "\n")
+        for t, stream, key, text in rows:
+            f.write(json.dumps({"t": t, "stream": stream, "key": key, "data": text}) + "\n")
     return len(rows)
 
 
