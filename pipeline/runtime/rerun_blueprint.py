@@ -59,10 +59,10 @@ DRIFT_GROUPS = {
     "mag_sf": ("X", "Y", "Z"),
 }
 DRIFT_TITLES = {
-    "accel_bias": "Accelerometer bias drift, mG",
-    "mag_bias": "Magnetometer bias drift, nT",
-    "accel_sf": "Accelerometer scale-factor drift, ppm",
-    "mag_sf": "Magnetometer scale-factor drift, ppm",
+    "accel_bias": "Accel bias drift, mG (A red, B green, C blue; +-1 sigma)",
+    "mag_bias": "Mag bias drift, nT (X orange, Y purple, Z cyan; +-1 sigma)",
+    "accel_sf": "Accel scale-factor drift, ppm (A, B, C; +-1 sigma)",
+    "mag_sf": "Mag scale-factor drift, ppm (X, Y, Z; +-1 sigma)",
 }
 NIS = "/drift/nis"
 EVENTS_LOG = "/events/log"
@@ -112,7 +112,7 @@ def blueprint() -> rrb.Blueprint:
         name="Surveys and QC",
     )
     drift = rrb.Grid(
-        *(_series(f"/drift/{g}", DRIFT_TITLES[g], legend=True) for g in DRIFT_GROUPS),
+        *(_series(f"/drift/{g}", DRIFT_TITLES[g]) for g in DRIFT_GROUPS),
         _series(NIS, "NIS per station and gate", legend=True),
         grid_columns=3,
         name="Drift tracking",
