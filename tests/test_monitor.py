@@ -171,16 +171,10 @@ def test_the_rrd_read_back_holds_every_blueprint_entity(readme_run: dict[str, An
     for e in (bp.TOOL_BODY, bp.TOOL_FACE):
         assert all(r["time"] is None for r in rows[e])  # static, in the tool's frame
     # one point per survey
-    per_survey = [f"{bp.INC}/survey", f"{bp.INC}/bench", f"{bp.AZI}/survey", f"{bp.AZI}/bench"]
+    per_survey = [f"{bp.INC}/survey", f"{bp.AZI}/survey"]
     per_survey += [f"{bp.TOOLFACE}/survey", f"{bp.TEMP}/station", f"{bp.SHOCK}/limit"]
-    per_survey += [f"{q}/{p}" for q in (bp.GL, bp.HL, bp.DIP) for p in ("value", "bench")]
-    per_survey += [f"{q}/{p}" for q in (bp.GL, bp.HL, bp.DIP) for p in ("upper", "lower")]
-    per_survey += [
-        bp.drift_path(g, s, p)
-        for g, ss in bp.DRIFT_GROUPS.items()
-        for s in ss
-        for p in ("value", "hi", "lo")
-    ]
+    per_survey += [f"{q}/{p}" for q in (bp.GL, bp.HL, bp.DIP) for p in ("value", "band")]
+    per_survey += [bp.drift_path(g, p) for g in bp.DRIFT_GROUPS for p in ("value", "band")]
     per_survey += [f"{bp.NIS}/value", f"{bp.NIS}/gate", f"{bp.MARKS}/station"]
     for e in per_survey:
         timed = [r for r in rows[e] if r["time"] is not None]
@@ -192,27 +186,28 @@ def test_the_rrd_read_back_holds_every_blueprint_entity(readme_run: dict[str, An
     quiet = len([r for r in rows[f"{bp.INC}/live"] if r["time"] is not None])
     assert 0.9 * static_dwell <= quiet <= static_dwell + n
     # QC bands at the tolerances, drift bands one sigma either side, the gate at 11.34
-    gl_up = [r["Scalars:scalars"][0] for r in rows[f"{bp.GL}/upper"] if r["time"] is not None]
-    assert gl_up == pytest.approx([3.0] * n)
+    gl_band = [r["Scalars:scalars"] for r in rows[f"{bp.GL}/band"] if r["time"] is not None]
+    assert gl_band == [pytest.approx([3.0, -3.0])] * n  # mG
     gate = [r["Scalars:scalars"][0] for r in rows[f"{bp.NIS}/gate"] if r["time"] is not None]
     assert gate == pytest.approx([11.3449] * n, abs=1e-3)  # chi-square, 3 dof, 99 %
     with (readme_run["folder"] / "surveys.csv").open() as f:
         table = list(csv.DictReader(f))
 
     def scalars(entity: str) -> np.ndarray:
-        return np.array([r["Scalars:scalars"][0] for r in rows[entity] if r["time"] is not None])
+        return np.array([r["Scalars:scalars"] for r in rows[entity] if r["time"] is not None])
 
-    for g, sensors in bp.DRIFT_GROUPS.items():
-        for sensor in sensors:
-            key = {"accel_bias": "b_{}_mg", "mag_bias": "b_{}_nt"}.get(g, "sf_{}_ppm")
-            sigma = np.array([float(r[key.format(sensor) + "_sigma"]) for r in table])
-            x = scalars(bp.drift_path(g, sensor))
-            np.testing.assert_allclose(
-                scalars(bp.drift_path(g, sensor, "hi")) - x, sigma, rtol=1e-6
-            )
-            np.testing.assert_allclose(
-                x - scalars(bp.drift_path(g, sensor, "lo")), sigma, rtol=1e-6
-            )
+    for g, sensors in bp.DRIFT_GROUPS.items():  # one series per sensor, in the group's order
+        key = {"accel_bias": "b_{}_mg", "mag_bias": "b_{}_nt"}.get(g, "sf_{}_ppm")
+        x_csv = np.array([[float(r[key.format(s)]) for s in sensors] for r in table])
+        sigma = np.array([[float(r[key.format(s) + "_sigma"]) for s in sensors] for r in table])
+        x, band = scalars(bp.drift_path(g)), scalars(bp.drift_path(g, "band"))
+        np.testing.assert_allclose(x, x_csv, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(band[:, :3] - x, sigma, rtol=1e-6)
+        np.testing.assert_allclose(x - band[:, 3:], sigma, rtol=1e-6)
+    # survey and bench-only values side by side
+    inc = scalars(f"{bp.INC}/survey")
+    want = [[float(r["inc_deg"]), float(r["inc_bench_deg"])] for r in table]
+    np.testing.assert_allclose(inc, want, atol=1e-5)
     # the events: a line per survey at least, and the status document after each
     assert len([r for r in rows[bp.EVENTS_LOG] if "survey" in r["TextLog:text"][0]]) >= n
     assert len(rows[bp.STATUS]) >= n

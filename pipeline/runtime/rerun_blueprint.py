@@ -11,10 +11,15 @@ entity tree (the same in every recording, so one blueprint fits all of them):
                                         ``body`` (``Cylinders3D``) and ``toolface``, the scribe
                                         line that turns with toolface (``Arrows3D``)
 ``/well/axes``                          north, east and down (``Arrows3D``)
-``/attitude/{inc,azi,toolface}/...``    live (raw samples, reduced), survey, bench values
-``/qc/{gl,hl,dip}/...``                 G_L, H_L, dip minus their references; tolerance bands
+``/attitude/{inc,azi,toolface}/...``    ``live`` (raw samples, reduced), ``survey`` (the best
+                                        estimate and the bench-only value: two series)
+``/qc/{gl,hl,dip}/...``                 G_L, H_L, dip minus their references (``value``: best
+                                        estimate and bench only) and the tolerance band
+                                        (``band``: +tol and -tol)
 ``/sensors/{temp,shock}/...``           temperature; shock peaks and the shock-event level
-``/drift/{accel_bias,mag_bias,...}``    each tracked state with its 1-sigma band
+``/drift/<group>/{value,band}``         each tracked state (the group's three sensors, three
+                                        series) and its 1-sigma band (``band``: +1 sigma of each,
+                                        then -1 sigma of each)
 ``/drift/nis/{value,gate}``             NIS per station and the gate
 ``/events/log``                         stations, surveys, rejections, QC failures, shocks,
                                         warnings, alerts (``TextLog``)
@@ -71,10 +76,10 @@ MARK_KINDS = ("station", "qc_fail", "rejected", "shock", "warning", "alert")
 STATUS = "/status"
 
 
-def drift_path(group: str, sensor: str, part: str = "value") -> str:
-    """``/drift/<group>/<sensor>`` (value), ``.../hi`` and ``.../lo`` (the 1-sigma band)."""
-    base = f"/drift/{group}/{sensor}"
-    return base if part == "value" else f"{base}/{part}"
+def drift_path(group: str, part: str = "value") -> str:
+    """``/drift/<group>/value`` (one series per sensor of the group, ``DRIFT_GROUPS`` order)
+    or ``.../band`` (+1 sigma of each, then -1 sigma of each)."""
+    return f"/drift/{group}/{part}"
 
 
 def _whole_run() -> rrb.TimeAxis:
@@ -144,14 +149,13 @@ def blueprint() -> rrb.Blueprint:
 def expected_entities() -> list[str]:
     """Every entity the blueprint's views show (what a test looks for in a recording)."""
     out = [PATH, STATIONS, TOOL, TOOL_BODY, TOOL_FACE, AXES]
-    out += [f"{INC}/{p}" for p in ("live", "survey", "bench")]
-    out += [f"{AZI}/{p}" for p in ("live", "survey", "bench")]
+    out += [f"{INC}/{p}" for p in ("live", "survey")]
+    out += [f"{AZI}/{p}" for p in ("live", "survey")]
     out += [f"{TOOLFACE}/{p}" for p in ("live", "survey")]
     for q in (GL, HL, DIP):
-        out += [f"{q}/{p}" for p in ("value", "bench", "upper", "lower")]
+        out += [f"{q}/{p}" for p in ("value", "band")]
     out += [f"{TEMP}/live", f"{TEMP}/station", f"{SHOCK}/peak", f"{SHOCK}/limit"]
-    for g, sensors in DRIFT_GROUPS.items():
-        for s in sensors:
-            out += [drift_path(g, s, p) for p in ("value", "hi", "lo")]
+    for g in DRIFT_GROUPS:
+        out += [drift_path(g, p) for p in ("value", "band")]
     out += [f"{NIS}/value", f"{NIS}/gate", EVENTS_LOG, f"{MARKS}/station", STATUS]
     return out

@@ -9,7 +9,8 @@ The entity tree and the layout are :mod:`pipeline.runtime.rerun_blueprint`'s. Wh
   rate, and a viewer gets a few large chunks rather than many small ones;
 - per survey: the survey and bench values, G_L, H_L and dip against their references with the
   QC bands, every drift state with its 1-sigma band, NIS and its gate, the well path again
-  (minimum curvature through every station so far), the status document;
+  (minimum curvature through every station so far), the status document: one log call a
+  plot (the values that share a plot are instances of one entity), some 25 in all;
 - per event: a line in the events log and, for stations, QC failures, rejected surveys, shocks,
   warnings and alerts (kind ``"alert"``, from whichever stage raises them), a marker.
 
@@ -221,27 +222,38 @@ class ToolRecording:
             (f"{bp.NIS}/gate", rr.SeriesLines(colors=QC_FAIL, names="gate (99 %)", widths=1.0)),
             (f"{bp.TOOLFACE}/mudpulse", _points(LIVE, "mud-pulse", 2.0)),
         ]
-        for q in (bp.INC, bp.AZI, bp.TOOLFACE):
-            styles.append((f"{q}/survey", _points(SURVEY, "survey")))
-        for q in (bp.INC, bp.AZI):
-            styles.append((f"{q}/bench", _points(BENCH, "bench only", 2.5, Marker.Cross)))
+        pair = rr.SeriesPoints(  # [best estimate, bench calibration only]
+            colors=[SURVEY, BENCH],
+            names=["survey", "bench only"],
+            markers=[Marker.Circle, Marker.Cross],
+            marker_sizes=[4.0, 2.5],
+        )
+        styles.append((f"{bp.TOOLFACE}/survey", _points(SURVEY, "survey")))
+        for q in (bp.INC, bp.AZI, bp.GL, bp.HL, bp.DIP):
+            styles.append((f"{q}/survey" if q in (bp.INC, bp.AZI) else f"{q}/value", pair))
         for q in (bp.GL, bp.HL, bp.DIP):
-            styles.append((f"{q}/value", _points(SURVEY, "tracked")))
-            styles.append((f"{q}/bench", _points(BENCH, "bench only", 2.5, Marker.Cross)))
-            styles.append((f"{q}/upper", rr.SeriesLines(colors=BAND, names="+tol", widths=1.0)))
-            styles.append((f"{q}/lower", rr.SeriesLines(colors=BAND, names="-tol", widths=1.0)))
+            styles.append(
+                (
+                    f"{q}/band",
+                    rr.SeriesLines(colors=[BAND, BAND], names=["+tol", "-tol"], widths=[1.0, 1.0]),
+                )
+            )
         for g, sensors in bp.DRIFT_GROUPS.items():
-            for s in sensors:
-                c = SENSOR_COLORS[s]
-                light = tuple(int(0.5 * v + 60) for v in c)
-                styles.append((bp.drift_path(g, s), rr.SeriesLines(colors=c, names=s, widths=2.0)))
-                for part, sign in (("hi", "+"), ("lo", "-")):
-                    styles.append(
-                        (
-                            bp.drift_path(g, s, part),
-                            rr.SeriesLines(colors=light, names=f"{s} {sign}1 sigma", widths=0.7),
-                        )
-                    )
+            colors = [SENSOR_COLORS[s] for s in sensors]
+            light = [tuple(int(0.5 * v + 60) for v in c) for c in colors]
+            styles.append(
+                (
+                    bp.drift_path(g),
+                    rr.SeriesLines(colors=colors, names=list(sensors), widths=[2.0] * 3),
+                )
+            )
+            names = [f"{s} {sign}1 sigma" for sign in "+-" for s in sensors]
+            styles.append(
+                (
+                    bp.drift_path(g, "band"),
+                    rr.SeriesLines(colors=light * 2, names=names, widths=[0.7] * 6),
+                )
+            )
         for kind, (color, marker, name) in MARK_STYLE.items():
             styles.append((f"{bp.MARKS}/{kind}", _points(color, name, 5.0, marker)))
         for path, style in styles:
@@ -302,10 +314,9 @@ class ToolRecording:
         t = s.time_s
         ref, tol = self.ctx.reference, self.ctx.tolerances
         self._at(t)
-        self._scalar(f"{bp.INC}/survey", s.inc_deg)
-        self._scalar(f"{bp.INC}/bench", s.inc_bench_deg)
-        self._scalar(f"{bp.AZI}/survey", s.azi_deg)
-        self._scalar(f"{bp.AZI}/bench", s.azi_bench_deg)
+        # one log call per plot: each is a batch of the rerun SDK, the cost of a survey
+        self.rec.log(f"{bp.INC}/survey", rr.Scalars([s.inc_deg, s.inc_bench_deg]))
+        self.rec.log(f"{bp.AZI}/survey", rr.Scalars([s.azi_deg, s.azi_bench_deg]))
         self._scalar(f"{bp.TOOLFACE}/survey", s.gtf_deg)
         G, H = s.G_bench[None, :], s.H_bench[None, :]
         gl_bench, hl_bench = float(total(G)[0]), float(total(H)[0])
@@ -322,10 +333,8 @@ class ToolRecording:
             (bp.HL, s.hl_nt - field_nt, hl_bench - field_nt, tol.hl_nt),
             (bp.DIP, s.dip_deg - dip_ref, dip_bench - dip_ref, tol.dip_deg),
         ):
-            self._scalar(f"{path}/value", value)
-            self._scalar(f"{path}/bench", bench)
-            self._scalar(f"{path}/upper", band)
-            self._scalar(f"{path}/lower", -band)
+            self.rec.log(f"{path}/value", rr.Scalars([value, bench]))
+            self.rec.log(f"{path}/band", rr.Scalars([band, -band]))
         self._scalar(f"{bp.TEMP}/station", s.temp_c)
         self._scalar(f"{bp.SHOCK}/limit", self.ctx.options.get("shock_event_g", SHOCK_EVENT_G))
         ex = s.extra
@@ -333,12 +342,11 @@ class ToolRecording:
             names = {"accel_bias": "b_{}_mg", "mag_bias": "b_{}_nt", "accel_sf": "sf_{}_ppm"}
             names["mag_sf"] = "sf_{}_ppm"
             for g, sensors in bp.DRIFT_GROUPS.items():
-                for sensor in sensors:
-                    key = names[g].format(sensor)
-                    x, sd = _num(ex.get(key)), _num(ex.get(f"{key}_sigma"))
-                    self._scalar(bp.drift_path(g, sensor), x)
-                    self._scalar(bp.drift_path(g, sensor, "hi"), x + sd)
-                    self._scalar(bp.drift_path(g, sensor, "lo"), x - sd)
+                keys = [names[g].format(sensor) for sensor in sensors]
+                x = np.array([_num(ex.get(k)) for k in keys])
+                sd = np.array([_num(ex.get(f"{k}_sigma")) for k in keys])
+                self.rec.log(bp.drift_path(g), rr.Scalars(x))
+                self.rec.log(bp.drift_path(g, "band"), rr.Scalars(np.concatenate([x + sd, x - sd])))
             self._scalar(f"{bp.NIS}/value", _num(ex.get("nis")))
             self._scalar(f"{bp.NIS}/gate", self.gate)
         self._mark("station")
@@ -366,8 +374,10 @@ class ToolRecording:
         xyz = np.column_stack([wp.north_m, wp.east_m, wp.tvd_m - md0])  # from the first station
         colors = [_qc_color(s) for s in stations]
         self._at(t_s)
-        strips = [xyz[k - 1 : k + 1] for k in range(1, len(xyz))]
-        self.rec.log(bp.PATH, rr.LineStrips3D(strips, colors=colors[1:], radii=[1.5] * len(strips)))
+        if len(xyz) > 1:  # one segment a course, as one (n, 2, 3) array: 6x cheaper to log
+            strips = np.stack([xyz[:-1], xyz[1:]], axis=1)
+            rgb = np.array(colors[1:], dtype=np.uint8)
+            self.rec.log(bp.PATH, rr.LineStrips3D(strips, colors=rgb, radii=1.5))
         labels = [
             f"{s.station}: MD {m:.0f} TVD {v:.0f} inc {s.inc_deg:.1f} azi {s.azi_true_deg:.1f}"
             for s, m, v in zip(stations, md, wp.tvd_m, strict=True)
