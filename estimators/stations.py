@@ -196,6 +196,9 @@ def stations_in_run(
     return out
 
 
+COMPACT_PARTS = 256  # held blocks joined past this many: the station's close stays cheap
+
+
 class StationDetector:
     """Station detection over a stream of sample blocks (live) or one array (batch).
 
@@ -250,6 +253,8 @@ class StationDetector:
                 out += self._close()
             if ok[a]:
                 self._run.append(samples.select(slice(a, b)))
+                if len(self._run) > COMPACT_PARTS:  # a live bus gives blocks of a sample or two
+                    self._run = [Samples.concatenate(self._run)]
                 self._shock = max(self._shock, piece_shock)
             else:
                 out += self._close()

@@ -236,3 +236,19 @@ def test_the_sim_scheme_opens_a_simulated_tool() -> None:
         got = sum(len(i) for i in src.receive_batch(10**6, 0.1) if isinstance(i, FrameBlock))
     assert got == src.n_frames
     assert np.all(np.diff(src.frames.t_s) >= 0)
+
+
+def test_the_tool_body_quaternions_against_scipy() -> None:
+    """The 3D tool's attitude ``Rz(azi) Ry(inc) Rz(tf)`` (conventions.md) as quaternions, against
+    scipy's conversion of the rotation matrices (estimators.attitude)."""
+    from scipy.spatial.transform import Rotation
+
+    from estimators.attitude import rotation_matrices
+    from pipeline.runtime.rerun_sink import attitude_quaternions
+
+    rng = np.random.default_rng(6)
+    inc, azi, tf = rng.uniform([0, 0, 0], [np.pi, 2 * np.pi, 2 * np.pi], (500, 3)).T
+    q = attitude_quaternions(inc, azi, tf)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+    got = Rotation.from_quat(q).as_matrix()
+    np.testing.assert_allclose(got, rotation_matrices(inc, azi, tf), atol=1e-12)

@@ -15,9 +15,10 @@ import datetime as dt
 import json
 import signal
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import IO, Any
 
 from estimators.errors import InputError
 from estimators.reference import Tolerances
@@ -45,7 +46,7 @@ from transports.base import Transport, open_transport
 BAD_INPUT = 2
 COMMAND = "monitor"
 DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
-CAN_BATCH_S = 0.005  # gather CAN frames this long at most: latency before block size
+CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
 
 
 def monitor_stages(track: bool) -> list[StageFactory]:
@@ -187,7 +188,8 @@ def _check_live(spec: str) -> None:
         raise InputError(f"--source {spec!r}: sim, can:INTERFACE:CHANNEL or zenoh:ENDPOINT")
 
 
-def _open_live(spec: str) -> Transport:
+def open_live(spec: str) -> Transport:
+    """A live source as the monitor opens it (CAN frames gathered for 2 ms at most)."""
     if spec.startswith("can:") and "batch_s=" not in spec:
         spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
     return open_transport(spec)
@@ -231,6 +233,50 @@ def _signals(stop: threading.Event) -> dict[int, Any]:
     return old
 
 
+@dataclass
+class MonitorPipeline:
+    """The monitor's runtime and the sinks a caller may want to read after the run."""
+
+    runtime: Runtime
+    latency: LatencyProbe
+    terminal: MonitorTerminal
+    mcap: McapSink
+    rerun: RerunSink | None
+
+
+def build_pipeline(
+    ctx: RunContext,
+    book: CalibrationBook,
+    track: bool,
+    *,
+    record: Path,
+    surveys: str | None,
+    rerun: RerunTarget | None,
+    wall_clock_stamps: bool,
+    quiet: bool = False,
+    terminal_out: IO[str] | None = None,
+) -> MonitorPipeline:
+    """Everything a monitor runs, in order: the MCAP recorder first as raw tap, then per tool
+    the chain of :func:`monitor_stages`, then the sinks (MCAP derived channels, survey CSV,
+    rerun, terminal) and, last, the latency probe (so "logged" means after all of them)."""
+    mcap = McapSink(record, flush_interval_s=2.0)
+    for where, cal in book.entries if book.single is None else []:
+        mcap.recorder.add_metadata(
+            f"mwd.calibration.{cal.serial}",
+            {"json": json.dumps(cal.to_mapping(), sort_keys=True), "file": where},
+        )
+    rerun_sink = RerunSink(rerun) if rerun is not None else None
+    terminal = MonitorTerminal(terminal_out, quiet=quiet)
+    latency = LatencyProbe(wall_clock_stamps=wall_clock_stamps)
+    sinks: list[Sink] = [mcap]
+    if surveys is not None:
+        sinks.append(SurveyCsvSink(surveys))
+    sinks += [s for s in (rerun_sink, terminal, latency) if s is not None]
+    taps: list[RawTap] = [mcap, terminal, latency]
+    runtime = Runtime(ctx, stages=[ToolChains(book, monitor_stages(track))], sinks=sinks, taps=taps)
+    return MonitorPipeline(runtime, latency, terminal, mcap, rerun_sink)
+
+
 # --- the command -------------------------------------------------------------------------------
 def run(args: argparse.Namespace) -> int:
     if not args.view_rate > 0:
@@ -261,7 +307,7 @@ def run(args: argparse.Namespace) -> int:
         md_start = scenario.md_start_m if args.md_start is None else args.md_start
         course = scenario.stand_m if args.course_m is None else args.course_m
     else:
-        source = _open_live(args.source)
+        source = open_live(args.source)
         md_start = args.md_start or 0.0
         course = args.course_m or 30.0
     assert book is not None
@@ -305,24 +351,24 @@ def run(args: argparse.Namespace) -> int:
     elif args.spawn:
         url = spawn_viewer(args.grpc_port)
 
-    mcap = McapSink(out.record, flush_interval_s=2.0)
-    for where, cal in book.entries if book.single is None else []:
-        mcap.recorder.add_metadata(
-            f"mwd.calibration.{cal.serial}",
-            {"json": json.dumps(cal.to_mapping(), sort_keys=True), "file": where},
-        )
-    rerun_sink = RerunSink(
-        RerunTarget(
-            rrd=out.rrd_for if out.rrd is not None else None,
-            url=url,
-            run_id=f"monitor-{dt.datetime.now():%Y%m%d-%H%M%S}",
-        )
+    target = RerunTarget(
+        rrd=out.rrd_for if out.rrd is not None else None,
+        url=url,
+        run_id=f"monitor-{dt.datetime.now():%Y%m%d-%H%M%S}",
     )
-    terminal = MonitorTerminal(quiet=args.quiet)
-    latency = LatencyProbe(wall_clock_stamps=not sim)
-    sinks: list[Sink] = [mcap, SurveyCsvSink(out.surveys), rerun_sink, terminal, latency]
-    taps: list[RawTap] = [mcap, terminal, latency]
-    runtime = Runtime(ctx, stages=[ToolChains(book, monitor_stages(track))], sinks=sinks, taps=taps)
+    pipe = build_pipeline(
+        ctx,
+        book,
+        track,
+        record=out.record,
+        surveys=out.surveys,
+        rerun=target,
+        wall_clock_stamps=not sim,
+        quiet=args.quiet,
+    )
+    runtime, latency, terminal = pipe.runtime, pipe.latency, pipe.terminal
+    rerun_sink = pipe.rerun
+    assert rerun_sink is not None
 
     stop = threading.Event()
     old = _signals(stop)

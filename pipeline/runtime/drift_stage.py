@@ -19,6 +19,7 @@ import numpy as np
 from estimators.drift_filter import TRACKED_COLUMNS, DriftTracker, TrackedSurvey, TrackerConfig
 from estimators.rotation import rotation_reading
 from estimators.samples import Samples
+from estimators.stations import COMPACT_PARTS
 from estimators.survey import true_azimuth_deg
 from pipeline.runtime.model import RunContext, StreamBatch, StreamState, Survey
 from pipeline.runtime.stages import Stage, StageFactory, default_stages, insert_before
@@ -48,6 +49,8 @@ class DriftTracking(Stage):
     def process(self, batch: StreamBatch) -> None:
         if len(batch.samples) and self._use_rotation:
             self._stretch.append(batch.samples)
+            if len(self._stretch) > COMPACT_PARTS:  # a live bus gives blocks of a sample or two
+                self._stretch = [Samples.concatenate(self._stretch)]
         for survey in batch.surveys:
             if survey.revision:
                 continue

@@ -32,10 +32,8 @@ from typing import Any
 
 import numpy as np
 import rerun as rr
-from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from estimators.attitude import rotation_matrices
 from estimators.drift_filter import TrackerConfig
 from estimators.model import FloatArray
 from estimators.survey import dip_rad, total
@@ -299,8 +297,7 @@ class ToolRecording:
 
     def _tool(self, t_s: FloatArray, inc: FloatArray, azi: FloatArray, tf: FloatArray) -> None:
         """The tool body at the last station, turned to the attitude ``Rz(azi) Ry(inc) Rz(tf)``."""
-        R = rotation_matrices(np.radians(inc), np.radians(azi), np.radians(tf))
-        quat = Rotation.from_matrix(R).as_quat()  # x, y, z, w: rerun's order
+        quat = attitude_quaternions(np.radians(inc), np.radians(azi), np.radians(tf))
         xyz = np.tile(self.position, (len(t_s), 1))
         self.pending.setdefault(bp.TOOL, []).append((np.asarray(t_s, np.float64), quat, xyz))
 
@@ -480,6 +477,20 @@ class ToolRecording:
         self._at(t_s)
         text = head + "\n\n" + "\n".join(f"- {line}" for line in lines)
         self.rec.log(bp.STATUS, rr.TextDocument(text, media_type="text/markdown"))
+
+
+def attitude_quaternions(
+    inc_rad: FloatArray, azi_rad: FloatArray, tf_rad: FloatArray
+) -> FloatArray:
+    """Unit quaternions ``(x, y, z, w)`` (rerun's order) of ``R = Rz(azi) Ry(inc) Rz(tf)``.
+
+    With ``qz(a) = (0, 0, sin a/2, cos a/2)`` and ``qy(i) = (0, sin i/2, 0, cos i/2)``, the
+    product ``qz(azi) qy(inc) qz(tf)`` is, with ``s = (azi + tf)/2`` and ``d = (azi - tf)/2``,
+    ``(-sin(i/2) sin d, sin(i/2) cos d, cos(i/2) sin s, cos(i/2) cos s)``.
+    """
+    ci, si = np.cos(inc_rad / 2), np.sin(inc_rad / 2)
+    s, d = (azi_rad + tf_rad) / 2, (azi_rad - tf_rad) / 2
+    return np.column_stack([-si * np.sin(d), si * np.cos(d), ci * np.sin(s), ci * np.cos(s)])
 
 
 def _points(

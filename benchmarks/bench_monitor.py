@@ -1,0 +1,311 @@
+"""`pipeline monitor` (issue 6): throughput with rerun logging on against off, live latency.
+
+Rows:
+
+- the default simulated run (48 stations, five hours, 171,780 samples at 10 Hz) through the
+  whole monitor (every stage, MCAP, survey CSV, terminal) as fast as it goes, rerun logging
+  to a ``.rrd`` on against off: the cost of the live view;
+- live latency on loopback at 100 Hz input, a simulated tool sending in real time from another
+  process: over slcan on a pseudo-terminal pair (what a USB-CAN adapter looks like), and as CAN
+  blocks over Zenoh through a router (one block a sample). Latency is each frame's, from the
+  moment the sender wrote it to the moment the monitor had it through every stage and every
+  sink (rerun included), p50 and p99 over all frames; and from the frame that completed a
+  station to its survey logged (the last station waits for the end of input and is left out).
+  The peer is the bare medium measured the same way in the
+  same run: python-can's slcan ``recv`` alone, a plain Zenoh subscriber alone.
+"""
+
+from __future__ import annotations
+
+import os
+import pty
+import select
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import tty
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.harness import Row, best_of
+from benchmarks.live_sender import latency_run
+from pipeline.commands.monitor import MonitorPipeline, build_pipeline, open_live
+from pipeline.runtime import RunContext, StreamBatch
+from pipeline.runtime.rerun_sink import RerunTarget
+from pipeline.runtime.sinks import Sink
+from pipeline.runtime.tools import CalibrationBook
+from pipeline.sim import Scenario, SimulatedRun, simulate_run
+from pipeline.sim.live import SimulatedSource
+from pipeline.sim.run import scenario_reference
+from transports.base import FrameBlock, Item
+from transports.can_bus import CanBusTransport
+from transports.zenohbus import ZenohTransport, open_session
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# --- throughput ------------------------------------------------------------------------------
+def _throughput(sim: SimulatedRun, folder: Path, rerun: bool) -> float:
+    cal = sim.tool.calibration()
+    ctx = RunContext(
+        calibration=cal,
+        reference=scenario_reference(sim.scenario),
+        options={"smooth": False, "md_start_m": 500.0, "course_m": 30.0},
+    )
+    target = RerunTarget(rrd=lambda s: folder / "run.rrd") if rerun else None
+    pipe = build_pipeline(
+        ctx,
+        CalibrationBook([("cal", cal)]),
+        True,
+        record=folder / "run.mcap",
+        surveys=str(folder / "surveys.csv"),
+        rerun=target,
+        wall_clock_stamps=False,
+        quiet=True,
+    )
+    t0 = time.perf_counter()
+    with SimulatedSource(sim, 0.0) as source:
+        summary = pipe.runtime.run(source)
+    assert len(summary.surveys) == 48
+    return time.perf_counter() - t0
+
+
+# --- latency ---------------------------------------------------------------------------------
+class SentProbe(Sink):
+    """Per feed: the frames it held (by arrival order) and when every sink was done with them."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.feeds: list[tuple[int, int, float]] = []  # first frame, end, time all sinks done
+        self.surveys: list[tuple[int, float]] = []  # the newest frame so far, when logged
+        self._open: tuple[int, int] | None = None
+        self._done = 0.0
+
+    def record(self, items: list[Item]) -> None:
+        self._close()
+        n = sum(len(i) if isinstance(i, FrameBlock) else 1 for i in items)
+        self._open = (self.count, self.count + n)
+        self.count += n
+
+    def write(self, batch: StreamBatch) -> None:
+        self._done = time.time()
+        # the last station's survey waits for the end of input (the idle timeout), not for us
+        if not batch.final and any(s.revision == 0 for s in batch.surveys):
+            self.surveys.append((self.count - 1, self._done))
+
+    def _close(self) -> None:
+        if self._open is not None:
+            self.feeds.append((*self._open, self._done))
+            self._open = None
+
+    def latencies(self, sent: np.ndarray) -> np.ndarray:
+        self._close()
+        out = [done - sent[a:b] for a, b, done in self.feeds if b <= len(sent)]
+        return np.concatenate(out) if out else np.zeros(0)
+
+
+@contextmanager
+def _pty_pair() -> Iterator[tuple[str, str]]:
+    """Two pseudo-terminals back to back (what ``socat pty pty`` makes): a null modem."""
+    m1, s1 = pty.openpty()
+    m2, s2 = pty.openpty()
+    for fd in (s1, s2):
+        tty.setraw(fd)
+    stop = threading.Event()
+
+    def relay() -> None:
+        while not stop.is_set():
+            ready, _, _ = select.select([m1, m2], [], [], 0.05)
+            for fd in ready:
+                try:
+                    data = os.read(fd, 65536)
+                except OSError:
+                    return
+                os.write(m2 if fd == m1 else m1, data)
+
+    worker = threading.Thread(target=relay, daemon=True)
+    worker.start()
+    try:
+        yield os.ttyname(s1), os.ttyname(s2)
+    finally:
+        stop.set()
+        worker.join(timeout=2)
+        for fd in (m1, s1, m2, s2):
+            os.close(fd)
+
+
+def _sender(kind: str, where: str, out: Path, seconds: float | None) -> subprocess.Popen[str]:
+    args = [sys.executable, "-m", "benchmarks.live_sender", kind, where, str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [*args, *([str(seconds)] if seconds else [])], stdout=subprocess.PIPE, text=True, env=env
+    )
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == "ready"
+    return proc
+
+
+def _monitor(folder: Path) -> tuple[MonitorPipeline, SentProbe]:
+    """The monitor's pipeline for the latency run's tool, with the probe last."""
+    run = latency_run()
+    cal = run.tool.calibration()
+    ctx = RunContext(
+        calibration=cal,
+        reference=scenario_reference(run.scenario),
+        live=True,
+        options={"smooth": False},
+    )
+    pipe = build_pipeline(
+        ctx,
+        CalibrationBook([("cal", cal)]),
+        True,
+        record=folder / "live.mcap",
+        surveys=str(folder / "live.csv"),
+        rerun=RerunTarget(rrd=lambda s: folder / "live.rrd"),
+        wall_clock_stamps=True,
+        quiet=True,
+    )
+    probe = SentProbe()
+    pipe.runtime.taps.append(probe)
+    pipe.runtime.sinks.append(probe)
+    return pipe, probe
+
+
+def _latency(kind: str, folder: Path) -> dict[str, float]:
+    """Monitor and bare medium, frame sent to done, over one medium."""
+    sent_file, bare_file = folder / f"{kind}-sent.npy", folder / f"{kind}-bare.npy"
+    with _pty_pair() if kind == "can" else _router() as (tool_side, pipeline_side):
+        # the monitor
+        spec = (
+            f"can:slcan:{pipeline_side}?sleep_after_open=0"
+            if kind == "can"
+            else f"zenoh:{pipeline_side}"
+        )
+        source = open_live(spec)
+        pipe, probe = _monitor(folder)
+        sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
+        with source:
+            summary = pipe.runtime.run(source, idle_timeout_s=2.0, max_frames=65536, poll_s=0.1)
+        sender.wait(timeout=60)
+        sent = np.load(sent_file)
+        frames = probe.latencies(sent)
+        surveys = np.array([done - sent[i] for i, done in probe.surveys])
+        assert summary.frames == len(sent), (summary.frames, len(sent))
+        # the bare medium, 15 s of the same telemetry
+        bare = _bare(kind, pipeline_side, tool_side, bare_file, sent_file)
+    return {
+        "p50": float(np.percentile(frames, 50)),
+        "p99": float(np.percentile(frames, 99)),
+        "survey_max": float(surveys.max()) if surveys.size else float("nan"),
+        "n_surveys": float(surveys.size),
+        "bare_p50": float(np.percentile(bare, 50)),
+        "bare_p99": float(np.percentile(bare, 99)),
+    }
+
+
+def _tool_spec(kind: str, tool_side: str) -> str:
+    return f"slcan:{tool_side}?sleep_after_open=0" if kind == "can" else tool_side
+
+
+@contextmanager
+def _router() -> Iterator[tuple[str, str]]:
+    """A Zenoh router on loopback (what zenohd is); both sides connect to it."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    session = open_session(listen=[endpoint], mode="router")
+    try:
+        yield endpoint, endpoint
+    finally:
+        session.close()  # type: ignore[no-untyped-call]
+
+
+def _bare(kind: str, pipeline_side: str, tool_side: str, out: Path, sent_file: Path) -> np.ndarray:
+    got: list[float] = []
+    if kind == "can":
+        bus = CanBusTransport(f"slcan:{pipeline_side}?sleep_after_open=0")
+        sender = _sender(kind, _tool_spec(kind, tool_side), out, 15.0)
+        while True:
+            msg = bus.bus.recv(timeout=2.0)
+            if msg is None:
+                break
+            got.append(time.time())
+        bus.close()
+    else:
+        z = ZenohTransport([pipeline_side])
+
+        def on_sample(sample: object) -> None:
+            got.append(time.time())
+
+        z.open()
+        assert z._session is not None
+        sub = z._session.declare_subscriber("mwd/**", on_sample)
+        sender = _sender(kind, _tool_spec(kind, tool_side), out, 15.0)
+        sender.wait(timeout=60)
+        time.sleep(1.0)
+        sub.undeclare()  # type: ignore[no-untyped-call]
+        z.close()
+        sent = np.asarray(np.load(out), dtype=np.float64)
+        # one sample a block: its frames share the publish time
+        starts = np.flatnonzero(np.concatenate([[True], np.diff(sent) != 0]))
+        return np.asarray(got, dtype=np.float64) - sent[starts][: len(got)]
+    sender.wait(timeout=60)
+    sent = np.asarray(np.load(out), dtype=np.float64)
+    return np.asarray(got, dtype=np.float64) - sent[: len(got)]
+
+
+def rows() -> Iterable[Row]:
+    run = simulate_run(Scenario())
+    samples = len(run.samples)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        on = best_of(lambda: _throughput(run, folder, True), repeat=3)
+        off = best_of(lambda: _throughput(run, folder, False), repeat=3)
+        yield Row(
+            "monitor, 48-station simulated run at full speed, rerun logging on",
+            on,
+            "rerun logging off",
+            off,
+            goal="<= 1.5x (the live view costs at most half again)",
+        )
+        yield Row(
+            "monitor throughput, rerun logging on, samples/s",
+            samples / on,
+            "rerun logging off",
+            samples / off,
+            unit="samples/s",
+            higher_is_better=True,
+        )
+        for kind, label, peer in (
+            ("can", "CAN slcan over a pty", "bare python-can slcan recv"),
+            ("zenoh", "CAN blocks over Zenoh (router)", "bare Zenoh subscriber"),
+        ):
+            r = _latency(kind, folder)
+            yield Row(
+                f"live latency p50, {label}, 100 Hz: frame sent -> through every stage and sink",
+                r["p50"],
+                peer,
+                r["bare_p50"],
+                goal="",
+            )
+            yield Row(
+                f"live latency p99, {label}, 100 Hz: frame sent -> through every stage and sink",
+                r["p99"],
+                peer,
+                r["bare_p99"],
+                goal="p99 < 10 ms",
+            )
+            yield Row(
+                f"live latency, {label}: frame completing a station -> survey logged, "
+                f"max of {int(r['n_surveys'])}",
+                r["survey_max"],
+                peer + " (p99)",
+                r["bare_p99"],
+                goal="< 10 ms",
+            )
