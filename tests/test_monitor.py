@@ -93,6 +93,22 @@ def test_the_mcap_replays_to_the_same_surveys(
     assert out.read_bytes() == (folder / "surveys.csv").read_bytes()
 
 
+def test_replay_rrd_gives_the_monitor_view_of_a_recording(
+    readme_run: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = readme_run["folder"]
+    rrd = tmp_path / "replay.rrd"
+    args = ["replay", str(folder / "run.mcap"), "--cal", str(folder / "cal_true.json"), *SITE]
+    assert main([*args, "--rrd", str(rrd), "--quiet"]) == 0
+    assert f"rerun: {rrd}" in capsys.readouterr().err
+    rows = _rows(rrd)
+    assert not [e for e in bp.expected_entities() if e not in rows]
+    n = Scenario().n_stations
+    assert len(_latest(rows[bp.STATIONS], "Points3D:positions")) == n
+    # the RTS-smoothed revision of every station follows its causal survey
+    assert len([r for r in rows[f"{bp.INC}/survey"] if r["time"] is not None]) == n
+
+
 def _mcap(path: Path) -> tuple[dict[str, int], dict[str, dict[str, str]]]:
     counts: dict[str, int] = defaultdict(int)
     with path.open("rb") as f:

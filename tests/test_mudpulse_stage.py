@@ -6,6 +6,7 @@ import json
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -198,3 +199,31 @@ def test_fuzzed_frame_json_never_raises(
         assert np.all(np.isfinite(s.v))
         assert np.isfinite(s.temp_c)
     assert len(out.stations) + len(out.events) + len(out.problems) <= 1
+
+
+def test_times_come_out_on_the_source_clock_shifted_by_one_offset() -> None:
+    """Frames stamped by their publisher (Zenoh) rather than with their decoder's times: the
+    stations and events move by one offset, the first valid frame's (or the end of the first
+    pressure block's), so their spacing is the tool's whatever the network did."""
+    frames = _frames()
+    on_decoder = MudpulseStage(STREAM).decode([_raw(f) for f in frames])
+    shift = 1.8e9 + 0.25
+    jitter = [0.0, 0.004, 0.011, 0.002, 0.007]  # late arrivals: they move nothing
+    stamped = [
+        RawFrame(f["time_s"] + shift + j, f"mudpulse/{f['type']}", frame_json(f), stream=STREAM)
+        for f, j in zip(frames, jitter, strict=True)
+    ]
+    stage = MudpulseStage(STREAM)
+    on_source = stage.decode(stamped)
+    assert stage.clock_offset_s == pytest.approx(shift, abs=1e-6)
+    for a, b in zip(on_source.stations, on_decoder.stations, strict=True):
+        assert a.t_start_s - shift == pytest.approx(b.t_start_s, abs=1e-6)
+        assert a.t_end_s - shift == pytest.approx(b.t_end_s, abs=1e-6)
+    got = [e.t_s - shift for e in on_source.events]
+    assert got == pytest.approx([e.t_s for e in on_decoder.events], abs=1e-6)
+    # pressure first: the end of the first block fixes the offset
+    block = {"t_start_s": 0.0, "rate_hz": 20.0, "pressure_psi": [2000.0] * 20}
+    first = RawFrame(shift + 1.0, "mudpulse/pressure", json.dumps(block).encode(), stream=STREAM)
+    stage = MudpulseStage(STREAM)
+    stage.decode([first, *stamped])
+    assert stage.clock_offset_s == pytest.approx(shift, abs=1e-6)

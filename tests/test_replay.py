@@ -253,10 +253,6 @@ def test_bad_invocations_are_one_line_and_exit_2(
 ) -> None:
     cases = [
         (("replay", tmp_path / "none.log", "--cal", full.cal), "none.log: no such file"),
-        (
-            ("replay", full.log, "--cal", full.cal, "--rrd", tmp_path / "x.rrd"),
-            "--rrd is not available yet",
-        ),
         (("replay", "can:virtual:x", "--cal", full.cal), "is a live source, not a recording"),
         (("replay", full.cal, "--cal", full.cal), "not a recording the pipeline replays"),
     ]

@@ -4,6 +4,7 @@ the same processing as a live run: stations, bench surveys, QC, optionally re-re
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,9 +23,11 @@ from pipeline.runtime import (
     TerminalSink,
 )
 from pipeline.runtime.drift_stage import tracking_stages
+from pipeline.runtime.live_attitude import LiveAttitude
 from pipeline.runtime.report import bad_input, count_text, examples
+from pipeline.runtime.rerun_sink import RerunSink, RerunTarget, slug
 from pipeline.runtime.sinks import Sink
-from pipeline.runtime.stages import StageFactory
+from pipeline.runtime.stages import StageFactory, insert_after
 from transports.base import Transport, open_transport
 from transports.can_logs import TEXT_FORMATS, CanLogTransport
 
@@ -58,8 +61,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "--rrd",
         type=Path,
         metavar="OUT.rrd",
-        help="rerun recording: not available yet (it comes with the rerun sink of "
-        "`pipeline monitor`); --record OUT.mcap opens in Foxglove meanwhile",
+        help="rerun recording of the replay, the layout of `pipeline monitor` (one tool; with "
+        "several, OUT-<tool>.rrd each)",
     )
     p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
     p.add_argument("--tol-gl", type=float, default=Tolerances.gl_g, metavar="G")
@@ -87,6 +90,19 @@ def register(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
+def _rrd_for(path: Path) -> Callable[[str], Path]:
+    """The first tool's recording at ``path``, any other tool's beside it (``OUT-<tool>.rrd``)."""
+    first: list[str] = []
+
+    def name(stream: str) -> Path:
+        if not first or first[0] == stream:
+            first[:] = [stream]
+            return path
+        return path.with_name(f"{path.stem}-{slug(stream)}{path.suffix or '.rrd'}")
+
+    return name
+
+
 def check_recording(path: Path) -> None:
     text = str(path)
     if ":" in text.split("/", maxsplit=1)[0] and not path.exists():
@@ -100,11 +116,6 @@ def check_recording(path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.rrd is not None:
-        raise InputError(
-            "--rrd is not available yet: the rerun sink comes with `pipeline monitor`; "
-            "use --record OUT.mcap (Foxglove opens it)"
-        )
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
@@ -140,14 +151,25 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             "--record would overwrite the recording being replayed", where=str(args.record)
         )
+    stages = tracking_stages(track)
+    sinks: list[Sink] = []
+    rerun_sink = None
+    if args.rrd is not None:
+        # the monitor's live view of the samples too, and one recording per tool
+        stages = insert_after(stages, "qc", LiveAttitude)
+        rerun_sink = RerunSink(RerunTarget(rrd=_rrd_for(args.rrd), run_id="replay"))
+        sinks.append(rerun_sink)
     summary = replay(
         source,
         ctx,
         record=args.record,
         surveys=args.surveys,
         terminal=not args.quiet,
-        stages=tracking_stages(track),
+        stages=stages,
+        sinks=sinks,
     )
+    if rerun_sink is not None:
+        info(COMMAND, "rerun: " + ", ".join(str(p) for p in rerun_sink.files.values()))
     return report(args, summary, source)
 
 

@@ -32,6 +32,7 @@ class LatencyProbe(Sink):
     def __init__(self, wall_clock_stamps: bool) -> None:
         self.wall_clock_stamps = wall_clock_stamps
         self._origin: dict[str, float] = {}
+        self._fresh: set[str] = set()  # streams with frames since the source was last quiet
         self.batch_s: dict[str, list[float]] = defaultdict(list)
         self.survey_s: dict[str, list[float]] = defaultdict(list)
 
@@ -45,10 +46,16 @@ class LatencyProbe(Sink):
                 t = now
             prev = self._origin.get(item.stream)
             self._origin[item.stream] = t if prev is None else max(prev, t)
+            self._fresh.add(item.stream)
+
+    def tick(self) -> None:
+        """The source is quiet: what is written from now on (the decoders' and stages' flush
+        at the end of input, after an idle timeout) was not waiting for a frame."""
+        self._fresh.clear()
 
     def write(self, batch: StreamBatch) -> None:
         origin = self._origin.get(batch.stream)
-        if origin is None or batch.final:
+        if origin is None or batch.final or batch.stream not in self._fresh:
             return
         lag = time.time() - origin
         kept = self.batch_s[batch.stream]

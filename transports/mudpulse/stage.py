@@ -17,8 +17,9 @@ shock over 100 g, 1 ADC overflow, 2 low battery), not the CAN status word.
 Clock: a frame's ``time_s`` is on the surface decoder's clock (the pressure record's), the raw
 frame's ``t_s`` on the source's (the publisher's stamp over Zenoh, a recording's log time).
 Times out of the stage are on the source's clock, as every decoder's are: the decoder's clock
-shifted by one offset per stream, ``t_s - time_s`` of the stream's first valid frame, so the tool's
-own spacing of stations is kept exactly (network jitter never moves a station) and several
+shifted by one offset per stream, ``t_s - time_s`` of the stream's first valid frame (or the
+end of its first pressure block, when pressure comes first), so the tool's own spacing of
+stations is kept exactly (network jitter never moves a station) and several
 tools, each decoder starting its clock anywhere, share one time base. Where the frames carry
 their decoder's times as ``t_s`` (a recorded JSON-lines file) the offset is 0.
 """
@@ -92,6 +93,10 @@ class MudpulseStage:
                     "json", f"{raw.channel}: pressure block without rate_hz/pressure_psi"
                 )
             _count(out, "pressure_samples", len(p))
+            t_start, rate = _number(doc, "t_start_s"), _number(doc, "rate_hz")
+            if self.clock_offset_s is None and t_start is not None and rate:
+                # the block is published once complete: its end on the decoder's clock
+                self.clock_offset_s = raw.t_s - (t_start + len(p) / rate)
             return
         kind = raw.channel.removeprefix("mudpulse/")
         _count(out, "mudpulse_frames")
