@@ -212,9 +212,13 @@ def test_decoder_process_to_pipeline_process_same_surveys_as_in_memory(
         return np.column_stack([sv.inc_deg, sv.azi_deg, sv.gtf_deg, sv.gl_g, sv.hl_nt])
 
     assert np.array_equal(surveys(zen_stations), surveys(mem_stations))
-    assert [(s.t_start_s, s.t_end_s, s.status, s.shock_max_g) for s in zen_stations] == [
-        (s.t_start_s, s.t_end_s, s.status, s.shock_max_g) for s in mem_stations
+    assert [(s.status, s.shock_max_g) for s in zen_stations] == [
+        (s.status, s.shock_max_g) for s in mem_stations
     ]
+    # station times are on the receive clock (wall clock over Zenoh, the frames' own time in
+    # memory): the same windows, moved by each frame's delivery delay
+    for z, m in zip(zen_stations, mem_stations, strict=True):
+        assert z.t_end_s - z.t_start_s == pytest.approx(m.t_end_s - m.t_start_s, abs=1e-6)
     lines = (tmp_path / "frames.jsonl").read_text().splitlines()
     assert [ln.encode() for ln in lines] == [frame_json(f) for f in frames]
 

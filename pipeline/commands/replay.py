@@ -210,7 +210,7 @@ def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
     )
     if summary.frames == 0:
         raise RecordingError("no frames: nothing to replay", where=where)
-    if samples == 0:
-        warn(COMMAND, f"{where}: no samples decoded (is this the tool's bus?)")
+    if samples == 0 and not surveys:  # a mud-pulse recording has surveys and no samples
+        warn(COMMAND, f"{where}: no samples and no surveys decoded (is this the tool's bus?)")
         return BAD_INPUT
     return BAD_INPUT if bad_input(summary) else 0

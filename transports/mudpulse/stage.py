@@ -8,6 +8,11 @@ their ``error``), JSON that does not parse or lacks fields, a frame whose ``nibb
 CRC or disagree with its fields. Nothing here raises on bad input, and an invalid frame never
 becomes a station.
 
+Times: the runtime's contract is that everything a decoder returns is on the clock of the
+incoming frames' ``t_s`` (receive time: wall clock live, log time in a recording), so that
+every tool of a run shares one time base. A frame's own times (``time_s``, ``pumps_off_s``) are
+on the decoder's clock; they are shifted by ``raw.t_s - time_s`` of the frame that carries them.
+
 Station conventions: ``t_start_s, t_end_s`` are the frame's ``pumps_off_s`` (the pumps-off
 stretch the decoder saw before the frame: the tool surveyed then); without it, both are the
 frame's ``time_s``. ``status`` is the SURVEY STATUS nibble as mudpulse.md defines it (bit 0
@@ -17,6 +22,7 @@ shock over 100 g, 1 ADC overflow, 2 low battery), not the CAN status word.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Sequence
@@ -102,8 +108,12 @@ class MudpulseStage:
             raise _BadFrameError("json", f"{kind} frame without a time_s")
         _check_nibbles(doc, kind, where)
         _count(out, f"mudpulse_{kind}")
+        shift = raw.t_s - t
         if kind == "survey":
-            out.stations.append(self._station(doc, t, where))
+            st = self._station(doc, t, where)
+            out.stations.append(
+                dataclasses.replace(st, t_start_s=st.t_start_s + shift, t_end_s=st.t_end_s + shift)
+            )
         else:
             values = {k: doc.get(k) for k in ("seq", *(f.name for f in BY_NAME[kind].fields))}
             for k, v in values.items():
@@ -115,7 +125,7 @@ class MudpulseStage:
                     raise _BadFrameError("json", f"{where}: peak_g is {doc.get('peak_g')!r}")
                 self._shock_max_g = max(self._shock_max_g, peak)
             out.events.append(
-                Event(t, kind, _event_text(kind, values), self.stream or raw.stream, values)
+                Event(t + shift, kind, _event_text(kind, values), self.stream or raw.stream, values)
             )
 
     def _station(self, doc: dict[str, Any], t: float, where: str) -> StationReading:
