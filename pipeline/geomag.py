@@ -6,7 +6,6 @@ import datetime as dt
 import math
 
 import numpy as np
-import ppigrf
 
 from estimators.errors import ReferenceValueError
 from estimators.reference import Reference
@@ -21,6 +20,8 @@ def igrf_field(
     if not 1900 <= date.year <= 2030:
         raise ReferenceValueError(f"IGRF-14 covers 1900-2030, not {date.isoformat()}")
     when = dt.datetime(date.year, date.month, date.day)
+    import ppigrf  # noqa: PLC0415 - it imports pandas: 0.3 s for every CLI call otherwise
+
     be, bn, bu = (float(np.squeeze(c)) for c in ppigrf.igrf(lon_deg, lat_deg, alt_m / 1000.0, when))
     horizontal = math.hypot(be, bn)
     return (

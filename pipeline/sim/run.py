@@ -14,8 +14,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline
-from scipy.signal import lfilter
 
 from estimators.attitude import earth_field_ned, tool_vectors
 from estimators.errors import InputError
@@ -234,6 +232,8 @@ def _random_walks(
             [np.column_stack([np.interp(t, knots, w[:, j]) for j in range(6)]) for w in walk]
         )
     else:
+        from scipy.interpolate import CubicSpline  # noqa: PLC0415 - 0.6 s of import for every CLI call
+
         curve = CubicSpline(knots, walk, axis=1)(t)
     return curve[0], curve[1]
 
@@ -249,6 +249,8 @@ def _temperature(
     target = formation - sc.circulation_cooling_c * (segs.kind[seg] != STATIC)
     a = np.exp(-_THERMAL_STEP_S / sc.thermal_tau_s)
     start = target[0]
+    from scipy.signal import lfilter  # noqa: PLC0415 - 0.6 s of import for every CLI call
+
     lagged = lfilter([1 - a], [1, -a], target - start) + start
     return np.interp(t, grid, np.asarray(lagged, dtype=np.float64))
 
