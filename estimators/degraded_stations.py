@@ -10,10 +10,11 @@ from numpy.typing import NDArray
 from estimators.calibration import Calibration
 from estimators.channels import StationChannels
 from estimators.degraded import DegradedSurveys, ErrorBudget, degraded_surveys
+from estimators.drift_evidence import TrackedState
 from estimators.fault_fit import StationBlock
 from estimators.faults import Correction, corrected_vectors, vectors_without_axis
 from estimators.judgement import residual_sigma
-from estimators.model import SENSORS, FloatArray, TriadKind, triad_of
+from estimators.model import ALL_SENSORS, SENSORS, FloatArray, TriadKind, triad_of
 from estimators.reference import Reference
 from estimators.verdicts import DoctorConfig, Episode, SensorJudgement
 
@@ -31,12 +32,16 @@ def degraded_for(
     block0: StationBlock,
     cfg: DoctorConfig,
     notes: list[str],
+    tracked: Sequence[TrackedState] = (),
 ) -> tuple[DegradedSurveys | None, NDArray[np.intp]]:
     """The survey without the one failed sensor, at every station since it failed.
 
-    The healthy axes first get the bias error the stations before the failure show (a
-    multi-station estimate: the common-bias nuisance of the residual fit, read out), and the
-    error budget is that estimate's posterior sigma plus the drift since, with floors.
+    The healthy axes start from the drift tracker's calibration at the last station before
+    the failure where ``tracked`` has one (every bias and scale factor as tracked over the
+    whole run so far; its sigmas are the prior below), else from ``cal``. They then get the
+    bias error the stations before the failure still show (a multi-station estimate: the
+    common-bias nuisance of the residual fit, read out), and the error budget is that
+    estimate's posterior sigma plus the drift since, with floors.
     """
     failed = [s for s, j in sensors.items() if j.status == "failed"]
     empty = np.zeros(0, dtype=np.intp)
@@ -52,10 +57,14 @@ def degraded_for(
     earlier = [c for c in found if c.t_s < t_fail]
     common: list[Correction] = []
     budget = ErrorBudget()
+    state = max((s for s in tracked if s.t_s < t_fail), key=lambda s: s.t_s, default=None)
+    if state is not None:
+        cal = state.calibration
     if len(ep.before) >= 2:
         common, budget = _common_biases(
-            sensor, ep, cal, ref, v, temp, t_mid, earlier, t_mid[idx], float(t_mid[0]), cfg
-        )
+            sensor, ep, cal, ref, v, temp, t_mid, earlier, t_mid[idx], float(t_mid[0]), cfg,
+            state,
+        )  # fmt: skip
     else:
         notes.append(
             "no stations before the failure to estimate the other sensors' bias errors: the "
@@ -88,12 +97,14 @@ def _common_biases(
     t_after: FloatArray,
     t_first: float,
     cfg: DoctorConfig,
+    tracked: TrackedState | None = None,
 ) -> tuple[list[Correction], ErrorBudget]:
     """Bias corrections of the healthy axes from the stations before ``ep``, and the budget.
 
     Prior per axis: the calibration's error (``cal_bias_sigma``) grown by drift from the first
-    station to those before the failure; the stations update it; then it drifts on to the
-    stations surveyed without the failed sensor.
+    station to those before the failure, or, with the drift tracker's calibration, the
+    tracker's own sigma (largest of the healthy axes of each triad); the stations update it;
+    then it drifts on to the stations surveyed without the failed sensor.
     """
     pre = ep.before
     k = len(pre)
@@ -103,6 +114,19 @@ def _common_biases(
         float(np.hypot(cfg.cal_bias_sigma[0], cfg.drift_accel_g_rt_s * np.sqrt(grown))),
         float(np.hypot(cfg.cal_bias_sigma[1], cfg.drift_mag_nt_rt_s * np.sqrt(grown))),
     )
+    if tracked is not None:
+        healthy = np.array([s != failed for s in ALL_SENSORS])
+        sig = tracked.bias_sigma
+        prior = (
+            float(np.max(sig[:3][healthy[:3]], initial=0.0)),
+            float(np.max(sig[3:][healthy[3:]], initial=0.0)),
+        )
+        # the tracker's sigma at the last station before; the stations before it drifted
+        # from it by a random walk, which the residual sigma below already carries
+        prior = (
+            max(prior[0], 0.2 * cfg.cal_bias_sigma[0]),
+            max(prior[1], 0.2 * cfg.cal_bias_sigma[1]),
+        )
     probe = StationBlock(
         cal, ref, v[pre], temp[pre], t_mid[pre], np.ones((k, 3)), np.array(cfg.offset_sigma),
         np.ones(3, dtype=bool), fixed=tuple(fixed),

@@ -39,6 +39,7 @@ from estimators.channels import (
 )
 from estimators.degraded import DegradedSurveys
 from estimators.degraded_stations import degraded_for
+from estimators.drift_evidence import TrackedState
 from estimators.errors import InsufficientDataError
 from estimators.fault_fit import (
     EvidenceBlock,
@@ -55,11 +56,22 @@ from estimators.model import ALL_SENSORS, FloatArray, triad_of
 from estimators.reference import Reference
 from estimators.rotation_fit import Stretch
 from estimators.samples import OVERFLOW_BITS, Samples
-from estimators.stations import StationReading
+from estimators.stations import StationCriteria, StationReading
 from estimators.survey import compute_surveys
 from estimators.verdicts import DoctorConfig, Episode, SensorJudgement, rails
 
-__all__ = ["Diagnosis", "DoctorConfig", "Episode", "SensorJudgement", "diagnose"]
+__all__ = [
+    "STATION_CRITERIA",
+    "Diagnosis",
+    "DoctorConfig",
+    "Episode",
+    "SensorJudgement",
+    "diagnose",
+]
+
+# The doctor's stations: the runtime's detection (one noisy channel tolerated), keeping samples
+# with an overflow bit, since a sensor pinned at its rail is what the doctor must see.
+STATION_CRITERIA = StationCriteria(reject_overflow=False)
 
 
 _SEVERITY = {"ok": 0, "degraded": 1, "failed": 2}
@@ -161,6 +173,8 @@ def diagnose(
     impacts: Sequence[Impact] | None = None,
     evidence: Sequence[EvidenceBlock] = (),
     config: DoctorConfig | None = None,
+    tracked: Sequence[TrackedState] = (),
+    baseline: FloatArray | None = None,
 ) -> Diagnosis:
     """Judge every sensor across every impact in a recording (or the live buffer so far).
 
@@ -174,12 +188,21 @@ def diagnose(
     impacts : the shocks, if already known; found in ``samples`` (or in the readings' shock
         peaks) otherwise
     evidence : extra evidence blocks (e.g. :class:`estimators.fault_fit.CoefficientJumps` from
-        the drift filter); one with a ``t_s`` attribute only joins the impact it belongs to
+        the drift filter, :func:`estimators.drift_evidence.impact_jumps`); one with a ``t_s``
+        attribute only joins the impact it belongs to
+    tracked : the drift tracker's calibration before each impact
+        (:func:`estimators.drift_evidence.tracked_states`): the degraded survey starts from it
+    baseline : ``(K, 3)`` residuals the drift tracker accounts for, in the order of
+        ``stations`` (:func:`estimators.drift_evidence.tracked_baseline`): the residual fit
+        judges what is left (drift is not damage; after an impact, the tracker's innovations)
     """
     config = config or DoctorConfig()
     cal.require("accel")
     cal.require("mag")
-    stations = sorted(stations, key=lambda s: s.t_start_s)
+    order = sorted(range(len(stations)), key=lambda k: stations[k].t_start_s)
+    stations = [stations[k] for k in order]
+    if baseline is not None:
+        baseline = np.asarray(baseline, dtype=np.float64)[order]
     if not stations:
         raise InsufficientDataError("no static survey station to judge the sensors by")
     rail_v, sf = rails(cal)
@@ -253,6 +276,7 @@ def diagnose(
         episode = judge_episode(
             tuple(members), t0, before_idx, after_idx, verdicts, ch, cal, ref_used,
             v, temp, t_mid, found, failed, blocks_extra, (rot_before, rot_after), config,
+            baseline,
         )  # fmt: skip
         episodes.append(episode)
         found.extend(episode.found)
@@ -267,8 +291,9 @@ def diagnose(
     compensated_res = block0.raw_residuals(found)
     last = episodes[-1]
     degraded, degraded_idx = degraded_for(
-        sensors, last, cal, ref_used, v, temp, t_mid, found, episodes, block0, config, notes
-    )
+        sensors, last, cal, ref_used, v, temp, t_mid, found, episodes, block0, config, notes,
+        tracked,
+    )  # fmt: skip
     verdict, next_step = _verdict(sensors, degraded, found, notes)
     return Diagnosis(
         impacts=list(impacts),

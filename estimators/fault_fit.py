@@ -27,7 +27,7 @@ hypothesis predicts. Any other evidence is a class with a ``residuals(correction
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Protocol
@@ -231,6 +231,15 @@ class CoefficientJumps:
 
     def residuals(self, corrections: Sequence[Correction]) -> FloatArray:
         return np.asarray((self.jump - self.predicted(corrections)) / self.sigma)
+
+    def without(self, sensors: Collection[str]) -> CoefficientJumps:
+        """The block without the coefficients of ``sensors`` (a sensor found stuck, dead or
+        pinned: what its coefficients did is no calibration change, and says nothing of the
+        others)."""
+        keep = [i for i, n in enumerate(self.names) if n.split("_", 1)[1][:1] not in sensors]
+        return CoefficientJumps(
+            tuple(self.names[i] for i in keep), self.jump[keep], self.sigma[keep], self.t_s
+        )
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,12 @@ returns alerts:
   channel; a bias or scale change needs a few at different toolfaces).
 
 It keeps the samples of the last ``keep_s`` seconds and every station; nothing is written.
+A drift tracker's records (``drift``: a callable returning
+:attr:`estimators.drift_filter.DriftTracker.history`) give each judgement what they give
+``pipeline doctor`` (:func:`estimators.drift_evidence.drift_inputs`): its residual baseline,
+its coefficient jumps and its calibration for the degraded survey. A stream of station
+readings only (mud-pulse) has its impacts from the readings' shock peaks, raised with the
+first station after them.
 """
 
 from __future__ import annotations
@@ -22,8 +28,10 @@ import numpy as np
 
 from estimators.calibration import Calibration
 from estimators.diagnosis import Diagnosis, DoctorConfig, diagnose
+from estimators.drift_evidence import JumpConfig, drift_inputs
+from estimators.drift_filter import TrackedSurvey
 from estimators.fault_fit import EvidenceBlock
-from estimators.impacts import Impact, detect_impacts
+from estimators.impacts import Impact, detect_impacts, impacts_from_readings
 from estimators.reference import Reference
 from estimators.samples import Samples
 from estimators.sheets import SHEETS
@@ -46,14 +54,16 @@ class Alert:
 class ImpactWatch:
     """Live impact detection and sensor judgement (see the module docstring).
 
-    ``evidence`` is called at every judgement for extra evidence blocks (for instance the
-    drift filter's coefficient jumps across the impact).
+    ``evidence`` is called at every judgement for extra evidence blocks; ``drift`` for the
+    drift tracker's records so far (see the module docstring).
     """
 
     cal: Calibration
     ref: Reference
     config: DoctorConfig = field(default_factory=DoctorConfig)
     evidence: Callable[[], Sequence[EvidenceBlock]] | None = None
+    drift: Callable[[], Sequence[TrackedSurvey]] | None = None
+    jumps: JumpConfig | None = None
     max_after: int = 6
     keep_s: float = 6 * 3600.0
     _blocks: list[Samples] = field(default_factory=list)
@@ -61,6 +71,7 @@ class ImpactWatch:
     _impacts: list[Impact] = field(default_factory=list)
     _scanned_to: float = -np.inf
     _latest: Diagnosis | None = None
+    _seen_samples: bool = False
 
     @property
     def impacts(self) -> list[Impact]:
@@ -76,12 +87,35 @@ class ImpactWatch:
     ) -> list[Alert]:
         alerts: list[Alert] = []
         if samples is not None and len(samples):
+            self._seen_samples = True
             self._blocks.append(samples)
             alerts += self._scan()
         for st in sorted(stations, key=lambda s: s.t_start_s):
             self._stations.append(st)
+            if not self._seen_samples:
+                alerts += self._from_reading()
             alerts += self._judge(st)
         return alerts
+
+    def _from_reading(self) -> list[Alert]:
+        """A shock known only from the newest reading's peak (no samples to time it by)."""
+        new = self._stations[-1]
+        if new.shock_max_g < self.config.impact.shock_g:
+            return []
+        found = impacts_from_readings(self._stations[-2:], self.config.impact)
+        imp = found[-1]
+        if any(abs(imp.time_s - old.time_s) < self.config.impact.merge_s for old in self._impacts):
+            return []
+        self._impacts.append(imp)
+        return [
+            Alert(
+                "impact",
+                new.t_start_s,
+                imp,
+                f"{imp.kind} of {imp.peak_g:.0f} g before the station at {new.t_start_s:.1f} s "
+                "(the survey's shock peak); judging the sensors",
+            )
+        ]
 
     def _buffer(self) -> Samples:
         buf = Samples.concatenate(self._blocks)
@@ -134,9 +168,14 @@ class ImpactWatch:
             return []
         samples = self._buffer() if self._blocks else None
         extra = list(self.evidence()) if self.evidence is not None else []
+        history = list(self.drift()) if self.drift is not None else []
+        tracked = drift_inputs(
+            history, self.cal, self.ref, self._stations, self._impacts, self.jumps
+        )
         d = diagnose(
             samples, self._stations, self.cal, self.ref, impacts=self._impacts,
-            evidence=extra, config=self.config,
+            evidence=[*extra, *tracked.evidence], config=self.config, tracked=tracked.tracked,
+            baseline=tracked.baseline,
         )  # fmt: skip
         self._latest = d
         flagged = [

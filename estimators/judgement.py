@@ -21,6 +21,7 @@ from estimators.calibration import Calibration
 from estimators.channel_verdicts import ChannelVerdict
 from estimators.channels import StationChannels
 from estimators.fault_fit import (
+    CoefficientJumps,
     EvidenceBlock,
     HypothesisFit,
     Ranking,
@@ -71,8 +72,10 @@ def residual_sigma(
     s_dip = np.degrees(np.hypot(s_g / ref.gravity_g, s_h / field_nt))
     meas = np.column_stack([s_g, s_h, s_dip])
     # the common bias nuisance is the tool's error at the impact; stations away from it have
-    # drifted from that by a random walk
-    dt = np.abs(block.t_s - t0) if np.isfinite(t0) else np.zeros(len(block.t_s))
+    # drifted from that by a random walk; with no impact, from the calibration the recording
+    # starts with
+    t_ref = t0 if np.isfinite(t0) or not len(block.t_s) else float(np.min(block.t_s))
+    dt = np.abs(block.t_s - t_ref)
     d_g = config.drift_accel_g_rt_s * np.sqrt(dt)
     d_h = config.drift_mag_nt_rt_s * np.sqrt(dt)
     d_dip = np.degrees(np.hypot(d_g / ref.gravity_g, d_h / field_nt))
@@ -114,13 +117,16 @@ def judge_episode(
     extra: Sequence[EvidenceBlock],
     rotation: tuple[tuple[Stretch, ...], tuple[Stretch, ...]],
     cfg: DoctorConfig,
+    baseline: FloatArray | None = None,
 ) -> Episode:
     """Judge every sensor across one impact at ``t0``.
 
     ``before_idx``/``after_idx`` index the station arrays ``v``, ``temp``, ``t_mid``;
     ``verdicts`` are the channel checks; ``fixed`` the changes found at earlier impacts and
     ``failed_before`` the sensors already failed; ``extra`` more evidence blocks (drift
-    filter); ``rotation`` the rotating stretches (before, after) nearest the impact.
+    filter); ``rotation`` the rotating stretches (before, after) nearest the impact;
+    ``baseline`` ``(K, 3)`` residuals to subtract first (the drift tracker's, see
+    :func:`estimators.drift_evidence.tracked_baseline`), indexed like ``v``.
     """
     sensors: dict[str, SensorJudgement] = {}
     n_after = len(after_idx)
@@ -128,10 +134,12 @@ def judge_episode(
     # 1. channel-level faults
     pinned = {s for s, c in verdicts.items() if c.fault in ("stuck", "dead", "saturated")}
     broken = pinned | failed_before
+    extra = [b.without(broken) if isinstance(b, CoefficientJumps) else b for b in extra]
     # 2. station residuals on the triads that still hold together
     usable: dict[TriadKind, bool] = {k: not (set(SENSORS[k]) & broken) for k in ("accel", "mag")}
     use = np.array([usable["accel"], usable["mag"], usable["accel"] and usable["mag"]])
     idx = np.concatenate([before_idx, after_idx[: cfg.max_after]])
+    base = None if baseline is None else baseline[idx]
     ranking: Ranking | None = None
     found: list[Correction] = []
     residual_text: dict[str, str] = {}
@@ -140,7 +148,7 @@ def judge_episode(
     if n_after and use.any():
         block_all = StationBlock(
             cal, ref, v[idx], temp[idx], t_mid[idx], np.ones((len(idx), 3)),
-            np.array(cfg.offset_sigma), use, fixed=tuple(fixed),
+            np.array(cfg.offset_sigma), use, baseline=base, fixed=tuple(fixed),
         )  # fmt: skip
         local_before = np.arange(len(before_idx))
         sub = StationChannels(
@@ -152,7 +160,7 @@ def judge_episode(
         common = cfg.bias_sigma if len(before_idx) else None
         block = StationBlock(
             cal, ref, v[idx], temp[idx], t_mid[idx], sigma, np.array(cfg.offset_sigma), use,
-            common, fixed=tuple(fixed),
+            common, base, fixed=tuple(fixed),
         )  # fmt: skip
         candidates = [s for s in ALL_SENSORS if usable[triad_of(s)] and s not in broken]
         quiet_xy = all(verdicts[s].fault is None for s in ("X", "Y"))
@@ -183,7 +191,7 @@ def judge_episode(
                     break
                 block2 = StationBlock(
                     cal, ref, v[idx], temp[idx], t_mid[idx], sigma,
-                    np.array(cfg.offset_sigma), use, common, fixed=(*fixed, *found),
+                    np.array(cfg.offset_sigma), use, common, base, fixed=(*fixed, *found),
                 )  # fmt: skip
                 extra2 = [
                     replace(b, fixed=(*fixed, *found)) if isinstance(b, RotationBlock) else b

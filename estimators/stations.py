@@ -79,6 +79,14 @@ class StationCriteria:
     of at least ``min_duration_s`` and ``min_samples`` is one station. A gap of more than
     ``max_gap_s`` without samples ends a run.
 
+    ``one_noisy_channel``: a sensor a shock has left noisy must not hide every station after
+    it (the doctor needs them most then), so the still test takes, per triad, the *second*
+    largest standard deviation: any real motion (a turn moves two lateral channels at once,
+    vibration all three) still fails it, one broken channel does not. A sensor pair with a
+    channel over its limit then does not measure the turn rate; the other pair does.
+    ``reject_overflow``: samples with an ADC-overflow bit are no candidates (the default: a
+    clipped average is no survey); the doctor keeps them, as evidence of a saturated sensor.
+
     Defaults: 5 mg and 150 nT at the sheets' nominal scale factors (3 V/g, 8e-5 V/nT): far above
     sensor noise, far below drilling vibration or any rotation.
     """
@@ -95,6 +103,8 @@ class StationCriteria:
     min_duration_s: float = 15.0
     min_samples: int = 10
     max_gap_s: float = 5.0
+    one_noisy_channel: bool = True
+    reject_overflow: bool = True
 
 
 def candidates(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
@@ -104,10 +114,11 @@ def candidates(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
         ok &= (samples.status & FLOW) == 0
     if c.require_power_good:
         ok &= (samples.status & POWER_GOOD) != 0
-    overflow = 0
-    for bit in OVERFLOW_BITS.values():
-        overflow |= bit
-    ok &= (samples.status & overflow) == 0
+    if c.reject_overflow:
+        overflow = 0
+        for bit in OVERFLOW_BITS.values():
+            overflow |= bit
+        ok &= (samples.status & overflow) == 0
     return np.asarray(ok)
 
 
@@ -130,12 +141,15 @@ def _rotation_ok(
     lo: NDArray[np.intp],
     hi: NDArray[np.intp],
     c: StationCriteria,
-) -> NDArray[np.bool_]:
+    quiet: NDArray[np.bool_] | None = None,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Turn rate about the tool axis from the angle of a sensor pair, where it is measurable.
 
     The angle turned over a window is ``arg(z_end conj(z_start))`` with ``z = x + i y``: no
     unwrapping. A turn of half a revolution or more within ``window_s`` can alias here, but it
-    never passes the standard-deviation test that ``still_mask`` applies with it.
+    never passes the standard-deviation test that ``still_mask`` applies with it. ``quiet``:
+    where both channels of the pair are within their noise limit (elsewhere the angle is
+    noise, and the pair does not measure). Returns (rate within the limit, measurable).
     """
     z = xy[:, 0] + 1j * xy[:, 1]
     a, b = z[lo], z[hi - 1]
@@ -143,7 +157,9 @@ def _rotation_ok(
     span = t[hi - 1] - t[lo]
     rate = turned / np.where(span > 0, span, np.inf)
     measurable = np.minimum(np.abs(a), np.abs(b)) >= c.min_rotation_amplitude_v
-    return np.asarray(~measurable | (rate <= c.max_rotation_deg_s))
+    if quiet is not None:
+        measurable &= quiet
+    return np.asarray(rate <= c.max_rotation_deg_s), np.asarray(measurable)
 
 
 def still_mask(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
@@ -152,9 +168,20 @@ def still_mask(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
     lo = np.searchsorted(t, t - 0.5 * c.window_s, side="left")
     hi = np.searchsorted(t, t + 0.5 * c.window_s, side="right")
     std = _window_std(t, samples.v, lo, hi)
-    ok = (std[:, :3].max(axis=1) <= c.accel_std_max_v) & (std[:, 3:].max(axis=1) <= c.mag_std_max_v)
-    ok &= _rotation_ok(t, samples.v[:, 3:5], lo, hi, c)
-    ok &= _rotation_ok(t, samples.v[:, 0:2], lo, hi, c)
+    limit = np.array([c.accel_std_max_v] * 3 + [c.mag_std_max_v] * 3)
+    quiet = std <= limit
+    if not c.one_noisy_channel:
+        ok = quiet.all(axis=1)
+        mag_rate, mag_meas = _rotation_ok(t, samples.v[:, 3:5], lo, hi, c)
+        acc_rate, acc_meas = _rotation_ok(t, samples.v[:, 0:2], lo, hi, c)
+        ok &= (~mag_meas | mag_rate) & (~acc_meas | acc_rate)
+        return np.asarray(ok)
+    # per triad, at most one channel over its limit
+    ok = (quiet[:, :3].sum(axis=1) >= 2) & (quiet[:, 3:].sum(axis=1) >= 2)
+    quiet_xy, quiet_ab = np.all(quiet[:, 3:5], axis=1), np.all(quiet[:, 0:2], axis=1)
+    mag_rate, mag_meas = _rotation_ok(t, samples.v[:, 3:5], lo, hi, c, np.asarray(quiet_xy))
+    acc_rate, acc_meas = _rotation_ok(t, samples.v[:, 0:2], lo, hi, c, np.asarray(quiet_ab))
+    ok &= (~mag_meas | mag_rate) & (~acc_meas | acc_rate)
     return np.asarray(ok)
 
 

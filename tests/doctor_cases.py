@@ -13,9 +13,9 @@ import dataclasses
 import numpy as np
 
 from estimators.calibration import Calibration
-from estimators.diagnosis import Diagnosis, diagnose
-from estimators.quiet_stations import quiet_stations
+from estimators.diagnosis import STATION_CRITERIA, Diagnosis, diagnose
 from estimators.reference import Tolerances
+from estimators.stations import detect_stations
 from pipeline.sim import FaultSpec, ImpactSpec, Scenario, simulate_run
 from pipeline.sim.run import SimulatedRun
 
@@ -70,7 +70,7 @@ def short_scenario(
 
 def run_doctor(run: SimulatedRun, cal: Calibration | None = None) -> Diagnosis:
     """What ``pipeline doctor`` does with a recording: find the stations, then judge."""
-    stations = quiet_stations(run.samples)
+    stations = detect_stations(run.samples, STATION_CRITERIA)
     return diagnose(run.samples, stations, cal or run.tool.calibration(), run.reference)
 
 

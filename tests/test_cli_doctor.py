@@ -169,7 +169,10 @@ def test_bad_input_exit_3_with_one_clear_line(
     assert str(text) in _bad(capsys, text, cal)
     csv = tmp_path / "stations.csv"
     csv.write_text("station,v_a\n0,1.0\n")
-    assert "not a recording" in _bad(capsys, csv, cal)
+    assert "not a python-can CSV log" in _bad(capsys, csv, cal)
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not a recording\n")
+    assert "not a recording" in _bad(capsys, notes, cal)
     truncated = tmp_path / "truncated.npz"
     data = (folder / "samples.npz").read_bytes()
     truncated.write_bytes(data[: len(data) * 2 // 3])

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.diagnosis import diagnose
+from estimators.diagnosis import STATION_CRITERIA, diagnose
 from estimators.impact_watch import Alert, ImpactWatch
-from estimators.quiet_stations import quiet_stations
-from estimators.stations import StationReading
+from estimators.stations import StationReading, detect_stations
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.run import SimulatedRun
 from tests.doctor_cases import short_scenario
@@ -15,7 +14,7 @@ from tests.doctor_cases import short_scenario
 
 def _replay(run: SimulatedRun, watch: ImpactWatch, block_s: float = 20.0) -> list[Alert]:
     """Feed the run as it would arrive: sample blocks, and each station once it has ended."""
-    stations = quiet_stations(run.samples)
+    stations = detect_stations(run.samples, STATION_CRITERIA)
     t = run.samples.t_s
     alerts = []
     sent = 0
@@ -73,7 +72,7 @@ def test_station_readings_alone_are_enough_for_residual_faults() -> None:
     """A mud-pulse source has no raw samples: survey averages, their spread and the largest
     shock since the previous station. The impact and a bias shift still come out."""
     run = simulate_run(short_scenario(8104, FaultSpec("Z", "bias_jump", 900.0)))
-    found = quiet_stations(run.samples)
+    found = detect_stations(run.samples, STATION_CRITERIA)
     readings = []
     for k, st in enumerate(found):
         t = run.samples.t_s

@@ -8,7 +8,7 @@ import pytest
 from scipy.optimize import least_squares
 
 from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.diagnosis import diagnose
+from estimators.diagnosis import STATION_CRITERIA, diagnose
 from estimators.fault_fit import CoefficientJumps, StationBlock, fit_hypothesis
 from estimators.faults import (
     Correction,
@@ -18,10 +18,9 @@ from estimators.faults import (
     vectors_without_axis,
 )
 from estimators.model import ALL_SENSORS, triad_of
-from estimators.quiet_stations import quiet_stations
 from estimators.reference import Reference
 from estimators.rotation_fit import conic_statistics
-from estimators.stations import StationReading
+from estimators.stations import StationReading, detect_stations
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.tool import draw_tool
 from tests.doctor_cases import short_scenario
@@ -125,7 +124,12 @@ def test_the_fitted_change_is_the_simulated_one(sensor: str) -> None:
     size = 0.009 if triad_of(sensor) == "accel" else 900.0
     seed = 40 + ALL_SENSORS.index(sensor)
     run = simulate_run(short_scenario(seed, FaultSpec(sensor, "bias_jump", size)))
-    d = diagnose(run.samples, quiet_stations(run.samples), run.tool.calibration(), run.reference)
+    d = diagnose(
+        run.samples,
+        detect_stations(run.samples, STATION_CRITERIA),
+        run.tool.calibration(),
+        run.reference,
+    )
     corr = d.sensors[sensor].correction
     assert corr is not None
     assert corr.fault == "bias_jump"
@@ -137,7 +141,7 @@ def test_coefficient_jumps_from_a_drift_filter_settle_what_stations_cannot() -> 
     """The hook for issue 5: at near-constant inclination an axial bias and an axial scale
     change look alike at the stations; the filter's state jump tells them apart."""
     run = simulate_run(short_scenario(7044, FaultSpec("Z", "scale_change", -0.008362)))
-    stations = quiet_stations(run.samples)
+    stations = detect_stations(run.samples, STATION_CRITERIA)
     cal, ref = run.tool.calibration(), run.reference
     plain = diagnose(run.samples, stations, cal, ref)
     t0 = run.impacts[0].time_s

@@ -1,4 +1,4 @@
-"""Impact detection on the shock channel and overflow flags; the doctor's station finder."""
+"""Impact detection on the shock channel and overflow flags; the doctor's stations."""
 
 from __future__ import annotations
 
@@ -7,11 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from estimators.diagnosis import diagnose
+from estimators.diagnosis import STATION_CRITERIA, diagnose
 from estimators.impacts import detect_impacts, impacts_from_readings
-from estimators.quiet_stations import quiet_stations
 from estimators.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
-from estimators.stations import StationReading
+from estimators.stations import StationReading, detect_stations
 from pipeline.sim import FaultSpec, ImpactSpec, simulate_run
 from tests.doctor_cases import short_scenario
 
@@ -86,9 +85,9 @@ def test_impacts_from_station_readings_sit_between_the_stations() -> None:
     assert found[0].kind == "jar"
 
 
-def test_quiet_stations_match_the_simulators_static_windows() -> None:
+def test_the_doctors_stations_match_the_simulators_static_windows() -> None:
     run = simulate_run(short_scenario(5))
-    found = quiet_stations(run.samples)
+    found = detect_stations(run.samples, STATION_CRITERIA)
     assert len(found) == len(run.stations)
     means, _ = run.station_means()
     for st, truth, mean in zip(found, run.stations, means, strict=True):
@@ -102,8 +101,8 @@ def test_quiet_stations_match_the_simulators_static_windows() -> None:
 
 def test_a_noisy_channel_does_not_hide_the_stations() -> None:
     run = simulate_run(short_scenario(6, FaultSpec("A", "noisy", 300.0)))
-    assert len(quiet_stations(run.samples)) == len(run.stations)
-    assert quiet_stations(Samples.empty()) == []
+    assert len(detect_stations(run.samples, STATION_CRITERIA)) == len(run.stations)
+    assert detect_stations(Samples.empty(), STATION_CRITERIA) == []
 
 
 def test_a_channel_pinned_at_its_rail_after_the_impact_is_saturated_not_a_longer_impact() -> None:
@@ -117,7 +116,7 @@ def test_a_channel_pinned_at_its_rail_after_the_impact_is_saturated_not_a_longer
     found = detect_impacts(s)
     assert len(found) == 1
     assert found[0].t_end_s < ti + 1.0
-    d = diagnose(s, quiet_stations(s), run.tool.calibration(), run.reference)
+    d = diagnose(s, detect_stations(s, STATION_CRITERIA), run.tool.calibration(), run.reference)
     assert d.flagged == ["A"]
     assert d.sensors["A"].fault == "saturated"
     assert d.sensors["A"].status == "failed"

@@ -1,8 +1,11 @@
 """`pipeline doctor`: which sensor did the shock break, and can we keep surveying? (cli.md)
 
 Exit codes: 0 healthy, 1 degraded (survey on with the degraded solution), 2 failed (pull the
-tool), 3 bad input. Stations are found in the raw samples by the doctor's own simple detection
-(pumps off, still tool: ``estimators.quiet_stations``) until the recording carries them.
+tool), 3 bad input. The recording (MCAP, a CAN log, samples.npz: :mod:`pipeline.recording`)
+goes through the runtime as a replay does: the runtime's station detection and, with a field
+reference, its drift tracker, whose state across each impact joins the evidence
+(:mod:`estimators.drift_evidence`) and whose calibration before the failure the degraded
+survey starts from.
 """
 
 from __future__ import annotations
@@ -14,18 +17,28 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from estimators.diagnosis import DoctorConfig, diagnose
-from estimators.errors import InputError, InsufficientDataError
-from estimators.quiet_stations import quiet_stations
+from estimators.calibration import Calibration
+from estimators.diagnosis import STATION_CRITERIA, DoctorConfig, diagnose
+from estimators.drift_evidence import DriftInputs, drift_inputs
+from estimators.errors import InputError, InsufficientDataError, RecordingError
+from estimators.impacts import Impact, detect_impacts, impacts_from_readings
 from estimators.reference import Tolerances
+from estimators.verdicts import rails
 from pipeline.calfile import load_calibration, save_calibration
 from pipeline.doctor_report import render
 from pipeline.messages import info, warn
-from pipeline.recording import load_recording
+from pipeline.recording import Recording, StreamRecording, load_recording
 from pipeline.refargs import add_reference_args, reference_from_args
 
 BAD_INPUT = 3
 EXIT = {"healthy": 0, "degraded": 1, "failed": 2}
+COMMAND = "doctor"
+
+TRUNCATED_WHY = (
+    "a truncated file is bad input (exit 3): a judgement must not rest on a recording that "
+    "stops where nobody chose, since the stations that would show a change may be the ones "
+    "lost"
+)
 
 
 def register(sub: Any) -> argparse.ArgumentParser:
@@ -33,20 +46,52 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "doctor",
         help="find shocks and jar impacts, judge every sensor before and after",
         description="Find shocks and jar impacts in a recording, judge every sensor before "
-        "and after each (station residuals and their pattern over attitude, noise, "
-        "rotation, pinned outputs), and say whether surveying can go on. Exit 0 healthy, "
-        "1 degraded, 2 failed, 3 bad input.",
+        "and after each (station residuals and their pattern over attitude, the drift "
+        "tracker's coefficient jumps, noise, rotation, pinned outputs), and say whether "
+        "surveying can go on. RECORDING: an MCAP file the pipeline recorded, a CAN log in any "
+        "format python-can reads (.log candump, .asc, .blf, .trc, .csv, .db; also .gz), the "
+        "simulator's samples.npz, or a folder holding one (samples.npz, run.mcap, run.log "
+        "...). It is replayed through the same runtime as `pipeline replay` (stations found "
+        "by its station detection, drift tracked with a field reference). Exit 0 healthy, 1 "
+        "degraded, 2 failed, 3 bad input: not a recording, a truncated file (refused: "
+        "the part after the cut may hold exactly the stations that would show a change; "
+        "--allow-truncated judges what was read, with a warning), a calibration for another "
+        "tool serial, no station to judge by, several tools and no --stream. Bad frames "
+        "inside an otherwise whole file are counted and named on stderr, and the rest judged.",
     )
-    p.add_argument("recording", type=Path, metavar="RECORDING", help="samples.npz (or its folder)")
+    p.add_argument("recording", type=Path, metavar="RECORDING", help="MCAP, CAN log or samples.npz")
     p.add_argument("--cal", required=True, type=Path, metavar="CAL.json")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout (cli.md)")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write PNG evidence into DIR")
     p.add_argument("--verbose", action="store_true", help="evidence for every sensor")
     p.add_argument(
+        "--stream",
+        metavar="NAME",
+        help="the tool to judge in a recording of several (e.g. can0, rig1/tool7)",
+    )
+    p.add_argument(
+        "--allow-truncated",
+        action="store_true",
+        help="judge what a cut file holds before the cut (with a warning) instead of exit 3",
+    )
+    p.add_argument(
+        "--no-drift",
+        action="store_true",
+        help="leave the drift tracker out (its jumps as evidence, its calibration for the "
+        "degraded survey): the station residuals alone",
+    )
+    p.add_argument(
         "--corrected-cal",
         type=Path,
         metavar="OUT.json",
         help="write the calibration with the fitted corrections (bias, scale, tilt) applied",
+    )
+    p.add_argument(
+        "--min-station-s",
+        type=float,
+        default=STATION_CRITERIA.min_duration_s,
+        metavar="S",
+        help="shortest static window taken as a station",
     )
     p.add_argument("--tol-gl", type=float, default=Tolerances.gl_g, metavar="G")
     p.add_argument("--tol-hl", type=float, default=Tolerances.hl_nt, metavar="NT")
@@ -55,57 +100,124 @@ def register(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
+def pick_stream(rec: Recording, name: str | None) -> StreamRecording:
+    """The stream to judge: the one named, or the only one (several and none named: exit 3)."""
+    listing = "; ".join(s.describe() for s in rec.streams.values())
+    if name is not None:
+        if name not in rec.streams:
+            raise InputError(f"no stream {name!r} in it (it holds {listing})", where=str(rec.path))
+        return rec.streams[name]
+    if len(rec.streams) > 1:
+        names = ", ".join(repr(s) for s in rec.streams)
+        raise InputError(
+            f"{len(rec.streams)} tools in one recording ({listing}): name the one to judge "
+            f"with --stream ({names}); each is judged on its own",
+            where=str(rec.path),
+        )
+    return next(iter(rec.streams.values()))
+
+
+def check_serial(stream: StreamRecording, cal: Calibration, cal_path: Path, where: str) -> None:
+    """A calibration for another tool is bad input; an unknown serial on either side a warning."""
+    if cal.serial is not None and stream.serials and cal.serial not in stream.serials:
+        said = " then ".join(dict.fromkeys(stream.serials))
+        raise InputError(
+            f"the calibration is for tool serial {cal.serial}, but {where} is from tool "
+            f"{said} ({stream.serial_from}{', stream ' + stream.stream if stream.stream else ''})"
+            ": give the calibration of that tool",
+            where=str(cal_path),
+        )
+    if len(set(stream.serials)) > 1:
+        warn(COMMAND, f"{where}: the tool serial changes within the recording: {stream.serials}")
+    if not stream.serials or cal.serial is None:
+        which = "recording" if not stream.serials else "calibration"
+        warn(COMMAND, f"the {which} names no tool serial: cannot check they belong together")
+
+
+def find_impacts(stream: StreamRecording, cal: Calibration, config: DoctorConfig) -> list[Impact]:
+    """What :func:`estimators.diagnosis.diagnose` would find itself (found first here, so the
+    drift evidence can be measured across them)."""
+    if stream.samples is not None and len(stream.samples):
+        return detect_impacts(stream.samples, rails(cal)[0][:3], config.impact)
+    return impacts_from_readings(stream.stations, config.impact)
+
+
 def run(args: argparse.Namespace) -> int:
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
     cal.require("mag", str(args.cal))
-    rec = load_recording(args.recording)
-    for note in rec.notes:
-        warn("doctor", f"{rec.path}: {note}")
-    if rec.serial is not None and cal.serial is not None and rec.serial != cal.serial:
-        raise InputError(
-            f"the calibration is for tool serial {cal.serial}, the recording {rec.path} is "
-            f"from tool {rec.serial}",
-            where=str(args.cal),
-        )
-    if rec.serial is None or cal.serial is None:
-        which = "recording" if rec.serial is None else "calibration"
-        warn("doctor", f"the {which} names no tool serial: cannot check they belong together")
     if not ref.has_field:
         warn(
-            "doctor",
+            COMMAND,
             "no field reference (--ref-field and --ref-dip, or --site and --date): total field "
-            "and dip judged against their own level before the impact",
+            "and dip judged against their own level before the impact, drift not tracked",
         )
-    stations = rec.stations
-    if stations is None:
-        if rec.samples is None:
-            raise InsufficientDataError("neither samples nor stations", where=str(rec.path))
-        stations = quiet_stations(rec.samples)
-    if not stations:
+    tolerances = Tolerances(args.tol_gl, args.tol_hl, args.tol_dip)
+    rec = load_recording(
+        args.recording,
+        cal,
+        ref,
+        criteria=replace(STATION_CRITERIA, min_duration_s=args.min_station_s),
+        tolerances=tolerances,
+        track=not args.no_drift,
+    )
+    where = str(rec.path)
+    for note in rec.notes:
+        warn(COMMAND, note)
+    if rec.truncated is not None:
+        if not args.allow_truncated:
+            fix = (
+                f"`pipeline recover {where} -o OUT.mcap` saves what was read as a whole file"
+                if rec.form == "MCAP recording"
+                else "trim the file to its last whole frame"
+            )
+            raise RecordingError(
+                f"{rec.truncated}. Not judged: {TRUNCATED_WHY}; {fix}, or --allow-truncated "
+                "judges what was read"
+            )
+        warn(COMMAND, f"{rec.truncated}; judged on what was read (--allow-truncated)")
+    stream = pick_stream(rec, args.stream)
+    check_serial(stream, cal, args.cal, where)
+    if not stream.stations:
         raise InsufficientDataError(
-            "no static survey station (pumps off, tool still) to judge the sensors by",
-            where=str(rec.path),
+            "no static survey station (pumps off, tool still for "
+            f"{args.min_station_s:g} s) to judge the sensors by",
+            where=where,
         )
-    config = replace(DoctorConfig(), tolerances=Tolerances(args.tol_gl, args.tol_hl, args.tol_dip))
-    d = diagnose(rec.samples, stations, cal, ref, config=config)
+    config = replace(DoctorConfig(), tolerances=tolerances)
+    impacts = find_impacts(stream, cal, config)
+    drift = (
+        drift_inputs(stream.tracker.history, cal, ref, stream.stations, impacts)
+        if stream.tracker is not None
+        else DriftInputs()
+    )
+    d = diagnose(
+        stream.samples, stream.stations, cal, ref, impacts=impacts, evidence=drift.evidence,
+        config=config, tracked=drift.tracked, baseline=drift.baseline,
+    )  # fmt: skip
+    label = f"{where} [{stream.stream}]" if len(rec.streams) > 1 else where
     if args.json:
-        out = d.to_mapping() | {"recording": str(rec.path), "tool_serial": rec.serial}
+        out = d.to_mapping() | {
+            "recording": where,
+            "stream": stream.stream,
+            "tool_serial": stream.serial,
+            "drift_tracked": stream.tracker is not None,
+        }
         json.dump(out, sys.stdout, indent=1)
         sys.stdout.write("\n")
     else:
-        sys.stdout.write(render(d, str(rec.path), rec.serial, args.verbose))
+        sys.stdout.write(render(d, label, stream.serial, args.verbose))
     if args.plot is not None:
         # matplotlib costs a second to import: only when plots are asked for
         from pipeline.doctor_plots import write_plots  # noqa: PLC0415
 
         written = write_plots(d, args.plot, config.tolerances)
-        info("doctor", "wrote " + ", ".join(str(w) for w in written))
+        info(COMMAND, "wrote " + ", ".join(str(w) for w in written))
     if args.corrected_cal is not None:
         if d.corrections:
             save_calibration(d.compensated, args.corrected_cal)
-            info("doctor", f"wrote the corrected calibration to {args.corrected_cal}")
+            info(COMMAND, f"wrote the corrected calibration to {args.corrected_cal}")
         else:
-            warn("doctor", "no correction fitted: --corrected-cal not written")
+            warn(COMMAND, "no correction fitted: --corrected-cal not written")
     return EXIT[d.verdict]

@@ -1,5 +1,12 @@
 """`pipeline replay`: a recording (MCAP, or a CAN log in any format python-can reads) through
-the same processing as a live run: stations, bench surveys, QC, optionally re-recorded."""
+the same processing as a live run: stations, the doctor's impact alerts, bench surveys, drift
+tracking, QC, optionally re-recorded.
+
+The doctor's alerts (:mod:`pipeline.runtime.doctor_stage`) are on by default: a replay is the
+processing of a live run, and the monitor raises them live; a replay that stayed silent about a
+jar impact, and let the drift tracker learn from a sensor it had broken, would not be that.
+``--no-alerts`` leaves them out (and the drift tracker then learns through a failed sensor).
+"""
 
 from __future__ import annotations
 
@@ -21,6 +28,7 @@ from pipeline.runtime import (
     SurveyCsvSink,
     TerminalSink,
 )
+from pipeline.runtime.doctor_stage import with_alerts
 from pipeline.runtime.drift_stage import tracking_stages
 from pipeline.runtime.report import bad_input, count_text, examples
 from pipeline.runtime.sinks import Sink
@@ -39,9 +47,12 @@ def register(sub: Any) -> argparse.ArgumentParser:
         description="Replay a recording through the same processing as a live run: decode the "
         "raw frames, find the static survey stations, survey them with the calibration, QC "
         "them. RECORDING is an MCAP file the pipeline recorded, or a CAN log in any format "
-        "python-can reads (.log candump, .asc, .blf, .trc, .csv; also .gz). Bad input (garbage "
-        "lines, unknown ids, wrong DLC, a cut file) is counted and reported; the good part is "
-        "replayed and the exit code is 2.",
+        "python-can reads (.log candump, .asc, .blf, .trc, .csv; also .gz). After each shock "
+        "or jar impact the doctor's alerts follow as they would live (the impact, then a "
+        "judgement of every sensor at each of the next 6 stations; a sensor judged failed "
+        "holds the drift tracker), unless --no-alerts. Bad input (garbage lines, unknown ids, "
+        "wrong DLC, a cut file) is counted and reported; the good part is replayed and the "
+        "exit code is 2.",
     )
     p.add_argument("recording", type=Path, metavar="RECORDING")
     p.add_argument("--cal", required=True, type=Path, metavar="CAL.json")
@@ -81,6 +92,11 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "--no-smooth",
         action="store_true",
         help="keep the filtered (causal) drift estimate: no RTS pass over the whole run",
+    )
+    p.add_argument(
+        "--no-alerts",
+        action="store_true",
+        help="no impact alerts (the doctor's live judgement; on by default, as in a live run)",
     )
     p.add_argument("--quiet", action="store_true", help="no line per survey")
     add_reference_args(p)
@@ -124,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
             "hl and dip not checked, drift not tracked",
         )
     track = ref.has_field and not args.no_track
+    alerts = not args.no_alerts and cal.mag is not None  # the judgement needs both triads
     if cal.mag is None:
         warn(COMMAND, f"{args.cal}: no 'mag' section: azimuth, H_L and dip not computed")
     ctx = RunContext(
@@ -146,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
         record=args.record,
         surveys=args.surveys,
         terminal=not args.quiet,
-        stages=tracking_stages(track),
+        stages=with_alerts(tracking_stages(track)) if alerts else tracking_stages(track),
     )
     return report(args, summary, source)
 
@@ -189,6 +206,8 @@ def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
         for e in summary.events:
             if e.kind == "warning":
                 warn(COMMAND, f"{e.stream + ': ' if e.stream else ''}{e.text}")
+            elif e.kind == "alert":
+                info(COMMAND, f"ALERT: {e.stream + ': ' if e.stream else ''}{e.text}")
     for line in examples(summary, where, line_numbers):
         warn(COMMAND, line)
     counts = count_text(summary)

@@ -7,6 +7,11 @@ the bench calibration plus the tracked drift; ``*_bench_*`` stay as they were. T
 1-sigma, NIS and accepted / rejected / frozen with the reason go into the survey's extra
 columns. At the end of input, where ``ctx.options["smooth"]`` is set (replay), a
 Rauch-Tung-Striebel pass over the whole run revises every survey (``revision`` 1).
+
+The stream's tracker is published in the per-stream state as ``state.data["drift"]`` (the
+stage's name), so that later work can read it and other stages can steer it: the doctor's
+alert stage (:mod:`pipeline.runtime.doctor_stage`) reads its history for evidence and calls
+``hold`` / ``resume`` on it when a sensor is judged failed or changed.
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ class DriftTracking(Stage):
             raise ValueError("the drift stage needs a calibration")
         config = ctx.options.get("drift_config") or TrackerConfig(tolerances=ctx.tolerances)
         self.tracker = DriftTracker(ctx.calibration, ctx.reference, config)
+        state.data[self.name] = self.tracker
         self._surveys: list[Survey] = []  # in the order the tracker saw them
         self._stretch: list[Samples] = []
         self._t_last_end = -np.inf

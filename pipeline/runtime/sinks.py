@@ -115,7 +115,7 @@ def _write_body(f: IO[str], columns: tuple[str, ...], rows: list[dict[str, Any]]
 
 
 class TerminalSink(Sink):
-    """One line per survey, tool change and warning, for a person watching."""
+    """One line per survey, tool change, warning and alert, for a person watching."""
 
     def __init__(
         self, out: IO[str] | None = None, prefix: str = "pipeline", quiet: bool = False
@@ -129,9 +129,13 @@ class TerminalSink(Sink):
             return
         out = self.out or sys.stderr
         for e in batch.events:
-            if e.kind in ("survey", "tool", "rate", "warning"):
+            if e.kind in ("survey", "tool", "rate", "warning", "alert"):
                 stream = f"[{e.stream}] " if e.stream else ""
-                tag = "warning: " if e.kind == "warning" else ""
+                tag = (
+                    f"{e.kind.upper() if e.kind == 'alert' else e.kind}: "
+                    if e.kind in ("warning", "alert")
+                    else ""
+                )
                 print(f"{self.prefix}: {tag}{stream}{e.text}", file=out)
 
 
