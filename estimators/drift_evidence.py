@@ -77,14 +77,17 @@ class JumpConfig:
 
     ``shock_sigma`` is the prior 1-sigma of a change at a shock, state units (mG, nT, ppm):
     broad (ten times the gross end of the doctor's sizes would still be within three sigma),
-    so that the stations after decide. ``max_after``: stations after the impact used (the
-    doctor's residual fit looks at as many). ``information_share``: the weight ``w`` of the
-    jump's information (see the module docstring). ``config``: the tracker's knobs; the jump
-    tracker takes the first station after the shock (the running tracker freezes it).
+    so that the stations after decide. ``max_after``: stations after the impact used: the
+    nearest, since the jump is the change *at* the impact and stations farther off mix in the
+    drift since (on runs drifting at twice the sheets' rate, eight stations after turned four
+    clean runs of 32 into false bias shifts, three did not). ``information_share``: the
+    weight ``w`` of the jump's information (see the module docstring). ``config``: the
+    tracker's knobs; the jump tracker takes the first station after the shock (the running
+    tracker freezes it).
     """
 
     shock_sigma: tuple[float, ...] = (30.0,) * 3 + (3000.0,) * 3 + (30000.0,) * 6
-    max_after: int = 8
+    max_after: int = 3
     information_share: float = 0.5
     config: TrackerConfig = field(default_factory=TrackerConfig)
 

@@ -82,8 +82,8 @@ class StationCriteria:
     ``one_noisy_channel``: a sensor a shock has left noisy must not hide every station after
     it (the doctor needs them most then), so the still test takes, per triad, the *second*
     largest standard deviation: any real motion (a turn moves two lateral channels at once,
-    vibration all three) still fails it, one broken channel does not. A sensor pair with a
-    channel over its limit then does not measure the turn rate; the other pair does.
+    vibration all three) still fails it, one broken channel does not; a pair with a noisy
+    channel then does not measure the turn rate (see ``_rotation_ok``), the other pair does.
     ``reject_overflow``: samples with an ADC-overflow bit are no candidates (the default: a
     clipped average is no survey); the doctor keeps them, as evidence of a saturated sensor.
 
@@ -135,30 +135,60 @@ def _window_std(
     return np.asarray(np.sqrt(np.maximum(var, 0.0)), dtype=np.float64)
 
 
+def _window_noise(x: FloatArray, lo: NDArray[np.intp], hi: NDArray[np.intp]) -> FloatArray:
+    """Per-sample noise of each column over the windows ``[lo, hi)``, from successive
+    differences: ``sigma^2 = mean(d^2) / 2`` (a slow trend adds little to ``d``)."""
+    d2 = np.diff(x, axis=0) ** 2
+    s = np.concatenate([np.zeros((2, x.shape[1])), np.cumsum(d2, axis=0)])
+    # d[k - 1] = x[k] - x[k - 1]: the window's differences are those of k in (lo, hi)
+    n = np.maximum(hi - lo - 1, 1)[:, None].astype(np.float64)
+    total = s[np.maximum(hi, 1)] - s[lo + 1]
+    return np.asarray(np.sqrt(np.maximum(total, 0.0) / (2.0 * n)), dtype=np.float64)
+
+
 def _rotation_ok(
     t: FloatArray,
     xy: FloatArray,
+    noise_v: FloatArray,
     lo: NDArray[np.intp],
     hi: NDArray[np.intp],
     c: StationCriteria,
-    quiet: NDArray[np.bool_] | None = None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Turn rate about the tool axis from the angle of a sensor pair, where it is measurable.
 
-    The angle turned over a window is ``arg(z_end conj(z_start))`` with ``z = x + i y``: no
-    unwrapping. A turn of half a revolution or more within ``window_s`` can alias here, but it
-    never passes the standard-deviation test that ``still_mask`` applies with it. ``quiet``:
-    where both channels of the pair are within their noise limit (elsewhere the angle is
-    noise, and the pair does not measure). Returns (rate within the limit, measurable).
+    With ``z = x + i y``, the angle turned over a window is ``arg(z_2 conj(z_1))`` between the
+    means ``z_1``, ``z_2`` of its two halves (no unwrapping), over the time between their mean
+    times. Means, not the end samples: one sample's angle carries the sensor noise ``sigma``
+    over the amplitude, 0.3 deg for a magnetometer pair across a 3600 nT lateral field, as
+    much as a slow turn moves it. A turn of half a revolution or more within ``window_s``
+    can alias here, but it never passes the standard-deviation test ``still_mask`` applies
+    with it. The pair *measures* where both halves' amplitude is at least
+    ``min_rotation_amplitude_v`` and the rate's own noise,
+    ``sqrt(2) sigma / (|z| sqrt(n_half)) / dt``, is below a third of ``max_rotation_deg_s``
+    (``sigma``: the pair's sample noise over the window, ``noise``, from successive
+    differences so that the turn itself does not count as noise; a pair too noisy to tell does
+    not vote). Returns (rate within the limit, measurable).
     """
     z = xy[:, 0] + 1j * xy[:, 1]
-    a, b = z[lo], z[hi - 1]
-    turned = np.degrees(np.abs(np.angle(b * np.conj(a))))
-    span = t[hi - 1] - t[lo]
-    rate = turned / np.where(span > 0, span, np.inf)
-    measurable = np.minimum(np.abs(a), np.abs(b)) >= c.min_rotation_amplitude_v
-    if quiet is not None:
-        measurable &= quiet
+    cz = np.concatenate([[0.0], np.cumsum(z)])
+    ct = np.concatenate([[0.0], np.cumsum(t)])
+    mid = (lo + hi) // 2
+    n1 = (mid - lo).astype(np.float64)
+    n2 = (hi - mid).astype(np.float64)
+    ok_n = (n1 >= 1) & (n2 >= 1)
+    n1, n2 = np.maximum(n1, 1.0), np.maximum(n2, 1.0)
+    z1, z2 = (cz[mid] - cz[lo]) / n1, (cz[hi] - cz[mid]) / n2
+    dt = (ct[hi] - ct[mid]) / n2 - (ct[mid] - ct[lo]) / n1
+    dt = np.where(ok_n & (dt > 0), dt, np.inf)
+    rate = np.degrees(np.abs(np.angle(z2 * np.conj(z1)))) / dt
+    amp = np.minimum(np.abs(z1), np.abs(z2))
+    sigma = np.sqrt(0.5 * (noise_v[:, 0] ** 2 + noise_v[:, 1] ** 2))
+    noise = np.degrees(
+        np.sqrt(2.0) * sigma / (np.maximum(amp, 1e-12) * np.sqrt(np.minimum(n1, n2)))
+    )
+    measurable = (
+        ok_n & (amp >= c.min_rotation_amplitude_v) & (noise / dt <= c.max_rotation_deg_s / 3.0)
+    )
     return np.asarray(rate <= c.max_rotation_deg_s), np.asarray(measurable)
 
 
@@ -170,17 +200,17 @@ def still_mask(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
     std = _window_std(t, samples.v, lo, hi)
     limit = np.array([c.accel_std_max_v] * 3 + [c.mag_std_max_v] * 3)
     quiet = std <= limit
-    if not c.one_noisy_channel:
+    if c.one_noisy_channel:  # per triad, at most one channel over its limit
+        ok = (quiet[:, :3].sum(axis=1) >= 2) & (quiet[:, 3:].sum(axis=1) >= 2)
+    else:
         ok = quiet.all(axis=1)
-        mag_rate, mag_meas = _rotation_ok(t, samples.v[:, 3:5], lo, hi, c)
-        acc_rate, acc_meas = _rotation_ok(t, samples.v[:, 0:2], lo, hi, c)
-        ok &= (~mag_meas | mag_rate) & (~acc_meas | acc_rate)
-        return np.asarray(ok)
-    # per triad, at most one channel over its limit
-    ok = (quiet[:, :3].sum(axis=1) >= 2) & (quiet[:, 3:].sum(axis=1) >= 2)
-    quiet_xy, quiet_ab = np.all(quiet[:, 3:5], axis=1), np.all(quiet[:, 0:2], axis=1)
-    mag_rate, mag_meas = _rotation_ok(t, samples.v[:, 3:5], lo, hi, c, np.asarray(quiet_xy))
-    acc_rate, acc_meas = _rotation_ok(t, samples.v[:, 0:2], lo, hi, c, np.asarray(quiet_ab))
+    noise = _window_noise(samples.v, lo, hi)
+    mag_rate, mag_meas = _rotation_ok(t, samples.v[:, 3:5], noise[:, 3:5], lo, hi, c)
+    acc_rate, acc_meas = _rotation_ok(t, samples.v[:, 0:2], noise[:, 0:2], lo, hi, c)
+    # a pair with a channel over its limit does not vote either (a noisy channel's noise need
+    # not be white: its successive differences can understate it)
+    mag_meas &= quiet[:, 3] & quiet[:, 4]
+    acc_meas &= quiet[:, 0] & quiet[:, 1]
     ok &= (~mag_meas | mag_rate) & (~acc_meas | acc_rate)
     return np.asarray(ok)
 

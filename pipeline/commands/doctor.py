@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import Any
 
 from estimators.calibration import Calibration
-from estimators.diagnosis import STATION_CRITERIA, DoctorConfig, diagnose
+from estimators.diagnosis import STATION_CRITERIA, Diagnosis, DoctorConfig, diagnose
 from estimators.drift_evidence import DriftInputs, drift_inputs
 from estimators.errors import InputError, InsufficientDataError, RecordingError
 from estimators.impacts import Impact, detect_impacts, impacts_from_readings
-from estimators.reference import Tolerances
+from estimators.reference import Reference, Tolerances
 from estimators.verdicts import rails
 from pipeline.calfile import load_calibration, save_calibration
 from pipeline.doctor_report import render
@@ -142,6 +142,29 @@ def find_impacts(stream: StreamRecording, cal: Calibration, config: DoctorConfig
     return impacts_from_readings(stream.stations, config.impact)
 
 
+def judge(
+    stream: StreamRecording,
+    cal: Calibration,
+    ref: Reference,
+    config: DoctorConfig | None = None,
+    *,
+    drift: bool = True,
+) -> Diagnosis:
+    """The doctor's judgement of one stream, with the drift tracker's evidence where the
+    stream has a tracker and ``drift`` is set (what the command prints)."""
+    config = config or DoctorConfig()
+    impacts = find_impacts(stream, cal, config)
+    inputs = (
+        drift_inputs(stream.tracker.history, cal, ref, stream.stations, impacts)
+        if drift and stream.tracker is not None
+        else DriftInputs()
+    )
+    return diagnose(
+        stream.samples, stream.stations, cal, ref, impacts=impacts, evidence=inputs.evidence,
+        config=config, tracked=inputs.tracked, baseline=inputs.baseline,
+    )  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> int:
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
@@ -186,16 +209,7 @@ def run(args: argparse.Namespace) -> int:
             where=where,
         )
     config = replace(DoctorConfig(), tolerances=tolerances)
-    impacts = find_impacts(stream, cal, config)
-    drift = (
-        drift_inputs(stream.tracker.history, cal, ref, stream.stations, impacts)
-        if stream.tracker is not None
-        else DriftInputs()
-    )
-    d = diagnose(
-        stream.samples, stream.stations, cal, ref, impacts=impacts, evidence=drift.evidence,
-        config=config, tracked=drift.tracked, baseline=drift.baseline,
-    )  # fmt: skip
+    d = judge(stream, cal, ref, config, drift=not args.no_drift)
     label = f"{where} [{stream.stream}]" if len(rec.streams) > 1 else where
     if args.json:
         out = d.to_mapping() | {
