@@ -282,12 +282,14 @@ def test_degraded_surveying_holds_its_accuracy_where_it_says_it_holds(
             azi_err += a_err
             n_held += held
             n_all += n
+        base = "from the drift-tracked calibration" if drift else "bench calibration"
+        rms_inc = float(np.sqrt(np.mean(np.square(inc_err))))
+        rms_azi = float(np.sqrt(np.mean(np.square(azi_err))))
         with capsys.disabled():
             print(
-                f"\ndegraded surveying ({'from the drift-tracked calibration' if drift else 'bench'}"
-                f"): {n_runs} runs ({dict(per_sensor)}), holds at {n_held}/{n_all} stations; "
-                f"there max |inc err| {max(inc_err):.3f} deg (rms {np.sqrt(np.mean(np.square(inc_err))):.3f}), "
-                f"max |azi err| {max(azi_err):.3f} deg (rms {np.sqrt(np.mean(np.square(azi_err))):.3f})"
+                f"\ndegraded surveying ({base}): {n_runs} runs ({dict(per_sensor)}), holds at "
+                f"{n_held}/{n_all} stations; there |inc err| max {max(inc_err):.3f} deg, rms "
+                f"{rms_inc:.3f}; |azi err| max {max(azi_err):.3f} deg, rms {rms_azi:.3f}"
             )
     assert n_runs >= 20
     assert set(per_sensor) == set(ALL_SENSORS)
