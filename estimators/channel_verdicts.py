@@ -60,6 +60,13 @@ def _fmt_noise(volts: float, unit_per_v: float, unit: str) -> str:
     return f"{value:.3g} nT"
 
 
+def _median(x: FloatArray) -> float:
+    """``nanmedian`` that is NaN, without a warning, where nothing is known (mud-pulse survey
+    averages carry no scatter)."""
+    x = np.asarray(x, dtype=np.float64)
+    return float(np.nanmedian(x)) if np.any(np.isfinite(x)) else float("nan")
+
+
 def channel_verdicts(
     ch: StationChannels,
     before: NDArray[np.bool_],
@@ -84,20 +91,28 @@ def channel_verdicts(
         per_v = 1.0 / abs(float(sf_v_per_unit[j]))
         siblings = [ALL_SENSORS.index(s) for s in SENSORS[kind] if s != sensor]
         post = ch.noise_v[after, j]
-        post_noise = float(np.nanmedian(post)) if n_after else np.nan
-        if before.any() and np.isfinite(np.nanmedian(ch.noise_v[before, j])):
-            normal = float(np.nanmedian(ch.noise_v[before, j]))
+        post_noise = _median(post) if n_after else np.nan
+        if before.any() and np.isfinite(_median(ch.noise_v[before, j])):
+            normal = _median(ch.noise_v[before, j])
             versus = "before the impact"
         else:
-            normal = float(np.nanmedian(ch.noise_v[after][:, siblings])) if n_after else np.nan
+            normal = _median(ch.noise_v[after][:, siblings]) if n_after else np.nan
             versus = "of the other two channels of its triad"
-        level = float(np.nanmedian(ch.mean_v[after, j])) if n_after else np.nan
+        level = _median(ch.mean_v[after, j]) if n_after else np.nan
         follows = _follows(sensor, swings_after)
         if n_after == 0 or not np.isfinite(post_noise):
+            why, short = (
+                ("no station after the impact to judge it by", "not judged: no station after")
+                if n_after == 0
+                else (
+                    "station averages only (no sample scatter): noise and pinned outputs not "
+                    "judged",
+                    "averages only",
+                )
+            )
             out[sensor] = ChannelVerdict(
-                sensor, None, 0.0, "no station after the impact to judge it by", normal,
-                post_noise, np.nan, level, follows, "not judged: no station after",
-            )  # fmt: skip
+                sensor, None, 0.0, why, normal, post_noise, np.nan, level, follows, short
+            )
             continue
         ratio = post_noise / normal if normal > 0 else np.inf
         flat = bool(np.all(ch.ptp_v[after, j] == 0.0))

@@ -38,7 +38,7 @@ import numpy as np
 
 from estimators.calibration import Calibration
 from estimators.drift_filter import DriftTracker, TrackedSurvey, TrackerConfig
-from estimators.drift_model import BIAS_SCALE, N_STATES, SF_SCALE, DriftModel
+from estimators.drift_model import BIAS_SCALE, SF_SCALE, DriftModel
 from estimators.fault_fit import CoefficientJumps
 from estimators.impacts import Impact
 from estimators.model import ALL_SENSORS, FloatArray
@@ -87,7 +87,7 @@ class JumpConfig:
     """
 
     shock_sigma: tuple[float, ...] = (30.0,) * 3 + (3000.0,) * 3 + (30000.0,) * 6
-    max_after: int = 3
+    max_after: int = 8
     information_share: float = 0.5
     config: TrackerConfig = field(default_factory=TrackerConfig)
 
@@ -160,13 +160,14 @@ def impact_jumps(
         used = [fresh.update(s) for s in after]
         if not any(u.accepted for u in used):
             continue
-        P = fresh.P
-        if P.shape != (N_STATES, N_STATES):
-            continue
+        # the state at the first station after the impact, smoothed (RTS) with the later
+        # ones: the change at the impact, the drift since told apart by the random walk
+        first = next(r for r in fresh.smooth() if r.accepted or r.status == "frozen")
+        P = first.P
         out.append(
             CoefficientJumps(
                 JUMP_NAMES,
-                fresh.x * _TO_JUMP,
+                first.x * _TO_JUMP,
                 np.sqrt(np.diag(P) / config.information_share) * _TO_JUMP,
                 t_s=float(t0),
             )

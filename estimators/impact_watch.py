@@ -124,13 +124,25 @@ class ImpactWatch:
         self._blocks = [buf]
         return buf
 
+    def _recent(self, start: float) -> Samples:
+        """The samples from ``start`` on, joining only the blocks that hold them (live blocks
+        are small and the buffer hours long: no copy of it per block); blocks older than
+        ``keep_s`` are let go."""
+        t_end = float(self._blocks[-1].t_s[-1])
+        while len(self._blocks) > 1 and self._blocks[1].t_s[0] < t_end - self.keep_s:
+            self._blocks.pop(0)
+        k = len(self._blocks)
+        while k > 0 and self._blocks[k - 1].t_s[0] > start:
+            k -= 1
+        recent = Samples.concatenate(self._blocks[max(k - 1, 0) :])
+        return recent.select(recent.t_s >= start)
+
     def _scan(self) -> list[Alert]:
-        buf = self._buffer()
         cfg = self.config.impact
         # look again a little before the last scan so an event across two blocks is whole
         start = self._scanned_to - 2 * cfg.merge_s
-        tail = buf.select(buf.t_s >= start)
-        self._scanned_to = float(buf.t_s[-1])
+        tail = self._recent(start)
+        self._scanned_to = float(self._blocks[-1].t_s[-1])
         sf = np.abs(self.cal.require("accel").sf[:, 0])
         found = detect_impacts(tail, sf * SHEETS["accel"].range, cfg)
         alerts = []

@@ -219,6 +219,8 @@ def _from_runtime(
     if counts:
         notes.append(f"{where}: {counts}")
     if not streams:
+        if truncated is not None:
+            raise RecordingError(f"{truncated}: nothing to judge")
         if summary.frames == 0:
             raise RecordingError(
                 f"not a recording: nothing in it could be read as frames ({counts or 'empty'}); "

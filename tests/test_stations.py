@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from estimators.samples import FLOW, Samples
+from estimators.samples import FLOW, OVERFLOW_BITS, Samples
 from estimators.stations import StationCriteria, StationDetector, detect_stations
 from pipeline.sim import ImpactSpec, Scenario, simulate_run
 from pipeline.sim.run import SimulatedRun
@@ -126,3 +126,51 @@ def test_pending_run_is_visible_while_it_lasts() -> None:
     found = det.feed(s.select(~inside))
     assert len(found) == len(r.stations) - 1  # the last one closes at the end of input
     assert len(det.flush()) == 1
+
+
+@pytest.mark.parametrize("channel", [1, 4])
+def test_one_noisy_channel_does_not_hide_the_stations(channel: int) -> None:
+    """A sensor a shock left noisy (B at 10 mg, Y at 1500 nT per sample) must not stop the
+    stations after it being found; two noisy channels of one triad are motion, not a station."""
+    r = run()
+    s = r.samples
+    rng = np.random.default_rng(5)
+    sigma = 0.03 if channel < 3 else 0.12  # volts: 10 mg, 1500 nT at nominal scale
+    v = s.v.copy()
+    v[:, channel] += rng.normal(0.0, sigma, len(s))
+    noisy = _modified(s, np.ones(len(s), bool), v=v)
+    found = detect_stations(noisy)
+    assert len(found) == len(r.stations)
+    for f, truth in zip(found, r.stations, strict=True):
+        assert truth.t_start_s <= f.t_start_s < f.t_end_s <= truth.t_end_s
+        assert f.v_std is not None
+        assert f.v_std[channel] > 0.5 * sigma  # the station carries the noise it saw
+    strict = StationCriteria(one_noisy_channel=False)
+    assert detect_stations(noisy, strict) == []
+    v[:, channel + 1 if channel in (0, 1, 3, 4) else channel - 1] += rng.normal(0.0, sigma, len(s))
+    assert detect_stations(_modified(s, np.ones(len(s), bool), v=v)) == []
+
+
+def test_overflow_samples_are_left_out_unless_asked_for() -> None:
+    r = run()
+    s = r.samples
+    st1 = r.stations[1]
+    inside = (s.t_s >= st1.t_start_s) & (s.t_s <= st1.t_end_s)
+    clipped = _modified(s, inside, status=s.status[inside] | OVERFLOW_BITS["A"])
+    assert len(detect_stations(clipped)) == len(r.stations) - 1
+    kept = detect_stations(clipped, StationCriteria(reject_overflow=False))
+    assert len(kept) == len(r.stations)
+    assert kept[1].status & OVERFLOW_BITS["A"]
+
+
+def test_a_still_tool_across_a_weak_lateral_field_is_still() -> None:
+    """The magnetometer pair's angle across a 3600 nT lateral field carries 0.3 deg of noise
+    per sample: the turn rate is measured between window means, where it averages down."""
+    sc = Scenario(
+        seed=7132, n_stations=6, station_s=30.0, drill_s=60.0, inc_start_deg=40.0,
+        inc_end_deg=42.0, azi_start_deg=2.0, azi_end_deg=6.0,
+    )  # fmt: skip
+    r = simulate_run(sc)
+    lateral_nt = [float(np.hypot(*st.H[:2])) for st in r.stations]
+    assert max(lateral_nt) < 4000.0  # the tool points nearly along the field
+    assert len(detect_stations(r.samples)) == len(r.stations)
