@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -60,6 +61,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         print(f"pipeline {args.command}: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
         return bad_input
+    except BrokenPipeError:
+        # the reader of stdout went away (`| head`): not an error of ours, and no traceback;
+        # stdout is pointed at devnull so that the interpreter's final flush stays quiet
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     return code
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -52,3 +53,24 @@ def test_estimators_import_neither_pipeline_nor_transports() -> None:
         text = path.read_text()
         for banned in ("import pipeline", "from pipeline", "import transports", "from transports"):
             assert banned not in text, f"{path.relative_to(ROOT)} has {banned!r}"
+
+
+def test_a_closed_stdout_pipe_is_not_a_traceback() -> None:
+    """`pipeline ... | head` closes the pipe early: the command stops quietly."""
+    cmd = (
+        f"{sys.executable} -m pipeline doctor {ROOT}/recordings/jar-damaged/run.mcap "
+        f"--cal {ROOT}/recordings/jar-damaged/cal_true.json --site 31.32,48.68 "
+        "--date 2026-12-01 --json | head -c 20"
+    )
+    r = subprocess.run(
+        ["bash", "-o", "pipefail", "-c", cmd],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=300,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert r.stdout.startswith("{")
+    assert "Traceback" not in r.stderr
+    assert "BrokenPipe" not in r.stderr
