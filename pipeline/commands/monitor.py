@@ -28,6 +28,7 @@ from pipeline.commands.simulate import parse_fault
 from pipeline.messages import info, warn
 from pipeline.refargs import add_reference_args, reference_from_args
 from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink
+from pipeline.runtime.doctor_stage import with_alerts
 from pipeline.runtime.drift_stage import tracking_stages
 from pipeline.runtime.latency import LatencyProbe
 from pipeline.runtime.live_attitude import LiveAttitude
@@ -50,13 +51,15 @@ CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames co
 
 
 def monitor_stages(track: bool) -> list[StageFactory]:
-    """Each tool's chain: stations, bench survey, drift tracking (``track``), QC, live view.
+    """Each tool's chain: stations, the doctor's impact alerts, bench survey, drift tracking
+    (``track``), QC, live view.
 
-    The one place the monitor's processing is listed: a stage that raises alerts (``Event``
-    kind ``"alert"``: the rerun sink and the terminal show them, in the log and as markers)
-    goes in here, e.g. ``insert_after(stages, "qc", ImpactAlerts)``.
+    The one place the monitor's processing is listed. The alerts go right after station
+    detection, so a sensor judged failed holds the drift tracker before it learns from the
+    station (:mod:`pipeline.runtime.doctor_stage`); any stage that raises ``Event`` s of kind
+    ``"alert"`` is shown by the rerun sink and the terminal, in the log and as markers.
     """
-    return insert_after(tracking_stages(track), "qc", LiveAttitude)
+    return insert_after(with_alerts(tracking_stages(track)), "qc", LiveAttitude)
 
 
 def register(sub: Any) -> argparse.ArgumentParser:
