@@ -27,6 +27,7 @@ COMMANDS = (
     "recover",
     "mudpulse_decode",
     "doctor",
+    "monitor",
 )
 
 

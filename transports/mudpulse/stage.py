@@ -8,21 +8,24 @@ their ``error``), JSON that does not parse or lacks fields, a frame whose ``nibb
 CRC or disagree with its fields. Nothing here raises on bad input, and an invalid frame never
 becomes a station.
 
-Times: the runtime's contract is that everything a decoder returns is on the clock of the
-incoming frames' ``t_s`` (receive time: wall clock live, log time in a recording), so that
-every tool of a run shares one time base. A frame's own times (``time_s``, ``pumps_off_s``) are
-on the decoder's clock; they are shifted by ``raw.t_s - time_s`` of the frame that carries them.
-
 Station conventions: ``t_start_s, t_end_s`` are the frame's ``pumps_off_s`` (the pumps-off
 stretch the decoder saw before the frame: the tool surveyed then); without it, both are the
 frame's ``time_s``. ``status`` is the SURVEY STATUS nibble as mudpulse.md defines it (bit 0
 shock over 100 g, 1 ADC overflow, 2 low battery), not the CAN status word.
 ``shock_max_g`` is the largest SHOCK PEAK since the previous survey on the stream.
+
+Clock: a frame's ``time_s`` is on the surface decoder's clock (the pressure record's), the raw
+frame's ``t_s`` on the source's (the publisher's stamp over Zenoh, a recording's log time).
+Times out of the stage are on the source's clock, as every decoder's are: the decoder's clock
+shifted by one offset per stream, ``t_s - time_s`` of the stream's first valid frame (or the
+end of its first pressure block, when pressure comes first), so the tool's own spacing of
+stations is kept exactly (network jitter never moves a station) and several
+tools, each decoder starting its clock anywhere, share one time base. Where the frames carry
+their decoder's times as ``t_s`` (a recorded JSON-lines file) the offset is 0.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from collections.abc import Sequence
@@ -64,6 +67,7 @@ class MudpulseStage:
         self.stream = stream
         self._index = -1
         self._shock_max_g = 0.0
+        self.clock_offset_s: float | None = None  # source clock - decoder clock
 
     def decode(self, frames: Sequence[RawFrame]) -> Decoded:
         out = Decoded()
@@ -89,6 +93,10 @@ class MudpulseStage:
                     "json", f"{raw.channel}: pressure block without rate_hz/pressure_psi"
                 )
             _count(out, "pressure_samples", len(p))
+            t_start, rate = _number(doc, "t_start_s"), _number(doc, "rate_hz")
+            if self.clock_offset_s is None and t_start is not None and rate:
+                # the block is published once complete: its end on the decoder's clock
+                self.clock_offset_s = raw.t_s - (t_start + len(p) / rate)
             return
         kind = raw.channel.removeprefix("mudpulse/")
         _count(out, "mudpulse_frames")
@@ -107,13 +115,12 @@ class MudpulseStage:
         if t is None:
             raise _BadFrameError("json", f"{kind} frame without a time_s")
         _check_nibbles(doc, kind, where)
+        if self.clock_offset_s is None:  # the first valid frame fixes the stream's clock
+            self.clock_offset_s = raw.t_s - t
+        shift = self.clock_offset_s
         _count(out, f"mudpulse_{kind}")
-        shift = raw.t_s - t
         if kind == "survey":
-            st = self._station(doc, t, where)
-            out.stations.append(
-                dataclasses.replace(st, t_start_s=st.t_start_s + shift, t_end_s=st.t_end_s + shift)
-            )
+            out.stations.append(self._station(doc, t, where, shift))
         else:
             values = {k: doc.get(k) for k in ("seq", *(f.name for f in BY_NAME[kind].fields))}
             for k, v in values.items():
@@ -128,7 +135,9 @@ class MudpulseStage:
                 Event(t + shift, kind, _event_text(kind, values), self.stream or raw.stream, values)
             )
 
-    def _station(self, doc: dict[str, Any], t: float, where: str) -> StationReading:
+    def _station(
+        self, doc: dict[str, Any], t: float, where: str, shift: float = 0.0
+    ) -> StationReading:
         v = [_number(doc, k) for k in SURVEY_VOLTS]
         temp = _number(doc, "temp_c")
         status, seq = doc.get("status"), doc.get("seq")
@@ -147,8 +156,8 @@ class MudpulseStage:
         shock, self._shock_max_g = self._shock_max_g, 0.0
         return StationReading(
             stream=self.stream,
-            t_start_s=t0,
-            t_end_s=t1,
+            t_start_s=t0 + shift,
+            t_end_s=t1 + shift,
             v=np.array(v, dtype=np.float64),
             temp_c=temp,
             n_samples=0,
