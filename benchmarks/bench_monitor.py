@@ -18,15 +18,11 @@ Rows:
 from __future__ import annotations
 
 import os
-import pty
-import select
 import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
-import tty
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -45,6 +41,7 @@ from pipeline.sim.live import SimulatedSource
 from pipeline.sim.run import scenario_reference
 from transports.base import FrameBlock, Item
 from transports.can_bus import CanBusTransport
+from transports.null_modem import null_modem
 from transports.zenohbus import ZenohTransport, open_session
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,36 +107,6 @@ class SentProbe(Sink):
         return np.concatenate(out) if out else np.zeros(0)
 
 
-@contextmanager
-def _pty_pair() -> Iterator[tuple[str, str]]:
-    """Two pseudo-terminals back to back (what ``socat pty pty`` makes): a null modem."""
-    m1, s1 = pty.openpty()
-    m2, s2 = pty.openpty()
-    for fd in (s1, s2):
-        tty.setraw(fd)
-    stop = threading.Event()
-
-    def relay() -> None:
-        while not stop.is_set():
-            ready, _, _ = select.select([m1, m2], [], [], 0.05)
-            for fd in ready:
-                try:
-                    data = os.read(fd, 65536)
-                except OSError:
-                    return
-                os.write(m2 if fd == m1 else m1, data)
-
-    worker = threading.Thread(target=relay, daemon=True)
-    worker.start()
-    try:
-        yield os.ttyname(s1), os.ttyname(s2)
-    finally:
-        stop.set()
-        worker.join(timeout=2)
-        for fd in (m1, s1, m2, s2):
-            os.close(fd)
-
-
 def _sender(kind: str, where: str, out: Path, seconds: float | None) -> subprocess.Popen[str]:
     args = [sys.executable, "-m", "benchmarks.live_sender", kind, where, str(out)]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -180,7 +147,7 @@ def _monitor(folder: Path) -> tuple[MonitorPipeline, SentProbe]:
 def _latency(kind: str, folder: Path) -> dict[str, float]:
     """Monitor and bare medium, frame sent to done, over one medium."""
     sent_file, bare_file = folder / f"{kind}-sent.npy", folder / f"{kind}-bare.npy"
-    with _pty_pair() if kind == "can" else _router() as (tool_side, pipeline_side):
+    with null_modem() if kind == "can" else _router() as (tool_side, pipeline_side):
         # the monitor
         spec = (
             f"can:slcan:{pipeline_side}?sleep_after_open=0"

@@ -1,4 +1,5 @@
-"""The common reference flags of cli.md, and turning them into a ``Reference``."""
+"""The common reference and QC-tolerance flags of cli.md, and turning them into a ``Reference``
+and ``Tolerances``."""
 
 from __future__ import annotations
 
@@ -6,8 +7,24 @@ import argparse
 import datetime as dt
 
 from estimators.errors import ReferenceValueError
-from estimators.reference import Reference, normal_gravity_g
+from estimators.reference import Reference, Tolerances, normal_gravity_g
 from pipeline.geomag import igrf_field
+
+
+def add_tolerance_args(g: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--tol-gl/--tol-hl/--tol-dip``: the QC band of every survey (defaults: ``Tolerances``)."""
+    tol = Tolerances()
+    g.add_argument("--tol-gl", type=float, default=tol.gl_g, metavar="G", help="G_L tolerance, g")
+    g.add_argument(
+        "--tol-hl", type=float, default=tol.hl_nt, metavar="NT", help="H_L tolerance, nT"
+    )
+    g.add_argument(
+        "--tol-dip", type=float, default=tol.dip_deg, metavar="DEG", help="dip tolerance, deg"
+    )
+
+
+def tolerances_from_args(args: argparse.Namespace) -> Tolerances:
+    return Tolerances(args.tol_gl, args.tol_hl, args.tol_dip)
 
 
 def add_reference_args(p: argparse.ArgumentParser) -> None:

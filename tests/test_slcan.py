@@ -4,12 +4,8 @@ pair, `pipeline record` receives in another process; the surveys are the in-memo
 from __future__ import annotations
 
 import os
-import pty
-import select
 import subprocess
 import sys
-import threading
-import tty
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -22,6 +18,7 @@ from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.run import scenario_reference
 from tests.conftest import ROOT
 from transports.memory import MemoryTransport
+from transports.null_modem import null_modem
 
 SC = Scenario(n_stations=3, station_s=30.0, drill_s=30.0)
 SIM_ARGS = ("--stations", "3", "--station-s", "30", "--drill-s", "30")
@@ -29,32 +26,8 @@ SIM_ARGS = ("--stations", "3", "--station-s", "30", "--drill-s", "30")
 
 @pytest.fixture
 def pty_pair() -> Iterator[tuple[str, str]]:
-    """Two pseudo-terminals joined back to back (what ``socat pty pty`` makes): a null modem."""
-    m1, s1 = pty.openpty()
-    m2, s2 = pty.openpty()
-    for fd in (s1, s2):
-        tty.setraw(fd)
-    stop = threading.Event()
-
-    def relay() -> None:
-        while not stop.is_set():
-            ready, _, _ = select.select([m1, m2], [], [], 0.1)
-            for fd in ready:
-                try:
-                    data = os.read(fd, 65536)
-                except OSError:
-                    return
-                os.write(m2 if fd == m1 else m1, data)
-
-    worker = threading.Thread(target=relay, daemon=True)
-    worker.start()
-    try:
-        yield os.ttyname(s1), os.ttyname(s2)
-    finally:
-        stop.set()
-        worker.join(timeout=2)
-        for fd in (m1, s1, m2, s2):
-            os.close(fd)
+    with null_modem(poll_s=0.1) as ends:
+        yield ends
 
 
 def test_slcan_across_processes_gives_the_in_memory_surveys(

@@ -22,13 +22,18 @@ from estimators.diagnosis import STATION_CRITERIA, Diagnosis, DoctorConfig, diag
 from estimators.drift_evidence import DriftInputs, drift_inputs
 from estimators.errors import InputError, InsufficientDataError, RecordingError
 from estimators.impacts import Impact, detect_impacts, impacts_from_readings
-from estimators.reference import Reference, Tolerances
+from estimators.reference import Reference
 from estimators.verdicts import rails
 from pipeline.calfile import load_calibration, save_calibration
 from pipeline.doctor_report import render
 from pipeline.messages import info, warn
 from pipeline.recording import Recording, StreamRecording, load_recording
-from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.refargs import (
+    add_reference_args,
+    add_tolerance_args,
+    reference_from_args,
+    tolerances_from_args,
+)
 
 BAD_INPUT = 3
 EXIT = {"healthy": 0, "degraded": 1, "failed": 2}
@@ -93,9 +98,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         metavar="S",
         help="shortest static window taken as a station",
     )
-    p.add_argument("--tol-gl", type=float, default=Tolerances.gl_g, metavar="G")
-    p.add_argument("--tol-hl", type=float, default=Tolerances.hl_nt, metavar="NT")
-    p.add_argument("--tol-dip", type=float, default=Tolerances.dip_deg, metavar="DEG")
+    add_tolerance_args(p)
     add_reference_args(p)
     return p
 
@@ -176,7 +179,7 @@ def run(args: argparse.Namespace) -> int:
             "no field reference (--ref-field and --ref-dip, or --site and --date): total field "
             "and dip judged against their own level before the impact, drift not tracked",
         )
-    tolerances = Tolerances(args.tol_gl, args.tol_hl, args.tol_dip)
+    tolerances = tolerances_from_args(args)
     rec = load_recording(
         args.recording,
         cal,

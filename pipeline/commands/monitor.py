@@ -21,12 +21,16 @@ from types import FrameType
 from typing import IO, Any
 
 from estimators.errors import InputError
-from estimators.reference import Tolerances
 from estimators.stations import StationCriteria
 from pipeline.calfile import save_calibration
 from pipeline.commands.simulate import parse_fault
 from pipeline.messages import info, warn
-from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.refargs import (
+    add_reference_args,
+    add_tolerance_args,
+    reference_from_args,
+    tolerances_from_args,
+)
 from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink
 from pipeline.runtime.doctor_stage import with_alerts
 from pipeline.runtime.drift_stage import tracking_stages
@@ -114,9 +118,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no live lines, only the summary")
     p.add_argument("--no-track", action="store_true", help="bench calibration only")
     p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
-    p.add_argument("--tol-gl", type=float, default=Tolerances.gl_g, metavar="G")
-    p.add_argument("--tol-hl", type=float, default=Tolerances.hl_nt, metavar="NT")
-    p.add_argument("--tol-dip", type=float, default=Tolerances.dip_deg, metavar="DEG")
+    add_tolerance_args(p)
     p.add_argument(
         "--min-station-s",
         type=float,
@@ -332,7 +334,7 @@ def run(args: argparse.Namespace) -> int:
     ctx = RunContext(
         calibration=book.single,
         reference=ref,
-        tolerances=Tolerances(args.tol_gl, args.tol_hl, args.tol_dip),
+        tolerances=tolerances_from_args(args),
         min_inc_deg=args.min_inc,
         station_criteria=StationCriteria(min_duration_s=args.min_station_s),
         source=args.source,

@@ -13,12 +13,17 @@ from typing import Any
 import numpy as np
 
 from estimators.errors import CsvFormatError
-from estimators.reference import Reference, Tolerances
+from estimators.reference import Reference
 from estimators.rolltest import Criterion, RollLimits, RollTest, roll_test
 from pipeline.benchcsv import ACCEL_COLUMNS, MAG_COLUMNS, BenchTable, format_cell, read_bench_csv
 from pipeline.calfile import load_calibration
 from pipeline.messages import warn
-from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.refargs import (
+    add_reference_args,
+    add_tolerance_args,
+    reference_from_args,
+    tolerances_from_args,
+)
 
 BAD_INPUT = 2
 FAIL = 1
@@ -40,14 +45,11 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--cal", required=True, metavar="CAL.json")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     lim = RollLimits()
-    tol = Tolerances()
     g = p.add_argument_group("limits")
     g.add_argument("--max-inc-spread", type=float, default=lim.inc_deg, metavar="DEG")
     g.add_argument("--max-azi-spread", type=float, default=lim.azi_deg, metavar="DEG")
     g.add_argument("--max-gl-spread", type=float, default=lim.gl_g, metavar="G")
-    g.add_argument("--tol-gl", type=float, default=tol.gl_g, metavar="G")
-    g.add_argument("--tol-hl", type=float, default=tol.hl_nt, metavar="NT")
-    g.add_argument("--tol-dip", type=float, default=tol.dip_deg, metavar="DEG")
+    add_tolerance_args(g)
     add_reference_args(p)
     return p
 
@@ -104,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         H,
         ref,
         RollLimits(args.max_inc_spread, args.max_azi_spread, args.max_gl_spread),
-        Tolerances(args.tol_gl, args.tol_hl, args.tol_dip),
+        tolerances_from_args(args),
     )
     if args.json:
         print(json.dumps(_mapping(rt, table, temp, ref, args.cal), indent=1))

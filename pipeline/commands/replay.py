@@ -16,11 +16,15 @@ from pathlib import Path
 from typing import Any
 
 from estimators.errors import InputError, RecordingError, TransportError
-from estimators.reference import Tolerances
 from estimators.stations import StationCriteria
 from pipeline.calfile import load_calibration
 from pipeline.messages import info, warn
-from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.refargs import (
+    add_reference_args,
+    add_tolerance_args,
+    reference_from_args,
+    tolerances_from_args,
+)
 from pipeline.runtime import (
     McapSink,
     RunContext,
@@ -76,9 +80,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "several, OUT-<tool>.rrd each)",
     )
     p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
-    p.add_argument("--tol-gl", type=float, default=Tolerances.gl_g, metavar="G")
-    p.add_argument("--tol-hl", type=float, default=Tolerances.hl_nt, metavar="NT")
-    p.add_argument("--tol-dip", type=float, default=Tolerances.dip_deg, metavar="DEG")
+    add_tolerance_args(p)
     p.add_argument(
         "--min-station-s",
         type=float,
@@ -157,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     ctx = RunContext(
         calibration=cal,
         reference=ref,
-        tolerances=Tolerances(args.tol_gl, args.tol_hl, args.tol_dip),
+        tolerances=tolerances_from_args(args),
         min_inc_deg=args.min_inc,
         station_criteria=StationCriteria(min_duration_s=args.min_station_s),
         source=str(args.recording),

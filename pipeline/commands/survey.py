@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from estimators.errors import CsvFormatError
-from estimators.reference import Tolerances, qc_flags, qc_text
+from estimators.reference import qc_flags, qc_text
 from estimators.survey import compute_surveys, true_azimuth_deg
 from pipeline.benchcsv import (
     ACCEL_COLUMNS,
@@ -21,7 +21,12 @@ from pipeline.benchcsv import (
 )
 from pipeline.calfile import load_calibration
 from pipeline.messages import info, warn
-from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.refargs import (
+    add_reference_args,
+    add_tolerance_args,
+    reference_from_args,
+    tolerances_from_args,
+)
 
 BAD_INPUT = 2
 EXTRA_COLUMNS = ("md_m", "azi_true_deg", "mtf_deg", "note")
@@ -44,9 +49,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         metavar="DEG",
         help="below this inclination azimuth and gravity toolface are undefined",
     )
-    p.add_argument("--tol-gl", type=float, default=Tolerances.gl_g, metavar="G")
-    p.add_argument("--tol-hl", type=float, default=Tolerances.hl_nt, metavar="NT")
-    p.add_argument("--tol-dip", type=float, default=Tolerances.dip_deg, metavar="DEG")
+    add_tolerance_args(p)
     add_reference_args(p)
     return p
 
@@ -85,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
             "no field reference (--ref-field and --ref-dip, or --site and --date): "
             "hl and dip not checked",
         )
-    tol = Tolerances(args.tol_gl, args.tol_hl, args.tol_dip)
+    tol = tolerances_from_args(args)
     flags = qc_flags(sv.gl_g, sv.hl_nt, sv.dip_deg, ref, tol)
     if not has_mag:
         flags = {k: v for k, v in flags.items() if k == "gl"}
