@@ -35,6 +35,9 @@ def test_spec_forms() -> None:
 def test_bad_interface_is_a_clear_error() -> None:
     with pytest.raises(TransportError, match="can:nosuchthing:x: cannot open the bus"):
         open_transport("can:nosuchthing:x")
+    # the bus is named as the user gave it, not with the options the monitor adds
+    with pytest.raises(TransportError, match=r"^can:nosuchthing:x: cannot open the bus"):
+        open_transport("can:nosuchthing:x?batch_s=0.002")
 
 
 def _drain(t: CanBusTransport, n: int) -> list[FrameBlock]:

@@ -70,7 +70,9 @@ class CanBusTransport(Transport):
                 **kwargs,
             )
         except (can.CanError, ValueError, OSError, ImportError, KeyError, TypeError) as exc:
-            raise TransportError(f"{self.spec}: cannot open the bus: {exc}") from None
+            # named without its options: the bus is the interface and channel the user gave
+            where = "can:" + rest.partition("?")[0]
+            raise TransportError(f"{where}: cannot open the bus: {exc}") from None
         self._closed = False
 
     def _stream(self, msg: can.Message) -> str:
