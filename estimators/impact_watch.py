@@ -31,13 +31,16 @@ from estimators.diagnosis import Diagnosis, DoctorConfig, diagnose
 from estimators.drift_evidence import JumpConfig, drift_inputs
 from estimators.drift_filter import TrackedSurvey
 from estimators.fault_fit import EvidenceBlock
-from estimators.impacts import Impact, detect_impacts, impacts_from_readings
+from estimators.impacts import Impact, detect_impacts, impacts_from_readings, may_hold_impact
 from estimators.reference import Reference
 from estimators.samples import Samples
 from estimators.sheets import SHEETS
 from estimators.stations import StationReading
 
 AlertKind = Literal["impact", "judgement"]
+
+
+JOIN_BLOCKS = 256  # pushed sample blocks joined into one past this many
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,8 @@ class ImpactWatch:
     _stations: list[StationReading] = field(default_factory=list)
     _impacts: list[Impact] = field(default_factory=list)
     _scanned_to: float = -np.inf
+    _pending: bool = False  # an event was still going on at the end of the last scan
+    _n_tail: int = 0  # blocks pushed since the last join
     _latest: Diagnosis | None = None
     _seen_samples: bool = False
 
@@ -89,7 +94,13 @@ class ImpactWatch:
         if samples is not None and len(samples):
             self._seen_samples = True
             self._blocks.append(samples)
-            alerts += self._scan()
+            self._n_tail += 1
+            if self._n_tail >= JOIN_BLOCKS:
+                # live blocks hold a sample or two: hours of them as separate arrays would
+                # cost more in Python objects than in data
+                self._blocks[-self._n_tail :] = [Samples.concatenate(self._blocks[-self._n_tail :])]
+                self._n_tail = 0
+            alerts += self._scan(samples)
         for st in sorted(stations, key=lambda s: s.t_start_s):
             self._stations.append(st)
             if not self._seen_samples:
@@ -137,19 +148,27 @@ class ImpactWatch:
         recent = Samples.concatenate(self._blocks[max(k - 1, 0) :])
         return recent.select(recent.t_s >= start)
 
-    def _scan(self) -> list[Alert]:
+    def _scan(self, new: Samples) -> list[Alert]:
         cfg = self.config.impact
+        sf = np.abs(self.cal.require("accel").sf[:, 0])
+        rail_v = sf * SHEETS["accel"].range
+        if not self._pending and not may_hold_impact(new, rail_v, cfg):
+            # nothing over the threshold in the new samples and no event left open: a scan
+            # would find only events already reported (the per-sample cost live)
+            self._scanned_to = float(new.t_s[-1])
+            return []
         # look again a little before the last scan so an event across two blocks is whole
         start = self._scanned_to - 2 * cfg.merge_s
         tail = self._recent(start)
         self._scanned_to = float(self._blocks[-1].t_s[-1])
-        sf = np.abs(self.cal.require("accel").sf[:, 0])
-        found = detect_impacts(tail, sf * SHEETS["accel"].range, cfg)
+        found = detect_impacts(tail, rail_v, cfg)
         alerts = []
+        self._pending = False
         for imp in found:
             # an event still going on at the end of the block is reported when it is over
             if imp.t_end_s > self._scanned_to - cfg.merge_s:
                 self._scanned_to = min(self._scanned_to, imp.time_s - 1e-9)
+                self._pending = True
                 continue
             if any(abs(imp.time_s - old.time_s) < cfg.merge_s for old in self._impacts):
                 continue

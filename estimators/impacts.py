@@ -81,6 +81,16 @@ def _runs(index: NDArray[np.intp], t_s: FloatArray, gap_s: float) -> list[NDArra
     return list(np.split(index, breaks))
 
 
+def may_hold_impact(
+    samples: Samples, rail_v: FloatArray | None = None, config: ImpactConfig = ImpactConfig()
+) -> bool:
+    """Whether any sample could be part of an event :func:`detect_impacts` reports: a shock at
+    or over ``config.shock_g`` or an accelerometer overflow (long saturation runs included,
+    which it drops later: this is the cheap test before the full one)."""
+    shock = np.nan_to_num(samples.shock_g, nan=0.0)
+    return bool((shock >= config.shock_g).any() or accel_overflow(samples, rail_v).any())
+
+
 def detect_impacts(
     samples: Samples, rail_v: FloatArray | None = None, config: ImpactConfig = ImpactConfig()
 ) -> list[Impact]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.diagnosis import STATION_CRITERIA, diagnose
-from estimators.impact_watch import Alert, ImpactWatch
+from estimators.impact_watch import JOIN_BLOCKS, Alert, ImpactWatch
 from estimators.stations import StationReading, detect_stations
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.run import SimulatedRun
@@ -45,6 +45,32 @@ def test_live_alert_at_the_impact_then_a_judgement_at_each_station_after() -> No
         assert a.diagnosis.sensors["Y"].fault == "dead"
         assert "Y failed (dead" in a.text
     assert watch.latest is judgements[-1].diagnosis
+
+
+def test_sample_by_sample_gives_the_alerts_of_whole_blocks() -> None:
+    """Live, blocks hold a sample or two: the cheap path between shocks and the joining of
+    held blocks must change nothing the watch says."""
+    run = simulate_run(short_scenario(8102, FaultSpec("B", "bias_jump")))
+    stations = detect_stations(run.samples, STATION_CRITERIA)
+
+    def texts(alerts: list[Alert]) -> list[tuple[str, float, str]]:
+        return [(a.kind, round(a.impact.time_s, 6), a.text) for a in alerts]
+
+    whole = ImpactWatch(run.tool.calibration(), run.reference, max_after=3)
+    by_blocks = _replay(run, whole)
+    live = ImpactWatch(run.tool.calibration(), run.reference, max_after=3)
+    by_sample: list[Alert] = []
+    t = run.samples.t_s
+    sent = 0
+    for i in range(len(t)):
+        ready = [s for s in stations[sent:] if s.t_end_s <= t[i]]
+        sent += len(ready)
+        by_sample += live.push(run.samples.select(slice(i, i + 1)), ready)
+    by_sample += live.push(None, stations[sent:])
+    assert [a.kind for a in by_blocks] == ["impact", "judgement", "judgement", "judgement"]
+    assert texts(by_sample) == texts(by_blocks)
+    # joined, not thousands of one-sample arrays (2,700 after the last judgement without)
+    assert len(live._blocks) <= JOIN_BLOCKS + len(t) // JOIN_BLOCKS
 
 
 def test_live_judgement_firms_up_a_bias_shift_within_a_few_stations() -> None:
