@@ -23,7 +23,7 @@ from typing import IO, Any
 from estimators.errors import InputError
 from estimators.stations import StationCriteria
 from pipeline.calfile import save_calibration
-from pipeline.commands.simulate import parse_fault
+from pipeline.commands.simulate import scenario_from_args
 from pipeline.messages import info, warn
 from pipeline.refargs import (
     add_reference_args,
@@ -44,7 +44,7 @@ from pipeline.runtime.sinks import RawTap, Sink
 from pipeline.runtime.stages import StageFactory, insert_after
 from pipeline.runtime.status import MonitorTerminal
 from pipeline.runtime.tools import CalibrationBook, ToolChains
-from pipeline.sim import ImpactSpec, Scenario, simulate_run
+from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.live import SimulatedSource
 from transports.base import Transport, open_transport
 
@@ -167,19 +167,6 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 
 # --- the source ------------------------------------------------------------------------------
-def _scenario(args: argparse.Namespace) -> Scenario:
-    sc = Scenario(
-        seed=args.seed,
-        serial=args.serial,
-        n_stations=args.stations,
-        station_s=args.station_s,
-        drill_s=args.drill_s,
-        impacts=tuple(ImpactSpec(k, peak_g=args.impact_peak) for k in args.impact_after),
-        fault=parse_fault(args.fault) if args.fault else None,
-    )
-    return sc.without_drift() if args.no_drift else sc
-
-
 def _no_reference_flags(args: argparse.Namespace) -> bool:
     return all(
         getattr(args, k) is None for k in ("site", "date", "ref_field", "ref_dip", "declination")
@@ -289,7 +276,7 @@ def run(args: argparse.Namespace) -> int:
     sim = args.source == "sim" or args.source.startswith("sim:")
     if args.source.startswith("sim:"):
         raise InputError("--source sim takes its settings from flags (--stations, --speed ...)")
-    scenario = _scenario(args) if sim else None
+    scenario = scenario_from_args(args) if sim else None
     if scenario is not None and _no_reference_flags(args):
         args.site = f"{scenario.site_lat_deg},{scenario.site_lon_deg}"
         args.date = scenario.date

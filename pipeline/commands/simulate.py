@@ -131,13 +131,8 @@ def parse_fault(text: str) -> FaultSpec:
     return FaultSpec(parts[0].upper(), cast(FaultKind, parts[1]), size)
 
 
-def run(args: argparse.Namespace) -> int:
-    if args.kind == "stand":
-        return _stand(args)
-    outputs = tuple(o.strip() for o in args.outputs.split(",") if o.strip())
-    unknown = [o for o in outputs if o not in WRITERS]
-    if unknown:
-        raise InputError(f"unknown output {unknown[0]!r}; choose from {', '.join(sorted(WRITERS))}")
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The scenario of the simulated tool's flags (``simulate`` and ``monitor`` share them)."""
     sc = Scenario(
         seed=args.seed,
         serial=args.serial,
@@ -147,9 +142,17 @@ def run(args: argparse.Namespace) -> int:
         impacts=tuple(ImpactSpec(k, peak_g=args.impact_peak) for k in args.impact_after),
         fault=parse_fault(args.fault) if args.fault else None,
     )
-    if args.no_drift:
-        sc = sc.without_drift()
-    result = simulate_run(sc)
+    return sc.without_drift() if args.no_drift else sc
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.kind == "stand":
+        return _stand(args)
+    outputs = tuple(o.strip() for o in args.outputs.split(",") if o.strip())
+    unknown = [o for o in outputs if o not in WRITERS]
+    if unknown:
+        raise InputError(f"unknown output {unknown[0]!r}; choose from {', '.join(sorted(WRITERS))}")
+    result = simulate_run(scenario_from_args(args))
     written = write_outputs(result, args.out, outputs)
     info(
         "simulate",
