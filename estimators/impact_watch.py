@@ -74,7 +74,7 @@ class ImpactWatch:
     _impacts: list[Impact] = field(default_factory=list)
     _scanned_to: float = -np.inf
     _pending: bool = False  # an event was still going on at the end of the last scan
-    _n_tail: int = 0  # blocks pushed since the last join
+    _n_tail: int = 0  # blocks pushed since the last join (the last ones of _blocks)
     _latest: Diagnosis | None = None
     _seen_samples: bool = False
 
@@ -98,7 +98,8 @@ class ImpactWatch:
             if self._n_tail >= JOIN_BLOCKS:
                 # live blocks hold a sample or two: hours of them as separate arrays would
                 # cost more in Python objects than in data
-                self._blocks[-self._n_tail :] = [Samples.concatenate(self._blocks[-self._n_tail :])]
+                n = min(self._n_tail, len(self._blocks))  # old blocks may have been let go
+                self._blocks[-n:] = [Samples.concatenate(self._blocks[-n:])]
                 self._n_tail = 0
             alerts += self._scan(samples)
         for st in sorted(stations, key=lambda s: s.t_start_s):
@@ -133,6 +134,7 @@ class ImpactWatch:
         if len(buf) and buf.t_s[-1] - buf.t_s[0] > self.keep_s:
             buf = buf.select(buf.t_s >= buf.t_s[-1] - self.keep_s)
         self._blocks = [buf]
+        self._n_tail = 0
         return buf
 
     def _recent(self, start: float) -> Samples:

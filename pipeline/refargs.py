@@ -8,6 +8,7 @@ import datetime as dt
 
 from estimators.errors import ReferenceValueError
 from estimators.reference import Reference, Tolerances, normal_gravity_g
+from estimators.stations import StationCriteria
 from pipeline.geomag import igrf_field
 
 
@@ -21,6 +22,22 @@ def add_tolerance_args(g: argparse.ArgumentParser | argparse._ArgumentGroup) -> 
     g.add_argument(
         "--tol-dip", type=float, default=tol.dip_deg, metavar="DEG", help="dip tolerance, deg"
     )
+
+
+def add_station_args(p: argparse.ArgumentParser) -> None:
+    """``--min-inc`` and ``--min-station-s``: what the runtime surveys (monitor and replay)."""
+    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
+    p.add_argument(
+        "--min-station-s",
+        type=float,
+        default=StationCriteria.min_duration_s,
+        metavar="S",
+        help="shortest static window surveyed as a station",
+    )
+
+
+def station_criteria_from_args(args: argparse.Namespace) -> StationCriteria:
+    return StationCriteria(min_duration_s=args.min_station_s)
 
 
 def tolerances_from_args(args: argparse.Namespace) -> Tolerances:

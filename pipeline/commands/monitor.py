@@ -21,14 +21,15 @@ from types import FrameType
 from typing import IO, Any
 
 from estimators.errors import InputError
-from estimators.stations import StationCriteria
 from pipeline.calfile import save_calibration
 from pipeline.commands.simulate import scenario_from_args
 from pipeline.messages import info, warn
 from pipeline.refargs import (
     add_reference_args,
+    add_station_args,
     add_tolerance_args,
     reference_from_args,
+    station_criteria_from_args,
     tolerances_from_args,
 )
 from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink
@@ -117,15 +118,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--idle-timeout", type=float, metavar="S", help="stop after S s without frames")
     p.add_argument("--quiet", action="store_true", help="no live lines, only the summary")
     p.add_argument("--no-track", action="store_true", help="bench calibration only")
-    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
+    add_station_args(p)
     add_tolerance_args(p)
-    p.add_argument(
-        "--min-station-s",
-        type=float,
-        default=StationCriteria.min_duration_s,
-        metavar="S",
-        help="shortest static window surveyed as a station",
-    )
     p.add_argument(
         "--md-start",
         type=float,
@@ -323,7 +317,7 @@ def run(args: argparse.Namespace) -> int:
         reference=ref,
         tolerances=tolerances_from_args(args),
         min_inc_deg=args.min_inc,
-        station_criteria=StationCriteria(min_duration_s=args.min_station_s),
+        station_criteria=station_criteria_from_args(args),
         source=args.source,
         command="pipeline monitor",
         live=True,

@@ -16,13 +16,14 @@ from pathlib import Path
 from typing import Any
 
 from estimators.errors import InputError, RecordingError, TransportError
-from estimators.stations import StationCriteria
 from pipeline.calfile import load_calibration
 from pipeline.messages import info, warn
 from pipeline.refargs import (
     add_reference_args,
+    add_station_args,
     add_tolerance_args,
     reference_from_args,
+    station_criteria_from_args,
     tolerances_from_args,
 )
 from pipeline.runtime import (
@@ -79,15 +80,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="rerun recording of the replay, the layout of `pipeline monitor` (one tool; with "
         "several, OUT-<tool>.rrd each)",
     )
-    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
+    add_station_args(p)
     add_tolerance_args(p)
-    p.add_argument(
-        "--min-station-s",
-        type=float,
-        default=StationCriteria.min_duration_s,
-        metavar="S",
-        help="shortest static window surveyed as a station",
-    )
     p.add_argument(
         "--no-track",
         action="store_true",
@@ -161,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
         reference=ref,
         tolerances=tolerances_from_args(args),
         min_inc_deg=args.min_inc,
-        station_criteria=StationCriteria(min_duration_s=args.min_station_s),
+        station_criteria=station_criteria_from_args(args),
         source=str(args.recording),
         command="pipeline replay",
         options={"smooth": not args.no_smooth},
