@@ -16,10 +16,10 @@ from typing import Literal
 from scipy.optimize import least_squares
 
 from benchmarks.harness import Row, best_of
-from estimators.bench_fit import PreparedFit, fit_triad, prepare_fit
-from estimators.model import FloatArray
-from estimators.newton import damped_newton
-from estimators.stand_data import AccelStand, MagStand, Stand
+from estimators.bench.fit import PreparedFit, fit_triad, prepare_fit
+from estimators.bench.newton import damped_newton
+from estimators.bench.stand import AccelStand, MagStand, Stand
+from estimators.core.sensor_model import FloatArray
 from pipeline.sim import Scenario, draw_tool, simulate_stand, stand_grid
 from pipeline.sim.run import scenario_reference
 

@@ -11,14 +11,14 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from benchmarks.harness import Row, best_of
-from estimators.drift_filter import DriftTracker
-from estimators.drift_model import N_MEASUREMENTS, N_STATES, process_noise
-from estimators.drift_update import innovation, schmidt_joseph_update
-from estimators.model import FloatArray
-from estimators.stations import StationReading
-from pipeline.commands.replay import replay
+from estimators.core.sensor_model import FloatArray
+from estimators.core.stations import StationReading
+from estimators.drift.model import N_MEASUREMENTS, N_STATES, process_noise
+from estimators.drift.tracker import DriftTracker
+from estimators.drift.update import innovation, schmidt_joseph_update
 from pipeline.runtime import RunContext
-from pipeline.runtime.drift_stage import tracking_stages
+from pipeline.runtime.replay import replay
+from pipeline.runtime.stages.chains import tracking_stages
 from pipeline.sim import ImpactSpec
 from pipeline.sim.outputs import write_outputs
 from pipeline.sim.readings import station_readings

@@ -10,8 +10,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from benchmarks.harness import Row, best_of
-from estimators.attitude import tool_vectors
-from estimators.wellpath import minimum_curvature
+from estimators.core.attitude import tool_vectors
+from estimators.core.wellpath import minimum_curvature
 
 ISCWSA = (
     Path(__file__).resolve().parents[2] / "shared" / "data" / "iscwsa" / "iscwsa1_mwd_rev5.json"

@@ -33,16 +33,16 @@ from benchmarks.harness import Row, best_of
 from benchmarks.live_sender import latency_run
 from pipeline.commands.monitor import MonitorPipeline, build_pipeline, open_live
 from pipeline.runtime import RunContext, StreamBatch
-from pipeline.runtime.rerun_sink import RerunTarget
-from pipeline.runtime.sinks import Sink
-from pipeline.runtime.tools import CalibrationBook
+from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.sinks.rerun_log import RerunTarget
+from pipeline.runtime.tool_chains import CalibrationBook
 from pipeline.sim import Scenario, SimulatedRun, simulate_run
 from pipeline.sim.live import SimulatedSource
 from pipeline.sim.run import scenario_reference
 from transports.base import FrameBlock, Item
-from transports.can_bus import CanBusTransport
-from transports.null_modem import null_modem
-from transports.zenohbus import ZenohTransport, open_session
+from transports.can.bus import CanBusTransport
+from transports.testing.null_modem import null_modem
+from transports.zenoh.transport import ZenohTransport, open_session
 
 ROOT = Path(__file__).resolve().parents[1]
 

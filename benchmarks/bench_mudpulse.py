@@ -14,7 +14,7 @@ import numpy as np
 from scipy.signal import find_peaks
 
 from benchmarks.harness import Row, best_of
-from estimators.model import FloatArray
+from estimators.core.sensor_model import FloatArray
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.mudpulse import simulate_mudpulse
 from transports.mudpulse import decode_pressure, detect_pulses

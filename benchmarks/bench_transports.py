@@ -27,8 +27,8 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from benchmarks.harness import Row, best_of
-from pipeline.commands.replay import replay
 from pipeline.runtime import RunContext
+from pipeline.runtime.replay import replay
 from pipeline.sim import ImpactSpec, Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.outputs import write_outputs

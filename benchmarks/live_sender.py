@@ -22,8 +22,8 @@ import numpy as np
 from pipeline.sim import Scenario, SimulatedRun, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from transports.base import FrameBlock
-from transports.can_bus import CanBusTransport
-from transports.zenohbus import ZenohTransport, can_key
+from transports.can.bus import CanBusTransport
+from transports.zenoh.transport import ZenohTransport, can_key
 
 SCENARIO = Scenario(n_stations=3, station_s=20.0, drill_s=10.0, rate_hz=100.0)
 

@@ -1,8 +1,10 @@
-"""The project's exceptions, in one place.
+"""The exceptions of the estimators layer, and the base every layer's exceptions derive from.
 
 Every error a user can cause (a bad file, a bad frame, too little data) is an ``MwdError`` whose
 string is one line naming where the problem is and what is wrong. The CLI prints that line and
-exits with the command's bad-input code; it never shows a traceback for these.
+exits with the command's bad-input code; it never shows a traceback for these. The transports
+and the pipeline add their own (``transports.errors``, ``pipeline.errors``), each derived from
+these.
 """
 
 from __future__ import annotations
@@ -32,14 +34,6 @@ class CalibrationFileError(InputError):
     """A calibration file that does not follow the `mwd-calibration/1` format or is implausible."""
 
 
-class CsvFormatError(InputError):
-    """A bench or survey CSV that cannot be read (missing columns, unreadable header)."""
-
-
-class RecordingError(InputError):
-    """A recording (MCAP, CAN log) that cannot be read."""
-
-
 class ReferenceValueError(InputError):
     """Reference values (gravity, field, dip, declination, site, date) that are missing or bad."""
 
@@ -50,7 +44,3 @@ class InsufficientDataError(MwdError):
 
 class NotConvergedError(MwdError):
     """An iterative solver stopped without meeting its convergence criterion."""
-
-
-class TransportError(MwdError):
-    """A transport could not be opened or failed while running."""

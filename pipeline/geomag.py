@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 
+from estimators.core.reference import Reference
 from estimators.errors import ReferenceValueError
-from estimators.reference import Reference
 
 
 def igrf_field(

@@ -12,10 +12,10 @@ import dataclasses
 
 import numpy as np
 
-from estimators.calibration import Calibration
-from estimators.diagnosis import STATION_CRITERIA, Diagnosis, diagnose
-from estimators.reference import Tolerances
-from estimators.stations import detect_stations
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Tolerances
+from estimators.core.stations import detect_stations
+from estimators.doctor.diagnosis import STATION_CRITERIA, Diagnosis, diagnose
 from pipeline.sim import FaultSpec, ImpactSpec, Scenario, simulate_run
 from pipeline.sim.run import SimulatedRun
 

@@ -7,13 +7,13 @@ from typing import Any
 
 import numpy as np
 
-from estimators.calibration import Calibration
-from estimators.drift_filter import DriftTracker, TrackedRotation, TrackedSurvey, TrackerConfig
-from estimators.drift_model import BIAS_SCALE, SF_SCALE, walk_sigma_per_sqrt_h
-from estimators.model import FloatArray, TriadCoefficients
-from estimators.rotation import rotation_reading
-from estimators.sheets import SHEETS
-from estimators.survey import wrap_deg
+from estimators.core.calibration import Calibration
+from estimators.core.sensor_model import FloatArray, TriadCoefficients
+from estimators.core.sheets import SHEETS
+from estimators.core.survey import wrap_deg
+from estimators.drift.model import BIAS_SCALE, SF_SCALE, walk_sigma_per_sqrt_h
+from estimators.drift.rotation_circle import rotation_reading
+from estimators.drift.tracker import DriftTracker, TrackedRotation, TrackedSurvey, TrackerConfig
 from pipeline.sim.readings import drilling_samples, station_readings
 from pipeline.sim.run import SimulatedRun
 from pipeline.sim.scenario import Scenario

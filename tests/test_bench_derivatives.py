@@ -7,10 +7,10 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from estimators import bench_residuals as res
-from estimators import observability as obs
-from estimators.model import FloatArray, TriadCoefficients, TriadKind
-from estimators.triad_jacobian import vectors, vectors_and_jacobian
+from estimators.bench import observability as obs
+from estimators.bench import residuals as res
+from estimators.bench.triad_jacobian import vectors, vectors_and_jacobian
+from estimators.core.sensor_model import FloatArray, TriadCoefficients, TriadKind
 from pipeline.sim.tool import draw_tool
 
 # central differences of smooth functions at these steps agree with exact derivatives to ~1e-7

@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from estimators.bench_fit import TriadFit, fit_triad, prepare_fit
-from estimators.calibration import Calibration
+from estimators.bench.fit import TriadFit, fit_triad, prepare_fit
+from estimators.bench.newton import damped_newton
+from estimators.bench.outliers import find_outliers
+from estimators.bench.stand import AccelStand, MagStand
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Reference
+from estimators.core.survey import compute_surveys, wrap_deg
 from estimators.errors import InputError, InsufficientDataError
-from estimators.newton import damped_newton
-from estimators.outliers import find_outliers
-from estimators.reference import Reference
-from estimators.stand_data import AccelStand, MagStand
-from estimators.survey import compute_surveys, wrap_deg
 from pipeline.sim import Scenario, SimulatedTool, draw_tool, random_attitudes, simulate_stand
 from pipeline.sim.run import scenario_reference
 from pipeline.sim.stand import StandRows, stand_grid

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.errors import CsvFormatError
-from pipeline.benchcsv import read_bench_csv
+from pipeline.errors import CsvFormatError
+from pipeline.files.bench_csv import read_bench_csv
 
 
 def test_paper_aliases_any_order_any_case(tmp_path: Path) -> None:

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from estimators.calibration import Calibration
+from estimators.core.calibration import Calibration
 from estimators.errors import CalibrationFileError
-from pipeline.calfile import load_calibration, save_calibration
+from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.sim.tool import draw_tool
 from tests.conftest import run_cli
 

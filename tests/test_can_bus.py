@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.errors import TransportError
 from pipeline.runtime import CollectSink, RunContext, Runtime
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames, send_run
 from transports.base import FrameBlock, RawFrame, open_transport
-from transports.can_bus import CanBusTransport, parse_can_spec
-from transports.memory import MemoryTransport
+from transports.can.bus import CanBusTransport, parse_can_spec
+from transports.errors import TransportError
+from transports.testing.memory import MemoryTransport
 
 
 def test_spec_forms() -> None:

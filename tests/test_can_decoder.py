@@ -11,13 +11,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from estimators.samples import Samples
+from estimators.core.samples import Samples
 from pipeline.sim import ImpactSpec, Scenario, simulate_run
 from pipeline.sim.run import SimulatedRun
 from transports.base import CAN_EFF_FLAG, FrameBlock
-from transports.can_decoder import CanDecoder
-from transports.can_encoder import encode_samples, quantised
-from transports.dbc import mwd_database
+from transports.can.dbc import mwd_database
+from transports.can.decoder import CanDecoder
+from transports.can.encoder import encode_samples, quantised
 from transports.decode import Decoded, decoder_for
 
 EPOCH = 1796083200.0

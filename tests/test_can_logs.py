@@ -11,12 +11,12 @@ import can
 import numpy as np
 import pytest
 
-from estimators.errors import RecordingError
 from pipeline.sim import Scenario, simulate_run
 from transports.base import CAN_ERR_FLAG, FrameBlock, Item, RawFrame, open_transport
-from transports.can_encoder import encode_samples
-from transports.can_logs import CanLogTransport, message_fields, write_log
-from transports.candump import format_lines, read_candump
+from transports.can.candump import format_lines, read_candump
+from transports.can.encoder import encode_samples
+from transports.can.logs import CanLogTransport, message_fields, write_log
+from transports.errors import RecordingError
 
 CANDUMP = """\
 (1796083200.000000) can0 110#0011223344556677 R

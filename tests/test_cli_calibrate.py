@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.calfile import load_calibration
 from pipeline.cli import main
+from pipeline.files.calibration_file import load_calibration
 from tests.conftest import run_cli
 from tests.test_stand_free import ZERO_COUNTS, xsens_volts
 

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.calibration import Calibration
-from estimators.model import ALL_SENSORS
-from pipeline.calfile import load_calibration, save_calibration
+from estimators.core.calibration import Calibration
+from estimators.core.sensor_model import ALL_SENSORS
 from pipeline.cli import main
+from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.outputs import write_outputs
 from tests.conftest import run_cli

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.survey import azimuth_rad, inclination_rad, wrap_deg
+from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.survey import azimuth_rad, inclination_rad, wrap_deg
 from pipeline.sim import Scenario
 from tests.conftest import run_cli
 

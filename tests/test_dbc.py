@@ -11,7 +11,7 @@ import pytest
 
 from estimators.errors import InputError
 from tests.conftest import SHARED
-from transports.dbc import CanDatabase, mwd_database, packaged_dbc_path, words
+from transports.can.dbc import CanDatabase, mwd_database, packaged_dbc_path, words
 
 SPEC_DBC = SHARED / "spec" / "mwd.dbc"
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.degraded import DegradedLimits, ErrorBudget, degraded_surveys
-from estimators.faults import vectors_without_axis
-from estimators.model import ALL_SENSORS, SENSORS, triad_of
-from estimators.reference import Reference
-from estimators.survey import wrap_deg
+from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.reference import Reference
+from estimators.core.sensor_model import ALL_SENSORS, SENSORS, triad_of
+from estimators.core.survey import wrap_deg
+from estimators.doctor.degraded_survey import DegradedLimits, ErrorBudget, degraded_surveys
+from estimators.doctor.faults import vectors_without_axis
 from pipeline.sim.tool import draw_tool
 
 REF = Reference(1.0, 46639.0, 49.0, 0.0)

@@ -27,17 +27,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.diagnosis import Diagnosis
-from estimators.model import ALL_SENSORS, triad_of
-from estimators.survey import wrap_deg
+from estimators.core.sensor_model import ALL_SENSORS, triad_of
+from estimators.core.survey import wrap_deg
+from estimators.doctor.diagnosis import Diagnosis
 from pipeline.commands.doctor import judge
-from pipeline.recording import load_recording
+from pipeline.runtime.recording import load_recording
 from pipeline.sim import FaultSpec
 from pipeline.sim.can_outputs import run_frames, write_mcap
 from pipeline.sim.run import SimulatedRun
 from pipeline.sim.scenario import FaultKind
 from tests.doctor_cases import MULTIPLES, TOLERANCE, short_scenario, simulate
-from transports.can_logs import write_log
+from transports.can.logs import write_log
 
 SIZED: tuple[FaultKind, ...] = ("bias_jump", "scale_change", "noisy")
 UNSIZED: tuple[FaultKind, ...] = ("stuck", "dead")

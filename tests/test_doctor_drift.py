@@ -1,4 +1,4 @@
-"""What the drift tracker gives the doctor (estimators.drift_evidence): the jump across an
+"""What the drift tracker gives the doctor (estimators.doctor.drift_evidence): the jump across an
 impact, the baseline the residual fit judges against, and the tracked calibration the degraded
 survey starts from, on recordings through the runtime."""
 
@@ -10,17 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.calibration import Calibration
-from estimators.drift_evidence import drift_inputs, impact_jumps, tracked_baseline
-from estimators.drift_model import DriftModel
-from estimators.fault_fit import CoefficientJumps
-from estimators.model import ALL_SENSORS
-from estimators.reference import Reference
-from estimators.stations import StationReading
-from estimators.survey import compute_surveys, wrap_deg
-from estimators.verdicts import DoctorConfig
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Reference
+from estimators.core.sensor_model import ALL_SENSORS
+from estimators.core.stations import StationReading
+from estimators.core.survey import compute_surveys, wrap_deg
+from estimators.doctor.drift_evidence import drift_inputs, impact_jumps, tracked_baseline
+from estimators.doctor.fault_fit import CoefficientJumps
+from estimators.doctor.sensor_judgement import DoctorConfig
+from estimators.drift.model import DriftModel
 from pipeline.commands.doctor import find_impacts, judge
-from pipeline.recording import StreamRecording, load_recording
+from pipeline.runtime.recording import StreamRecording, load_recording
 from pipeline.sim import FaultSpec, ImpactSpec, Scenario, simulate_run
 from pipeline.sim.can_outputs import write_mcap
 from pipeline.sim.run import SimulatedRun

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.diagnosis import STATION_CRITERIA, diagnose
-from estimators.impact_watch import JOIN_BLOCKS, Alert, ImpactWatch
-from estimators.stations import StationReading, detect_stations
+from estimators.core.stations import StationReading, detect_stations
+from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose
+from estimators.doctor.live_watch import JOIN_BLOCKS, Alert, ImpactWatch
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.run import SimulatedRun
 from tests.doctor_cases import short_scenario

@@ -9,17 +9,17 @@ from pathlib import Path
 
 import pytest
 
-from estimators.calibration import Calibration
-from estimators.model import ALL_SENSORS
-from pipeline.calfile import load_calibration, save_calibration
+from estimators.core.calibration import Calibration
+from estimators.core.sensor_model import ALL_SENSORS
 from pipeline.cli import main
+from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.outputs import write_outputs
 from tests.conftest import ROOT, run_cli
 from tests.doctor_cases import short_scenario
-from transports.can_logs import write_log
-from transports.candump import write_candump
+from transports.can.candump import write_candump
+from transports.can.logs import write_log
 
 SITE = ("--site", "31.32,48.68", "--date", "2026-12-01")
 SHIPPED = ROOT / "recordings"

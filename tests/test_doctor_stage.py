@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from estimators.drift_filter import DriftTracker
-from estimators.impact_watch import ImpactWatch
-from estimators.stations import StationReading
+from estimators.core.stations import StationReading
+from estimators.doctor.live_watch import ImpactWatch
+from estimators.drift.tracker import DriftTracker
 from pipeline.cli import main
-from pipeline.commands.replay import replay
 from pipeline.runtime import CollectSink, RunContext, RunSummary, StreamState
-from pipeline.runtime.doctor_stage import ImpactAlerts, with_alerts
-from pipeline.runtime.drift_stage import tracking_stages
+from pipeline.runtime.replay import replay
+from pipeline.runtime.stages.alerts import ImpactAlerts
+from pipeline.runtime.stages.chains import tracking_stages, with_alerts
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.outputs import write_outputs
 from pipeline.sim.run import SimulatedRun

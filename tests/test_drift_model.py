@@ -7,9 +7,12 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.calibration import Calibration
-from estimators.drift_model import (
+from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Reference
+from estimators.core.sheets import SHEETS
+from estimators.core.survey import compute_surveys
+from estimators.drift.model import (
     N_STATES,
     STATE_NAMES,
     DriftModel,
@@ -18,9 +21,6 @@ from estimators.drift_model import (
     reference_vector,
     walk_sigma_per_sqrt_h,
 )
-from estimators.reference import Reference
-from estimators.sheets import SHEETS
-from estimators.survey import compute_surveys
 from pipeline.sim.tool import draw_tool
 from tests.drift_helpers import perturbed
 

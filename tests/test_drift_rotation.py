@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.calibration import Calibration
-from estimators.drift_model import N_STATES
-from estimators.model import FloatArray
-from estimators.rotation import CENTRE_FLOOR_NT, rotation_reading
-from estimators.samples import FLOW, POWER_GOOD, Samples
+from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.calibration import Calibration
+from estimators.core.samples import FLOW, POWER_GOOD, Samples
+from estimators.core.sensor_model import FloatArray
+from estimators.drift.model import N_STATES
+from estimators.drift.rotation_circle import CENTRE_FLOOR_NT, rotation_reading
 from pipeline.sim.tool import draw_tool
 from tests.drift_helpers import perturbed
 

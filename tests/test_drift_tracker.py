@@ -16,19 +16,19 @@ from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 from scipy.stats import chi2
 
-from estimators.drift_filter import (
+from estimators.core.reference import Reference
+from estimators.core.samples import OVERFLOW_BITS
+from estimators.core.sensor_model import FloatArray
+from estimators.drift.model import N_STATES, axis_noise, process_noise, reference_vector
+from estimators.drift.tracker import (
     STATE_NAMES,
     TRACKED_COLUMNS,
     DriftTracker,
     TrackerConfig,
     observed_mask,
 )
-from estimators.drift_model import N_STATES, axis_noise, process_noise, reference_vector
 from estimators.errors import ReferenceValueError
-from estimators.model import FloatArray
-from estimators.reference import Reference
-from estimators.samples import OVERFLOW_BITS
-from pipeline.benchcsv import SURVEY_COLUMNS
+from pipeline.files.bench_csv import SURVEY_COLUMNS
 from pipeline.sim.readings import station_readings
 from pipeline.sim.run import SimulatedRun, simulate_run
 from pipeline.sim.scenario import FaultSpec, ImpactSpec, InterferenceSpec

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, rts_smoother
 
-from estimators.drift_update import ensure_positive_definite, innovation, schmidt_joseph_update
-from estimators.model import FloatArray
-from estimators.smoothing import rts_smooth
+from estimators.core.sensor_model import FloatArray
+from estimators.drift.smoothing import rts_smooth
+from estimators.drift.update import ensure_positive_definite, innovation, schmidt_joseph_update
 
 ORACLE_RTOL = 1e-10
 

@@ -7,20 +7,20 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.diagnosis import STATION_CRITERIA, diagnose
-from estimators.fault_fit import CoefficientJumps, StationBlock, fit_hypothesis
-from estimators.faults import (
+from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.reference import Reference
+from estimators.core.sensor_model import ALL_SENSORS, triad_of
+from estimators.core.stations import StationReading, detect_stations
+from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose
+from estimators.doctor.fault_fit import CoefficientJumps, StationBlock, fit_hypothesis
+from estimators.doctor.faults import (
     Correction,
     FittableFault,
     corrected_calibration,
     corrected_vectors,
     vectors_without_axis,
 )
-from estimators.model import ALL_SENSORS, triad_of
-from estimators.reference import Reference
-from estimators.rotation_fit import conic_statistics
-from estimators.stations import StationReading, detect_stations
+from estimators.doctor.rotation_conic import conic_statistics
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.tool import draw_tool
 from tests.doctor_cases import short_scenario

@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from estimators.diagnosis import STATION_CRITERIA, diagnose
-from estimators.impacts import detect_impacts, impacts_from_readings
-from estimators.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
-from estimators.stations import StationReading, detect_stations
+from estimators.core.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
+from estimators.core.stations import StationReading, detect_stations
+from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose
+from estimators.doctor.impacts import detect_impacts, impacts_from_readings
 from pipeline.sim import FaultSpec, ImpactSpec, simulate_run
 from tests.doctor_cases import short_scenario
 

@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
-from estimators.errors import RecordingError
 from pipeline.sim import Scenario, simulate_run
 from tests.conftest import ROOT
 from transports.base import FrameBlock, Item, RawFrame
-from transports.can_encoder import encode_samples
-from transports.mcap_format import decode_can_block, encode_can_block
-from transports.mcap_recorder import McapRecorder
-from transports.mcap_source import McapTransport, recover
+from transports.can.encoder import encode_samples
+from transports.errors import RecordingError
+from transports.mcap.format import decode_can_block, encode_can_block
+from transports.mcap.recorder import McapRecorder
+from transports.mcap.source import McapTransport, recover
 
 
 @functools.cache
@@ -191,8 +191,8 @@ def test_not_an_mcap_file(tmp_path: Path) -> None:
 CHILD = """
 import sys, time
 from transports.base import RawFrame
-from transports.mcap_format import decode_can_block, encode_can_block
-from transports.mcap_recorder import McapRecorder
+from transports.mcap.format import decode_can_block, encode_can_block
+from transports.mcap.recorder import McapRecorder
 rec = McapRecorder(sys.argv[1], flush_interval_s=float(sys.argv[2]))
 i = 0
 while True:

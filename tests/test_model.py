@@ -7,13 +7,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from estimators.model import (
+from estimators.core.sensor_model import (
     DEFAULT_T_C,
     TriadCoefficients,
     coefficient_names,
     temperature_powers,
 )
-from estimators.sheets import SHEETS
+from estimators.core.sheets import SHEETS
 from pipeline.sim.tool import draw_triad
 
 ROUND_TRIP_RTOL = 1e-12

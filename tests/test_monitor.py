@@ -26,11 +26,11 @@ import pytest
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
-from estimators.calibration import Calibration
-from pipeline.calfile import save_calibration
+from estimators.core.calibration import Calibration
 from pipeline.cli import main
-from pipeline.runtime import rerun_blueprint as bp
-from pipeline.runtime.rerun_viewer import rerun_cli
+from pipeline.files.calibration_file import save_calibration
+from pipeline.runtime.sinks import rerun_blueprint as bp
+from pipeline.runtime.sinks.rerun_viewer import rerun_cli
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from tests.conftest import ROOT, run_cli

@@ -18,18 +18,18 @@ from pathlib import Path
 
 import pytest
 
-from estimators.drift_filter import TRACKED_COLUMNS
-from pipeline.calfile import save_calibration
+from estimators.drift.tracker import TRACKED_COLUMNS
 from pipeline.commands.monitor import monitor_stages
+from pipeline.files.calibration_file import save_calibration
 from pipeline.runtime import RunContext, Runtime, SurveyCsvSink
-from pipeline.runtime.tools import CalibrationBook, ToolChains
+from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
 from pipeline.sim.run import scenario_reference
 from tests.conftest import ROOT
 from tests.test_zenoh_mudpulse import router  # noqa: F401 - the fixture
 from tests.zenoh_fleet import RIG, ToolTelemetry, fleet_scenario, simulate_fleet, write_messages
 from transports.base import RawFrame
-from transports.memory import MemoryTransport
-from transports.zenohbus import frames_key, key_to_channel
+from transports.testing.memory import MemoryTransport
+from transports.zenoh.transport import frames_key, key_to_channel
 
 N_TOOLS = 10
 SPEED = 40.0

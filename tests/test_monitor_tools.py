@@ -21,14 +21,14 @@ import pytest
 from rerun.chunk import RrdReader
 
 from estimators.errors import CalibrationFileError
-from pipeline.calfile import save_calibration
 from pipeline.commands.monitor import monitor_stages
+from pipeline.files.calibration_file import save_calibration
 from pipeline.runtime import CollectSink, RunContext, Runtime, Stage, StreamBatch
-from pipeline.runtime import rerun_blueprint as bp
-from pipeline.runtime.rerun_sink import RerunSink, RerunTarget
-from pipeline.runtime.stages import StageFactory, insert_after
-from pipeline.runtime.status import MonitorTerminal
-from pipeline.runtime.tools import CalibrationBook, ToolChains
+from pipeline.runtime.sinks import rerun_blueprint as bp
+from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget
+from pipeline.runtime.sinks.status import MonitorTerminal
+from pipeline.runtime.stages.base import StageFactory, insert_after
+from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
 from pipeline.sim import Scenario, SimulatedRun, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.live import SimulatedSource, parse_sim_spec
@@ -240,11 +240,11 @@ def test_the_sim_scheme_opens_a_simulated_tool() -> None:
 
 def test_the_tool_body_quaternions_against_scipy() -> None:
     """The 3D tool's attitude ``Rz(azi) Ry(inc) Rz(tf)`` (conventions.md) as quaternions, against
-    scipy's conversion of the rotation matrices (estimators.attitude)."""
+    scipy's conversion of the rotation matrices (estimators.core.attitude)."""
     from scipy.spatial.transform import Rotation
 
-    from estimators.attitude import rotation_matrices
-    from pipeline.runtime.rerun_sink import attitude_quaternions
+    from estimators.core.attitude import rotation_matrices
+    from pipeline.runtime.sinks.rerun_log import attitude_quaternions
 
     rng = np.random.default_rng(6)
     inc, azi, tf = rng.uniform([0, 0, 0], [np.pi, 2 * np.pi, 2 * np.pi], (500, 3)).T

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from estimators.survey import compute_surveys
+from estimators.core.survey import compute_surveys
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.mudpulse import MudpulseRun, SentFrameTruth, simulate_mudpulse
 from pipeline.sim.run import SimulatedRun

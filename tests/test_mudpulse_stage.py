@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from transports.base import RawFrame
 from transports.decode import decoder_for, decoder_key
 from transports.mudpulse import MudpulseDecoder
+from transports.mudpulse.frame_decoder import MudpulseStage
 from transports.mudpulse.frames import encode_frame, frame_json
-from transports.mudpulse.stage import MudpulseStage
 from transports.mudpulse.timing import decode_pulse_times, pulse_train
 
 SURVEY_VALUES = {

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from estimators.bench_fit import fit_triad
+from estimators.bench.fit import fit_triad
+from estimators.bench.newton import damped_newton, relative_change
+from estimators.bench.stand import AccelStand
 from estimators.errors import NotConvergedError
-from estimators.newton import damped_newton, relative_change
-from estimators.stand_data import AccelStand
 from pipeline.sim import Scenario, draw_tool, simulate_stand, stand_grid
 from pipeline.sim.run import scenario_reference
 

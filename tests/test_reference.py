@@ -6,7 +6,7 @@ import datetime as dt
 
 import pytest
 
-from estimators.reference import Reference, Tolerances, normal_gravity_g, qc_flags, qc_text
+from estimators.core.reference import Reference, Tolerances, normal_gravity_g, qc_flags, qc_text
 from pipeline.geomag import reference_for_site
 from tests.conftest import run_cli
 

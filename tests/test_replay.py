@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
-from estimators.survey import compute_surveys
+from estimators.core.survey import compute_surveys
 from pipeline.cli import main
 from pipeline.sim import ImpactSpec, Scenario, simulate_run
 from pipeline.sim.outputs import write_outputs
 from pipeline.sim.run import SimulatedRun
 from tests.conftest import ROOT, run_cli
-from transports.can_encoder import quantised
-from transports.dbc import mwd_database
+from transports.can.dbc import mwd_database
+from transports.can.encoder import quantised
 
 SITE = ("--site", "31.32,48.68", "--date", "2026-12-01")
 RECORDINGS = ROOT / "recordings"

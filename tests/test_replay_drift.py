@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from estimators.survey import wrap_deg
+from estimators.core.survey import wrap_deg
 from pipeline.sim import ImpactSpec, Scenario, simulate_run
 from pipeline.sim.outputs import write_outputs
 from tests.conftest import run_cli

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.reference import Reference
-from estimators.rolltest import circular_spread_deg, roll_test
+from estimators.bench.rolltest import circular_spread_deg, roll_test
+from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.reference import Reference
 
 REF = Reference(1.0, 46639.0, 49.0, 4.0)
 ROLLS = np.radians(np.arange(12) * 30.0)

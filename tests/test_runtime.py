@@ -13,9 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.errors import TransportError
-from estimators.stations import StationReading
-from estimators.survey import compute_surveys
+from estimators.core.stations import StationReading
+from estimators.core.survey import compute_surveys
 from pipeline.runtime import (
     CollectSink,
     McapSink,
@@ -33,8 +32,9 @@ from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.run import SimulatedRun
 from transports.base import FrameBlock, Item, RawFrame, Transport
 from transports.decode import Decoded, register_decoder
-from transports.mcap_source import McapTransport
-from transports.memory import MemoryTransport
+from transports.errors import TransportError
+from transports.mcap.source import McapTransport
+from transports.testing.memory import MemoryTransport
 
 
 @functools.cache

@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from estimators.survey import total
+from estimators.core.survey import total
 from pipeline.sim.readings import drilling_samples, station_readings
 from pipeline.sim.run import simulate_run
 from pipeline.sim.scenario import ImpactSpec, Scenario

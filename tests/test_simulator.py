@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from estimators.calibration import Calibration
-from estimators.model import TriadCoefficients
-from estimators.samples import FLOW, OVERFLOW_BITS
-from estimators.sheets import SHEETS
-from estimators.survey import compute_surveys, wrap_deg
+from estimators.core.calibration import Calibration
+from estimators.core.samples import FLOW, OVERFLOW_BITS
+from estimators.core.sensor_model import TriadCoefficients
+from estimators.core.sheets import SHEETS
+from estimators.core.survey import compute_surveys, wrap_deg
 from pipeline.sim import (
     FaultSpec,
     ImpactSpec,

@@ -11,14 +11,14 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.calfile import save_calibration
+from pipeline.files.calibration_file import save_calibration
 from pipeline.runtime import RunContext, Runtime, SurveyCsvSink
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.run import scenario_reference
 from tests.conftest import ROOT
-from transports.memory import MemoryTransport
-from transports.null_modem import null_modem
+from transports.testing.memory import MemoryTransport
+from transports.testing.null_modem import null_modem
 
 SC = Scenario(n_stations=3, station_s=30.0, drill_s=30.0)
 SIM_ARGS = ("--stations", "3", "--station-s", "30", "--drill-s", "30")

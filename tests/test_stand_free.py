@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.attitude import tool_vectors
-from estimators.model import FloatArray
-from estimators.reference import STANDARD_GRAVITY_MS2
-from estimators.stand_free import stand_free_fit
-from estimators.static_intervals import moving_variance_norm, static_intervals
+from estimators.bench.stand_free import stand_free_fit
+from estimators.bench.static_intervals import moving_variance_norm, static_intervals
+from estimators.core.attitude import tool_vectors
+from estimators.core.reference import STANDARD_GRAVITY_MS2
+from estimators.core.sensor_model import FloatArray
 from pipeline.sim.tool import draw_tool
 
 # ../shared/data/README.md

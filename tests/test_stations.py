@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from estimators.samples import FLOW, OVERFLOW_BITS, Samples
-from estimators.stations import StationCriteria, StationDetector, detect_stations
+from estimators.core.samples import FLOW, OVERFLOW_BITS, Samples
+from estimators.core.stations import StationCriteria, StationDetector, detect_stations
 from pipeline.sim import ImpactSpec, Scenario, simulate_run
 from pipeline.sim.run import SimulatedRun
 

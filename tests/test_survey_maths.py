@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.survey import (
+from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.survey import (
     azimuth_rad,
     compute_surveys,
     dip_rad,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from estimators.errors import TransportError
 from transports.base import RawFrame, open_transport
-from transports.memory import MemoryTransport
+from transports.errors import TransportError
+from transports.testing.memory import MemoryTransport
 
 
 def test_memory_transport_yields_frames_in_order_then_ends() -> None:

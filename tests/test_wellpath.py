@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.wellpath import minimum_curvature
+from estimators.core.wellpath import minimum_curvature
 
 TD_TOL_M = 0.01
 WELLENG_TOL_M = 1e-6

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.stations import StationReading
-from estimators.survey import compute_surveys
+from estimators.core.stations import StationReading
+from estimators.core.survey import compute_surveys
 from pipeline.cli import main
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.mudpulse import simulate_mudpulse
@@ -30,11 +30,11 @@ from pipeline.sim.run import SimulatedRun
 from tests.conftest import ROOT, run_cli
 from transports.base import RawFrame, Transport, open_transport
 from transports.decode import decoder_for
-from transports.memory import MemoryTransport
 from transports.mudpulse import MudpulseStage, decode_pressure
 from transports.mudpulse.frames import frame_json
 from transports.mudpulse.waveform import synthesize_pressure
-from transports.zenohbus import ZenohTransport, key_to_channel, open_session
+from transports.testing.memory import MemoryTransport
+from transports.zenoh.transport import ZenohTransport, key_to_channel, open_session
 
 STREAM = "rig7/4242"
 

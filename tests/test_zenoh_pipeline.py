@@ -21,17 +21,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.reference import Reference
-from pipeline.calfile import load_calibration
+from estimators.core.reference import Reference
+from pipeline.files.calibration_file import load_calibration
 from pipeline.runtime import RunContext, Runtime, SurveyCsvSink
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.outputs import write_outputs
 from tests.conftest import ROOT, run_cli
 from tests.test_zenoh_mudpulse import _free_port
 from transports.base import RawFrame
-from transports.memory import MemoryTransport
 from transports.mudpulse import decode_pressure
 from transports.mudpulse.frames import frame_json
+from transports.testing.memory import MemoryTransport
 
 SITE = ("--site", "31.32,48.68", "--date", "2026-12-01")
 VALUE_COLUMNS = (

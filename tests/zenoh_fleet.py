@@ -27,7 +27,7 @@ from pipeline.sim import Scenario, SimulatedRun, simulate_run
 from pipeline.sim.mudpulse import simulate_mudpulse
 from transports.mudpulse import decode_pressure
 from transports.mudpulse.frames import frame_json
-from transports.zenohbus import ZenohTransport, frames_key, pressure_block, pressure_key
+from transports.zenoh.transport import ZenohTransport, frames_key, pressure_block, pressure_key
 
 RIG = "rig1"
 BLOCK_S = 1.0

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from transports.zenohbus import open_session
+from transports.zenoh.transport import open_session
 
 
 def main(endpoint: str) -> int:

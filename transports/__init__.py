@@ -7,14 +7,14 @@ Importing the package registers every transport (by scheme and file suffix) and 
 import importlib
 
 _PLUGINS = (
-    "transports.memory",
+    "transports.testing.memory",
     "transports.unparsed",
-    "transports.can_decoder",
-    "transports.can_logs",
-    "transports.can_bus",
-    "transports.mcap_source",
+    "transports.can.decoder",
+    "transports.can.logs",
+    "transports.can.bus",
+    "transports.mcap.source",
     "transports.mudpulse",
-    "transports.zenohbus",
+    "transports.zenoh.transport",
 )
 
 for _name in _PLUGINS:

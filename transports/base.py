@@ -21,7 +21,7 @@ from typing import ClassVar, Self
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators.errors import TransportError
+from transports.errors import TransportError
 
 # CAN identifier flags in ``RawFrame.can_id`` / ``FrameBlock.can_id``, as Linux SocketCAN puts
 # them in ``can_id``: a frame that is not a standard data frame can never match an 11-bit id.

@@ -11,8 +11,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from estimators.samples import Samples
-from estimators.stations import StationReading
+from estimators.core.samples import Samples
+from estimators.core.stations import StationReading
 from transports.base import RawFrame
 
 

@@ -4,7 +4,7 @@ The accelerometers are fitted first (E_g and E_T, eqs 16-20, plus the stand's ro
 where the file has ``toolface_deg``); the magnetometers then use the calibrated G for their dip
 and azimuth residuals. Each fit looks for gross errors (a misread tilt) by its residuals and
 reports them; ``--drop-outliers`` leaves them out. With ``--no-stand`` the input is a raw time
-series (:mod:`pipeline.rawseries`) and the fit is the magnitude-only stand-free check.
+series (:mod:`pipeline.files.raw_series`) and the fit is the magnitude-only stand-free check.
 """
 
 from __future__ import annotations
@@ -20,26 +20,26 @@ from typing import Any
 
 import numpy as np
 
-from estimators.bench_fit import TriadFit, fit_triad
-from estimators.calibration import Calibration
+from estimators.bench.fit import TriadFit, fit_triad
+from estimators.bench.outliers import Outlier, find_outliers
+from estimators.bench.stand import AccelStand, MagStand, Noise, Stand
+from estimators.bench.stand_free import stand_free_fit
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Reference
+from estimators.core.sensor_model import DEFAULT_T_C, FloatArray, TriadCoefficients, TriadKind
+from estimators.core.sheets import FLUXGATE, JA5M36, SHEETS
 from estimators.errors import (
     InputError,
     InsufficientDataError,
     NotConvergedError,
     ReferenceValueError,
 )
-from estimators.model import DEFAULT_T_C, FloatArray, TriadCoefficients, TriadKind
-from estimators.outliers import Outlier, find_outliers
-from estimators.reference import Reference
-from estimators.sheets import FLUXGATE, JA5M36, SHEETS
-from estimators.stand_data import AccelStand, MagStand, Noise, Stand
-from estimators.stand_free import stand_free_fit
-from pipeline.benchcsv import ACCEL_COLUMNS, MAG_COLUMNS, BenchTable, read_bench_csv
-from pipeline.calfile import load_calibration, save_calibration
-from pipeline.fitstats import fit_mapping, outlier_text, summary_lines
+from pipeline.cliargs import add_reference_args, reference_from_args
+from pipeline.files.bench_csv import ACCEL_COLUMNS, MAG_COLUMNS, BenchTable, read_bench_csv
+from pipeline.files.calibration_file import load_calibration, save_calibration
+from pipeline.files.raw_series import read_raw_series
 from pipeline.messages import info, warn
-from pipeline.rawseries import read_raw_series
-from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.reports.fit_stats import fit_mapping, outlier_text, summary_lines
 
 BAD_INPUT = 2
 NOT_FITTED = 1
@@ -345,7 +345,7 @@ def _plots(
     ref: Reference,
 ) -> None:
     # matplotlib takes longer to import than a fit takes to run: only when figures are asked for
-    from pipeline.calplots import plot_accel, plot_mag  # noqa: PLC0415
+    from pipeline.reports.calibration_plots import plot_accel, plot_mag  # noqa: PLC0415
 
     T_C = args.tc
     written: list[Path] = []

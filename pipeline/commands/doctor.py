@@ -1,10 +1,10 @@
 """`pipeline doctor`: which sensor did the shock break, and can we keep surveying? (cli.md)
 
 Exit codes: 0 healthy, 1 degraded (survey on with the degraded solution), 2 failed (pull the
-tool), 3 bad input. The recording (MCAP, a CAN log, samples.npz: :mod:`pipeline.recording`)
+tool), 3 bad input. The recording (MCAP, a CAN log, samples.npz: :mod:`pipeline.runtime.recording`)
 goes through the runtime as a replay does: the runtime's station detection and, with a field
 reference, its drift tracker, whose state across each impact joins the evidence
-(:mod:`estimators.drift_evidence`) and whose calibration before the failure the degraded
+(:mod:`estimators.doctor.drift_evidence`) and whose calibration before the failure the degraded
 survey starts from.
 """
 
@@ -17,23 +17,24 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from estimators.calibration import Calibration
-from estimators.diagnosis import STATION_CRITERIA, Diagnosis, DoctorConfig, diagnose
-from estimators.drift_evidence import DriftInputs, drift_inputs
-from estimators.errors import InputError, InsufficientDataError, RecordingError
-from estimators.impacts import Impact, detect_impacts, impacts_from_readings
-from estimators.reference import Reference
-from estimators.verdicts import rails
-from pipeline.calfile import load_calibration, save_calibration
-from pipeline.doctor_report import render
-from pipeline.messages import info, warn
-from pipeline.recording import Recording, StreamRecording, load_recording
-from pipeline.refargs import (
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Reference
+from estimators.doctor.diagnosis import STATION_CRITERIA, Diagnosis, DoctorConfig, diagnose
+from estimators.doctor.drift_evidence import DriftInputs, drift_inputs
+from estimators.doctor.impacts import Impact, detect_impacts, impacts_from_readings
+from estimators.doctor.sensor_judgement import rails
+from estimators.errors import InputError, InsufficientDataError
+from pipeline.cliargs import (
     add_reference_args,
     add_tolerance_args,
     reference_from_args,
     tolerances_from_args,
 )
+from pipeline.files.calibration_file import load_calibration, save_calibration
+from pipeline.messages import info, warn
+from pipeline.reports.doctor_text import render
+from pipeline.runtime.recording import Recording, StreamRecording, load_recording
+from transports.errors import RecordingError
 
 BAD_INPUT = 3
 EXIT = {"healthy": 0, "degraded": 1, "failed": 2}
@@ -138,7 +139,7 @@ def check_serial(stream: StreamRecording, cal: Calibration, cal_path: Path, wher
 
 
 def find_impacts(stream: StreamRecording, cal: Calibration, config: DoctorConfig) -> list[Impact]:
-    """What :func:`estimators.diagnosis.diagnose` would find itself (found first here, so the
+    """What :func:`estimators.doctor.diagnosis.diagnose` would find itself (found first here, so the
     drift evidence can be measured across them)."""
     if stream.samples is not None and len(stream.samples):
         return detect_impacts(stream.samples, rails(cal)[0][:3], config.impact)
@@ -227,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(render(d, label, stream.serial, args.verbose))
     if args.plot is not None:
         # matplotlib costs a second to import: only when plots are asked for
-        from pipeline.doctor_plots import write_plots  # noqa: PLC0415
+        from pipeline.reports.doctor_plots import write_plots  # noqa: PLC0415
 
         written = write_plots(d, args.plot, config.tolerances)
         info(COMMAND, "wrote " + ", ".join(str(w) for w in written))

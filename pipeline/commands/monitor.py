@@ -21,10 +21,7 @@ from types import FrameType
 from typing import IO, Any
 
 from estimators.errors import InputError
-from pipeline.calfile import save_calibration
-from pipeline.commands.simulate import scenario_from_args
-from pipeline.messages import info, warn
-from pipeline.refargs import (
+from pipeline.cliargs import (
     add_reference_args,
     add_station_args,
     add_tolerance_args,
@@ -32,20 +29,22 @@ from pipeline.refargs import (
     station_criteria_from_args,
     tolerances_from_args,
 )
+from pipeline.files.calibration_file import save_calibration
+from pipeline.messages import info, warn
+from pipeline.reports.run_problems import count_text
 from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink
-from pipeline.runtime.doctor_stage import with_alerts
-from pipeline.runtime.drift_stage import tracking_stages
-from pipeline.runtime.latency import LatencyProbe
-from pipeline.runtime.live_attitude import LiveAttitude
-from pipeline.runtime.model import RunSummary
-from pipeline.runtime.report import count_text
-from pipeline.runtime.rerun_sink import RerunSink, RerunTarget, slug
-from pipeline.runtime.rerun_viewer import ViewerServer, spawn_viewer
-from pipeline.runtime.sinks import RawTap, Sink
-from pipeline.runtime.stages import StageFactory, insert_after
-from pipeline.runtime.status import MonitorTerminal
-from pipeline.runtime.tools import CalibrationBook, ToolChains
+from pipeline.runtime.records import RunSummary
+from pipeline.runtime.sinks.base import RawTap, Sink
+from pipeline.runtime.sinks.latency import LatencyProbe
+from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, slug
+from pipeline.runtime.sinks.rerun_viewer import ViewerServer, spawn_viewer
+from pipeline.runtime.sinks.status import MonitorTerminal
+from pipeline.runtime.stages.base import StageFactory, insert_after
+from pipeline.runtime.stages.chains import tracking_stages, with_alerts
+from pipeline.runtime.stages.live_attitude import LiveAttitude
+from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
 from pipeline.sim import Scenario, simulate_run
+from pipeline.sim.args import scenario_from_args
 from pipeline.sim.live import SimulatedSource
 from transports.base import Transport, open_transport
 
@@ -61,7 +60,7 @@ def monitor_stages(track: bool) -> list[StageFactory]:
 
     The one place the monitor's processing is listed. The alerts go right after station
     detection, so a sensor judged failed holds the drift tracker before it learns from the
-    station (:mod:`pipeline.runtime.doctor_stage`); any stage that raises ``Event`` s of kind
+    station (:mod:`pipeline.runtime.stages.alerts`); any stage that raises ``Event`` s of kind
     ``"alert"`` is shown by the rerun sink and the terminal, in the log and as markers.
     """
     return insert_after(with_alerts(tracking_stages(track)), "qc", LiveAttitude)

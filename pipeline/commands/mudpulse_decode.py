@@ -23,11 +23,11 @@ from pipeline.messages import info
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.mudpulse import simulate_mudpulse
 from transports.base import RawFrame
-from transports.mudpulse.decoder import MudpulseDecoder
 from transports.mudpulse.frames import frame_json
 from transports.mudpulse.pressurefile import PressureRecord, load_pressure, load_pulse_times
+from transports.mudpulse.surface_decoder import MudpulseDecoder
 from transports.mudpulse.timing import decode_pulse_times
-from transports.zenohbus import PRESSURE_CHANNEL, ZenohTransport, pressure_block
+from transports.zenoh.transport import PRESSURE_CHANNEL, ZenohTransport, pressure_block
 
 BAD_INPUT = 2
 

@@ -12,18 +12,24 @@ from typing import Any
 
 import numpy as np
 
-from estimators.errors import CsvFormatError
-from estimators.reference import Reference
-from estimators.rolltest import Criterion, RollLimits, RollTest, roll_test
-from pipeline.benchcsv import ACCEL_COLUMNS, MAG_COLUMNS, BenchTable, format_cell, read_bench_csv
-from pipeline.calfile import load_calibration
-from pipeline.messages import warn
-from pipeline.refargs import (
+from estimators.bench.rolltest import Criterion, RollLimits, RollTest, roll_test
+from estimators.core.reference import Reference
+from pipeline.cliargs import (
     add_reference_args,
     add_tolerance_args,
     reference_from_args,
     tolerances_from_args,
 )
+from pipeline.errors import CsvFormatError
+from pipeline.files.bench_csv import (
+    ACCEL_COLUMNS,
+    MAG_COLUMNS,
+    BenchTable,
+    format_cell,
+    read_bench_csv,
+)
+from pipeline.files.calibration_file import load_calibration
+from pipeline.messages import warn
 
 BAD_INPUT = 2
 FAIL = 1

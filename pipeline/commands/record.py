@@ -9,15 +9,17 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from estimators.reference import Tolerances
-from estimators.stations import StationCriteria
-from pipeline.calfile import load_calibration
+from estimators.core.reference import Tolerances
+from estimators.core.stations import StationCriteria
+from pipeline.cliargs import add_reference_args, reference_from_args
+from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import info, warn
-from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.reports.run_problems import count_text
 from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink, TerminalSink
-from pipeline.runtime.report import count_text
-from pipeline.runtime.sinks import Sink
-from pipeline.runtime.stages import StageFactory, StationDetection, default_stages
+from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.stages.base import StageFactory
+from pipeline.runtime.stages.chains import default_stages
+from pipeline.runtime.stages.stations import StationDetection
 from transports.base import open_transport
 
 BAD_INPUT = 2

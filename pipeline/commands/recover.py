@@ -6,9 +6,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from estimators.errors import RecordingError
 from pipeline.messages import info, warn
-from transports.mcap_source import recover, status_text
+from transports.errors import RecordingError
+from transports.mcap.source import recover, status_text
 
 BAD_INPUT = 2
 COMMAND = "recover"

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from pipeline.refargs import add_reference_args, reference_from_args
+from pipeline.cliargs import add_reference_args, reference_from_args
 
 BAD_INPUT = 2
 

@@ -2,7 +2,7 @@
 the same processing as a live run: stations, the doctor's impact alerts, bench surveys, drift
 tracking, QC, optionally re-recorded.
 
-The doctor's alerts (:mod:`pipeline.runtime.doctor_stage`) are on by default: a replay is the
+The doctor's alerts (:mod:`pipeline.runtime.stages.alerts`) are on by default: a replay is the
 processing of a live run, and the monitor raises them live; a replay that stayed silent about a
 jar impact, and let the drift tracker learn from a sensor it had broken, would not be that.
 ``--no-alerts`` leaves them out (and the drift tracker then learns through a failed sensor).
@@ -15,10 +15,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from estimators.errors import InputError, RecordingError, TransportError
-from pipeline.calfile import load_calibration
-from pipeline.messages import info, warn
-from pipeline.refargs import (
+from estimators.errors import InputError
+from pipeline.cliargs import (
     add_reference_args,
     add_station_args,
     add_tolerance_args,
@@ -26,23 +24,21 @@ from pipeline.refargs import (
     station_criteria_from_args,
     tolerances_from_args,
 )
+from pipeline.files.calibration_file import load_calibration
+from pipeline.messages import info, warn
+from pipeline.reports.run_problems import bad_input, count_text, examples
 from pipeline.runtime import (
-    McapSink,
     RunContext,
-    RunSummary,
-    Runtime,
-    SurveyCsvSink,
-    TerminalSink,
 )
-from pipeline.runtime.doctor_stage import with_alerts
-from pipeline.runtime.drift_stage import tracking_stages
-from pipeline.runtime.live_attitude import LiveAttitude
-from pipeline.runtime.report import bad_input, count_text, examples
-from pipeline.runtime.rerun_sink import RerunSink, RerunTarget, slug
-from pipeline.runtime.sinks import Sink
-from pipeline.runtime.stages import StageFactory, insert_after
-from transports.base import Transport, open_transport
-from transports.can_logs import TEXT_FORMATS, CanLogTransport
+from pipeline.runtime.replay import replay
+from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, slug
+from pipeline.runtime.stages.base import insert_after
+from pipeline.runtime.stages.chains import tracking_stages, with_alerts
+from pipeline.runtime.stages.live_attitude import LiveAttitude
+from transports.base import open_transport
+from transports.can.logs import TEXT_FORMATS, CanLogTransport
+from transports.errors import RecordingError, TransportError
 
 BAD_INPUT = 2
 COMMAND = "replay"
@@ -184,37 +180,6 @@ def run(args: argparse.Namespace) -> int:
     if rerun_sink is not None:
         info(COMMAND, "rerun: " + ", ".join(str(p) for p in rerun_sink.files.values()))
     return report(args, summary, source)
-
-
-def replay(
-    source: Transport,
-    ctx: RunContext,
-    *,
-    record: Path | None = None,
-    surveys: str | Path | None = None,
-    terminal: bool = False,
-    stages: list[StageFactory] | None = None,
-    sinks: list[Sink] | None = None,
-) -> RunSummary:
-    """A recording through the runtime (what the command does, for scripts and benchmarks).
-
-    ``record``: MCAP re-recording (raw first, derived beside); ``surveys``: CSV path or '-';
-    ``stages``: the chain (default: stations, survey, qc); ``sinks``: more sinks.
-    """
-    out: list[Sink] = []
-    taps = []
-    if record is not None:
-        mcap = McapSink(record, flush_interval_s=None)  # a replay's file: the same bytes each time
-        out.append(mcap)
-        taps.append(mcap)
-    if surveys:
-        out.append(SurveyCsvSink(surveys))
-    out += sinks or []
-    if terminal:
-        out.append(TerminalSink(prefix=f"pipeline {COMMAND}"))
-    runtime = Runtime(ctx, stages=stages, sinks=out, taps=taps)
-    with source:
-        return runtime.run(source)
 
 
 def report(args: argparse.Namespace, summary: Any, source: Any) -> int:

@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 from estimators.errors import InputError
-from pipeline.benchcsv import write_columns
-from pipeline.calfile import save_calibration
+from pipeline.files.bench_csv import write_columns
+from pipeline.files.calibration_file import save_calibration
 from pipeline.messages import info
-from pipeline.sim import FAULT_KINDS, FaultSpec, ImpactSpec, Scenario, simulate_run, simulate_stand
+from pipeline.sim import FAULT_KINDS, Scenario, simulate_run, simulate_stand
+from pipeline.sim.args import floats, scenario_from_args
 from pipeline.sim.can_outputs import send_run
 from pipeline.sim.outputs import DEFAULT_OUTPUTS, WRITERS, write_outputs
 from pipeline.sim.run import scenario_reference
-from pipeline.sim.scenario import FaultKind
 from pipeline.sim.stand import random_attitudes, stand_grid
 from pipeline.sim.tool import draw_tool
 
@@ -111,40 +111,6 @@ def register(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
-def _floats(text: str, flag: str) -> list[float]:
-    try:
-        return [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise InputError(f"{flag} {text!r} is not a comma-separated list of numbers") from None
-
-
-def parse_fault(text: str) -> FaultSpec:
-    parts = text.split(":")
-    if len(parts) not in (2, 3):
-        raise InputError(f"--fault {text!r} is not SENSOR:KIND[:SIZE]")
-    size = 0.0
-    if len(parts) == 3:
-        try:
-            size = float(parts[2])
-        except ValueError:
-            raise InputError(f"--fault size {parts[2]!r} is not a number") from None
-    return FaultSpec(parts[0].upper(), cast(FaultKind, parts[1]), size)
-
-
-def scenario_from_args(args: argparse.Namespace) -> Scenario:
-    """The scenario of the simulated tool's flags (``simulate`` and ``monitor`` share them)."""
-    sc = Scenario(
-        seed=args.seed,
-        serial=args.serial,
-        n_stations=args.stations,
-        station_s=args.station_s,
-        drill_s=args.drill_s,
-        impacts=tuple(ImpactSpec(k, peak_g=args.impact_peak) for k in args.impact_after),
-        fault=parse_fault(args.fault) if args.fault else None,
-    )
-    return sc.without_drift() if args.no_drift else sc
-
-
 def run(args: argparse.Namespace) -> int:
     if args.kind == "stand":
         return _stand(args)
@@ -183,15 +149,15 @@ def _stand(args: argparse.Namespace) -> int:
     tool = draw_tool(args.seed, args.serial).with_offsets(parse_offsets(args.offset))
     ref = scenario_reference(Scenario(seed=args.seed))
     if args.random is not None:
-        lo_hi = _floats(args.temp_range, "--temp-range")
+        lo_hi = floats(args.temp_range, "--temp-range")
         if len(lo_hi) != 2 or args.random < 1:
             raise InputError("--random N needs N >= 1 and --temp-range LO,HI")
         tilt, roll, azi, temp = random_attitudes(args.random, args.seed, (lo_hi[0], lo_hi[1]))
     else:
         tilt, roll, azi, temp = stand_grid(
-            _floats(args.tilts, "--tilts"),
+            floats(args.tilts, "--tilts"),
             args.rolls,
-            _floats(args.temps, "--temps"),
+            floats(args.temps, "--temps"),
             args.heading,
         )
     noise_seed = args.seed if args.noise_seed is None else args.noise_seed

@@ -9,24 +9,24 @@ from typing import Any
 
 import numpy as np
 
-from estimators.errors import CsvFormatError
-from estimators.reference import qc_flags, qc_text
-from estimators.survey import compute_surveys, true_azimuth_deg
-from pipeline.benchcsv import (
+from estimators.core.reference import qc_flags, qc_text
+from estimators.core.survey import compute_surveys, true_azimuth_deg
+from pipeline.cliargs import (
+    add_reference_args,
+    add_tolerance_args,
+    reference_from_args,
+    tolerances_from_args,
+)
+from pipeline.errors import CsvFormatError
+from pipeline.files.bench_csv import (
     ACCEL_COLUMNS,
     MAG_COLUMNS,
     SURVEY_COLUMNS,
     read_bench_csv,
     write_rows,
 )
-from pipeline.calfile import load_calibration
+from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import info, warn
-from pipeline.refargs import (
-    add_reference_args,
-    add_tolerance_args,
-    reference_from_args,
-    tolerances_from_args,
-)
 
 BAD_INPUT = 2
 EXTRA_COLUMNS = ("md_m", "azi_true_deg", "mtf_deg", "note")

@@ -19,10 +19,11 @@ import threading
 import time
 from collections.abc import Iterable, Sequence
 
-from estimators.samples import Samples
-from pipeline.runtime.model import RunContext, RunSummary, StreamBatch, StreamState
-from pipeline.runtime.sinks import RawTap, Sink
-from pipeline.runtime.stages import Stage, StageFactory, default_stages
+from estimators.core.samples import Samples
+from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, StreamState
+from pipeline.runtime.sinks.base import RawTap, Sink
+from pipeline.runtime.stages.base import Stage, StageFactory
+from pipeline.runtime.stages.chains import default_stages
 from transports.base import FrameBlock, Item, RawFrame, Transport, item_time
 from transports.decode import Decoded, Decoder, decoder_for, decoder_key
 from transports.unparsed import CHANNEL as UNPARSED

@@ -1,6 +1,6 @@
 """The simulated tool on its CAN bus: log files, an MCAP recording, a live sender.
 
-The run's samples become the frames the tool's firmware sends (transports.can_encoder),
+The run's samples become the frames the tool's firmware sends (transports.can.encoder),
 stamped from midnight UTC of the scenario's date as a logger at the rig would stamp them.
 Writers (``pipeline simulate --outputs``): ``can-log`` (candump ``run.log``), ``can-asc``,
 ``can-blf``, ``can-trc``, ``can-csv`` (python-can's formats), ``mcap`` (``run.mcap``: the raw
@@ -19,9 +19,9 @@ from estimators.errors import InputError
 from pipeline.sim.outputs import register
 from pipeline.sim.run import SimulatedRun
 from transports.base import FrameBlock, open_transport
-from transports.can_encoder import encode_samples
-from transports.can_logs import write_log
-from transports.mcap_recorder import McapRecorder
+from transports.can.encoder import encode_samples
+from transports.can.logs import write_log
+from transports.mcap.recorder import McapRecorder
 
 STREAM = "can0"
 FW_VERSION = 1

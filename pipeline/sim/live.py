@@ -19,11 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from estimators.errors import InputError, TransportError
+from estimators.errors import InputError
 from pipeline.sim.can_outputs import STREAM, run_frames
 from pipeline.sim.run import SimulatedRun, simulate_run
 from pipeline.sim.scenario import ImpactSpec, Scenario
 from transports.base import FrameBlock, Item, RawFrame, Transport, register
+from transports.errors import TransportError
 
 
 class SimulatedSource(Transport):

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from estimators.model import FloatArray
-from estimators.samples import OVERFLOW_BITS
-from estimators.survey import gravity_toolface_rad, inclination_rad, magnetic_toolface_rad
+from estimators.core.samples import OVERFLOW_BITS
+from estimators.core.sensor_model import FloatArray
+from estimators.core.survey import gravity_toolface_rad, inclination_rad, magnetic_toolface_rad
 from pipeline.sim.run import SimulatedRun
 from transports.mudpulse.frames import (
     SURVEY_STATUS_OVERFLOW,

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators.calibration import Calibration
-from estimators.model import FloatArray
-from pipeline.benchcsv import write_columns
-from pipeline.calfile import save_calibration
+from estimators.core.calibration import Calibration
+from estimators.core.sensor_model import FloatArray
+from pipeline.files.bench_csv import write_columns
+from pipeline.files.calibration_file import save_calibration
 from pipeline.sim import mudpulse
 from pipeline.sim.run import SimulatedRun
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.samples import Samples
-from estimators.stations import StationReading
+from estimators.core.samples import Samples
+from estimators.core.stations import StationReading
 from pipeline.sim.run import SimulatedRun
 
 

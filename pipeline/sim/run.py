@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.errors import InputError
-from estimators.model import (
+from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.reference import Reference
+from estimators.core.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
+from estimators.core.sensor_model import (
     ALL_SENSORS,
     SENSORS,
     SIGN,
@@ -28,9 +29,8 @@ from estimators.model import (
     coefficient_names,
     vector_to_axes,
 )
-from estimators.reference import Reference
-from estimators.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
-from estimators.sheets import SHEETS
+from estimators.core.sheets import SHEETS
+from estimators.errors import InputError
 from pipeline.geomag import reference_for_site
 from pipeline.sim.scenario import Scenario
 from pipeline.sim.tool import SimulatedTool, draw_tool

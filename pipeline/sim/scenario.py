@@ -7,8 +7,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args
 
+from estimators.core.sensor_model import ALL_SENSORS
 from estimators.errors import InputError
-from estimators.model import ALL_SENSORS
 
 FaultKind = Literal["bias_jump", "scale_change", "stuck", "dead", "noisy"]
 FAULT_KINDS: tuple[str, ...] = get_args(FaultKind)

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from estimators.attitude import earth_field_ned, tool_vectors
-from estimators.model import FloatArray
-from estimators.reference import Reference
+from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.reference import Reference
+from estimators.core.sensor_model import FloatArray
 from pipeline.sim.tool import SimulatedTool
 
 

@@ -7,10 +7,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from estimators.calibration import Calibration
+from estimators.core.calibration import Calibration
+from estimators.core.sensor_model import (
+    DEFAULT_T_C,
+    TriadCoefficients,
+    TriadKind,
+    coefficient_names,
+)
+from estimators.core.sheets import SHEETS, SensorSheet
 from estimators.errors import InputError
-from estimators.model import DEFAULT_T_C, TriadCoefficients, TriadKind, coefficient_names
-from estimators.sheets import SHEETS, SensorSheet
 
 # Higher temperature powers are scaled so that each contributes at most what the linear
 # term does at this temperature offset: a cubic that stays within the sheet over the range.

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.model import FloatArray
-from estimators.wellpath import minimum_curvature
+from estimators.core.sensor_model import FloatArray
+from estimators.core.wellpath import minimum_curvature
 from pipeline.sim.scenario import Scenario
 
 

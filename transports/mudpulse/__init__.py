@@ -10,10 +10,10 @@ Encode: ``encode_frame`` -> ``pulse_train`` -> ``synthesize_pressure``.
 Decode: ``MudpulseDecoder.push`` / ``decode_pressure`` (pressure) or ``decode_pulse_times``.
 """
 
-from transports.mudpulse.decoder import MudpulseDecoder, decode_pressure
 from transports.mudpulse.detect import DetectorConfig, PulseDetector, detect_pulses
+from transports.mudpulse.frame_decoder import MudpulseStage
 from transports.mudpulse.frames import FRAME_TYPES, encode_frame, parse_frame
-from transports.mudpulse.stage import MudpulseStage
+from transports.mudpulse.surface_decoder import MudpulseDecoder, decode_pressure
 from transports.mudpulse.timing import FrameAssembler, decode_pulse_times, pulse_train
 from transports.mudpulse.waveform import PressureSpec, PumpingPeriod, synthesize_pressure
 

@@ -46,8 +46,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
+from estimators.core.sensor_model import FloatArray
 from estimators.errors import InputError
-from estimators.model import FloatArray
 
 BoolArray = NDArray[np.bool_]
 MAX_PSI = 1e5

@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators.errors import InputError, RecordingError
-from estimators.model import FloatArray
+from estimators.core.sensor_model import FloatArray
+from estimators.errors import InputError
+from transports.errors import RecordingError
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from estimators.model import FloatArray
+from estimators.core.sensor_model import FloatArray
 from transports.mudpulse.frames import frame_length, parse_frame
 
 NIBBLE_BASE_S = 1.00

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.interpolate import CubicSpline
 
-from estimators.model import FloatArray
+from estimators.core.sensor_model import FloatArray
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,378 @@
+"""Bench calibration of one triad: the paper's E (eqs 16-20) minimised by damped Newton-Raphson.
+
+The objective over N stand positions, with every residual divided by its expected noise
+(:mod:`estimators.bench.stand`) so that neither the result nor E depends on units:
+
+.. math::
+
+    E = \\frac{1}{N} \\sum_k \\left(\\frac{e_{gk}}{\\sigma_g}\\right)^2
+      + \\frac{1}{N} \\sum_k \\left(\\frac{e_{Tk}}{\\sigma_T}\\right)^2 + \\dots
+      \\qquad (18)-(20)
+
+(the paper's unweighted E_g and E_T are reported beside it). The coefficients are those of eqs
+(1)-(8): 12 (SF, B, m; ``n_params=12``) or 30 (with the cubic temperature terms), solved in
+tolerance-scaled coordinates from the manufacturer's values (:mod:`estimators.bench.problem`).
+
+Before the fit (:mod:`estimators.bench.observability`) each rotation of the triad's output is tried
+on the coefficients at ``x_0``; a rotation that leaves every position's squared residuals
+unchanged is an exact symmetry of E (magnitude alone: all three; magnitude and tilt: the one
+about the tool axis) and is fixed by convention. Then the Fisher information ``J^T J`` at
+``x_0`` in tolerance units is examined: parameters in directions it puts below 1 (the data
+determine them less well than the sheet) are held at their prior by adding the residual ``q_j``
+(the prior value with the sheet's tolerance as its sigma). SF and B, without which no
+calibration exists, are never held at a prior: when the data cannot determine them the fit
+fails, saying how many positions are needed.
+
+Standard errors come from ``s^2 (J^T J)^{-1}`` at the solution with ``s^2 = max(1, chi^2_red)``:
+the expected noise sets them, and residuals larger than that noise inflate them. The condition
+number is that of the tolerance-scaled ``J``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from estimators.bench import observability as obs
+from estimators.bench.newton import EPS_PAPER, Iteration, damped_newton
+from estimators.bench.problem import (
+    TriadProblem,
+    core_indices,
+    free_indices,
+    nominal_start,
+    parametrise,
+    sheet_scale,
+    station_residuals,
+)
+from estimators.bench.stand import AccelStand, Noise, Stand
+from estimators.core.sensor_model import FloatArray, TriadCoefficients, TriadKind, coefficient_names
+from estimators.core.sheets import SHEETS, SensorSheet
+from estimators.errors import InsufficientDataError, NotConvergedError
+
+ModelSize = Literal[12, 30]
+IntArray = NDArray[np.intp]
+
+EQ22_FLOOR = 1e-3  # eq (22) denominators floored at this fraction of the sheet tolerance
+GAUGE_PROBE_RAD = 1e-3  # the trial rotation of the output that tests for a symmetry
+GAUGE_RTOL = 1e-9  # relative change of every position's E below this: an exact symmetry
+DESIGN_MAX_PICKS = 48
+DESIGN_TARGET = 100.0  # suggested positions should bring each weak direction to tolerance/10
+EXTRA_DESIGN_TEMPS = (-5.0, 15.0, 35.0, 55.0)  # offsets from T_C offered for temperature terms
+
+
+@dataclass(frozen=True)
+class GaugeAxis:
+    """How the rotation of the triad about one axis was fixed."""
+
+    axis: str
+    fixed_by: str  # "data (...)" or "convention m_XY = m_YX"
+    e_change: float  # largest relative change of a position's E under a 1 mrad rotation
+
+
+@dataclass(frozen=True)
+class Undetermined:
+    """Coefficients the data could not determine, held at their prior, and how to fix that."""
+
+    parameters: list[str]
+    eigenvalues: list[float]
+    suggested_positions: list[dict[str, float]]
+    resolved_by_suggestion: bool
+
+
+@dataclass(frozen=True)
+class TriadFit:
+    """Everything a bench fit of one triad found, for the calibration file and the report."""
+
+    kind: TriadKind
+    n_params: int
+    T_C: float
+    coefficients: TriadCoefficients
+    std_errors: FloatArray  # (30,), 0 where a coefficient was not fitted
+    covariance: FloatArray  # (30, 30)
+    fitted: list[str]
+    iterations: int
+    converged: bool
+    reason: str
+    history: list[Iteration]
+    evaluations: int
+    E: float  # weighted data E (eq 20 with weights), dimensionless
+    E_terms: dict[str, dict[str, float | str]]
+    sigma: dict[str, float]
+    noise: Noise
+    n_positions: int
+    references: tuple[str, ...]
+    rank: int  # of the data's Jacobian at the solution, gauge fixed
+    n_fitted: int  # coefficients solved for once the gauge is fixed
+    gauge: list[GaugeAxis]
+    condition_number: float
+    chi2_reduced: float
+    held_at_prior: list[str]
+    undetermined: Undetermined | None
+    station_residuals: dict[str, FloatArray]  # weighted, per position (NaN where not used)
+    station_raw: dict[str, FloatArray]  # in the block's unit, per position
+    units: dict[str, str] = field(default_factory=dict)
+    E_with_priors: float = 0.0
+
+    @property
+    def std_dict(self) -> dict[str, float]:
+        names = coefficient_names(self.kind)
+        return {names[i]: float(self.std_errors[i]) for i in range(30) if names[i] in self.fitted}
+
+
+def minimum_positions(stand: Stand) -> int:
+    """Positions below which no fit is attempted: 6 with a direction reference, else 9."""
+    return 6 if len(stand.references) > 1 else 9
+
+
+def _needs_text(stand: Stand, n_params: int) -> str:
+    what = "accelerometer" if stand.kind == "accel" else "magnetometer"
+    if len(stand.references) > 1:
+        base = (
+            f"a {n_params}-parameter {what} fit needs at least 6 positions with every sensor "
+            "axis pointing both along and against the reference (the six-position test)"
+        )
+    else:
+        base = (
+            f"a magnitude-only {what} fit needs at least 9 still orientations spread over the "
+            "sphere (12 or more recommended)"
+        )
+    if n_params == 30:
+        base += ", at 4 or more temperatures for the temperature terms"
+    return base
+
+
+@dataclass(frozen=True)
+class PreparedFit:
+    """A triad's bench problem with its gauge fixed and its priors chosen, ready to solve."""
+
+    problem: TriadProblem
+    gauge: list[GaugeAxis]
+    held: IntArray  # q indices held at the prior
+    x_floor: FloatArray  # eq (22) denominators' floor, per coefficient
+
+    @property
+    def q0(self) -> FloatArray:
+        return np.zeros(self.problem.param.size)
+
+    @property
+    def n_positions(self) -> int:
+        return len(self.problem.stand)
+
+
+def prepare_fit(
+    stand: Stand,
+    n_params: int = 30,
+    T_C: float = 30.0,
+    noise: Noise | None = None,
+    x_start: FloatArray | None = None,
+    sheet: SensorSheet | None = None,
+) -> PreparedFit:
+    """Steps 1-2 of a fit: the gauge and the weak directions (see the module docstring).
+
+    Raises
+    ------
+    InsufficientDataError
+        Too few positions, or SF/B not determined by them (the message says what is needed).
+    """
+    kind = stand.kind
+    sheet = sheet or SHEETS[kind]
+    if noise is None:
+        noise = Noise(sheet.noise, SHEETS["accel"].noise if kind == "mag" else 0.0)
+    x0 = nominal_start(kind, sheet) if x_start is None else np.asarray(x_start, dtype=np.float64)
+    free = free_indices(n_params)
+    n = len(stand)
+    need = minimum_positions(stand)
+    if n < need:
+        raise InsufficientDataError(
+            f"{n} usable stand position{'s' if n != 1 else ''}: " + _needs_text(stand, n_params)
+        )
+    scale = sheet_scale(sheet, x0)
+
+    # 1. which rotations of the triad's output leave every position's residuals unchanged
+    p_free = parametrise(kind, free, scale, x0, ())
+    probe = TriadProblem(stand, p_free, T_C, noise)
+    E0 = _position_E(probe, x0)
+    gauge_axes: list[int] = []
+    gauge: list[GaugeAxis] = []
+    for axis in range(3):
+        x_rot = obs.rotate_coefficients(kind, x0, obs.rotation_matrix(axis, GAUGE_PROBE_RAD))
+        change = float(np.max(np.abs(_position_E(probe, x_rot) - E0) / (E0 + 1.0)))
+        if change < GAUGE_RTOL:
+            gauge_axes.append(axis)
+            how = f"convention {obs.gauge_convention_text(kind, axis)}"
+        else:
+            how = "data (" + ", ".join(_seen_by(stand, axis)) + ")"
+        gauge.append(GaugeAxis(obs.AXIS_NAMES[axis], how, change))
+
+    # 2. weak directions after the gauge is fixed: held at the prior
+    param = parametrise(kind, free, scale, x0, gauge_axes)
+    labels = param.labels()
+    _, J1 = TriadProblem(stand, param, T_C, noise).residuals(np.zeros(param.size), True)
+    assert J1 is not None
+    weak = obs.weak_directions(J1.T @ J1)
+    held = weak.involved()
+    core = [labels[i] for i in held if set(param.members[i]) & core_indices()]
+    if core:
+        raise InsufficientDataError(
+            f"{', '.join(core)} cannot be determined from these {n} positions: "
+            + _needs_text(stand, n_params)
+        )
+    problem = TriadProblem(stand, param, T_C, noise, held)
+    return PreparedFit(problem, gauge, held, EQ22_FLOOR * scale)
+
+
+def fit_triad(
+    stand: Stand,
+    n_params: int = 30,
+    T_C: float = 30.0,
+    noise: Noise | None = None,
+    x_start: FloatArray | None = None,
+    sheet: SensorSheet | None = None,
+    eps: float = EPS_PAPER,
+    max_iter: int = 50,
+    design: bool = True,
+) -> TriadFit:
+    """Fit one triad's 12 or 30 coefficients to stand data (see the module docstring).
+
+    Raises
+    ------
+    InsufficientDataError
+        Too few positions, or SF/B not determined by them (the message says what is needed).
+    NotConvergedError
+        Eq (22) not met within ``max_iter`` iterations.
+    """
+    prep = prepare_fit(stand, n_params, T_C, noise, x_start, sheet)
+    problem, param, held, gauge = prep.problem, prep.problem.param, prep.held, prep.gauge
+    kind, n, noise = stand.kind, len(stand), problem.noise
+    labels = param.labels()
+    result = damped_newton(
+        problem.residuals, prep.q0, n, param.x, prep.x_floor, eps=eps, max_iter=max_iter
+    )
+    if not result.converged:
+        raise NotConvergedError(f"{kind} fit did not converge: {result.reason}")
+
+    # 4. statistics at the solution
+    J, r = result.J, result.r
+    dof = max(r.size - param.size, 1)
+    chi2_red = float(r @ r) / dof
+    JtJ_inv = np.linalg.pinv(J.T @ J)
+    # expected noise sets the errors; residuals larger than it (model error, a noisier bench)
+    # inflate them, smaller ones never shrink them below what the noise allows
+    cov_q = max(1.0, chi2_red) * JtJ_inv
+    T = param.Z
+    cov_x = T @ cov_q @ T.T
+    x_hat = param.x(result.q)
+    blocks = problem.blocks(x_hat)
+    weighted, raw = station_residuals(blocks, problem.sigma, n)
+    E_terms: dict[str, dict[str, float | str]] = {}
+    sigma_summary: dict[str, float] = {}
+    units: dict[str, str] = {}
+    start = 0
+    for b in blocks:
+        sig = problem.sigma[start : start + b.e.size]
+        start += b.e.size
+        E_terms[b.name] = {
+            "weighted": float(np.sum((b.e / sig) ** 2) / n),
+            "raw": float(np.sum(b.e**2) / n),
+            "raw_unit": f"({b.unit})^2",
+        }
+        sigma_summary[b.name] = float(np.median(sig))
+        units[b.name] = b.unit
+    r_data = r[: problem.n_data]
+    names = coefficient_names(kind)
+    held_names = [labels[i] for i in held]
+    undetermined = None
+    if held.size:
+        undetermined = _undetermined(stand, problem, result.q, held_names, n_params, design)
+    return TriadFit(
+        kind=kind,
+        n_params=n_params,
+        T_C=T_C,
+        coefficients=TriadCoefficients.from_vector(kind, x_hat),
+        std_errors=np.sqrt(np.clip(np.diag(cov_x), 0.0, None)),
+        covariance=cov_x,
+        fitted=[names[i] for i in free_indices(n_params)],
+        iterations=result.iterations,
+        converged=result.converged,
+        reason=result.reason,
+        history=result.history,
+        evaluations=result.evaluations,
+        E=float(r_data @ r_data) / n,
+        E_terms=E_terms,
+        sigma=sigma_summary,
+        noise=noise,
+        n_positions=n,
+        references=stand.references,
+        rank=obs.numerical_rank(J[: problem.n_data])[0],
+        n_fitted=param.size,
+        gauge=gauge,
+        condition_number=obs.condition_number(J),
+        chi2_reduced=chi2_red,
+        held_at_prior=held_names,
+        undetermined=undetermined,
+        station_residuals=weighted,
+        station_raw=raw,
+        units=units,
+        E_with_priors=result.E,
+    )
+
+
+def _position_E(problem: TriadProblem, x: FloatArray) -> FloatArray:
+    """Sum of squared weighted residuals per stand position at coefficients ``x``."""
+    blocks = problem.blocks(x)
+    e = np.concatenate([b.e for b in blocks])
+    station = np.concatenate([b.station for b in blocks])
+    w = (e / problem.sigma) ** 2
+    return np.asarray(np.bincount(station, weights=w, minlength=len(problem.stand)), dtype=float)
+
+
+def _seen_by(stand: Stand, axis: int) -> list[str]:
+    if isinstance(stand, AccelStand):
+        return ["toolface_deg"] if axis == 2 else ["tilt_deg"]
+    return [r for r in stand.references if r != "field"] or ["field"]
+
+
+def _undetermined(
+    stand: Stand,
+    problem: TriadProblem,
+    q_hat: FloatArray,
+    held_names: list[str],
+    n_params: int,
+    design: bool,
+) -> Undetermined:
+    """Which coefficients were held at the prior, and stand positions that would free them."""
+    _, J = problem.residuals(q_hat, True)
+    assert J is not None
+    Jd = J[: problem.n_data]
+    F = Jd.T @ Jd
+    weak = obs.weak_directions(F)
+    if not design or weak.count == 0:
+        return Undetermined(held_names, weak.eigenvalues.tolist(), [], False)
+    coeffs = TriadCoefficients.from_vector(stand.kind, problem.param.x(q_hat))
+    temps = sorted({float(round(float(t))) for t in stand.temp_c})
+    if n_params == 30:
+        temps = sorted(set(temps) | {problem.T_C + d for d in EXTRA_DESIGN_TEMPS})
+    cand, labels = stand.candidates(coeffs, problem.T_C, temps)
+    cp = TriadProblem(cand, problem.param, problem.T_C, problem.noise)
+    _, Jc = cp.residuals(q_hat, True)
+    assert Jc is not None
+    station = np.concatenate([b.station for b in cp.blocks(problem.param.x(q_hat))])
+    rows = [Jc[station == c] for c in range(len(cand))]
+    picks, final = obs.greedy_design(F, weak.vectors, rows, DESIGN_TARGET, DESIGN_MAX_PICKS)
+    suggested: list[dict[str, float]] = []
+    for i in picks:  # the same position may be worth repeating: count it instead of listing it
+        for s in suggested:
+            if all(s[k] == v for k, v in labels[i].items()):
+                s["count"] += 1
+                break
+        else:
+            suggested.append({**labels[i], "count": 1})
+    return Undetermined(
+        held_names,
+        weak.eigenvalues.tolist(),
+        suggested,
+        bool(final.size and final.min() >= DESIGN_TARGET),
+    )

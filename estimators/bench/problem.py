@@ -1,0 +1,165 @@
+"""One triad's bench problem: its coefficients in scaled coordinates and its weighted residuals.
+
+The coefficients are solved in coordinates scaled by the data-sheet tolerances,
+``x = x_0 + Z q``: ``x_0`` is the start (the manufacturer's value, paper Table 1), ``Z`` carries
+the scaling, which coefficients a 12- or 30-parameter model moves, and the gauge (pairs of
+non-orthogonality terms merged into one unknown). :class:`TriadProblem` evaluates the residuals of
+:mod:`estimators.bench.stand` divided by their expected noise, with the analytic Jacobian in
+``q`` through :mod:`estimators.bench.triad_jacobian`, plus ``q_j`` for every coefficient held at its
+prior (the prior's sigma being the sheet tolerance, that residual is the prior in ``q``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from estimators.bench import observability as obs
+from estimators.bench.stand import Block, Noise, Stand
+from estimators.bench.triad_jacobian import vectors, vectors_and_jacobian
+from estimators.core.sensor_model import FloatArray, TriadCoefficients, TriadKind, coefficient_names
+from estimators.core.sheets import SHEETS, SensorSheet
+from estimators.errors import InputError
+
+IntArray = NDArray[np.intp]
+TEMPCO_SPAN_C = 60.0  # a temperature power's tolerance: what the linear term does over this span
+
+
+def free_indices(n_params: int) -> IntArray:
+    """Canonical indices of the coefficients a 12- or 30-parameter model fits."""
+    if n_params == 30:
+        return np.arange(30)
+    if n_params == 12:
+        return np.array(
+            [8 * j for j in range(3)] + [8 * j + 4 for j in range(3)] + [*range(24, 30)]
+        )
+    raise InputError(f"the model has 12 or 30 parameters, not {n_params}")
+
+
+def core_indices() -> set[int]:
+    """SF and B of each sensor: what a calibration cannot do without."""
+    return {8 * j for j in range(3)} | {8 * j + 4 for j in range(3)}
+
+
+def nominal_start(kind: TriadKind, sheet: SensorSheet | None = None) -> FloatArray:
+    """The manufacturer's values: SF nominal, every other coefficient zero (paper, Table 1)."""
+    sheet = sheet or SHEETS[kind]
+    return TriadCoefficients.nominal(kind, sheet.sf_nominal).to_vector()
+
+
+def sheet_scale(sheet: SensorSheet, x_start: FloatArray) -> FloatArray:
+    """The data-sheet tolerance of every coefficient, in its own unit (the priors' sigma)."""
+    s = np.zeros(30)
+    for j in range(3):
+        sf0 = abs(x_start[8 * j]) or sheet.sf_nominal
+        s[8 * j] = sf0 * sheet.sf_tolerance
+        s[8 * j + 4] = sheet.bias_max
+        for k in (1, 2, 3):
+            s[8 * j + k] = sf0 * sheet.sf_tempco_max / TEMPCO_SPAN_C ** (k - 1)
+            s[8 * j + 4 + k] = sheet.bias_tempco_max / TEMPCO_SPAN_C ** (k - 1)
+    s[24:] = sheet.alignment_max_rad
+    return s
+
+
+@dataclass(frozen=True)
+class Parametrisation:
+    """``x = x0 + Z q``: which coefficients move, in tolerance units, with the gauge merged."""
+
+    kind: TriadKind
+    x0: FloatArray
+    Z: FloatArray  # (30, nq)
+    members: list[tuple[int, ...]]  # canonical indices behind each q
+
+    @property
+    def size(self) -> int:
+        return int(self.Z.shape[1])
+
+    def x(self, q: FloatArray) -> FloatArray:
+        return np.asarray(self.x0 + self.Z @ q)
+
+    def labels(self) -> list[str]:
+        names = coefficient_names(self.kind)
+        return ["=".join(names[i] for i in m) for m in self.members]
+
+
+def parametrise(
+    kind: TriadKind, free: IntArray, scale: FloatArray, x0: FloatArray, gauge_axes: Sequence[int]
+) -> Parametrisation:
+    merged = {obs.gauge_pair(kind, a)[1]: obs.gauge_pair(kind, a)[0] for a in gauge_axes}
+    members: list[tuple[int, ...]] = []
+    for i in free:
+        i = int(i)
+        if i in merged:
+            continue
+        partners = tuple(j for j, k in merged.items() if k == i)
+        members.append((i, *partners))
+    Z = np.zeros((30, len(members)))
+    for col, m in enumerate(members):
+        for i in m:
+            Z[i, col] = scale[m[0]]
+    return Parametrisation(kind, x0, Z, members)
+
+
+class TriadProblem:
+    """Weighted residuals of one triad's stand data, and their Jacobian in ``q``."""
+
+    def __init__(
+        self,
+        stand: Stand,
+        param: Parametrisation,
+        T_C: float,
+        noise: Noise,
+        prior_q: IntArray | None = None,
+    ) -> None:
+        self.stand = stand
+        self.param = param
+        self.T_C = T_C
+        self.noise = noise
+        self.prior_q = np.zeros(0, dtype=np.intp) if prior_q is None else prior_q
+        blocks = self.blocks(param.x0)
+        # weights fixed once, from the start: the objective must not move under the solver
+        self.sigma = np.concatenate([b.sigma for b in blocks])
+        self.n_data = self.sigma.size
+
+    def blocks(self, x: FloatArray) -> list[Block]:
+        V = vectors(self.stand.kind, x, self.stand.volts, self.stand.temp_c, self.T_C)
+        return self.stand.blocks(V, self.noise)
+
+    def residuals(self, q: FloatArray, want_jacobian: bool) -> tuple[FloatArray, FloatArray | None]:
+        x = self.param.x(q)
+        s = self.stand
+        if want_jacobian:
+            V, dV = vectors_and_jacobian(s.kind, x, s.volts, s.temp_c, self.T_C)
+        else:
+            V, dV = vectors(s.kind, x, s.volts, s.temp_c, self.T_C), None
+        blocks = s.blocks(V, self.noise)
+        e = np.concatenate([b.e for b in blocks])
+        r = np.concatenate([e / self.sigma, q[self.prior_q]])
+        if dV is None:
+            return r, None
+        Jx = np.concatenate([np.einsum("mi,mix->mx", b.de_dv, dV[b.station]) for b in blocks])
+        Jq = np.einsum("mx,xq->mq", Jx, self.param.Z)  # einsum: see estimators.bench.newton
+        J = np.vstack([Jq / self.sigma[:, None], np.eye(len(q))[self.prior_q]])
+        return r, J
+
+
+def station_residuals(
+    blocks: Sequence[Block], sigma: FloatArray, n: int
+) -> tuple[dict[str, FloatArray], dict[str, FloatArray]]:
+    """Per position and residual kind: signed value (a vertical tilt's two rows: their norm)."""
+    weighted: dict[str, FloatArray] = {}
+    raw: dict[str, FloatArray] = {}
+    start = 0
+    for b in blocks:
+        sig = sigma[start : start + b.e.size]
+        start += b.e.size
+        for store, e in ((raw, b.e), (weighted, b.e / sig)):
+            count = np.bincount(b.station, minlength=n)
+            total = np.bincount(b.station, weights=e, minlength=n)
+            sq = np.bincount(b.station, weights=e**2, minlength=n)
+            out = np.where(count == 1, total, np.sqrt(sq))
+            store[b.name] = np.where(count == 0, np.nan, out)
+    return weighted, raw

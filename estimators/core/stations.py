@@ -1,0 +1,330 @@
+"""Static survey stations: one averaged reading of a still tool.
+
+A station comes either from the raw sample stream (station detection over CAN samples) or
+ready-made from the tool (a mud-pulse SURVEY frame holds the averages of its static readings).
+Everything downstream (surveys, drift tracking, QC, doctor) works on ``StationReading``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from estimators.core.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
+from estimators.core.sensor_model import FloatArray
+from estimators.core.sheets import FLUXGATE, JA5M36
+
+
+@dataclass(frozen=True)
+class StationReading:
+    """The averaged raw reading of one static station.
+
+    Attributes
+    ----------
+    stream : which tool ("" for a single-tool source)
+    t_start_s, t_end_s : the static window, seconds on the recording's clock
+    v : (6,) mean volts A, B, C, X, Y, Z
+    temp_c : mean temperature, degC
+    n_samples : how many samples were averaged (0 when the tool averaged them itself)
+    v_std : (6,) standard deviation of the samples, volts (NaN when unknown)
+    status : OR of the status words over the window
+    shock_max_g : largest shock peak since the previous station, g
+    source : "can" (detected in samples) or "mudpulse" (a SURVEY frame)
+    seq : the tool's sequence number for the station where it has one, else -1
+    """
+
+    stream: str
+    t_start_s: float
+    t_end_s: float
+    v: FloatArray
+    temp_c: float
+    n_samples: int = 0
+    v_std: FloatArray | None = None
+    status: int = 0
+    shock_max_g: float = 0.0
+    source: str = "can"
+    seq: int = -1
+
+    @property
+    def t_mid_s(self) -> float:
+        return 0.5 * (self.t_start_s + self.t_end_s)
+
+    def __post_init__(self) -> None:
+        v = np.asarray(self.v, dtype=np.float64)
+        if v.shape != (6,):
+            raise ValueError(f"a station holds 6 mean voltages, not shape {v.shape}")
+        object.__setattr__(self, "v", v)
+        std = np.full(6, np.nan) if self.v_std is None else np.asarray(self.v_std, np.float64)
+        object.__setattr__(self, "v_std", std)
+
+
+# --- station detection ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StationCriteria:
+    """What makes a stretch of raw samples a static survey station.
+
+    A *candidate* sample has the pumps off (FLOW bit clear), sensor power good, no ADC
+    overflow and a shock peak below ``max_shock_g``. Within a run of candidates the tool is
+    *still* at a sample when, over the ``window_s`` centred on it, every accelerometer's
+    standard deviation is below ``accel_std_max_v`` and every magnetometer's below
+    ``mag_std_max_v``, and the tool turns slower than ``max_rotation_deg_s`` about its axis
+    (the angle of the X-Y magnetometer pair and of the A-B accelerometer pair, each where its
+    amplitude exceeds ``min_rotation_amplitude_v`` so that the angle means something). Each
+    still span, less ``trim_s`` at both ends (settling; symmetric so the mid-time stays put),
+    of at least ``min_duration_s`` and ``min_samples`` is one station. A gap of more than
+    ``max_gap_s`` without samples ends a run.
+
+    ``one_noisy_channel``: a sensor a shock has left noisy must not hide every station after
+    it (the doctor needs them most then), so the still test takes, per triad, the *second*
+    largest standard deviation: any real motion (a turn moves two lateral channels at once,
+    vibration all three) still fails it, one broken channel does not; a pair with a noisy
+    channel then does not measure the turn rate (see ``_rotation_ok``), the other pair does.
+    ``reject_overflow``: samples with an ADC-overflow bit are no candidates (the default: a
+    clipped average is no survey); the doctor keeps them, as evidence of a saturated sensor.
+
+    Defaults: 5 mg and 150 nT at the sheets' nominal scale factors (3 V/g, 8e-5 V/nT): far above
+    sensor noise, far below drilling vibration or any rotation.
+    """
+
+    require_pumps_off: bool = True
+    require_power_good: bool = True
+    max_shock_g: float = 5.0
+    window_s: float = 2.0
+    accel_std_max_v: float = 5e-3 * JA5M36.sf_nominal
+    mag_std_max_v: float = 150.0 * FLUXGATE.sf_nominal
+    max_rotation_deg_s: float = 0.5
+    min_rotation_amplitude_v: float = 0.1
+    trim_s: float = 2.0
+    min_duration_s: float = 15.0
+    min_samples: int = 10
+    max_gap_s: float = 5.0
+    one_noisy_channel: bool = True
+    reject_overflow: bool = True
+
+
+def candidates(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
+    """Samples that could belong to a station by their flags and shock alone."""
+    ok = samples.shock_g <= c.max_shock_g
+    if c.require_pumps_off:
+        ok &= (samples.status & FLOW) == 0
+    if c.require_power_good:
+        ok &= (samples.status & POWER_GOOD) != 0
+    if c.reject_overflow:
+        overflow = 0
+        for bit in OVERFLOW_BITS.values():
+            overflow |= bit
+        ok &= (samples.status & overflow) == 0
+    return np.asarray(ok)
+
+
+def _window_std(
+    t: FloatArray, x: FloatArray, lo: NDArray[np.intp], hi: NDArray[np.intp]
+) -> FloatArray:
+    """Standard deviation of each column of ``x`` over the windows ``[lo, hi)`` (cumsums)."""
+    x = x - x.mean(axis=0)  # centred: keeps the cumulative sums well conditioned
+    s1 = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+    s2 = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x * x, axis=0)])
+    n = (hi - lo)[:, None].astype(np.float64)
+    mean = (s1[hi] - s1[lo]) / n
+    var = (s2[hi] - s2[lo]) / n - mean * mean
+    return np.asarray(np.sqrt(np.maximum(var, 0.0)), dtype=np.float64)
+
+
+def _window_noise(x: FloatArray, lo: NDArray[np.intp], hi: NDArray[np.intp]) -> FloatArray:
+    """Per-sample noise of each column over the windows ``[lo, hi)``, from successive
+    differences: ``sigma^2 = mean(d^2) / 2`` (a slow trend adds little to ``d``)."""
+    d2 = np.diff(x, axis=0) ** 2
+    s = np.concatenate([np.zeros((2, x.shape[1])), np.cumsum(d2, axis=0)])
+    # d[k - 1] = x[k] - x[k - 1]: the window's differences are those of k in (lo, hi)
+    n = np.maximum(hi - lo - 1, 1)[:, None].astype(np.float64)
+    total = s[np.maximum(hi, 1)] - s[lo + 1]
+    return np.asarray(np.sqrt(np.maximum(total, 0.0) / (2.0 * n)), dtype=np.float64)
+
+
+def _rotation_ok(
+    t: FloatArray,
+    xy: FloatArray,
+    noise_v: FloatArray,
+    lo: NDArray[np.intp],
+    hi: NDArray[np.intp],
+    c: StationCriteria,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Turn rate about the tool axis from the angle of a sensor pair, where it is measurable.
+
+    With ``z = x + i y``, the angle turned over a window is ``arg(z_2 conj(z_1))`` between the
+    means ``z_1``, ``z_2`` of its two halves (no unwrapping), over the time between their mean
+    times. Means, not the end samples: one sample's angle carries the sensor noise ``sigma``
+    over the amplitude, 0.3 deg for a magnetometer pair across a 3600 nT lateral field, as
+    much as a slow turn moves it. A turn of half a revolution or more within ``window_s``
+    can alias here, but it never passes the standard-deviation test ``still_mask`` applies
+    with it. The pair *measures* where both halves' amplitude is at least
+    ``min_rotation_amplitude_v`` and the rate's own noise,
+    ``sqrt(2) sigma / (|z| sqrt(n_half)) / dt``, is below a third of ``max_rotation_deg_s``
+    (``sigma``: the pair's sample noise over the window, ``noise``, from successive
+    differences so that the turn itself does not count as noise; a pair too noisy to tell does
+    not vote). Returns (rate within the limit, measurable).
+    """
+    z = xy[:, 0] + 1j * xy[:, 1]
+    cz = np.concatenate([[0.0], np.cumsum(z)])
+    ct = np.concatenate([[0.0], np.cumsum(t)])
+    mid = (lo + hi) // 2
+    n1 = (mid - lo).astype(np.float64)
+    n2 = (hi - mid).astype(np.float64)
+    ok_n = (n1 >= 1) & (n2 >= 1)
+    n1, n2 = np.maximum(n1, 1.0), np.maximum(n2, 1.0)
+    z1, z2 = (cz[mid] - cz[lo]) / n1, (cz[hi] - cz[mid]) / n2
+    dt = (ct[hi] - ct[mid]) / n2 - (ct[mid] - ct[lo]) / n1
+    dt = np.where(ok_n & (dt > 0), dt, np.inf)
+    rate = np.degrees(np.abs(np.angle(z2 * np.conj(z1)))) / dt
+    amp = np.minimum(np.abs(z1), np.abs(z2))
+    sigma = np.sqrt(0.5 * (noise_v[:, 0] ** 2 + noise_v[:, 1] ** 2))
+    noise = np.degrees(
+        np.sqrt(2.0) * sigma / (np.maximum(amp, 1e-12) * np.sqrt(np.minimum(n1, n2)))
+    )
+    measurable = (
+        ok_n & (amp >= c.min_rotation_amplitude_v) & (noise / dt <= c.max_rotation_deg_s / 3.0)
+    )
+    return np.asarray(rate <= c.max_rotation_deg_s), np.asarray(measurable)
+
+
+def still_mask(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
+    """Where, within one run of candidate samples, the tool is still (see StationCriteria)."""
+    t = samples.t_s
+    lo = np.searchsorted(t, t - 0.5 * c.window_s, side="left")
+    hi = np.searchsorted(t, t + 0.5 * c.window_s, side="right")
+    std = _window_std(t, samples.v, lo, hi)
+    limit = np.array([c.accel_std_max_v] * 3 + [c.mag_std_max_v] * 3)
+    quiet = std <= limit
+    if c.one_noisy_channel:  # per triad, at most one channel over its limit
+        ok = (quiet[:, :3].sum(axis=1) >= 2) & (quiet[:, 3:].sum(axis=1) >= 2)
+    else:
+        ok = quiet.all(axis=1)
+    noise = _window_noise(samples.v, lo, hi)
+    mag_rate, mag_meas = _rotation_ok(t, samples.v[:, 3:5], noise[:, 3:5], lo, hi, c)
+    acc_rate, acc_meas = _rotation_ok(t, samples.v[:, 0:2], noise[:, 0:2], lo, hi, c)
+    # a pair with a channel over its limit does not vote either (a noisy channel's noise need
+    # not be white: its successive differences can understate it)
+    mag_meas &= quiet[:, 3] & quiet[:, 4]
+    acc_meas &= quiet[:, 0] & quiet[:, 1]
+    ok &= (~mag_meas | mag_rate) & (~acc_meas | acc_rate)
+    return np.asarray(ok)
+
+
+def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """``[start, stop)`` of every run of True."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+
+
+def stations_in_run(
+    run: Samples, c: StationCriteria, stream: str = "", shock_max_g: float = 0.0
+) -> list[StationReading]:
+    """The stations of one complete run of candidate samples: its still spans, trimmed."""
+    out: list[StationReading] = []
+    if len(run) < c.min_samples:
+        return out
+    for a, b in _runs(still_mask(run, c)):
+        t = run.t_s[a:b]
+        keep = (t >= t[0] + c.trim_s) & (t <= t[-1] - c.trim_s)
+        if keep.sum() < c.min_samples:
+            continue
+        s = run.select(slice(a, b)).select(keep)
+        if s.t_s[-1] - s.t_s[0] < c.min_duration_s:
+            continue
+        out.append(
+            StationReading(
+                stream=stream,
+                t_start_s=float(s.t_s[0]),
+                t_end_s=float(s.t_s[-1]),
+                v=s.v.mean(axis=0),
+                temp_c=float(s.temp_c.mean()),
+                n_samples=len(s),
+                v_std=s.v.std(axis=0, ddof=1),
+                status=int(np.bitwise_or.reduce(s.status)),
+                shock_max_g=shock_max_g,
+                source="can",
+            )
+        )
+    return out
+
+
+COMPACT_PARTS = 256  # held blocks joined past this many: the station's close stays cheap
+
+
+class StationDetector:
+    """Station detection over a stream of sample blocks (live) or one array (batch).
+
+    ``feed`` returns the stations whose run of candidate samples ended in that block (a
+    station is known once the pumps come back on, as the tool itself knows it); ``flush``
+    closes the open run at the end of input. Samples of an open run are held until it ends, so
+    where the blocks are cut never changes a station. ``shock_max_g`` of a station is the
+    largest shock peak since the previous station's run ended.
+    """
+
+    def __init__(self, criteria: StationCriteria | None = None, stream: str = "") -> None:
+        self.criteria = criteria or StationCriteria()
+        self.stream = stream
+        self._run: list[Samples] = []
+        self._last_t: float | None = None
+        self._shock = 0.0
+
+    @property
+    def pending_s(self) -> float:
+        """How long the open run of quiet samples has lasted (0 when none is open)."""
+        if not self._run:
+            return 0.0
+        return float(self._run[-1].t_s[-1] - self._run[0].t_s[0])
+
+    def _close(self) -> list[StationReading]:
+        if not self._run:
+            return []
+        run = Samples.concatenate(self._run)
+        self._run = []
+        found = stations_in_run(run, self.criteria, self.stream, self._shock)
+        if found:
+            self._shock = 0.0
+        return found
+
+    def feed(self, samples: Samples) -> list[StationReading]:
+        n = len(samples)
+        if n == 0:
+            return []
+        out: list[StationReading] = []
+        t = samples.t_s
+        ok = candidates(samples, self.criteria)
+        prev = t[0] if self._last_t is None else self._last_t
+        gap = np.diff(t, prepend=prev) > self.criteria.max_gap_s
+        self._last_t = float(t[-1])
+        # pieces: runs of candidates, cut at gaps
+        edges = sorted(
+            {0, n, *np.flatnonzero(gap).tolist(), *(np.flatnonzero(np.diff(ok)) + 1).tolist()}
+        )
+        for a, b in itertools.pairwise(edges):
+            piece_shock = float(samples.shock_g[a:b].max())
+            if gap[a]:
+                out += self._close()
+            if ok[a]:
+                self._run.append(samples.select(slice(a, b)))
+                if len(self._run) > COMPACT_PARTS:  # a live bus gives blocks of a sample or two
+                    self._run = [Samples.concatenate(self._run)]
+                self._shock = max(self._shock, piece_shock)
+            else:
+                out += self._close()
+                self._shock = max(self._shock, piece_shock)
+        return out
+
+    def flush(self) -> list[StationReading]:
+        return self._close()
+
+
+def detect_stations(
+    samples: Samples, criteria: StationCriteria | None = None, stream: str = ""
+) -> list[StationReading]:
+    """Every station of a whole recording's samples (batch form of StationDetector)."""
+    det = StationDetector(criteria, stream)
+    return det.feed(samples) + det.flush()

@@ -1,0 +1,254 @@
+"""What the drift tracker tells the doctor: the tracked calibration before an impact, and the
+coefficient jumps across it.
+
+The tracker (:class:`estimators.drift.tracker.DriftTracker`, one per tool, as the runtime's drift
+stage runs it) estimates at every station the deviations ``x`` of the six biases (mG, nT) and
+scale factors (ppm) from the bench calibration, with covariance ``P``, from *every* station
+since the start of the run (and the rotating stretches between them), not only the few the
+doctor's residual fit looks at.
+
+- :func:`tracked_before`: the tracker's estimate at the last station before a time, as a
+  calibration (bench with ``x`` folded in) and the 1-sigma of its biases: what the degraded
+  survey starts from (the drift up to the failure is then tracked, not merely bounded).
+- :func:`tracked_baseline`: the residuals (G_L, H_L, dip against the references) the tracked
+  calibration accounts for at each station, for the doctor's residual fit to subtract: before
+  the first impact the tracker's own estimate at each station (drift is not damage), after it
+  the estimate at the last station before the impact (so the residuals after are the
+  tracker's innovations, the change not absorbed).
+- :func:`impact_jumps`: the jump of the coefficients across each impact, as
+  :class:`estimators.doctor.fault_fit.CoefficientJumps` evidence. The running tracker itself is a
+  poor witness of a jump (its random walk is slow, its gate rejects the first readings after a
+  change, and the doctor holds it once a sensor is judged changed), so the jump is estimated by
+  a tracker started afresh at the impact: around the calibration tracked at the last station
+  before (``bench + x_b``), with ``P0 = P_b + Q_shock`` where ``Q_shock = diag(shock_sigma^2)`` is
+  what a shock may do to a sensor, updated by the stations after the impact up to the next one.
+  Its state is then the jump ``x_a`` (from the tracked calibration before), with covariance
+  ``P_a``; ``CoefficientJumps`` scores a hypothesis by ``(x_a - predicted) / sqrt(diag P_a)``.
+
+Units of the jumps: ``B_*`` in g (accelerometers) or nT, ``SF_*`` relative, as
+``CoefficientJumps`` and :class:`estimators.doctor.faults.Correction` take them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Reference
+from estimators.core.sensor_model import ALL_SENSORS, FloatArray
+from estimators.core.stations import StationReading
+from estimators.core.survey import dip_rad, total, wrap_deg
+from estimators.doctor.fault_fit import CoefficientJumps
+from estimators.doctor.impacts import Impact
+from estimators.drift.model import BIAS_SCALE, SF_SCALE, DriftModel
+from estimators.drift.tracker import DriftTracker, TrackedSurvey, TrackerConfig
+
+JUMP_NAMES: tuple[str, ...] = tuple(
+    [f"B_{s}" for s in ALL_SENSORS] + [f"SF_{s}" for s in ALL_SENSORS]
+)
+# state units (mG, nT, ppm) -> the units of CoefficientJumps (g, nT, relative)
+_TO_JUMP = np.concatenate([BIAS_SCALE, np.full(6, SF_SCALE)])
+
+
+@dataclass(frozen=True)
+class TrackedState:
+    """The tracker's estimate at one station.
+
+    Attributes
+    ----------
+    t_s : the station's end time
+    calibration : the bench calibration with the tracked deviations folded in
+    bias_sigma : (6,) 1-sigma of each sensor's bias deviation, g (A, B, C) and nT (X, Y, Z)
+    sf_sigma : (6,) 1-sigma of each relative scale-factor deviation
+    """
+
+    t_s: float
+    calibration: Calibration
+    bias_sigma: FloatArray
+    sf_sigma: FloatArray
+
+
+@dataclass(frozen=True)
+class JumpConfig:
+    """How the jump across an impact is estimated.
+
+    ``shock_sigma`` is the prior 1-sigma of a change at a shock, state units (mG, nT, ppm):
+    broad (ten times the gross end of the doctor's sizes would still be within three sigma),
+    so that the stations after decide. ``max_after``: stations after the impact used: the
+    nearest, since the jump is the change *at* the impact and stations farther off mix in the
+    drift since (on runs drifting at twice the sheets' rate, eight stations after turned four
+    clean runs of 32 into false bias shifts, three did not). ``information_share``: the
+    weight ``w`` of the jump's information (see the module docstring). ``config``: the
+    tracker's knobs; the jump tracker takes the first station after the shock (the running
+    tracker freezes it).
+    """
+
+    shock_sigma: tuple[float, ...] = (30.0,) * 3 + (3000.0,) * 3 + (30000.0,) * 6
+    max_after: int = 8
+    information_share: float = 0.5
+    config: TrackerConfig = field(default_factory=TrackerConfig)
+
+
+def _before(history: Sequence[TrackedSurvey], t_s: float) -> TrackedSurvey | None:
+    """The tracker's record at the last station that ended before ``t_s`` and entered the
+    filter (rejected unreadable stations carry no state worth having)."""
+    best = None
+    for rec in history:
+        if rec.station.t_end_s < t_s and np.isfinite(rec.nis):
+            best = rec
+    return best
+
+
+def tracked_before(
+    history: Sequence[TrackedSurvey], bench: Calibration, t_s: float
+) -> TrackedState | None:
+    """The calibration tracked at the last station before ``t_s`` (None if there is none)."""
+    rec = _before(history, t_s)
+    if rec is None:
+        return None
+    sigma = rec.sigma * _TO_JUMP
+    return TrackedState(
+        float(rec.station.t_end_s), DriftModel(bench).corrected(rec.x), sigma[:6], sigma[6:]
+    )
+
+
+def tracked_states(
+    history: Sequence[TrackedSurvey], bench: Calibration, impacts: Sequence[Impact]
+) -> list[TrackedState]:
+    """:func:`tracked_before` at every impact (those with a station before them)."""
+    out = [tracked_before(history, bench, imp.time_s) for imp in impacts]
+    return [s for s in out if s is not None]
+
+
+def impact_jumps(
+    history: Sequence[TrackedSurvey],
+    bench: Calibration,
+    ref: Reference,
+    stations: Sequence[StationReading],
+    impacts: Sequence[Impact],
+    config: JumpConfig | None = None,
+) -> list[CoefficientJumps]:
+    """The coefficient jump across each impact (see the module docstring).
+
+    ``history``: the running tracker's records (:attr:`DriftTracker.history`); ``stations``:
+    every station of the stream, in any order. An impact with no tracked station before it,
+    or no usable station after it, gives no block.
+    """
+    config = config or JumpConfig()
+    if not ref.has_field:
+        return []
+    order = sorted(stations, key=lambda s: s.t_start_s)
+    times = sorted(i.time_s for i in impacts)
+    ends = sorted(i.t_end_s for i in impacts)
+    q_shock = np.diag(np.asarray(config.shock_sigma, dtype=np.float64) ** 2)
+    tracker_config = replace(config.config, shock_limit_g=np.inf)
+    out: list[CoefficientJumps] = []
+    for n, t0 in enumerate(times):
+        rec = _before(history, t0)
+        if rec is None:
+            continue
+        t_next = times[n + 1] if n + 1 < len(times) else np.inf
+        after = [s for s in order if s.t_start_s > ends[n] and s.t_end_s < t_next]
+        after = after[: config.max_after]
+        if not after:
+            continue
+        base = DriftModel(bench).corrected(rec.x)
+        fresh = DriftTracker(base, ref, tracker_config, P0=rec.P + q_shock)
+        used = [fresh.update(s) for s in after]
+        if not any(u.accepted for u in used):
+            continue
+        # the state at the first station after the impact, smoothed (RTS) with the later
+        # ones: the change at the impact, the drift since told apart by the random walk
+        first = next(r for r in fresh.smooth() if r.accepted or r.status == "frozen")
+        P = first.P
+        out.append(
+            CoefficientJumps(
+                JUMP_NAMES,
+                first.x * _TO_JUMP,
+                np.sqrt(np.diag(P) / config.information_share) * _TO_JUMP,
+                t_s=float(t0),
+            )
+        )
+    return out
+
+
+def _residuals(cal: Calibration, ref: Reference, v: FloatArray, temp_c: FloatArray) -> FloatArray:
+    """``(K, 3)``: G_L - g (g), H_L - F (nT), dip - dip_ref (deg)."""
+    G, H = cal.gravity(v[:, :3], temp_c), cal.field(v[:, 3:], temp_c)
+    out = np.full((len(v), 3), np.nan)
+    out[:, 0] = total(G) - ref.gravity_g
+    if ref.field_nt is not None:
+        out[:, 1] = total(H) - ref.field_nt
+    if ref.dip_deg is not None:
+        out[:, 2] = wrap_deg(np.degrees(dip_rad(G, H)) - ref.dip_deg)
+    return out
+
+
+def tracked_baseline(
+    history: Sequence[TrackedSurvey],
+    bench: Calibration,
+    ref: Reference,
+    stations: Sequence[StationReading],
+    impacts: Sequence[Impact],
+) -> FloatArray:
+    """``(K, 3)`` per station (in the order given): bench residuals minus tracked residuals.
+
+    With ``r(cal)`` the residuals of a station under a calibration, the baseline is
+    ``r(bench) - r(bench + x_j)``, where ``x_j`` is the tracker's state after station ``k``
+    itself when ``k`` is before the first impact, else after the last station before the
+    first impact (a prediction: the random walk's mean stays put). Subtracted from the bench
+    residuals it leaves ``r(bench + x_j)``. Zero where the tracker has no state to offer.
+    """
+    out = np.zeros((len(stations), 3))
+    if not stations or not history:
+        return out
+    first = min((i.time_s for i in impacts), default=np.inf)
+    by_start = {round(r.station.t_start_s, 6): r for r in history if np.isfinite(r.nis)}
+    last_before = _before(history, first)
+    model = DriftModel(bench)
+    v = np.array([s.v for s in stations])
+    temp = np.array([s.temp_c for s in stations])
+    r_bench = _residuals(bench, ref, v, temp)
+    groups: dict[int, tuple[TrackedSurvey, list[int]]] = {}
+    for k, st in enumerate(stations):
+        rec = by_start.get(round(st.t_start_s, 6)) if st.t_end_s < first else last_before
+        if rec is None:
+            continue
+        groups.setdefault(rec.index, (rec, []))[1].append(k)
+    for rec, ks in groups.values():
+        idx = np.array(ks)
+        cal = model.corrected(rec.x)
+        out[idx] = r_bench[idx] - _residuals(cal, ref, v[idx], temp[idx])
+    return np.nan_to_num(out)
+
+
+@dataclass(frozen=True)
+class DriftInputs:
+    """Everything the doctor takes from a drift tracker, ready for
+    :func:`estimators.doctor.diagnosis.diagnose` (``evidence=``, ``tracked=``, ``baseline=``)."""
+
+    evidence: tuple[CoefficientJumps, ...] = ()
+    tracked: tuple[TrackedState, ...] = ()
+    baseline: FloatArray | None = None
+
+
+def drift_inputs(
+    history: Sequence[TrackedSurvey],
+    bench: Calibration,
+    ref: Reference,
+    stations: Sequence[StationReading],
+    impacts: Sequence[Impact],
+    config: JumpConfig | None = None,
+) -> DriftInputs:
+    """:func:`impact_jumps`, :func:`tracked_states` and :func:`tracked_baseline` at once
+    (``baseline`` in the order of ``stations``); empty without history or field reference."""
+    if not history or not ref.has_field:
+        return DriftInputs()
+    return DriftInputs(
+        tuple(impact_jumps(history, bench, ref, stations, impacts, config)),
+        tuple(tracked_states(history, bench, impacts)),
+        tracked_baseline(history, bench, ref, stations, impacts),
+    )

@@ -1,0 +1,244 @@
+"""The drift tracker's state and measurement model: the sensor model with deviations applied.
+
+State
+-----
+The state ``x`` (12,) is the deviation of the tool from its bench calibration, in units chosen
+so that every entry is of order one to a few hundred (a well-conditioned ``P``):
+
+====================  ========  ===============================================================
+``b_A_mg`` .. C       mG        added to the bias ``B_i`` of accelerometer i
+``b_X_nt`` .. Z       nT        added to the bias ``B_i`` of magnetometer i
+``sf_A_ppm`` .. Z     ppm       relative change of the whole scale factor polynomial of sensor i
+====================  ========  ===============================================================
+
+so that with the bench polynomials ``SF*_i``, ``B*_i`` (eqs 1, 2) at the station's temperature
+
+.. math::
+
+    u_i = \\frac{V_i}{SF^*_i\\,(1 + 10^{-6} s_i)} - (B^*_i + \\kappa_i b_i), \\qquad
+    \\mathbf G = D (I - m_a) \\mathbf u_a, \\qquad \\mathbf H = (I - m_m) \\mathbf u_m
+
+(eqs 3-8; ``kappa`` is 1e-3 g/mG for the accelerometers and 1 for the magnetometers). This is the
+same deviation the simulator applies (``pipeline/sim/run.py``), and the one temperature history
+and ageing produce: an offset of the bias and a relative change of the gain.
+
+Process
+-------
+Each state is an independent random walk, ``F = I`` and ``Q = diag(q) dt`` with
+``q_i = sigma_walk,i^2 / 3600`` per second, ``sigma_walk`` the sensor sheet's
+``bias_walk_per_sqrt_h`` / ``sf_walk_per_sqrt_h`` (:mod:`estimators.core.sheets`).
+
+Measurement
+-----------
+``z = [G_L (mG), H_L (nT), dip (deg)]`` from those vectors (eqs 9, 10 and the dip of
+conventions.md), compared with the references ``[1000 g_ref, F_ref, dip_ref]``. The analytic
+Jacobian is the chain
+
+.. math::
+
+    \\frac{\\partial z}{\\partial x} = \\frac{\\partial z}{\\partial (\\mathbf G, \\mathbf H)}
+    \\frac{\\partial (\\mathbf G, \\mathbf H)}{\\partial \\mathbf u}
+    \\frac{\\partial \\mathbf u}{\\partial x},\\quad
+    \\frac{\\partial G_L}{\\partial \\mathbf G} = \\hat{\\mathbf G}^T,\\quad
+    \\frac{\\partial \\delta}{\\partial \\mathbf G} =
+        \\frac{(\\hat{\\mathbf H} - \\sin\\delta\\,\\hat{\\mathbf G})^T}{G_L \\cos\\delta},\\quad
+    \\frac{\\partial u_i}{\\partial b_i} = -\\kappa_i,\\quad
+    \\frac{\\partial u_i}{\\partial s_i} = -10^{-6}\\frac{u_i + B^*_i + \\kappa_i b_i}
+        {1 + 10^{-6} s_i}
+
+(and symmetrically for ``H``). Everything is vectorised over stations: ``x`` may be ``(12,)``
+(one state for every station) or ``(N, 12)`` (one per station).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Reference
+from estimators.core.sensor_model import (
+    ALL_SENSORS,
+    SIGN,
+    FloatArray,
+    TriadCoefficients,
+    axes_to_vector,
+    volts_to_axes,
+)
+from estimators.core.sheets import SHEETS
+from estimators.core.survey import Surveys, compute_surveys, dip_rad, total
+
+N_STATES = 12
+N_MEASUREMENTS = 3
+BIAS_UNITS = ("mg",) * 3 + ("nt",) * 3
+STATE_NAMES: tuple[str, ...] = tuple(
+    [f"b_{s}_{u}" for s, u in zip(ALL_SENSORS, BIAS_UNITS, strict=True)]
+    + [f"sf_{s}_ppm" for s in ALL_SENSORS]
+)
+MEASUREMENT_NAMES = ("gl_mg", "hl_nt", "dip_deg")
+
+# state unit -> physical unit: mG -> g for accelerometer biases, ppm -> relative for SF
+BIAS_SCALE = np.array([1e-3] * 3 + [1.0] * 3)
+SF_SCALE = 1e-6
+GL_SCALE = 1e3  # g -> mG in z
+_DEG = 180.0 / np.pi
+_SECONDS_PER_HOUR = 3600.0
+
+
+def walk_sigma_per_sqrt_h() -> FloatArray:
+    """The random-walk intensity of every state from the sheets, state units per sqrt(hour)."""
+    a, m = SHEETS["accel"], SHEETS["mag"]
+    bias = np.array([a.bias_walk_per_sqrt_h] * 3 + [m.bias_walk_per_sqrt_h] * 3) / BIAS_SCALE
+    sf = np.array([a.sf_walk_per_sqrt_h] * 3 + [m.sf_walk_per_sqrt_h] * 3) / SF_SCALE
+    return np.concatenate([bias, sf])
+
+
+def process_noise(dt_s: float, walk: FloatArray | None = None) -> FloatArray:
+    """``Q`` for a step of ``dt_s`` seconds: ``diag(walk^2 / 3600) dt``."""
+    w = walk_sigma_per_sqrt_h() if walk is None else np.asarray(walk, dtype=np.float64)
+    return np.diag(w**2 * (max(dt_s, 0.0) / _SECONDS_PER_HOUR))
+
+
+def reference_vector(ref: Reference) -> FloatArray:
+    """What ``z`` should read with a perfect tool: ``[1000 g, F, dip]``."""
+    if ref.field_nt is None or ref.dip_deg is None:
+        raise ValueError("drift tracking needs a field reference")
+    return np.array([GL_SCALE * ref.gravity_g, ref.field_nt, ref.dip_deg])
+
+
+@dataclass(frozen=True)
+class StationTerms:
+    """The bench calibration evaluated at each station: what does not depend on ``x``.
+
+    Attributes
+    ----------
+    v : (N, 6) mean volts A, B, C, X, Y, Z
+    sf_star, bias_star : (N, 6) eqs (1), (2) of the bench calibration at the station temperature
+    """
+
+    v: FloatArray
+    sf_star: FloatArray
+    bias_star: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.v.shape[0])
+
+
+def _rows(x: ArrayLike, n: int) -> FloatArray:
+    out = np.asarray(x, dtype=np.float64)
+    return np.broadcast_to(out, (n, N_STATES)) if out.ndim == 1 else out
+
+
+class DriftModel:
+    """The measurement function ``h(x)`` and its Jacobian around one bench calibration."""
+
+    def __init__(self, bench: Calibration) -> None:
+        self.bench = bench
+        self.accel = bench.require("accel")
+        self.mag = bench.require("mag")
+        # dG/du_a and dH/du_m: eqs (3)-(8) are linear in u
+        self._M_a = SIGN["accel"][:, None] * (np.eye(3) - self.accel.m)
+        self._M_m = SIGN["mag"][:, None] * (np.eye(3) - self.mag.m)
+
+    def terms(self, volts: ArrayLike, temp_c: ArrayLike) -> StationTerms:
+        """Evaluate the bench polynomials at each station, ``volts (N, 6)``, ``temp_c (N,)``."""
+        v = np.atleast_2d(np.asarray(volts, dtype=np.float64))
+        T = np.atleast_1d(np.asarray(temp_c, dtype=np.float64))
+        T_C = self.bench.T_C
+        sf = np.concatenate([self.accel.sf_star(T, T_C), self.mag.sf_star(T, T_C)], axis=1)
+        b = np.concatenate([self.accel.bias_star(T, T_C), self.mag.bias_star(T, T_C)], axis=1)
+        return StationTerms(v, sf, b)
+
+    def _axes(self, t: StationTerms, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``u`` (N, 6), the deviated ``SF*`` and ``B*`` (N, 6)."""
+        X = _rows(x, len(t))
+        sf = t.sf_star * (1.0 + SF_SCALE * X[:, 6:])
+        b = t.bias_star + BIAS_SCALE * X[:, :6]
+        return volts_to_axes(t.v, sf, b), sf, b
+
+    def vectors(self, t: StationTerms, x: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """G (g) and H (nT), ``(N, 3)`` each, with the deviations ``x`` applied."""
+        u, _, _ = self._axes(t, x)
+        G = axes_to_vector(u[:, :3], self.accel.m, SIGN["accel"])
+        H = axes_to_vector(u[:, 3:], self.mag.m, SIGN["mag"])
+        return G, H
+
+    def measure(self, t: StationTerms, x: ArrayLike) -> FloatArray:
+        """``h(x)``: ``[G_L mG, H_L nT, dip deg]`` per station, ``(N, 3)``."""
+        G, H = self.vectors(t, x)
+        return np_measure(G, H)
+
+    def surveys(self, t: StationTerms, x: ArrayLike, min_inc_deg: float = 0.0) -> Surveys:
+        """Every survey quantity with the deviations applied."""
+        G, H = self.vectors(t, x)
+        return compute_surveys(G, H, min_inc_deg)
+
+    def axes_jacobian(self, t: StationTerms, x: ArrayLike) -> FloatArray:
+        """``dz/du``, ``(N, 3, 6)``: how each axis reading moves each measurement."""
+        return self.linearise(t, x)[2]
+
+    def jacobian(self, t: StationTerms, x: ArrayLike) -> FloatArray:
+        """``H = dh/dx``, ``(N, 3, 12)``, analytic (the chain rule of the module docstring)."""
+        return self.linearise(t, x)[1]
+
+    def linearise(self, t: StationTerms, x: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``h(x)`` (N, 3), ``H = dh/dx`` (N, 3, 12) and ``dz/du`` (N, 3, 6) in one pass."""
+        u, _, b = self._axes(t, x)
+        G = axes_to_vector(u[:, :3], self.accel.m, SIGN["accel"])
+        H = axes_to_vector(u[:, 3:], self.mag.m, SIGN["mag"])
+        dz_dG, dz_dH = _dz_dvectors(G, H)
+        J_u = np.concatenate([dz_dG @ self._M_a, dz_dH @ self._M_m], axis=2)
+        X = _rows(x, len(t))
+        du_db = -BIAS_SCALE  # (6,)
+        du_ds = -SF_SCALE * (u + b) / (1.0 + SF_SCALE * X[:, 6:])  # (N, 6)
+        J = np.concatenate([J_u * du_db, J_u * du_ds[:, None, :]], axis=2)
+        return np_measure(G, H), J, J_u
+
+    def corrected(self, x: ArrayLike) -> Calibration:
+        """The bench calibration with the deviations ``x`` folded into its coefficients."""
+        X = np.asarray(x, dtype=np.float64)
+        triads = []
+        for j0, c in ((0, self.accel), (3, self.mag)):
+            bias = c.bias.copy()
+            bias[:, 0] += BIAS_SCALE[j0 : j0 + 3] * X[j0 : j0 + 3]
+            sf = c.sf * (1.0 + SF_SCALE * X[6 + j0 : 9 + j0])[:, None]
+            triads.append(TriadCoefficients(c.kind, sf, bias, c.m))
+        extra = {**self.bench.extra, "source": "bench calibration + tracked drift"}
+        return replace(self.bench, accel=triads[0], mag=triads[1], extra=extra)
+
+
+def np_measure(G: FloatArray, H: FloatArray) -> FloatArray:
+    """``[G_L mG, H_L nT, dip deg]`` from vectors, ``(N, 3)``."""
+    return np.column_stack([GL_SCALE * total(G), total(H), _DEG * dip_rad(G, H)])
+
+
+def _dz_dvectors(G: FloatArray, H: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``dz/dG`` and ``dz/dH``, ``(N, 3, 3)`` each (rows G_L, H_L, dip)."""
+    GL, HL = total(G)[:, None], total(H)[:, None]
+    g, h = G / GL, H / HL
+    sin_d = np.einsum("ij,ij->i", g, h)[:, None]
+    cos_d = np.sqrt(np.clip(1.0 - sin_d**2, 0.0, None))
+    n = G.shape[0]
+    dz_dG, dz_dH = np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+    dz_dG[:, 0] = GL_SCALE * g
+    dz_dH[:, 1] = h
+    dz_dG[:, 2] = _DEG * (h - sin_d * g) / (GL * cos_d)
+    dz_dH[:, 2] = _DEG * (g - sin_d * h) / (HL * cos_d)
+    return dz_dG, dz_dH
+
+
+def axis_noise(t: StationTerms, v_std: FloatArray, n_samples: int) -> FloatArray:
+    """1-sigma noise of each averaged axis reading ``u``, g or nT, ``(N, 6)``.
+
+    The sheet's noise of an averaged static reading is the floor; where the station says how
+    much its samples scattered (``v_std`` over ``n_samples``), the larger of the two is used.
+    """
+    sheet = np.array([SHEETS["accel"].noise] * 3 + [SHEETS["mag"].noise] * 3)
+    sheet = np.broadcast_to(sheet, t.v.shape)
+    std = np.atleast_2d(np.asarray(v_std, dtype=np.float64))
+    if n_samples < 2 or not np.all(np.isfinite(std)):
+        return np.array(sheet)
+    measured = std / np.abs(t.sf_star) / np.sqrt(n_samples)
+    return np.asarray(np.maximum(sheet, measured), dtype=np.float64)

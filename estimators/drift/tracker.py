@@ -1,0 +1,682 @@
+"""Drift tracking: an extended Kalman filter (filterpy) around the bench calibration.
+
+``DriftTracker.update(station)`` runs once per survey station, in time order, and returns the
+corrected survey with the bench-only one beside it; ``DriftTracker.update_rotation(circle)``
+takes the rotating stretch between two stations when the raw samples are at hand
+(:mod:`estimators.drift.rotation_circle`); ``DriftTracker.smooth()`` runs once at the end (replay)
+and returns every station again, corrected with a Rauch-Tung-Striebel pass over the whole run. The
+state, process and measurement models are in :mod:`estimators.drift.model`, the guarded update
+in :mod:`estimators.drift.update`. One tracker per tool (``StationReading.stream``).
+
+At each station, in this order:
+
+1. **Predict** to the station's mid-time: ``x = F x``, ``P = F P F^T + Q`` with ``F = I`` and the
+   sheets' random walk ``Q`` over the elapsed time (filterpy ``ExtendedKalmanFilter.predict``).
+2. **Innovation** ``y = z_ref - h(x)`` of ``[G_L, H_L, dip]`` against the references, with
+   ``R = J_u diag(sigma_u^2) J_u^T + diag(sigma_ref^2)``: the averaged axis noise (sheet floor,
+   or the station's own scatter) carried through the survey maths, plus the references'
+   station-to-station uncertainty (:class:`ReferenceSigma`).
+3. **Guards**, each recorded with its reason, none silent:
+
+   - an overflow bit in the station's status: the average is of clipped readings. *Rejected.*
+   - a shock above ``shock_limit_g`` since the previous station (a jar impact): the sensors may
+     have shifted, learning is *frozen* for this station and ``freeze_stations_after_shock - 1``
+     more, the survey carried on the pre-shock state; so is any :meth:`DriftTracker.hold`.
+   - ``NIS = y^T S^-1 y`` above the chi-square quantile of 3 degrees of freedom at
+     ``gate_confidence`` (11.34 at 99 %): interference, a bad reading. *Rejected.* After
+     ``reopen_after_rejections`` in a row the next failing station is taken with ``P`` scaled
+     until its NIS is 3 (the filter is then what is off), and that is recorded too.
+
+4. **Update**, Joseph form, with the states the station's geometry does not excite (excitation
+   below ``consider_fraction``, see :func:`estimators.drift.update.innovation`) as Schmidt
+   consider states: near vertical the lateral accelerometers carry no gravity, so their scale
+   factors are held (not moved, variance growing by ``Q`` only), not left to wander on
+   correlations; rotating-stretch updates keep holding them. ``P`` is symmetrised and checked
+   positive definite (repaired and counted in ``repairs`` if ever not).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq
+from scipy.stats import chi2
+
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Reference, Tolerances, qc_flags, qc_text
+from estimators.core.samples import OVERFLOW_BITS
+from estimators.core.sensor_model import ALL_SENSORS, FloatArray
+from estimators.core.stations import StationReading
+from estimators.drift.model import (
+    MEASUREMENT_NAMES,
+    N_MEASUREMENTS,
+    N_STATES,
+    SF_SCALE,
+    STATE_NAMES,
+    DriftModel,
+    StationTerms,
+    axis_noise,
+    process_noise,
+    reference_vector,
+    walk_sigma_per_sqrt_h,
+)
+from estimators.drift.rotation_circle import RotationReading
+from estimators.drift.smoothing import rts_smooth
+from estimators.drift.update import (
+    Innovation,
+    ensure_positive_definite,
+    innovation,
+    schmidt_joseph_update,
+)
+from estimators.errors import ReferenceValueError
+
+Status = Literal["accepted", "rejected", "frozen"]
+
+# ISCWSA MWD error model, Rev 5, 1 sigma (conventions.md): what is left of a bench calibration
+# in the field, before any multi-station correction. State units: mG, nT, ppm.
+ISCWSA_PRIOR_SIGMA: tuple[float, ...] = (0.41,) * 3 + (70.0,) * 3 + (500.0,) * 3 + (1600.0,) * 3
+
+
+@dataclass(frozen=True)
+class ReferenceSigma:
+    """1-sigma uncertainty of the references from one station to the next (white).
+
+    What changes between two stations 30 m and some minutes apart: diurnal variation of the
+    field, its gradient along the hole, the gravity gradient with depth. An offset of the whole
+    reference over the run is not white and is not modelled here: at these measurements it
+    looks much like a sensor deviation (a total-field offset like a common magnetometer scale
+    change) and would be absorbed as one.
+    """
+
+    gravity_g: float = 20e-6
+    field_nt: float = 20.0
+    dip_deg: float = 0.02
+
+    def R(self) -> FloatArray:
+        """Their diagonal covariance in measurement units (mG, nT, deg)."""
+        return np.diag(np.array([1e3 * self.gravity_g, self.field_nt, self.dip_deg]) ** 2)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Every knob of the drift tracker, with the defaults a run uses.
+
+    Attributes
+    ----------
+    reference_sigma : the references' station-to-station uncertainty
+    prior_sigma : 1-sigma of the bench solution's deviation at the first station, state units
+        (default the ISCWSA MWD Rev 5 figures); a full ``P0`` can be given to the tracker instead
+    walk_per_sqrt_h : random-walk intensity per state, state units per sqrt(h) (default: sheets)
+    gate_confidence : NIS gate, chi-square with 3 degrees of freedom
+    shock_limit_g : a shock peak above this since the previous station freezes learning
+        (100 g: the "severe" shock level of MWD tools; drilling vibration stays well below it,
+        jar impacts are hundreds to thousands of g)
+    freeze_stations_after_shock : stations frozen by one shock, the first included
+    reopen_after_rejections : after this many consecutive gate rejections the next failing
+        reading is taken after all, with ``P`` scaled up until its NIS is its expected value
+        (the filter, not the readings, is then what is off: a lock-out is never left to last)
+    consider_fraction : excitation below which a state is a consider state at a station
+    observed_fraction : a state counts as observed once its variance is below this fraction of
+        what it would be without any measurement
+    min_inc_deg : azimuth and gravity toolface are NaN below this inclination
+    tolerances : field QC limits for the ``qc`` column
+    """
+
+    reference_sigma: ReferenceSigma = field(default_factory=ReferenceSigma)
+    prior_sigma: tuple[float, ...] = ISCWSA_PRIOR_SIGMA
+    walk_per_sqrt_h: tuple[float, ...] | None = None
+    gate_confidence: float = 0.99
+    shock_limit_g: float = 100.0
+    freeze_stations_after_shock: int = 1
+    reopen_after_rejections: int = 5
+    consider_fraction: float = 1e-3
+    observed_fraction: float = 0.5
+    min_inc_deg: float = 0.0
+    tolerances: Tolerances = field(default_factory=Tolerances)
+
+    def walk(self) -> FloatArray:
+        if self.walk_per_sqrt_h is None:
+            return walk_sigma_per_sqrt_h()
+        return np.asarray(self.walk_per_sqrt_h, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class SurveyValues:
+    """The survey quantities of one station (deg, g, nT); NaN where undefined."""
+
+    inc_deg: float
+    azi_deg: float
+    gtf_deg: float
+    mtf_deg: float
+    gl_g: float
+    hl_nt: float
+    dip_deg: float
+
+
+@dataclass(frozen=True)
+class TrackedSurvey:
+    """One station as the drift tracker saw it.
+
+    Attributes
+    ----------
+    index : arrival order at the tracker (0, 1, ...)
+    station : the reading itself
+    time_s : station mid-time
+    corrected : survey with bench calibration plus tracked drift
+    bench : survey with the bench calibration alone
+    x : (12,) drift state after this station (``STATE_NAMES``, mG / nT / ppm)
+    sigma : (12,) its 1-sigma
+    P : (12, 12) its covariance
+    status : "accepted" (learnt from), "rejected" (not learnt: reading or gate), "frozen"
+    reason : why, when not accepted
+    nis : normalised innovation squared (NaN when it could not be formed)
+    y : (3,) innovation ``z_ref - h(x)`` before the update: G_L mG, H_L nT, dip deg
+    y_sigma : (3,) 1-sigma of the innovation (``sqrt(diag S)``)
+    inhibited : states held as consider states at this station
+    observed : states the run has determined so far (variance below ``observed_fraction``)
+    qc : field QC of the corrected survey ("pass" or "gl;hl;dip")
+    smoothed : True for the output of :meth:`DriftTracker.smooth`
+    """
+
+    index: int
+    station: StationReading
+    time_s: float
+    corrected: SurveyValues
+    bench: SurveyValues
+    x: FloatArray
+    sigma: FloatArray
+    P: FloatArray
+    status: Status
+    reason: str
+    nis: float
+    y: FloatArray
+    y_sigma: FloatArray
+    inhibited: tuple[str, ...]
+    observed: tuple[str, ...]
+    qc: str
+    smoothed: bool = False
+
+    @property
+    def accepted(self) -> bool:
+        return self.status == "accepted"
+
+    def as_row(self) -> dict[str, object]:
+        """The station as a survey-CSV row (bench-csv.md columns, then the tracker's own)."""
+        st = self.station
+        row: dict[str, object] = {
+            "station": st.seq if st.seq >= 0 else self.index,
+            "time_s": self.time_s,
+            "inc_deg": self.corrected.inc_deg,
+            "azi_deg": self.corrected.azi_deg,
+            "gtf_deg": self.corrected.gtf_deg,
+            "gl_g": self.corrected.gl_g,
+            "hl_nt": self.corrected.hl_nt,
+            "dip_deg": self.corrected.dip_deg,
+            "temp_c": st.temp_c,
+            "inc_bench_deg": self.bench.inc_deg,
+            "azi_bench_deg": self.bench.azi_deg,
+            "qc": self.qc,
+            "drift": self.status,
+            "drift_reason": self.reason,
+            "nis": self.nis,
+        }
+        for name, value, sigma in zip(STATE_NAMES, self.x, self.sigma, strict=True):
+            row[name] = float(value)
+            row[f"{name}_sigma"] = float(sigma)
+        return row
+
+
+TRACKED_COLUMNS: tuple[str, ...] = (
+    "drift",
+    "drift_reason",
+    "nis",
+    *[c for n in STATE_NAMES for c in (n, f"{n}_sigma")],
+)
+
+
+@dataclass(frozen=True)
+class TrackedRotation:
+    """One rotating stretch as the drift tracker saw it (see :class:`TrackedSurvey`)."""
+
+    index: int
+    reading: RotationReading
+    time_s: float
+    status: Status
+    reason: str
+    nis: float
+    y: FloatArray  # (2,) centre minus its prediction, nT
+    y_sigma: FloatArray
+    x: FloatArray
+    sigma: FloatArray
+
+
+@dataclass
+class _Step:
+    """One measurement time of the filter: what the smoother needs."""
+
+    Q: FloatArray  # the process noise that brought the filter here
+    x: FloatArray  # filtered state and covariance after it
+    P: FloatArray
+    record: TrackedSurvey | None  # None for a rotating stretch
+    terms: StationTerms | None
+
+
+def _values(sv: object, i: int) -> SurveyValues:
+    return SurveyValues(**{k: float(getattr(sv, k)[i]) for k in SurveyValues.__dataclass_fields__})
+
+
+class DriftTracker:
+    """The drift EKF of one tool (one stream) over one run.
+
+    Parameters
+    ----------
+    bench : the bench calibration the run starts from (both triads)
+    reference : gravity, total field and dip at the site (a field reference is required)
+    config : the knobs (:class:`TrackerConfig`)
+    P0 : optional (12, 12) covariance of the bench solution's deviation, state units; overrides
+        ``config.prior_sigma`` (e.g. from the calibration's own covariance)
+    """
+
+    def __init__(
+        self,
+        bench: Calibration,
+        reference: Reference,
+        config: TrackerConfig | None = None,
+        P0: ArrayLike | None = None,
+    ) -> None:
+        self.config = config or TrackerConfig()
+        if not reference.has_field:
+            raise ReferenceValueError(
+                "drift tracking needs a field reference (total field and dip)"
+            )
+        self.reference = reference
+        self.model = DriftModel(bench)
+        self.kf = ExtendedKalmanFilter(dim_x=N_STATES, dim_z=N_MEASUREMENTS)
+        self.kf.x = np.zeros(N_STATES)
+        if P0 is None:
+            self.kf.P = np.diag(np.asarray(self.config.prior_sigma, dtype=np.float64) ** 2)
+        else:
+            self.kf.P = np.array(P0, dtype=np.float64)
+        if self.kf.P.shape != (N_STATES, N_STATES):
+            raise ValueError(f"P0 must be ({N_STATES}, {N_STATES}), not {self.kf.P.shape}")
+        if not np.allclose(self.kf.P, self.kf.P.T) or ensure_positive_definite(self.kf.P)[1]:
+            raise ValueError("P0 must be symmetric positive definite")
+        self.kf.F = np.eye(N_STATES)
+        self.kf.Q = np.zeros((N_STATES, N_STATES))
+        self._z_ref = reference_vector(reference)
+        self._R_ref = self.config.reference_sigma.R()
+        self._walk = self.config.walk()
+        self._open_var = np.diag(self.kf.P).copy()
+        self._t_last: float | None = None
+        self._freeze_left = 0
+        self._freeze_reason = ""
+        self._hold_reason: str | None = None
+        self._gate_streak: dict[str, int] = {}
+        self._gates = {
+            dof: float(chi2.ppf(self.config.gate_confidence, dof)) for dof in (2, N_MEASUREMENTS)
+        }
+        self._stream: str | None = None
+        self._held = np.zeros(N_STATES, dtype=bool)
+        self._history: list[TrackedSurvey] = []
+        self._steps: list[_Step] = []
+        self._rotations: list[TrackedRotation] = []
+        self.repairs = 0
+
+    # --- state ------------------------------------------------------------------------------
+    @property
+    def x(self) -> FloatArray:
+        return np.asarray(self.kf.x, dtype=np.float64)
+
+    @property
+    def P(self) -> FloatArray:
+        return np.asarray(self.kf.P, dtype=np.float64)
+
+    @property
+    def history(self) -> list[TrackedSurvey]:
+        """Every station so far, as returned by :meth:`update`."""
+        return list(self._history)
+
+    def calibration(self) -> Calibration:
+        """The bench calibration with the current drift estimate folded in."""
+        return self.model.corrected(self.x)
+
+    def hold(self, reason: str) -> None:
+        """Freeze learning from the next station on until :meth:`resume` (e.g. by the doctor)."""
+        self._hold_reason = reason
+
+    def resume(self) -> None:
+        self._hold_reason = None
+
+    # --- one station ------------------------------------------------------------------------
+    def update(self, station: StationReading) -> TrackedSurvey:
+        """Take one station (in time order) and return its corrected survey and the state."""
+        index = len(self._history)
+        t = station.t_mid_s
+        terms = self.model.terms(station.v[None, :], np.array([station.temp_c]))
+        problem = _reading_problem(station) or self._order_problem(t)
+        if problem is None and self._stream is not None and station.stream != self._stream:
+            problem = f"stream {station.stream!r} is not this tracker's {self._stream!r}"
+        if problem is not None:
+            # not part of the filter's time line: nothing is predicted, nothing learnt
+            rec = self._record(index, station, terms, "rejected", problem, None, ())
+            self._history.append(rec)
+            return rec
+
+        self._stream = station.stream
+        Q = self._predict(t)
+        x, P = self.x, self.P
+        h_all, H_all, J_u_all = self.model.linearise(terms, x)
+        h, Hj, J_u = h_all[0], H_all[0], J_u_all[0]
+        v_std = np.full(6, np.nan) if station.v_std is None else station.v_std
+        sigma_u = axis_noise(terms, v_std[None, :], station.n_samples)[0]
+        R = J_u @ np.diag(sigma_u**2) @ J_u.T + self._R_ref
+        inn = innovation(P, Hj, R, self._z_ref - h)
+
+        status: Status = "accepted"
+        reason = ""
+        saturated = [s for s in ALL_SENSORS if station.status & OVERFLOW_BITS[s]]
+        if saturated:
+            status, reason = "rejected", f"saturated ({', '.join(saturated)} overflow)"
+        elif station.shock_max_g > self.config.shock_limit_g:
+            self._freeze_left = max(self.config.freeze_stations_after_shock, 1)
+            number = station.seq if station.seq >= 0 else index
+            self._freeze_reason = f"shock of {station.shock_max_g:.0f} g before station {number}"
+        if status == "accepted":
+            status, reason, inn = self._guard(inn, Hj, R, "station")
+        inhibited = self._apply(inn, Hj, R) if status == "accepted" else ()
+        if status == "frozen" and self._freeze_left > 0:
+            self._freeze_left -= 1
+
+        rec = self._record(index, station, terms, status, reason, inn, inhibited)
+        self._history.append(rec)
+        self._steps.append(_Step(Q, self.x.copy(), self.P.copy(), rec, terms))
+        return rec
+
+    def update_rotation(self, reading: RotationReading) -> TrackedRotation:
+        """Take the lateral-magnetometer circle of a rotating stretch (between two stations).
+
+        The centre measures the X and Y bias deviations directly
+        (:mod:`estimators.drift.rotation_circle`); gated at the same confidence with 2 degrees
+        of freedom, frozen like a station.
+        """
+        index = len(self._rotations)
+        t = reading.t_mid_s
+        problem = self._order_problem(t)
+        if problem is None and self._stream is not None and reading.stream != self._stream:
+            problem = f"stream {reading.stream!r} is not this tracker's {self._stream!r}"
+        if problem is None and not np.all(np.isfinite(reading.centre_nt)):
+            problem = "no usable circle"
+        if problem is not None:
+            rot = self._rotation_record(index, reading, "rejected", problem, None)
+            self._rotations.append(rot)
+            return rot
+        Q = self._predict(t)
+        if reading.shock_max_g > self.config.shock_limit_g:
+            self._freeze_left = max(self.config.freeze_stations_after_shock, 1)
+            self._freeze_reason = f"shock of {reading.shock_max_g:.0f} g while rotating"
+        M = np.eye(3) - self.model.mag.m
+        Hj = np.zeros((2, N_STATES))
+        Hj[:, 3:6] = M[:2]
+        Hj[:, 9:12] = M[:2] * reading.lever_nt * SF_SCALE
+        y = reading.centre_nt - Hj @ self.x
+        inn = innovation(self.P, Hj, reading.centre_cov, y)
+        status, reason, inn = self._guard(inn, Hj, reading.centre_cov, "rotation")
+        if status == "accepted":
+            # the circle sees only X and Y, but the other states may learn through their
+            # correlations, except those the last station's geometry held: they stay held
+            self._apply(inn, Hj, reading.centre_cov, consider=self._held)
+        rot = self._rotation_record(index, reading, status, reason, inn)
+        self._rotations.append(rot)
+        self._steps.append(_Step(Q, self.x.copy(), self.P.copy(), None, None))
+        return rot
+
+    @property
+    def rotations(self) -> list[TrackedRotation]:
+        """Every rotating stretch so far, as returned by :meth:`update_rotation`."""
+        return list(self._rotations)
+
+    def _order_problem(self, t: float) -> str | None:
+        if self._t_last is not None and t < self._t_last:
+            return f"out of order: mid-time {t:.1f} s is before the previous {self._t_last:.1f} s"
+        return None
+
+    def _predict(self, t: float) -> FloatArray:
+        """filterpy's predict over the time since the last measurement; returns its ``Q``."""
+        dt = 0.0 if self._t_last is None else t - self._t_last
+        self._t_last = t
+        Q = process_noise(dt, self._walk)
+        self.kf.Q = Q
+        self.kf.predict()
+        self._open_var += np.diag(Q)
+        return Q
+
+    def _guard(
+        self, inn: Innovation, Hj: FloatArray, R: FloatArray, kind: str
+    ) -> tuple[Status, str, Innovation]:
+        """Freeze, then the NIS gate (a frozen reading is not gated), then lock-out recovery.
+
+        Returns the status, its reason and the innovation to update with (recomputed with the
+        scaled ``P`` when the gate reopens). Rejections are counted per kind of measurement:
+        circles that pass say nothing about stations that do not.
+        """
+        if self._freeze_left > 0:
+            return "frozen", f"learning frozen: {self._freeze_reason}", inn
+        if self._hold_reason is not None:
+            return "frozen", f"learning held: {self._hold_reason}", inn
+        dof = inn.y.size
+        gate = self._gates[dof]
+        streak = self._gate_streak.get(kind, 0)
+        if inn.nis <= gate:
+            self._gate_streak[kind] = 0
+            return "accepted", "", inn
+        if streak >= self.config.reopen_after_rejections:
+            scale = _covariance_scale(self.P, Hj, R, inn.y, float(dof))
+            self.kf.P = self.P * scale
+            self._gate_streak[kind] = 0
+            return (
+                "accepted",
+                f"gate reopened after {streak} consecutive rejections (NIS {inn.nis:.1f}): "
+                f"P scaled by {scale:.3g}",
+                innovation(self.P, Hj, R, inn.y),
+            )
+        self._gate_streak[kind] = streak + 1
+        units = ("mG", "nT", "deg") if dof == N_MEASUREMENTS else ("nT", "nT")
+        off = ", ".join(f"{v:+.3g} {u}" for v, u in zip(inn.y, units, strict=True))
+        return (
+            "rejected",
+            f"NIS {inn.nis:.1f} > {gate:.2f} (chi-square {dof} dof, "
+            f"{100 * self.config.gate_confidence:g} %): off by {off}",
+            inn,
+        )
+
+    def _apply(
+        self,
+        inn: Innovation,
+        Hj: FloatArray,
+        R: FloatArray,
+        consider: NDArray[np.bool_] | None = None,
+    ) -> tuple[str, ...]:
+        """Schmidt/Joseph update of the filterpy state; returns the consider states.
+
+        Without ``consider`` given, they are the states this measurement barely excites, and
+        they are remembered as the states the geometry currently holds.
+        """
+        if consider is None:
+            consider = np.asarray(inn.excitation < self.config.consider_fraction)
+            self._held = consider
+        x_post, P_post, K = schmidt_joseph_update(self.x, self.P, Hj, R, inn.y, consider)
+        P_post, repaired = ensure_positive_definite(P_post)
+        self.repairs += int(repaired)
+        kf = self.kf
+        kf.x, kf.P, kf.K, kf.R, kf.y, kf.S = x_post, P_post, K, R, inn.y, inn.S
+        kf.SI = np.linalg.inv(inn.S)
+        kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
+        return tuple(n for n, c in zip(STATE_NAMES, consider, strict=True) if c)
+
+    # --- the whole run ----------------------------------------------------------------------
+    def smooth(self) -> list[TrackedSurvey]:
+        """Every station again, corrected with the RTS-smoothed state (uses every station).
+
+        Stations that never entered the filter (unreadable, out of order) are returned as they
+        were. The tracker itself is left as it was: streaming may go on afterwards.
+        """
+        if not self._steps:
+            return self.history
+        xs = np.array([s.x for s in self._steps])
+        Ps = np.array([s.P for s in self._steps])
+        n = len(self._steps)
+        Fs = np.broadcast_to(np.eye(N_STATES), (n, N_STATES, N_STATES))
+        Qs = np.array([s.Q for s in self._steps[1:]] + [np.zeros((N_STATES, N_STATES))])
+        x_s, P_s, _ = rts_smooth(xs, Ps, Fs, Qs)
+        by_index = {}
+        for k, step in enumerate(self._steps):
+            if step.record is not None and step.terms is not None:
+                rec = step.record
+                by_index[rec.index] = self._resurvey(rec, step.terms, x_s[k], P_s[k])
+        return [by_index.get(r.index, r) for r in self._history]
+
+    # --- helpers ----------------------------------------------------------------------------
+    def _record(
+        self,
+        index: int,
+        station: StationReading,
+        terms: StationTerms,
+        status: Status,
+        reason: str,
+        inn: Innovation | None,
+        inhibited: tuple[str, ...],
+    ) -> TrackedSurvey:
+        y = np.full(N_MEASUREMENTS, np.nan) if inn is None else inn.y
+        S = np.full((N_MEASUREMENTS, N_MEASUREMENTS), np.nan) if inn is None else inn.S
+        nis = math.nan if inn is None else inn.nis
+        x, P = self.x.copy(), self.P.copy()
+        corrected, bench = self._survey_pair(terms, x)
+        return TrackedSurvey(
+            index=index,
+            station=station,
+            time_s=station.t_mid_s,
+            corrected=corrected,
+            bench=bench,
+            x=x,
+            sigma=np.sqrt(np.diag(P)),
+            P=P,
+            status=status,
+            reason=reason,
+            nis=nis,
+            y=np.asarray(y, dtype=np.float64).copy(),
+            y_sigma=np.sqrt(np.diag(np.asarray(S, dtype=np.float64))),
+            inhibited=inhibited,
+            observed=self._observed(P),
+            qc=self._qc(corrected),
+        )
+
+    def _rotation_record(
+        self,
+        index: int,
+        reading: RotationReading,
+        status: Status,
+        reason: str,
+        inn: Innovation | None,
+    ) -> TrackedRotation:
+        return TrackedRotation(
+            index=index,
+            reading=reading,
+            time_s=reading.t_mid_s,
+            status=status,
+            reason=reason,
+            nis=math.nan if inn is None else inn.nis,
+            y=np.full(2, np.nan) if inn is None else inn.y.copy(),
+            y_sigma=np.full(2, np.nan) if inn is None else np.sqrt(np.diag(inn.S)),
+            x=self.x.copy(),
+            sigma=np.sqrt(np.diag(self.P)),
+        )
+
+    def _resurvey(
+        self, rec: TrackedSurvey, terms: StationTerms, x: FloatArray, P: FloatArray
+    ) -> TrackedSurvey:
+        corrected, _ = self._survey_pair(terms, x)
+        return replace(
+            rec,
+            corrected=corrected,
+            x=x,
+            sigma=np.sqrt(np.diag(P)),
+            P=P,
+            qc=self._qc(corrected),
+            smoothed=True,
+        )
+
+    def _survey_pair(self, terms: StationTerms, x: FloatArray) -> tuple[SurveyValues, SurveyValues]:
+        both = StationTerms(
+            np.repeat(terms.v, 2, axis=0),
+            np.repeat(terms.sf_star, 2, axis=0),
+            np.repeat(terms.bias_star, 2, axis=0),
+        )
+        sv = self.model.surveys(both, np.stack([x, np.zeros(N_STATES)]), self.config.min_inc_deg)
+        return _values(sv, 0), _values(sv, 1)
+
+    def _observed(self, P: FloatArray) -> tuple[str, ...]:
+        ratio = np.diag(P) / self._open_var
+        return tuple(
+            n for n, r in zip(STATE_NAMES, ratio, strict=True) if r < self.config.observed_fraction
+        )
+
+    def _qc(self, sv: SurveyValues) -> str:
+        flags = qc_flags(
+            np.array([sv.gl_g]),
+            np.array([sv.hl_nt]),
+            np.array([sv.dip_deg]),
+            self.reference,
+            self.config.tolerances,
+        )
+        return qc_text(flags)[0]
+
+
+def _covariance_scale(
+    P: FloatArray, Hj: FloatArray, R: FloatArray, y: FloatArray, target: float
+) -> float:
+    """The factor ``a >= 1`` with ``y^T (a H P H^T + R)^-1 y = target``."""
+    HPH = Hj @ P @ Hj.T
+
+    def excess(log_a: float) -> float:
+        return float(y @ np.linalg.solve(math.exp(log_a) * HPH + R, y)) - target
+
+    if excess(0.0) <= 0.0:
+        return 1.0
+    hi = 1.0
+    while excess(hi) > 0.0 and hi < 60.0:
+        hi *= 2.0
+    return math.exp(brentq(excess, 0.0, hi)) if excess(hi) <= 0.0 else math.exp(hi)
+
+
+def _reading_problem(station: StationReading) -> str | None:
+    bad = [s for s, v in zip(ALL_SENSORS, station.v, strict=True) if not math.isfinite(v)]
+    if bad:
+        return f"no usable reading from {', '.join(bad)}"
+    if not math.isfinite(station.temp_c):
+        return "no usable temperature"
+    return None
+
+
+def observed_mask(record: TrackedSurvey) -> NDArray[np.bool_]:
+    """``record.observed`` as a boolean mask over ``STATE_NAMES``."""
+    return np.array([n in record.observed for n in STATE_NAMES])
+
+
+__all__ = [
+    "ISCWSA_PRIOR_SIGMA",
+    "MEASUREMENT_NAMES",
+    "STATE_NAMES",
+    "TRACKED_COLUMNS",
+    "DriftTracker",
+    "ReferenceSigma",
+    "SurveyValues",
+    "TrackedRotation",
+    "TrackedSurvey",
+    "TrackerConfig",
+    "observed_mask",
+]

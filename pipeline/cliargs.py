@@ -1,0 +1,125 @@
+"""The common reference and QC-tolerance flags of cli.md, and turning them into a ``Reference``
+and ``Tolerances``."""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+
+from estimators.core.reference import Reference, Tolerances, normal_gravity_g
+from estimators.core.stations import StationCriteria
+from estimators.errors import ReferenceValueError
+from pipeline.geomag import igrf_field
+
+
+def add_tolerance_args(g: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--tol-gl/--tol-hl/--tol-dip``: the QC band of every survey (defaults: ``Tolerances``)."""
+    tol = Tolerances()
+    g.add_argument("--tol-gl", type=float, default=tol.gl_g, metavar="G", help="G_L tolerance, g")
+    g.add_argument(
+        "--tol-hl", type=float, default=tol.hl_nt, metavar="NT", help="H_L tolerance, nT"
+    )
+    g.add_argument(
+        "--tol-dip", type=float, default=tol.dip_deg, metavar="DEG", help="dip tolerance, deg"
+    )
+
+
+def add_station_args(p: argparse.ArgumentParser) -> None:
+    """``--min-inc`` and ``--min-station-s``: what the runtime surveys (monitor and replay)."""
+    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
+    p.add_argument(
+        "--min-station-s",
+        type=float,
+        default=StationCriteria.min_duration_s,
+        metavar="S",
+        help="shortest static window surveyed as a station",
+    )
+
+
+def station_criteria_from_args(args: argparse.Namespace) -> StationCriteria:
+    return StationCriteria(min_duration_s=args.min_station_s)
+
+
+def tolerances_from_args(args: argparse.Namespace) -> Tolerances:
+    return Tolerances(args.tol_gl, args.tol_hl, args.tol_dip)
+
+
+def add_reference_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("references")
+    g.add_argument(
+        "--ref-gravity",
+        default="1.0",
+        metavar="G",
+        help="gravity reference in g (default 1.0), or 'normal' for WGS84 normal gravity at --site",
+    )
+    g.add_argument("--ref-field", type=float, metavar="NT", help="total field reference, nT")
+    g.add_argument("--ref-dip", type=float, metavar="DEG", help="dip reference, deg (down +)")
+    g.add_argument(
+        "--declination",
+        type=float,
+        metavar="DEG",
+        help="declination, deg east + (magnetic to true azimuth)",
+    )
+    g.add_argument(
+        "--site",
+        metavar="LAT,LON[,ALT_M]",
+        help="compute field, dip and declination from IGRF-14 (with --date)",
+    )
+    g.add_argument("--date", metavar="YYYY-MM-DD", help="date for the geomagnetic model")
+
+
+def parse_site(text: str) -> tuple[float, float, float]:
+    try:
+        parts = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ReferenceValueError(f"--site {text!r} is not LAT,LON[,ALT_M]") from None
+    if len(parts) not in (2, 3):
+        raise ReferenceValueError(f"--site {text!r} is not LAT,LON[,ALT_M]")
+    return parts[0], parts[1], parts[2] if len(parts) == 3 else 0.0
+
+
+def reference_from_args(args: argparse.Namespace) -> Reference:
+    field = dip = None
+    declination = 0.0
+    source = "explicit"
+    site = None
+    if args.site:
+        site = parse_site(args.site)
+        if not args.date:
+            raise ReferenceValueError("--site needs --date YYYY-MM-DD for the geomagnetic model")
+        try:
+            date = dt.date.fromisoformat(args.date)
+        except ValueError:
+            raise ReferenceValueError(f"--date {args.date!r} is not YYYY-MM-DD") from None
+        field, dip, declination = igrf_field(*site, date)
+        source = f"IGRF-14 at {args.site} on {args.date}"
+    elif args.date:
+        raise ReferenceValueError("--date is only used with --site")
+    if args.ref_gravity == "normal":
+        if site is None:
+            raise ReferenceValueError("--ref-gravity normal needs --site")
+        gravity = normal_gravity_g(site[0], site[2])
+    else:
+        try:
+            gravity = float(args.ref_gravity)
+        except ValueError:
+            raise ReferenceValueError(
+                f"--ref-gravity {args.ref_gravity!r} is not a number or 'normal'"
+            ) from None
+    if not 0.9 <= gravity <= 1.1:
+        raise ReferenceValueError(f"--ref-gravity {gravity} g is not near 1 g (units are g)")
+    if args.ref_field is not None:
+        if not 10000 <= args.ref_field <= 70000:
+            raise ReferenceValueError(
+                f"--ref-field {args.ref_field} is outside the Earth's "
+                "10,000-70,000 nT (units are nT)"
+            )
+        field = args.ref_field
+        source = "explicit" if site is None else source + ", field overridden"
+    if args.ref_dip is not None:
+        if not -90 <= args.ref_dip <= 90:
+            raise ReferenceValueError(f"--ref-dip {args.ref_dip} is not within -90..90 deg")
+        dip = args.ref_dip
+    if args.declination is not None:
+        declination = args.declination
+    return Reference(gravity, field, dip, declination, source)

@@ -1,0 +1,12 @@
+"""The exceptions the pipeline layer adds to those of the layers below it."""
+
+from __future__ import annotations
+
+from estimators.errors import InputError
+
+
+class CsvFormatError(InputError):
+    """A bench or survey CSV that cannot be read (missing columns, unreadable header)."""
+
+
+__all__ = ["CsvFormatError"]

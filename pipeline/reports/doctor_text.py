@@ -1,0 +1,94 @@
+"""The doctor's verdict as text a directional driller reads in ten seconds.
+
+Order: the verdict and what to do, the impacts, one line per sensor (status, fault,
+confidence, a few words), then the evidence of every flagged sensor and the degraded survey.
+"""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+
+from estimators.core.sensor_model import ALL_SENSORS
+from estimators.doctor.diagnosis import Diagnosis
+
+_WIDTH = 100
+_STEP = {
+    "healthy": "CONTINUE",
+    "degraded": "CONTINUE WITH THE DEGRADED SOLUTION",
+    "failed": "PULL THE TOOL",
+}
+
+
+def _wrap(text: str, indent: str) -> str:
+    return textwrap.fill(text, _WIDTH, initial_indent=indent, subsequent_indent=indent)
+
+
+def render(d: Diagnosis, recording: str, serial: str | None, verbose: bool = False) -> str:
+    lines = []
+    lines.append(f"VERDICT: {d.verdict.upper()} - {_STEP[d.verdict]}")
+    lines.append(_wrap(d.next_step, "  "))
+    lines.append("")
+    tool = f"tool {serial}" if serial else "tool serial unknown"
+    n_st = len(d.station_t_s)
+    lines.append(f"{recording} ({tool}): {n_st} static station{'s' if n_st != 1 else ''}")
+    if not d.impacts:
+        lines.append("no shock or jar impact found: sensors judged against the references")
+    for n, imp in enumerate(d.impacts, 1):
+        sat = (
+            f", {'/'.join(imp.saturated)} saturated {imp.saturated_s * 1e3:.0f} ms"
+            if imp.saturated
+            else ""
+        )
+        lines.append(
+            f"impact {n}: {imp.kind} at {imp.time_s:.2f} s, peak {imp.peak_g:.0f} g, "
+            f"{imp.duration_s * 1e3:.0f} ms{sat}"
+        )
+    for ep in d.episodes:
+        if ep.impacts:
+            lines.append(
+                f"  judged on {len(ep.before)} station(s) before and {len(ep.after)} after "
+                f"{ep.t_s:.1f} s"
+            )
+    lines.append("")
+    lines.append(f"{'sensor':<7}{'status':<10}{'fault':<14}{'conf':>5}  summary")
+    for s in ALL_SENSORS:
+        j = d.sensors[s]
+        status = j.status.upper() if j.status != "ok" else "ok"
+        lines.append(f"{s:<7}{status:<10}{(j.fault or '-'):<14}{j.confidence:>5.2f}  {j.summary}")
+    flagged = [s for s in ALL_SENSORS if d.sensors[s].status != "ok"]
+    shown = ALL_SENSORS if verbose else flagged
+    if shown:
+        lines.append("")
+        lines.append("evidence:")
+        for s in shown:
+            lines.append(_wrap(f"{s}: {d.sensors[s].evidence}", "  "))
+    if d.degraded is not None:
+        g = d.degraded
+        lines.append("")
+        lines.append(f"degraded survey without {g.sensor}: {g.method}")
+        lines.append(_wrap(f"breaks down: {g.breaks_down}", "  "))
+        lines.append(
+            f"  {'time_s':>9} {'inc':>8} {'+-':>6} {'azi':>8} {'+-':>6} {'gtf':>6} {'+-':>5}  holds"
+        )
+        for n, k in enumerate(d.degraded_stations):
+            inc_only = " (inclination holds)" if g.inc_holds[n] else ""
+            note = "yes" if g.holds[n] else f"NO{inc_only}"
+            if g.reasons[n]:
+                note += f": {g.reasons[n]}"
+            ks = g.k_sigma
+            lines.append(
+                f"  {d.station_t_s[k]:9.1f} {_f(g.inc_deg[n], 3):>8}"
+                f" {_f(ks * g.inc_err_deg[n], 3):>6}"
+                f" {_f(g.azi_deg[n], 2):>8} {_f(ks * g.azi_err_deg[n], 2):>6}"
+                f" {_f(g.gtf_deg[n], 1):>6} {_f(ks * g.gtf_err_deg[n], 1):>5}  {note}"
+            )
+        lines.append(f"  (+- are {g.k_sigma:g} sigma; degrees)")
+    for note in d.notes:
+        lines.append(_wrap(f"note: {note}", ""))
+    return "\n".join(lines) + "\n"
+
+
+def _f(x: float, nd: int) -> str:
+    return "-" if not np.isfinite(x) else f"{x:.{nd}f}"

@@ -1,0 +1,81 @@
+"""Turning a run's summary into the lines a user reads: counts of bad frames, a few examples."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+from pipeline.runtime.records import RunSummary
+from transports.decode import FrameProblem
+
+# problems that mean the input itself is bad (exit code 2), as opposed to a lossy bus
+BAD_INPUT = ("garbage", "truncated", "unreadable", "dlc", "range", "invalid", "crc")
+LOSSY = ("incomplete", "orphan", "seq_gap", "error_frame", "remote", "timing")
+_LABELS = {
+    "garbage": "garbage lines",
+    "truncated": "truncation",
+    "unreadable": "unreadable",
+    "dlc": "wrong DLC",
+    "range": "values outside the DBC range",
+    "unknown_id": "unknown ids",
+    "incomplete": "samples dropped (frames lost or reordered)",
+    "orphan": "frames without their sample",
+    "seq_gap": "samples never received (SEQ gaps)",
+    "error_frame": "error frames",
+    "remote": "remote frames",
+    "invalid": "invalid frames",
+    "crc": "CRC errors",
+    "timing": "timing errors",
+}
+EXAMPLES_PER_KIND = 5
+
+
+def problem_line(where: str, p: FrameProblem, line_numbers: bool) -> str:
+    if p.what in ("garbage", "truncated", "unreadable"):
+        return p.detail  # already names the file and line
+    if p.index >= 0:
+        place = f"{where}:{p.index}" if line_numbers else f"{where}: frame {p.index}"
+    else:
+        place = where
+    return f"{place}: {p.what.replace('_', ' ')}: {p.detail} (t = {p.t_s:.3f} s)"
+
+
+def count_text(summary: RunSummary) -> str:
+    """``3 garbage lines, 5 unknown ids (0x7FF x3, 0x123 x2), 2 wrong DLC`` (empty if clean)."""
+    totals = summary.totals
+    parts = []
+    for key in (*BAD_INPUT, "unknown_id", *LOSSY):
+        n = totals.get(key, 0)
+        if not n:
+            continue
+        text = f"{n} {_LABELS.get(key, key)}"
+        if key == "unknown_id":
+            ids = Counter(
+                {
+                    k[len("unknown_id[") : -1]: v
+                    for k, v in totals.items()
+                    if k.startswith("unknown_id[")
+                }
+            )
+            shown = ", ".join(f"{i} x{c}" for i, c in ids.most_common(5))
+            more = f", {len(ids) - 5} more" if len(ids) > 5 else ""
+            text += f" ({shown}{more})"
+        parts.append(text)
+    no_decoder = {k: v for k, v in totals.items() if k.startswith("no_decoder[")}
+    for k, v in no_decoder.items():
+        parts.append(f"{v} frames on channel {k[len('no_decoder[') : -1]} nothing decodes")
+    return ", ".join(parts)
+
+
+def examples(summary: RunSummary, where: str, line_numbers: bool) -> list[str]:
+    seen: Counter[str] = Counter()
+    out = []
+    for _, p in summary.problems:
+        seen[p.what] += 1
+        if seen[p.what] <= EXAMPLES_PER_KIND:
+            out.append(problem_line(where, p, line_numbers))
+    return out
+
+
+def bad_input(summary: RunSummary) -> bool:
+    totals = summary.totals
+    return any(totals.get(k, 0) for k in BAD_INPUT)

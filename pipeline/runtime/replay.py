@@ -1,0 +1,47 @@
+"""A recording through the runtime: what ``pipeline replay`` and the doctor both run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pipeline.runtime.engine import Runtime
+from pipeline.runtime.records import RunContext, RunSummary
+from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.sinks.mcap_record import McapSink
+from pipeline.runtime.sinks.survey_csv import SurveyCsvSink
+from pipeline.runtime.sinks.terminal import TerminalSink
+from pipeline.runtime.stages.base import StageFactory
+from transports.base import Transport
+
+
+def replay(
+    source: Transport,
+    ctx: RunContext,
+    *,
+    record: Path | None = None,
+    surveys: str | Path | None = None,
+    terminal: bool = False,
+    prefix: str = "pipeline replay",
+    stages: list[StageFactory] | None = None,
+    sinks: list[Sink] | None = None,
+) -> RunSummary:
+    """A recording through the runtime (what the command does, for scripts and benchmarks).
+
+    ``record``: MCAP re-recording (raw first, derived beside); ``surveys``: CSV path or '-';
+    ``stages``: the chain (default: stations, survey, qc); ``sinks``: more sinks; ``prefix``:
+    what the terminal's lines start with.
+    """
+    out: list[Sink] = []
+    taps = []
+    if record is not None:
+        mcap = McapSink(record, flush_interval_s=None)  # a replay's file: the same bytes each time
+        out.append(mcap)
+        taps.append(mcap)
+    if surveys:
+        out.append(SurveyCsvSink(surveys))
+    out += sinks or []
+    if terminal:
+        out.append(TerminalSink(prefix=prefix))
+    runtime = Runtime(ctx, stages=stages, sinks=out, taps=taps)
+    with source:
+        return runtime.run(source)

@@ -1,0 +1,306 @@
+"""The run recorded to MCAP: raw frames first (as a raw tap), derived channels beside them.
+
+Derived channels (JSON schema, JSON messages; Foxglove plots any numeric field):
+
+- ``/samples/<stream>``: one message per ``samples_period_s`` (10 s) of samples: their means
+  (volts, temperature), the largest shock and the OR of the status words: a plot-ready view of
+  a long run; the exact samples are always recomputable from the raw channels.
+- ``/surveys/<stream>``: every survey (and every revision of one), all its fields.
+- ``/drift/<stream>``: where drift tracking ran, per survey (and revision): the state (bias
+  mG / nT, scale factor ppm per sensor), its 1-sigma, NIS, and accepted / rejected / frozen.
+- ``/events``: tool identity and rate changes, surveys, warnings (one line of text each).
+- ``/problems/<stream>``: per decoding step that had bad frames, the counts and the first
+  few descriptions.
+
+The file's metadata records the command, the source and the calibration; its summary carries
+the run's totals (``mwd.summary`` metadata at the end).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from estimators.core.samples import FLOW, Samples
+from pipeline import __version__
+from pipeline.runtime.records import RunContext, RunSummary, StreamBatch
+from pipeline.runtime.sinks.base import Sink
+from transports.base import Item
+from transports.mcap.recorder import McapRecorder
+
+_NUM = {"type": ["number", "null"]}
+
+SAMPLES_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mwd.SamplePeriod",
+    "description": "A period of raw samples of one stream, averaged (volts, degC, g).",
+    "type": "object",
+    "properties": {
+        "stream": {"type": "string"},
+        "time_s": {
+            "type": "number",
+            "description": "start of the period, s since the first message",
+        },
+        "n": {"type": "integer", "description": "samples in the period"},
+        **{f"v_{c}": {**_NUM, "description": f"mean V_{c.upper()}, V"} for c in "abcxyz"},
+        "temp_c": {**_NUM, "description": "mean temperature, degC"},
+        "shock_max_g": {**_NUM, "description": "largest shock peak, g"},
+        "status": {"type": "integer", "description": "OR of the status words"},
+        "flow": {"type": "boolean", "description": "pumps on during the period"},
+    },
+    "required": ["stream", "time_s", "n"],
+}
+
+_SURVEY_NUMBERS = (
+    "inc_deg",
+    "azi_deg",
+    "gtf_deg",
+    "mtf_deg",
+    "gl_g",
+    "hl_nt",
+    "dip_deg",
+    "temp_c",
+    "inc_bench_deg",
+    "azi_bench_deg",
+    "azi_true_deg",
+    "t_start_s",
+    "t_end_s",
+    "shock_max_g",
+)
+
+SURVEY_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mwd.Survey",
+    "description": "One surveyed station (bench-csv.md columns, vectors, QC). Angles deg, "
+    "G in g, H in nT, times s since the first message. A higher `revision` supersedes.",
+    "type": "object",
+    "properties": {
+        "station": {"type": "integer"},
+        "stream": {"type": "string"},
+        "time_s": {"type": "number"},
+        **dict.fromkeys(_SURVEY_NUMBERS, _NUM),
+        **{
+            k: {"type": "array", "items": _NUM}
+            for k in ("G", "H", "G_bench", "H_bench", "v", "v_std")
+        },
+        "n_samples": {"type": "integer"},
+        "status": {"type": "integer"},
+        "qc": {"type": "string"},
+        "qc_flags": {"type": "object"},
+        "source": {"type": "string"},
+        "note": {"type": "string"},
+        "revision": {"type": "integer"},
+    },
+    "required": ["station", "stream", "time_s", "qc"],
+}
+
+DRIFT_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mwd.DriftState",
+    "description": "The drift tracker after one station: deviations from the bench calibration "
+    "(b_* in mG or nT, sf_*_ppm), their 1-sigma (*_sigma), NIS; revision 1 is RTS-smoothed.",
+    "type": "object",
+    "properties": {
+        "station": {"type": "integer"},
+        "stream": {"type": "string"},
+        "time_s": {"type": "number"},
+        "drift": {"type": "string", "enum": ["accepted", "rejected", "frozen"]},
+        "drift_reason": {"type": "string"},
+        "nis": _NUM,
+        "revision": {"type": "integer"},
+    },
+    "additionalProperties": _NUM,
+    "required": ["station", "stream", "time_s", "drift"],
+}
+
+EVENT_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mwd.Event",
+    "description": "Something that happened: tool identity, rate change, survey, warning.",
+    "type": "object",
+    "properties": {
+        "time_s": {"type": "number"},
+        "stream": {"type": "string"},
+        "kind": {"type": "string"},
+        "text": {"type": "string"},
+        "data": {"type": "object"},
+    },
+    "required": ["time_s", "kind", "text"],
+}
+
+PROBLEMS_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mwd.FrameProblems",
+    "description": "Frames of one decoding step that could not be used (they are in /raw).",
+    "type": "object",
+    "properties": {
+        "time_s": {"type": "number"},
+        "stream": {"type": "string"},
+        "counts": {"type": "object", "additionalProperties": {"type": "integer"}},
+        "first": {"type": "array", "items": {"type": "string"}},
+    },
+    "required": ["time_s", "stream", "counts"],
+}
+
+_PROBLEM_KEYS = (
+    "unknown_id",
+    "dlc",
+    "range",
+    "incomplete",
+    "orphan",
+    "seq_gap",
+    "garbage",
+    "truncated",
+    "unreadable",
+    "error_frame",
+    "remote",
+    "crc",
+    "timing",
+    "invalid",
+)
+
+
+def _topic(base: str, stream: str) -> str:
+    return f"{base}/{stream}" if stream else base
+
+
+class McapSink(Sink):
+    """Records a run: ``record`` (raw tap) first, then the derived channels as batches pass."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        flush_interval_s: float | None = 2.0,
+        samples_period_s: float = 10.0,
+    ) -> None:
+        self.samples_period_s = samples_period_s
+        self.recorder = McapRecorder(path, flush_interval_s=flush_interval_s)
+        self.path = Path(path)
+        self._t0 = 0.0
+        self._carry: dict[str, Samples] = {}
+
+    # raw tap
+    def record(self, items: list[Item]) -> None:
+        self.recorder.record(items)
+
+    def open(self, ctx: RunContext) -> None:
+        meta = {
+            "command": ctx.command,
+            "source": ctx.source,
+            "pipeline_version": __version__,
+            "live": str(ctx.live).lower(),
+        }
+        self.recorder.add_metadata("mwd.run", meta)
+        if ctx.calibration is not None:
+            self.recorder.add_metadata(
+                "mwd.calibration",
+                {"json": json.dumps(ctx.calibration.to_mapping(), sort_keys=True)},
+            )
+        self._ctx = ctx
+
+    def _abs(self, time_s: float) -> float:
+        return (self._ctx.t0_s or 0.0) + time_s
+
+    def _periods(self, stream: str, samples: Samples, final: bool) -> None:
+        carry = self._carry.pop(stream, None)
+        s = Samples.concatenate([carry, samples]) if carry is not None else samples
+        if len(s) == 0:
+            return
+        sec = np.floor(s.t_s / self.samples_period_s).astype(np.int64)
+        done = len(s) if final else int(np.searchsorted(sec, sec[-1], side="left"))
+        if done < len(s):
+            self._carry[stream] = s.select(slice(done, None))
+        if done == 0:
+            return
+        sec, s = sec[:done], s.select(slice(0, done))
+        starts = np.flatnonzero(np.concatenate([[True], sec[1:] != sec[:-1]]))
+        counts = np.diff(np.append(starts, done))
+        v = np.add.reduceat(s.v, starts, axis=0) / counts[:, None]
+        temp = np.add.reduceat(s.temp_c, starts) / counts
+        shock = np.maximum.reduceat(s.shock_g, starts)
+        status = np.bitwise_or.reduceat(s.status, starts).tolist()
+        name = json.dumps(stream)
+        rows = zip(
+            sec[starts].tolist(),
+            counts.tolist(),
+            v.tolist(),
+            temp.tolist(),
+            shock.tolist(),
+            status,
+            strict=True,
+        )
+        for t_int, n, vk, tk, sk, st in rows:
+            t = float(t_int) * self.samples_period_s
+            msg = (
+                f'{{"stream":{name},"time_s":{t!r},"n":{n},'
+                f'"v_a":{vk[0]!r},"v_b":{vk[1]!r},"v_c":{vk[2]!r},'
+                f'"v_x":{vk[3]!r},"v_y":{vk[4]!r},"v_z":{vk[5]!r},'
+                f'"temp_c":{tk!r},"shock_max_g":{sk!r},'
+                f'"status":{st},"flow":{"true" if st & FLOW else "false"}}}'
+            )
+            self.recorder.write_json(
+                _topic("/samples", stream), SAMPLES_SCHEMA, self._abs(t), msg.encode()
+            )
+
+    def write(self, batch: StreamBatch) -> None:
+        if len(batch.samples) or batch.final:
+            self._periods(batch.stream, batch.samples, batch.final)
+        for s in batch.surveys:
+            doc = s.to_json()
+            self.recorder.write_json(
+                _topic("/surveys", s.stream), SURVEY_SCHEMA, self._abs(s.time_s), doc
+            )
+            if "drift" in s.extra:
+                keys = ("station", "stream", "time_s", "revision", *s.extra)
+                self.recorder.write_json(
+                    _topic("/drift", s.stream),
+                    DRIFT_SCHEMA,
+                    self._abs(s.time_s),
+                    {k: doc[k] for k in keys},
+                )
+        for e in batch.events:
+            self.recorder.write_json(
+                "/events",
+                EVENT_SCHEMA,
+                self._abs(e.t_s),
+                {
+                    "time_s": e.t_s,
+                    "stream": e.stream,
+                    "kind": e.kind,
+                    "text": e.text,
+                    "data": dict(e.data),
+                },
+            )
+        counts = {k: v for k, v in batch.counters.items() if k.split("[")[0] in _PROBLEM_KEYS}
+        if counts:
+            t = batch.problems[0].t_s if batch.problems else 0.0
+            self.recorder.write_json(
+                _topic("/problems", batch.stream),
+                PROBLEMS_SCHEMA,
+                self._abs(t),
+                {
+                    "time_s": t,
+                    "stream": batch.stream,
+                    "counts": counts,
+                    "first": [f"{p.what}: {p.detail}" for p in batch.problems[:10]],
+                },
+            )
+        self.recorder.maybe_flush()
+
+    def tick(self) -> None:
+        self.recorder.maybe_flush()
+
+    def close(self, summary: RunSummary) -> None:
+        for stream, carry in list(self._carry.items()):
+            self._carry.pop(stream)
+            self._periods(stream, carry, True)
+        totals = {k: str(v) for k, v in sorted(summary.totals.items())}
+        self.recorder.add_metadata(
+            "mwd.summary",
+            {"frames": str(summary.frames), "surveys": str(len(summary.surveys)), **totals},
+        )
+        self.recorder.close()

@@ -1,0 +1,585 @@
+"""The rerun sink: every tool's run, live, as one rerun recording per tool (stream).
+
+The entity tree and the layout are :mod:`pipeline.runtime.sinks.rerun_blueprint`'s. What is logged:
+
+- per reduced interval of raw samples (:mod:`pipeline.runtime.stages.live_attitude`, 2 a second of
+  tool time by default): live inclination, azimuth, toolface, temperature, shock peak, and the
+  tool's attitude (``Transform3D``), buffered and sent as one ``send_columns`` call per series
+  every ``flush_s`` (0.5 s) of wall time, so the cost follows tool time, not the raw sample
+  rate, and a viewer gets a few large chunks rather than many small ones;
+- per survey: the survey and bench values, G_L, H_L and dip against their references with the
+  QC bands, every drift state with its 1-sigma band, NIS and its gate, the well path again
+  (minimum curvature through every station so far), the status document: one log call a
+  plot (the values that share a plot are instances of one entity), some 25 in all;
+- per event: a line in the events log and, for stations, QC failures, rejected surveys, shocks,
+  warnings and alerts (kind ``"alert"``, from whichever stage raises them), a marker.
+
+The well path needs measured depths, which the tool does not send: station k is at
+``md_start_m + k * course_m`` (``ctx.options``; one stand a station by default). Recordings
+go to a file per tool or to a gRPC server (a viewer, or the web viewer's proxy); one tool's
+logging failing disables that tool's recording only.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+from scipy.stats import chi2
+
+from estimators.core.sensor_model import FloatArray
+from estimators.core.survey import dip_rad, total
+from estimators.core.wellpath import minimum_curvature
+from estimators.drift.tracker import TrackerConfig
+from pipeline.messages import warn
+from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, Survey
+from pipeline.runtime.sinks import rerun_blueprint as bp
+from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.stages.live_attitude import SHOCK_EVENT_G, AttitudeRows
+from transports.decode import Event
+
+QC_PASS = (70, 190, 110)
+QC_FAIL = (225, 65, 60)
+QC_NONE = (150, 150, 150)
+LIVE = (100, 160, 255)
+SURVEY = (255, 200, 60)
+BENCH = (170, 170, 170)
+BAND = (120, 120, 120)
+SENSOR_COLORS = {
+    "A": (230, 90, 90),
+    "B": (90, 200, 90),
+    "C": (90, 140, 240),
+    "X": (230, 150, 60),
+    "Y": (180, 100, 220),
+    "Z": (60, 200, 200),
+}
+Marker = rr.components.MarkerShape
+MARK_STYLE: dict[str, tuple[tuple[int, int, int], Marker, str]] = {
+    "station": ((110, 170, 255), Marker.Circle, "station"),
+    "qc_fail": (QC_FAIL, Marker.Cross, "QC failed"),
+    "rejected": ((240, 150, 40), Marker.Diamond, "survey rejected by drift tracking"),
+    "shock": ((250, 220, 50), Marker.Up, "shock"),
+    "warning": ((240, 150, 40), Marker.Square, "warning"),
+    "alert": ((255, 40, 40), Marker.Asterisk, "alert"),
+}
+LEVELS = {"alert": "CRITICAL", "warning": "WARN", "shock": "WARN"}
+TOOL_LENGTH_M = 60.0  # drawn far larger than life: a 10 m tool would vanish on a 2 km path
+TOOL_RADIUS_M = 4.0
+
+
+def slug(stream: str) -> str:
+    """A stream name as a file-name part: ``rig1/4242`` -> ``rig1_4242``."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", stream).strip("_") or "tool"
+
+
+@dataclass(frozen=True)
+class RerunTarget:
+    """Where the recordings go: a file per tool (``rrd(stream)``), or a gRPC server ``url``."""
+
+    rrd: Callable[[str], Path] | None = None
+    url: str | None = None
+    run_id: str = "monitor"
+
+
+def _qc_color(s: Survey) -> tuple[int, int, int]:
+    if not s.qc:
+        return QC_NONE
+    return QC_PASS if s.qc == "pass" else QC_FAIL
+
+
+def _num(x: Any) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return math.nan
+    return v
+
+
+@dataclass
+class _Counts:
+    surveys: int = 0
+    qc_fail: int = 0
+    rejected: int = 0
+    shocks: int = 0
+    warnings: int = 0
+    alerts: int = 0
+    last_alert: str = ""
+    last_warning: str = ""
+
+
+@dataclass
+class ToolRecording:
+    """One tool's recording and what it needs to draw the next step."""
+
+    stream: str
+    rec: rr.RecordingStream
+    ctx: RunContext
+    t0_s: float
+    surveys: dict[int, Survey] = field(default_factory=dict)
+    position: FloatArray = field(default_factory=lambda: np.zeros(3))
+    last: Survey | None = None
+    tool: dict[str, Any] = field(default_factory=dict)
+    counts: _Counts = field(default_factory=_Counts)
+    gate: float = float(chi2.ppf(TrackerConfig().gate_confidence, 3))
+    flush_s: float = 0.5
+    pending: dict[str, list[tuple[Any, ...]]] = field(default_factory=dict)
+    last_flush: float = 0.0
+
+    # --- time --------------------------------------------------------------------------------
+    def _times(self, t_s: FloatArray) -> list[rr.TimeColumn]:
+        return [
+            rr.TimeColumn(bp.TIMELINE, duration=t_s),
+            rr.TimeColumn(bp.CLOCK, timestamp=self.t0_s + t_s),
+        ]
+
+    def _at(self, t_s: float) -> None:
+        self.rec.set_time(bp.TIMELINE, duration=t_s)
+        self.rec.set_time(bp.CLOCK, timestamp=self.t0_s + t_s)
+
+    def _column(self, path: str, t_s: FloatArray, values: FloatArray) -> None:
+        """Rows of a live series, sent with the next :meth:`flush` (one chunk per series).
+
+        Rows without a value (NaN: no live inclination while drilling) are left out: rerun
+        would draw them as garbage, and a missing point says it better."""
+        ok = np.isfinite(values)
+        if ok.any():
+            self.pending.setdefault(path, []).append((t_s[ok], values[ok]))
+
+    def flush(self) -> None:
+        """Every buffered live series as one ``send_columns`` call each."""
+        for path, parts in self.pending.items():
+            t = np.concatenate([p[0] for p in parts])
+            if path == bp.TOOL:
+                q = np.concatenate([p[1] for p in parts])
+                xyz = np.concatenate([p[2] for p in parts])
+                columns = rr.Transform3D.columns(translation=xyz, quaternion=q)
+            else:
+                columns = rr.Scalars.columns(scalars=np.concatenate([p[1] for p in parts]))
+            self.rec.send_columns(path, indexes=self._times(t), columns=columns)
+        self.pending = {}
+        self.last_flush = time.monotonic()
+
+    def _scalar(self, path: str, value: float) -> None:
+        self.rec.log(path, rr.Scalars(value))
+
+    # --- static parts -------------------------------------------------------------------------
+    def start(self) -> None:
+        rec = self.rec
+        rec.send_recording_name(self.stream or "tool")
+        rec.log(bp.WELL, rr.ViewCoordinates.FRD, static=True)  # north, east, down
+        rec.log(
+            bp.AXES,
+            rr.Arrows3D(
+                vectors=[[50, 0, 0], [0, 50, 0], [0, 0, 50]],
+                colors=[(230, 80, 80), (80, 200, 80), (90, 140, 240)],
+                labels=["N", "E", "down"],
+            ),
+            static=True,
+        )
+        rec.log(
+            bp.TOOL_BODY,
+            rr.Cylinders3D(
+                lengths=[TOOL_LENGTH_M],
+                radii=[TOOL_RADIUS_M],
+                centers=[[0, 0, TOOL_LENGTH_M / 2]],
+                colors=[(200, 200, 210)],
+            ),
+            static=True,
+        )
+        rec.log(
+            bp.TOOL_FACE,
+            rr.Arrows3D(
+                vectors=[[TOOL_RADIUS_M * 5, 0, 0]],
+                origins=[[0, 0, TOOL_LENGTH_M * 0.8]],
+                colors=[(255, 200, 60)],
+                labels=["toolface"],
+            ),
+            static=True,
+        )
+        styles: list[tuple[str, Any]] = [
+            (f"{bp.INC}/live", _points(LIVE, "live (pumps off)", 1.0)),
+            (f"{bp.AZI}/live", _points(LIVE, "live (pumps off)", 1.0)),
+            (f"{bp.TOOLFACE}/live", rr.SeriesPoints(colors=LIVE, names="live", marker_sizes=1.0)),
+            (f"{bp.TEMP}/live", rr.SeriesLines(colors=LIVE, names="live", widths=1.0)),
+            (
+                f"{bp.SHOCK}/peak",
+                rr.SeriesLines(
+                    colors=(250, 220, 50), names="peak", widths=1.0, aggregation_policy="max"
+                ),
+            ),
+            (f"{bp.SHOCK}/limit", rr.SeriesLines(colors=QC_FAIL, names="shock event", widths=1.0)),
+            (f"{bp.TEMP}/station", _points(SURVEY, "station")),
+            (f"{bp.NIS}/value", _points(SURVEY, "NIS")),
+            (f"{bp.NIS}/gate", rr.SeriesLines(colors=QC_FAIL, names="gate (99 %)", widths=1.0)),
+            (f"{bp.TOOLFACE}/mudpulse", _points(LIVE, "mud-pulse", 2.0)),
+        ]
+        pair = rr.SeriesPoints(  # [best estimate, bench calibration only]
+            colors=[SURVEY, BENCH],
+            names=["survey", "bench only"],
+            markers=[Marker.Circle, Marker.Cross],
+            marker_sizes=[4.0, 2.5],
+        )
+        styles.append((f"{bp.TOOLFACE}/survey", _points(SURVEY, "survey")))
+        for q in (bp.INC, bp.AZI, bp.GL, bp.HL, bp.DIP):
+            styles.append((f"{q}/survey" if q in (bp.INC, bp.AZI) else f"{q}/value", pair))
+        for q in (bp.GL, bp.HL, bp.DIP):
+            styles.append(
+                (
+                    f"{q}/band",
+                    rr.SeriesLines(colors=[BAND, BAND], names=["+tol", "-tol"], widths=[1.0, 1.0]),
+                )
+            )
+        for g, sensors in bp.DRIFT_GROUPS.items():
+            colors = [SENSOR_COLORS[s] for s in sensors]
+            light = [tuple(int(0.5 * v + 60) for v in c) for c in colors]
+            styles.append(
+                (
+                    bp.drift_path(g),
+                    rr.SeriesLines(colors=colors, names=list(sensors), widths=[2.0] * 3),
+                )
+            )
+            names = [f"{s} {sign}1 sigma" for sign in "+-" for s in sensors]
+            styles.append(
+                (
+                    bp.drift_path(g, "band"),
+                    rr.SeriesLines(colors=light * 2, names=names, widths=[0.7] * 6),
+                )
+            )
+        for kind, (color, marker, name) in MARK_STYLE.items():
+            styles.append((f"{bp.MARKS}/{kind}", _points(color, name, 5.0, marker)))
+        for path, style in styles:
+            rec.log(path, style, static=True)
+
+    # --- per batch ------------------------------------------------------------------------------
+    def write(self, batch: StreamBatch) -> None:
+        self._write(batch)
+        if self.pending and time.monotonic() - self.last_flush >= self.flush_s:
+            self.flush()
+
+    def _write(self, batch: StreamBatch) -> None:
+        rows = batch.extra.get("attitude")
+        if isinstance(rows, AttitudeRows) and len(rows):
+            self._rows(rows)
+        for s in batch.surveys:
+            self._survey(s)
+            self._path(s.time_s)  # at each station's time: scrubbing back shows the well then
+        for e in batch.events:
+            self._event(e)
+        counts = {k: v for k, v in batch.counters.items() if _is_problem(k)}
+        if counts and batch.problems:
+            self._at(batch.problems[0].t_s)
+            text = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in sorted(counts.items()))
+            self.rec.log(bp.EVENTS_LOG, rr.TextLog(f"bad frames: {text}", level="WARN"))
+
+    def _rows(self, rows: AttitudeRows) -> None:
+        t = rows.t_s
+        decl = self.ctx.reference.declination_deg
+        self._column(f"{bp.INC}/live", t, rows.inc_deg)
+        self._column(f"{bp.AZI}/live", t, rows.azi_deg)
+        self._column(f"{bp.TOOLFACE}/live", t, rows.gtf_deg)
+        self._column(f"{bp.TEMP}/live", t, rows.temp_c)
+        self._column(f"{bp.SHOCK}/peak", t, rows.shock_max_g)
+        # while drilling there is mostly no live inclination or azimuth: the last survey's
+        last = self.last
+        inc0 = last.inc_deg if last is not None and np.isfinite(last.inc_deg) else 0.0
+        azi0 = last.azi_true_deg if last is not None and np.isfinite(last.azi_true_deg) else 0.0
+        azi = np.where(np.isfinite(rows.azi_deg), rows.azi_deg + decl, azi0)
+        tf = np.where(np.isfinite(rows.gtf_deg), rows.gtf_deg, 0.0)
+        inc = np.where(np.isfinite(rows.inc_deg), rows.inc_deg, inc0)
+        self._tool(t, inc, azi, tf)
+
+    def _tool(self, t_s: FloatArray, inc: FloatArray, azi: FloatArray, tf: FloatArray) -> None:
+        """The tool body at the last station, turned to the attitude ``Rz(azi) Ry(inc) Rz(tf)``."""
+        quat = attitude_quaternions(np.radians(inc), np.radians(azi), np.radians(tf))
+        xyz = np.tile(self.position, (len(t_s), 1))
+        self.pending.setdefault(bp.TOOL, []).append((np.asarray(t_s, np.float64), quat, xyz))
+
+    def _survey(self, s: Survey) -> None:
+        self.surveys[s.station] = s
+        if s.revision:
+            return  # a later estimate of a station: the path shows it, the series keep the first
+        self.last = s
+        c = self.counts
+        c.surveys += 1
+        t = s.time_s
+        ref, tol = self.ctx.reference, self.ctx.tolerances
+        self._at(t)
+        # one log call per plot: each is a batch of the rerun SDK, the cost of a survey
+        self.rec.log(f"{bp.INC}/survey", rr.Scalars([s.inc_deg, s.inc_bench_deg]))
+        self.rec.log(f"{bp.AZI}/survey", rr.Scalars([s.azi_deg, s.azi_bench_deg]))
+        self._scalar(f"{bp.TOOLFACE}/survey", s.gtf_deg)
+        G, H = s.G_bench[None, :], s.H_bench[None, :]
+        gl_bench, hl_bench = float(total(G)[0]), float(total(H)[0])
+        dip_bench = float(np.degrees(dip_rad(G, H))[0])
+        field_nt = ref.field_nt if ref.field_nt is not None else math.nan
+        dip_ref = ref.dip_deg if ref.dip_deg is not None else math.nan
+        for path, value, bench, band in (
+            (
+                bp.GL,
+                1e3 * (s.gl_g - ref.gravity_g),
+                1e3 * (gl_bench - ref.gravity_g),
+                1e3 * tol.gl_g,
+            ),
+            (bp.HL, s.hl_nt - field_nt, hl_bench - field_nt, tol.hl_nt),
+            (bp.DIP, s.dip_deg - dip_ref, dip_bench - dip_ref, tol.dip_deg),
+        ):
+            self.rec.log(f"{path}/value", rr.Scalars([value, bench]))
+            self.rec.log(f"{path}/band", rr.Scalars([band, -band]))
+        self._scalar(f"{bp.TEMP}/station", s.temp_c)
+        self._scalar(f"{bp.SHOCK}/limit", self.ctx.options.get("shock_event_g", SHOCK_EVENT_G))
+        ex = s.extra
+        if "drift" in ex:
+            names = {"accel_bias": "b_{}_mg", "mag_bias": "b_{}_nt", "accel_sf": "sf_{}_ppm"}
+            names["mag_sf"] = "sf_{}_ppm"
+            for g, sensors in bp.DRIFT_GROUPS.items():
+                keys = [names[g].format(sensor) for sensor in sensors]
+                x = np.array([_num(ex.get(k)) for k in keys])
+                sd = np.array([_num(ex.get(f"{k}_sigma")) for k in keys])
+                self.rec.log(bp.drift_path(g), rr.Scalars(x))
+                self.rec.log(bp.drift_path(g, "band"), rr.Scalars(np.concatenate([x + sd, x - sd])))
+            self._scalar(f"{bp.NIS}/value", _num(ex.get("nis")))
+            self._scalar(f"{bp.NIS}/gate", self.gate)
+        self._mark("station")
+        if s.qc and s.qc != "pass":
+            c.qc_fail += 1
+            self._mark("qc_fail")
+        if ex.get("drift") == "rejected":
+            c.rejected += 1
+            self._mark("rejected")
+
+    def _mark(self, kind: str) -> None:
+        """A marker on the events plot, one row per kind of event."""
+        self._scalar(f"{bp.MARKS}/{kind}", float(bp.MARK_KINDS.index(kind)))
+
+    def _path(self, t_s: float) -> None:
+        """The well up to ``t_s``, minimum curvature through every station's best estimate."""
+        stations = [self.surveys[k] for k in sorted(self.surveys) if self.surveys[k].time_s <= t_s]
+        md0 = float(self.ctx.options.get("md_start_m", 0.0))
+        course = float(self.ctx.options.get("course_m", 30.0))
+        md = md0 + course * np.array([s.station for s in stations], dtype=np.float64)
+        inc = np.array([s.inc_deg for s in stations])
+        azi = np.array([s.azi_true_deg for s in stations])
+        inc = np.where(np.isfinite(inc), inc, 0.0)
+        wp = minimum_curvature(md, inc, azi, tvd0_m=md0)
+        xyz = np.column_stack([wp.north_m, wp.east_m, wp.tvd_m - md0])  # from the first station
+        colors = [_qc_color(s) for s in stations]
+        self._at(t_s)
+        if len(xyz) > 1:  # one segment a course, as one (n, 2, 3) array: 6x cheaper to log
+            strips = np.stack([xyz[:-1], xyz[1:]], axis=1)
+            rgb = np.array(colors[1:], dtype=np.uint8)
+            self.rec.log(bp.PATH, rr.LineStrips3D(strips, colors=rgb, radii=1.5))
+        labels = [
+            f"{s.station}: MD {m:.0f} TVD {v:.0f} inc {s.inc_deg:.1f} azi {s.azi_true_deg:.1f}"
+            for s, m, v in zip(stations, md, wp.tvd_m, strict=True)
+        ]
+        self.rec.log(
+            bp.STATIONS,
+            rr.Points3D(
+                xyz, colors=colors, radii=[3.0] * len(xyz), labels=labels, show_labels=False
+            ),
+        )
+        self.position = xyz[-1]
+        last = stations[-1]
+        tf = last.gtf_deg if np.isfinite(last.gtf_deg) else 0.0
+        self._tool(
+            np.array([t_s]),
+            np.array([inc[-1]]),
+            np.array([azi[-1] if np.isfinite(azi[-1]) else 0.0]),
+            np.array([tf]),
+        )
+        self._status(t_s)
+
+    def _event(self, e: Event) -> None:
+        kind = e.kind
+        if kind == "toolface":  # a mud-pulse TOOLFACE frame: a point and the tool turned
+            tf = _num(e.data.get("tf_deg"))
+            self._at(e.t_s)
+            self._scalar(f"{bp.TOOLFACE}/mudpulse", tf)
+            last = self.last
+            if last is not None and np.isfinite(tf):
+                azi = last.azi_true_deg if np.isfinite(last.azi_true_deg) else 0.0
+                gtf = tf - azi if e.data.get("tf_kind") == 1 else tf
+                self._tool(
+                    np.array([e.t_s]), np.array([last.inc_deg]), np.array([azi]), np.array([gtf])
+                )
+            return
+        if kind == "shock":
+            peak = _num(e.data.get("peak_g"))
+            limit = float(self.ctx.options.get("shock_event_g", SHOCK_EVENT_G))
+            if e.data.get("source") != "samples":  # a mud-pulse SHOCK frame: its peak
+                self._at(e.t_s)
+                self._scalar(f"{bp.SHOCK}/peak", peak)
+                if not peak > limit:
+                    return
+            self.counts.shocks += 1
+            self._at(e.t_s)
+            self._mark("shock")
+        elif kind == "warning":
+            self.counts.warnings += 1
+            self.counts.last_warning = e.text
+            self._at(e.t_s)
+            self._mark("warning")
+        elif kind == "alert":
+            self.counts.alerts += 1
+            self.counts.last_alert = e.text
+            self._at(e.t_s)
+            self._mark("alert")
+        elif kind in ("tool", "rate"):
+            self.tool.update({k: v for k, v in e.data.items() if k != "calibration"})
+        self._at(e.t_s)
+        level = LEVELS.get(kind, "INFO")
+        if kind == "survey" and e.data.get("qc") not in (None, "", "pass"):
+            level = "WARN"
+        self.rec.log(bp.EVENTS_LOG, rr.TextLog(f"{kind}: {e.text}", level=level))
+        if kind == "alert":
+            self._status(e.t_s)
+
+    def _status(self, t_s: float) -> None:
+        s, c = self.last, self.counts
+        serial = self.tool.get("serial")
+        head = f"### {self.stream or 'tool'}" + (f" - serial {serial}" if serial else "")
+        lines = []
+        if c.last_alert:
+            lines.append(f"**ALERT: {c.last_alert}**")
+        if s is not None:
+            opts = self.ctx.options
+            md = float(opts.get("md_start_m", 0.0)) + float(opts.get("course_m", 30.0)) * s.station
+            lines.append(
+                f"**Station {s.station}** at {s.time_s:.0f} s, MD {md:.0f} m: "
+                f"inc **{s.inc_deg:.2f}**, azi **{_deg(s.azi_deg)}** "
+                f"(true {_deg(s.azi_true_deg)}), toolface {_deg(s.gtf_deg)}"
+            )
+            lines.append(
+                f"QC **{s.qc or '-'}**: G_L {s.gl_g:.5f} g, H_L {s.hl_nt:.0f} nT, "
+                f"dip {s.dip_deg:.3f}"
+            )
+            if "drift" in s.extra:
+                nis = _num(s.extra.get("nis"))
+                reason = s.extra.get("drift_reason") or ""
+                lines.append(
+                    f"Drift tracking: {s.extra['drift']}"
+                    + (f" ({reason})" if reason else "")
+                    + f", NIS {nis:.2f} (gate {self.gate:.2f})"
+                )
+        else:
+            lines.append("waiting for the first station")
+        lines.append(
+            f"Surveys {c.surveys} ({c.qc_fail} fail QC, {c.rejected} rejected), shocks "
+            f"{c.shocks}, warnings {c.warnings}, alerts {c.alerts}"
+        )
+        self._at(t_s)
+        text = head + "\n\n" + "\n".join(f"- {line}" for line in lines)
+        self.rec.log(bp.STATUS, rr.TextDocument(text, media_type="text/markdown"))
+
+
+def attitude_quaternions(
+    inc_rad: FloatArray, azi_rad: FloatArray, tf_rad: FloatArray
+) -> FloatArray:
+    """Unit quaternions ``(x, y, z, w)`` (rerun's order) of ``R = Rz(azi) Ry(inc) Rz(tf)``.
+
+    With ``qz(a) = (0, 0, sin a/2, cos a/2)`` and ``qy(i) = (0, sin i/2, 0, cos i/2)``, the
+    product ``qz(azi) qy(inc) qz(tf)`` is, with ``s = (azi + tf)/2`` and ``d = (azi - tf)/2``,
+    ``(-sin(i/2) sin d, sin(i/2) cos d, cos(i/2) sin s, cos(i/2) cos s)``.
+    """
+    ci, si = np.cos(inc_rad / 2), np.sin(inc_rad / 2)
+    s, d = (azi_rad + tf_rad) / 2, (azi_rad - tf_rad) / 2
+    return np.column_stack([-si * np.sin(d), si * np.cos(d), ci * np.sin(s), ci * np.cos(s)])
+
+
+def _points(
+    color: tuple[int, ...], name: str, size: float = 4.0, marker: Marker = Marker.Circle
+) -> Any:
+    return rr.SeriesPoints(colors=color, names=name, marker_sizes=size, markers=marker)
+
+
+def _deg(x: float) -> str:
+    return "-" if not np.isfinite(x) else f"{x:.2f}"
+
+
+_PROBLEM_KINDS = (
+    "unknown_id",
+    "dlc",
+    "range",
+    "incomplete",
+    "seq_gap",
+    "garbage",
+    "truncated",
+    "unreadable",
+    "crc",
+    "timing",
+    "invalid",
+    "mudpulse_problems",
+)
+
+
+def _is_problem(key: str) -> bool:
+    return key.split("[", maxsplit=1)[0] in _PROBLEM_KINDS
+
+
+class RerunSink(Sink):
+    """One recording per tool, made when its first batch arrives (see the module docstring)."""
+
+    def __init__(self, target: RerunTarget) -> None:
+        if (target.rrd is None) == (target.url is None):
+            raise ValueError("a rerun target is a file per tool or a server URL, one of them")
+        self.target = target
+        self.tools: dict[str, ToolRecording] = {}
+        self.broken: dict[str, str] = {}
+        self.files: dict[str, Path] = {}
+        self._ctx: RunContext | None = None
+
+    def open(self, ctx: RunContext) -> None:
+        self._ctx = ctx
+
+    def _tool(self, stream: str) -> ToolRecording | None:
+        view = self.tools.get(stream)
+        if view is not None or stream in self.broken:
+            return view
+        assert self._ctx is not None
+        rec = rr.RecordingStream(
+            bp.APPLICATION_ID, recording_id=f"{self.target.run_id}-{slug(stream)}"
+        )
+        blueprint = bp.blueprint()
+        if self.target.rrd is not None:
+            path = self.target.rrd(stream)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            rec.save(path, default_blueprint=blueprint)
+            self.files[stream] = path
+        else:
+            rec.connect_grpc(self.target.url, default_blueprint=blueprint)
+        view = ToolRecording(stream, rec, self._ctx, self._ctx.t0_s or 0.0)
+        view.start()
+        self.tools[stream] = view
+        return view
+
+    def write(self, batch: StreamBatch) -> None:
+        if batch.empty:
+            return
+        try:
+            view = self._tool(batch.stream)
+            if view is not None:
+                view.write(batch)
+        except Exception as exc:  # one tool's view failing must not stop the others
+            self.broken[batch.stream] = f"{type(exc).__name__}: {exc}"
+            warn("monitor", f"{batch.stream or 'tool'}: rerun logging stopped: {exc}")
+
+    def tick(self) -> None:
+        for stream, view in self.tools.items():
+            if view.pending and stream not in self.broken:
+                view.flush()
+
+    def close(self, summary: RunSummary) -> None:
+        for stream, view in self.tools.items():
+            try:
+                view.flush()
+                view.rec.flush(timeout_sec=30.0)
+                view.rec.disconnect()
+            except Exception as exc:  # close every other tool's recording regardless
+                warn("monitor", f"{stream or 'tool'}: closing the rerun recording: {exc}")

@@ -1,0 +1,133 @@
+"""The doctor live: a runtime stage that raises alerts after each shock and steers drift tracking.
+
+``ImpactAlerts`` runs one :class:`estimators.doctor.live_watch.ImpactWatch` per stream (tool) on
+what the stream's batches carry (the samples, the stations the station stage found or a mud-pulse
+decoder delivered) and adds ``transports.decode.Event`` objects of kind ``"alert"``:
+
+- an *impact* alert from the samples block that holds the shock (time, peak, duration,
+  saturated channels); ``data``: ``{"alert": "impact", "impact": {...}}``;
+- a *judgement* alert at each of the first ``max_after`` stations after it (``ctx.options
+  ["alert_stations"]``, default 6): the same judgement as ``pipeline doctor`` on everything seen
+  so far, firming up station by station; ``data``: ``{"alert": "judgement", "impact": {...},
+  "stations_after": n, "diagnosis": <the pipeline doctor --json object>, "drift": ...}``.
+
+Drift tracking: the stage finds the stream's tracker where the drift stage publishes it, in the
+per-stream state (``state.data["drift"]``, :mod:`pipeline.runtime.stages.drift`), looked up at
+each batch so the order the stages were made in does not matter, and uses its records as
+``pipeline doctor`` does (residual baseline, coefficient jumps, calibration before the failure).
+After each judgement it steers the tracker, so that a broken sensor does not teach it drift:
+
+- a sensor judged *failed* (or noisy beyond what station averages beat): ``hold()``; the hold
+  stays (the readings of a failed sensor are never drift);
+- a change judged *degraded* (a bias, scale or tilt the tracker can follow once it is known):
+  ``hold()`` while the judgement firms up, ``resume()`` at the last judged station, so the
+  tracker then follows the changed sensor (cli.md: "a bias step the drift tracker can follow");
+- every sensor *ok* (an earlier judgement withdrawn): ``resume()`` if held.
+
+Place it right after station detection (``insert_after(stages, "stations", ImpactAlerts)``):
+then it judges a station before the drift stage learns from it, and a hold applies to that
+very station. ``with_alerts(stages)`` does that.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from estimators.core.sensor_model import ALL_SENSORS
+from estimators.doctor.live_watch import Alert, ImpactWatch
+from estimators.drift.tracker import DriftTracker, TrackedSurvey
+from pipeline.runtime.records import RunContext, StreamBatch, StreamState
+from pipeline.runtime.stages.base import Stage
+from transports.decode import Event
+
+DEFAULT_ALERT_STATIONS = 6
+
+
+class ImpactAlerts(Stage):
+    """Impact and judgement alerts per stream (see the module docstring)."""
+
+    name = "alerts"
+
+    def __init__(self, ctx: RunContext, state: StreamState) -> None:
+        super().__init__(ctx, state)
+        cal = ctx.calibration
+        self.watch: ImpactWatch | None = None
+        self.disabled = ""
+        if cal is None or cal.accel is None or cal.mag is None:
+            self.disabled = "the doctor's alerts need a calibration of both triads"
+        else:
+            self.watch = ImpactWatch(
+                cal,
+                ctx.reference,
+                drift=self._history,
+                max_after=int(ctx.options.get("alert_stations", DEFAULT_ALERT_STATIONS)),
+            )
+        self.held: str | None = None
+        self._warned = False
+
+    @property
+    def tracker(self) -> DriftTracker | None:
+        """The stream's drift tracker, if a drift stage runs for this stream."""
+        t = self.state.data.get("drift")
+        return t if isinstance(t, DriftTracker) else None
+
+    def _history(self) -> Sequence[TrackedSurvey]:
+        t = self.tracker
+        return t.history if t is not None else ()
+
+    def process(self, batch: StreamBatch) -> None:
+        if self.watch is None:
+            if not self._warned and (len(batch.samples) or batch.stations):
+                self._warned = True
+                batch.events.append(
+                    Event(0.0, "warning", f"no impact alerts: {self.disabled}", self.state.stream)
+                )
+            return
+        samples = batch.samples if len(batch.samples) else None
+        for alert in self.watch.push(samples, batch.stations):
+            steer = self._steer(alert) if alert.kind == "judgement" else None
+            batch.events.append(self._event(alert, steer))
+
+    def _steer(self, alert: Alert) -> str | None:
+        """Hold or resume the tracker after a judgement; returns what was done, if anything."""
+        d = alert.diagnosis
+        tracker = self.tracker
+        if d is None or tracker is None or self.watch is None:
+            return None
+        failed = [s for s in ALL_SENSORS if d.sensors[s].status == "failed"]
+        changed = [s for s in ALL_SENSORS if d.sensors[s].status == "degraded"]
+        tracked_change = [s for s in changed if d.sensors[s].fault != "noisy"]
+        final = alert.stations_after >= self.watch.max_after
+        when = f"the {alert.impact.kind} at {alert.impact.time_s:.1f} s"
+        if failed:
+            reason = f"the doctor judged {', '.join(failed)} failed after {when}"
+            return self._hold(tracker, reason)
+        if tracked_change and not final:
+            reason = f"the doctor judged {', '.join(tracked_change)} changed after {when}"
+            return self._hold(tracker, reason)
+        if self.held is not None:
+            tracker.resume()
+            was, self.held = self.held, None
+            why = "the change is known" if tracked_change else "every sensor ok"
+            return f"resumed ({why}; had been held: {was})"
+        return None
+
+    def _hold(self, tracker: DriftTracker, reason: str) -> str | None:
+        if self.held == reason:
+            return None
+        tracker.hold(reason)
+        self.held = reason
+        return f"held: {reason}"
+
+    def _event(self, alert: Alert, steer: str | None) -> Event:
+        data: dict[str, Any] = {"alert": alert.kind, "impact": alert.impact.to_mapping()}
+        text = alert.text
+        if alert.kind == "judgement":
+            data["stations_after"] = alert.stations_after
+            if alert.diagnosis is not None:
+                data["diagnosis"] = alert.diagnosis.to_mapping()
+            data["drift"] = steer
+            if steer:
+                text += f" Drift tracking {steer}."
+        return Event(alert.t_s, "alert", text, self.state.stream, data)

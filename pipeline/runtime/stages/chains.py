@@ -1,0 +1,37 @@
+"""The chains of stages that replay, record and the doctor run: composed here, in one place.
+
+A chain is a list of stage factories, run in order for every stream (tool). The monitor's own
+chain (with the live view) is ``monitor_stages`` in :mod:`pipeline.commands.monitor`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from pipeline.runtime.stages.alerts import ImpactAlerts
+from pipeline.runtime.stages.base import StageFactory, insert_after, insert_before
+from pipeline.runtime.stages.drift import DriftTracking
+from pipeline.runtime.stages.qc import FieldQC
+from pipeline.runtime.stages.stations import StationDetection
+from pipeline.runtime.stages.survey import BenchSurvey
+
+
+def default_stages() -> list[StageFactory]:
+    """The chain a replay runs: station detection, bench survey, field QC."""
+    return [StationDetection, BenchSurvey, FieldQC]
+
+
+def tracking_stages(track: bool) -> list[StageFactory]:
+    """The default chain, with drift tracking between the bench survey and QC if ``track``."""
+    stages = default_stages()
+    return insert_before(stages, "qc", DriftTracking) if track else stages
+
+
+def with_alerts(stages: Sequence[StageFactory]) -> list[StageFactory]:
+    """``stages`` with :class:`ImpactAlerts` right after station detection."""
+    return insert_after(stages, "stations", ImpactAlerts)
+
+
+def doctor_stages(track: bool) -> list[StageFactory]:
+    """The chain the doctor replays with: stations, bench survey and, if ``track``, drift."""
+    return [StationDetection, BenchSurvey, DriftTracking] if track else [StationDetection]

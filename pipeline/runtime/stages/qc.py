@@ -1,0 +1,47 @@
+"""Field QC: G_L, H_L and dip of every survey's best estimate against the references."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.core.reference import qc_flags, qc_text
+from pipeline.runtime.records import StreamBatch
+from pipeline.runtime.stages.base import Stage
+from transports.decode import Event
+
+
+class FieldQC(Stage):
+    """Field QC (G_L, H_L, dip against the references) of every survey's best estimate."""
+
+    name = "qc"
+
+    def process(self, batch: StreamBatch) -> None:
+        if not batch.surveys:
+            return
+        ref, tol = self.ctx.reference, self.ctx.tolerances
+        gl = np.array([s.gl_g for s in batch.surveys])
+        hl = np.array([s.hl_nt for s in batch.surveys])
+        dip = np.array([s.dip_deg for s in batch.surveys])
+        flags = qc_flags(gl, hl, dip, ref, tol)
+        if self.ctx.calibration is None or self.ctx.calibration.mag is None:
+            flags = {k: f for k, f in flags.items() if k == "gl"}
+        text = qc_text(flags)
+        for k, s in enumerate(batch.surveys):
+            s.qc = text[k]
+            s.qc_flags = {name: bool(f[k]) for name, f in flags.items()}
+            batch.events.append(
+                Event(
+                    s.time_s,
+                    "survey",
+                    f"station {s.station}{' rev ' + str(s.revision) if s.revision else ''}"
+                    f" at {s.time_s:.1f} s: inc {s.inc_deg:.3f} azi {_deg(s.azi_deg)}"
+                    f" gtf {_deg(s.gtf_deg)} G_L {s.gl_g:.5f} g H_L {s.hl_nt:.0f} nT"
+                    f" dip {s.dip_deg:.3f}  {s.qc}",
+                    s.stream,
+                    {"station": s.station, "qc": s.qc, "revision": s.revision},
+                )
+            )
+
+
+def _deg(x: float) -> str:
+    return "-" if not np.isfinite(x) else f"{x:.3f}"

@@ -1,0 +1,149 @@
+"""A live CAN bus through python-can: ``can:INTERFACE:CHANNEL`` (cli.md).
+
+Any python-can interface: ``can:socketcan:can0``, ``can:slcan:/dev/ttyACM0``,
+``can:virtual:bench``, ``can:pcan:PCAN_USBBUS1`` ... Keyword arguments for the interface follow
+a ``?``: ``can:slcan:/dev/ttyACM0?bitrate=500000&sleep_after_open=0``. Leaving parts out lets
+python-can's own configuration fill them in (``~/can.conf``, ``can.ini``, the ``CAN_INTERFACE``
+/ ``CAN_CHANNEL`` / ``CAN_CONFIG`` environment variables): ``can:`` takes everything from there,
+``can:socketcan`` only the channel; ``?context=NAME`` picks a section of the config file.
+``?stream=NAME`` names the tool on this bus (default: the channel python-can reports, if any).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import can
+
+from transports.base import FrameBlock, Item, RawFrame, Transport, register
+from transports.can.candump import BlockBuilder, stream_name
+from transports.can.logs import message_fields, to_message
+from transports.errors import TransportError
+
+_OUR_KEYS = ("stream", "context", "batch_s")
+
+
+def _value(text: str) -> Any:
+    low = text.lower()
+    if low in ("true", "yes", "on"):
+        return True
+    if low in ("false", "no", "off"):
+        return False
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def parse_can_spec(rest: str) -> tuple[str | None, str | None, dict[str, Any]]:
+    """``INTERFACE:CHANNEL?k=v&...`` -> (interface or None, channel or None, keyword arguments)."""
+    body, _, query = rest.partition("?")
+    interface, _, channel = body.partition(":")
+    kwargs: dict[str, Any] = {}
+    for pair in filter(None, query.split("&")):
+        key, eq, value = pair.partition("=")
+        if not eq or not key:
+            raise TransportError(f"can:{rest}: option {pair!r} is not KEY=VALUE")
+        kwargs[key] = _value(value)
+    return (interface or None if interface != "default" else None), (channel or None), kwargs
+
+
+class CanBusTransport(Transport):
+    """Frames from (and to) a python-can bus. Receive times are the bus's timestamps."""
+
+    scheme = "can"
+
+    def __init__(self, rest: str = "") -> None:
+        self.spec = f"can:{rest}"
+        interface, channel, kwargs = parse_can_spec(rest)
+        ours = {k: kwargs.pop(k) for k in _OUR_KEYS if k in kwargs}
+        self.stream_override: str | None = ours.get("stream")
+        self.batch_s = float(ours.get("batch_s", 0.2))
+        try:
+            self.bus = can.Bus(
+                channel=channel,
+                interface=interface,
+                config_context=ours.get("context"),
+                **kwargs,
+            )
+        except (can.CanError, ValueError, OSError, ImportError, KeyError, TypeError) as exc:
+            # named without its options: the bus is the interface and channel the user gave
+            where = "can:" + rest.partition("?")[0]
+            raise TransportError(f"{where}: cannot open the bus: {exc}") from None
+        self._closed = False
+
+    def _stream(self, msg: can.Message) -> str:
+        return (
+            self.stream_override if self.stream_override is not None else stream_name(msg.channel)
+        )
+
+    def _recv(self, timeout_s: float | None) -> can.Message | None:
+        if self._closed:
+            return None
+        try:
+            return self.bus.recv(timeout=timeout_s)
+        except (can.CanError, OSError, ValueError) as exc:
+            raise TransportError(f"{self.spec}: receive failed: {exc}") from None
+
+    def receive(self, timeout_s: float | None = None) -> RawFrame | None:
+        msg = self._recv(timeout_s)
+        if msg is None:
+            return None
+        t_s, can_id, payload, _ = message_fields(msg)
+        return RawFrame(t_s, "can", payload, can_id, self._stream(msg))
+
+    def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
+        """Frames for up to ``batch_s`` after the first one: blocks, one per stream.
+
+        Gathering a fraction of a second keeps blocks (and recorded messages) a useful size on
+        a slow bus without adding latency a driller would notice.
+        """
+        first = self._recv(timeout_s)
+        if first is None:
+            return []
+        builders: dict[str, BlockBuilder] = {}
+        order: list[str] = []
+        deadline = time.monotonic() + self.batch_s
+        msg: can.Message | None = first
+        n = 0
+        while msg is not None:
+            stream = self._stream(msg)
+            b = builders.get(stream)
+            if b is None:
+                b = builders[stream] = BlockBuilder(stream)
+                order.append(stream)
+            t_s, can_id, payload, flags = message_fields(msg)
+            b.add(t_s, can_id, payload, flags, -1)
+            n += 1
+            remaining = deadline - time.monotonic()
+            if n >= max_frames or remaining <= 0:
+                break
+            msg = self._recv(remaining)
+        out: list[Item] = []
+        for s in order:
+            block = builders[s].build()
+            out.append(FrameBlock(block.t_s, block.can_id, block.dlc, block.data, block.flags, s))
+        return out
+
+    def send(self, frame: RawFrame) -> None:
+        try:
+            self.bus.send(to_message(frame))
+        except (can.CanError, OSError, ValueError) as exc:
+            raise TransportError(f"{self.spec}: send failed: {exc}") from None
+
+    def send_block(self, block: FrameBlock) -> None:
+        for f in block.frames():
+            self.send(f)
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.bus.shutdown()
+
+
+@register("can")
+def _open(rest: str) -> CanBusTransport:
+    return CanBusTransport(rest)

@@ -1,0 +1,501 @@
+"""CAN frames of the tool (can.md, mwd.dbc) to samples, a whole block of frames at a time.
+
+Assembly by SEQ, as can.md says: one sample is ACC_RAW, MAG_RAW and AUX carrying the same SEQ;
+AUX closes it. The frames between two AUX frames form a *segment*; the AUX that ends a segment
+takes, from its segment only, the latest ACC_RAW and MAG_RAW with its own SEQ. So a sample is
+never assembled from two different samples: a frame left over from an earlier sample sits in an
+earlier segment, or carries another SEQ (aliasing would need 16 consecutive AUX frames lost),
+or arrived more than ``guard_s`` before the AUX on a live bus. Frames not used are counted
+(``orphan``), an AUX that finds no partner is counted (``incomplete``), SEQ jumps between AUX
+frames count the samples that never arrived (``seq_gap``). Frames with unknown ids, wrong
+lengths or values outside the DBC ranges are counted and left out; they are already in the raw
+recording.
+
+Sample time comes from the tool clock: TICK (ms modulo 65536) is unwrapped from AUX to AUX,
+with the receive times deciding how many wraps a long gap holds, and anchored to the receive
+time of the first complete sample's ACC_RAW frame. A memory dump, whose receive times are the
+minutes of the download rather than the hours of the run, so still gets the tool's timing.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from estimators.core.samples import Samples
+from transports.base import (
+    CAN_EFF_FLAG,
+    CAN_ERR_FLAG,
+    CAN_ID_MASK,
+    CAN_RTR_FLAG,
+    FLAG_FD,
+    FrameBlock,
+    RawFrame,
+)
+from transports.can.dbc import CanDatabase, MessageLayout, mwd_database, words_le
+from transports.decode import Decoded, Event, FrameProblem, register_decoder
+
+ACC, MAG, AUX, TOOL = 0, 1, 2, 3
+_NAMES = ("ACC_RAW", "MAG_RAW", "AUX", "TOOL_ID")
+_VOLTS = (("V_A", "V_B", "V_C"), ("V_X", "V_Y", "V_Z"))
+_AUX_SIGNALS = ("STATUS", "TEMP", "SHOCK", "TICK")
+_TICK_WRAP_MS = 65536
+_SEQ_MOD = 16
+_MAX_CARRY = 48  # pending frames kept across blocks: 16 samples' worth
+
+
+@dataclass(frozen=True)
+class ToolIdentity:
+    """What TOOL_ID says (once a second)."""
+
+    serial: int
+    fw_version: int
+    rate_hz: int
+
+
+@dataclass
+class _Pending:
+    """ACC_RAW / MAG_RAW frames after the last AUX, carried into the next block."""
+
+    kind: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
+    seq: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    t_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    volts: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    index: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+
+class CanDecoder:
+    """The decoder of one CAN stream (one tool): stateful across blocks, never raises.
+
+    ``decode_block`` is the fast path; ``decode`` takes ``RawFrame`` objects (contract of
+    :mod:`transports.decode`). The result does not depend on where blocks are cut.
+    """
+
+    def __init__(
+        self,
+        stream: str = "",
+        db: CanDatabase | None = None,
+        *,
+        guard_s: float = 0.5,
+        max_problems_per_kind: int = 50,
+    ) -> None:
+        self.stream = stream
+        self.db = db or mwd_database()
+        self.guard_s = guard_s
+        self.max_problems = max_problems_per_kind
+        self.layouts: tuple[MessageLayout, ...] = tuple(self.db[n] for n in _NAMES)
+        self._std_lut = np.full(1 << 11, -1, dtype=np.int8)
+        self._ext_ids: dict[int, int] = {}
+        for k, m in enumerate(self.layouts):
+            if m.extended:
+                self._ext_ids[m.frame_id] = k
+            else:
+                self._std_lut[m.frame_id] = k
+        self._lengths = np.array([m.length for m in self.layouts])
+        self.tool: ToolIdentity | None = None
+        self._pending = _Pending()
+        self._frames_seen = 0
+        self._prev_aux: tuple[int, int, float] | None = None  # seq, tick, receive time
+        self._cum_ms = 0  # tool clock of the last AUX, unwrapped
+        self._anchor: tuple[float, int] | None = None  # receive time, tool ms
+        self._problem_counts: Counter[str] = Counter()
+
+    # --- public -----------------------------------------------------------------------------
+    def decode(self, frames: Sequence[RawFrame]) -> Decoded:
+        return self.decode_block(FrameBlock.from_frames(frames)) if frames else Decoded()
+
+    def flush(self) -> Decoded:
+        out = Decoded()
+        if len(self._pending):
+            out.counters["orphan"] = len(self._pending)
+            t = float(self._pending.t_s[0])
+            at = int(self._pending.index[0])
+            self._problem(
+                out, t, "orphan", f"{len(self._pending)} frames with no AUX at the end", at
+            )
+            self._pending = _Pending()
+        return out
+
+    def decode_block(self, block: FrameBlock) -> Decoded:
+        out = Decoded()
+        n = len(block)
+        if n == 0:
+            return out
+        index = (
+            block.index
+            if block.index is not None
+            else np.arange(self._frames_seen, self._frames_seen + n, dtype=np.int64)
+        )
+        self._frames_seen += n
+        counters: dict[str, int] = {"frames": n}
+        kind = self._classify(block, index, counters, out)
+        word_le = words_le(block.data)
+
+        decoded: dict[int, tuple[NDArray[np.intp], NDArray[np.int64]]] = {}
+        for k, m in enumerate(self.layouts):
+            rows = np.flatnonzero(kind == k)
+            if rows.size == 0:
+                continue
+            raw, in_range = m.raw_matrix(word_le[rows])
+            ok = in_range.all(axis=0)
+            if not ok.all():
+                bad = np.flatnonzero(~ok)
+                _add(counters, "range", bad.size)
+                for r in bad[: self.max_problems]:
+                    j = int(np.argmin(in_range[:, r]))
+                    sig = m.signals[j]
+                    value = sig.physical(raw[j, r : r + 1])[0]
+                    self._problem(
+                        out,
+                        float(block.t_s[rows[r]]),
+                        "range",
+                        f"{m.name} {sig.name} = {value:g} {sig.unit} outside the DBC range",
+                        int(index[rows[r]]),
+                    )
+                kind[rows[bad]] = -1
+                rows = rows[ok]
+                raw = raw[:, ok]
+            decoded[k] = (rows, raw)
+
+        if TOOL in decoded:
+            self._tool_frames(block, *decoded[TOOL], out, counters)
+        out.samples = self._assemble(block, index, kind, decoded, out, counters)
+        _add(counters, "samples", len(out.samples))
+        out.counters = {k: v for k, v in counters.items() if v}
+        return out
+
+    # --- steps ------------------------------------------------------------------------------
+    def _problem(self, out: Decoded, t_s: float, what: str, detail: str, index: int) -> None:
+        self._problem_counts[what] += 1
+        if self._problem_counts[what] <= self.max_problems:
+            out.problems.append(FrameProblem(t_s, what, detail, index))
+
+    def _classify(
+        self,
+        block: FrameBlock,
+        index: NDArray[np.int64],
+        counters: dict[str, int],
+        out: Decoded,
+    ) -> NDArray[np.int8]:
+        """Message kind of every frame (-1: not usable), with the unusable ones counted."""
+        cid = block.can_id
+        if int(cid.max()) <= 0x7FF:  # the common case: standard data frames only
+            kind = self._std_lut[cid]  # a fresh array (fancy indexing copies)
+        else:
+            kind = self._classify_special(block, index, counters, out)
+        unknown = kind < 0
+        if unknown.any():
+            unknown &= (cid & np.uint32(CAN_RTR_FLAG | CAN_ERR_FLAG)) == 0
+            ident = cid[unknown] & np.uint32(CAN_ID_MASK | CAN_EFF_FLAG)
+            _add(counters, "unknown_id", int(unknown.sum()))
+            ids, counts = np.unique(ident, return_counts=True)
+            for i, c in zip(ids, counts, strict=True):
+                _add(counters, f"unknown_id[{_id_text(int(i))}]", int(c))
+            for r in np.flatnonzero(unknown)[: self.max_problems]:
+                self._problem(
+                    out,
+                    float(block.t_s[r]),
+                    "unknown_id",
+                    f"id {_id_text(int(cid[r] & np.uint32(CAN_ID_MASK | CAN_EFF_FLAG)))}",
+                    int(index[r]),
+                )
+        known = kind >= 0
+        fd = (block.flags & FLAG_FD) != 0
+        wrong = known & ((block.dlc != self._lengths[np.maximum(kind, 0)]) | fd)
+        if wrong.any():
+            _add(counters, "dlc", int(wrong.sum()))
+            for r in np.flatnonzero(wrong)[: self.max_problems]:
+                m = self.layouts[kind[r]]
+                self._problem(
+                    out,
+                    float(block.t_s[r]),
+                    "dlc",
+                    f"{m.name} with {block.dlc[r]} bytes{' (CAN FD)' if fd[r] else ''}, "
+                    f"the DBC says {m.length}",
+                    int(index[r]),
+                )
+            kind[wrong] = -1
+        return kind
+
+    def _classify_special(
+        self,
+        block: FrameBlock,
+        index: NDArray[np.int64],
+        counters: dict[str, int],
+        out: Decoded,
+    ) -> NDArray[np.int8]:
+        """Kinds when the block holds extended, remote or error frames."""
+        cid = block.can_id
+        special = (cid & np.uint32(CAN_RTR_FLAG | CAN_ERR_FLAG)) != 0
+        ext = (cid & np.uint32(CAN_EFF_FLAG)) != 0
+        ident = cid & np.uint32(CAN_ID_MASK)
+        plain = ~ext & ~special & (ident <= 0x7FF)
+        kind = np.where(plain, self._std_lut[np.minimum(ident, 0x7FF)], -1).astype(np.int8)
+        for fid, k in self._ext_ids.items():
+            kind[ext & ~special & (ident == fid)] = k
+        error = (cid & np.uint32(CAN_ERR_FLAG)) != 0
+        remote = ((cid & np.uint32(CAN_RTR_FLAG)) != 0) & ~error
+        for what, mask, label in (
+            ("error_frame", error, "error frame"),
+            ("remote", remote, "remote frame"),
+        ):
+            if mask.any():
+                _add(counters, what, int(mask.sum()))
+                for r in np.flatnonzero(mask)[: self.max_problems]:
+                    self._problem(out, float(block.t_s[r]), what, label, int(index[r]))
+        return kind
+
+    def _tool_frames(
+        self,
+        block: FrameBlock,
+        rows: NDArray[np.intp],
+        raw: NDArray[np.int64],
+        out: Decoded,
+        counters: dict[str, int],
+    ) -> None:
+        _add(counters, "tool_id", rows.size)
+        m = self.layouts[TOOL]
+        ident = raw[[m.row("SERIAL"), m.row("FW_VERSION"), m.row("RATE_HZ")]].T
+        prev = self.tool
+        prev_row = None if prev is None else np.array([prev.serial, prev.fw_version, prev.rate_hz])
+        changed = np.ones(rows.size, dtype=bool)
+        changed[1:] = np.any(ident[1:] != ident[:-1], axis=1)
+        if prev_row is not None:
+            changed[0] = bool(np.any(ident[0] != prev_row))
+        for r in np.flatnonzero(changed):
+            new = ToolIdentity(int(ident[r, 0]), int(ident[r, 1]), int(ident[r, 2]))
+            t = float(block.t_s[rows[r]])
+            old = self.tool
+            data = {"serial": new.serial, "fw_version": new.fw_version, "rate_hz": new.rate_hz}
+            if old is not None and (old.serial, old.fw_version) == (new.serial, new.fw_version):
+                out.events.append(
+                    Event(
+                        t,
+                        "rate",
+                        f"sample rate {old.rate_hz} -> {new.rate_hz} Hz",
+                        self.stream,
+                        data,
+                    )
+                )
+            else:
+                out.events.append(
+                    Event(
+                        t,
+                        "tool",
+                        f"tool serial {new.serial}, firmware {new.fw_version}, {new.rate_hz} Hz",
+                        self.stream,
+                        data,
+                    )
+                )
+            self.tool = new
+
+    def _assemble(
+        self,
+        block: FrameBlock,
+        index: NDArray[np.int64],
+        kind: NDArray[np.int8],
+        decoded: dict[int, tuple[NDArray[np.intp], NDArray[np.int64]]],
+        out: Decoded,
+        counters: dict[str, int],
+    ) -> Samples:
+        """Samples from this block's ACC_RAW, MAG_RAW, AUX frames and the carried ones.
+
+        The carried frames come first, then this block's in arrival order ("merged" order).
+        """
+        pend = self._pending
+        n_pend = len(pend)
+        rows = np.flatnonzero(kind <= AUX)
+        rows = rows[kind[rows] >= ACC]
+        kinds = np.concatenate([pend.kind, kind[rows]])
+        seqs = np.empty(kinds.size, dtype=np.int64)
+        seqs[:n_pend] = pend.seq
+        t = np.concatenate([pend.t_s, block.t_s[rows]])
+        # volts of ACC_RAW / MAG_RAW frames by merged position; AUX signals per AUX
+        volts = np.zeros((kinds.size, 3))
+        volts[:n_pend] = pend.volts
+        pos = np.full(len(kind), -1, dtype=np.intp)
+        pos[rows] = np.arange(n_pend, kinds.size)
+        aux_vals = np.zeros((4, 0))
+        for k in (ACC, MAG, AUX):
+            if k not in decoded:
+                continue
+            r, raw = decoded[k]
+            p = pos[r]
+            layout = self.layouts[k]
+            seqs[p] = raw[layout.row("SEQ")]
+            sel = [layout.row(name) for name in (_VOLTS[k] if k != AUX else _AUX_SIGNALS)]
+            if k == AUX:
+                aux_vals = layout.physical_matrix(raw[sel], sel)
+                aux_vals[3] = raw[sel[3]]  # TICK stays in counts
+            else:
+                volts[p] = layout.physical_rows(raw[sel].T, sel)
+
+        is_aux = kinds == AUX
+        aux = np.flatnonzero(is_aux)
+        n_aux = aux.size
+        last_aux = int(aux[-1]) if n_aux else -1
+        keep = np.arange(last_aux + 1, kinds.size)
+        self._carry(
+            kinds[keep],
+            seqs[keep],
+            t[keep],
+            volts[keep],
+            self._merged_index(index, rows, keep, n_pend),
+            counters,
+            out,
+        )
+        if n_aux == 0:
+            return Samples.empty()
+
+        acc, mag = self._partners(kinds, seqs, aux)
+        t_aux = t[aux]
+        complete = (acc >= 0) & (mag >= 0)
+        complete &= (t_aux - t[np.maximum(acc, 0)] <= self.guard_s) & (
+            t_aux - t[np.maximum(mag, 0)] <= self.guard_s
+        )
+        n_done = int(np.count_nonzero(complete))
+        _add(counters, "orphan", (last_aux + 1 - n_aux) - 2 * n_done)
+        if n_aux - n_done:
+            _add(counters, "incomplete", n_aux - n_done)
+            for j in np.flatnonzero(~complete)[: self.max_problems]:
+                missing = [name for name, p in (("ACC_RAW", acc[j]), ("MAG_RAW", mag[j])) if p < 0]
+                why = (
+                    f"no {' or '.join(missing)} with SEQ {seqs[aux[j]]} since the previous AUX"
+                    if missing
+                    else "partner frames too old"
+                )
+                at = int(self._merged_index(index, rows, aux[j : j + 1], n_pend)[0])
+                self._problem(out, float(t_aux[j]), "incomplete", f"sample dropped: {why}", at)
+
+        cum = self._tool_clock(seqs[aux], aux_vals[3].astype(np.int64), t_aux, counters)
+        if n_done == 0:
+            return Samples.empty()
+        done: NDArray[np.intp] | slice = np.flatnonzero(complete) if n_done < n_aux else slice(None)
+        if self._anchor is None:
+            first = int(np.argmax(complete))
+            self._anchor = (float(t[acc[first]]), int(cum[first]))
+        t0, ms0 = self._anchor
+        v = np.empty((n_done, 6))
+        v[:, :3] = volts[acc[done]]
+        v[:, 3:] = volts[mag[done]]
+        return Samples(
+            t0 + (cum[done] - ms0) / 1000.0,
+            v,
+            aux_vals[1, done],
+            aux_vals[2, done],
+            aux_vals[0, done].astype(np.uint16),
+        )
+
+    def _merged_index(
+        self,
+        index: NDArray[np.int64],
+        rows: NDArray[np.intp],
+        merged: NDArray[np.intp],
+        n_pend: int,
+    ) -> NDArray[np.int64]:
+        """Source positions of merged rows (the carried ones' from the earlier block)."""
+        out = np.empty(merged.size, dtype=np.int64)
+        mine = merged >= n_pend
+        out[mine] = index[rows[merged[mine] - n_pend]]
+        out[~mine] = self._pending.index[merged[~mine]]
+        return out
+
+    @staticmethod
+    def _partners(
+        kinds: NDArray[np.int8], seqs: NDArray[np.int64], aux: NDArray[np.intp]
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """For each AUX, the latest ACC_RAW and MAG_RAW of its segment with its SEQ (or -1)."""
+        n_aux = aux.size
+        start = np.concatenate([[0], aux[:-1] + 1])  # first merged row of each segment
+        # fast path: the segment ends ... ACC_RAW, MAG_RAW, AUX of one SEQ (a healthy bus)
+        a2, a1 = aux - 2, aux - 1
+        regular = (
+            (a2 >= start) & (kinds[np.maximum(a2, 0)] == ACC) & (kinds[np.maximum(a1, 0)] == MAG)
+        )
+        regular &= (seqs[np.maximum(a2, 0)] == seqs[aux]) & (seqs[np.maximum(a1, 0)] == seqs[aux])
+        acc = np.where(regular, a2, -1)
+        mag = np.where(regular, a1, -1)
+        odd = np.flatnonzero(~regular)
+        if odd.size:  # general case for the rest: latest frame of the kind and SEQ in the segment
+            seg = np.cumsum(kinds == AUX) - (kinds == AUX)
+            for k, found in ((ACC, acc), (MAG, mag)):
+                sel = np.flatnonzero((kinds == k) & (seg < n_aux))
+                best = np.full(n_aux * _SEQ_MOD, -1, dtype=np.intp)
+                np.maximum.at(best, seg[sel] * _SEQ_MOD + seqs[sel], sel)
+                found[odd] = best[odd * _SEQ_MOD + seqs[aux[odd]]]
+        return acc, mag
+
+    def _tool_clock(
+        self,
+        aux_seq: NDArray[np.int64],
+        tick: NDArray[np.int64],
+        t_aux: NDArray[np.float64],
+        counters: dict[str, int],
+    ) -> NDArray[np.int64]:
+        """Unwrapped tool time (ms) of every AUX; SEQ gaps counted."""
+        if self._prev_aux is None:
+            prev_seq, prev_tick, prev_t = int(aux_seq[0]) - 1, int(tick[0]), float(t_aux[0])
+        else:
+            prev_seq, prev_tick, prev_t = self._prev_aux
+        gaps = (_diff(aux_seq, prev_seq) - 1) % _SEQ_MOD
+        _add(counters, "seq_gap", int(gaps.sum()))
+        step = _diff(tick, prev_tick) % _TICK_WRAP_MS
+        dr_ms = _diff(t_aux, prev_t) * 1000.0
+        long_gaps = np.flatnonzero(dr_ms > _TICK_WRAP_MS / 2)  # only there can ticks have wrapped
+        if long_gaps.size:
+            wraps = np.rint((dr_ms[long_gaps] - step[long_gaps]) / _TICK_WRAP_MS)
+            step[long_gaps] += np.maximum(0, wraps).astype(np.int64) * _TICK_WRAP_MS
+        cum = self._cum_ms + np.cumsum(step)
+        self._cum_ms = int(cum[-1])
+        self._prev_aux = (int(aux_seq[-1]), int(tick[-1]), float(t_aux[-1]))
+        return cum
+
+    def _carry(
+        self,
+        kinds: NDArray[np.int8],
+        seqs: NDArray[np.int64],
+        t: NDArray[np.float64],
+        volts: NDArray[np.float64],
+        idx: NDArray[np.int64],
+        counters: dict[str, int],
+        out: Decoded,
+    ) -> None:
+        if kinds.size > _MAX_CARRY:
+            dropped = kinds.size - _MAX_CARRY
+            _add(counters, "orphan", dropped)
+            self._problem(out, float(t[0]), "orphan", f"{dropped} frames with no AUX", int(idx[0]))
+            kinds, seqs, t = kinds[-_MAX_CARRY:], seqs[-_MAX_CARRY:], t[-_MAX_CARRY:]
+            volts, idx = volts[-_MAX_CARRY:], idx[-_MAX_CARRY:]
+        self._pending = _Pending(kinds, seqs, t, volts, idx)
+
+
+def _diff(x: NDArray[Any], before: float) -> NDArray[Any]:
+    """``np.diff(x, prepend=before)``, without the copy."""
+    out = np.empty_like(x)
+    out[0] = x[0] - before
+    np.subtract(x[1:], x[:-1], out=out[1:])
+    return out
+
+
+def _add(counters: dict[str, int], key: str, n: int) -> None:
+    if n:
+        counters[key] = counters.get(key, 0) + n
+
+
+def _id_text(ident: int) -> str:
+    if ident & CAN_EFF_FLAG:
+        return f"0x{ident & CAN_ID_MASK:08X}"
+    return f"0x{ident:03X}"
+
+
+@register_decoder("can")
+def _can_decoder(stream: str) -> CanDecoder:
+    return CanDecoder(stream)

@@ -1,0 +1,351 @@
+"""CAN log files as replay sources: every format python-can reads, registered by suffix.
+
+candump ``.log`` (also ``.log.gz``) is read by :mod:`transports.can.candump`, fast and line by line
+forgiving; ``.asc``, ``.blf``, ``.trc``, ``.csv``, ``.db`` (and ``.mf4`` where asammdf is
+installed), plain or ``.gz``, by python-can's own readers. When one of those gives up on a bad
+line of a text log, the line is counted as garbage and reading resumes after it (the reader
+restarts with the file's header lines, so that its settings hold); a binary log that breaks
+off is reported as truncated there. Frames leave in blocks per stream, the bus channel naming
+the stream (``can0``; python-can's channel numbers 0, 1 ... become ``can0``, ``can1`` ...).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gzip
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import can
+from can.io.player import MESSAGE_READERS
+
+from transports.base import (
+    CAN_EFF_FLAG,
+    CAN_ERR_FLAG,
+    CAN_ID_MASK,
+    CAN_RTR_FLAG,
+    FLAG_BRS,
+    FLAG_ESI,
+    FLAG_FD,
+    FLAG_TX,
+    FrameBlock,
+    Item,
+    RawFrame,
+    Transport,
+    register,
+)
+from transports.can.candump import (
+    BlockBuilder,
+    open_text,
+    pending_blocks,
+    read_candump,
+    stream_name,
+    write_candump,
+)
+from transports.errors import RecordingError
+from transports.unparsed import problem_frame
+
+TEXT_FORMATS = (".asc", ".trc", ".csv")
+PYTHON_CAN_FORMATS = (".asc", ".blf", ".trc", ".csv", ".db", ".mf4")
+LOG_SUFFIXES = (".log", *PYTHON_CAN_FORMATS)
+_PYCAN_CSV_HEADER = "timestamp,arbitration_id,extended,remote,error,dlc,data"
+
+
+def log_format(path: Path) -> str:
+    """The format suffix of a log (``.asc`` for ``run.asc.gz``)."""
+    suffixes = [s.lower() for s in path.suffixes]
+    if suffixes and suffixes[-1] == ".gz":
+        suffixes = suffixes[:-1]
+    return suffixes[-1] if suffixes else ""
+
+
+def message_fields(msg: can.Message) -> tuple[float, int, bytes, int]:
+    """``(t_s, can_id with flags, payload, flags)`` of a python-can message."""
+    can_id = msg.arbitration_id & CAN_ID_MASK
+    if msg.is_extended_id:
+        can_id |= CAN_EFF_FLAG
+    if msg.is_remote_frame:
+        can_id |= CAN_RTR_FLAG
+    if msg.is_error_frame:
+        can_id |= CAN_ERR_FLAG
+    flags = (
+        (FLAG_FD if msg.is_fd else 0)
+        | (FLAG_BRS if msg.bitrate_switch else 0)
+        | (FLAG_ESI if msg.error_state_indicator else 0)
+        | (0 if msg.is_rx else FLAG_TX)
+    )
+    payload = bytes(msg.data) if not msg.is_remote_frame else bytes(msg.dlc)
+    return float(msg.timestamp), can_id, payload, flags
+
+
+def to_message(frame: RawFrame | tuple[float, int, bytes, int], channel: Any = None) -> can.Message:
+    """A python-can message for a frame (``RawFrame`` or the fields of ``message_fields``)."""
+    if isinstance(frame, RawFrame):
+        t_s, can_id, payload, flags = frame.t_s, frame.can_id, frame.data, 0
+    else:
+        t_s, can_id, payload, flags = frame
+    remote = bool(can_id & CAN_RTR_FLAG)
+    return can.Message(
+        timestamp=t_s,
+        arbitration_id=can_id & CAN_ID_MASK,
+        is_extended_id=bool(can_id & CAN_EFF_FLAG),
+        is_remote_frame=remote,
+        is_error_frame=bool(can_id & CAN_ERR_FLAG),
+        is_fd=bool(flags & FLAG_FD),
+        bitrate_switch=bool(flags & FLAG_BRS),
+        error_state_indicator=bool(flags & FLAG_ESI),
+        is_rx=not flags & FLAG_TX,
+        dlc=len(payload),
+        data=None if remote else payload,
+        channel=channel,
+    )
+
+
+class _Lines:
+    """A text file for python-can's readers that knows which line they are on.
+
+    ``replay`` lines (a restarted reader's header) come first and are not counted.
+    """
+
+    def __init__(self, f: Any, replay: list[str] | None = None) -> None:
+        self.f = f
+        self.replay = list(replay or [])
+        self.line_no = 0
+        self.last = ""
+        self.history: list[str] | None = []
+        self.name = getattr(f, "name", "")
+        self.ended = False
+
+    def __iter__(self) -> _Lines:
+        return self
+
+    def __next__(self) -> str:
+        if self.replay:
+            return self.replay.pop(0)
+        try:
+            line: str = next(self.f)
+        except StopIteration:
+            self.ended = True
+            raise
+        self.line_no += 1
+        self.last = line
+        if self.history is not None:
+            self.history.append(line)
+        return line
+
+    def readline(self) -> str:
+        try:
+            return next(self)
+        except StopIteration:
+            return ""
+
+    def close(self) -> None:
+        pass
+
+
+def _python_can_items(path: Path, fmt: str, block_frames: int) -> Iterator[Item]:
+    reader_cls = MESSAGE_READERS.get(fmt)
+    if reader_cls is None:
+        raise RecordingError(f"python-can has no reader for {fmt} files", where=str(path))
+    where = str(path)
+    builders: dict[str, BlockBuilder] = {}
+    last_t = 0.0
+    count = 0
+
+    def add(msg: can.Message, line: int) -> Iterator[Item]:
+        nonlocal last_t, count
+        t_s, can_id, payload, flags = message_fields(msg)
+        last_t = t_s
+        count += 1
+        stream = stream_name(msg.channel)
+        b = builders.get(stream)
+        if b is None:
+            b = builders[stream] = BlockBuilder(stream)
+        b.add(t_s, can_id, payload, flags, line)
+        if len(b) >= block_frames:
+            yield b.build()
+
+    if fmt in TEXT_FORMATS:
+        with open_text(path) as f:
+            if fmt == ".csv":
+                head = f.readline()
+                if head.strip().lower() != _PYCAN_CSV_HEADER:
+                    raise RecordingError(
+                        f"not a python-can CSV log: the header is {head.strip()[:80]!r}, "
+                        f"not {_PYCAN_CSV_HEADER!r}",
+                        where=where,
+                        line=1,
+                    )
+                lines = _Lines(f, [head])
+                lines.line_no = 1
+                lines.history = None
+                header = [head]
+            else:
+                lines = _Lines(f)
+                header = []
+            while True:
+                try:
+                    for msg in reader_cls(lines):  # type: ignore[arg-type]
+                        if lines.history is not None:  # the lines before the first frame
+                            header = lines.history[:-1]
+                            lines.history = None
+                        yield from add(msg, lines.line_no)
+                    break
+                except Exception as exc:
+                    yield from pending_blocks(builders)  # keep the file's order
+                    yield problem_frame(
+                        last_t,
+                        where,
+                        "garbage",
+                        f"python-can cannot read this line ({type(exc).__name__}: {exc})",
+                        line=lines.line_no,
+                        text=lines.last.strip(),
+                    )
+                    if lines.ended:
+                        break
+                    lines = _resume(lines, header)
+    else:
+        try:
+            with contextlib.ExitStack() as stack:
+                source: Any = path
+                if path.suffix.lower() == ".gz":
+                    source = stack.enter_context(gzip.open(path, "rb"))
+                reader = reader_cls(source)
+                for msg in reader:
+                    yield from add(msg, count + 1)
+                # BLF says in its header how big it is and how many frames it holds
+                expected_size = getattr(reader, "file_size", None)
+                actual = path.stat().st_size
+                if (
+                    isinstance(expected_size, int)
+                    and path.suffix.lower() != ".gz"
+                    and actual < expected_size
+                ):
+                    yield problem_frame(
+                        last_t,
+                        where,
+                        "truncated",
+                        f"the file has {actual} of its {expected_size} bytes: read {count} "
+                        f"frames of {getattr(reader, 'object_count', '?')}",
+                        offset=actual,
+                    )
+        except ImportError as exc:
+            raise RecordingError(
+                f"reading {fmt} logs needs an extra package: {exc}", where=where
+            ) from None
+        except Exception as exc:
+            yield from pending_blocks(builders)
+            yield problem_frame(
+                last_t,
+                where,
+                "truncated",
+                f"python-can stops after frame {count} ({type(exc).__name__}: {exc})",
+                line=None,
+            )
+    yield from pending_blocks(builders)
+
+
+def _resume(lines: _Lines, header: list[str]) -> _Lines:
+    """The same file, positioned after the bad line, with the header replayed first."""
+    out = _Lines(lines.f, header)
+    out.line_no = lines.line_no
+    out.history = None
+    return out
+
+
+class CanLogTransport(Transport):
+    """A CAN log as a finite source: blocks of frames in file order, then ``at_end``."""
+
+    scheme = "can-log"
+
+    def __init__(self, path: str | Path, block_frames: int = 65536) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise RecordingError("no such file", where=str(self.path))
+        self.format = log_format(self.path)
+        if self.format not in LOG_SUFFIXES:
+            raise RecordingError(
+                f"not a CAN log format python-can reads ({self.format or 'no suffix'})",
+                where=str(self.path),
+            )
+        if self.format == ".log":
+            self._items: Iterator[Item] = read_candump(self.path, block_frames)
+        else:
+            self._items = _python_can_items(self.path, self.format, block_frames)
+        self._frames: list[RawFrame] = []
+        self._ended = False
+        self._closed = False
+
+    def _next_item(self) -> Item | None:
+        if self._ended or self._closed:
+            return None
+        try:
+            return next(self._items)
+        except StopIteration:
+            self._ended = True
+            return None
+
+    def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
+        out: list[Item] = list(self._frames)
+        self._frames.clear()
+        n = len(out)
+        while n < max_frames:
+            item = self._next_item()
+            if item is None:
+                break
+            out.append(item)
+            n += 1 if isinstance(item, RawFrame) else len(item)
+        return out
+
+    def receive(self, timeout_s: float | None = None) -> RawFrame | None:
+        while not self._frames:
+            item = self._next_item()
+            if item is None:
+                return None
+            self._frames.extend([item] if isinstance(item, RawFrame) else item.frames())
+        return self._frames.pop(0)
+
+    @property
+    def at_end(self) -> bool:
+        return self._closed or (self._ended and not self._frames)
+
+    def close(self) -> None:
+        self._closed = True
+
+
+def _open_log(spec: str) -> CanLogTransport:
+    return CanLogTransport(spec)
+
+
+for _suffix in LOG_SUFFIXES:
+    register(suffixes=(_suffix,))(_open_log)
+
+
+@register(suffixes=(".gz",))
+def _open_gz(spec: str) -> Transport:
+    inner = log_format(Path(spec))
+    if inner == ".mcap":
+        raise RecordingError(
+            "gzipped MCAP: decompress it first (MCAP compresses its own chunks)", where=spec
+        )
+    return CanLogTransport(spec)
+
+
+def write_log(path: str | Path, block: FrameBlock, channel: str | None = None) -> None:
+    """Write frames as a log in the format of ``path``'s suffix (python-can's writers)."""
+    path = Path(path)
+    fmt = log_format(path)
+    if fmt == ".log":
+        write_candump(path, block, channel)
+        return
+    if fmt not in PYTHON_CAN_FORMATS:
+        raise RecordingError(f"cannot write {fmt or 'suffixless'} logs", where=str(path))
+    chan: Any = channel if channel is not None else 0
+    ids = block.can_id.tolist()
+    with can.Logger(str(path)) as writer:
+        for k, t in enumerate(block.t_s.tolist()):
+            payload = block.data[k, : int(block.dlc[k])].tobytes()
+            writer.on_message_received(
+                to_message((t, int(ids[k]), payload, int(block.flags[k])), chan)
+            )

@@ -1,0 +1,184 @@
+"""The MCAP recorder: raw frames first, derived channels beside them, safe against crashes.
+
+Raw frames are written the moment they arrive, before anything decodes them (``record``);
+derived data (samples, surveys, events: whatever the runtime's sinks produce) goes on JSON
+channels of its own (``write_json``). Chunks are zstd-compressed and small, and the file is
+flushed (chunk closed, buffers written) at least every ``flush_interval_s`` of wall time, so a
+crash or a pulled cable loses at most the last seconds; ``pipeline recover`` saves the rest of
+a file that was never closed.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.writer import CompressionType, Writer
+
+from transports.base import FrameBlock, Item, RawFrame
+from transports.errors import RecordingError
+from transports.mcap.format import (
+    CAN_BLOCK_FORMAT,
+    RAW_CAN_BLOCK_SCHEMA,
+    RAW_FRAME_FORMAT,
+    RAW_FRAME_SCHEMA,
+    RAW_KIND,
+    encode_can_block,
+    encode_raw_frame,
+    raw_topic,
+)
+
+PROFILE = "mwd-pipeline"
+# the writer's name in every file's header: kept as it was when the module had this name, so that
+# files the simulator remakes stay byte-identical to the shipped ones
+LIBRARY = "mwd-pipeline transports.mcap_recorder"
+
+
+def to_ns(t_s: float) -> int:
+    """MCAP log time: ns, never negative (a log whose clock starts at 0 may jitter below)."""
+    return max(0, round(t_s * 1e9))
+
+
+class McapRecorder:
+    """Writes one MCAP file. Use as a context manager, or call ``close``."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        chunk_size: int = 512 * 1024,
+        flush_interval_s: float | None = 2.0,
+        metadata: Mapping[str, Mapping[str, str]] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        try:
+            self._file: IO[bytes] = self.path.open("wb")
+        except OSError as exc:
+            raise RecordingError(
+                f"cannot write the recording: {exc.strerror}", where=str(path)
+            ) from None
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library=LIBRARY)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._sequence: dict[int, int] = {}
+        self.flush_interval_s = flush_interval_s
+        self._last_flush = time.monotonic()
+        self.closed = False
+        self.messages = 0
+        for name, data in (metadata or {}).items():
+            self._writer.add_metadata(name, dict(data))
+
+    # --- channels ----------------------------------------------------------------------------
+    def _schema(self, schema: Mapping[str, Any]) -> int:
+        name = str(schema["title"])
+        if name not in self._schemas:
+            self._schemas[name] = self._writer.register_schema(
+                name=name, encoding="jsonschema", data=json.dumps(schema, sort_keys=True).encode()
+            )
+        return self._schemas[name]
+
+    def channel(
+        self, topic: str, schema: Mapping[str, Any], metadata: Mapping[str, str] | None = None
+    ) -> int:
+        """The channel id of ``topic`` (registered, with its schema, on first use)."""
+        cid = self._channels.get(topic)
+        if cid is None:
+            cid = self._writer.register_channel(
+                topic=topic,
+                message_encoding="json",
+                schema_id=self._schema(schema),
+                metadata=dict(metadata or {}),
+            )
+            self._channels[topic] = cid
+            self._sequence[cid] = 0
+        return cid
+
+    def _raw_channel(self, channel: str, stream: str, block: bool) -> int:
+        topic = raw_topic(channel, stream)
+        return self.channel(
+            topic,
+            RAW_CAN_BLOCK_SCHEMA if block else RAW_FRAME_SCHEMA,
+            {
+                "mwd.kind": RAW_KIND,
+                "mwd.channel": channel,
+                "mwd.stream": stream,
+                "mwd.format": CAN_BLOCK_FORMAT if block else RAW_FRAME_FORMAT,
+            },
+        )
+
+    # --- writing -----------------------------------------------------------------------------
+    def _add(self, cid: int, t_s: float, data: bytes) -> None:
+        if self.closed:
+            raise RecordingError("the recording is closed", where=str(self.path))
+        ns = to_ns(t_s)
+        seq = self._sequence[cid] = self._sequence[cid] + 1
+        self._writer.add_message(
+            channel_id=cid, log_time=ns, data=data, publish_time=ns, sequence=seq
+        )
+        self.messages += 1
+
+    def record(self, items: Sequence[Item]) -> None:
+        """Raw frames exactly as they arrived: a ``FrameBlock`` is one message."""
+        for item in items:
+            if isinstance(item, FrameBlock):
+                if len(item):
+                    cid = self._raw_channel(item.channel, item.stream, block=True)
+                    data = item.encoded if item.encoded is not None else encode_can_block(item)
+                    self._add(cid, item.t_first_s, data)
+            else:
+                cid = self._raw_channel(item.channel, item.stream, block=False)
+                self._add(cid, item.t_s, encode_raw_frame(item))
+        self.maybe_flush()
+
+    def record_frames(self, frames: Sequence[RawFrame]) -> None:
+        self.record(list(frames))
+
+    def write_json(
+        self,
+        topic: str,
+        schema: Mapping[str, Any],
+        t_s: float,
+        message: Mapping[str, Any] | bytes,
+        metadata: Mapping[str, str] | None = None,
+    ) -> None:
+        """A derived message (a JSON object, or its encoded bytes) at source time ``t_s``."""
+        cid = self.channel(topic, schema, metadata)
+        data = message if isinstance(message, bytes) else json.dumps(message).encode()
+        self._add(cid, t_s, data)
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        self._writer.add_metadata(name, dict(data))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, t_s: float = 0.0) -> None:
+        ns = to_ns(t_s)
+        self._writer.add_attachment(
+            create_time=ns, log_time=ns, name=name, media_type=media_type, data=data
+        )
+
+    def maybe_flush(self) -> None:
+        if self.flush_interval_s is not None:
+            now = time.monotonic()
+            if now - self._last_flush >= self.flush_interval_s:
+                self.flush()
+
+    def flush(self) -> None:
+        """Close the open chunk and push everything to the file."""
+        if not self.closed:
+            self._writer.flush()  # type: ignore[no-untyped-call]
+            self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        if not self.closed:
+            self._writer.finish()  # type: ignore[no-untyped-call]
+            self._file.close()
+            self.closed = True
+
+    def __enter__(self) -> McapRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,503 @@
+"""Reading MCAP recordings front to back, whole or cut, and replaying their raw channels.
+
+A recording the pipeline wrote while it crashed, or one cut at any byte, has no summary and a
+last chunk that breaks off; the indexed readers give up on it. This reader walks the records
+in file order (the order the frames arrived) and, at a cut, decompresses what the partial
+chunk holds (zstd decodes a cut frame up to its last whole block) and keeps every whole record
+in it. So a cut file replays everything before the cut, and ``recover`` writes it out as a
+clean, indexed file. Record layout: the MCAP specification (opcode, uint64 length, body;
+strings and byte arrays length-prefixed, little-endian).
+"""
+
+from __future__ import annotations
+
+import itertools
+import struct
+import zlib
+from collections.abc import Container, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import zstandard
+from mcap.writer import CompressionType, Writer
+
+from transports.base import Item, RawFrame, Transport, register
+from transports.errors import RecordingError
+from transports.mcap.format import RAW_KIND, decode_can_block, decode_raw_frame
+from transports.mcap.recorder import LIBRARY, PROFILE
+from transports.unparsed import problem_frame
+
+try:  # lz4 chunks only where the optional lz4 package is installed (the pipeline writes zstd)
+    import lz4.frame as lz4_frame  # type: ignore[import-untyped,import-not-found,unused-ignore]
+except ImportError:  # pragma: no cover - depends on the environment
+    lz4_frame = None
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_ATTACHMENT, OP_METADATA, OP_DATA_END = 9, 12, 15
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+_MSG_HEAD = struct.Struct("<HIQQ")
+_MAX_RECORD = 1 << 31  # a length beyond this is a damaged file, not a record
+
+
+@dataclass(frozen=True)
+class Schema:
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Channel:
+    id: int
+    schema_id: int
+    topic: str
+    message_encoding: str
+    metadata: dict[str, str]
+
+
+@dataclass(frozen=True)
+class Message:
+    channel_id: int
+    sequence: int
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Metadata:
+    name: str
+    metadata: dict[str, str]
+
+
+@dataclass(frozen=True)
+class Attachment:
+    log_time: int
+    create_time: int
+    name: str
+    media_type: str
+    data: bytes
+
+
+Record = Schema | Channel | Message | Metadata | Attachment
+
+
+@dataclass
+class ScanStatus:
+    """How the walk ended: whole file, or where and why it stopped."""
+
+    size: int = 0
+    complete: bool = False  # footer and closing magic found
+    stopped_at: int | None = None  # byte offset of the first record not read whole
+    reason: str = ""
+    salvaged: int = 0  # messages recovered from a partial chunk
+    messages: int = 0
+    chunks: int = 0
+    problems: list[str] = field(default_factory=list)
+
+
+class _TruncatedError(Exception):
+    pass
+
+
+def _str(buf: memoryview, pos: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    end = pos + 4 + n
+    if end > len(buf):
+        raise _TruncatedError
+    return bytes(buf[pos + 4 : end]).decode("utf-8", errors="replace"), end
+
+
+def _map(buf: memoryview, pos: int) -> tuple[dict[str, str], int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    end = pos + 4 + n
+    if end > len(buf):
+        raise _TruncatedError
+    out: dict[str, str] = {}
+    p = pos + 4
+    while p < end:
+        k, p = _str(buf, p)
+        v, p = _str(buf, p)
+        out[k] = v
+    return out, end
+
+
+def _parse(op: int, body: memoryview) -> Record | None:
+    """One record's body (None for records a replay does not need: indexes, statistics)."""
+    try:
+        if op == OP_MESSAGE:
+            cid, seq, log_time, pub = _MSG_HEAD.unpack_from(body, 0)
+            return Message(cid, seq, log_time, pub, bytes(body[_MSG_HEAD.size :]))
+        if op == OP_SCHEMA:
+            (sid,) = _U16.unpack_from(body, 0)
+            name, p = _str(body, 2)
+            enc, p = _str(body, p)
+            (n,) = _U32.unpack_from(body, p)
+            if p + 4 + n > len(body):
+                raise _TruncatedError
+            return Schema(sid, name, enc, bytes(body[p + 4 : p + 4 + n]))
+        if op == OP_CHANNEL:
+            cid, sid = struct.unpack_from("<HH", body, 0)
+            topic, p = _str(body, 4)
+            enc, p = _str(body, p)
+            meta, p = _map(body, p)
+            return Channel(cid, sid, topic, enc, meta)
+        if op == OP_METADATA:
+            name, p = _str(body, 0)
+            meta, p = _map(body, p)
+            return Metadata(name, meta)
+        if op == OP_ATTACHMENT:
+            log_time, create_time = struct.unpack_from("<QQ", body, 0)
+            name, p = _str(body, 16)
+            media, p = _str(body, p)
+            (n,) = _U64.unpack_from(body, p)
+            if p + 8 + n > len(body):
+                raise _TruncatedError
+            return Attachment(log_time, create_time, name, media, bytes(body[p + 8 : p + 8 + n]))
+    except struct.error:
+        raise _TruncatedError from None
+    return None
+
+
+def _inner(
+    data: bytes, status: ScanStatus, partial: bool, wanted: Container[int] | None
+) -> Iterator[Record]:
+    """The records of a chunk's decompressed data (of a partial chunk: the whole ones).
+
+    Messages of channels not ``wanted`` are counted but not parsed (None: every channel).
+    """
+    buf = memoryview(data)
+    pos, end = 0, len(buf)
+    while pos + 9 <= end:
+        op = buf[pos]
+        (n,) = _U64.unpack_from(buf, pos + 1)
+        if pos + 9 + n > end:
+            if not partial:
+                status.problems.append(f"chunk record at {pos} runs past the chunk's end")
+            return
+        if op == OP_MESSAGE and wanted is not None and n >= 2:
+            (cid,) = _U16.unpack_from(buf, pos + 9)
+            if cid not in wanted:
+                status.messages += 1
+                status.salvaged += partial
+                pos += 9 + n
+                continue
+        try:
+            rec = _parse(op, buf[pos + 9 : pos + 9 + n])
+        except _TruncatedError:
+            status.problems.append(f"damaged record (opcode {op}) inside a chunk")
+            return
+        if rec is not None:
+            if isinstance(rec, Message):
+                status.messages += 1
+                if partial:
+                    status.salvaged += 1
+            yield rec
+        pos += 9 + n
+
+
+def _decompress(compression: str, data: bytes, size: int | None) -> bytes:
+    """A chunk's records; for a cut chunk (``size`` None) as much as can be decoded."""
+    if compression == "":
+        return data
+    if compression == "zstd":
+        if size is not None:
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        return zstandard.ZstdDecompressor().decompressobj().decompress(data)
+    if compression == "lz4" and lz4_frame is not None:
+        return bytes(lz4_frame.decompress(data))
+    raise RecordingError(f"chunk compression {compression!r} is not supported")
+
+
+def _chunk(
+    body: memoryview,
+    status: ScanStatus,
+    partial: bool,
+    validate_crc: bool,
+    wanted: Container[int] | None = None,
+) -> Iterator[Record]:
+    try:
+        _, _, size, crc = struct.unpack_from("<QQQI", body, 0)
+        compression, p = _str(body, 28)
+        (n,) = _U64.unpack_from(body, p)
+    except (struct.error, _TruncatedError):
+        return  # the cut fell inside the chunk's header: nothing in it can be read
+    records = bytes(body[p + 8 : p + 8 + n])
+    try:
+        data = _decompress(compression, records, None if partial else size)
+    except (zstandard.ZstdError, RecordingError, ValueError) as exc:
+        status.problems.append(f"chunk cannot be decompressed ({exc})")
+        return
+    if not partial and validate_crc and crc and zlib.crc32(data) != crc:
+        status.problems.append("chunk fails its CRC check (damaged): left out")
+        return
+    status.chunks += 1
+    yield from _inner(data, status, partial, wanted)
+
+
+def scan(
+    f: IO[bytes],
+    status: ScanStatus,
+    validate_crc: bool = True,
+    wanted: Container[int] | None = None,
+) -> Iterator[Record]:
+    """Every record a replay needs, in file order; ``status`` says how the walk ended.
+
+    ``wanted``: the channel ids whose messages to parse (a live set: the caller may add ids
+    as their channel records go by); None for all.
+    """
+    head = f.read(len(MAGIC))
+    if head != MAGIC:
+        raise RecordingError("not an MCAP file (no MCAP magic at the start)")
+    pos = len(MAGIC)
+    while True:
+        header = f.read(9)
+        if len(header) == 0:
+            status.stopped_at, status.reason = pos, "the file ends without its footer"
+            return
+        if len(header) < 9:
+            status.stopped_at, status.reason = pos, "the file ends inside a record header"
+            return
+        op = header[0]
+        (n,) = _U64.unpack_from(header, 1)
+        if n > _MAX_RECORD or op == 0:
+            status.stopped_at, status.reason = (
+                pos,
+                f"damaged record header (opcode {op}, length {n})",
+            )
+            return
+        body = f.read(n)
+        whole = len(body) == n
+        if op == OP_CHUNK:
+            yield from _chunk(memoryview(body), status, not whole, validate_crc, wanted)
+        elif (
+            whole
+            and op == OP_MESSAGE
+            and wanted is not None
+            and _U16.unpack_from(body, 0)[0] not in wanted
+        ):
+            status.messages += 1
+        elif whole and op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_METADATA, OP_ATTACHMENT):
+            try:
+                rec = _parse(op, memoryview(body))
+            except _TruncatedError:
+                rec = None
+                status.problems.append(f"damaged record (opcode {op}) at byte {pos}")
+            if rec is not None:
+                if isinstance(rec, Message):
+                    status.messages += 1
+                yield rec
+        elif whole and op == OP_FOOTER:
+            status.complete = f.read(len(MAGIC)) == MAGIC
+            if not status.complete:
+                status.stopped_at, status.reason = (
+                    pos,
+                    "the footer is not followed by the MCAP magic",
+                )
+            return
+        if not whole:
+            status.stopped_at = pos
+            status.reason = f"the file ends inside a record (opcode {op}, {len(body)} of {n} bytes)"
+            return
+        pos += 9 + n
+
+
+def status_text(status: ScanStatus, where: str) -> str:
+    """One line for a warning about a recording that did not end properly."""
+    salvaged = f", {status.salvaged} messages saved from the cut chunk" if status.salvaged else ""
+    return (
+        f"{where}: truncated at byte {status.stopped_at} of {status.size}: {status.reason} "
+        f"(a crash, or a copy cut short); read {status.messages} messages before the cut"
+        f"{salvaged}"
+    )
+
+
+class McapTransport(Transport):
+    """Replays the raw channels of an MCAP recording in file order; derived channels are not
+    read (the replay computes them afresh). A cut file ends with a ``truncated`` problem."""
+
+    scheme = "mcap"
+
+    def __init__(self, path: str | Path, validate_crc: bool = True) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise RecordingError("no such file", where=str(self.path))
+        self._f = self.path.open("rb")
+        self.status = ScanStatus(size=self.path.stat().st_size)
+        try:
+            self._raw: dict[int, tuple[str, str, bool]] = {}  # id -> channel, stream, block?
+            self._records = scan(self._f, self.status, validate_crc, self._raw)
+            first = next(self._records, None)
+        except RecordingError as exc:
+            self._f.close()
+            raise RecordingError(exc.message, where=str(self.path)) from None
+        self._pushback = [first] if first is not None else []
+        self.channels: dict[int, Channel] = {}
+        self.schemas: dict[int, Schema] = {}
+        self.metadata: list[Metadata] = []
+        self.raw_messages = 0
+        self._last_t = 0.0
+        self._ended = False
+        self._closed = False
+        self._frames: list[RawFrame] = []
+
+    def _next_record(self) -> Record | None:
+        if self._pushback:
+            return self._pushback.pop()
+        return next(self._records, None)
+
+    def _item(self, rec: Record) -> Item | None:
+        if isinstance(rec, Message):
+            raw = self._raw.get(rec.channel_id)
+            if raw is None:
+                return None
+            self.raw_messages += 1
+            try:
+                if raw[2]:
+                    block = decode_can_block(rec.data)
+                    if len(block) == 0:
+                        return None
+                    self._last_t = float(block.t_s[-1])
+                    return block
+                frame = decode_raw_frame(rec.data)
+                self._last_t = frame.t_s
+                return frame
+            except RecordingError as exc:
+                return problem_frame(
+                    self._last_t,
+                    str(self.path),
+                    "garbage",
+                    f"{exc.message} (message {self.raw_messages})",
+                )
+        if isinstance(rec, Channel):
+            self.channels[rec.id] = rec
+            if rec.metadata.get("mwd.kind") == RAW_KIND:
+                is_block = rec.metadata.get("mwd.format", "").startswith("mwd-raw-can-block")
+                self._raw[rec.id] = (
+                    rec.metadata.get("mwd.channel", ""),
+                    rec.metadata.get("mwd.stream", ""),
+                    is_block,
+                )
+        elif isinstance(rec, Schema):
+            self.schemas[rec.id] = rec
+        elif isinstance(rec, Metadata):
+            self.metadata.append(rec)
+        return None
+
+    def _end_items(self) -> list[Item]:
+        self._ended = True
+        self._f.close()
+        out: list[Item] = []
+        for p in self.status.problems:
+            out.append(problem_frame(self._last_t, str(self.path), "garbage", p))
+        if not self.status.complete:
+            out.append(
+                problem_frame(
+                    self._last_t,
+                    str(self.path),
+                    "truncated",
+                    status_text(self.status, str(self.path)).split(": ", 1)[1],
+                    offset=self.status.stopped_at,
+                )
+            )
+        if not self._raw:
+            out.append(
+                problem_frame(
+                    self._last_t,
+                    str(self.path),
+                    "unreadable",
+                    "no raw channels: not a recording the pipeline can replay "
+                    "(it replays the /raw/... channels it records)",
+                )
+            )
+        return out
+
+    def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
+        out: list[Item] = list(self._frames)
+        self._frames.clear()
+        n = len(out)
+        while n < max_frames and not self._ended and not self._closed:
+            rec = self._next_record()
+            if rec is None:
+                out.extend(self._end_items())
+                break
+            item = self._item(rec)
+            if item is not None:
+                out.append(item)
+                n += 1 if isinstance(item, RawFrame) else len(item)
+        return out
+
+    def receive(self, timeout_s: float | None = None) -> RawFrame | None:
+        while not self._frames:
+            if self._ended or self._closed:
+                return None
+            for item in self.receive_batch(1):
+                self._frames.extend([item] if isinstance(item, RawFrame) else item.frames())
+        return self._frames.pop(0)
+
+    @property
+    def at_end(self) -> bool:
+        return self._closed or (self._ended and not self._frames)
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._f.close()
+
+
+@register(suffixes=(".mcap",))
+def _open(spec: str) -> McapTransport:
+    return McapTransport(spec)
+
+
+def recover(src: str | Path, dst: str | Path) -> ScanStatus:
+    """Write everything ``src`` holds (whole or cut) to ``dst`` as a clean, indexed MCAP file."""
+    src, dst = Path(src), Path(dst)
+    if src.resolve() == dst.resolve():
+        raise RecordingError(
+            "recover writes a new file: give an output path other than the input", where=str(src)
+        )
+    status = ScanStatus(size=src.stat().st_size)
+    schemas: dict[int, int] = {}
+    channels: dict[int, int] = {}
+    orphans = 0
+    with src.open("rb") as f:
+        records = scan(f, status)
+        try:
+            first = next(records, None)
+        except RecordingError as exc:
+            raise RecordingError(exc.message, where=str(src)) from None
+        with dst.open("wb") as g:
+            w = Writer(g, compression=CompressionType.ZSTD)
+            w.start(profile=PROFILE, library=LIBRARY)
+            for rec in itertools.chain([first] if first is not None else [], records):
+                if isinstance(rec, Schema):
+                    if rec.id not in schemas:
+                        schemas[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
+                elif isinstance(rec, Channel):
+                    if rec.id not in channels:
+                        channels[rec.id] = w.register_channel(
+                            rec.topic,
+                            rec.message_encoding,
+                            schemas.get(rec.schema_id, 0),
+                            rec.metadata,
+                        )
+                elif isinstance(rec, Message):
+                    cid = channels.get(rec.channel_id)
+                    if cid is None:
+                        orphans += 1
+                        continue
+                    w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
+                elif isinstance(rec, Metadata):
+                    w.add_metadata(rec.name, rec.metadata)
+                elif isinstance(rec, Attachment):
+                    w.add_attachment(
+                        rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data
+                    )
+            w.finish()  # type: ignore[no-untyped-call]
+    if orphans:
+        status.problems.append(f"{orphans} messages of channels whose definition was lost")
+    return status
