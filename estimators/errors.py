@@ -44,3 +44,13 @@ class InsufficientDataError(MwdError):
 
 class NotConvergedError(MwdError):
     """An iterative solver stopped without meeting its convergence criterion."""
+
+
+__all__ = [
+    "CalibrationFileError",
+    "InputError",
+    "InsufficientDataError",
+    "MwdError",
+    "NotConvergedError",
+    "ReferenceValueError",
+]

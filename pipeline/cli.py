@@ -80,5 +80,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+__all__ = ["build_parser", "main"]
+
+
 if __name__ == "__main__":
     sys.exit(main())

@@ -123,3 +123,13 @@ def reference_from_args(args: argparse.Namespace) -> Reference:
     if args.declination is not None:
         declination = args.declination
     return Reference(gravity, field, dip, declination, source)
+
+
+__all__ = [
+    "add_reference_args",
+    "add_station_args",
+    "add_tolerance_args",
+    "reference_from_args",
+    "station_criteria_from_args",
+    "tolerances_from_args",
+]

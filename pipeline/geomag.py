@@ -42,3 +42,6 @@ def reference_for_site(
         dec,
         source=f"IGRF-14 {lat_deg:.4f},{lon_deg:.4f},{alt_m:g} m {date.isoformat()}",
     )
+
+
+__all__ = ["igrf_field", "reference_for_site"]

@@ -12,3 +12,9 @@ def warn(command: str, text: str) -> None:
 def info(command: str, text: str, quiet: bool = False) -> None:
     if not quiet:
         print(f"pipeline {command}: {text}", file=sys.stderr)
+
+
+__all__ = [
+    "info",
+    "warn",
+]

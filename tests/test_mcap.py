@@ -21,7 +21,7 @@ from tests.conftest import ROOT
 from transports.base import FrameBlock, Item, RawFrame
 from transports.can.encoder import encode_samples
 from transports.errors import RecordingError
-from transports.mcap.format import decode_can_block, encode_can_block
+from transports.frame_json import decode_can_block, encode_can_block
 from transports.mcap.recorder import McapRecorder
 from transports.mcap.source import McapTransport, recover
 
@@ -191,7 +191,7 @@ def test_not_an_mcap_file(tmp_path: Path) -> None:
 CHILD = """
 import sys, time
 from transports.base import RawFrame
-from transports.mcap.format import decode_can_block, encode_can_block
+from transports.frame_json import decode_can_block, encode_can_block
 from transports.mcap.recorder import McapRecorder
 rec = McapRecorder(sys.argv[1], flush_interval_s=float(sys.argv[2]))
 i = 0

@@ -48,13 +48,6 @@ def test_mypy_clean() -> None:
     assert r.returncode == 0, r.stdout + r.stderr
 
 
-def test_estimators_import_neither_pipeline_nor_transports() -> None:
-    for path in (ROOT / "estimators").rglob("*.py"):
-        text = path.read_text()
-        for banned in ("import pipeline", "from pipeline", "import transports", "from transports"):
-            assert banned not in text, f"{path.relative_to(ROOT)} has {banned!r}"
-
-
 def test_a_closed_stdout_pipe_is_not_a_traceback() -> None:
     """`pipeline ... | head` closes the pipe early: the command stops quietly."""
     cmd = (

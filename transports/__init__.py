@@ -1,10 +1,54 @@
 """Everything that moves bytes: CAN, mud-pulse over Zenoh, MCAP recordings.
 
+The layer's core is here: the transport interface and the raw frames it yields (``base``), the
+decoders' interface with what they produce (``decode``), what a source could not parse
+(``unparsed``), raw frames as JSON (``frame_json``) and the layer's exceptions (``errors``). One
+subpackage per medium: ``can``, ``mcap``, ``mudpulse``, ``zenoh``, and ``testing`` for tests.
+The transports layer imports :mod:`estimators.core` (the samples and stations decoders produce)
+and :mod:`estimators.errors`, never the pipeline.
+
 Importing the package registers every transport (by scheme and file suffix) and every decoder
 (by channel prefix) listed in ``_PLUGINS``.
 """
 
 import importlib
+
+from transports.base import (
+    CAN_EFF_FLAG,
+    CAN_ERR_FLAG,
+    CAN_ID_MASK,
+    CAN_RTR_FLAG,
+    FLAG_BRS,
+    FLAG_ESI,
+    FLAG_FD,
+    FLAG_TX,
+    FrameBlock,
+    Item,
+    RawFrame,
+    Transport,
+    item_time,
+    open_transport,
+    register,
+)
+from transports.decode import (
+    Decoded,
+    Decoder,
+    Event,
+    FrameProblem,
+    decoder_for,
+    decoder_key,
+    register_decoder,
+)
+from transports.errors import RecordingError, TransportError
+from transports.frame_json import (
+    CAN_BLOCK_FORMAT,
+    RAW_FRAME_FORMAT,
+    decode_can_block,
+    decode_raw_frame,
+    encode_can_block,
+    encode_raw_frame,
+)
+from transports.unparsed import CHANNEL, problem_frame
 
 _PLUGINS = (
     "transports.testing.memory",
@@ -19,3 +63,38 @@ _PLUGINS = (
 
 for _name in _PLUGINS:
     importlib.import_module(_name)
+
+__all__ = [
+    "CAN_BLOCK_FORMAT",
+    "CAN_EFF_FLAG",
+    "CAN_ERR_FLAG",
+    "CAN_ID_MASK",
+    "CAN_RTR_FLAG",
+    "CHANNEL",
+    "FLAG_BRS",
+    "FLAG_ESI",
+    "FLAG_FD",
+    "FLAG_TX",
+    "RAW_FRAME_FORMAT",
+    "Decoded",
+    "Decoder",
+    "Event",
+    "FrameBlock",
+    "FrameProblem",
+    "Item",
+    "RawFrame",
+    "RecordingError",
+    "Transport",
+    "TransportError",
+    "decode_can_block",
+    "decode_raw_frame",
+    "decoder_for",
+    "decoder_key",
+    "encode_can_block",
+    "encode_raw_frame",
+    "item_time",
+    "open_transport",
+    "problem_frame",
+    "register",
+    "register_decoder",
+]

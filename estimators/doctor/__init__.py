@@ -1,0 +1,31 @@
+"""After a jar impact: which sensor failed, how, and whether surveying can go on.
+
+Owns shock detection (``impacts``), per-channel statistics and checks at the stations
+(``channel_stats``, ``channel_checks``: noise, spectrum, pinned, dead, saturated), single-sensor
+fault hypotheses and their fit (``faults``, ``fault_fit``, ``rotation_conic``), the judgement of
+one impact (``episode_judgement``, in the words of ``sensor_judgement``), the whole diagnosis
+(``diagnosis``), surveying without a failed sensor (``degraded_survey``, ``degraded_run``), what
+the drift tracker adds as evidence (``drift_evidence``) and the same judgement live
+(``live_watch``). Imports :mod:`estimators.core` and :mod:`estimators.drift`.
+"""
+
+from estimators.doctor.diagnosis import STATION_CRITERIA, Diagnosis, DoctorConfig, diagnose
+from estimators.doctor.drift_evidence import DriftInputs, drift_inputs
+from estimators.doctor.impacts import Impact, detect_impacts, impacts_from_readings
+from estimators.doctor.live_watch import Alert, ImpactWatch
+from estimators.doctor.sensor_judgement import rails
+
+__all__ = [
+    "STATION_CRITERIA",
+    "Alert",
+    "Diagnosis",
+    "DoctorConfig",
+    "DriftInputs",
+    "Impact",
+    "ImpactWatch",
+    "detect_impacts",
+    "diagnose",
+    "drift_inputs",
+    "impacts_from_readings",
+    "rails",
+]

@@ -31,7 +31,6 @@ from pipeline.cliargs import (
 )
 from pipeline.files.calibration_file import save_calibration
 from pipeline.messages import info, warn
-from pipeline.reports.run_problems import count_text
 from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink
 from pipeline.runtime.records import RunSummary
 from pipeline.runtime.sinks.base import RawTap, Sink
@@ -42,6 +41,7 @@ from pipeline.runtime.sinks.status import MonitorTerminal
 from pipeline.runtime.stages.base import StageFactory, insert_after
 from pipeline.runtime.stages.chains import tracking_stages, with_alerts
 from pipeline.runtime.stages.live_attitude import LiveAttitude
+from pipeline.runtime.summary_text import count_text
 from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.args import scenario_from_args

@@ -14,12 +14,12 @@ from estimators.core.stations import StationCriteria
 from pipeline.cliargs import add_reference_args, reference_from_args
 from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import info, warn
-from pipeline.reports.run_problems import count_text
 from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink, TerminalSink
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.stages.base import StageFactory
 from pipeline.runtime.stages.chains import default_stages
 from pipeline.runtime.stages.stations import StationDetection
+from pipeline.runtime.summary_text import count_text
 from transports.base import open_transport
 
 BAD_INPUT = 2

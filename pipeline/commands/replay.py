@@ -26,7 +26,6 @@ from pipeline.cliargs import (
 )
 from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import info, warn
-from pipeline.reports.run_problems import bad_input, count_text, examples
 from pipeline.runtime import (
     RunContext,
 )
@@ -36,6 +35,7 @@ from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, slug
 from pipeline.runtime.stages.base import insert_after
 from pipeline.runtime.stages.chains import tracking_stages, with_alerts
 from pipeline.runtime.stages.live_attitude import LiveAttitude
+from pipeline.runtime.summary_text import bad_input, count_text, examples
 from transports.base import open_transport
 from transports.can.logs import TEXT_FORMATS, CanLogTransport
 from transports.errors import RecordingError, TransportError

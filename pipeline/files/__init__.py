@@ -1,0 +1,33 @@
+"""The files the pipeline reads and writes itself: bench CSV, calibration JSON, raw series.
+
+Owns the bench and survey CSV of bench-csv.md (``bench_csv``), the calibration file of cli.md
+(``calibration_file``) and the raw time series of the stand-free check (``raw_series``), each
+with messages naming the file and line. Imports estimators and :mod:`pipeline.messages`.
+"""
+
+from pipeline.files.bench_csv import (
+    ACCEL_COLUMNS,
+    MAG_COLUMNS,
+    SURVEY_COLUMNS,
+    BenchTable,
+    format_cell,
+    read_bench_csv,
+    write_columns,
+    write_rows,
+)
+from pipeline.files.calibration_file import load_calibration, save_calibration
+from pipeline.files.raw_series import read_raw_series
+
+__all__ = [
+    "ACCEL_COLUMNS",
+    "MAG_COLUMNS",
+    "SURVEY_COLUMNS",
+    "BenchTable",
+    "format_cell",
+    "load_calibration",
+    "read_bench_csv",
+    "read_raw_series",
+    "save_calibration",
+    "write_columns",
+    "write_rows",
+]

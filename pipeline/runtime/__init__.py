@@ -1,28 +1,70 @@
-"""The runtime: sources through decoders and per-stream stages into sinks (live and replay).
+"""The runtime: sources through decoders and per-stream stages into sinks, live and in replay.
 
-See :mod:`pipeline.runtime.engine` for the flow, :mod:`pipeline.runtime.stages.base` and
-:mod:`pipeline.runtime.sinks.base` for the two interfaces later work plugs into.
+Owns the engine (``engine``), what flows through it (``records``), the stages (``stages/``: station
+detection, bench survey, drift tracking, QC, the doctor's alerts, the live view; composed in
+``stages/chains``), the sinks (``sinks/``: survey CSV, terminal, memory, MCAP, rerun, the
+monitor's status, latency), many tools on one source (``tool_chains``), a recording through it
+(``replay``, and ``recording`` for the doctor) and the summary as text (``summary_text``).
+Imports estimators, transports, :mod:`pipeline.files` and the pipeline's top-level modules.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from pipeline.runtime.engine import Runtime, coalesce
+from pipeline.runtime.recording import Recording, StreamRecording, load_recording
 from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, StreamState, Survey
+from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.base import RawTap, Sink
+from pipeline.runtime.sinks.latency import LatencyProbe
 from pipeline.runtime.sinks.mcap_record import McapSink
 from pipeline.runtime.sinks.memory import CollectSink
+from pipeline.runtime.sinks.status import MonitorTerminal
 from pipeline.runtime.sinks.survey_csv import SurveyCsvSink
 from pipeline.runtime.sinks.terminal import TerminalSink
 from pipeline.runtime.stages.base import Stage, StageFactory, insert_after, insert_before
-from pipeline.runtime.stages.chains import default_stages
+from pipeline.runtime.stages.chains import default_stages, tracking_stages, with_alerts
+from pipeline.runtime.stages.live_attitude import LiveAttitude
 from pipeline.runtime.stages.qc import FieldQC
 from pipeline.runtime.stages.stations import StationDetection
 from pipeline.runtime.stages.survey import BenchSurvey
+from pipeline.runtime.summary_text import bad_input, count_text, examples
+from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
+
+if TYPE_CHECKING:  # rerun takes a second to import: imported on first use (__getattr__)
+    from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, slug
+    from pipeline.runtime.sinks.rerun_viewer import ViewerServer, spawn_viewer
+
+_LAZY = {
+    "RerunSink": "pipeline.runtime.sinks.rerun_log",
+    "RerunTarget": "pipeline.runtime.sinks.rerun_log",
+    "slug": "pipeline.runtime.sinks.rerun_log",
+    "ViewerServer": "pipeline.runtime.sinks.rerun_viewer",
+    "spawn_viewer": "pipeline.runtime.sinks.rerun_viewer",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "BenchSurvey",
+    "CalibrationBook",
     "CollectSink",
     "FieldQC",
+    "LatencyProbe",
+    "LiveAttitude",
     "McapSink",
+    "MonitorTerminal",
     "RawTap",
+    "Recording",
+    "RerunSink",
+    "RerunTarget",
     "RunContext",
     "RunSummary",
     "Runtime",
@@ -31,12 +73,24 @@ __all__ = [
     "StageFactory",
     "StationDetection",
     "StreamBatch",
+    "StreamRecording",
     "StreamState",
     "Survey",
     "SurveyCsvSink",
     "TerminalSink",
+    "ToolChains",
+    "ViewerServer",
+    "bad_input",
     "coalesce",
+    "count_text",
     "default_stages",
+    "examples",
     "insert_after",
     "insert_before",
+    "load_recording",
+    "replay",
+    "slug",
+    "spawn_viewer",
+    "tracking_stages",
+    "with_alerts",
 ]

@@ -34,17 +34,12 @@ from estimators.core.samples import Samples
 from estimators.core.stations import StationCriteria, StationReading
 from estimators.doctor.diagnosis import STATION_CRITERIA
 from estimators.drift.tracker import DriftTracker
-from pipeline.reports.run_problems import count_text, examples
-from pipeline.runtime import (
-    CollectSink,
-    RunContext,
-    RunSummary,
-    StreamBatch,
-    StreamState,
-)
+from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, StreamState
 from pipeline.runtime.replay import replay
+from pipeline.runtime.sinks.memory import CollectSink
 from pipeline.runtime.stages.base import StageFactory
 from pipeline.runtime.stages.chains import doctor_stages
+from pipeline.runtime.summary_text import count_text, examples
 from transports.base import Transport, open_transport
 from transports.can.logs import LOG_SUFFIXES, TEXT_FORMATS, CanLogTransport
 from transports.decode import Event

@@ -2,26 +2,42 @@
 
 ``simulate_run(Scenario(...))`` gives a downhole run (raw samples plus truth);
 ``simulate_stand(...)`` gives calibration-stand rows. Writers in :mod:`pipeline.sim.outputs`
-turn a run into files; transports register more writers there.
+turn a run into files (CAN logs, MCAP, mud-pulse pressure), ``live`` plays a run out in time as a
+source, ``args`` holds its command-line flags. Imports estimators (its value types), transports
+(to write what the tool's bus carries) and :mod:`pipeline.files`.
 """
 
-from pipeline.sim.run import SimulatedRun, simulate_run
+from pipeline.sim.args import floats, scenario_from_args
+from pipeline.sim.can_outputs import send_run
+from pipeline.sim.live import SimulatedSource
+from pipeline.sim.mudpulse import simulate_mudpulse
+from pipeline.sim.outputs import DEFAULT_OUTPUTS, WRITERS, write_outputs
+from pipeline.sim.run import SimulatedRun, scenario_reference, simulate_run
 from pipeline.sim.scenario import FAULT_KINDS, FaultSpec, ImpactSpec, InterferenceSpec, Scenario
 from pipeline.sim.stand import StandRows, random_attitudes, simulate_stand, stand_grid
 from pipeline.sim.tool import SimulatedTool, draw_tool
 
 __all__ = [
+    "DEFAULT_OUTPUTS",
     "FAULT_KINDS",
+    "WRITERS",
     "FaultSpec",
     "ImpactSpec",
     "InterferenceSpec",
     "Scenario",
     "SimulatedRun",
+    "SimulatedSource",
     "SimulatedTool",
     "StandRows",
     "draw_tool",
+    "floats",
     "random_attitudes",
+    "scenario_from_args",
+    "scenario_reference",
+    "send_run",
+    "simulate_mudpulse",
     "simulate_run",
     "simulate_stand",
     "stand_grid",
+    "write_outputs",
 ]

@@ -6,8 +6,7 @@ import argparse
 from typing import cast
 
 from estimators.errors import InputError
-from pipeline.sim import FaultSpec, ImpactSpec, Scenario
-from pipeline.sim.scenario import FaultKind
+from pipeline.sim.scenario import FaultKind, FaultSpec, ImpactSpec, Scenario
 
 
 def floats(text: str, flag: str) -> list[float]:

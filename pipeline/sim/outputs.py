@@ -107,4 +107,3 @@ def write_mudpulse(run: SimulatedRun, folder: Path) -> list[Path]:
 
 
 # writers of the transports (CAN logs, MCAP): imported here so that they register
-from pipeline.sim import can_outputs as _can_outputs  # noqa: E402, F401

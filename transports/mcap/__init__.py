@@ -1,0 +1,16 @@
+"""MCAP recordings: the channels' schemas, the crash-safe recorder, and reading back.
+
+Owns the channel layout and JSON schemas (``format``), the recorder (``recorder``: raw frames
+first, chunked by time) and the reader (``source``: whole or cut files, replay of the raw
+channels, ``recover``). Imports the transports core.
+"""
+
+from transports.mcap.recorder import McapRecorder
+from transports.mcap.source import McapTransport, recover, status_text
+
+__all__ = [
+    "McapRecorder",
+    "McapTransport",
+    "recover",
+    "status_text",
+]

@@ -20,16 +20,13 @@ from mcap.writer import CompressionType, Writer
 
 from transports.base import FrameBlock, Item, RawFrame
 from transports.errors import RecordingError
-from transports.mcap.format import (
+from transports.frame_json import (
     CAN_BLOCK_FORMAT,
-    RAW_CAN_BLOCK_SCHEMA,
     RAW_FRAME_FORMAT,
-    RAW_FRAME_SCHEMA,
-    RAW_KIND,
     encode_can_block,
     encode_raw_frame,
-    raw_topic,
 )
+from transports.mcap.format import RAW_CAN_BLOCK_SCHEMA, RAW_FRAME_SCHEMA, RAW_KIND, raw_topic
 
 PROFILE = "mwd-pipeline"
 # the writer's name in every file's header: kept as it was when the module had this name, so that

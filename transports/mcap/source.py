@@ -24,7 +24,8 @@ from mcap.writer import CompressionType, Writer
 
 from transports.base import Item, RawFrame, Transport, register
 from transports.errors import RecordingError
-from transports.mcap.format import RAW_KIND, decode_can_block, decode_raw_frame
+from transports.frame_json import decode_can_block, decode_raw_frame
+from transports.mcap.format import RAW_KIND
 from transports.mcap.recorder import LIBRARY, PROFILE
 from transports.unparsed import problem_frame
 

@@ -1,10 +1,11 @@
-"""Mud-pulse telemetry (mudpulse.md): the codec, the surface decoder and the pipeline stage.
+"""Mud-pulse telemetry (mudpulse.md): the codec, the surface decoder and the frame decoder.
 
 Layers, each a module: ``crc`` (CRC-8/SMBUS over nibbles), ``frames`` (fields <-> nibbles),
 ``timing`` (nibbles <-> leading-edge times, the frame assembler), ``waveform`` (pulse times ->
 standpipe pressure, for the simulated tool), ``detect`` (pressure -> leading-edge times),
-``decoder`` (pressure -> frames, streaming), ``stage`` (frame JSON -> station readings and
-events, registered for the ``mudpulse/`` channels).
+``surface_decoder`` (pressure -> frames, streaming), ``frame_decoder`` (frame JSON -> station
+readings and events, the runtime's decoder for the ``mudpulse/`` channels), ``pressurefile``
+(pressure records on disk). Imports the transports core and :mod:`estimators.core`.
 
 Encode: ``encode_frame`` -> ``pulse_train`` -> ``synthesize_pressure``.
 Decode: ``MudpulseDecoder.push`` / ``decode_pressure`` (pressure) or ``decode_pulse_times``.
@@ -12,17 +13,35 @@ Decode: ``MudpulseDecoder.push`` / ``decode_pressure`` (pressure) or ``decode_pu
 
 from transports.mudpulse.detect import DetectorConfig, PulseDetector, detect_pulses
 from transports.mudpulse.frame_decoder import MudpulseStage
-from transports.mudpulse.frames import FRAME_TYPES, encode_frame, parse_frame
+from transports.mudpulse.frames import (
+    FRAME_TYPES,
+    SURVEY_STATUS_OVERFLOW,
+    SURVEY_STATUS_SHOCK,
+    encode_frame,
+    frame_json,
+    parse_frame,
+)
+from transports.mudpulse.pressurefile import PressureRecord, load_pressure, load_pulse_times
 from transports.mudpulse.surface_decoder import MudpulseDecoder, decode_pressure
-from transports.mudpulse.timing import FrameAssembler, decode_pulse_times, pulse_train
+from transports.mudpulse.timing import (
+    SYNC_S,
+    FrameAssembler,
+    decode_pulse_times,
+    frame_duration_s,
+    pulse_train,
+)
 from transports.mudpulse.waveform import PressureSpec, PumpingPeriod, synthesize_pressure
 
 __all__ = [
     "FRAME_TYPES",
+    "SURVEY_STATUS_OVERFLOW",
+    "SURVEY_STATUS_SHOCK",
+    "SYNC_S",
     "DetectorConfig",
     "FrameAssembler",
     "MudpulseDecoder",
     "MudpulseStage",
+    "PressureRecord",
     "PressureSpec",
     "PulseDetector",
     "PumpingPeriod",
@@ -30,6 +49,10 @@ __all__ = [
     "decode_pulse_times",
     "detect_pulses",
     "encode_frame",
+    "frame_duration_s",
+    "frame_json",
+    "load_pressure",
+    "load_pulse_times",
     "parse_frame",
     "pulse_train",
     "synthesize_pressure",

@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike
 
 from transports.base import FrameBlock, Item, RawFrame, Transport, register
 from transports.errors import RecordingError, TransportError
-from transports.mcap.format import decode_can_block, encode_can_block
+from transports.frame_json import decode_can_block, encode_can_block
 from transports.unparsed import problem_frame
 
 DEFAULT_KEY = "mwd/**"

@@ -17,10 +17,10 @@ from typing import IO
 
 import numpy as np
 
-from pipeline.reports.run_problems import BAD_INPUT
 from pipeline.runtime.records import RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.stages.live_attitude import AttitudeRows
+from pipeline.runtime.summary_text import BAD_INPUT
 from transports.base import FrameBlock, Item
 
 LOST = ("seq_gap", "incomplete", "orphan", "mudpulse_invalid")

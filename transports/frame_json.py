@@ -1,0 +1,149 @@
+"""Raw frames as JSON documents, what MCAP channels and Zenoh samples carry.
+
+A CAN block is packed column-wise (``mwd.RawCanBlock``: hexadecimal columns, as candump prints
+the payloads); any other frame is one document (``mwd.RawFrame``). The JSON schemas of both, for
+the MCAP channels, are in :mod:`transports.mcap.format`.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+from typing import Any
+
+import numpy as np
+
+from transports.base import FrameBlock, RawFrame
+from transports.errors import RecordingError
+
+CAN_BLOCK_FORMAT = "mwd-raw-can-block/1"
+RAW_FRAME_FORMAT = "mwd-raw-frame/1"
+
+
+def _hex(a: np.ndarray) -> str:
+    return np.ascontiguousarray(a).tobytes().hex()
+
+
+def encode_can_block(block: FrameBlock) -> bytes:
+    n = len(block)
+    head = json.dumps(
+        {
+            "format": CAN_BLOCK_FORMAT,
+            "stream": block.stream,
+            "channel": block.channel,
+            "count": n,
+            "t_first_s": float(block.t_s[0]) if n else 0.0,
+            "t_last_s": float(block.t_s[-1]) if n else 0.0,
+            "width": int(block.data.shape[1]),
+        }
+    )
+    cols = (
+        f'"t_s":"{_hex(block.t_s.astype("<f8", copy=False))}",'
+        f'"can_id":"{_hex(block.can_id.astype("<u4", copy=False))}",'
+        f'"dlc":"{_hex(block.dlc)}","flags":"{_hex(block.flags)}",'
+        f'"data":"{_hex(block.data)}"'
+    )
+    return (head[:-1] + "," + cols + "}").encode("ascii")
+
+
+def _column(doc: dict[str, Any], key: str, dtype: str, count: int) -> np.ndarray:
+    try:
+        raw = binascii.unhexlify(doc[key])
+    except (KeyError, TypeError, binascii.Error) as exc:
+        raise RecordingError(f"raw CAN block: column {key!r} unreadable ({exc})") from None
+    a = np.frombuffer(raw, dtype=dtype)
+    if a.size != count:
+        raise RecordingError(f"raw CAN block: column {key!r} has {a.size} values, not {count}")
+    return a
+
+
+_COLUMNS = ("t_s", "can_id", "dlc", "flags", "data")
+
+
+def _split_columns(data: bytes) -> dict[str, Any] | None:
+    """The header parsed and the hex columns sliced out, without a JSON parse of the columns.
+
+    The writer puts the small header first and the five columns last, in ``_COLUMNS`` order;
+    hex holds no quote or escape, so each column ends at the next quote. Anything else (a
+    message from another writer) returns None and is parsed as plain JSON.
+    """
+    start = data.find(b',"t_s":"')
+    if start < 0 or not data.endswith(b'"}'):
+        return None
+    try:
+        doc: dict[str, Any] = json.loads(data[:start] + b"}")
+    except ValueError:
+        return None
+    pos = start + 1
+    for key in _COLUMNS:
+        tag = b'"' + key.encode() + b'":"'
+        if data[pos : pos + len(tag)] != tag:
+            return None
+        end = data.find(b'"', pos + len(tag))
+        if end < 0:
+            return None
+        doc[key] = data[pos + len(tag) : end]
+        pos = end + 2  # past '",'
+    return doc
+
+
+def decode_can_block(data: bytes | memoryview) -> FrameBlock:
+    """The block of an ``mwd.RawCanBlock`` message; RecordingError if it is damaged."""
+    raw = bytes(data)
+    try:
+        doc = _split_columns(raw) or json.loads(raw)
+        n = int(doc["count"])
+        width = int(doc["width"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise RecordingError(f"raw CAN block is not readable JSON ({exc})") from None
+    if doc.get("format") != CAN_BLOCK_FORMAT:
+        raise RecordingError(
+            f"raw CAN block format {doc.get('format')!r} is not {CAN_BLOCK_FORMAT}"
+        )
+    if width < 8:
+        raise RecordingError(f"raw CAN block width {width} < 8")
+    return FrameBlock(
+        _column(doc, "t_s", "<f8", n).astype(np.float64),
+        _column(doc, "can_id", "<u4", n).astype(np.uint32),
+        _column(doc, "dlc", "u1", n),
+        _column(doc, "data", "u1", n * width).reshape(n, width),
+        _column(doc, "flags", "u1", n),
+        str(doc.get("stream", "")),
+        str(doc.get("channel", "can")),
+        encoded=raw,
+    )
+
+
+def encode_raw_frame(frame: RawFrame) -> bytes:
+    doc: dict[str, Any] = {
+        "format": RAW_FRAME_FORMAT,
+        "t_s": frame.t_s,
+        "channel": frame.channel,
+        "stream": frame.stream,
+        "can_id": frame.can_id,
+    }
+    try:
+        doc["text"] = frame.data.decode("utf-8")
+    except UnicodeDecodeError:
+        doc["base64"] = base64.b64encode(frame.data).decode("ascii")
+    return json.dumps(doc, ensure_ascii=False).encode("utf-8")
+
+
+def decode_raw_frame(data: bytes | memoryview) -> RawFrame:
+    try:
+        doc = json.loads(bytes(data))
+        payload = (
+            doc["text"].encode("utf-8")
+            if "text" in doc
+            else base64.b64decode(doc.get("base64", ""), validate=True)
+        )
+        return RawFrame(
+            float(doc["t_s"]),
+            str(doc["channel"]),
+            payload,
+            int(doc.get("can_id", -1)),
+            str(doc.get("stream", "")),
+        )
+    except (ValueError, KeyError, TypeError, binascii.Error) as exc:
+        raise RecordingError(f"raw frame message is not readable ({exc})") from None
