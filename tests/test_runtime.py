@@ -98,9 +98,11 @@ def test_stations_from_a_decoder_are_surveyed_like_detected_ones() -> None:
     # on the recording's time base: the first frame is time 0
     assert surveys[0].reading.t_end_s == pytest.approx(0.0)
     cal = run.tool.calibration()
-    want = compute_surveys(cal.gravity(v[:, :3], temp), cal.field(v[:, 3:], temp), 0.05)
-    np.testing.assert_array_equal([s.inc_bench_deg for s in surveys], want.inc_deg)
-    np.testing.assert_array_equal([s.azi_bench_deg for s in surveys], want.azi_deg)
+    for k, s in enumerate(surveys):  # each station on its own (see the batching test below)
+        one = slice(k, k + 1)
+        G, H = cal.gravity(v[one, :3], temp[one]), cal.field(v[one, 3:], temp[one])
+        want = compute_surveys(G, H, 0.05)
+        assert (s.inc_bench_deg, s.azi_bench_deg) == (want.inc_deg[0], want.azi_deg[0])
     assert [s.qc for s in surveys] == ["pass"] * 3
 
 
@@ -228,3 +230,25 @@ def test_a_calibration_for_another_tool_is_a_warning() -> None:
     summary = rt.finish()
     warnings = [e.text for e in summary.events if e.kind == "warning"]
     assert warnings == ["the calibration is for serial 1111, but the tool on can0 says serial 4242"]
+
+
+@pytest.mark.parametrize("seed", [1, 4, 7])
+def test_a_survey_does_not_depend_on_how_the_frames_were_batched(seed: int) -> None:
+    """A file gives the survey stage several stations at once, a live bus one at a time (the
+    flaky live virtual-bus test of test_can_bus): every survey bit for bit the same."""
+    run = simulate_run(Scenario(seed=seed, n_stations=6, station_s=30.0, drill_s=30.0))
+    frames = run_frames(run, "").frames()
+
+    def surveys(step: int) -> list[tuple[float, ...]]:
+        got = CollectSink()
+        rt = Runtime(ctx_for(run), sinks=[got])
+        for i in range(0, len(frames), step):
+            rt.feed(frames[i : i + step])
+        rt.finish()
+        return [
+            (s.inc_deg, s.azi_deg, s.gtf_deg, s.gl_g, s.hl_nt, s.dip_deg) for s in got.survey_list()
+        ]
+
+    whole, bits = surveys(len(frames)), surveys(50)
+    assert len(whole) == 6
+    assert bits == whole

@@ -47,10 +47,18 @@ class BenchSurvey(Stage):
             return
         cal = self.ctx.calibration
         assert cal is not None
-        v = np.array([s.v for s in batch.stations])
-        temp = np.array([s.temp_c for s in batch.stations])
-        G = cal.gravity(v[:, :3], temp)
-        H = cal.field(v[:, 3:], temp) if cal.mag is not None else np.full_like(G, np.nan)
+        # one station at a time: the calibration's matrix products (BLAS) round a row
+        # differently with the number of rows, and a live bus brings stations one by one
+        # where a file brings them several at a time: a survey must not depend on that
+        G = np.concatenate([cal.gravity(s.v[None, :3], [s.temp_c]) for s in batch.stations])
+        H = np.concatenate(
+            [
+                cal.field(s.v[None, 3:], [s.temp_c])
+                if cal.mag is not None
+                else np.full((1, 3), np.nan)
+                for s in batch.stations
+            ]
+        )
         sv = compute_surveys(G, H, self.ctx.min_inc_deg)
         azi_true = true_azimuth_deg(sv.azi_deg, self.ctx.reference.declination_deg)
         for k, st in enumerate(batch.stations):
