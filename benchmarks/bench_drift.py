@@ -16,7 +16,7 @@ from estimators.core.stations import StationReading
 from estimators.drift.model import N_MEASUREMENTS, N_STATES, process_noise
 from estimators.drift.tracker import DriftTracker
 from estimators.drift.update import innovation, schmidt_joseph_update
-from pipeline.runtime import RunContext
+from pipeline.runtime import DriftSettings, RunContext
 from pipeline.runtime.replay import replay
 from pipeline.runtime.stages.chains import tracking_stages
 from pipeline.sim import ImpactSpec
@@ -108,7 +108,7 @@ def _replay_rows() -> Iterable[Row]:
                 calibration=run.tool.calibration(),
                 reference=run.reference,
                 source=str(log),
-                options={"smooth": True},
+                drift=DriftSettings(smooth=True),
             )
             replay(open_transport(str(log)), ctx, stages=tracking_stages(track))
 

@@ -32,7 +32,7 @@ import numpy as np
 from benchmarks.harness import Row, best_of
 from benchmarks.live_sender import latency_run
 from pipeline.commands.monitor import MonitorPipeline, build_pipeline, open_live
-from pipeline.runtime import RunContext, StreamBatch
+from pipeline.runtime import MonitorTerminal, RunContext, StreamBatch, WellDepth
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
 from pipeline.runtime.tool_chains import CalibrationBook
@@ -53,7 +53,7 @@ def _throughput(sim: SimulatedRun, folder: Path, rerun: bool) -> float:
     ctx = RunContext(
         calibration=cal,
         reference=scenario_reference(sim.scenario),
-        options={"smooth": False, "md_start_m": 500.0, "course_m": 30.0},
+        depth=WellDepth(md_start_m=500.0, course_m=30.0),
     )
     target = RerunTarget(rrd=lambda s: folder / "run.rrd") if rerun else None
     pipe = build_pipeline(
@@ -64,7 +64,7 @@ def _throughput(sim: SimulatedRun, folder: Path, rerun: bool) -> float:
         surveys=str(folder / "surveys.csv"),
         rerun=target,
         wall_clock_stamps=False,
-        quiet=True,
+        terminal=MonitorTerminal(quiet=True),
     )
     t0 = time.perf_counter()
     with SimulatedSource(sim, 0.0) as source:
@@ -126,7 +126,6 @@ def _monitor(folder: Path) -> tuple[MonitorPipeline, SentProbe]:
         calibration=cal,
         reference=scenario_reference(run.scenario),
         live=True,
-        options={"smooth": False},
     )
     pipe = build_pipeline(
         ctx,
@@ -136,7 +135,7 @@ def _monitor(folder: Path) -> tuple[MonitorPipeline, SentProbe]:
         surveys=str(folder / "live.csv"),
         rerun=RerunTarget(rrd=lambda s: folder / "live.rrd"),
         wall_clock_stamps=True,
-        quiet=True,
+        terminal=MonitorTerminal(quiet=True),
     )
     probe = SentProbe()
     pipe.runtime.taps.append(probe)

@@ -10,7 +10,7 @@ import numpy as np
 from estimators.core.calibration import Calibration
 from estimators.core.sensor_model import FloatArray, TriadCoefficients
 from estimators.core.sheets import SHEETS
-from estimators.core.survey import wrap_deg
+from estimators.core.survey import compute_surveys, wrap_deg
 from estimators.drift.model import BIAS_SCALE, SF_SCALE, walk_sigma_per_sqrt_h
 from estimators.drift.rotation_circle import rotation_reading
 from estimators.drift.tracker import DriftTracker, TrackedRotation, TrackedSurvey, TrackerConfig
@@ -100,9 +100,16 @@ class Tracked:
     def errors(self, which: str) -> tuple[FloatArray, FloatArray]:
         """Inclination and azimuth errors (deg) per station: 'bench', 'filtered', 'smoothed'."""
         recs = self.smoothed if which == "smoothed" else self.filtered
-        attr = "bench" if which == "bench" else "corrected"
-        inc = np.array([getattr(r, attr).inc_deg for r in recs])
-        azi = np.array([getattr(r, attr).azi_deg for r in recs])
+        if which == "bench":  # the bench calibration alone on the same readings
+            v = np.array([r.station.v for r in recs])
+            temp = np.array([r.station.temp_c for r in recs])
+            sv = compute_surveys(
+                self.bench.gravity(v[:, :3], temp), self.bench.field(v[:, 3:], temp)
+            )
+            inc, azi = sv.inc_deg, sv.azi_deg
+        else:
+            inc = np.array([r.corrected.inc_deg[0] for r in recs])
+            azi = np.array([r.corrected.azi_deg[0] for r in recs])
         inc_t = np.array([s.inc_deg for s in self.run.stations])
         azi_t = np.array([s.azi_deg for s in self.run.stations])
         return inc - inc_t, wrap_deg(azi - azi_t)

@@ -36,7 +36,7 @@ def frames_of(run: SimulatedRun) -> FrameBlock:
 def decode_all(
     block: FrameBlock, cuts: list[int] | None = None, **kw: float
 ) -> tuple[Samples, Decoded]:
-    dec = CanDecoder(**kw)  # type: ignore[arg-type]
+    dec = CanDecoder(**{"t0_s": 0.0, **kw})  # type: ignore[arg-type]
     edges = [0, *sorted(set(cuts or [])), len(block)]
     outs = [
         dec.decode_block(block.select(slice(a, b))) for a, b in itertools.pairwise(edges) if b > a
@@ -92,10 +92,10 @@ def test_result_does_not_depend_on_where_blocks_are_cut(cuts: list[int]) -> None
 
 def test_raw_frame_path_equals_block_path() -> None:
     block = frames_of(small_run()).select(slice(0, 3000))
-    dec = decoder_for("can", "can0")
+    dec = decoder_for("can", "can0", t0_s=0.0)
     assert isinstance(dec, CanDecoder)
     via_frames = dec.decode(block.frames())
-    via_block = CanDecoder().decode_block(block)
+    via_block = CanDecoder(t0_s=0.0).decode_block(block)
     assert_same(via_frames.samples, via_block.samples)
 
 

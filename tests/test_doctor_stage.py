@@ -44,7 +44,7 @@ def _alerts(sink: CollectSink) -> list[Event]:
 
 
 def _tracker(summary: RunSummary) -> DriftTracker:
-    tracker = summary.streams["can0"].data["drift"]
+    tracker = summary.streams["can0"].drift
     assert isinstance(tracker, DriftTracker)
     return tracker
 

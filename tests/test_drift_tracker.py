@@ -16,10 +16,17 @@ from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 from scipy.stats import chi2
 
-from estimators.core.reference import Reference
+from estimators.core.reference import Reference, Tolerances, qc_flags
 from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import FloatArray
-from estimators.drift.model import N_STATES, axis_noise, process_noise, reference_vector
+from estimators.core.survey import compute_surveys
+from estimators.drift.model import (
+    N_STATES,
+    DriftModel,
+    axis_noise,
+    process_noise,
+    reference_vector,
+)
 from estimators.drift.tracker import (
     STATE_NAMES,
     TRACKED_COLUMNS,
@@ -28,7 +35,6 @@ from estimators.drift.tracker import (
     observed_mask,
 )
 from estimators.errors import ReferenceValueError
-from pipeline.files.bench_csv import SURVEY_COLUMNS
 from pipeline.sim.readings import station_readings
 from pipeline.sim.run import SimulatedRun, simulate_run
 from pipeline.sim.scenario import FaultSpec, ImpactSpec, InterferenceSpec
@@ -181,14 +187,16 @@ def test_interference_zone_is_rejected_and_the_filter_recovers(
     """Acceptance 3a: a few thousand nT for three stations: gated out, recorded, recovered."""
     seed = 3
     clean = track(default_runs[seed])
-    t = track(simulate_run(scenario(seed, interference=(INTERFERENCE,))))
+    run = simulate_run(scenario(seed, interference=(INTERFERENCE,)))
+    t = track(run)
     zone = list(INTERFERENCE.stations)
     for k in zone:
         rec = t.filtered[k]
         assert rec.status == "rejected"
         assert rec.reason.startswith("NIS ")
-        assert "hl" in rec.qc  # the survey is still there, flagged
-        assert np.isfinite(rec.corrected.azi_deg)
+        c = rec.corrected  # the survey is still there, and QC flags it
+        assert qc_flags(c.gl_g, c.hl_nt, c.dip_deg, run.reference, Tolerances())["hl"][0]
+        assert np.isfinite(c.azi_deg[0])
     # nothing learnt from the zone's stations (the circles between them are clean and count)
     for k in zone:
         np.testing.assert_array_equal(t.filtered[k].x, _state_before(t, t.filtered[k].time_s))
@@ -442,19 +450,29 @@ def test_smoothed_state_agrees_with_a_batch_least_squares_fit(
     np.testing.assert_allclose(t.smoothed[-1].sigma, sigma_batch[st_k[-1]], rtol=0.1)
 
 
-def test_survey_rows_carry_bench_and_tracked_columns(
+def test_state_rows_carry_the_tracked_columns_and_the_solution_its_vectors(
     default_runs: dict[int, SimulatedRun],
 ) -> None:
-    t = track(default_runs[2])
-    row = t.smoothed[30].as_row()
-    assert set(SURVEY_COLUMNS) | set(TRACKED_COLUMNS) <= set(row)
+    run = default_runs[2]
+    t = track(run)
     rec = t.smoothed[30]
-    assert row["station"] == 30
-    assert row["azi_deg"] == rec.corrected.azi_deg
-    assert row["azi_bench_deg"] == rec.bench.azi_deg
+    row = rec.state_row()
+    assert tuple(row) == TRACKED_COLUMNS
     assert row["drift"] == "accepted"
     assert row["b_X_nt_sigma"] == rec.sigma[3]
-    assert row["qc"] == "pass"
+    assert row["sf_Z_ppm"] == rec.x[11]
+    # the corrected solution is that of its own vectors, which are the corrected calibration's
+    c = rec.corrected
+    assert len(c) == 1
+    again = compute_surveys(c.G, c.H)
+    assert again.inc_deg[0] == c.inc_deg[0]
+    assert again.dip_deg[0] == c.dip_deg[0]
+    cal = DriftModel(run.tool.calibration()).corrected(rec.x)
+    st = rec.station
+    rounding_g, rounding_nt = 1e-14, 1e-9  # two paths through one sensor model: rounding only
+    G, H = cal.gravity(st.v[None, :3], [st.temp_c]), cal.field(st.v[None, 3:], [st.temp_c])
+    np.testing.assert_allclose(c.G, G, rtol=0, atol=rounding_g)
+    np.testing.assert_allclose(c.H, H, rtol=0, atol=rounding_nt)
 
 
 def test_hold_and_resume() -> None:

@@ -45,7 +45,6 @@ def _alone(tool: ToolTelemetry, csv_path: Path) -> list[dict[str, str]]:
     ctx = RunContext(
         calibration=cal,
         reference=scenario_reference(tool.run.scenario),
-        options={"smooth": False},
     )
     frames = []
     for t, key, data in tool.messages:

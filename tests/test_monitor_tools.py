@@ -34,7 +34,7 @@ from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.live import SimulatedSource, parse_sim_spec
 from pipeline.sim.run import scenario_reference
 from transports.base import FrameBlock, Item, open_transport
-from transports.decode import Event
+from transports.decode import Event, EventKind
 
 SHORT = {"n_stations": 3, "station_s": 30.0, "drill_s": 40.0}
 
@@ -45,9 +45,7 @@ def runs() -> list[SimulatedRun]:
 
 
 def _ctx(run: SimulatedRun) -> RunContext:
-    return RunContext(
-        calibration=None, reference=scenario_reference(run.scenario), options={"smooth": False}
-    )
+    return RunContext(calibration=None, reference=scenario_reference(run.scenario))
 
 
 def _interleaved(runs: list[SimulatedRun], block: int) -> list[list[Item]]:
@@ -120,7 +118,7 @@ def test_each_tool_gets_the_calibration_of_its_serial(
     assert len(warned) == 1
     assert "serial 7003: no calibration" in warned[0].text
     assert together.summary is not None
-    assert together.summary.streams["can0"].data["calibration"] == str(tmp_path / "7001.json")
+    assert together.summary.streams["can0"].calibration_source == str(tmp_path / "7001.json")
 
 
 def test_a_book_of_several_calibrations_needs_their_serials(tmp_path: Path) -> None:
@@ -172,7 +170,7 @@ class _Alerts(Stage):
                 batch.events.append(
                     Event(
                         s.time_s,
-                        "alert",
+                        EventKind.ALERT,
                         "jar impact 1000 g: sensor B failed, continue with the degraded solution",
                         self.state.stream,
                         {"diagnosis": {"verdict": "degraded"}},

@@ -170,7 +170,7 @@ def test_dropped_or_shifted_pulses_make_invalid_frames_that_never_reach_the_surv
     assert {"crc", "timing"} <= errors
 
     # through the pipeline's stage: only surveys that arrived whole become stations
-    stage = decoder_for("mudpulse/survey", "rig1/4242")
+    stage = decoder_for("mudpulse/survey", "rig1/4242", t0_s=0.0)
     assert stage is not None
     raws = [
         RawFrame(f["time_s"], f"mudpulse/{f['type']}", frame_json(f), stream="rig1/4242")
@@ -196,7 +196,7 @@ def test_survey_frames_give_the_stations_surveys_to_quantisation(
     hour: SimulatedRun, decoded_hour: tuple[MudpulseRun, list[dict[str, Any]]]
 ) -> None:
     _, got = decoded_hour
-    stage = decoder_for("mudpulse/survey", "rig1/4242")
+    stage = decoder_for("mudpulse/survey", "rig1/4242", t0_s=0.0)
     assert stage is not None
     raws = [
         RawFrame(f["time_s"], f"mudpulse/{f['type']}", frame_json(f), stream="rig1/4242")

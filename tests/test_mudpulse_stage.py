@@ -47,15 +47,15 @@ def _raw(f: dict[str, Any], data: bytes | None = None) -> RawFrame:
 
 
 def test_registered_for_the_mudpulse_channels() -> None:
-    assert isinstance(decoder_for("mudpulse/survey", STREAM), MudpulseStage)
-    assert isinstance(decoder_for("mudpulse/pressure", STREAM), MudpulseStage)
+    assert isinstance(decoder_for("mudpulse/survey", STREAM, t0_s=0.0), MudpulseStage)
+    assert isinstance(decoder_for("mudpulse/pressure", STREAM, t0_s=0.0), MudpulseStage)
     # one stage per stream for all of them: its surveys carry the shocks reported before
     assert {decoder_key(f"mudpulse/{t}") for t in ("survey", "shock", "pressure")} == {"mudpulse/"}
 
 
 def test_survey_frames_become_station_readings_and_the_rest_events() -> None:
     frames = _frames()
-    out = MudpulseStage(STREAM).decode([_raw(f) for f in frames])
+    out = MudpulseStage(STREAM, t0_s=0.0).decode([_raw(f) for f in frames])
     assert out.problems == []
     assert [s.seq for s in out.stations] == [9, 10]
     s = out.stations[0]
@@ -86,7 +86,7 @@ def test_survey_frames_become_station_readings_and_the_rest_events() -> None:
 
 def test_the_pumps_off_stretch_sets_the_station_window() -> None:
     f = _frames()[2] | {"pumps_off_s": [300.0, 360.0]}
-    s = MudpulseStage(STREAM).decode([_raw(f)]).stations[0]
+    s = MudpulseStage(STREAM, t0_s=0.0).decode([_raw(f)]).stations[0]
     assert (s.t_start_s, s.t_end_s, s.t_mid_s) == (300.0, 360.0, 330.0)
 
 
@@ -108,7 +108,7 @@ def test_invalid_or_tampered_frames_are_problems_never_stations() -> None:
         _raw(good, json.dumps(good | {"v_b": "x"}).encode()),
         _raw(good, json.dumps({k: v for k, v in good.items() if k != "time_s"}).encode()),
     ]
-    out = MudpulseStage(STREAM).decode(frames)
+    out = MudpulseStage(STREAM, t0_s=0.0).decode(frames)
     assert out.stations == []
     assert [p.what for p in out.problems] == [
         "crc",
@@ -129,7 +129,7 @@ def test_pressure_blocks_are_counted_not_decoded() -> None:
     assert dec.push(np.full(40, 2000.0)) == []
     doc = {"t_start_s": 0.0, "rate_hz": 20.0, "pressure_psi": [2000.0] * 40}
     raw = RawFrame(0.0, "mudpulse/pressure", json.dumps(doc).encode(), stream=STREAM)
-    out = MudpulseStage(STREAM).decode(
+    out = MudpulseStage(STREAM, t0_s=0.0).decode(
         [raw, RawFrame(1.0, "mudpulse/pressure", b"\xff", stream=STREAM)]
     )
     assert out.counters["pressure_blocks"] == 2
@@ -194,36 +194,40 @@ def test_fuzzed_frame_json_never_raises(
         data = raw_bytes if raw_bytes is not None else json.dumps(frame).encode()
     except ValueError:
         data = b"\x00"
-    out = MudpulseStage(STREAM).decode([RawFrame(0.0, channel, data, stream=STREAM)])
+    out = MudpulseStage(STREAM, t0_s=0.0).decode([RawFrame(0.0, channel, data, stream=STREAM)])
     for s in out.stations:
         assert np.all(np.isfinite(s.v))
         assert np.isfinite(s.temp_c)
     assert len(out.stations) + len(out.events) + len(out.problems) <= 1
 
 
-def test_times_come_out_on_the_source_clock_shifted_by_one_offset() -> None:
+def test_times_come_out_on_the_run_time_base_shifted_by_one_offset() -> None:
     """Frames stamped by their publisher (Zenoh) rather than with their decoder's times: the
     stations and events move by one offset, the first valid frame's (or the end of the first
-    pressure block's), so their spacing is the tool's whatever the network did."""
+    pressure block's), so their spacing is the tool's whatever the network did; and they come
+    out in seconds since the run's first message (``t0_s``, on the source's clock)."""
     frames = _frames()
-    on_decoder = MudpulseStage(STREAM).decode([_raw(f) for f in frames])
+    on_decoder = MudpulseStage(STREAM, t0_s=0.0).decode([_raw(f) for f in frames])
     shift = 1.8e9 + 0.25
     jitter = [0.0, 0.004, 0.011, 0.002, 0.007]  # late arrivals: they move nothing
     stamped = [
         RawFrame(f["time_s"] + shift + j, f"mudpulse/{f['type']}", frame_json(f), stream=STREAM)
         for f, j in zip(frames, jitter, strict=True)
     ]
-    stage = MudpulseStage(STREAM)
-    on_source = stage.decode(stamped)
+    t0 = stamped[0].t_s
+    stage = MudpulseStage(STREAM, t0_s=t0)
+    on_run = stage.decode(stamped)
     assert stage.clock_offset_s == pytest.approx(shift, abs=1e-6)
-    for a, b in zip(on_source.stations, on_decoder.stations, strict=True):
-        assert a.t_start_s - shift == pytest.approx(b.t_start_s, abs=1e-6)
-        assert a.t_end_s - shift == pytest.approx(b.t_end_s, abs=1e-6)
-    got = [e.t_s - shift for e in on_source.events]
-    assert got == pytest.approx([e.t_s for e in on_decoder.events], abs=1e-6)
+    since = shift - t0  # the decoder's clock to the run's
+    for a, b in zip(on_run.stations, on_decoder.stations, strict=True):
+        assert a.t_start_s == pytest.approx(b.t_start_s + since, abs=1e-6)
+        assert a.t_end_s == pytest.approx(b.t_end_s + since, abs=1e-6)
+    got = [e.t_s for e in on_run.events]
+    assert got == pytest.approx([e.t_s + since for e in on_decoder.events], abs=1e-6)
+    assert min(got) >= 0.0
     # pressure first: the end of the first block fixes the offset
     block = {"t_start_s": 0.0, "rate_hz": 20.0, "pressure_psi": [2000.0] * 20}
     first = RawFrame(shift + 1.0, "mudpulse/pressure", json.dumps(block).encode(), stream=STREAM)
-    stage = MudpulseStage(STREAM)
+    stage = MudpulseStage(STREAM, t0_s=0.0)
     stage.decode([first, *stamped])
     assert stage.clock_offset_s == pytest.approx(shift, abs=1e-6)

@@ -22,6 +22,8 @@ from pipeline.runtime import (
     Runtime,
     Stage,
     StreamBatch,
+    StreamState,
+    Survey,
     SurveyCsvSink,
     coalesce,
     default_stages,
@@ -31,7 +33,7 @@ from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.run import SimulatedRun
 from transports.base import FrameBlock, Item, RawFrame, Transport
-from transports.decode import Decoded, register_decoder
+from transports.decode import Decoded, ToolIdentity, register_decoder
 from transports.errors import TransportError
 from transports.mcap.source import McapTransport
 from transports.testing.memory import MemoryTransport
@@ -49,18 +51,20 @@ def ctx_for(run: SimulatedRun) -> RunContext:
 class ReadyMadeDecoder:
     """A decoder whose frames are whole stations (as mud-pulse SURVEY frames are)."""
 
-    def __init__(self, stream: str) -> None:
+    def __init__(self, stream: str, *, t0_s: float) -> None:
         self.stream = stream
+        self.t0_s = t0_s
 
     def decode(self, frames: Sequence[RawFrame]) -> Decoded:
         out = Decoded()
         for f in frames:
             doc = json.loads(f.data)
+            t = f.t_s - self.t0_s
             out.stations.append(
                 StationReading(
                     self.stream,
-                    f.t_s - 10.0,
-                    f.t_s,
+                    t - 10.0,
+                    t,
                     np.array(doc["v"]),
                     doc["temp_c"],
                     source="ready",
@@ -125,34 +129,36 @@ def test_many_tools_at_once_each_with_its_own_state() -> None:
     assert set(summary.streams) == {"tool-a", "tool-b"}
     assert [s.station for s in got.survey_list("tool-a")] == [0, 1, 2]
     assert [s.station for s in got.survey_list("tool-b")] == [0, 1, 2]
-    assert summary.streams["tool-a"].tool == {"serial": 4242, "fw_version": 1, "rate_hz": 10}
+    assert summary.streams["tool-a"].tool == ToolIdentity(serial=4242, fw_version=1, rate_hz=10)
     # each stream's samples are its own tool's
     alone = CollectSink()
     Runtime(ctx_for(one), sinks=[alone]).run(MemoryTransport(run_frames(one, "tool-a").frames()))
     np.testing.assert_array_equal(got.all_samples("tool-a").v, alone.all_samples("tool-a").v)
 
 
+def _nudged(s: Survey, inc_deg: float) -> Survey:
+    return dataclasses.replace(
+        s, best=dataclasses.replace(s.bench, inc_deg=s.bench.inc_deg + inc_deg)
+    )
+
+
 class Nudge(Stage):
     """Corrects every survey's best estimate, and revises them all at the end."""
 
     name = "nudge"
-    extra_columns = ("nudged",)
+
+    def __init__(self, ctx: RunContext, state: StreamState) -> None:
+        super().__init__(ctx, state)
+        self.seen: list[Survey] = []
 
     def process(self, batch: StreamBatch) -> None:
-        for s in batch.surveys:
-            s.inc_deg += 0.5
-            s.extra["nudged"] = "yes"
-        if batch.surveys:
-            self.state.data.setdefault("nudge", []).extend(batch.surveys)
+        for k, s in enumerate(batch.surveys):
+            batch.surveys[k] = _nudged(s, 0.5)
+            self.seen.append(batch.surveys[k])
 
     def finish(self, batch: StreamBatch) -> None:
         self.process(batch)  # the final batch may hold the last station's survey
-        for s in self.state.data.get("nudge", []):
-            batch.surveys.append(
-                dataclasses.replace(
-                    s, inc_deg=s.inc_bench_deg + 0.25, revision=1, extra={"nudged": "smoothed"}
-                )
-            )
+        batch.surveys += [dataclasses.replace(_nudged(s, 0.25), revision=1) for s in self.seen]
 
 
 def test_a_stage_inserted_before_qc_and_its_revisions(tmp_path: Path) -> None:
@@ -169,7 +175,6 @@ def test_a_stage_inserted_before_qc_and_its_revisions(tmp_path: Path) -> None:
     assert len(rows) == 3
     for r in rows:
         assert float(r["inc_deg"]) == pytest.approx(float(r["inc_bench_deg"]) + 0.25, abs=2e-5)
-        assert r["nudged"] == "smoothed"
         assert r["qc"] == "pass"
     assert all(s.revision == 1 for s in got.survey_list())
 

@@ -99,7 +99,7 @@ def _stations(frames: list[RawFrame]) -> tuple[list[StationReading], int, float]
     """The stations of the frames, their problems, and the stage's clock offset (source clock
     minus decoder clock: the publisher's stamps over Zenoh, 0 for frames stamped with their
     decoder's times)."""
-    stage = decoder_for("mudpulse/survey", STREAM)
+    stage = decoder_for("mudpulse/survey", STREAM, t0_s=0.0)
     assert isinstance(stage, MudpulseStage)
     out = stage.decode([f for f in frames if f.channel.startswith("mudpulse/")])
     return out.stations, len(out.problems), stage.clock_offset_s or 0.0

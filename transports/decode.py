@@ -3,12 +3,20 @@
 Each kind of raw frame has a decoder registered by channel prefix (``"can"``, ``"mudpulse/"``);
 the runtime hands every block of frames to the decoder of its channel. A decoder never raises
 on bad frames: it counts them in ``Decoded.problems`` (the raw frames are already recorded).
+
+Time bases, one per type, never both under one name: raw frames (``RawFrame``, ``FrameBlock``)
+carry the source's clock (a log's timestamps, a bus's wall clock); everything a decoder makes
+(samples, station readings, events, problems) is in seconds since the run's first message
+(``time_s`` of conventions.md) from the moment it is made. A decoder is told that first message's
+time on the source's clock (``t0_s``) when it is created, and subtracts it from the source-clock
+time of whatever it makes, so that nothing downstream ever sees a source-clock time.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any, Protocol
 
 from estimators.core.samples import Samples
@@ -16,9 +24,34 @@ from estimators.core.stations import StationReading
 from transports.base import RawFrame
 
 
+class EventKind(StrEnum):
+    """What an :class:`Event` reports; a ``StrEnum``, so text and JSON show the value."""
+
+    TOOL = "tool"  # the tool's identity seen or changed (or a calibration chosen for it)
+    RATE = "rate"  # its sample rate changed
+    SURVEY = "survey"  # a station surveyed
+    WARNING = "warning"  # something a person should know (a serial mismatch, a rejected survey)
+    DRIFT = "drift"  # drift tracking did not learn from a station (frozen)
+    SHOCK = "shock"  # a shock episode in the samples, or a mud-pulse SHOCK frame
+    ALERT = "alert"  # the doctor's impact and judgement alerts
+    TOOLFACE = "toolface"  # a mud-pulse TOOLFACE frame
+
+
+@dataclass(frozen=True)
+class ToolIdentity:
+    """What the tool says it is (CAN TOOL_ID, once a second)."""
+
+    serial: int
+    fw_version: int
+    rate_hz: int
+
+
 @dataclass(frozen=True)
 class FrameProblem:
-    """A frame that could not be used: where it was (time, index) and what was wrong."""
+    """A frame that could not be used: where it was (time, index) and what was wrong.
+
+    ``t_s``: seconds since the run's first message (the frame's source-clock time less ``t0_s``).
+    """
 
     t_s: float
     what: str  # short class: "unknown_id", "dlc", "range", "crc", "timing", "lost" ...
@@ -30,12 +63,11 @@ class FrameProblem:
 class Event:
     """Something worth a line in the log and a message on the events channel.
 
-    ``kind``: ``"tool"`` (identity seen or changed), ``"rate"`` (sample rate changed),
-    ``"station"``, ``"survey"``, ``"warning"``, ``"problems"`` ... ``data`` is JSON-able.
+    ``t_s``: seconds since the run's first message. ``data`` is JSON-able: the message's body.
     """
 
     t_s: float
-    kind: str
+    kind: EventKind
     text: str
     stream: str = ""
     data: Mapping[str, Any] = field(default_factory=dict)
@@ -43,11 +75,12 @@ class Event:
 
 @dataclass
 class Decoded:
-    """What one block of frames decoded into.
+    """What one block of frames decoded into, every time in seconds since the run's first message.
 
     ``counters`` are the counts of this block only (the runtime adds them up); ``problems``
     may be capped by the decoder (the counters never are); ``events`` report what changed
-    (tool identity, sample rate). Times are on the source's clock, as the frames' ``t_s``.
+    (tool identity, sample rate); ``tool`` is the tool's identity as of the end of the block
+    where the block changed it (else None).
     """
 
     samples: Samples = field(default_factory=Samples.empty)
@@ -55,6 +88,7 @@ class Decoded:
     problems: list[FrameProblem] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
     events: list[Event] = field(default_factory=list)
+    tool: ToolIdentity | None = None
 
 
 class Decoder(Protocol):
@@ -67,7 +101,13 @@ class Decoder(Protocol):
         ...
 
 
-DecoderFactory = Callable[[str], Decoder]  # stream -> a fresh decoder
+class DecoderFactory(Protocol):
+    """A fresh decoder for one stream of a run whose first message was at ``t0_s`` (source
+    clock): the decoder's output is in seconds since then."""
+
+    def __call__(self, stream: str, *, t0_s: float) -> Decoder: ...
+
+
 _DECODERS: dict[str, DecoderFactory] = {}
 
 
@@ -88,7 +128,10 @@ def decoder_key(channel: str) -> str | None:
     return max((p for p in _DECODERS if channel.startswith(p)), key=len, default=None)
 
 
-def decoder_for(channel: str, stream: str) -> Decoder | None:
-    """A new decoder for a channel (longest registered prefix wins), or None if none fits."""
+def decoder_for(channel: str, stream: str, *, t0_s: float) -> Decoder | None:
+    """A new decoder for a channel (longest registered prefix wins), or None if none fits.
+
+    ``t0_s``: the run's first message on the source's clock (see the module docstring).
+    """
     best = decoder_key(channel)
-    return None if best is None else _DECODERS[best](stream)
+    return None if best is None else _DECODERS[best](stream, t0_s=t0_s)

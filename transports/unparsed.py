@@ -54,10 +54,12 @@ def describe(doc: dict[str, Any]) -> str:
 
 
 class UnparsedDecoder:
-    """Turns ``unparsed`` frames into counted problems (what: garbage, truncated, ...)."""
+    """Turns ``unparsed`` frames into counted problems (what: garbage, truncated, ...), at
+    seconds since the run's first message (``t0_s``, source clock)."""
 
-    def __init__(self, stream: str = "") -> None:
+    def __init__(self, stream: str = "", *, t0_s: float) -> None:
         self.stream = stream
+        self.t0_s = t0_s
 
     def decode(self, frames: Sequence[RawFrame]) -> Decoded:
         out = Decoded()
@@ -67,7 +69,8 @@ class UnparsedDecoder:
                 what = str(doc["what"])
             except (ValueError, KeyError, TypeError):
                 doc, what = {"detail": "unreadable problem record"}, "garbage"
-            out.problems.append(FrameProblem(f.t_s, what, describe(doc), doc.get("line") or -1))
+            line = doc.get("line") or -1
+            out.problems.append(FrameProblem(f.t_s - self.t0_s, what, describe(doc), line))
             out.counters[what] = out.counters.get(what, 0) + 1
         return out
 
@@ -76,5 +79,5 @@ class UnparsedDecoder:
 
 
 @register_decoder(CHANNEL)
-def _unparsed_decoder(stream: str) -> UnparsedDecoder:
-    return UnparsedDecoder(stream)
+def _unparsed_decoder(stream: str, *, t0_s: float) -> UnparsedDecoder:
+    return UnparsedDecoder(stream, t0_s=t0_s)

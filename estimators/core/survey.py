@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from estimators.core.sensor_model import FloatArray
 
@@ -97,8 +97,16 @@ def wrap_deg(a: ArrayLike) -> FloatArray:
 
 @dataclass(frozen=True)
 class Surveys:
-    """Survey quantities per station, degrees, g and nT; NaN where undefined."""
+    """A survey solution per station: the tool-frame vectors and every quantity from them.
 
+    The one solution type: vectorised over stations (or samples), ``station(k)`` is one
+    station's solution as a view of the same arrays. ``G`` ``(N, 3)`` in g and ``H`` ``(N, 3)``
+    in nT are the vectors the rest is computed from (:func:`compute_surveys`); angles in
+    degrees, totals in g and nT; NaN where undefined.
+    """
+
+    G: FloatArray
+    H: FloatArray
     inc_deg: FloatArray
     azi_deg: FloatArray
     gtf_deg: FloatArray
@@ -107,13 +115,32 @@ class Surveys:
     hl_nt: FloatArray
     dip_deg: FloatArray
 
+    def __len__(self) -> int:
+        return len(self.inc_deg)
+
+    def select(self, index: slice | NDArray[np.intp] | NDArray[np.bool_]) -> Surveys:
+        """The solution of some stations (a view for a slice)."""
+        return Surveys(**{k: getattr(self, k)[index] for k in _FIELDS})
+
+    def station(self, k: int) -> Surveys:
+        """Station ``k`` alone: a one-station view of the same arrays."""
+        return self.select(slice(k, k + 1 if k != -1 else None))
+
+
+_FIELDS = tuple(Surveys.__dataclass_fields__)
+
 
 def compute_surveys(
     G: ArrayLike, H: ArrayLike, min_inc_deg: float = DEFAULT_MIN_INC_DEG
 ) -> Surveys:
-    """All survey quantities at once from G ``(N, 3)`` in g and H ``(N, 3)`` in nT."""
+    """All survey quantities at once from G ``(N, 3)`` in g and H ``(N, 3)`` in nT.
+
+    Each station's result depends on that station alone, whatever else is in the call.
+    """
     G, H = _vec(G), _vec(H)
     return Surveys(
+        G=G,
+        H=H,
         inc_deg=np.degrees(inclination_rad(G)),
         azi_deg=np.degrees(azimuth_rad(G, H, min_inc_deg)),
         gtf_deg=np.degrees(gravity_toolface_rad(G, min_inc_deg)),

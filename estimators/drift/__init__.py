@@ -8,11 +8,18 @@ smoother (``smoothing``). Imports :mod:`estimators.core`.
 
 from estimators.drift.model import BIAS_SCALE, SF_SCALE, DriftModel
 from estimators.drift.rotation_circle import rotation_reading
-from estimators.drift.tracker import TRACKED_COLUMNS, DriftTracker, TrackedSurvey, TrackerConfig
+from estimators.drift.tracker import (
+    STATE_NAMES,
+    TRACKED_COLUMNS,
+    DriftTracker,
+    TrackedSurvey,
+    TrackerConfig,
+)
 
 __all__ = [
     "BIAS_SCALE",
     "SF_SCALE",
+    "STATE_NAMES",
     "TRACKED_COLUMNS",
     "DriftModel",
     "DriftTracker",

@@ -1,8 +1,9 @@
 """Drift tracking: an extended Kalman filter (filterpy) around the bench calibration.
 
 ``DriftTracker.update(station)`` runs once per survey station, in time order, and returns the
-corrected survey with the bench-only one beside it; ``DriftTracker.update_rotation(circle)``
-takes the rotating stretch between two stations when the raw samples are at hand
+station's corrected solution (vectors and survey: the one computation of it) with the state;
+``DriftTracker.update_rotation(circle)`` takes the rotating stretch between two stations when
+the raw samples are at hand
 (:mod:`estimators.drift.rotation_circle`); ``DriftTracker.smooth()`` runs once at the end (replay)
 and returns every station again, corrected with a Rauch-Tung-Striebel pass over the whole run. The
 state, process and measurement models are in :mod:`estimators.drift.model`, the guarded update
@@ -48,10 +49,11 @@ from scipy.optimize import brentq
 from scipy.stats import chi2
 
 from estimators.core.calibration import Calibration
-from estimators.core.reference import Reference, Tolerances, qc_flags, qc_text
+from estimators.core.reference import Reference
 from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import ALL_SENSORS, FloatArray
 from estimators.core.stations import StationReading
+from estimators.core.survey import Surveys
 from estimators.drift.model import (
     MEASUREMENT_NAMES,
     N_MEASUREMENTS,
@@ -124,7 +126,6 @@ class TrackerConfig:
     observed_fraction : a state counts as observed once its variance is below this fraction of
         what it would be without any measurement
     min_inc_deg : azimuth and gravity toolface are NaN below this inclination
-    tolerances : field QC limits for the ``qc`` column
     """
 
     reference_sigma: ReferenceSigma = field(default_factory=ReferenceSigma)
@@ -137,25 +138,11 @@ class TrackerConfig:
     consider_fraction: float = 1e-3
     observed_fraction: float = 0.5
     min_inc_deg: float = 0.0
-    tolerances: Tolerances = field(default_factory=Tolerances)
 
     def walk(self) -> FloatArray:
         if self.walk_per_sqrt_h is None:
             return walk_sigma_per_sqrt_h()
         return np.asarray(self.walk_per_sqrt_h, dtype=np.float64)
-
-
-@dataclass(frozen=True)
-class SurveyValues:
-    """The survey quantities of one station (deg, g, nT); NaN where undefined."""
-
-    inc_deg: float
-    azi_deg: float
-    gtf_deg: float
-    mtf_deg: float
-    gl_g: float
-    hl_nt: float
-    dip_deg: float
 
 
 @dataclass(frozen=True)
@@ -167,8 +154,8 @@ class TrackedSurvey:
     index : arrival order at the tracker (0, 1, ...)
     station : the reading itself
     time_s : station mid-time
-    corrected : survey with bench calibration plus tracked drift
-    bench : survey with the bench calibration alone
+    corrected : the station's solution (G, H and the survey) with the bench calibration plus
+        the tracked drift ``x``: computed once, here
     x : (12,) drift state after this station (``STATE_NAMES``, mG / nT / ppm)
     sigma : (12,) its 1-sigma
     P : (12, 12) its covariance
@@ -179,15 +166,13 @@ class TrackedSurvey:
     y_sigma : (3,) 1-sigma of the innovation (``sqrt(diag S)``)
     inhibited : states held as consider states at this station
     observed : states the run has determined so far (variance below ``observed_fraction``)
-    qc : field QC of the corrected survey ("pass" or "gl;hl;dip")
     smoothed : True for the output of :meth:`DriftTracker.smooth`
     """
 
     index: int
     station: StationReading
     time_s: float
-    corrected: SurveyValues
-    bench: SurveyValues
+    corrected: Surveys
     x: FloatArray
     sigma: FloatArray
     P: FloatArray
@@ -198,29 +183,16 @@ class TrackedSurvey:
     y_sigma: FloatArray
     inhibited: tuple[str, ...]
     observed: tuple[str, ...]
-    qc: str
     smoothed: bool = False
 
     @property
     def accepted(self) -> bool:
         return self.status == "accepted"
 
-    def as_row(self) -> dict[str, object]:
-        """The station as a survey-CSV row (bench-csv.md columns, then the tracker's own)."""
-        st = self.station
+    def state_row(self) -> dict[str, object]:
+        """The tracker's columns of a survey row (``TRACKED_COLUMNS``): status, reason, NIS,
+        every state with its 1-sigma."""
         row: dict[str, object] = {
-            "station": st.seq if st.seq >= 0 else self.index,
-            "time_s": self.time_s,
-            "inc_deg": self.corrected.inc_deg,
-            "azi_deg": self.corrected.azi_deg,
-            "gtf_deg": self.corrected.gtf_deg,
-            "gl_g": self.corrected.gl_g,
-            "hl_nt": self.corrected.hl_nt,
-            "dip_deg": self.corrected.dip_deg,
-            "temp_c": st.temp_c,
-            "inc_bench_deg": self.bench.inc_deg,
-            "azi_bench_deg": self.bench.azi_deg,
-            "qc": self.qc,
             "drift": self.status,
             "drift_reason": self.reason,
             "nis": self.nis,
@@ -264,10 +236,6 @@ class _Step:
     P: FloatArray
     record: TrackedSurvey | None  # None for a rotating stretch
     terms: StationTerms | None
-
-
-def _values(sv: object, i: int) -> SurveyValues:
-    return SurveyValues(**{k: float(getattr(sv, k)[i]) for k in SurveyValues.__dataclass_fields__})
 
 
 class DriftTracker:
@@ -555,13 +523,11 @@ class DriftTracker:
         S = np.full((N_MEASUREMENTS, N_MEASUREMENTS), np.nan) if inn is None else inn.S
         nis = math.nan if inn is None else inn.nis
         x, P = self.x.copy(), self.P.copy()
-        corrected, bench = self._survey_pair(terms, x)
         return TrackedSurvey(
             index=index,
             station=station,
             time_s=station.t_mid_s,
-            corrected=corrected,
-            bench=bench,
+            corrected=self._solution(terms, x),
             x=x,
             sigma=np.sqrt(np.diag(P)),
             P=P,
@@ -572,7 +538,6 @@ class DriftTracker:
             y_sigma=np.sqrt(np.diag(np.asarray(S, dtype=np.float64))),
             inhibited=inhibited,
             observed=self._observed(P),
-            qc=self._qc(corrected),
         )
 
     def _rotation_record(
@@ -599,41 +564,24 @@ class DriftTracker:
     def _resurvey(
         self, rec: TrackedSurvey, terms: StationTerms, x: FloatArray, P: FloatArray
     ) -> TrackedSurvey:
-        corrected, _ = self._survey_pair(terms, x)
         return replace(
             rec,
-            corrected=corrected,
+            corrected=self._solution(terms, x),
             x=x,
             sigma=np.sqrt(np.diag(P)),
             P=P,
-            qc=self._qc(corrected),
             smoothed=True,
         )
 
-    def _survey_pair(self, terms: StationTerms, x: FloatArray) -> tuple[SurveyValues, SurveyValues]:
-        both = StationTerms(
-            np.repeat(terms.v, 2, axis=0),
-            np.repeat(terms.sf_star, 2, axis=0),
-            np.repeat(terms.bias_star, 2, axis=0),
-        )
-        sv = self.model.surveys(both, np.stack([x, np.zeros(N_STATES)]), self.config.min_inc_deg)
-        return _values(sv, 0), _values(sv, 1)
+    def _solution(self, terms: StationTerms, x: FloatArray) -> Surveys:
+        """The station's solution through the sensor model with the deviations ``x``."""
+        return self.model.surveys(terms, x[None, :], self.config.min_inc_deg)
 
     def _observed(self, P: FloatArray) -> tuple[str, ...]:
         ratio = np.diag(P) / self._open_var
         return tuple(
             n for n, r in zip(STATE_NAMES, ratio, strict=True) if r < self.config.observed_fraction
         )
-
-    def _qc(self, sv: SurveyValues) -> str:
-        flags = qc_flags(
-            np.array([sv.gl_g]),
-            np.array([sv.hl_nt]),
-            np.array([sv.dip_deg]),
-            self.reference,
-            self.config.tolerances,
-        )
-        return qc_text(flags)[0]
 
 
 def _covariance_scale(
@@ -674,7 +622,6 @@ __all__ = [
     "TRACKED_COLUMNS",
     "DriftTracker",
     "ReferenceSigma",
-    "SurveyValues",
     "TrackedRotation",
     "TrackedSurvey",
     "TrackerConfig",

@@ -18,7 +18,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
-from typing import IO, Any
+from typing import Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
@@ -31,7 +31,14 @@ from pipeline.cliargs import (
 )
 from pipeline.files.calibration_file import save_calibration
 from pipeline.messages import info, warn
-from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink
+from pipeline.runtime import (
+    LiveViewSettings,
+    McapSink,
+    RunContext,
+    Runtime,
+    SurveyCsvSink,
+    WellDepth,
+)
 from pipeline.runtime.records import RunSummary
 from pipeline.runtime.sinks.base import RawTap, Sink
 from pipeline.runtime.sinks.latency import LatencyProbe
@@ -43,10 +50,11 @@ from pipeline.runtime.stages.chains import tracking_stages, with_alerts
 from pipeline.runtime.stages.live_attitude import LiveAttitude
 from pipeline.runtime.summary_text import count_text
 from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
-from pipeline.sim import Scenario, simulate_run
+from pipeline.sim import Scenario, SimulatedRun, simulate_run
 from pipeline.sim.args import scenario_from_args
 from pipeline.sim.live import SimulatedSource
 from transports.base import Transport, open_transport
+from transports.decode import EventKind
 
 BAD_INPUT = 2
 COMMAND = "monitor"
@@ -238,12 +246,12 @@ def build_pipeline(
     surveys: str | None,
     rerun: RerunTarget | None,
     wall_clock_stamps: bool,
-    quiet: bool = False,
-    terminal_out: IO[str] | None = None,
+    terminal: MonitorTerminal | None = None,
 ) -> MonitorPipeline:
     """Everything a monitor runs, in order: the MCAP recorder first as raw tap, then per tool
     the chain of :func:`monitor_stages`, then the sinks (MCAP derived channels, survey CSV,
-    rerun, terminal) and, last, the latency probe (so "logged" means after all of them)."""
+    rerun, terminal: a ``MonitorTerminal()`` unless given) and, last, the latency probe (so
+    "logged" means after all of them)."""
     mcap = McapSink(record, flush_interval_s=2.0)
     for where, cal in book.entries if book.single is None else []:
         mcap.recorder.add_metadata(
@@ -251,7 +259,7 @@ def build_pipeline(
             {"json": json.dumps(cal.to_mapping(), sort_keys=True), "file": where},
         )
     rerun_sink = RerunSink(rerun) if rerun is not None else None
-    terminal = MonitorTerminal(terminal_out, quiet=quiet)
+    terminal = terminal or MonitorTerminal()
     latency = LatencyProbe(wall_clock_stamps=wall_clock_stamps)
     sinks: list[Sink] = [mcap]
     if surveys is not None:
@@ -263,56 +271,33 @@ def build_pipeline(
 
 
 # --- the command -------------------------------------------------------------------------------
-def run(args: argparse.Namespace) -> int:
-    if not args.view_rate > 0:
-        raise InputError(f"--view-rate {args.view_rate} must be positive")
-    sim = args.source == "sim" or args.source.startswith("sim:")
-    if args.source.startswith("sim:"):
-        raise InputError("--source sim takes its settings from flags (--stations, --speed ...)")
-    scenario = scenario_from_args(args) if sim else None
-    if scenario is not None and _no_reference_flags(args):
-        args.site = f"{scenario.site_lat_deg},{scenario.site_lon_deg}"
-        args.date = scenario.date
-    ref = reference_from_args(args)
-    if not sim:
-        _check_live(args.source)
-    if not sim and not args.cal:
-        raise InputError(f"--cal CAL.json (or a folder of them) is needed for {args.source}")
-    book = CalibrationBook.load(args.cal) if args.cal else None
+@dataclass
+class _Live:
+    """What the run reads from: the source, each tool's calibration, the measured depths and,
+    for the simulated tool, what it really did."""
 
     source: Transport
-    run_truth = None
-    if scenario is not None:
-        run_truth = simulate_run(scenario)
-        source = SimulatedSource(run_truth, args.speed)
-        if book is None:
-            book = CalibrationBook(
-                [("the simulated tool's true bench calibration", run_truth.tool.calibration())]
-            )
-        md_start = scenario.md_start_m if args.md_start is None else args.md_start
-        course = scenario.stand_m if args.course_m is None else args.course_m
-    else:
-        source = open_live(args.source)
-        md_start = args.md_start or 0.0
-        course = args.course_m or 30.0
-    assert book is not None
+    book: CalibrationBook
+    depth: WellDepth
+    scenario: Scenario | None = None
+    truth: SimulatedRun | None = None
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = _scenario(args)
+    ref = reference_from_args(args)
+    live = _open(args, scenario)
     if not ref.has_field:
         warn(
             COMMAND,
             "no field reference (--ref-field and --ref-dip, or --site and --date): "
             "H_L and dip not checked, drift not tracked",
         )
-    track = ref.has_field and not args.no_track
-    multi_tool = args.source.startswith("zenoh")
-    out = _Outputs(args, multi_tool)
-    if run_truth is not None:
-        save_calibration(run_truth.tool.calibration(), out.folder / "cal_true.json")
-        (out.folder / "truth.json").write_text(
-            json.dumps(run_truth.truth_mapping(), indent=1) + "\n", encoding="utf-8"
-        )
-
+    out = _Outputs(args, multi_tool=args.source.startswith("zenoh"))
+    if live.truth is not None:
+        _save_truth(live.truth, out.folder)
     ctx = RunContext(
-        calibration=book.single,
+        calibration=live.book.single,
         reference=ref,
         tolerances=tolerances_from_args(args),
         min_inc_deg=args.min_inc,
@@ -320,44 +305,99 @@ def run(args: argparse.Namespace) -> int:
         source=args.source,
         command="pipeline monitor",
         live=True,
-        options={
-            "smooth": False,
-            "md_start_m": md_start,
-            "course_m": course,
-            "view_dt_s": 1.0 / args.view_rate,
-        },
+        live_view=LiveViewSettings(dt_s=1.0 / args.view_rate),
+        depth=live.depth,
     )
-    viewer: ViewerServer | None = None
-    url: str | None = None
-    if args.serve:
-        viewer = ViewerServer(args.grpc_port, args.web_port, out.folder / "rerun-server.log")
-        viewer.start()
-        url = viewer.grpc_url
-    elif args.spawn:
-        url = spawn_viewer(args.grpc_port)
-
-    target = RerunTarget(
-        rrd=out.rrd_for if out.rrd is not None else None,
-        url=url,
-        run_id=f"monitor-{dt.datetime.now():%Y%m%d-%H%M%S}",
-    )
+    viewer, url = _viewer(args, out.folder)
     pipe = build_pipeline(
         ctx,
-        book,
-        track,
+        live.book,
+        ref.has_field and not args.no_track,
         record=out.record,
         surveys=out.surveys,
-        rerun=target,
-        wall_clock_stamps=not sim,
-        quiet=args.quiet,
+        rerun=RerunTarget(
+            rrd=out.rrd_for if out.rrd is not None else None,
+            url=url,
+            run_id=f"monitor-{dt.datetime.now():%Y%m%d-%H%M%S}",
+        ),
+        wall_clock_stamps=scenario is None,
+        terminal=MonitorTerminal(quiet=args.quiet),
     )
-    runtime, latency, terminal = pipe.runtime, pipe.latency, pipe.terminal
-    rerun_sink = pipe.rerun
-    assert rerun_sink is not None
+    summary, stopped = _run_until_stopped(args, pipe.runtime, live, viewer)
+    assert pipe.rerun is not None
+    _summary(args, summary, pipe.latency, out, pipe.rerun, stopped)
+    _summary_json(args, summary, pipe, out, stopped)
+    return 0
 
+
+def _scenario(args: argparse.Namespace) -> Scenario | None:
+    """The simulated tool's scenario (``--source sim``), with its site and date as the
+    references' unless the references are given; None for a live source."""
+    if not args.view_rate > 0:
+        raise InputError(f"--view-rate {args.view_rate} must be positive")
+    if args.source.startswith("sim:"):
+        raise InputError("--source sim takes its settings from flags (--stations, --speed ...)")
+    if args.source != "sim":
+        return None
+    scenario = scenario_from_args(args)
+    if _no_reference_flags(args):
+        args.site = f"{scenario.site_lat_deg},{scenario.site_lon_deg}"
+        args.date = scenario.date
+    return scenario
+
+
+def _open(args: argparse.Namespace, scenario: Scenario | None) -> _Live:
+    """The source and the calibrations (the simulated tool's own unless ``--cal``)."""
+    if scenario is None:
+        _check_live(args.source)
+        if not args.cal:
+            raise InputError(f"--cal CAL.json (or a folder of them) is needed for {args.source}")
+    book = CalibrationBook.load(args.cal) if args.cal else None
+    if scenario is None:
+        assert book is not None
+        depth = WellDepth(args.md_start or 0.0, args.course_m or 30.0)
+        return _Live(open_live(args.source), book, depth)
+    truth = simulate_run(scenario)
+    if book is None:
+        book = CalibrationBook(
+            [("the simulated tool's true bench calibration", truth.tool.calibration())]
+        )
+    depth = WellDepth(
+        scenario.md_start_m if args.md_start is None else args.md_start,
+        scenario.stand_m if args.course_m is None else args.course_m,
+    )
+    return _Live(SimulatedSource(truth, args.speed), book, depth, scenario, truth)
+
+
+def _save_truth(truth: SimulatedRun, folder: Path) -> None:
+    """The simulated tool's true calibration and what it really did, to score the run against."""
+    save_calibration(truth.tool.calibration(), folder / "cal_true.json")
+    (folder / "truth.json").write_text(
+        json.dumps(truth.truth_mapping(), indent=1) + "\n", encoding="utf-8"
+    )
+
+
+def _viewer(args: argparse.Namespace, folder: Path) -> tuple[ViewerServer | None, str | None]:
+    """The web viewer's server (``--serve``, started) or the native viewer (``--spawn``), and
+    the gRPC URL the recordings go to (None: to files)."""
+    if args.serve:
+        viewer = ViewerServer(args.grpc_port, args.web_port, folder / "rerun-server.log")
+        viewer.start()
+        return viewer, viewer.grpc_url
+    if args.spawn:
+        return None, spawn_viewer(args.grpc_port)
+    return None, None
+
+
+def _run_until_stopped(
+    args: argparse.Namespace, runtime: Runtime, live: _Live, viewer: ViewerServer | None
+) -> tuple[RunSummary, bool]:
+    """The run, until its source ends, ``--duration``, ``--idle-timeout`` or Ctrl-C; with
+    ``--serve`` the viewer then serves until Ctrl-C. Returns the summary, and whether stopped."""
     stop = threading.Event()
     old = _signals(stop)
     try:
+        scenario = live.scenario
         where = (
             f"the simulated tool (serial {scenario.serial}, {scenario.n_stations} stations, "
             f"{_speed(args.speed)})"
@@ -367,9 +407,9 @@ def run(args: argparse.Namespace) -> int:
         info(COMMAND, f"listening on {where}", args.quiet and not viewer)
         if viewer is not None:
             info(COMMAND, f"web viewer: {viewer.web_url}")
-        with source:
+        with live.source:
             summary = runtime.run(
-                source,
+                live.source,
                 stop,
                 max_frames=65536,
                 poll_s=0.1,
@@ -385,9 +425,7 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(sig, handler)
         if viewer is not None:
             viewer.stop()
-    _summary(args, summary, latency, out, rerun_sink, stop.is_set())
-    _summary_json(args, summary, latency, out, rerun_sink, terminal, stop.is_set())
-    return 0
+    return summary, stop.is_set()
 
 
 def _speed(speed: float) -> str:
@@ -405,7 +443,7 @@ def _summary(
     stopped: bool,
 ) -> None:
     for e in summary.events:
-        if e.kind in ("warning", "alert") and args.quiet:
+        if e.kind in (EventKind.WARNING, EventKind.ALERT) and args.quiet:
             warn(COMMAND, f"{e.stream + ': ' if e.stream else ''}{e.text}")
     counts = count_text(summary)
     if counts:
@@ -414,8 +452,8 @@ def _summary(
     for stream, state in sorted(summary.streams.items()):
         mine = [s for s in surveys if s.stream == stream]
         fails = sum(bool(s.qc and s.qc != "pass") for s in mine)
-        rejected = sum(s.extra.get("drift") == "rejected" for s in mine)
-        cal = state.data.get("calibration", "-")
+        rejected = sum(s.drift_status == "rejected" for s in mine)
+        cal = state.calibration_source or "-"
         info(
             COMMAND,
             f"{stream or 'tool'}: {len(mine)} surveys ({fails} fail QC, {rejected} rejected), "
@@ -436,28 +474,28 @@ def _summary(
 def _summary_json(
     args: argparse.Namespace,
     summary: RunSummary,
-    latency: LatencyProbe,
+    pipe: MonitorPipeline,
     out: _Outputs,
-    rerun_sink: RerunSink,
-    terminal: MonitorTerminal,
     stopped: bool,
 ) -> None:
     """``DIR/summary.json``: the run's totals per tool, latency, files (for scripts)."""
     surveys = list(summary.surveys.values())
+    latency = pipe.latency
+    files = pipe.rerun.files if pipe.rerun is not None else {}
     streams: dict[str, Any] = {}
     for stream, state in sorted(summary.streams.items()):
         mine = [s for s in surveys if s.stream == stream]
-        seen = terminal.tools.get(stream)
+        seen = pipe.terminal.tools.get(stream)
         streams[stream] = {
-            "serial": (state.tool or {}).get("serial"),
-            "calibration": state.data.get("calibration"),
+            "serial": state.tool.serial if state.tool is not None else None,
+            "calibration": state.calibration_source,
             "frames": seen.frames if seen is not None else None,
             "surveys": len(mine),
             "qc_fail": sum(bool(s.qc and s.qc != "pass") for s in mine),
-            "rejected": sum(s.extra.get("drift") == "rejected" for s in mine),
+            "rejected": sum(s.drift_status == "rejected" for s in mine),
             "counters": dict(sorted(state.counters.items())),
             "latency_ms": {"survey": latency.percentiles("survey", stream)},
-            "rrd": str(rerun_sink.files[stream]) if stream in rerun_sink.files else None,
+            "rrd": str(files[stream]) if stream in files else None,
         }
     doc = {
         "format": "mwd-monitor-summary/1",

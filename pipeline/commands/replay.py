@@ -26,9 +26,7 @@ from pipeline.cliargs import (
 )
 from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import info, warn
-from pipeline.runtime import (
-    RunContext,
-)
+from pipeline.runtime import DriftSettings, RunContext
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, slug
@@ -38,6 +36,7 @@ from pipeline.runtime.stages.live_attitude import LiveAttitude
 from pipeline.runtime.summary_text import bad_input, count_text, examples
 from transports.base import open_transport
 from transports.can.logs import TEXT_FORMATS, CanLogTransport
+from transports.decode import EventKind
 from transports.errors import RecordingError, TransportError
 
 BAD_INPUT = 2
@@ -154,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         station_criteria=station_criteria_from_args(args),
         source=str(args.recording),
         command="pipeline replay",
-        options={"smooth": not args.no_smooth},
+        drift=DriftSettings(smooth=not args.no_smooth),
     )
     if args.record is not None and args.record.resolve() == args.recording.resolve():
         raise InputError(
@@ -187,9 +186,9 @@ def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
     line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
     if args.quiet:  # otherwise the terminal sink has shown them as they came
         for e in summary.events:
-            if e.kind == "warning":
+            if e.kind is EventKind.WARNING:
                 warn(COMMAND, f"{e.stream + ': ' if e.stream else ''}{e.text}")
-            elif e.kind == "alert":
+            elif e.kind is EventKind.ALERT:
                 info(COMMAND, f"ALERT: {e.stream + ': ' if e.stream else ''}{e.text}")
     for line in examples(summary, where, line_numbers):
         warn(COMMAND, line)

@@ -1,6 +1,8 @@
 """The runtime: sources through decoders and per-stream stages into sinks, live and in replay.
 
-Owns the engine (``engine``), what flows through it (``records``), the stages (``stages/``: station
+Owns the engine (``engine``), what every stage and sink may read (``context``: the run's context
+and its knobs), what flows through it (``records``: the survey record, batches, the live view's
+rows, each stream's state, the summary), the stages (``stages/``: station
 detection, bench survey, drift tracking, QC, the doctor's alerts, the live view; composed in
 ``stages/chains``), the sinks (``sinks/``: survey CSV, terminal, memory, MCAP, rerun, the
 monitor's status, latency), many tools on one source (``tool_chains``), a recording through it
@@ -13,9 +15,24 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
+from pipeline.runtime.context import (
+    SHOCK_EVENT_G,
+    AlertSettings,
+    DriftSettings,
+    LiveViewSettings,
+    RunContext,
+    WellDepth,
+)
 from pipeline.runtime.engine import Runtime, coalesce
 from pipeline.runtime.recording import Recording, StreamRecording, load_recording
-from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, StreamState, Survey
+from pipeline.runtime.records import (
+    ROW_COLUMNS,
+    LiveRows,
+    RunSummary,
+    StreamBatch,
+    StreamState,
+    Survey,
+)
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.base import RawTap, Sink
 from pipeline.runtime.sinks.latency import LatencyProbe
@@ -53,12 +70,18 @@ def __getattr__(name: str) -> object:
 
 
 __all__ = [
+    "ROW_COLUMNS",
+    "SHOCK_EVENT_G",
+    "AlertSettings",
     "BenchSurvey",
     "CalibrationBook",
     "CollectSink",
+    "DriftSettings",
     "FieldQC",
     "LatencyProbe",
     "LiveAttitude",
+    "LiveRows",
+    "LiveViewSettings",
     "McapSink",
     "MonitorTerminal",
     "RawTap",
@@ -80,6 +103,7 @@ __all__ = [
     "TerminalSink",
     "ToolChains",
     "ViewerServer",
+    "WellDepth",
     "bad_input",
     "coalesce",
     "count_text",

@@ -14,18 +14,17 @@ streams.
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 import time
 from collections.abc import Iterable, Sequence
 
-from estimators.core.samples import Samples
-from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, StreamState
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
 from pipeline.runtime.sinks.base import RawTap, Sink
-from pipeline.runtime.stages.base import Stage, StageFactory
+from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns
 from pipeline.runtime.stages.chains import default_stages
 from transports.base import FrameBlock, Item, RawFrame, Transport, item_time
-from transports.decode import Decoded, Decoder, decoder_for, decoder_key
+from transports.decode import Decoded, Decoder, EventKind, decoder_for, decoder_key
 from transports.unparsed import CHANNEL as UNPARSED
 
 MAX_PROBLEMS_KEPT = 1000  # per run, in the summary (counters are never capped)
@@ -72,10 +71,7 @@ class Runtime:
         self._started = False
         self._finished = False
         self._t_wall = 0.0
-        columns: list[str] = []
-        for f in self.stages:
-            columns += [c for c in getattr(f, "extra_columns", ()) if c not in columns]
-        ctx.options.setdefault("survey_columns", tuple(columns))
+        ctx.survey_columns = stage_columns(self.stages)
 
     # --- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -144,7 +140,8 @@ class Runtime:
     def _decoder(self, key: tuple[str, str], channel: str) -> Decoder | None:
         dec = self._decoders.get(key)
         if dec is None and not key[0].startswith("?"):
-            dec = decoder_for(channel, key[1])
+            assert self.ctx.t0_s is not None  # set by feed before anything is decoded
+            dec = decoder_for(channel, key[1], t0_s=self.ctx.t0_s)
             if dec is not None:
                 self._decoders[key] = dec
         return dec
@@ -186,29 +183,19 @@ class Runtime:
         return chain
 
     def _dispatch(self, stream: str, decoded: Decoded) -> None:
-        """A decoder's output, on the recording's time base, through the stream's stages."""
-        t0 = self.ctx.t0_s or 0.0
-        s = decoded.samples
-        samples = (
-            Samples(s.t_s - t0, s.v, s.temp_c, s.shock_g, s.status) if len(s) else Samples.empty()
-        )
+        """A decoder's output (on the run's time base already) through the stream's stages."""
         batch = StreamBatch(
             stream,
-            samples,
-            [
-                dataclasses.replace(st, t_start_s=st.t_start_s - t0, t_end_s=st.t_end_s - t0)
-                for st in decoded.stations
-            ],
-            [],
-            [dataclasses.replace(e, t_s=e.t_s - t0) for e in decoded.events],
-            [dataclasses.replace(p, t_s=p.t_s - t0) for p in decoded.problems],
-            dict(decoded.counters),
+            decoded.samples,
+            list(decoded.stations),
+            events=list(decoded.events),
+            problems=list(decoded.problems),
+            counters=dict(decoded.counters),
         )
         state = self._state(stream)
         state.counters.update(decoded.counters)
-        for e in batch.events:
-            if e.kind in ("tool", "rate"):
-                state.tool = dict(e.data)
+        if decoded.tool is not None:
+            state.tool = decoded.tool
         for stage in self._chain(stream):
             stage.process(batch)
         self._deliver(batch)
@@ -219,7 +206,7 @@ class Runtime:
             self.summary.problems += [(batch.stream, p) for p in batch.problems[:room]]
         for sv in batch.surveys:
             self.summary.surveys[sv.key] = sv
-        self.summary.events += [e for e in batch.events if e.kind != "survey"]
+        self.summary.events += [e for e in batch.events if e.kind is not EventKind.SURVEY]
         for sink in self.sinks:
             sink.write(batch)
 

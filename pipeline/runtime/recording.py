@@ -34,7 +34,8 @@ from estimators.core.samples import Samples
 from estimators.core.stations import StationCriteria, StationReading
 from estimators.doctor.diagnosis import STATION_CRITERIA
 from estimators.drift.tracker import DriftTracker
-from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, StreamState
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.memory import CollectSink
 from pipeline.runtime.stages.base import StageFactory
@@ -42,7 +43,7 @@ from pipeline.runtime.stages.chains import doctor_stages
 from pipeline.runtime.summary_text import count_text, examples
 from transports.base import Transport, open_transport
 from transports.can.logs import LOG_SUFFIXES, TEXT_FORMATS, CanLogTransport
-from transports.decode import Event
+from transports.decode import Event, EventKind
 from transports.errors import RecordingError, TransportError
 from transports.mcap.source import McapTransport
 
@@ -149,7 +150,6 @@ def load_recording(
         station_criteria=criteria,
         source=str(p),
         command="pipeline doctor",
-        options={"smooth": False},
     )
     if p.suffix.lower() == ".npz":
         return _from_samples(p, read_samples_npz(p), ctx, doctor_stages(track))
@@ -176,16 +176,15 @@ def _from_runtime(
         if not len(samples) and not stations:
             continue
         events = tuple(e for e in sink.events if e.stream == name)
-        serials = tuple(str(e.data.get("serial")) for e in events if e.kind == "tool")
+        serials = tuple(str(e.data.get("serial")) for e in events if e.kind is EventKind.TOOL)
         serial_from = "TOOL_ID frames" if serials else ""
-        tracker = state.data.get("drift")
         streams[name] = StreamRecording(
             name,
             samples if len(samples) else None,
             stations,
             serials,
             serial_from,
-            tracker if isinstance(tracker, DriftTracker) else None,
+            state.drift,
             events,
         )
     if meta_serial is not None and len(streams) == 1:
@@ -269,10 +268,9 @@ def _from_samples(
     for stage in chain:
         stage.finish(last)
     stations = sorted(batch.stations + last.stations, key=lambda s: s.t_start_s)
-    tracker = state.data.get("drift")
     stream = StreamRecording(
         "", samples, stations, (serial,) if serial else (), "samples.npz" if serial else "",
-        tracker if isinstance(tracker, DriftTracker) else None, tuple(batch.events + last.events),
+        state.drift, tuple(batch.events + last.events),
     )  # fmt: skip
     return Recording(path, "samples.npz", {"": stream}, notes)
 

@@ -1,59 +1,95 @@
-"""What flows through the runtime: batches per stream, surveys, the run's context and summary.
+"""What flows through the runtime: the survey record, batches per stream, the live view's rows,
+each stream's state and the run's summary.
 
-Time base: everything a stage or sink sees is in seconds since the recording's first message
-(``time_s`` of conventions.md); ``RunContext.t0_s`` is that first message on the source's clock,
-for whoever needs absolute times (MCAP log times).
+Time base: every time here is in seconds since the run's first message (``time_s`` of
+conventions.md), as the decoders make them (:mod:`transports.decode`);
+``RunContext.t0_s`` is that first message on the source's clock, for whoever needs absolute
+times (MCAP log times, rerun's wall clock).
 """
 
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from estimators.core.calibration import Calibration
-from estimators.core.reference import Reference, Tolerances
 from estimators.core.samples import Samples
 from estimators.core.sensor_model import FloatArray
-from estimators.core.stations import StationCriteria, StationReading
-from transports.decode import Event, FrameProblem
+from estimators.core.stations import StationReading
+from estimators.core.survey import Surveys, true_azimuth_deg
+from estimators.drift.tracker import DriftTracker, TrackedSurvey
+from transports.decode import Event, FrameProblem, ToolIdentity
+
+# the survey CSV's columns, in order (bench-csv.md's first, then the record's own); the tracker's
+# columns follow where a drift stage ran (TRACKED_COLUMNS)
+ROW_COLUMNS: tuple[str, ...] = (
+    "station",
+    "time_s",
+    "inc_deg",
+    "azi_deg",
+    "gtf_deg",
+    "gl_g",
+    "hl_nt",
+    "dip_deg",
+    "temp_c",
+    "inc_bench_deg",
+    "azi_bench_deg",
+    "qc",
+    "stream",
+    "azi_true_deg",
+    "mtf_deg",
+    "t_start_s",
+    "t_end_s",
+    "n_samples",
+    "shock_max_g",
+    "source",
+    "note",
+)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Survey:
-    """One surveyed station of one stream: the best estimate and the bench-only values.
+    """One surveyed station of one stream: the one survey record, from the stage that makes it
+    to every sink (CSV, terminal, monitor status, MCAP, rerun, memory, the doctor's reader).
 
-    ``inc_deg``, ``azi_deg`` ... are the best estimate (the bench calibration, plus tracked
-    drift once a drift stage corrects ``G``/``H`` and the angles); ``*_bench_*`` stay the bench
-    calibration alone. ``revision`` > 0 marks a later, better estimate of the same station
-    (an offline smoother at the end of a replay): sinks keep the highest revision.
+    Attributes
+    ----------
+    stream, station : the tool and the station's number on it (0-based)
+    reading : the station's averaged raw reading (times in seconds since the run's first message)
+    bench : the station's solution with the bench calibration alone (the bench stage's)
+    best : the best estimate: ``bench`` until a drift stage replaces it with the tracker's
+        corrected solution; both are one-station :class:`Surveys` (vectors and survey)
+    declination_deg : east-positive, from the run's reference (``azi_true_deg``)
+    qc, qc_flags : field QC of ``best`` ("pass" or the failed checks joined by ";"), by check
+    drift : the drift tracker's record of the station (its corrected solution is ``best``, and
+        the state, NIS, accepted / rejected / frozen), where a drift stage ran
+    note : why something is missing (azimuth undefined near vertical ...)
+    revision : > 0 for a later, better estimate of the same station (the RTS smoother at the
+        end of a replay): sinks keep the highest revision
+
+    A field a later issue adds (measured depth, a degraded solution beside the full one,
+    position covariance) goes here, and into ``ROW_COLUMNS`` and :meth:`row` or
+    :meth:`to_json` where a file shows it (the MCAP schema is checked against them by a test).
     """
 
     stream: str
     station: int
     reading: StationReading
-    G_bench: FloatArray
-    H_bench: FloatArray
-    inc_bench_deg: float
-    azi_bench_deg: float
-    gtf_bench_deg: float
-    G: FloatArray
-    H: FloatArray
-    inc_deg: float
-    azi_deg: float
-    gtf_deg: float
-    mtf_deg: float
-    gl_g: float
-    hl_nt: float
-    dip_deg: float
-    azi_true_deg: float
+    bench: Surveys
+    best: Surveys
+    declination_deg: float = 0.0
     qc: str = ""
-    qc_flags: dict[str, bool] = field(default_factory=dict)
+    qc_flags: Mapping[str, bool] = field(default_factory=dict)
+    drift: TrackedSurvey | None = None
     note: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
     revision: int = 0
+
+    @property
+    def key(self) -> tuple[str, int]:
+        return (self.stream, self.station)
 
     @property
     def time_s(self) -> float:
@@ -63,50 +99,103 @@ class Survey:
     def temp_c(self) -> float:
         return self.reading.temp_c
 
+    # the best estimate's values, one station
     @property
-    def key(self) -> tuple[str, int]:
-        return (self.stream, self.station)
+    def G(self) -> FloatArray:
+        return np.asarray(self.best.G[0])
+
+    @property
+    def H(self) -> FloatArray:
+        return np.asarray(self.best.H[0])
+
+    @property
+    def inc_deg(self) -> float:
+        return float(self.best.inc_deg[0])
+
+    @property
+    def azi_deg(self) -> float:
+        return float(self.best.azi_deg[0])
+
+    @property
+    def gtf_deg(self) -> float:
+        return float(self.best.gtf_deg[0])
+
+    @property
+    def mtf_deg(self) -> float:
+        return float(self.best.mtf_deg[0])
+
+    @property
+    def gl_g(self) -> float:
+        return float(self.best.gl_g[0])
+
+    @property
+    def hl_nt(self) -> float:
+        return float(self.best.hl_nt[0])
+
+    @property
+    def dip_deg(self) -> float:
+        return float(self.best.dip_deg[0])
+
+    @property
+    def azi_true_deg(self) -> float:
+        return float(true_azimuth_deg(self.best.azi_deg, self.declination_deg)[0])
+
+    @property
+    def inc_bench_deg(self) -> float:
+        return float(self.bench.inc_deg[0])
+
+    @property
+    def azi_bench_deg(self) -> float:
+        return float(self.bench.azi_deg[0])
+
+    @property
+    def drift_status(self) -> str | None:
+        """accepted / rejected / frozen where a drift stage ran, else None."""
+        return None if self.drift is None else self.drift.status
 
     def row(self) -> dict[str, Any]:
-        """The survey CSV row (bench-csv.md columns, then the extras)."""
+        """The survey CSV row: ``ROW_COLUMNS``, then the tracker's columns where it ran."""
         r = self.reading
-        return {
-            "station": self.station,
-            "time_s": self.time_s,
-            "inc_deg": self.inc_deg,
-            "azi_deg": self.azi_deg,
-            "gtf_deg": self.gtf_deg,
-            "gl_g": self.gl_g,
-            "hl_nt": self.hl_nt,
-            "dip_deg": self.dip_deg,
-            "temp_c": self.temp_c,
-            "inc_bench_deg": self.inc_bench_deg,
-            "azi_bench_deg": self.azi_bench_deg,
-            "qc": self.qc,
-            "stream": self.stream,
-            "azi_true_deg": self.azi_true_deg,
-            "mtf_deg": self.mtf_deg,
-            "t_start_s": r.t_start_s,
-            "t_end_s": r.t_end_s,
-            "n_samples": r.n_samples,
-            "shock_max_g": r.shock_max_g,
-            "source": r.source,
-            "note": self.note,
-            **self.extra,
-        }
+        values = (
+            self.station,
+            self.time_s,
+            self.inc_deg,
+            self.azi_deg,
+            self.gtf_deg,
+            self.gl_g,
+            self.hl_nt,
+            self.dip_deg,
+            self.temp_c,
+            self.inc_bench_deg,
+            self.azi_bench_deg,
+            self.qc,
+            self.stream,
+            self.azi_true_deg,
+            self.mtf_deg,
+            r.t_start_s,
+            r.t_end_s,
+            r.n_samples,
+            r.shock_max_g,
+            r.source,
+            self.note,
+        )
+        out = dict(zip(ROW_COLUMNS, values, strict=True))
+        if self.drift is not None:
+            out.update(self.drift.state_row())
+        return out
 
     def to_json(self) -> dict[str, Any]:
-        """For the MCAP surveys channel: every field, NaN as null."""
+        """For the MCAP surveys channel: the row, the vectors and the reading; NaN as null."""
         out = {k: _json(v) for k, v in self.row().items()}
         out.update(
-            G_bench=_json(self.G_bench),
-            H_bench=_json(self.H_bench),
+            G_bench=_json(self.bench.G[0]),
+            H_bench=_json(self.bench.H[0]),
             G=_json(self.G),
             H=_json(self.H),
             v=_json(self.reading.v),
             v_std=_json(self.reading.v_std),
             status=self.reading.status,
-            qc_flags=self.qc_flags,
+            qc_flags=dict(self.qc_flags),
             revision=self.revision,
         )
         return out
@@ -122,15 +211,35 @@ def _json(x: Any) -> Any:
     return x
 
 
+@dataclass(frozen=True)
+class LiveRows:
+    """The live view's reduction of one stream's samples: one row per interval of tool time.
+
+    ``t_s``: the time of each interval's last sample, seconds since the run's first message;
+    ``n``: samples in it; ``temp_c``: their mean; ``shock_max_g``: their largest peak;
+    ``attitude``: the solution per interval (the last sample's, with inclination and azimuth
+    averaged over the interval's quiet samples and toolface steadied by the last survey, see
+    :mod:`pipeline.runtime.stages.live_attitude`).
+    """
+
+    t_s: FloatArray
+    n: FloatArray
+    temp_c: FloatArray
+    shock_max_g: FloatArray
+    attitude: Surveys
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
 @dataclass
 class StreamBatch:
     """What one decoding step of one stream produced, handed from stage to stage to sinks.
 
     Stages read what the earlier ones left and add their own: station detection adds
-    ``stations``, the survey stage ``surveys``, a drift tracker corrects ``surveys``, QC sets
-    their ``qc`` ... ``final`` is set on the batch of ``Stage.finish`` (end of input).
-    ``extra`` carries what a stage derives for the sinks beyond these (by the stage's name:
-    the monitor's decimated live attitude, for instance).
+    ``stations``, the survey stage ``surveys``, a drift stage replaces their best estimate, QC
+    sets their ``qc`` ... ``final`` is set on the batch of ``Stage.finish`` (end of input);
+    ``live`` holds the live view's rows where that stage ran (the monitor).
     """
 
     stream: str
@@ -141,7 +250,7 @@ class StreamBatch:
     problems: list[FrameProblem] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
     final: bool = False
-    extra: dict[str, Any] = field(default_factory=dict)
+    live: LiveRows | None = None
 
     @property
     def empty(self) -> bool:
@@ -152,40 +261,39 @@ class StreamBatch:
             or self.events
             or self.problems
             or self.counters
-            or self.extra
+            or self.live is not None
         )
 
 
 @dataclass
-class RunContext:
-    """What every stage and sink of a run may read. ``t0_s`` is set at the first frame."""
-
-    calibration: Calibration | None = None
-    reference: Reference = field(default_factory=Reference)
-    tolerances: Tolerances = field(default_factory=Tolerances)
-    min_inc_deg: float = 0.05
-    station_criteria: StationCriteria = field(default_factory=StationCriteria)
-    source: str = ""
-    command: str = "pipeline"
-    live: bool = False
-    t0_s: float | None = None
-    options: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass
 class StreamState:
-    """Per-stream state shared by the stages of that stream (one tool)."""
+    """Per-stream state shared by the stages of that stream (one tool), and read after the run.
+
+    Attributes
+    ----------
+    tool : the latest identity the tool sent (CAN TOOL_ID), None until it does
+    stations : stations numbered so far (survey numbers are 0-based)
+    counters : what the decoders counted (frames, samples, problems by kind)
+    drift : the stream's drift tracker, where a drift stage runs: the alert stage steers it,
+        the doctor's recording reader takes its history
+    calibration_source : where the stream's calibration came from (many tools: chosen by serial)
+    """
 
     stream: str
-    tool: dict[str, Any] | None = None  # latest TOOL_ID: serial, fw_version, rate_hz
-    stations: int = 0  # stations numbered so far (survey numbers are 0-based)
+    tool: ToolIdentity | None = None
+    stations: int = 0
     counters: Counter[str] = field(default_factory=Counter)
-    data: dict[str, Any] = field(default_factory=dict)  # free slots for stages, by stage name
+    drift: DriftTracker | None = None
+    calibration_source: str | None = None
 
 
 @dataclass
 class RunSummary:
-    """How a run went: counts per stream, the problems seen, every survey's last revision."""
+    """How a run went: counts per stream, the problems seen, every survey's last revision.
+
+    ``t0_s`` and ``t_last_s`` are the first and the last raw item's times, on the source's clock
+    (like the frames'); everything else is on the run's time base.
+    """
 
     frames: int = 0
     items: int = 0

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline.runtime.context import RunContext
 from pipeline.runtime.engine import Runtime
-from pipeline.runtime.records import RunContext, RunSummary
+from pipeline.runtime.records import RunSummary
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.mcap_record import McapSink
 from pipeline.runtime.sinks.survey_csv import SurveyCsvSink

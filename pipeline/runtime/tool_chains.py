@@ -28,10 +28,11 @@ from estimators.core.stations import StationReading
 from estimators.errors import CalibrationFileError, InputError
 from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import warn
-from pipeline.runtime.records import RunContext, StreamBatch, StreamState
-from pipeline.runtime.stages.base import Stage, StageFactory
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import StreamBatch, StreamState
+from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns
 from pipeline.runtime.stages.stations import StationDetection
-from transports.decode import Event
+from transports.decode import Event, EventKind
 
 HOLD_S = 10.0  # tool time to wait for a TOOL_ID before giving up on choosing a calibration
 
@@ -94,8 +95,8 @@ class CalibrationBook:
 
 def stream_serial(state: StreamState) -> str | None:
     """What the tool says its serial is (TOOL_ID), else the last part of the stream name."""
-    if state.tool and state.tool.get("serial") is not None:
-        return str(state.tool["serial"])
+    if state.tool is not None:
+        return str(state.tool.serial)
     tail = state.stream.rsplit("/", 1)[-1]
     return tail or None
 
@@ -139,7 +140,7 @@ class ToolChain(Stage):
         if self._t_first is None and t is not None:
             self._t_first = t
         waited = (t - self._t_first) if (t is not None and self._t_first is not None) else 0.0
-        said = self.state.tool is not None and self.state.tool.get("serial") is not None
+        said = self.state.tool is not None
         if found is None and not said and waited < self.hold_s and not batch.final:
             return False  # a TOOL_ID may still come
         stream = self.state.stream or "the bus"
@@ -157,13 +158,13 @@ class ToolChain(Stage):
         where, cal = found
         self.calibration = cal
         tool_ctx = dataclasses.replace(self.ctx, calibration=cal)
-        self.state.data["calibration"] = where
+        self.state.calibration_source = where
         self.inner = [f(tool_ctx, self.state) for f in self.stages]
         if len(self.book) > 1:
             batch.events.append(
                 Event(
                     t if t is not None else 0.0,
-                    "tool",
+                    EventKind.TOOL,
                     f"{stream}: serial {serial}, calibration {where}",
                     self.state.stream,
                     {"serial": serial, "calibration": where},
@@ -174,7 +175,7 @@ class ToolChain(Stage):
     def _note(self, batch: StreamBatch, text: str, data: dict[str, object]) -> None:
         t = _batch_time(batch)
         batch.events.append(
-            Event(t if t is not None else 0.0, "warning", text, self.state.stream, data)
+            Event(t if t is not None else 0.0, EventKind.WARNING, text, self.state.stream, data)
         )
 
     def _hold(self, batch: StreamBatch) -> None:
@@ -243,10 +244,7 @@ class ToolChains:
         self.book = book
         self.stages = list(stages)
         self.hold_s = hold_s
-        columns: list[str] = []
-        for f in self.stages:
-            columns += [c for c in getattr(f, "extra_columns", ()) if c not in columns]
-        self.extra_columns: tuple[str, ...] = tuple(columns)
+        self.extra_columns = stage_columns(self.stages)
 
     def __call__(self, ctx: RunContext, state: StreamState) -> ToolChain:
         return ToolChain(ctx, state, self.book, self.stages, self.hold_s)

@@ -15,6 +15,9 @@ Sample time comes from the tool clock: TICK (ms modulo 65536) is unwrapped from 
 with the receive times deciding how many wraps a long gap holds, and anchored to the receive
 time of the first complete sample's ACC_RAW frame. A memory dump, whose receive times are the
 minutes of the download rather than the hours of the run, so still gets the tool's timing.
+Frames are on the source's clock; what the decoder makes (samples, events, problems) is in
+seconds since the run's first message: the source-clock time less the run's ``t0_s``
+(:mod:`transports.decode`).
 """
 
 from __future__ import annotations
@@ -38,7 +41,14 @@ from transports.base import (
     RawFrame,
 )
 from transports.can.dbc import CanDatabase, MessageLayout, mwd_database, words_le
-from transports.decode import Decoded, Event, FrameProblem, register_decoder
+from transports.decode import (
+    Decoded,
+    Event,
+    EventKind,
+    FrameProblem,
+    ToolIdentity,
+    register_decoder,
+)
 
 ACC, MAG, AUX, TOOL = 0, 1, 2, 3
 _NAMES = ("ACC_RAW", "MAG_RAW", "AUX", "TOOL_ID")
@@ -47,15 +57,6 @@ _AUX_SIGNALS = ("STATUS", "TEMP", "SHOCK", "TICK")
 _TICK_WRAP_MS = 65536
 _SEQ_MOD = 16
 _MAX_CARRY = 48  # pending frames kept across blocks: 16 samples' worth
-
-
-@dataclass(frozen=True)
-class ToolIdentity:
-    """What TOOL_ID says (once a second)."""
-
-    serial: int
-    fw_version: int
-    rate_hz: int
 
 
 @dataclass
@@ -76,7 +77,8 @@ class CanDecoder:
     """The decoder of one CAN stream (one tool): stateful across blocks, never raises.
 
     ``decode_block`` is the fast path; ``decode`` takes ``RawFrame`` objects (contract of
-    :mod:`transports.decode`). The result does not depend on where blocks are cut.
+    :mod:`transports.decode`). The result does not depend on where blocks are cut. ``t0_s``:
+    the run's first message on the source's clock; every time out is seconds since it.
     """
 
     def __init__(
@@ -84,10 +86,12 @@ class CanDecoder:
         stream: str = "",
         db: CanDatabase | None = None,
         *,
+        t0_s: float,
         guard_s: float = 0.5,
         max_problems_per_kind: int = 50,
     ) -> None:
         self.stream = stream
+        self.t0_s = t0_s
         self.db = db or mwd_database()
         self.guard_s = guard_s
         self.max_problems = max_problems_per_kind
@@ -173,10 +177,11 @@ class CanDecoder:
         return out
 
     # --- steps ------------------------------------------------------------------------------
-    def _problem(self, out: Decoded, t_s: float, what: str, detail: str, index: int) -> None:
+    def _problem(self, out: Decoded, t_src_s: float, what: str, detail: str, index: int) -> None:
+        """A problem at a frame's source-clock time (``t_src_s``), kept on the run's time base."""
         self._problem_counts[what] += 1
         if self._problem_counts[what] <= self.max_problems:
-            out.problems.append(FrameProblem(t_s, what, detail, index))
+            out.problems.append(FrameProblem(t_src_s - self.t0_s, what, detail, index))
 
     def _classify(
         self,
@@ -272,14 +277,14 @@ class CanDecoder:
             changed[0] = bool(np.any(ident[0] != prev_row))
         for r in np.flatnonzero(changed):
             new = ToolIdentity(int(ident[r, 0]), int(ident[r, 1]), int(ident[r, 2]))
-            t = float(block.t_s[rows[r]])
+            t = float(block.t_s[rows[r]]) - self.t0_s
             old = self.tool
             data = {"serial": new.serial, "fw_version": new.fw_version, "rate_hz": new.rate_hz}
             if old is not None and (old.serial, old.fw_version) == (new.serial, new.fw_version):
                 out.events.append(
                     Event(
                         t,
-                        "rate",
+                        EventKind.RATE,
                         f"sample rate {old.rate_hz} -> {new.rate_hz} Hz",
                         self.stream,
                         data,
@@ -289,13 +294,13 @@ class CanDecoder:
                 out.events.append(
                     Event(
                         t,
-                        "tool",
+                        EventKind.TOOL,
                         f"tool serial {new.serial}, firmware {new.fw_version}, {new.rate_hz} Hz",
                         self.stream,
                         data,
                     )
                 )
-            self.tool = new
+            self.tool = out.tool = new
 
     def _assemble(
         self,
@@ -382,12 +387,13 @@ class CanDecoder:
         if self._anchor is None:
             first = int(np.argmax(complete))
             self._anchor = (float(t[acc[first]]), int(cum[first]))
-        t0, ms0 = self._anchor
+        t_anchor, ms0 = self._anchor
         v = np.empty((n_done, 6))
         v[:, :3] = volts[acc[done]]
         v[:, 3:] = volts[mag[done]]
         return Samples(
-            t0 + (cum[done] - ms0) / 1000.0,
+            # on the source's clock first, then the run's: both as a live run always did
+            (t_anchor + (cum[done] - ms0) / 1000.0) - self.t0_s,
             v,
             aux_vals[1, done],
             aux_vals[2, done],
@@ -497,5 +503,5 @@ def _id_text(ident: int) -> str:
 
 
 @register_decoder("can")
-def _can_decoder(stream: str) -> CanDecoder:
-    return CanDecoder(stream)
+def _can_decoder(stream: str, *, t0_s: float) -> CanDecoder:
+    return CanDecoder(stream, t0_s=t0_s)

@@ -16,12 +16,13 @@ shock over 100 g, 1 ADC overflow, 2 low battery), not the CAN status word.
 
 Clock: a frame's ``time_s`` is on the surface decoder's clock (the pressure record's), the raw
 frame's ``t_s`` on the source's (the publisher's stamp over Zenoh, a recording's log time).
-Times out of the stage are on the source's clock, as every decoder's are: the decoder's clock
-shifted by one offset per stream, ``t_s - time_s`` of the stream's first valid frame (or the
-end of its first pressure block, when pressure comes first), so the tool's own spacing of
-stations is kept exactly (network jitter never moves a station) and several
-tools, each decoder starting its clock anywhere, share one time base. Where the frames carry
-their decoder's times as ``t_s`` (a recorded JSON-lines file) the offset is 0.
+Times out of the stage are seconds since the run's first message, as every decoder's are
+(:mod:`transports.decode`): the decoder's clock shifted onto the source's by one offset per
+stream, ``t_s - time_s`` of the stream's first valid frame (or the end of its first pressure
+block, when pressure comes first), less the run's ``t0_s``. So the tool's own spacing of
+stations is kept exactly (network jitter never moves a station) and several tools, each decoder
+starting its clock anywhere, share one time base. Where the frames carry their decoder's times
+as ``t_s`` (a recorded JSON-lines file) the offset is 0.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import numpy as np
 
 from estimators.core.stations import StationReading
 from transports.base import RawFrame
-from transports.decode import Decoded, Event, FrameProblem, register_decoder
+from transports.decode import Decoded, Event, EventKind, FrameProblem, register_decoder
 from transports.mudpulse.frames import BY_NAME, nibbles_from_hex, parse_frame
 
 PRESSURE_CHANNEL = "mudpulse/pressure"
@@ -63,8 +64,9 @@ class _BadFrameError(Exception):
 class MudpulseStage:
     """One stream's frames in, stations, events and problems out (see the module docstring)."""
 
-    def __init__(self, stream: str = "") -> None:
+    def __init__(self, stream: str = "", *, t0_s: float) -> None:
         self.stream = stream
+        self.t0_s = t0_s  # the run's first message, source clock
         self._index = -1
         self._shock_max_g = 0.0
         self.clock_offset_s: float | None = None  # source clock - decoder clock
@@ -76,7 +78,8 @@ class MudpulseStage:
             try:
                 self._one(raw, out)
             except _BadFrameError as bad:
-                out.problems.append(FrameProblem(raw.t_s, bad.what, bad.detail, self._index))
+                problem = FrameProblem(raw.t_s - self.t0_s, bad.what, bad.detail, self._index)
+                out.problems.append(problem)
                 _count(out, "mudpulse_problems")
         return out
 
@@ -118,6 +121,8 @@ class MudpulseStage:
         if self.clock_offset_s is None:  # the first valid frame fixes the stream's clock
             self.clock_offset_s = raw.t_s - t
         shift = self.clock_offset_s
+        # the decoder's clock onto the source's, then the run's (as a live run always did)
+        run_time = (t + shift) - self.t0_s
         _count(out, f"mudpulse_{kind}")
         if kind == "survey":
             out.stations.append(self._station(doc, t, where, shift))
@@ -131,8 +136,9 @@ class MudpulseStage:
                 if peak is None:
                     raise _BadFrameError("json", f"{where}: peak_g is {doc.get('peak_g')!r}")
                 self._shock_max_g = max(self._shock_max_g, peak)
+            text = _event_text(kind, values)
             out.events.append(
-                Event(t + shift, kind, _event_text(kind, values), self.stream or raw.stream, values)
+                Event(run_time, EventKind(kind), text, self.stream or raw.stream, values)
             )
 
     def _station(
@@ -156,8 +162,8 @@ class MudpulseStage:
         shock, self._shock_max_g = self._shock_max_g, 0.0
         return StationReading(
             stream=self.stream,
-            t_start_s=t0 + shift,
-            t_end_s=t1 + shift,
+            t_start_s=(t0 + shift) - self.t0_s,
+            t_end_s=(t1 + shift) - self.t0_s,
             v=np.array(v, dtype=np.float64),
             temp_c=temp,
             n_samples=0,
@@ -203,8 +209,8 @@ def _check_nibbles(doc: dict[str, Any], kind: str, where: str) -> None:
 
 
 @register_decoder("mudpulse/")
-def _factory(stream: str) -> MudpulseStage:
-    return MudpulseStage(stream)
+def _factory(stream: str, *, t0_s: float) -> MudpulseStage:
+    return MudpulseStage(stream, t0_s=t0_s)
 
 
 def _event_text(kind: str, values: dict[str, Any]) -> str:

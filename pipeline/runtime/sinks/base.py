@@ -11,7 +11,8 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Protocol
 
-from pipeline.runtime.records import RunContext, RunSummary, StreamBatch
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import RunSummary, StreamBatch
 from transports.base import Item
 
 

@@ -25,8 +25,10 @@ from typing import Any
 import numpy as np
 
 from estimators.core.samples import FLOW, Samples
+from estimators.drift.tracker import TRACKED_COLUMNS
 from pipeline import __version__
-from pipeline.runtime.records import RunContext, RunSummary, StreamBatch
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import RunSummary, StreamBatch
 from pipeline.runtime.sinks.base import Sink
 from transports.base import Item
 from transports.mcap.recorder import McapRecorder
@@ -254,8 +256,8 @@ class McapSink(Sink):
             self.recorder.write_json(
                 _topic("/surveys", s.stream), SURVEY_SCHEMA, self._abs(s.time_s), doc
             )
-            if "drift" in s.extra:
-                keys = ("station", "stream", "time_s", "revision", *s.extra)
+            if s.drift is not None:
+                keys = ("station", "stream", "time_s", "revision", *TRACKED_COLUMNS)
                 self.recorder.write_json(
                     _topic("/drift", s.stream),
                     DRIFT_SCHEMA,
@@ -270,7 +272,7 @@ class McapSink(Sink):
                 {
                     "time_s": e.t_s,
                     "stream": e.stream,
-                    "kind": e.kind,
+                    "kind": str(e.kind),
                     "text": e.text,
                     "data": dict(e.data),
                 },

@@ -2,20 +2,21 @@
 
 The entity tree and the layout are :mod:`pipeline.runtime.sinks.rerun_blueprint`'s. What is logged:
 
-- per reduced interval of raw samples (:mod:`pipeline.runtime.stages.live_attitude`, 2 a second of
-  tool time by default): live inclination, azimuth, toolface, temperature, shock peak, and the
-  tool's attitude (``Transform3D``), buffered and sent as one ``send_columns`` call per series
-  every ``flush_s`` (0.5 s) of wall time, so the cost follows tool time, not the raw sample
-  rate, and a viewer gets a few large chunks rather than many small ones;
+- per reduced interval of raw samples (``batch.live``, from
+  :mod:`pipeline.runtime.stages.live_attitude`, 2 a second of tool time by default): live
+  inclination, azimuth, toolface, temperature, shock peak, and the tool's attitude
+  (``Transform3D``), buffered and sent as one ``send_columns`` call per series every
+  ``flush_s`` (0.5 s) of wall time, so the cost follows tool time, not the raw sample rate,
+  and a viewer gets a few large chunks rather than many small ones;
 - per survey: the survey and bench values, G_L, H_L and dip against their references with the
   QC bands, every drift state with its 1-sigma band, NIS and its gate, the well path again
   (minimum curvature through every station so far), the status document: one log call a
   plot (the values that share a plot are instances of one entity), some 25 in all;
 - per event: a line in the events log and, for stations, QC failures, rejected surveys, shocks,
-  warnings and alerts (kind ``"alert"``, from whichever stage raises them), a marker.
+  warnings and alerts (kind ``EventKind.ALERT``, from whichever stage raises them), a marker.
 
 The well path needs measured depths, which the tool does not send: station k is at
-``md_start_m + k * course_m`` (``ctx.options``; one stand a station by default). Recordings
+``md_start_m + k * course_m`` (``ctx.depth``; one stand a station by default). Recordings
 go to a file per tool or to a gRPC server (a viewer, or the web viewer's proxy); one tool's
 logging failing disables that tool's recording only.
 """
@@ -35,15 +36,15 @@ import rerun as rr
 from scipy.stats import chi2
 
 from estimators.core.sensor_model import FloatArray
-from estimators.core.survey import dip_rad, total
 from estimators.core.wellpath import minimum_curvature
-from estimators.drift.tracker import TrackerConfig
+from estimators.drift.tracker import STATE_NAMES
 from pipeline.messages import warn
-from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, Survey
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import LiveRows, RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks import rerun_blueprint as bp
 from pipeline.runtime.sinks.base import Sink
-from pipeline.runtime.stages.live_attitude import SHOCK_EVENT_G, AttitudeRows
-from transports.decode import Event
+from pipeline.runtime.text import deg_text
+from transports.decode import Event, EventKind
 
 QC_PASS = (70, 190, 110)
 QC_FAIL = (225, 65, 60)
@@ -61,7 +62,7 @@ SENSOR_COLORS = {
     "Z": (60, 200, 200),
 }
 Marker = rr.components.MarkerShape
-MARK_STYLE: dict[str, tuple[tuple[int, int, int], Marker, str]] = {
+MARK_STYLE: dict[str, tuple[tuple[int, int, int], Marker, str]] = {  # by bp.MARK_KINDS
     "station": ((110, 170, 255), Marker.Circle, "station"),
     "qc_fail": (QC_FAIL, Marker.Cross, "QC failed"),
     "rejected": ((240, 150, 40), Marker.Diamond, "survey rejected by drift tracking"),
@@ -69,7 +70,17 @@ MARK_STYLE: dict[str, tuple[tuple[int, int, int], Marker, str]] = {
     "warning": ((240, 150, 40), Marker.Square, "warning"),
     "alert": ((255, 40, 40), Marker.Asterisk, "alert"),
 }
-LEVELS = {"alert": "CRITICAL", "warning": "WARN", "shock": "WARN"}
+LEVELS = {EventKind.ALERT: "CRITICAL", EventKind.WARNING: "WARN", EventKind.SHOCK: "WARN"}
+# the drift states of each plot of the drift tab, as indices into STATE_NAMES
+_STATE_INDEX = {
+    g: [
+        STATE_NAMES.index(
+            {"accel_bias": "b_{}_mg", "mag_bias": "b_{}_nt"}.get(g, "sf_{}_ppm").format(sensor)
+        )
+        for sensor in sensors
+    ]
+    for g, sensors in bp.DRIFT_GROUPS.items()
+}
 TOOL_LENGTH_M = 60.0  # drawn far larger than life: a 10 m tool would vanish on a 2 km path
 TOOL_RADIUS_M = 4.0
 
@@ -127,10 +138,12 @@ class ToolRecording:
     last: Survey | None = None
     tool: dict[str, Any] = field(default_factory=dict)
     counts: _Counts = field(default_factory=_Counts)
-    gate: float = float(chi2.ppf(TrackerConfig().gate_confidence, 3))
     flush_s: float = 0.5
     pending: dict[str, list[tuple[Any, ...]]] = field(default_factory=dict)
     last_flush: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.gate = float(chi2.ppf(self.ctx.drift.tracker.gate_confidence, 3))
 
     # --- time --------------------------------------------------------------------------------
     def _times(self, t_s: FloatArray) -> list[rr.TimeColumn]:
@@ -264,9 +277,8 @@ class ToolRecording:
             self.flush()
 
     def _write(self, batch: StreamBatch) -> None:
-        rows = batch.extra.get("attitude")
-        if isinstance(rows, AttitudeRows) and len(rows):
-            self._rows(rows)
+        if batch.live is not None and len(batch.live):
+            self._rows(batch.live)
         for s in batch.surveys:
             self._survey(s)
             self._path(s.time_s)  # at each station's time: scrubbing back shows the well then
@@ -278,21 +290,21 @@ class ToolRecording:
             text = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in sorted(counts.items()))
             self.rec.log(bp.EVENTS_LOG, rr.TextLog(f"bad frames: {text}", level="WARN"))
 
-    def _rows(self, rows: AttitudeRows) -> None:
-        t = rows.t_s
+    def _rows(self, rows: LiveRows) -> None:
+        t, att = rows.t_s, rows.attitude
         decl = self.ctx.reference.declination_deg
-        self._column(f"{bp.INC}/live", t, rows.inc_deg)
-        self._column(f"{bp.AZI}/live", t, rows.azi_deg)
-        self._column(f"{bp.TOOLFACE}/live", t, rows.gtf_deg)
+        self._column(f"{bp.INC}/live", t, att.inc_deg)
+        self._column(f"{bp.AZI}/live", t, att.azi_deg)
+        self._column(f"{bp.TOOLFACE}/live", t, att.gtf_deg)
         self._column(f"{bp.TEMP}/live", t, rows.temp_c)
         self._column(f"{bp.SHOCK}/peak", t, rows.shock_max_g)
         # while drilling there is mostly no live inclination or azimuth: the last survey's
         last = self.last
         inc0 = last.inc_deg if last is not None and np.isfinite(last.inc_deg) else 0.0
         azi0 = last.azi_true_deg if last is not None and np.isfinite(last.azi_true_deg) else 0.0
-        azi = np.where(np.isfinite(rows.azi_deg), rows.azi_deg + decl, azi0)
-        tf = np.where(np.isfinite(rows.gtf_deg), rows.gtf_deg, 0.0)
-        inc = np.where(np.isfinite(rows.inc_deg), rows.inc_deg, inc0)
+        azi = np.where(np.isfinite(att.azi_deg), att.azi_deg + decl, azi0)
+        tf = np.where(np.isfinite(att.gtf_deg), att.gtf_deg, 0.0)
+        inc = np.where(np.isfinite(att.inc_deg), att.inc_deg, inc0)
         self._tool(t, inc, azi, tf)
 
     def _tool(self, t_s: FloatArray, inc: FloatArray, azi: FloatArray, tf: FloatArray) -> None:
@@ -315,9 +327,8 @@ class ToolRecording:
         self.rec.log(f"{bp.INC}/survey", rr.Scalars([s.inc_deg, s.inc_bench_deg]))
         self.rec.log(f"{bp.AZI}/survey", rr.Scalars([s.azi_deg, s.azi_bench_deg]))
         self._scalar(f"{bp.TOOLFACE}/survey", s.gtf_deg)
-        G, H = s.G_bench[None, :], s.H_bench[None, :]
-        gl_bench, hl_bench = float(total(G)[0]), float(total(H)[0])
-        dip_bench = float(np.degrees(dip_rad(G, H))[0])
+        bench = s.bench
+        gl_bench, hl_bench, dip_bench = bench.gl_g[0], bench.hl_nt[0], bench.dip_deg[0]
         field_nt = ref.field_nt if ref.field_nt is not None else math.nan
         dip_ref = ref.dip_deg if ref.dip_deg is not None else math.nan
         for path, value, bench, band in (
@@ -333,26 +344,25 @@ class ToolRecording:
             self.rec.log(f"{path}/value", rr.Scalars([value, bench]))
             self.rec.log(f"{path}/band", rr.Scalars([band, -band]))
         self._scalar(f"{bp.TEMP}/station", s.temp_c)
-        self._scalar(f"{bp.SHOCK}/limit", self.ctx.options.get("shock_event_g", SHOCK_EVENT_G))
-        ex = s.extra
-        if "drift" in ex:
-            names = {"accel_bias": "b_{}_mg", "mag_bias": "b_{}_nt", "accel_sf": "sf_{}_ppm"}
-            names["mag_sf"] = "sf_{}_ppm"
-            for g, sensors in bp.DRIFT_GROUPS.items():
-                keys = [names[g].format(sensor) for sensor in sensors]
-                x = np.array([_num(ex.get(k)) for k in keys])
-                sd = np.array([_num(ex.get(f"{k}_sigma")) for k in keys])
-                self.rec.log(bp.drift_path(g), rr.Scalars(x))
-                self.rec.log(bp.drift_path(g, "band"), rr.Scalars(np.concatenate([x + sd, x - sd])))
-            self._scalar(f"{bp.NIS}/value", _num(ex.get("nis")))
-            self._scalar(f"{bp.NIS}/gate", self.gate)
+        self._scalar(f"{bp.SHOCK}/limit", self.ctx.live_view.shock_event_g)
+        if s.drift is not None:
+            self._drift(s.drift.x, s.drift.sigma, s.drift.nis)
         self._mark("station")
         if s.qc and s.qc != "pass":
             c.qc_fail += 1
             self._mark("qc_fail")
-        if ex.get("drift") == "rejected":
+        if s.drift_status == "rejected":
             c.rejected += 1
             self._mark("rejected")
+
+    def _drift(self, x: FloatArray, sigma: FloatArray, nis: float) -> None:
+        """Every drift state with its 1-sigma band, one plot a group, and the NIS with its gate."""
+        for g, index in _STATE_INDEX.items():
+            xg, sd = x[index], sigma[index]
+            self.rec.log(bp.drift_path(g), rr.Scalars(xg))
+            self.rec.log(bp.drift_path(g, "band"), rr.Scalars(np.concatenate([xg + sd, xg - sd])))
+        self._scalar(f"{bp.NIS}/value", float(nis))
+        self._scalar(f"{bp.NIS}/gate", self.gate)
 
     def _mark(self, kind: str) -> None:
         """A marker on the events plot, one row per kind of event."""
@@ -361,8 +371,7 @@ class ToolRecording:
     def _path(self, t_s: float) -> None:
         """The well up to ``t_s``, minimum curvature through every station's best estimate."""
         stations = [self.surveys[k] for k in sorted(self.surveys) if self.surveys[k].time_s <= t_s]
-        md0 = float(self.ctx.options.get("md_start_m", 0.0))
-        course = float(self.ctx.options.get("course_m", 30.0))
+        md0, course = self.ctx.depth.md_start_m, self.ctx.depth.course_m
         md = md0 + course * np.array([s.station for s in stations], dtype=np.float64)
         inc = np.array([s.inc_deg for s in stations])
         azi = np.array([s.azi_true_deg for s in stations])
@@ -398,48 +407,60 @@ class ToolRecording:
 
     def _event(self, e: Event) -> None:
         kind = e.kind
-        if kind == "toolface":  # a mud-pulse TOOLFACE frame: a point and the tool turned
-            tf = _num(e.data.get("tf_deg"))
-            self._at(e.t_s)
-            self._scalar(f"{bp.TOOLFACE}/mudpulse", tf)
-            last = self.last
-            if last is not None and np.isfinite(tf):
-                azi = last.azi_true_deg if np.isfinite(last.azi_true_deg) else 0.0
-                gtf = tf - azi if e.data.get("tf_kind") == 1 else tf
-                self._tool(
-                    np.array([e.t_s]), np.array([last.inc_deg]), np.array([azi]), np.array([gtf])
-                )
+        if kind is EventKind.TOOLFACE:
+            self._mudpulse_toolface(e)
             return
-        if kind == "shock":
-            peak = _num(e.data.get("peak_g"))
-            limit = float(self.ctx.options.get("shock_event_g", SHOCK_EVENT_G))
-            if e.data.get("source") != "samples":  # a mud-pulse SHOCK frame: its peak
-                self._at(e.t_s)
-                self._scalar(f"{bp.SHOCK}/peak", peak)
-                if not peak > limit:
-                    return
-            self.counts.shocks += 1
-            self._at(e.t_s)
-            self._mark("shock")
-        elif kind == "warning":
-            self.counts.warnings += 1
-            self.counts.last_warning = e.text
-            self._at(e.t_s)
-            self._mark("warning")
-        elif kind == "alert":
-            self.counts.alerts += 1
-            self.counts.last_alert = e.text
-            self._at(e.t_s)
-            self._mark("alert")
-        elif kind in ("tool", "rate"):
+        if kind is EventKind.SHOCK and not self._shock(e):
+            return
+        if kind in (EventKind.WARNING, EventKind.ALERT):
+            self._warning_or_alert(e)
+        elif kind in (EventKind.TOOL, EventKind.RATE):
             self.tool.update({k: v for k, v in e.data.items() if k != "calibration"})
         self._at(e.t_s)
         level = LEVELS.get(kind, "INFO")
-        if kind == "survey" and e.data.get("qc") not in (None, "", "pass"):
+        if kind is EventKind.SURVEY and e.data.get("qc") not in (None, "", "pass"):
             level = "WARN"
         self.rec.log(bp.EVENTS_LOG, rr.TextLog(f"{kind}: {e.text}", level=level))
-        if kind == "alert":
+        if kind is EventKind.ALERT:
             self._status(e.t_s)
+
+    def _mudpulse_toolface(self, e: Event) -> None:
+        """A mud-pulse TOOLFACE frame: a point, and the tool turned."""
+        tf = _num(e.data.get("tf_deg"))
+        self._at(e.t_s)
+        self._scalar(f"{bp.TOOLFACE}/mudpulse", tf)
+        last = self.last
+        if last is not None and np.isfinite(tf):
+            azi = last.azi_true_deg if np.isfinite(last.azi_true_deg) else 0.0
+            gtf = tf - azi if e.data.get("tf_kind") == 1 else tf
+            self._tool(
+                np.array([e.t_s]), np.array([last.inc_deg]), np.array([azi]), np.array([gtf])
+            )
+
+    def _shock(self, e: Event) -> bool:
+        """A shock's marker (a mud-pulse SHOCK frame: its peak, a marker only above the shock
+        event level); whether it is a shock event for the log."""
+        if e.data.get("source") != "samples":
+            peak = _num(e.data.get("peak_g"))
+            self._at(e.t_s)
+            self._scalar(f"{bp.SHOCK}/peak", peak)
+            if not peak > self.ctx.live_view.shock_event_g:
+                return False
+        self.counts.shocks += 1
+        self._at(e.t_s)
+        self._mark("shock")
+        return True
+
+    def _warning_or_alert(self, e: Event) -> None:
+        c = self.counts
+        if e.kind is EventKind.ALERT:
+            c.alerts += 1
+            c.last_alert = e.text
+        else:
+            c.warnings += 1
+            c.last_warning = e.text
+        self._at(e.t_s)
+        self._mark(str(e.kind))
 
     def _status(self, t_s: float) -> None:
         s, c = self.last, self.counts
@@ -448,28 +469,7 @@ class ToolRecording:
         lines = []
         if c.last_alert:
             lines.append(f"**ALERT: {c.last_alert}**")
-        if s is not None:
-            opts = self.ctx.options
-            md = float(opts.get("md_start_m", 0.0)) + float(opts.get("course_m", 30.0)) * s.station
-            lines.append(
-                f"**Station {s.station}** at {s.time_s:.0f} s, MD {md:.0f} m: "
-                f"inc **{s.inc_deg:.2f}**, azi **{_deg(s.azi_deg)}** "
-                f"(true {_deg(s.azi_true_deg)}), toolface {_deg(s.gtf_deg)}"
-            )
-            lines.append(
-                f"QC **{s.qc or '-'}**: G_L {s.gl_g:.5f} g, H_L {s.hl_nt:.0f} nT, "
-                f"dip {s.dip_deg:.3f}"
-            )
-            if "drift" in s.extra:
-                nis = _num(s.extra.get("nis"))
-                reason = s.extra.get("drift_reason") or ""
-                lines.append(
-                    f"Drift tracking: {s.extra['drift']}"
-                    + (f" ({reason})" if reason else "")
-                    + f", NIS {nis:.2f} (gate {self.gate:.2f})"
-                )
-        else:
-            lines.append("waiting for the first station")
+        lines += self._survey_lines(s) if s is not None else ["waiting for the first station"]
         lines.append(
             f"Surveys {c.surveys} ({c.qc_fail} fail QC, {c.rejected} rejected), shocks "
             f"{c.shocks}, warnings {c.warnings}, alerts {c.alerts}"
@@ -477,6 +477,24 @@ class ToolRecording:
         self._at(t_s)
         text = head + "\n\n" + "\n".join(f"- {line}" for line in lines)
         self.rec.log(bp.STATUS, rr.TextDocument(text, media_type="text/markdown"))
+
+    def _survey_lines(self, s: Survey) -> list[str]:
+        """The status document's lines on the last survey."""
+        md = self.ctx.depth.md_m(s.station)
+        lines = [
+            f"**Station {s.station}** at {s.time_s:.0f} s, MD {md:.0f} m: "
+            f"inc **{s.inc_deg:.2f}**, azi **{deg_text(s.azi_deg, 2)}** "
+            f"(true {deg_text(s.azi_true_deg, 2)}), toolface {deg_text(s.gtf_deg, 2)}",
+            f"QC **{s.qc or '-'}**: G_L {s.gl_g:.5f} g, H_L {s.hl_nt:.0f} nT, dip {s.dip_deg:.3f}",
+        ]
+        rec = s.drift
+        if rec is not None:
+            lines.append(
+                f"Drift tracking: {rec.status}"
+                + (f" ({rec.reason})" if rec.reason else "")
+                + f", NIS {float(rec.nis):.2f} (gate {self.gate:.2f})"
+            )
+        return lines
 
 
 def attitude_quaternions(
@@ -497,10 +515,6 @@ def _points(
     color: tuple[int, ...], name: str, size: float = 4.0, marker: Marker = Marker.Circle
 ) -> Any:
     return rr.SeriesPoints(colors=color, names=name, marker_sizes=size, markers=marker)
-
-
-def _deg(x: float) -> str:
-    return "-" if not np.isfinite(x) else f"{x:.2f}"
 
 
 _PROBLEM_KINDS = (

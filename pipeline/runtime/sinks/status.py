@@ -9,23 +9,32 @@ of the last station, NIS), live toolface, frames received, lost and bad, shocks 
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import IO
 
-import numpy as np
-
+from pipeline.runtime.context import LiveViewSettings, RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks.base import Sink
-from pipeline.runtime.stages.live_attitude import AttitudeRows
 from pipeline.runtime.summary_text import BAD_INPUT
+from pipeline.runtime.text import deg_text
 from transports.base import FrameBlock, Item
+from transports.decode import Event, EventKind
 
 LOST = ("seq_gap", "incomplete", "orphan", "mudpulse_invalid")
 BAD = (*BAD_INPUT, "unknown_id", "mudpulse_problems")
-SHOWN = ("survey", "warning", "alert", "tool", "rate", "shock")
+SHOWN = (
+    EventKind.SURVEY,
+    EventKind.WARNING,
+    EventKind.ALERT,
+    EventKind.TOOL,
+    EventKind.RATE,
+    EventKind.SHOCK,
+)
+TAGS = {EventKind.WARNING: "warning: ", EventKind.ALERT: "ALERT: "}
 
 
 @dataclass
@@ -50,27 +59,23 @@ class ToolStatus:
             survey = "no station yet"
         else:
             survey = (
-                f"st {s.station} inc {s.inc_deg:.2f} azi {_deg(s.azi_deg)} tf {_deg(s.gtf_deg)} "
-                f"QC {s.qc or '-'}"
+                f"st {s.station} inc {s.inc_deg:.2f} azi {deg_text(s.azi_deg, 1)} "
+                f"tf {deg_text(s.gtf_deg, 1)} QC {s.qc or '-'}"
             )
-            if "drift" in s.extra:
-                nis = s.extra.get("nis")
-                survey += f" | drift {s.extra['drift']}" + (
-                    f" NIS {nis:.1f}" if isinstance(nis, float) and np.isfinite(nis) else ""
+            if s.drift is not None:
+                nis = s.drift.nis
+                survey += f" | drift {s.drift.status}" + (
+                    f" NIS {nis:.1f}" if math.isfinite(nis) else ""
                 )
         lost = sum(self.counters.get(k, 0) for k in LOST)
         bad = sum(v for k, v in self.counters.items() if k.split("[")[0] in BAD)
-        live = f" | tf now {self.live_tf_deg:.0f}" if np.isfinite(self.live_tf_deg) else ""
+        live = f" | tf now {self.live_tf_deg:.0f}" if math.isfinite(self.live_tf_deg) else ""
         tail = f" | frames {self.frames} lost {lost} bad {bad}"
         if self.qc_fail or self.rejected:
             tail += f" | {self.qc_fail} QC fail, {self.rejected} rejected"
         if self.shocks or self.alerts:
             tail += f" | shocks {self.shocks} alerts {self.alerts}"
         return f"{head}: {survey}{live}{tail}"
-
-
-def _deg(x: float) -> str:
-    return "-" if not np.isfinite(x) else f"{x:.1f}"
 
 
 class MonitorTerminal(Sink):
@@ -95,6 +100,10 @@ class MonitorTerminal(Sink):
         self.tools: dict[str, ToolStatus] = {}
         self._drawn = 0  # status lines on screen below the log (TTY)
         self._last_draw = 0.0
+        self._view = LiveViewSettings()
+
+    def open(self, ctx: RunContext) -> None:
+        self._view = ctx.live_view
 
     def _status(self, stream: str) -> ToolStatus:
         st = self.tools.get(stream)
@@ -109,33 +118,35 @@ class MonitorTerminal(Sink):
     def write(self, batch: StreamBatch) -> None:
         st = self._status(batch.stream)
         st.counters.update(batch.counters)
-        rows = batch.extra.get("attitude")
-        if isinstance(rows, AttitudeRows) and len(rows):
-            st.live_tf_deg = float(rows.gtf_deg[-1])
+        if batch.live is not None and len(batch.live):
+            st.live_tf_deg = float(batch.live.attitude.gtf_deg[-1])
         for s in batch.surveys:
             if s.revision:
                 continue
             st.last, st.surveys = s, st.surveys + 1
             st.qc_fail += bool(s.qc and s.qc != "pass")
-            st.rejected += s.extra.get("drift") == "rejected"
-        lines = []
-        for e in batch.events:
-            if e.kind == "tool" and e.data.get("serial") is not None:
-                st.serial = str(e.data["serial"])
-            if e.kind == "shock" and (
-                e.data.get("source") == "samples" or (e.data.get("peak_g") or 0) > 100
-            ):
-                st.shocks += 1
-            elif e.kind == "shock":
-                continue  # a mud-pulse SHOCK frame of everyday vibration
-            if e.kind == "alert":
-                st.alerts += 1
-            if e.kind in SHOWN:
-                stream = f"[{e.stream}] " if e.stream else ""
-                tag = {"warning": "warning: ", "alert": "ALERT: "}.get(e.kind, "")
-                lines.append(f"{self.prefix}: {tag}{stream}{e.text}")
+            st.rejected += s.drift_status == "rejected"
+        lines = [line for e in batch.events if (line := self._event(st, e)) is not None]
         if not self.quiet:
             self._emit(lines)
+
+    def _event(self, st: ToolStatus, e: Event) -> str | None:
+        """Count what the status shows of an event; its log line, if it has one."""
+        if e.kind is EventKind.TOOL:
+            serial = e.data.get("serial")
+            if serial is not None:
+                st.serial = str(serial)
+        elif e.kind is EventKind.SHOCK:
+            peak = e.data.get("peak_g") or 0
+            if e.data.get("source") != "samples" and not peak > self._view.shock_event_g:
+                return None  # a mud-pulse SHOCK frame of everyday vibration
+            st.shocks += 1
+        elif e.kind is EventKind.ALERT:
+            st.alerts += 1
+        if e.kind not in SHOWN:
+            return None
+        stream = f"[{e.stream}] " if e.stream else ""
+        return f"{self.prefix}: {TAGS.get(e.kind, '')}{stream}{e.text}"
 
     def _emit(self, lines: list[str]) -> None:
         now = time.monotonic()

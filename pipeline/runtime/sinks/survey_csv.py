@@ -8,25 +8,15 @@ from pathlib import Path
 from typing import IO, Any
 
 from estimators.errors import InputError
-from pipeline.files.bench_csv import SURVEY_COLUMNS, write_rows
-from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, Survey
+from pipeline.files.bench_csv import write_rows
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import ROW_COLUMNS, RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks.base import Sink
-
-SURVEY_EXTRA_COLUMNS = (
-    "stream",
-    "azi_true_deg",
-    "mtf_deg",
-    "t_start_s",
-    "t_end_s",
-    "n_samples",
-    "shock_max_g",
-    "source",
-    "note",
-)
 
 
 class SurveyCsvSink(Sink):
-    """Survey rows (bench-csv.md columns, then extras) to a file, or ``-`` for stdout.
+    """Survey rows (the record's ``ROW_COLUMNS``, bench-csv.md's first, then the columns the
+    stages add) to a file, or ``-`` for stdout.
 
     Rows are appended and flushed as surveys arrive (a live run's file is always current); if
     a stage revised surveys (``revision`` > 0) the file is rewritten at the end with the last
@@ -35,13 +25,13 @@ class SurveyCsvSink(Sink):
 
     def __init__(self, path: str | Path, columns: tuple[str, ...] = ()) -> None:
         self.path = str(path)
-        self.columns = SURVEY_COLUMNS + SURVEY_EXTRA_COLUMNS + tuple(columns)
+        self.columns = ROW_COLUMNS + tuple(columns)
         self._rows: dict[tuple[str, int], Survey] = {}
         self._revised = False
         self._f: IO[str] | None = None
 
     def open(self, ctx: RunContext) -> None:
-        extra = tuple(c for c in ctx.options.get("survey_columns", ()) if c not in self.columns)
+        extra = tuple(c for c in ctx.survey_columns if c not in self.columns)
         self.columns += extra
         if self.path != "-":
             try:

@@ -7,6 +7,10 @@ from typing import IO
 
 from pipeline.runtime.records import StreamBatch
 from pipeline.runtime.sinks.base import Sink
+from transports.decode import EventKind
+
+SHOWN = (EventKind.SURVEY, EventKind.TOOL, EventKind.RATE, EventKind.WARNING, EventKind.ALERT)
+TAGS = {EventKind.WARNING: "warning: ", EventKind.ALERT: "ALERT: "}
 
 
 class TerminalSink(Sink):
@@ -24,11 +28,6 @@ class TerminalSink(Sink):
             return
         out = self.out or sys.stderr
         for e in batch.events:
-            if e.kind in ("survey", "tool", "rate", "warning", "alert"):
+            if e.kind in SHOWN:
                 stream = f"[{e.stream}] " if e.stream else ""
-                tag = (
-                    f"{e.kind.upper() if e.kind == 'alert' else e.kind}: "
-                    if e.kind in ("warning", "alert")
-                    else ""
-                )
-                print(f"{self.prefix}: {tag}{stream}{e.text}", file=out)
+                print(f"{self.prefix}: {TAGS.get(e.kind, '')}{stream}{e.text}", file=out)

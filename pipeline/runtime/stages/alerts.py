@@ -2,17 +2,17 @@
 
 ``ImpactAlerts`` runs one :class:`estimators.doctor.live_watch.ImpactWatch` per stream (tool) on
 what the stream's batches carry (the samples, the stations the station stage found or a mud-pulse
-decoder delivered) and adds ``transports.decode.Event`` objects of kind ``"alert"``:
+decoder delivered) and adds ``transports.decode.Event`` objects of kind ``EventKind.ALERT``:
 
 - an *impact* alert from the samples block that holds the shock (time, peak, duration,
   saturated channels); ``data``: ``{"alert": "impact", "impact": {...}}``;
-- a *judgement* alert at each of the first ``max_after`` stations after it (``ctx.options
-  ["alert_stations"]``, default 6): the same judgement as ``pipeline doctor`` on everything seen
+- a *judgement* alert at each of the first ``max_after`` stations after it (``ctx.alerts.
+  stations``, default 6): the same judgement as ``pipeline doctor`` on everything seen
   so far, firming up station by station; ``data``: ``{"alert": "judgement", "impact": {...},
   "stations_after": n, "diagnosis": <the pipeline doctor --json object>, "drift": ...}``.
 
 Drift tracking: the stage finds the stream's tracker where the drift stage publishes it, in the
-per-stream state (``state.data["drift"]``, :mod:`pipeline.runtime.stages.drift`), looked up at
+per-stream state (``state.drift``, :mod:`pipeline.runtime.stages.drift`), looked up at
 each batch so the order the stages were made in does not matter, and uses its records as
 ``pipeline doctor`` does (residual baseline, coefficient jumps, calibration before the failure).
 After each judgement it steers the tracker, so that a broken sensor does not teach it drift:
@@ -37,11 +37,10 @@ from typing import Any
 from estimators.core.sensor_model import ALL_SENSORS
 from estimators.doctor.live_watch import Alert, ImpactWatch
 from estimators.drift.tracker import DriftTracker, TrackedSurvey
-from pipeline.runtime.records import RunContext, StreamBatch, StreamState
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import StreamBatch, StreamState
 from pipeline.runtime.stages.base import Stage
-from transports.decode import Event
-
-DEFAULT_ALERT_STATIONS = 6
+from transports.decode import Event, EventKind
 
 
 class ImpactAlerts(Stage):
@@ -61,7 +60,7 @@ class ImpactAlerts(Stage):
                 cal,
                 ctx.reference,
                 drift=self._history,
-                max_after=int(ctx.options.get("alert_stations", DEFAULT_ALERT_STATIONS)),
+                max_after=ctx.alerts.stations,
             )
         self.held: str | None = None
         self._warned = False
@@ -69,8 +68,7 @@ class ImpactAlerts(Stage):
     @property
     def tracker(self) -> DriftTracker | None:
         """The stream's drift tracker, if a drift stage runs for this stream."""
-        t = self.state.data.get("drift")
-        return t if isinstance(t, DriftTracker) else None
+        return self.state.drift
 
     def _history(self) -> Sequence[TrackedSurvey]:
         t = self.tracker
@@ -81,7 +79,12 @@ class ImpactAlerts(Stage):
             if not self._warned and (len(batch.samples) or batch.stations):
                 self._warned = True
                 batch.events.append(
-                    Event(0.0, "warning", f"no impact alerts: {self.disabled}", self.state.stream)
+                    Event(
+                        0.0,
+                        EventKind.WARNING,
+                        f"no impact alerts: {self.disabled}",
+                        self.state.stream,
+                    )
                 )
             return
         samples = batch.samples if len(batch.samples) else None
@@ -130,4 +133,4 @@ class ImpactAlerts(Stage):
             data["drift"] = steer
             if steer:
                 text += f" Drift tracking {steer}."
-        return Event(alert.t_s, "alert", text, self.state.stream, data)
+        return Event(alert.t_s, EventKind.ALERT, text, self.state.stream, data)

@@ -21,7 +21,8 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from typing import ClassVar
 
-from pipeline.runtime.records import RunContext, StreamBatch, StreamState
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import StreamBatch, StreamState
 
 
 class Stage(ABC):
@@ -48,6 +49,14 @@ class Stage(ABC):
 
 
 StageFactory = Callable[[RunContext, StreamState], Stage]
+
+
+def stage_columns(stages: Sequence[StageFactory]) -> tuple[str, ...]:
+    """The survey CSV columns a chain's stages add (``extra_columns``), each once, in order."""
+    columns: list[str] = []
+    for f in stages:
+        columns += [c for c in getattr(f, "extra_columns", ()) if c not in columns]
+    return tuple(columns)
 
 
 def stage_name(factory: StageFactory) -> str:

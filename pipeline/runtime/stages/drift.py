@@ -2,33 +2,35 @@
 
 It sits between the bench survey and field QC. Per station it feeds the stream's
 ``DriftTracker`` (between stations, when the string rotated, the lateral magnetometer circle of
-the stretch too), and replaces the survey's best estimate (``G``, ``H``, ``inc_deg`` ...) with
-the bench calibration plus the tracked drift; ``*_bench_*`` stay as they were. The state, its
-1-sigma, NIS and accepted / rejected / frozen with the reason go into the survey's extra
-columns. At the end of input, where ``ctx.options["smooth"]`` is set (replay), a
-Rauch-Tung-Striebel pass over the whole run revises every survey (``revision`` 1).
+the stretch too), and makes the survey's best estimate the tracker's corrected solution (its
+vectors and survey, computed once, by the tracker); the bench solution stays as it was. The
+tracker's record of the station (state, 1-sigma, NIS, accepted / rejected / frozen with the
+reason) goes into the survey as ``drift``. At the end of input, where ``ctx.drift.smooth`` is
+set (replay), a Rauch-Tung-Striebel pass over the whole run revises every survey (``revision``
+1).
 
-The stream's tracker is published in the per-stream state as ``state.data["drift"]`` (the
-stage's name), so that later work can read it and other stages can steer it: the doctor's
-alert stage (:mod:`pipeline.runtime.stages.alerts`) reads its history for evidence and calls
-``hold`` / ``resume`` on it when a sensor is judged failed or changed.
+The stream's tracker is published in the per-stream state as ``state.drift``, so that later work
+can read it and other stages can steer it: the doctor's alert stage
+(:mod:`pipeline.runtime.stages.alerts`) reads its history for evidence and calls ``hold`` /
+``resume`` on it when a sensor is judged failed or changed.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, ClassVar
+import math
+from typing import ClassVar
 
 import numpy as np
 
 from estimators.core.samples import Samples
 from estimators.core.stations import COMPACT_PARTS
-from estimators.core.survey import true_azimuth_deg
 from estimators.drift.rotation_circle import rotation_reading
-from estimators.drift.tracker import TRACKED_COLUMNS, DriftTracker, TrackedSurvey, TrackerConfig
-from pipeline.runtime.records import RunContext, StreamBatch, StreamState, Survey
+from estimators.drift.tracker import TRACKED_COLUMNS, DriftTracker, TrackedSurvey
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import StreamBatch, StreamState, Survey
 from pipeline.runtime.stages.base import Stage
-from transports.decode import Event
+from transports.decode import Event, EventKind
 
 # a drilling stretch longer than this (samples) is cut to its last part: enough for a circle
 MAX_STRETCH_SAMPLES = 200_000
@@ -44,9 +46,8 @@ class DriftTracking(Stage):
         super().__init__(ctx, state)
         if ctx.calibration is None:
             raise ValueError("the drift stage needs a calibration")
-        config = ctx.options.get("drift_config") or TrackerConfig(tolerances=ctx.tolerances)
-        self.tracker = DriftTracker(ctx.calibration, ctx.reference, config)
-        state.data[self.name] = self.tracker
+        self.tracker = DriftTracker(ctx.calibration, ctx.reference, ctx.drift.tracker)
+        state.drift = self.tracker
         self._surveys: list[Survey] = []  # in the order the tracker saw them
         self._stretch: list[Samples] = []
         self._t_last_end = -np.inf
@@ -57,34 +58,42 @@ class DriftTracking(Stage):
             self._stretch.append(batch.samples)
             if len(self._stretch) > COMPACT_PARTS:  # a live bus gives blocks of a sample or two
                 self._stretch = [Samples.concatenate(self._stretch)]
-        for survey in batch.surveys:
+        for k, survey in enumerate(batch.surveys):
             if survey.revision:
                 continue
             self._rotation_before(survey)
-            rec = self.tracker.update(survey.reading)
-            self._apply(survey, rec)
-            self._surveys.append(survey)
-            if rec.status != "accepted":
-                batch.events.append(
-                    Event(
-                        survey.time_s,
-                        "warning" if rec.status == "rejected" else "drift",
-                        f"station {survey.station}: drift tracking {rec.status}: {rec.reason}",
-                        self.state.stream,
-                        {"station": survey.station, "status": rec.status, "nis": _num(rec.nis)},
-                    )
-                )
+            tracked = _tracked(survey, self.tracker.update(survey.reading))
+            batch.surveys[k] = tracked
+            self._surveys.append(tracked)
+            event = self._event(tracked)
+            if event is not None:
+                batch.events.append(event)
 
     def finish(self, batch: StreamBatch) -> None:
         self.process(batch)
-        if not self.ctx.options.get("smooth") or not self._surveys:
+        if not self.ctx.drift.smooth or not self._surveys:
             return
         for survey, rec in zip(self._surveys, self.tracker.smooth(), strict=True):
-            revised = dataclasses.replace(survey, extra=dict(survey.extra), revision=1)
-            self._apply(revised, rec)
-            batch.surveys.append(revised)
+            batch.surveys.append(dataclasses.replace(_tracked(survey, rec), revision=1))
 
     # --- helpers ------------------------------------------------------------------------------
+    def _event(self, survey: Survey) -> Event | None:
+        """A line for a station the tracker did not learn from (rejected: a warning)."""
+        rec = survey.drift
+        if rec is None or rec.status == "accepted":
+            return None
+        return Event(
+            survey.time_s,
+            EventKind.WARNING if rec.status == "rejected" else EventKind.DRIFT,
+            f"station {survey.station}: drift tracking {rec.status}: {rec.reason}",
+            self.state.stream,
+            {
+                "station": survey.station,
+                "status": rec.status,
+                "nis": float(rec.nis) if math.isfinite(rec.nis) else None,
+            },
+        )
+
     def _rotation_before(self, survey: Survey) -> None:
         """The rotating stretch between the previous station and this one, if the tool turned."""
         if not self._stretch:
@@ -103,26 +112,7 @@ class DriftTracking(Stage):
         if circle is not None:
             self.tracker.update_rotation(circle)
 
-    def _apply(self, survey: Survey, rec: TrackedSurvey) -> None:
-        cal = self.tracker.model.corrected(rec.x)
-        r = survey.reading
-        survey.G = cal.gravity(r.v[None, :3], [r.temp_c])[0]
-        if cal.mag is not None:
-            survey.H = cal.field(r.v[None, 3:], [r.temp_c])[0]
-        c = rec.corrected
-        survey.inc_deg, survey.azi_deg, survey.gtf_deg = c.inc_deg, c.azi_deg, c.gtf_deg
-        survey.mtf_deg, survey.gl_g, survey.hl_nt, survey.dip_deg = (
-            c.mtf_deg,
-            c.gl_g,
-            c.hl_nt,
-            c.dip_deg,
-        )
-        survey.azi_true_deg = float(
-            true_azimuth_deg([c.azi_deg], self.ctx.reference.declination_deg)[0]
-        )
-        row = rec.as_row()
-        survey.extra.update({k: row[k] for k in TRACKED_COLUMNS})
 
-
-def _num(x: float) -> Any:
-    return float(x) if np.isfinite(x) else None
+def _tracked(survey: Survey, rec: TrackedSurvey) -> Survey:
+    """The survey with the tracker's corrected solution as its best estimate."""
+    return dataclasses.replace(survey, best=rec.corrected, drift=rec)

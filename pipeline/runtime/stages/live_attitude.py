@@ -2,13 +2,15 @@
 
 A live display cannot take every raw sample of every tool (10 Hz to 1 kHz each) and need not:
 this stage reduces the stream's samples, with the tool's bench calibration, to one row per
-``dt_s`` (default 0.5 s) of tool time, a fixed grid so the result does not depend on how the
-input was cut into batches:
+``dt_s`` (``ctx.live_view``, default 0.5 s) of tool time, a fixed grid so the result does not
+depend on how the input was cut into batches. Each row's solution is the interval's last
+sample's (:func:`estimators.core.survey.compute_surveys` over the samples, then one row an
+interval), except:
 
 - inclination and azimuth: the mean over the interval of the per-sample values (both are
   invariant to the rotation about the tool axis; averaging the vectors instead would cancel
   the lateral components), azimuth as a circular mean, of the quiet samples: pumps off
-  (FLOW clear) and G_L within ``live_gate_g`` (0.01 g) of the reference. Drilling vibration
+  (FLOW clear) and G_L within ``gate_g`` (0.01 g) of the reference. Drilling vibration
   (tenths of a g) makes a sample's inclination and azimuth meaningless, so while drilling
   there are none (NaN: the survey points are the values then);
 - toolface: the last sample's (instantaneous: at 100 rpm a mean means nothing). Gravity
@@ -19,44 +21,25 @@ input was cut into batches:
 - temperature: the mean; shock: the largest peak (an impact is never decimated away).
 
 Shock episodes, intervals whose peak exceeds ``shock_event_g`` (100 g, the drift tracker's
-freeze level) back to back, become one ``"shock"`` event each when they end, with their peak.
-The rows go to the sinks in ``batch.extra["attitude"]`` (:class:`AttitudeRows`).
+freeze level) back to back, become one ``shock`` event each when they end, with their peak.
+The rows go to the sinks as ``batch.live`` (:class:`pipeline.runtime.records.LiveRows`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
 from typing import Any
 
 import numpy as np
 
+from estimators.core.calibration import Calibration
 from estimators.core.samples import FLOW, Samples
 from estimators.core.sensor_model import FloatArray
 from estimators.core.survey import compute_surveys
-from pipeline.runtime.records import RunContext, StreamBatch, StreamState
+from pipeline.runtime.context import LiveViewSettings, RunContext
+from pipeline.runtime.records import LiveRows, StreamBatch, StreamState
 from pipeline.runtime.stages.base import Stage
-from transports.decode import Event
-
-SHOCK_EVENT_G = 100.0
-DEFAULT_DT_S = 0.5
-LIVE_GATE_G = 0.01
-
-
-@dataclass(frozen=True)
-class AttitudeRows:
-    """Reduced samples of one stream; ``t_s`` is the time of each interval's last sample."""
-
-    t_s: FloatArray
-    n: FloatArray
-    inc_deg: FloatArray
-    azi_deg: FloatArray
-    gtf_deg: FloatArray
-    mtf_deg: FloatArray
-    temp_c: FloatArray
-    shock_max_g: FloatArray
-
-    def __len__(self) -> int:
-        return len(self.t_s)
+from transports.decode import Event, EventKind
 
 
 def _nanmean_at(x: FloatArray, starts: Any, n_rows: int) -> FloatArray:
@@ -69,13 +52,13 @@ def _nanmean_at(x: FloatArray, starts: Any, n_rows: int) -> FloatArray:
 
 def reduce_samples(
     samples: Samples,
-    cal: Any,
+    cal: Calibration,
     dt_s: float,
     min_inc_deg: float,
     gravity_g: float = 1.0,
-    gate_g: float = LIVE_GATE_G,
+    gate_g: float = LiveViewSettings.gate_g,
     tf_offset_deg: float = float("nan"),
-) -> AttitudeRows:
+) -> LiveRows:
     """One row per ``dt_s`` interval of ``samples`` (every interval complete).
 
     Per sample: ``G = cal.gravity(v_abc, T)``, ``H = cal.field(v_xyz, T)``, then the survey
@@ -104,19 +87,20 @@ def reduce_samples(
     n_ok = np.add.reduceat(ok.astype(np.float64), starts)
     azi_mean = np.where(n_ok > 0, np.mod(np.degrees(np.arctan2(s, c)), 360.0), np.nan)
     n_rows = len(starts)
-    return AttitudeRows(
-        t_s=t[ends],
-        n=np.diff(np.append(starts, len(t))).astype(np.float64),
+    last = sv.select(ends)
+    steadied = last.mtf_deg + tf_offset_deg
+    attitude = dataclasses.replace(
+        last,
         inc_deg=_nanmean_at(inc_q, starts, n_rows),
         azi_deg=azi_mean,
-        gtf_deg=np.where(
-            np.isfinite(sv.mtf_deg[ends] + tf_offset_deg),
-            np.mod(sv.mtf_deg[ends] + tf_offset_deg, 360.0),
-            sv.gtf_deg[ends],
-        ),
-        mtf_deg=sv.mtf_deg[ends],
+        gtf_deg=np.where(np.isfinite(steadied), np.mod(steadied, 360.0), last.gtf_deg),
+    )
+    return LiveRows(
+        t_s=t[ends],
+        n=np.diff(np.append(starts, len(t))).astype(np.float64),
         temp_c=_nanmean_at(samples.temp_c, starts, n_rows),
         shock_max_g=np.maximum.reduceat(samples.shock_g, starts),
+        attitude=attitude,
     )
 
 
@@ -130,8 +114,7 @@ class LiveAttitude(Stage):
         if ctx.calibration is None:
             raise ValueError("the live attitude stage needs a calibration")
         self.cal = ctx.calibration
-        self.dt_s = float(ctx.options.get("view_dt_s", DEFAULT_DT_S))
-        self.shock_event_g = float(ctx.options.get("shock_event_g", SHOCK_EVENT_G))
+        self.view = ctx.live_view
         self._carry: Samples | None = None
         self._episode: tuple[float, float] | None = None  # start time, peak
         self._tf_offset_deg = float("nan")
@@ -154,7 +137,7 @@ class LiveAttitude(Stage):
             return
         s = Samples.concatenate(parts) if len(parts) > 1 else parts[0]
         if not final:
-            idx = np.floor(s.t_s / self.dt_s)
+            idx = np.floor(s.t_s / self.view.dt_s)
             done = int(np.searchsorted(idx, idx[-1], side="left"))  # the last interval may go on
             if done < len(s):
                 self._carry = s.select(slice(done, None))
@@ -164,19 +147,19 @@ class LiveAttitude(Stage):
         rows = reduce_samples(
             s,
             self.cal,
-            self.dt_s,
+            self.view.dt_s,
             self.ctx.min_inc_deg,
             self.ctx.reference.gravity_g,
-            float(self.ctx.options.get("live_gate_g", LIVE_GATE_G)),
+            self.view.gate_g,
             self._tf_offset_deg,
         )
-        batch.extra["attitude"] = rows
+        batch.live = rows
         self._shocks(batch, rows)
         if final:
             self._end_episode(batch, None)
 
-    def _shocks(self, batch: StreamBatch, rows: AttitudeRows) -> None:
-        above = rows.shock_max_g > self.shock_event_g
+    def _shocks(self, batch: StreamBatch, rows: LiveRows) -> None:
+        above = rows.shock_max_g > self.view.shock_event_g
         if self._episode is None and not above.any():
             return
         for k in range(len(rows)):  # per interval (2 a second), not per sample
@@ -197,7 +180,7 @@ class LiveAttitude(Stage):
         batch.events.append(
             Event(
                 t0,
-                "shock",
+                EventKind.SHOCK,
                 f"shock {peak:.0f} g at {t0:.1f} s",
                 self.state.stream,
                 {"peak_g": peak, "t_end_s": t_end, "source": "samples"},

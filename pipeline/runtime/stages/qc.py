@@ -1,13 +1,16 @@
-"""Field QC: G_L, H_L and dip of every survey's best estimate against the references."""
+"""Field QC: G_L, H_L and dip of every survey's best estimate against the references, once."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
 from estimators.core.reference import qc_flags, qc_text
-from pipeline.runtime.records import StreamBatch
+from pipeline.runtime.records import StreamBatch, Survey
 from pipeline.runtime.stages.base import Stage
-from transports.decode import Event
+from pipeline.runtime.text import deg_text
+from transports.decode import Event, EventKind
 
 
 class FieldQC(Stage):
@@ -27,21 +30,21 @@ class FieldQC(Stage):
             flags = {k: f for k, f in flags.items() if k == "gl"}
         text = qc_text(flags)
         for k, s in enumerate(batch.surveys):
-            s.qc = text[k]
-            s.qc_flags = {name: bool(f[k]) for name, f in flags.items()}
-            batch.events.append(
-                Event(
-                    s.time_s,
-                    "survey",
-                    f"station {s.station}{' rev ' + str(s.revision) if s.revision else ''}"
-                    f" at {s.time_s:.1f} s: inc {s.inc_deg:.3f} azi {_deg(s.azi_deg)}"
-                    f" gtf {_deg(s.gtf_deg)} G_L {s.gl_g:.5f} g H_L {s.hl_nt:.0f} nT"
-                    f" dip {s.dip_deg:.3f}  {s.qc}",
-                    s.stream,
-                    {"station": s.station, "qc": s.qc, "revision": s.revision},
-                )
+            checked = dataclasses.replace(
+                s, qc=text[k], qc_flags={name: bool(f[k]) for name, f in flags.items()}
             )
+            batch.surveys[k] = checked
+            batch.events.append(_event(checked))
 
 
-def _deg(x: float) -> str:
-    return "-" if not np.isfinite(x) else f"{x:.3f}"
+def _event(s: Survey) -> Event:
+    return Event(
+        s.time_s,
+        EventKind.SURVEY,
+        f"station {s.station}{' rev ' + str(s.revision) if s.revision else ''}"
+        f" at {s.time_s:.1f} s: inc {s.inc_deg:.3f} azi {deg_text(s.azi_deg, 3)}"
+        f" gtf {deg_text(s.gtf_deg, 3)} G_L {s.gl_g:.5f} g H_L {s.hl_nt:.0f} nT"
+        f" dip {s.dip_deg:.3f}  {s.qc}",
+        s.stream,
+        {"station": s.station, "qc": s.qc, "revision": s.revision},
+    )

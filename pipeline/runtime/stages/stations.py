@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from estimators.core.stations import StationDetector, StationReading
-from pipeline.runtime.records import RunContext, StreamBatch, StreamState
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import StreamBatch, StreamState
 from pipeline.runtime.stages.base import Stage
 
 
