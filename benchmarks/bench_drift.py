@@ -67,7 +67,7 @@ def rows() -> Iterable[Row]:
 
     t_bare = best_of(bare, repeat=5) / REPEATS
     yield Row(
-        "drift tracker, one station (model, R, gate, Schmidt/Joseph update, two surveys, QC)",
+        "drift tracker, one station (model, R, gate, Schmidt/Joseph update, corrected survey)",
         best_of(ours, repeat=5) / REPEATS,
         "filterpy EKF predict+update, 12x3",
         t_bare,

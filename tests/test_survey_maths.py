@@ -132,3 +132,30 @@ def test_magnetic_toolface_is_azimuth_plus_gravity_toolface_at_vertical() -> Non
 def test_true_azimuth_wraps() -> None:
     np.testing.assert_allclose(true_azimuth_deg([358.0, 10.0], 4.09), [2.09, 14.09])
     np.testing.assert_allclose(true_azimuth_deg([1.0], -4.0), [357.0])
+
+
+def test_a_station_s_solution_depends_on_that_station_alone() -> None:
+    """A file brings the survey stage several stations at once, a live bus one at a time:
+    each row of ``compute_surveys`` is bit for bit the row computed alone."""
+    rng = np.random.default_rng(11)
+    G = rng.normal(0.0, 0.6, (257, 3))
+    H = rng.normal(0.0, 3e4, (257, 3))
+    whole = compute_surveys(G, H, 0.05)
+    for k in range(len(G)):
+        alone = compute_surveys(G[k : k + 1], H[k : k + 1], 0.05)
+        for name in ("inc_deg", "azi_deg", "gtf_deg", "mtf_deg", "gl_g", "hl_nt", "dip_deg"):
+            got, want = getattr(alone, name)[0], getattr(whole, name)[k]
+            assert got == want or (np.isnan(got) and np.isnan(want)), (k, name)
+
+
+def test_one_station_is_a_view_of_the_solution() -> None:
+    rng = np.random.default_rng(12)
+    sv = compute_surveys(rng.normal(0.0, 0.6, (5, 3)), rng.normal(0.0, 3e4, (5, 3)))
+    one = sv.station(3)
+    assert len(one) == 1
+    assert len(sv.station(-1)) == 1
+    for name in ("G", "H", "inc_deg", "azi_deg", "dip_deg"):
+        assert np.shares_memory(getattr(one, name), getattr(sv, name)), name
+        np.testing.assert_array_equal(getattr(one, name)[0], getattr(sv, name)[3])
+    np.testing.assert_array_equal(sv.station(-1).G[0], sv.G[4])
+    assert len(sv.select(np.array([0, 2, 4]))) == 3

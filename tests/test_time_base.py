@@ -21,7 +21,7 @@ from pipeline.runtime import (
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.run import SimulatedRun
-from transports.base import Item, RawFrame
+from transports.base import RawFrame
 from transports.decode import decoder_for
 from transports.mudpulse.frames import encode_frame, frame_json
 from transports.mudpulse.timing import decode_pulse_times, pulse_train
@@ -54,7 +54,7 @@ def _mudpulse_frames(t_s: float) -> list[RawFrame]:
     ]
 
 
-def _source(t0_s: float) -> list[Item]:
+def _source(t0_s: float) -> list[RawFrame]:
     """A CAN tool, a mud-pulse tool, a garbage line and an unknown CAN id, the first message at
     ``t0_s`` on the source's clock."""
     frames = run_frames(_run(), "can0").frames()

@@ -25,7 +25,8 @@ class Samples:
 
     Attributes
     ----------
-    t_s : (N,) seconds since the first message of the recording
+    t_s : (N,) seconds since the run's first message (``time_s`` of conventions.md; what the
+        decoders make, never the source's clock)
     v : (N, 6) volts, columns A, B, C, X, Y, Z
     temp_c : (N,) degC
     shock_g : (N,) peak shock since the previous sample, g

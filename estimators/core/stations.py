@@ -25,7 +25,8 @@ class StationReading:
     Attributes
     ----------
     stream : which tool ("" for a single-tool source)
-    t_start_s, t_end_s : the static window, seconds on the recording's clock
+    t_start_s, t_end_s : the static window, seconds since the run's first message (``time_s``
+        of conventions.md, as the samples'), never the source's clock
     v : (6,) mean volts A, B, C, X, Y, Z
     temp_c : mean temperature, degC
     n_samples : how many samples were averaged (0 when the tool averaged them itself)

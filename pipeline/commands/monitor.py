@@ -69,7 +69,7 @@ def monitor_stages(track: bool) -> list[StageFactory]:
     The one place the monitor's processing is listed. The alerts go right after station
     detection, so a sensor judged failed holds the drift tracker before it learns from the
     station (:mod:`pipeline.runtime.stages.alerts`); any stage that raises ``Event`` s of kind
-    ``"alert"`` is shown by the rerun sink and the terminal, in the log and as markers.
+    ``EventKind.ALERT`` is shown by the rerun sink and the terminal, in the log and as markers.
     """
     return insert_after(with_alerts(tracking_stages(track)), "qc", LiveAttitude)
 

@@ -25,8 +25,10 @@ import json
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference, Tolerances
@@ -280,6 +282,14 @@ def read_samples_npz(path: Path) -> tuple[Samples, str | None, tuple[str, ...]]:
 
     Returns the samples in time order, the serial (None if absent) and notes.
     """
+    arrays, serial = _load_npz(path)
+    _check_shapes(arrays, str(path))
+    samples, notes = _usable_in_time_order(arrays, str(path))
+    return samples, serial, notes
+
+
+def _load_npz(path: Path) -> tuple[dict[str, NDArray[Any]], str | None]:
+    """The arrays and the serial of a samples archive; bad input is a ``RecordingError``."""
     where = str(path)
     try:
         # our own handle: np.load leaves its file open when it fails on a truncated zip
@@ -310,6 +320,10 @@ def read_samples_npz(path: Path) -> tuple[Samples, str | None, tuple[str, ...]]:
         raise RecordingError(f"not a samples recording ({exc})", where=where) from None
     if fmt != SAMPLES_FORMAT:
         raise RecordingError(f"format {fmt!r} is not {SAMPLES_FORMAT!r}", where=where)
+    return arrays, serial
+
+
+def _check_shapes(arrays: dict[str, NDArray[Any]], where: str) -> None:
     for name, ndim in _ARRAYS.items():
         if arrays[name].ndim != ndim:
             raise RecordingError(
@@ -321,6 +335,12 @@ def read_samples_npz(path: Path) -> tuple[Samples, str | None, tuple[str, ...]]:
         raise RecordingError(f"arrays disagree in length ({shapes})", where=where)
     if n == 0:
         raise RecordingError("holds no samples", where=where)
+
+
+def _usable_in_time_order(
+    arrays: dict[str, NDArray[Any]], where: str
+) -> tuple[Samples, tuple[str, ...]]:
+    """The samples with finite time and volts, sorted by time, and notes on what was done."""
     t = arrays["t_s"].astype(np.float64)
     v = arrays["v"].astype(np.float64)
     good = np.isfinite(t) & np.all(np.isfinite(v), axis=1)
@@ -340,4 +360,4 @@ def read_samples_npz(path: Path) -> tuple[Samples, str | None, tuple[str, ...]]:
         arrays["shock_g"].astype(np.float64)[idx],
         arrays["status"].astype(np.uint16)[idx],
     )
-    return samples, serial, tuple(notes)
+    return samples, tuple(notes)
