@@ -7,12 +7,15 @@ the stages in order (``process``), and at the end of input one final, empty batc
 
 1. ``stations``: station detection on the samples (stations that came ready-made from a
    decoder, mud-pulse SURVEY frames, are already in the batch and pass through);
-2. ``survey``: the bench calibration applied to every station (``inc_bench_deg`` ...);
+2. ``survey``: the bench calibration applied to every station: a ``Survey`` record each, its
+   bench solution also its best estimate;
 3. ``qc``: field QC of the best estimate against the references.
 
 A drift tracker goes between ``survey`` and ``qc`` (``insert_before(stages, "qc", ...)``):
-it corrects each survey's ``G``/``H`` and angles, and may revise earlier surveys in
-``finish`` (an RTS pass) by adding them again with a higher ``revision``.
+it replaces each survey's best estimate with its corrected solution, and may revise earlier
+surveys in ``finish`` (an RTS pass) by adding them again with a higher ``revision``. Records
+are frozen: a stage that changes one puts a ``dataclasses.replace`` of it in its place in
+``batch.surveys``.
 """
 
 from __future__ import annotations
