@@ -16,7 +16,7 @@ from estimators.core.stations import StationReading
 from estimators.drift.model import N_MEASUREMENTS, N_STATES, process_noise
 from estimators.drift.tracker import DriftTracker
 from estimators.drift.update import innovation, schmidt_joseph_update
-from pipeline.runtime import RunContext
+from pipeline.runtime import DriftSettings, RunContext
 from pipeline.runtime.replay import replay
 from pipeline.runtime.stages.chains import tracking_stages
 from pipeline.sim import ImpactSpec
@@ -67,7 +67,7 @@ def rows() -> Iterable[Row]:
 
     t_bare = best_of(bare, repeat=5) / REPEATS
     yield Row(
-        "drift tracker, one station (model, R, gate, Schmidt/Joseph update, two surveys, QC)",
+        "drift tracker, one station (model, R, gate, Schmidt/Joseph update, corrected survey)",
         best_of(ours, repeat=5) / REPEATS,
         "filterpy EKF predict+update, 12x3",
         t_bare,
@@ -108,7 +108,7 @@ def _replay_rows() -> Iterable[Row]:
                 calibration=run.tool.calibration(),
                 reference=run.reference,
                 source=str(log),
-                options={"smooth": True},
+                drift=DriftSettings(smooth=True),
             )
             replay(open_transport(str(log)), ctx, stages=tracking_stages(track))
 

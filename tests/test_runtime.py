@@ -22,6 +22,8 @@ from pipeline.runtime import (
     Runtime,
     Stage,
     StreamBatch,
+    StreamState,
+    Survey,
     SurveyCsvSink,
     coalesce,
     default_stages,
@@ -31,7 +33,7 @@ from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from pipeline.sim.run import SimulatedRun
 from transports.base import FrameBlock, Item, RawFrame, Transport
-from transports.decode import Decoded, register_decoder
+from transports.decode import Decoded, ToolIdentity, register_decoder
 from transports.errors import TransportError
 from transports.mcap.source import McapTransport
 from transports.testing.memory import MemoryTransport
@@ -49,18 +51,20 @@ def ctx_for(run: SimulatedRun) -> RunContext:
 class ReadyMadeDecoder:
     """A decoder whose frames are whole stations (as mud-pulse SURVEY frames are)."""
 
-    def __init__(self, stream: str) -> None:
+    def __init__(self, stream: str, *, t0_s: float) -> None:
         self.stream = stream
+        self.t0_s = t0_s
 
     def decode(self, frames: Sequence[RawFrame]) -> Decoded:
         out = Decoded()
         for f in frames:
             doc = json.loads(f.data)
+            t = f.t_s - self.t0_s
             out.stations.append(
                 StationReading(
                     self.stream,
-                    f.t_s - 10.0,
-                    f.t_s,
+                    t - 10.0,
+                    t,
                     np.array(doc["v"]),
                     doc["temp_c"],
                     source="ready",
@@ -98,9 +102,11 @@ def test_stations_from_a_decoder_are_surveyed_like_detected_ones() -> None:
     # on the recording's time base: the first frame is time 0
     assert surveys[0].reading.t_end_s == pytest.approx(0.0)
     cal = run.tool.calibration()
-    want = compute_surveys(cal.gravity(v[:, :3], temp), cal.field(v[:, 3:], temp), 0.05)
-    np.testing.assert_array_equal([s.inc_bench_deg for s in surveys], want.inc_deg)
-    np.testing.assert_array_equal([s.azi_bench_deg for s in surveys], want.azi_deg)
+    for k, s in enumerate(surveys):  # each station on its own (see the batching test below)
+        one = slice(k, k + 1)
+        G, H = cal.gravity(v[one, :3], temp[one]), cal.field(v[one, 3:], temp[one])
+        want = compute_surveys(G, H, 0.05)
+        assert (s.inc_bench_deg, s.azi_bench_deg) == (want.inc_deg[0], want.azi_deg[0])
     assert [s.qc for s in surveys] == ["pass"] * 3
 
 
@@ -123,34 +129,36 @@ def test_many_tools_at_once_each_with_its_own_state() -> None:
     assert set(summary.streams) == {"tool-a", "tool-b"}
     assert [s.station for s in got.survey_list("tool-a")] == [0, 1, 2]
     assert [s.station for s in got.survey_list("tool-b")] == [0, 1, 2]
-    assert summary.streams["tool-a"].tool == {"serial": 4242, "fw_version": 1, "rate_hz": 10}
+    assert summary.streams["tool-a"].tool == ToolIdentity(serial=4242, fw_version=1, rate_hz=10)
     # each stream's samples are its own tool's
     alone = CollectSink()
     Runtime(ctx_for(one), sinks=[alone]).run(MemoryTransport(run_frames(one, "tool-a").frames()))
     np.testing.assert_array_equal(got.all_samples("tool-a").v, alone.all_samples("tool-a").v)
 
 
+def _nudged(s: Survey, inc_deg: float) -> Survey:
+    return dataclasses.replace(
+        s, best=dataclasses.replace(s.bench, inc_deg=s.bench.inc_deg + inc_deg)
+    )
+
+
 class Nudge(Stage):
     """Corrects every survey's best estimate, and revises them all at the end."""
 
     name = "nudge"
-    extra_columns = ("nudged",)
+
+    def __init__(self, ctx: RunContext, state: StreamState) -> None:
+        super().__init__(ctx, state)
+        self.seen: list[Survey] = []
 
     def process(self, batch: StreamBatch) -> None:
-        for s in batch.surveys:
-            s.inc_deg += 0.5
-            s.extra["nudged"] = "yes"
-        if batch.surveys:
-            self.state.data.setdefault("nudge", []).extend(batch.surveys)
+        for k, s in enumerate(batch.surveys):
+            batch.surveys[k] = _nudged(s, 0.5)
+            self.seen.append(batch.surveys[k])
 
     def finish(self, batch: StreamBatch) -> None:
         self.process(batch)  # the final batch may hold the last station's survey
-        for s in self.state.data.get("nudge", []):
-            batch.surveys.append(
-                dataclasses.replace(
-                    s, inc_deg=s.inc_bench_deg + 0.25, revision=1, extra={"nudged": "smoothed"}
-                )
-            )
+        batch.surveys += [dataclasses.replace(_nudged(s, 0.25), revision=1) for s in self.seen]
 
 
 def test_a_stage_inserted_before_qc_and_its_revisions(tmp_path: Path) -> None:
@@ -167,7 +175,6 @@ def test_a_stage_inserted_before_qc_and_its_revisions(tmp_path: Path) -> None:
     assert len(rows) == 3
     for r in rows:
         assert float(r["inc_deg"]) == pytest.approx(float(r["inc_bench_deg"]) + 0.25, abs=2e-5)
-        assert r["nudged"] == "smoothed"
         assert r["qc"] == "pass"
     assert all(s.revision == 1 for s in got.survey_list())
 
@@ -228,3 +235,25 @@ def test_a_calibration_for_another_tool_is_a_warning() -> None:
     summary = rt.finish()
     warnings = [e.text for e in summary.events if e.kind == "warning"]
     assert warnings == ["the calibration is for serial 1111, but the tool on can0 says serial 4242"]
+
+
+@pytest.mark.parametrize("seed", [1, 4, 7])
+def test_a_survey_does_not_depend_on_how_the_frames_were_batched(seed: int) -> None:
+    """A file gives the survey stage several stations at once, a live bus one at a time (the
+    flaky live virtual-bus test of test_can_bus): every survey bit for bit the same."""
+    run = simulate_run(Scenario(seed=seed, n_stations=6, station_s=30.0, drill_s=30.0))
+    frames = run_frames(run, "").frames()
+
+    def surveys(step: int) -> list[tuple[float, ...]]:
+        got = CollectSink()
+        rt = Runtime(ctx_for(run), sinks=[got])
+        for i in range(0, len(frames), step):
+            rt.feed(frames[i : i + step])
+        rt.finish()
+        return [
+            (s.inc_deg, s.azi_deg, s.gtf_deg, s.gl_g, s.hl_nt, s.dip_deg) for s in got.survey_list()
+        ]
+
+    whole, bits = surveys(len(frames)), surveys(50)
+    assert len(whole) == 6
+    assert bits == whole

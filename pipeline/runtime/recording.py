@@ -25,8 +25,10 @@ import json
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference, Tolerances
@@ -34,7 +36,8 @@ from estimators.core.samples import Samples
 from estimators.core.stations import StationCriteria, StationReading
 from estimators.doctor.diagnosis import STATION_CRITERIA
 from estimators.drift.tracker import DriftTracker
-from pipeline.runtime.records import RunContext, RunSummary, StreamBatch, StreamState
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.memory import CollectSink
 from pipeline.runtime.stages.base import StageFactory
@@ -42,7 +45,7 @@ from pipeline.runtime.stages.chains import doctor_stages
 from pipeline.runtime.summary_text import count_text, examples
 from transports.base import Transport, open_transport
 from transports.can.logs import LOG_SUFFIXES, TEXT_FORMATS, CanLogTransport
-from transports.decode import Event
+from transports.decode import Event, EventKind
 from transports.errors import RecordingError, TransportError
 from transports.mcap.source import McapTransport
 
@@ -149,7 +152,6 @@ def load_recording(
         station_criteria=criteria,
         source=str(p),
         command="pipeline doctor",
-        options={"smooth": False},
     )
     if p.suffix.lower() == ".npz":
         return _from_samples(p, read_samples_npz(p), ctx, doctor_stages(track))
@@ -176,16 +178,15 @@ def _from_runtime(
         if not len(samples) and not stations:
             continue
         events = tuple(e for e in sink.events if e.stream == name)
-        serials = tuple(str(e.data.get("serial")) for e in events if e.kind == "tool")
+        serials = tuple(str(e.data.get("serial")) for e in events if e.kind is EventKind.TOOL)
         serial_from = "TOOL_ID frames" if serials else ""
-        tracker = state.data.get("drift")
         streams[name] = StreamRecording(
             name,
             samples if len(samples) else None,
             stations,
             serials,
             serial_from,
-            tracker if isinstance(tracker, DriftTracker) else None,
+            state.drift,
             events,
         )
     if meta_serial is not None and len(streams) == 1:
@@ -269,10 +270,9 @@ def _from_samples(
     for stage in chain:
         stage.finish(last)
     stations = sorted(batch.stations + last.stations, key=lambda s: s.t_start_s)
-    tracker = state.data.get("drift")
     stream = StreamRecording(
         "", samples, stations, (serial,) if serial else (), "samples.npz" if serial else "",
-        tracker if isinstance(tracker, DriftTracker) else None, tuple(batch.events + last.events),
+        state.drift, tuple(batch.events + last.events),
     )  # fmt: skip
     return Recording(path, "samples.npz", {"": stream}, notes)
 
@@ -282,6 +282,14 @@ def read_samples_npz(path: Path) -> tuple[Samples, str | None, tuple[str, ...]]:
 
     Returns the samples in time order, the serial (None if absent) and notes.
     """
+    arrays, serial = _load_npz(path)
+    _check_shapes(arrays, str(path))
+    samples, notes = _usable_in_time_order(arrays, str(path))
+    return samples, serial, notes
+
+
+def _load_npz(path: Path) -> tuple[dict[str, NDArray[Any]], str | None]:
+    """The arrays and the serial of a samples archive; bad input is a ``RecordingError``."""
     where = str(path)
     try:
         # our own handle: np.load leaves its file open when it fails on a truncated zip
@@ -312,6 +320,10 @@ def read_samples_npz(path: Path) -> tuple[Samples, str | None, tuple[str, ...]]:
         raise RecordingError(f"not a samples recording ({exc})", where=where) from None
     if fmt != SAMPLES_FORMAT:
         raise RecordingError(f"format {fmt!r} is not {SAMPLES_FORMAT!r}", where=where)
+    return arrays, serial
+
+
+def _check_shapes(arrays: dict[str, NDArray[Any]], where: str) -> None:
     for name, ndim in _ARRAYS.items():
         if arrays[name].ndim != ndim:
             raise RecordingError(
@@ -323,6 +335,12 @@ def read_samples_npz(path: Path) -> tuple[Samples, str | None, tuple[str, ...]]:
         raise RecordingError(f"arrays disagree in length ({shapes})", where=where)
     if n == 0:
         raise RecordingError("holds no samples", where=where)
+
+
+def _usable_in_time_order(
+    arrays: dict[str, NDArray[Any]], where: str
+) -> tuple[Samples, tuple[str, ...]]:
+    """The samples with finite time and volts, sorted by time, and notes on what was done."""
     t = arrays["t_s"].astype(np.float64)
     v = arrays["v"].astype(np.float64)
     good = np.isfinite(t) & np.all(np.isfinite(v), axis=1)
@@ -342,4 +360,4 @@ def read_samples_npz(path: Path) -> tuple[Samples, str | None, tuple[str, ...]]:
         arrays["shock_g"].astype(np.float64)[idx],
         arrays["status"].astype(np.uint16)[idx],
     )
-    return samples, serial, tuple(notes)
+    return samples, tuple(notes)

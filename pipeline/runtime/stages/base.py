@@ -7,12 +7,15 @@ the stages in order (``process``), and at the end of input one final, empty batc
 
 1. ``stations``: station detection on the samples (stations that came ready-made from a
    decoder, mud-pulse SURVEY frames, are already in the batch and pass through);
-2. ``survey``: the bench calibration applied to every station (``inc_bench_deg`` ...);
+2. ``survey``: the bench calibration applied to every station: a ``Survey`` record each, its
+   bench solution also its best estimate;
 3. ``qc``: field QC of the best estimate against the references.
 
 A drift tracker goes between ``survey`` and ``qc`` (``insert_before(stages, "qc", ...)``):
-it corrects each survey's ``G``/``H`` and angles, and may revise earlier surveys in
-``finish`` (an RTS pass) by adding them again with a higher ``revision``.
+it replaces each survey's best estimate with its corrected solution, and may revise earlier
+surveys in ``finish`` (an RTS pass) by adding them again with a higher ``revision``. Records
+are frozen: a stage that changes one puts a ``dataclasses.replace`` of it in its place in
+``batch.surveys``.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from typing import ClassVar
 
-from pipeline.runtime.records import RunContext, StreamBatch, StreamState
+from pipeline.runtime.context import RunContext
+from pipeline.runtime.records import StreamBatch, StreamState
 
 
 class Stage(ABC):
@@ -48,6 +52,14 @@ class Stage(ABC):
 
 
 StageFactory = Callable[[RunContext, StreamState], Stage]
+
+
+def stage_columns(stages: Sequence[StageFactory]) -> tuple[str, ...]:
+    """The survey CSV columns a chain's stages add (``extra_columns``), each once, in order."""
+    columns: list[str] = []
+    for f in stages:
+        columns += [c for c in getattr(f, "extra_columns", ()) if c not in columns]
+    return tuple(columns)
 
 
 def stage_name(factory: StageFactory) -> str:
