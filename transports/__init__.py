@@ -1,17 +1,17 @@
 """Everything that moves bytes: CAN, mud-pulse over Zenoh, MCAP recordings.
 
 The layer's core is here: the transport interface and the raw frames it yields (``base``), the
-decoders' interface with what they produce (``decode``), what a source could not parse
-(``unparsed``), raw frames as JSON (``frame_json``) and the layer's exceptions (``errors``). One
-subpackage per medium: ``can``, ``mcap``, ``mudpulse``, ``zenoh``, and ``testing`` for tests.
-The transports layer imports :mod:`estimators.core` (the samples and stations decoders produce)
-and :mod:`estimators.errors`, never the pipeline.
+decoders' interface with what they produce (``decode``), the table of transports and decoders by
+name (``registry``), what a source could not parse (``unparsed``), raw frames as JSON
+(``frame_json``) and the layer's exceptions (``errors``). One subpackage per medium: ``can``,
+``mcap``, ``mudpulse``, ``zenoh``, and ``testing`` for tests. The transports layer imports
+:mod:`estimators.core` (the samples and stations decoders produce) and
+:mod:`estimators.errors`, never the pipeline.
 
-Importing the package registers every transport (by scheme and file suffix) and every decoder
-(by channel prefix) listed in ``_PLUGINS``.
+Importing the package imports no medium: ``registry`` names every transport (by scheme and file
+suffix) and every decoder (by channel prefix), and ``open_transport`` / ``decoder_for`` import
+the one they need when a spec or a channel first names it (python-can's ``BACKENDS``).
 """
-
-import importlib
 
 from transports.base import (
     CAN_EFF_FLAG,
@@ -49,20 +49,6 @@ from transports.frame_json import (
     encode_raw_frame,
 )
 from transports.unparsed import CHANNEL, problem_frame
-
-_PLUGINS = (
-    "transports.testing.memory",
-    "transports.unparsed",
-    "transports.can.decoder",
-    "transports.can.logs",
-    "transports.can.bus",
-    "transports.mcap.source",
-    "transports.mudpulse",
-    "transports.zenoh.transport",
-)
-
-for _name in _PLUGINS:
-    importlib.import_module(_name)
 
 __all__ = [
     "CAN_BLOCK_FORMAT",

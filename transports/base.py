@@ -6,7 +6,9 @@ timestamped raw frames from ``receive(timeout_s)`` until its input ends, and is 
 context manager and an iterator. Decoding raw frames into samples is a separate stage.
 
 A source spec is ``SCHEME:REST`` (cli.md): ``can:INTERFACE:CHANNEL``, ``zenoh:ENDPOINT``,
-``memory:NAME``; a file path opens the transport registered for its suffix.
+``memory:NAME``; a file path opens the transport registered for its suffix. The table of
+schemes and suffixes is :mod:`transports.registry`: a transport's module is imported when a spec
+first names it.
 """
 
 from __future__ import annotations
@@ -16,11 +18,12 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import ClassVar, Self
+from typing import ClassVar, Self, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from transports import registry
 from transports.errors import TransportError
 
 # CAN identifier flags in ``RawFrame.can_id`` / ``FrameBlock.can_id``, as Linux SocketCAN puts
@@ -242,40 +245,47 @@ class Transport(ABC):
                 return
 
 
-Opener = Callable[[str], Transport]
-_SCHEMES: dict[str, Opener] = {}
-_SUFFIXES: dict[str, Opener] = {}
+Opener = Callable[[str], Transport]  # the rest of a ``SCHEME:REST`` spec, or a file's path
 
 
 def register(
     scheme: str | None = None, suffixes: tuple[str, ...] = ()
 ) -> Callable[[Opener], Opener]:
-    """Register an opener for ``scheme:REST`` specs and/or file suffixes (``".mcap"``)."""
+    """Register an opener for ``scheme:REST`` specs and/or file suffixes (``".mcap"``).
+
+    For transports of other layers (the simulated tool's ``sim``); the layer's own are named in
+    :mod:`transports.registry` and imported when first used.
+    """
 
     def deco(opener: Opener) -> Opener:
         if scheme:
-            _SCHEMES[scheme] = opener
+            registry.add("scheme", scheme, opener)
         for suffix in suffixes:
-            _SUFFIXES[suffix.lower()] = opener
+            registry.add("suffix", suffix.lower(), opener)
         return opener
 
     return deco
 
 
 def schemes() -> list[str]:
-    return sorted(_SCHEMES)
+    return registry.names("scheme")
 
 
 def open_transport(spec: str) -> Transport:
-    """Open a source from its spec (``can:virtual:bench``, ``zenoh:tcp/...``, ``run.mcap``)."""
+    """Open a source from its spec (``can:virtual:bench``, ``zenoh:tcp/...``, ``run.mcap``).
+
+    Only the module of the transport that opens it is imported.
+    """
     scheme, sep, rest = spec.partition(":")
-    if sep and scheme in _SCHEMES:
-        return _SCHEMES[scheme](rest)
+    opener = registry.load("scheme", scheme) if sep else None
+    if opener is not None:
+        return cast(Opener, opener)(rest)
     suffix = "".join(Path(spec).suffixes[-1:]).lower()
-    if suffix in _SUFFIXES:
-        return _SUFFIXES[suffix](spec)
+    opener = registry.load("suffix", suffix)
+    if opener is not None:
+        return cast(Opener, opener)(spec)
     known = ", ".join(f"{s}:..." for s in schemes()) or "none registered"
     raise TransportError(
         f"no transport for {spec!r} (known: {known}; or a recording file with "
-        f"suffix {', '.join(sorted(_SUFFIXES)) or '-'})"
+        f"suffix {', '.join(registry.names('suffix')) or '-'})"
     )

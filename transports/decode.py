@@ -1,6 +1,7 @@
 """The decoding stage: raw frames in, samples and station readings out, problems counted.
 
-Each kind of raw frame has a decoder registered by channel prefix (``"can"``, ``"mudpulse/"``);
+Each kind of raw frame has a decoder registered by channel prefix (``"can"``, ``"mudpulse/"``,
+in :mod:`transports.registry`: a decoder's module is imported when its channel first comes by);
 the runtime hands every block of frames to the decoder of its channel. A decoder never raises
 on bad frames: it counts them in ``Decoded.problems`` (the raw frames are already recorded).
 """
@@ -9,10 +10,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 from estimators.core.samples import Samples
 from estimators.core.stations import StationReading
+from transports import registry
 from transports.base import RawFrame
 
 
@@ -68,12 +70,17 @@ class Decoder(Protocol):
 
 
 DecoderFactory = Callable[[str], Decoder]  # stream -> a fresh decoder
-_DECODERS: dict[str, DecoderFactory] = {}
 
 
 def register_decoder(channel_prefix: str) -> Callable[[DecoderFactory], DecoderFactory]:
+    """Register a decoder factory for channels starting with ``channel_prefix``.
+
+    For decoders of other layers (tests); the layer's own are named in
+    :mod:`transports.registry` and imported when first used.
+    """
+
     def deco(factory: DecoderFactory) -> DecoderFactory:
-        _DECODERS[channel_prefix] = factory
+        registry.add("decoder", channel_prefix, factory)
         return factory
 
     return deco
@@ -83,12 +90,14 @@ def decoder_key(channel: str) -> str | None:
     """The registered prefix that decodes ``channel`` (longest wins), or None.
 
     The runtime keeps one decoder per (key, stream): all channels of one prefix and one tool
-    (``mudpulse/survey``, ``mudpulse/shock`` ...) share a decoder.
+    (``mudpulse/survey``, ``mudpulse/shock`` ...) share a decoder. Nothing is imported.
     """
-    return max((p for p in _DECODERS if channel.startswith(p)), key=len, default=None)
+    return max(
+        (p for p in registry.names("decoder") if channel.startswith(p)), key=len, default=None
+    )
 
 
 def decoder_for(channel: str, stream: str) -> Decoder | None:
     """A new decoder for a channel (longest registered prefix wins), or None if none fits."""
     best = decoder_key(channel)
-    return None if best is None else _DECODERS[best](stream)
+    return None if best is None else cast(DecoderFactory, registry.load("decoder", best))(stream)

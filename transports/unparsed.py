@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from transports.base import RawFrame
-from transports.decode import Decoded, FrameProblem, register_decoder
+from transports.decode import Decoded, FrameProblem
 
 CHANNEL = "unparsed"
 _TEXT_MAX = 200
@@ -73,8 +73,3 @@ class UnparsedDecoder:
 
     def flush(self) -> Decoded:
         return Decoded()
-
-
-@register_decoder(CHANNEL)
-def _unparsed_decoder(stream: str) -> UnparsedDecoder:
-    return UnparsedDecoder(stream)

@@ -16,7 +16,7 @@ from typing import Any
 
 import can
 
-from transports.base import FrameBlock, Item, RawFrame, Transport, register
+from transports.base import FrameBlock, Item, RawFrame, Transport
 from transports.can.candump import BlockBuilder, stream_name
 from transports.can.logs import message_fields, to_message
 from transports.errors import TransportError
@@ -142,8 +142,3 @@ class CanBusTransport(Transport):
         if not self._closed:
             self._closed = True
             self.bus.shutdown()
-
-
-@register("can")
-def _open(rest: str) -> CanBusTransport:
-    return CanBusTransport(rest)

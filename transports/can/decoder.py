@@ -38,7 +38,7 @@ from transports.base import (
     RawFrame,
 )
 from transports.can.dbc import CanDatabase, MessageLayout, mwd_database, words_le
-from transports.decode import Decoded, Event, FrameProblem, register_decoder
+from transports.decode import Decoded, Event, FrameProblem
 
 ACC, MAG, AUX, TOOL = 0, 1, 2, 3
 _NAMES = ("ACC_RAW", "MAG_RAW", "AUX", "TOOL_ID")
@@ -494,8 +494,3 @@ def _id_text(ident: int) -> str:
     if ident & CAN_EFF_FLAG:
         return f"0x{ident & CAN_ID_MASK:08X}"
     return f"0x{ident:03X}"
-
-
-@register_decoder("can")
-def _can_decoder(stream: str) -> CanDecoder:
-    return CanDecoder(stream)

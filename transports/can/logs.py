@@ -33,7 +33,6 @@ from transports.base import (
     Item,
     RawFrame,
     Transport,
-    register,
 )
 from transports.can.candump import (
     BlockBuilder,
@@ -314,16 +313,8 @@ class CanLogTransport(Transport):
         self._closed = True
 
 
-def _open_log(spec: str) -> CanLogTransport:
-    return CanLogTransport(spec)
-
-
-for _suffix in LOG_SUFFIXES:
-    register(suffixes=(_suffix,))(_open_log)
-
-
-@register(suffixes=(".gz",))
-def _open_gz(spec: str) -> Transport:
+def open_gzipped(spec: str) -> Transport:
+    """A gzipped log (``run.log.gz``, ``run.asc.gz`` ...): the transport of ``.gz`` files."""
     inner = log_format(Path(spec))
     if inner == ".mcap":
         raise RecordingError(

@@ -22,7 +22,7 @@ from typing import IO
 import zstandard
 from mcap.writer import CompressionType, Writer
 
-from transports.base import Item, RawFrame, Transport, register
+from transports.base import Item, RawFrame, Transport
 from transports.errors import RecordingError
 from transports.frame_json import decode_can_block, decode_raw_frame
 from transports.mcap.format import RAW_KIND
@@ -447,11 +447,6 @@ class McapTransport(Transport):
         if not self._closed:
             self._closed = True
             self._f.close()
-
-
-@register(suffixes=(".mcap",))
-def _open(spec: str) -> McapTransport:
-    return McapTransport(spec)
 
 
 def recover(src: str | Path, dst: str | Path) -> ScanStatus:

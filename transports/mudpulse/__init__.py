@@ -11,7 +11,11 @@ Encode: ``encode_frame`` -> ``pulse_train`` -> ``synthesize_pressure``.
 Decode: ``MudpulseDecoder.push`` / ``decode_pressure`` (pressure) or ``decode_pulse_times``.
 """
 
-from transports.mudpulse.detect import DetectorConfig, PulseDetector, detect_pulses
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from transports.mudpulse.frame_decoder import MudpulseStage
 from transports.mudpulse.frames import (
     FRAME_TYPES,
@@ -22,7 +26,6 @@ from transports.mudpulse.frames import (
     parse_frame,
 )
 from transports.mudpulse.pressurefile import PressureRecord, load_pressure, load_pulse_times
-from transports.mudpulse.surface_decoder import MudpulseDecoder, decode_pressure
 from transports.mudpulse.timing import (
     SYNC_S,
     FrameAssembler,
@@ -30,7 +33,29 @@ from transports.mudpulse.timing import (
     frame_duration_s,
     pulse_train,
 )
-from transports.mudpulse.waveform import PressureSpec, PumpingPeriod, synthesize_pressure
+
+if TYPE_CHECKING:  # scipy's ndimage and interpolate: imported on first use, by what needs pressure
+    from transports.mudpulse.detect import DetectorConfig, PulseDetector, detect_pulses
+    from transports.mudpulse.surface_decoder import MudpulseDecoder, decode_pressure
+    from transports.mudpulse.waveform import PressureSpec, PumpingPeriod, synthesize_pressure
+
+_LAZY = {
+    "DetectorConfig": "transports.mudpulse.detect",
+    "PulseDetector": "transports.mudpulse.detect",
+    "detect_pulses": "transports.mudpulse.detect",
+    "MudpulseDecoder": "transports.mudpulse.surface_decoder",
+    "decode_pressure": "transports.mudpulse.surface_decoder",
+    "PressureSpec": "transports.mudpulse.waveform",
+    "PumpingPeriod": "transports.mudpulse.waveform",
+    "synthesize_pressure": "transports.mudpulse.waveform",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "FRAME_TYPES",

@@ -35,7 +35,7 @@ import numpy as np
 
 from estimators.core.stations import StationReading
 from transports.base import RawFrame
-from transports.decode import Decoded, Event, FrameProblem, register_decoder
+from transports.decode import Decoded, Event, FrameProblem
 from transports.mudpulse.frames import BY_NAME, nibbles_from_hex, parse_frame
 
 PRESSURE_CHANNEL = "mudpulse/pressure"
@@ -200,11 +200,6 @@ def _check_nibbles(doc: dict[str, Any], kind: str, where: str) -> None:
             raise _BadFrameError(
                 "mismatch", f"{where}: {f} = {doc.get(f)!r} but its nibbles say {again[f]!r}"
             )
-
-
-@register_decoder("mudpulse/")
-def _factory(stream: str) -> MudpulseStage:
-    return MudpulseStage(stream)
 
 
 def _event_text(kind: str, values: dict[str, Any]) -> str:

@@ -13,7 +13,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline
 
 from estimators.core.sensor_model import FloatArray
 
@@ -97,6 +96,10 @@ def synthesize_pressure(
     ripple ``a [cos(phi) + h cos(2 phi + psi)] / (1 + h)``, ``phi = 2 pi int f dt``, ``s`` the
     unit pulse train and ``n`` white noise.
     """
+    # scipy.interpolate (and the scipy.optimize it imports) takes a few tenths of a second, paid
+    # here by the simulator only, not by everything that imports PressureSpec
+    from scipy.interpolate import CubicSpline  # noqa: PLC0415
+
     t = np.arange(0.0, t_end_s, 1.0 / spec.rate_hz)
     g = np.zeros_like(t)
     p = np.zeros_like(t)

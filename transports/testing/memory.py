@@ -5,7 +5,7 @@ from __future__ import annotations
 import queue
 from collections.abc import Iterable
 
-from transports.base import RawFrame, Transport, register
+from transports.base import RawFrame, Transport
 
 _NAMED: dict[str, MemoryTransport] = {}
 
@@ -53,8 +53,3 @@ class MemoryTransport(Transport):
 
     def close(self) -> None:
         self._closed = True
-
-
-@register("memory")
-def _open(name: str) -> MemoryTransport:
-    return MemoryTransport.named(name)

@@ -35,7 +35,7 @@ import numpy as np
 import zenoh
 from numpy.typing import ArrayLike
 
-from transports.base import FrameBlock, Item, RawFrame, Transport, register
+from transports.base import FrameBlock, Item, RawFrame, Transport
 from transports.errors import RecordingError, TransportError
 from transports.frame_json import decode_can_block, encode_can_block
 from transports.unparsed import problem_frame
@@ -283,8 +283,8 @@ def parse_spec(rest: str) -> tuple[list[str], str]:
     return [e for e in endpoints.split(",") if e], key or DEFAULT_KEY
 
 
-@register("zenoh")
-def _open(rest: str) -> ZenohTransport:
+def open_spec(rest: str) -> ZenohTransport:
+    """The transport of a ``zenoh:ENDPOINT[@KEYEXPR]`` spec, its session open."""
     connect, key = parse_spec(rest)
     t = ZenohTransport(connect, key)
     t.open()
