@@ -33,9 +33,11 @@ COMMANDS = (
 
 def _modules(argv: Sequence[str] | None = None) -> list[ModuleType]:
     """The command modules the parser needs: only the invoked command's when the first argument
-    names one (the heavy imports, rerun and Zenoh for the monitor, scipy for the simulator, are
-    then paid only by the command that uses them: `pipeline survey` starts in a tenth of the
-    time), else all of them, for the help and the list of commands."""
+    names one, else all of them, for the help and the list of commands.
+
+    A command module imports at its top only what its parser needs; its ``run`` imports the
+    rest (the runtime, rerun, Zenoh, python-can), so `pipeline replay --help` reads no more than
+    the flags' defaults."""
     names = list(COMMANDS)
     if argv:
         first = argv[0].replace("-", "_")

@@ -16,14 +16,10 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from estimators.bench.fit import TriadFit, fit_triad
-from estimators.bench.outliers import Outlier, find_outliers
-from estimators.bench.stand import AccelStand, MagStand, Noise, Stand
-from estimators.bench.stand_free import stand_free_fit
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference
 from estimators.core.sensor_model import DEFAULT_T_C, FloatArray, TriadCoefficients, TriadKind
@@ -39,7 +35,14 @@ from pipeline.files.bench_csv import ACCEL_COLUMNS, MAG_COLUMNS, BenchTable, rea
 from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.files.raw_series import read_raw_series
 from pipeline.messages import info, warn
-from pipeline.reports.fit_stats import fit_mapping, outlier_text, summary_lines
+
+if TYPE_CHECKING:
+    from estimators.bench.fit import TriadFit
+    from estimators.bench.outliers import Outlier
+    from estimators.bench.stand import Noise, Stand
+
+# The fits (scipy) and the statistics' report (which imports the doctor's, and so filterpy) are
+# imported by the functions that fit, not for the parser: `pipeline calibrate --help` is quick.
 
 BAD_INPUT = 2
 NOT_FITTED = 1
@@ -149,6 +152,9 @@ class _Result:
 
 
 def _fit_checked(stand: Stand, n_params: int, T_C: float, noise: Noise, drop: bool) -> _Result:
+    from estimators.bench.fit import fit_triad  # noqa: PLC0415
+    from estimators.bench.outliers import find_outliers  # noqa: PLC0415
+
     outliers, keep, _ = find_outliers(stand, n_params=n_params, T_C=T_C, noise=noise)
     if outliers and drop:
         return _Result(fit_triad(stand.select(keep), n_params, T_C, noise), outliers, True)
@@ -169,6 +175,9 @@ def _exclude(table: BenchTable, items: list[str]) -> tuple[BenchTable, list[str]
 
 
 def _stand(args: argparse.Namespace) -> int:
+    from estimators.bench.stand import AccelStand, MagStand, Noise  # noqa: PLC0415
+    from pipeline.reports.fit_stats import fit_mapping  # noqa: PLC0415
+
     ref = reference_from_args(args)
     path = str(args.bench)
     sensors = args.sensors
@@ -303,6 +312,8 @@ def _report(
     table: BenchTable,
     magnitude: dict[str, float],
 ) -> None:
+    from pipeline.reports.fit_stats import outlier_text, summary_lines  # noqa: PLC0415
+
     for k, res in fits.items():  # a triad fitted only to give G still reports its outliers
         for o in res.outliers:
             action = (
@@ -380,6 +391,9 @@ def _plots(
 
 
 def _stand_free(args: argparse.Namespace) -> int:
+    from estimators.bench.stand_free import stand_free_fit  # noqa: PLC0415
+    from pipeline.reports.fit_stats import fit_mapping, summary_lines  # noqa: PLC0415
+
     ref = reference_from_args(args)
     if args.sensors == "both":
         raise InputError("--no-stand fits one triad at a time: --sensors accel or mag")

@@ -15,7 +15,7 @@ import json
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference
@@ -33,8 +33,10 @@ from pipeline.cliargs import (
 from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.messages import info, warn
 from pipeline.reports.doctor_text import render
-from pipeline.runtime.recording import Recording, StreamRecording, load_recording
 from transports.errors import RecordingError
+
+if TYPE_CHECKING:
+    from pipeline.runtime.recording import Recording, StreamRecording
 
 BAD_INPUT = 3
 EXIT = {"healthy": 0, "degraded": 1, "failed": 2}
@@ -170,6 +172,9 @@ def judge(
 
 
 def run(args: argparse.Namespace) -> int:
+    # the runtime and the readers of every recording format: for a diagnosis, not the parser
+    from pipeline.runtime.recording import load_recording  # noqa: PLC0415
+
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))

@@ -18,7 +18,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
@@ -31,22 +31,22 @@ from pipeline.cliargs import (
 )
 from pipeline.files.calibration_file import save_calibration
 from pipeline.messages import info, warn
-from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink
-from pipeline.runtime.records import RunSummary
-from pipeline.runtime.sinks.base import RawTap, Sink
-from pipeline.runtime.sinks.latency import LatencyProbe
-from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, slug
-from pipeline.runtime.sinks.rerun_viewer import ViewerServer, spawn_viewer
-from pipeline.runtime.sinks.status import MonitorTerminal
-from pipeline.runtime.stages.base import StageFactory, insert_after
-from pipeline.runtime.stages.chains import tracking_stages, with_alerts
-from pipeline.runtime.stages.live_attitude import LiveAttitude
-from pipeline.runtime.summary_text import count_text
-from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
-from pipeline.sim import Scenario, simulate_run
-from pipeline.sim.args import scenario_from_args
-from pipeline.sim.live import SimulatedSource
-from transports.base import Transport, open_transport
+from pipeline.sim import Scenario
+
+if TYPE_CHECKING:
+    from pipeline.runtime import McapSink, RunContext, Runtime
+    from pipeline.runtime.records import RunSummary
+    from pipeline.runtime.sinks.base import RawTap, Sink
+    from pipeline.runtime.sinks.latency import LatencyProbe
+    from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget
+    from pipeline.runtime.sinks.rerun_viewer import ViewerServer
+    from pipeline.runtime.sinks.status import MonitorTerminal
+    from pipeline.runtime.stages.base import StageFactory
+    from pipeline.runtime.tool_chains import CalibrationBook
+    from transports.base import Transport
+
+# The runtime (scipy, filterpy), rerun and the transports are imported by the functions that run
+# the monitor, not for its parser: `pipeline monitor --help` starts in a fraction of a second.
 
 BAD_INPUT = 2
 COMMAND = "monitor"
@@ -63,6 +63,10 @@ def monitor_stages(track: bool) -> list[StageFactory]:
     station (:mod:`pipeline.runtime.stages.alerts`); any stage that raises ``Event`` s of kind
     ``"alert"`` is shown by the rerun sink and the terminal, in the log and as markers.
     """
+    from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
+    from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
+    from pipeline.runtime.stages.live_attitude import LiveAttitude  # noqa: PLC0415
+
     return insert_after(with_alerts(tracking_stages(track)), "qc", LiveAttitude)
 
 
@@ -175,6 +179,8 @@ def _check_live(spec: str) -> None:
 
 def open_live(spec: str) -> Transport:
     """A live source as the monitor opens it (CAN frames gathered for 2 ms at most)."""
+    from transports.base import open_transport  # noqa: PLC0415
+
     if spec.startswith("can:") and "batch_s=" not in spec:
         spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
     return open_transport(spec)
@@ -198,6 +204,8 @@ class _Outputs:
                 path.parent.mkdir(parents=True, exist_ok=True)
 
     def rrd_for(self, stream: str) -> Path:
+        from pipeline.runtime.sinks.rerun_log import slug  # noqa: PLC0415
+
         assert self.rrd is not None
         if not self.multi_tool:
             return self.rrd
@@ -244,6 +252,12 @@ def build_pipeline(
     """Everything a monitor runs, in order: the MCAP recorder first as raw tap, then per tool
     the chain of :func:`monitor_stages`, then the sinks (MCAP derived channels, survey CSV,
     rerun, terminal) and, last, the latency probe (so "logged" means after all of them)."""
+    from pipeline.runtime import McapSink, Runtime, SurveyCsvSink  # noqa: PLC0415
+    from pipeline.runtime.sinks.latency import LatencyProbe  # noqa: PLC0415
+    from pipeline.runtime.sinks.rerun_log import RerunSink  # noqa: PLC0415
+    from pipeline.runtime.sinks.status import MonitorTerminal  # noqa: PLC0415
+    from pipeline.runtime.tool_chains import ToolChains  # noqa: PLC0415
+
     mcap = McapSink(record, flush_interval_s=2.0)
     for where, cal in book.entries if book.single is None else []:
         mcap.recorder.add_metadata(
@@ -264,6 +278,14 @@ def build_pipeline(
 
 # --- the command -------------------------------------------------------------------------------
 def run(args: argparse.Namespace) -> int:
+    from pipeline.runtime import RunContext  # noqa: PLC0415
+    from pipeline.runtime.sinks.rerun_log import RerunTarget  # noqa: PLC0415
+    from pipeline.runtime.sinks.rerun_viewer import ViewerServer, spawn_viewer  # noqa: PLC0415
+    from pipeline.runtime.tool_chains import CalibrationBook  # noqa: PLC0415
+    from pipeline.sim import simulate_run  # noqa: PLC0415
+    from pipeline.sim.args import scenario_from_args  # noqa: PLC0415
+    from pipeline.sim.live import SimulatedSource  # noqa: PLC0415
+
     if not args.view_rate > 0:
         raise InputError(f"--view-rate {args.view_rate} must be positive")
     sim = args.source == "sim" or args.source.startswith("sim:")
@@ -404,6 +426,8 @@ def _summary(
     rerun_sink: RerunSink,
     stopped: bool,
 ) -> None:
+    from pipeline.runtime.summary_text import count_text  # noqa: PLC0415
+
     for e in summary.events:
         if e.kind in ("warning", "alert") and args.quiet:
             warn(COMMAND, f"{e.stream + ': ' if e.stream else ''}{e.text}")

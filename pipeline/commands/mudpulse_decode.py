@@ -14,20 +14,22 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
 from estimators.errors import InputError
 from pipeline.messages import info
-from pipeline.sim import Scenario, simulate_run
-from pipeline.sim.mudpulse import simulate_mudpulse
 from transports.base import RawFrame
 from transports.mudpulse.frames import frame_json
 from transports.mudpulse.pressurefile import PressureRecord, load_pressure, load_pulse_times
-from transports.mudpulse.surface_decoder import MudpulseDecoder
 from transports.mudpulse.timing import decode_pulse_times
-from transports.zenoh.transport import PRESSURE_CHANNEL, ZenohTransport, pressure_block
+
+if TYPE_CHECKING:
+    from transports.zenoh.transport import ZenohTransport
+
+# The simulator, the pressure decoder (scipy.ndimage) and Zenoh are imported on the paths that
+# use them, not for the parser.
 
 BAD_INPUT = 2
 
@@ -83,6 +85,9 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 def _record(args: argparse.Namespace) -> PressureRecord:
     if args.source == "sim":
+        from pipeline.sim import Scenario, simulate_run  # noqa: PLC0415
+        from pipeline.sim.mudpulse import simulate_mudpulse  # noqa: PLC0415
+
         run = simulate_run(Scenario(seed=args.seed, serial=args.serial, n_stations=args.stations))
         mp = simulate_mudpulse(run)
         return PressureRecord(mp.t_start_s, mp.rate_hz, mp.pressure_psi, str(run.tool.serial))
@@ -96,6 +101,8 @@ class _Out:
         self.stream = f"{args.rig}/{tool}"
         self.zenoh: ZenohTransport | None = None
         if args.connect or args.listen:
+            from transports.zenoh.transport import ZenohTransport  # noqa: PLC0415
+
             self.zenoh = ZenohTransport(
                 args.connect, listen=args.listen, mode=args.mode, subscribe=False
             )
@@ -110,6 +117,8 @@ class _Out:
 
     def pressure(self, t0: float, rate: float, block: np.ndarray) -> None:
         if self.zenoh is not None:
+            from transports.zenoh.transport import PRESSURE_CHANNEL, pressure_block  # noqa: PLC0415
+
             data = pressure_block(t0, rate, block)
             self.zenoh.send(RawFrame(t0, PRESSURE_CHANNEL, data, stream=self.stream))
 
@@ -145,6 +154,8 @@ def run(args: argparse.Namespace) -> int:
             out.close(args.linger_s)
         _summary(args, out, f"{times.size} pulse times")
         return 0
+    from transports.mudpulse.surface_decoder import MudpulseDecoder  # noqa: PLC0415
+
     rec = _record(args)
     out = _Out(args, args.tool or rec.tool or "tool1")
     dec = MudpulseDecoder(rec.rate_hz, rec.t_start_s)

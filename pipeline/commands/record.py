@@ -7,20 +7,17 @@ import signal
 import threading
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from estimators.core.reference import Tolerances
 from estimators.core.stations import StationCriteria
 from pipeline.cliargs import add_reference_args, reference_from_args
 from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import info, warn
-from pipeline.runtime import McapSink, RunContext, Runtime, SurveyCsvSink, TerminalSink
-from pipeline.runtime.sinks.base import Sink
-from pipeline.runtime.stages.base import StageFactory
-from pipeline.runtime.stages.chains import default_stages
-from pipeline.runtime.stages.stations import StationDetection
-from pipeline.runtime.summary_text import count_text
-from transports.base import open_transport
+
+if TYPE_CHECKING:
+    from pipeline.runtime.sinks.base import Sink
+    from pipeline.runtime.stages.base import StageFactory
 
 BAD_INPUT = 2
 COMMAND = "record"
@@ -49,6 +46,20 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    # the runtime (scipy, filterpy, the recorder) and the bus are imported when a recording
+    # runs, not for the parser: `pipeline record --help` starts in a fraction of a second
+    from pipeline.runtime import (  # noqa: PLC0415
+        McapSink,
+        RunContext,
+        Runtime,
+        SurveyCsvSink,
+        TerminalSink,
+    )
+    from pipeline.runtime.stages.chains import default_stages  # noqa: PLC0415
+    from pipeline.runtime.stages.stations import StationDetection  # noqa: PLC0415
+    from pipeline.runtime.summary_text import count_text  # noqa: PLC0415
+    from transports.base import open_transport  # noqa: PLC0415
+
     ref = reference_from_args(args)
     cal = load_calibration(args.cal) if args.cal else None
     if cal is not None:

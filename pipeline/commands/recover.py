@@ -8,7 +8,6 @@ from typing import Any
 
 from pipeline.messages import info, warn
 from transports.errors import RecordingError
-from transports.mcap.source import recover, status_text
 
 BAD_INPUT = 2
 COMMAND = "recover"
@@ -29,6 +28,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from transports.mcap.source import recover, status_text  # noqa: PLC0415 - the MCAP libraries
+
     if not args.recording.is_file():
         raise RecordingError("no such file", where=str(args.recording))
     status = recover(args.recording, args.out)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
@@ -26,19 +26,10 @@ from pipeline.cliargs import (
 )
 from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import info, warn
-from pipeline.runtime import (
-    RunContext,
-)
-from pipeline.runtime.replay import replay
-from pipeline.runtime.sinks.base import Sink
-from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, slug
-from pipeline.runtime.stages.base import insert_after
-from pipeline.runtime.stages.chains import tracking_stages, with_alerts
-from pipeline.runtime.stages.live_attitude import LiveAttitude
-from pipeline.runtime.summary_text import bad_input, count_text, examples
-from transports.base import open_transport
-from transports.can.logs import TEXT_FORMATS, CanLogTransport
 from transports.errors import RecordingError, TransportError
+
+if TYPE_CHECKING:
+    from pipeline.runtime.sinks.base import Sink
 
 BAD_INPUT = 2
 COMMAND = "replay"
@@ -100,6 +91,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 def _rrd_for(path: Path) -> Callable[[str], Path]:
     """The first tool's recording at ``path``, any other tool's beside it (``OUT-<tool>.rrd``)."""
+    from pipeline.runtime.sinks.rerun_log import slug  # noqa: PLC0415 - rerun: only with --rrd
+
     first: list[str] = []
 
     def name(stream: str) -> Path:
@@ -124,6 +117,14 @@ def check_recording(path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # the runtime (scipy, filterpy, the recorder) is imported when a replay runs, not for the
+    # parser: `pipeline replay --help` starts in a fraction of a second
+    from pipeline.runtime import RunContext  # noqa: PLC0415
+    from pipeline.runtime.replay import replay  # noqa: PLC0415
+    from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
+    from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
+    from transports.base import open_transport  # noqa: PLC0415
+
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
@@ -164,6 +165,9 @@ def run(args: argparse.Namespace) -> int:
     sinks: list[Sink] = []
     rerun_sink = None
     if args.rrd is not None:
+        from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget  # noqa: PLC0415 - rerun
+        from pipeline.runtime.stages.live_attitude import LiveAttitude  # noqa: PLC0415
+
         # the monitor's live view of the samples too, and one recording per tool
         stages = insert_after(stages, "qc", LiveAttitude)
         rerun_sink = RerunSink(RerunTarget(rrd=_rrd_for(args.rrd), run_id="replay"))
@@ -183,6 +187,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
+    from pipeline.runtime.summary_text import bad_input, count_text, examples  # noqa: PLC0415
+    from transports.can.logs import TEXT_FORMATS, CanLogTransport  # noqa: PLC0415 - python-can
+
     where = str(args.recording)
     line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
     if args.quiet:  # otherwise the terminal sink has shown them as they came
