@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
 import numpy as np
+from numpy.typing import NDArray
 
 from transports.base import (
     CAN_EFF_FLAG,
@@ -30,6 +32,7 @@ from transports.base import (
     FrameBlock,
     Item,
 )
+from transports.can.candump_columns import RegularLines, regular_lines
 from transports.unparsed import problem_frame
 
 _CAN_ERR_BUSERROR = 0x00000080
@@ -37,10 +40,16 @@ _HEX = frozenset("0123456789abcdefABCDEF")
 
 
 class BlockBuilder:
-    """Frames of one stream gathered column-wise until a block is full."""
+    """Frames of one stream gathered column-wise until a block is full: one at a time (``add``)
+    or many at once (``add_columns``, the columns of a ``FrameBlock`` with line numbers)."""
 
     def __init__(self, stream: str) -> None:
         self.stream = stream
+        self._chunks: list[FrameBlock] = []
+        self._in_chunks = 0
+        self._reset_frames()
+
+    def _reset_frames(self) -> None:
         self.t: list[float] = []
         self.ids: list[int] = []
         self.payloads: list[bytes] = []
@@ -48,7 +57,7 @@ class BlockBuilder:
         self.lines: list[int] = []
 
     def __len__(self) -> int:
-        return len(self.t)
+        return self._in_chunks + len(self.t)
 
     def add(self, t_s: float, can_id: int, payload: bytes, flags: int, line: int) -> None:
         self.t.append(t_s)
@@ -57,13 +66,21 @@ class BlockBuilder:
         self.flags.append(flags)
         self.lines.append(line)
 
-    def build(self) -> FrameBlock:
+    def add_columns(self, block: FrameBlock) -> None:
+        self._seal()
+        self._chunks.append(block)
+        self._in_chunks += len(block)
+
+    def _seal(self) -> None:
+        """The frames added one at a time become a chunk (so that chunks keep file order)."""
         n = len(self.t)
+        if n == 0:
+            return
         dlc = np.fromiter((len(p) for p in self.payloads), dtype=np.uint8, count=n)
-        if n and bool(np.all(dlc == 8)):
+        if bool(np.all(dlc == 8)):
             data = np.frombuffer(b"".join(self.payloads), dtype=np.uint8).reshape(n, 8).copy()
         else:
-            data = np.zeros((n, max(8, int(dlc.max(initial=0)))), dtype=np.uint8)
+            data = np.zeros((n, max(8, int(dlc.max()))), dtype=np.uint8)
             for k, p in enumerate(self.payloads):
                 data[k, : len(p)] = np.frombuffer(p, dtype=np.uint8)
         block = FrameBlock(
@@ -76,7 +93,14 @@ class BlockBuilder:
             "can",
             np.array(self.lines, dtype=np.int64),
         )
-        self.__init__(self.stream)  # type: ignore[misc]
+        self._reset_frames()
+        self.add_columns(block)
+
+    def build(self) -> FrameBlock:
+        """The frames gathered (at least one), as one block; the builder starts again empty."""
+        self._seal()
+        block = FrameBlock.concatenate(self._chunks)
+        self._chunks, self._in_chunks = [], 0
         return block
 
 
@@ -91,6 +115,15 @@ def stream_name(channel: object) -> str:
 
 def parse_line(text: str) -> tuple[float, str, int, bytes, int]:
     """``(t_s, stream, can_id with flags, payload, flags)``; ValueError says what is wrong."""
+    stamp, channel, frame, direction = _fields(text)
+    t_s = float(stamp[1:-1])
+    can_id, data = _identifier(frame)
+    can_id, payload, flags = _payload(data, can_id, FLAG_TX if direction in ("T", "t") else 0)
+    return t_s, stream_name(channel), can_id, payload, flags
+
+
+def _fields(text: str) -> tuple[str, str, str, str]:
+    """``(TIME)``, channel, ``ID#DATA`` and direction (``R`` where the line has none)."""
     parts = text.split()
     if len(parts) == 4 and parts[3] in ("R", "T", "r", "t"):
         direction = parts[3]
@@ -98,20 +131,35 @@ def parse_line(text: str) -> tuple[float, str, int, bytes, int]:
         direction = "R"
     else:
         raise ValueError("not '(TIME) CHANNEL ID#DATA [R|T]'")
-    stamp, channel, frame = parts[0], parts[1], parts[2]
+    stamp = parts[0]
     if len(stamp) < 3 or stamp[0] != "(" or stamp[-1] != ")":
         raise ValueError("timestamp not in parentheses")
-    t_s = float(stamp[1:-1])
+    return stamp, parts[1], parts[2], direction
+
+
+def _identifier(frame: str) -> tuple[int, str]:
+    """The id of ``ID#DATA`` with its flags (an 8-digit id is extended), and ``DATA``."""
     ident, sep, data = frame.partition("#")
     if not sep or not ident or len(ident) not in (3, 8) or not set(ident) <= _HEX:
         raise ValueError("no hexadecimal ID# (3 or 8 digits)")
     raw_id = int(ident, 16)
-    flags = FLAG_TX if direction in ("T", "t") else 0
     can_id = raw_id & CAN_ID_MASK
     if len(ident) == 8:
         can_id |= CAN_EFF_FLAG
     if raw_id & CAN_ERR_FLAG and raw_id & _CAN_ERR_BUSERROR:
         can_id = CAN_ERR_FLAG | (raw_id & CAN_ID_MASK)
+    return can_id, data
+
+
+def _payload(data: str, can_id: int, flags: int) -> tuple[int, bytes, int]:
+    """``(can_id, payload, flags)`` of the part after ``#``: hex bytes, ``#<FD flags digit>``
+    and up to 64 hex bytes (CAN FD), or ``R[LEN]`` (a remote frame)."""
+    if data[:1] in ("R", "r"):
+        length = int(data[1:]) if len(data) > 1 else 0
+        if not 0 <= length <= 8:
+            raise ValueError(f"remote frame length {length}")
+        return can_id | CAN_RTR_FLAG, bytes(length), flags
+    max_len = 8
     if data[:1] == "#":  # CAN FD: ID##<flags nibble><data>
         if len(data) < 2 or data[1] not in _HEX:
             raise ValueError("CAN FD frame without its flags digit")
@@ -119,16 +167,9 @@ def parse_line(text: str) -> tuple[float, str, int, bytes, int]:
         flags |= FLAG_FD | (FLAG_BRS if fd & 1 else 0) | (FLAG_ESI if fd & 2 else 0)
         data = data[2:]
         max_len = 64
-    elif data[:1] in ("R", "r"):
-        length = int(data[1:]) if len(data) > 1 else 0
-        if not 0 <= length <= 8:
-            raise ValueError(f"remote frame length {length}")
-        return t_s, stream_name(channel), can_id | CAN_RTR_FLAG, bytes(length), flags
-    else:
-        max_len = 8
     if len(data) % 2 or len(data) > 2 * max_len:
         raise ValueError(f"data {data!r} is not 0-{max_len} whole bytes of hex")
-    return t_s, stream_name(channel), can_id, bytes.fromhex(data), flags
+    return can_id, bytes.fromhex(data), flags
 
 
 def open_text(path: Path) -> IO[str]:
@@ -138,60 +179,164 @@ def open_text(path: Path) -> IO[str]:
     return path.open(encoding="utf-8", errors="replace", newline="")
 
 
+_BATCH_LINES = 16384  # lines handed to the column-wise parser at once
+
+
 def read_candump(path: str | Path, block_frames: int = 65536) -> Iterator[Item]:
-    """Every frame of a candump log in blocks per stream; problems as ``unparsed`` frames."""
+    """Every frame of a candump log in blocks per stream; problems as ``unparsed`` frames.
+
+    Lines are read in batches: the regular ones parsed column-wise
+    (:mod:`transports.can.candump_columns`), the others one by one (``parse_line``), in file
+    order, so that blocks and problems come out exactly as a line-by-line read gives them.
+    """
     path = Path(path)
-    where = str(path)
-    builders: dict[str, BlockBuilder] = {}
-    last_t = 0.0
-    line_no = 0
+    reader = _CandumpReader(str(path), block_frames)
+    first = 1
     with open_text(path) as f:
-        try:
-            for line_no, line in enumerate(f, start=1):
-                text = line.strip()
-                if not text:
-                    continue
-                if not line.endswith("\n"):
-                    yield from pending_blocks(builders)
-                    yield problem_frame(
-                        last_t,
-                        where,
-                        "truncated",
-                        "the file ends inside this line (cut, or still being written)",
-                        line=line_no,
-                        text=text,
-                    )
-                    break
-                try:
-                    t_s, stream, can_id, payload, flags = parse_line(text)
-                except ValueError as exc:
-                    yield from pending_blocks(builders)  # keep the file's order
-                    yield problem_frame(
-                        last_t,
-                        where,
-                        "garbage",
-                        f"not a candump frame: {exc}",
-                        line=line_no,
-                        text=text,
-                    )
-                    continue
-                last_t = t_s
-                b = builders.get(stream)
-                if b is None:
-                    b = builders[stream] = BlockBuilder(stream)
-                b.add(t_s, can_id, payload, flags, line_no)
-                if len(b) >= block_frames:
-                    yield b.build()
-        except (EOFError, OSError, gzip.BadGzipFile) as exc:
-            yield from pending_blocks(builders)
-            yield problem_frame(
-                last_t,
-                where,
-                "truncated",
-                f"cannot read on after line {line_no}: {exc}",
-                line=line_no,
+        for batch, failure in _batches(f):
+            yield from reader.lines(batch, first)
+            first += len(batch)
+            if reader.cut:
+                break
+            if failure is not None:
+                yield from pending_blocks(reader.builders)
+                yield problem_frame(
+                    reader.last_t,
+                    reader.where,
+                    "truncated",
+                    f"cannot read on after line {first - 1}: {failure}",
+                    line=first - 1,
+                )
+    yield from pending_blocks(reader.builders)
+
+
+def _batches(f: IO[str]) -> Iterator[tuple[list[str], BaseException | None]]:
+    """The file's lines in batches; a read that fails ends with what it read and why."""
+    batch: list[str] = []
+    try:
+        for line in f:
+            batch.append(line)
+            if len(batch) == _BATCH_LINES:
+                yield batch, None
+                batch = []
+    except (EOFError, OSError, gzip.BadGzipFile) as exc:
+        yield batch, exc
+        return
+    yield batch, None
+
+
+class _CandumpReader:
+    """One read of a log: the blocks being gathered per stream, the time of the last frame."""
+
+    def __init__(self, where: str, block_frames: int) -> None:
+        self.where = where
+        self.block_frames = block_frames
+        self.builders: dict[str, BlockBuilder] = {}
+        self.last_t = 0.0
+        self.cut = False  # the file ended inside a line: nothing after it is read
+
+    def _builder(self, stream: str) -> BlockBuilder:
+        b = self.builders.get(stream)
+        if b is None:
+            b = self.builders[stream] = BlockBuilder(stream)
+        return b
+
+    def lines(self, batch: list[str], first_line: int) -> Iterator[Item]:
+        """The frames and problems of consecutive lines, the first of them line ``first_line``."""
+        if not batch:
+            return
+        regular = regular_lines(batch)
+        edges = [0, *(np.flatnonzero(np.diff(regular.ok)) + 1).tolist(), len(batch)]
+        for a, b in itertools.pairwise(edges):
+            if regular.ok[a]:
+                yield from self._regular(regular, a, b, first_line)
+                continue
+            for k in range(a, b):
+                yield from self._line(batch[k], first_line + k)
+                if self.cut:
+                    return
+
+    def _regular(self, regular: RegularLines, a: int, b: int, first_line: int) -> Iterator[Item]:
+        """Lines ``a:b`` of the batch, all regular, into their streams' blocks in file order:
+        a block leaves when its builder fills, at the line that fills it."""
+        names = [stream_name(c) for c in regular.channels]
+        streams = list(dict.fromkeys(names))
+        sid = np.array([streams.index(n) for n in names], dtype=np.intp)[regular.channel[a:b]]
+        order = np.unique(sid, return_index=True)
+        rows = {
+            streams[s]: a + np.flatnonzero(sid == s)
+            for _, s in sorted(zip(order[1].tolist(), order[0].tolist(), strict=True))
+        }
+        fills = []  # (line in the batch, stream, rows up to the one that fills its builder)
+        for stream, mine in rows.items():
+            room = self.block_frames - len(self._builder(stream))
+            fills += [
+                (int(mine[k]), stream, k + 1) for k in range(room - 1, mine.size, self.block_frames)
+            ]
+        taken = dict.fromkeys(rows, 0)
+        for _, stream, upto in sorted(fills):
+            self.builders[stream].add_columns(
+                _columns(regular, rows[stream][taken[stream] : upto], stream, first_line)
             )
-    yield from pending_blocks(builders)
+            taken[stream] = upto
+            yield self.builders[stream].build()
+        for stream, mine in rows.items():
+            if taken[stream] < mine.size:
+                self.builders[stream].add_columns(
+                    _columns(regular, mine[taken[stream] :], stream, first_line)
+                )
+        self.last_t = float(regular.t_s[b - 1])
+
+    def _line(self, line: str, line_no: int) -> Iterator[Item]:
+        """One line read on its own: a frame, a problem (garbage, the cut end), or nothing."""
+        text = line.strip()
+        if not text:
+            return
+        if not line.endswith("\n"):
+            self.cut = True
+            yield from pending_blocks(self.builders)
+            yield problem_frame(
+                self.last_t,
+                self.where,
+                "truncated",
+                "the file ends inside this line (cut, or still being written)",
+                line=line_no,
+                text=text,
+            )
+            return
+        try:
+            t_s, stream, can_id, payload, flags = parse_line(text)
+        except ValueError as exc:
+            yield from pending_blocks(self.builders)  # keep the file's order
+            yield problem_frame(
+                self.last_t,
+                self.where,
+                "garbage",
+                f"not a candump frame: {exc}",
+                line=line_no,
+                text=text,
+            )
+            return
+        self.last_t = t_s
+        b = self._builder(stream)
+        b.add(t_s, can_id, payload, flags, line_no)
+        if len(b) >= self.block_frames:
+            yield b.build()
+
+
+def _columns(
+    regular: RegularLines, rows: NDArray[np.intp], stream: str, first_line: int
+) -> FrameBlock:
+    return FrameBlock(
+        regular.t_s[rows],
+        regular.can_id[rows],
+        regular.dlc[rows],
+        regular.data[rows],
+        regular.flags[rows],
+        stream,
+        "can",
+        (first_line + rows).astype(np.int64),
+    )
 
 
 def pending_blocks(builders: dict[str, BlockBuilder]) -> Iterator[FrameBlock]:

@@ -1,0 +1,119 @@
+"""Thousands of candump lines parsed at once with numpy: the fast path of the candump reader.
+
+A memory dump is half a million lines of one shape, ``(1796083200.000200) can0 110#0011223344556677
+R``; parsing them one by one in Python is most of a replay's time. Here lines are grouped by
+length and by where their ``)`` and ``#`` fall, every character of a group is checked against
+that layout at once, and the fields are read column-wise. Only *regular* lines are taken: a
+decimal timestamp, a channel of printable ASCII, a standard 3-digit identifier, 0-8 data bytes,
+``R`` or ``T``, ``\\n``. Each gives exactly what :func:`transports.can.candump.parse_line` gives
+for it (numpy's text-to-float conversion rounds as ``float`` does); every other line (extended,
+remote, CAN FD, error frames, ``\\r\\n``, garbage, the cut end of a file) is left to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from transports.base import FLAG_TX
+
+_HEX = np.full(256, 16, dtype=np.uint8)  # 16: not a hexadecimal digit
+for _k, _c in enumerate(b"0123456789abcdef"):
+    _HEX[_c] = _HEX[ord(chr(_c).upper())] = _k
+_DIGIT = np.zeros(256, dtype=bool)
+_DIGIT[np.frombuffer(b"0123456789", dtype=np.uint8)] = True
+_CHANNEL = np.zeros(256, dtype=bool)  # what str.split() never splits and "replace" never makes
+_CHANNEL[0x21:0x7F] = True
+_CHANNEL[ord("?")] = False
+_OPEN, _CLOSE, _HASH, _SPACE, _DOT, _NL = b"()# .\n"
+_SHORTEST = len("(0.0) c 000# R\n")
+
+
+@dataclass
+class RegularLines:
+    """The regular lines of a batch (``ok``) and their fields; rows of other lines are 0."""
+
+    ok: NDArray[np.bool_]
+    t_s: NDArray[np.float64]
+    channel: NDArray[np.intp]  # index into ``channels``
+    channels: list[str]  # as written (``can0``, ``0`` ...)
+    can_id: NDArray[np.uint32]
+    dlc: NDArray[np.uint8]
+    data: NDArray[np.uint8]  # (N, 8)
+    flags: NDArray[np.uint8]
+
+
+def regular_lines(lines: list[str]) -> RegularLines:
+    """Parse the regular lines of ``lines`` (each with its line end, as a text file gives them)."""
+    n = len(lines)
+    out = RegularLines(
+        np.zeros(n, dtype=bool),
+        np.zeros(n),
+        np.zeros(n, dtype=np.intp),
+        [],
+        np.zeros(n, dtype=np.uint32),
+        np.zeros(n, dtype=np.uint8),
+        np.zeros((n, 8), dtype=np.uint8),
+        np.zeros(n, dtype=np.uint8),
+    )
+    lengths = np.fromiter(map(len, lines), dtype=np.intp, count=n)
+    text = np.frombuffer("".join(lines).encode("ascii", "replace"), dtype=np.uint8)
+    starts = np.cumsum(lengths) - lengths
+    for length in np.unique(lengths[lengths >= _SHORTEST]).tolist():
+        rows = np.flatnonzero(lengths == length)
+        chars = text[starts[rows, None] + np.arange(length)]
+        close = np.argmax(chars == _CLOSE, axis=1)
+        hash_ = np.argmax(chars == _HASH, axis=1)
+        layouts, which = np.unique(close * length + hash_, return_inverse=True)
+        for k, key in enumerate(layouts.tolist()):
+            mine = which == k
+            _read_layout(out, rows[mine], chars[mine], key // length, key % length)
+    return out
+
+
+def _read_layout(
+    out: RegularLines, rows: NDArray[np.intp], chars: NDArray[np.uint8], close: int, hash_: int
+) -> None:
+    """Lines of one length with ``)`` at ``close`` and ``#`` at ``hash_``: the regular ones."""
+    length = chars.shape[1]
+    ident, data_end = hash_ - 3, length - 3  # 3-digit identifier; data up to " R\n"
+    n_data = data_end - hash_ - 1
+    if close < 2 or ident - close < 4 or n_data < 0 or n_data % 2 or n_data > 16:
+        return
+    ok = (chars[:, 0] == _OPEN) & (chars[:, close + 1] == _SPACE) & (chars[:, ident - 1] == _SPACE)
+    ok &= _CHANNEL[chars[:, close + 2 : ident - 1]].all(axis=1)
+    stamp = chars[:, 1:close]
+    ok &= ((stamp == _DOT).sum(axis=1) == 1) & _DIGIT[stamp[:, 0]] & _DIGIT[stamp[:, -1]]
+    ok &= (_DIGIT[stamp] | (stamp == _DOT)).all(axis=1)
+    nibbles = _HEX[chars[:, ident:hash_]]
+    data = _HEX[chars[:, hash_ + 1 : data_end]]
+    ok &= (nibbles < 16).all(axis=1) & (data < 16).all(axis=1)
+    direction = chars[:, data_end + 1]
+    ok &= (chars[:, data_end] == _SPACE) & np.isin(direction, np.frombuffer(b"RTrt", np.uint8))
+    ok &= chars[:, -1] == _NL
+    if not ok.any():
+        return
+    rows, chars, stamp, nibbles, data, direction = (
+        a[ok] for a in (rows, chars, stamp, nibbles, data, direction)
+    )
+    out.ok[rows] = True
+    out.t_s[rows] = np.ascontiguousarray(stamp).view(f"S{close - 1}")[:, 0].astype(np.float64)
+    names, index = np.unique(
+        np.ascontiguousarray(chars[:, close + 2 : ident - 1]).view(f"S{ident - close - 3}")[:, 0],
+        return_inverse=True,
+    )
+    codes = [_channel_code(out.channels, name.decode("ascii")) for name in names.tolist()]
+    out.channel[rows] = np.array(codes, dtype=np.intp)[index]
+    nib = nibbles.astype(np.uint32)
+    out.can_id[rows] = (nib[:, 0] << 8) | (nib[:, 1] << 4) | nib[:, 2]
+    out.dlc[rows] = n_data // 2
+    out.data[rows, : n_data // 2] = (data[:, 0::2] << 4) | data[:, 1::2]
+    out.flags[rows] = np.where((direction == ord("T")) | (direction == ord("t")), FLAG_TX, 0)
+
+
+def _channel_code(channels: list[str], name: str) -> int:
+    if name not in channels:
+        channels.append(name)
+    return channels.index(name)
