@@ -4,7 +4,10 @@ One simulated 48-station run (drilling stretches, one jar impact: 171,780 sample
 frames) is written as a candump log; replaying it with ``--record`` gives the MCAP file. Rows:
 
 - full replay of the CAN log (decode, stations, surveys, record) vs a bare python-can
-  ``LogReader`` pass over the same log;
+  ``LogReader`` pass over the same log; and the whole process a user runs,
+  ``pipeline replay run.log --cal cal_true.json --quiet`` (start-up, imports, the doctor's
+  alerts, no field reference so no drift tracking), vs a bare ``python -c`` ``LogReader`` pass
+  (import of python-can included), each the median of several fresh processes;
 - full replay of the MCAP file (the same, re-recorded) vs a bare ``mcap`` ``iter_messages``
   pass over it; and without ``--record``;
 - samples per second replayed from MCAP (goal: at least a million), against the bare pass's.
@@ -18,6 +21,7 @@ to read, before decoding any of it).
 from __future__ import annotations
 
 import json
+import sys
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -27,6 +31,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from benchmarks.harness import Row, best_of
+from benchmarks.processes import median_wall_s, pipeline_command
 from pipeline.runtime import RunContext
 from pipeline.runtime.replay import replay
 from pipeline.sim import ImpactSpec, Scenario, simulate_run
@@ -46,6 +51,9 @@ def _bare_log(path: Path) -> int:
         return sum(1 for _ in reader)
 
 
+BARE_LOG_PASS = "import can, sys; sum(1 for _ in can.LogReader(sys.argv[1]))"
+
+
 def _bare_mcap(path: Path) -> int:
     with path.open("rb") as f:
         return sum(1 for _ in make_reader(f).iter_messages())
@@ -56,7 +64,7 @@ def rows() -> Iterable[Row]:
     cal = run.tool.calibration()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        write_outputs(run, folder, ("can-log",))
+        write_outputs(run, folder, ("can-log", "cal"))
         log = folder / "run.log"
         mcap = folder / "replay.mcap"
         samples = _replay(log, cal, mcap)
@@ -70,6 +78,16 @@ def rows() -> Iterable[Row]:
             ours,
             "python-can LogReader pass",
             peer,
+            goal="<= 1.5",
+        )
+        cal_file = str(folder / "cal_true.json")
+        yield Row(
+            f"`pipeline replay run.log --cal cal_true.json --quiet`, whole process ({label})",
+            median_wall_s(
+                [*pipeline_command(), "replay", str(log), "--cal", cal_file, "--quiet"], repeat=3
+            ),
+            "python -c LogReader pass",
+            median_wall_s([sys.executable, "-c", BARE_LOG_PASS, str(log)], repeat=3),
             goal="<= 1.5",
         )
 

@@ -3,16 +3,22 @@
     python -m benchmarks.run [--only SUBSTRING]
 
 Each module defines ``rows() -> Iterable[Row]``. Nothing here asserts: targets are read from the
-table (the ``goal`` column), never enforced in unit tests.
+table (the ``goal`` column), never enforced in unit tests. A goal of the form ``OP NUMBER [UNIT]``
+(``<= 1.5``, ``< 0.5 s``, ``>= 1e6 samples/s``; ``OP`` one of ``< <= > >=``) is checked: against
+the ratio when it has no unit (or ``x``), against our value when its unit is the row's (``ms`` and
+``us`` for rows in seconds); the ``met`` column says ``yes`` or ``MISSED``, and is empty for goals
+in other words (a goal with a remark, ``<= 1 (to 1e-12)``, is read by a person).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import operator
 import pkgutil
+import re
 import sys
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import benchmarks
 from benchmarks.harness import Row
@@ -24,6 +30,36 @@ def _modules(only: str | None) -> Iterable[str]:
             yield f"benchmarks.{info.name}"
 
 
+_GOAL = re.compile(r"\s*(<=|<|>=|>)\s*([-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?)\s*(\S*)\s*")
+_OPS: dict[str, Callable[[float, float], bool]] = {
+    "<": operator.lt,
+    "<=": operator.le,
+    ">": operator.gt,
+    ">=": operator.ge,
+}
+_SECONDS = {"s": 1.0, "ms": 1e-3, "us": 1e-6}
+
+
+def goal_met(row: Row) -> bool | None:
+    """Whether the row meets its goal, or None where the goal is not ``OP NUMBER [UNIT]``."""
+    m = _GOAL.fullmatch(row.goal)
+    if m is None:
+        return None
+    op, number, unit = _OPS[m.group(1)], float(m.group(2)), m.group(3)
+    if unit in ("", "x"):
+        return op(row.ratio, number)
+    if unit == row.unit:
+        return op(row.ours, number)
+    if row.unit == "s" and unit in _SECONDS:
+        return op(row.ours, number * _SECONDS[unit])
+    return None
+
+
+def _met_text(row: Row) -> str:
+    met = goal_met(row)
+    return "" if met is None else "yes" if met else "MISSED"
+
+
 def _fmt(x: float, unit: str) -> str:
     if unit == "s":
         for scale, u in ((1.0, "s"), (1e-3, "ms"), (1e-6, "us")):
@@ -33,7 +69,7 @@ def _fmt(x: float, unit: str) -> str:
 
 
 def print_table(rows: list[Row]) -> None:
-    header = ("benchmark", "ours", "peer", "peer value", "ratio", "goal")
+    header = ("benchmark", "ours", "peer", "peer value", "ratio", "goal", "met")
     table = [header] + [
         (
             r.name,
@@ -42,6 +78,7 @@ def print_table(rows: list[Row]) -> None:
             _fmt(r.peer, r.unit),
             f"{r.ratio:.3g}{' (higher better)' if r.higher_is_better else ''}",
             r.goal,
+            _met_text(r),
         )
         for r in rows
     ]
