@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,6 +70,18 @@ class _Pending:
 
     def __len__(self) -> int:
         return len(self.kind)
+
+
+class _Merged(NamedTuple):
+    """The carried frames then a block's ACC_RAW, MAG_RAW and AUX frames, in arrival order."""
+
+    rows: NDArray[np.intp]  # the block's rows of them
+    n_pend: int  # carried frames first
+    kinds: NDArray[np.int8]
+    seqs: NDArray[np.int64]
+    t: NDArray[np.float64]
+    volts: NDArray[np.float64]  # (N, 3) of the ACC_RAW and MAG_RAW frames
+    aux_vals: NDArray[np.float64]  # (4, N_AUX): STATUS, TEMP, SHOCK, TICK (TICK in counts)
 
 
 class CanDecoder:
@@ -310,6 +322,57 @@ class CanDecoder:
 
         The carried frames come first, then this block's in arrival order ("merged" order).
         """
+        merged = self._merge(block, kind, decoded)
+        rows, n_pend, kinds, seqs, t, volts, aux_vals = merged
+
+        is_aux = kinds == AUX
+        aux = np.flatnonzero(is_aux)
+        n_aux = aux.size
+        last_aux = int(aux[-1]) if n_aux else -1
+        keep = np.arange(last_aux + 1, kinds.size)
+        self._carry(
+            kinds[keep],
+            seqs[keep],
+            t[keep],
+            volts[keep],
+            self._merged_index(index, rows, keep, n_pend),
+            counters,
+            out,
+        )
+        if n_aux == 0:
+            return Samples.empty()
+
+        acc, mag = self._partners(kinds, seqs, aux)
+        t_aux = t[aux]
+        complete = self._complete(merged, aux, acc, mag, index, out, counters)
+        n_done = int(np.count_nonzero(complete))
+
+        cum = self._tool_clock(seqs[aux], aux_vals[3].astype(np.int64), t_aux, counters)
+        if n_done == 0:
+            return Samples.empty()
+        done: NDArray[np.intp] | slice = np.flatnonzero(complete) if n_done < n_aux else slice(None)
+        if self._anchor is None:
+            first = int(np.argmax(complete))
+            self._anchor = (float(t[acc[first]]), int(cum[first]))
+        t0, ms0 = self._anchor
+        v = np.empty((n_done, 6))
+        v[:, :3] = volts[acc[done]]
+        v[:, 3:] = volts[mag[done]]
+        return Samples(
+            t0 + (cum[done] - ms0) / 1000.0,
+            v,
+            aux_vals[1, done],
+            aux_vals[2, done],
+            aux_vals[0, done].astype(np.uint16),
+        )
+
+    def _merge(
+        self,
+        block: FrameBlock,
+        kind: NDArray[np.int8],
+        decoded: dict[int, tuple[NDArray[np.intp], NDArray[np.int64]]],
+    ) -> _Merged:
+        """The carried frames, then this block's ACC_RAW, MAG_RAW and AUX frames."""
         pend = self._pending
         n_pend = len(pend)
         rows = np.flatnonzero(kind <= AUX)
@@ -337,62 +400,40 @@ class CanDecoder:
                 aux_vals[3] = raw[sel[3]]  # TICK stays in counts
             else:
                 volts[p] = layout.physical_rows(raw[sel].T, sel)
+        return _Merged(rows, n_pend, kinds, seqs, t, volts, aux_vals)
 
-        is_aux = kinds == AUX
-        aux = np.flatnonzero(is_aux)
-        n_aux = aux.size
-        last_aux = int(aux[-1]) if n_aux else -1
-        keep = np.arange(last_aux + 1, kinds.size)
-        self._carry(
-            kinds[keep],
-            seqs[keep],
-            t[keep],
-            volts[keep],
-            self._merged_index(index, rows, keep, n_pend),
-            counters,
-            out,
-        )
-        if n_aux == 0:
-            return Samples.empty()
-
-        acc, mag = self._partners(kinds, seqs, aux)
-        t_aux = t[aux]
+    def _complete(
+        self,
+        m: _Merged,
+        aux: NDArray[np.intp],
+        acc: NDArray[np.intp],
+        mag: NDArray[np.intp],
+        index: NDArray[np.int64],
+        out: Decoded,
+        counters: dict[str, int],
+    ) -> NDArray[np.bool_]:
+        """Which AUX frames close a sample (both partners found, neither older than
+        ``guard_s``); the frames left over and the samples dropped counted and reported."""
+        t_aux = m.t[aux]
         complete = (acc >= 0) & (mag >= 0)
-        complete &= (t_aux - t[np.maximum(acc, 0)] <= self.guard_s) & (
-            t_aux - t[np.maximum(mag, 0)] <= self.guard_s
+        complete &= (t_aux - m.t[np.maximum(acc, 0)] <= self.guard_s) & (
+            t_aux - m.t[np.maximum(mag, 0)] <= self.guard_s
         )
+        n_aux = aux.size
         n_done = int(np.count_nonzero(complete))
-        _add(counters, "orphan", (last_aux + 1 - n_aux) - 2 * n_done)
+        _add(counters, "orphan", (int(aux[-1]) + 1 - n_aux) - 2 * n_done)
         if n_aux - n_done:
             _add(counters, "incomplete", n_aux - n_done)
             for j in np.flatnonzero(~complete)[: self.max_problems]:
                 missing = [name for name, p in (("ACC_RAW", acc[j]), ("MAG_RAW", mag[j])) if p < 0]
                 why = (
-                    f"no {' or '.join(missing)} with SEQ {seqs[aux[j]]} since the previous AUX"
+                    f"no {' or '.join(missing)} with SEQ {m.seqs[aux[j]]} since the previous AUX"
                     if missing
                     else "partner frames too old"
                 )
-                at = int(self._merged_index(index, rows, aux[j : j + 1], n_pend)[0])
+                at = int(self._merged_index(index, m.rows, aux[j : j + 1], m.n_pend)[0])
                 self._problem(out, float(t_aux[j]), "incomplete", f"sample dropped: {why}", at)
-
-        cum = self._tool_clock(seqs[aux], aux_vals[3].astype(np.int64), t_aux, counters)
-        if n_done == 0:
-            return Samples.empty()
-        done: NDArray[np.intp] | slice = np.flatnonzero(complete) if n_done < n_aux else slice(None)
-        if self._anchor is None:
-            first = int(np.argmax(complete))
-            self._anchor = (float(t[acc[first]]), int(cum[first]))
-        t0, ms0 = self._anchor
-        v = np.empty((n_done, 6))
-        v[:, :3] = volts[acc[done]]
-        v[:, 3:] = volts[mag[done]]
-        return Samples(
-            t0 + (cum[done] - ms0) / 1000.0,
-            v,
-            aux_vals[1, done],
-            aux_vals[2, done],
-            aux_vals[0, done].astype(np.uint16),
-        )
+        return complete
 
     def _merged_index(
         self,

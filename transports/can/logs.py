@@ -143,106 +143,125 @@ class _Lines:
         pass
 
 
+class _Gather:
+    """Messages of a python-can reader into blocks per stream; a problem keeps the file's order."""
+
+    def __init__(self, where: str, block_frames: int) -> None:
+        self.where = where
+        self.block_frames = block_frames
+        self.builders: dict[str, BlockBuilder] = {}
+        self.last_t = 0.0
+        self.count = 0
+
+    def add(self, msg: can.Message, line: int) -> Iterator[Item]:
+        t_s, can_id, payload, flags = message_fields(msg)
+        self.last_t = t_s
+        self.count += 1
+        stream = stream_name(msg.channel)
+        b = self.builders.get(stream)
+        if b is None:
+            b = self.builders[stream] = BlockBuilder(stream)
+        b.add(t_s, can_id, payload, flags, line)
+        if len(b) >= self.block_frames:
+            yield b.build()
+
+    def problem(self, what: str, detail: str, **place: Any) -> Iterator[Item]:
+        yield from pending_blocks(self.builders)
+        yield problem_frame(self.last_t, self.where, what, detail, **place)
+
+
 def _python_can_items(path: Path, fmt: str, block_frames: int) -> Iterator[Item]:
     reader_cls = MESSAGE_READERS.get(fmt)
     if reader_cls is None:
         raise RecordingError(f"python-can has no reader for {fmt} files", where=str(path))
-    where = str(path)
-    builders: dict[str, BlockBuilder] = {}
-    last_t = 0.0
-    count = 0
-
-    def add(msg: can.Message, line: int) -> Iterator[Item]:
-        nonlocal last_t, count
-        t_s, can_id, payload, flags = message_fields(msg)
-        last_t = t_s
-        count += 1
-        stream = stream_name(msg.channel)
-        b = builders.get(stream)
-        if b is None:
-            b = builders[stream] = BlockBuilder(stream)
-        b.add(t_s, can_id, payload, flags, line)
-        if len(b) >= block_frames:
-            yield b.build()
-
+    gather = _Gather(str(path), block_frames)
     if fmt in TEXT_FORMATS:
-        with open_text(path) as f:
-            if fmt == ".csv":
-                head = f.readline()
-                if head.strip().lower() != _PYCAN_CSV_HEADER:
-                    raise RecordingError(
-                        f"not a python-can CSV log: the header is {head.strip()[:80]!r}, "
-                        f"not {_PYCAN_CSV_HEADER!r}",
-                        where=where,
-                        line=1,
-                    )
-                lines = _Lines(f, [head])
-                lines.line_no = 1
-                lines.history = None
-                header = [head]
-            else:
-                lines = _Lines(f)
-                header = []
-            while True:
-                try:
-                    for msg in reader_cls(lines):  # type: ignore[arg-type]
-                        if lines.history is not None:  # the lines before the first frame
-                            header = lines.history[:-1]
-                            lines.history = None
-                        yield from add(msg, lines.line_no)
-                    break
-                except Exception as exc:
-                    yield from pending_blocks(builders)  # keep the file's order
-                    yield problem_frame(
-                        last_t,
-                        where,
-                        "garbage",
-                        f"python-can cannot read this line ({type(exc).__name__}: {exc})",
-                        line=lines.line_no,
-                        text=lines.last.strip(),
-                    )
-                    if lines.ended:
-                        break
-                    lines = _resume(lines, header)
+        yield from _text_log(path, fmt, reader_cls, gather)
     else:
-        try:
-            with contextlib.ExitStack() as stack:
-                source: Any = path
-                if path.suffix.lower() == ".gz":
-                    source = stack.enter_context(gzip.open(path, "rb"))
-                reader = reader_cls(source)
-                for msg in reader:
-                    yield from add(msg, count + 1)
-                # BLF says in its header how big it is and how many frames it holds
-                expected_size = getattr(reader, "file_size", None)
-                actual = path.stat().st_size
-                if (
-                    isinstance(expected_size, int)
-                    and path.suffix.lower() != ".gz"
-                    and actual < expected_size
-                ):
-                    yield problem_frame(
-                        last_t,
-                        where,
-                        "truncated",
-                        f"the file has {actual} of its {expected_size} bytes: read {count} "
-                        f"frames of {getattr(reader, 'object_count', '?')}",
-                        offset=actual,
-                    )
-        except ImportError as exc:
-            raise RecordingError(
-                f"reading {fmt} logs needs an extra package: {exc}", where=where
-            ) from None
-        except Exception as exc:
-            yield from pending_blocks(builders)
-            yield problem_frame(
-                last_t,
-                where,
-                "truncated",
-                f"python-can stops after frame {count} ({type(exc).__name__}: {exc})",
-                line=None,
-            )
-    yield from pending_blocks(builders)
+        yield from _binary_log(path, fmt, reader_cls, gather)
+    yield from pending_blocks(gather.builders)
+
+
+def _text_log(path: Path, fmt: str, reader_cls: Any, gather: _Gather) -> Iterator[Item]:
+    """A text log through python-can's reader, started again after each line it cannot read."""
+    with open_text(path) as f:
+        lines, header = _first_lines(f, fmt, gather.where)
+        while True:
+            try:
+                for msg in reader_cls(lines):
+                    if lines.history is not None:  # the lines before the first frame
+                        header = lines.history[:-1]
+                        lines.history = None
+                    yield from gather.add(msg, lines.line_no)
+                return
+            except Exception as exc:
+                yield from gather.problem(
+                    "garbage",
+                    f"python-can cannot read this line ({type(exc).__name__}: {exc})",
+                    line=lines.line_no,
+                    text=lines.last.strip(),
+                )
+                if lines.ended:
+                    return
+                lines = _resume(lines, header)
+
+
+def _first_lines(f: Any, fmt: str, where: str) -> tuple[_Lines, list[str]]:
+    """The lines for python-can's reader and the header they start with (a CSV log's must be
+    python-can's)."""
+    if fmt != ".csv":
+        return _Lines(f), []
+    head = f.readline()
+    if head.strip().lower() != _PYCAN_CSV_HEADER:
+        raise RecordingError(
+            f"not a python-can CSV log: the header is {head.strip()[:80]!r}, "
+            f"not {_PYCAN_CSV_HEADER!r}",
+            where=where,
+            line=1,
+        )
+    lines = _Lines(f, [head])
+    lines.line_no = 1
+    lines.history = None
+    return lines, [head]
+
+
+def _binary_log(path: Path, fmt: str, reader_cls: Any, gather: _Gather) -> Iterator[Item]:
+    """A binary log (plain or gzipped) through python-can's reader; where it breaks off, the
+    rest is reported as truncated."""
+    try:
+        with contextlib.ExitStack() as stack:
+            source: Any = path
+            if path.suffix.lower() == ".gz":
+                source = stack.enter_context(gzip.open(path, "rb"))
+            reader = reader_cls(source)
+            for msg in reader:
+                yield from gather.add(msg, gather.count + 1)
+            yield from _short_of_its_header(path, reader, gather)
+    except ImportError as exc:
+        raise RecordingError(
+            f"reading {fmt} logs needs an extra package: {exc}", where=gather.where
+        ) from None
+    except Exception as exc:
+        yield from gather.problem(
+            "truncated",
+            f"python-can stops after frame {gather.count} ({type(exc).__name__}: {exc})",
+            line=None,
+        )
+
+
+def _short_of_its_header(path: Path, reader: Any, gather: _Gather) -> Iterator[Item]:
+    """BLF says in its header how big it is and how many frames it holds: a file cut short."""
+    expected_size = getattr(reader, "file_size", None)
+    actual = path.stat().st_size
+    if isinstance(expected_size, int) and path.suffix.lower() != ".gz" and actual < expected_size:
+        yield problem_frame(
+            gather.last_t,
+            gather.where,
+            "truncated",
+            f"the file has {actual} of its {expected_size} bytes: read {gather.count} "
+            f"frames of {getattr(reader, 'object_count', '?')}",
+            offset=actual,
+        )
 
 
 def _resume(lines: _Lines, header: list[str]) -> _Lines:

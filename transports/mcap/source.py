@@ -255,42 +255,14 @@ def scan(
         raise RecordingError("not an MCAP file (no MCAP magic at the start)")
     pos = len(MAGIC)
     while True:
-        header = f.read(9)
-        if len(header) == 0:
-            status.stopped_at, status.reason = pos, "the file ends without its footer"
+        header = _record_header(f.read(9), pos, status)
+        if header is None:
             return
-        if len(header) < 9:
-            status.stopped_at, status.reason = pos, "the file ends inside a record header"
-            return
-        op = header[0]
-        (n,) = _U64.unpack_from(header, 1)
-        if n > _MAX_RECORD or op == 0:
-            status.stopped_at, status.reason = (
-                pos,
-                f"damaged record header (opcode {op}, length {n})",
-            )
-            return
+        op, n = header
         body = f.read(n)
         whole = len(body) == n
         if op == OP_CHUNK:
             yield from _chunk(memoryview(body), status, not whole, validate_crc, wanted)
-        elif (
-            whole
-            and op == OP_MESSAGE
-            and wanted is not None
-            and _U16.unpack_from(body, 0)[0] not in wanted
-        ):
-            status.messages += 1
-        elif whole and op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_METADATA, OP_ATTACHMENT):
-            try:
-                rec = _parse(op, memoryview(body))
-            except _TruncatedError:
-                rec = None
-                status.problems.append(f"damaged record (opcode {op}) at byte {pos}")
-            if rec is not None:
-                if isinstance(rec, Message):
-                    status.messages += 1
-                yield rec
         elif whole and op == OP_FOOTER:
             status.complete = f.read(len(MAGIC)) == MAGIC
             if not status.complete:
@@ -299,11 +271,50 @@ def scan(
                     "the footer is not followed by the MCAP magic",
                 )
             return
+        elif whole:
+            yield from _top_level(op, body, pos, status, wanted)
         if not whole:
             status.stopped_at = pos
             status.reason = f"the file ends inside a record (opcode {op}, {len(body)} of {n} bytes)"
             return
         pos += 9 + n
+
+
+def _record_header(header: bytes, pos: int, status: ScanStatus) -> tuple[int, int] | None:
+    """``(opcode, length)`` of the record at ``pos``, or None (and why, in ``status``) where the
+    walk stops: the end of the file, a cut header, a damaged one."""
+    if len(header) == 0:
+        status.stopped_at, status.reason = pos, "the file ends without its footer"
+        return None
+    if len(header) < 9:
+        status.stopped_at, status.reason = pos, "the file ends inside a record header"
+        return None
+    op = header[0]
+    (n,) = _U64.unpack_from(header, 1)
+    if n > _MAX_RECORD or op == 0:
+        status.stopped_at, status.reason = pos, f"damaged record header (opcode {op}, length {n})"
+        return None
+    return op, n
+
+
+def _top_level(
+    op: int, body: bytes, pos: int, status: ScanStatus, wanted: Container[int] | None
+) -> Iterator[Record]:
+    """A whole record outside the chunks: the ones a replay needs, parsed; the rest skipped."""
+    if op == OP_MESSAGE and wanted is not None and _U16.unpack_from(body, 0)[0] not in wanted:
+        status.messages += 1
+        return
+    if op not in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_METADATA, OP_ATTACHMENT):
+        return
+    try:
+        rec = _parse(op, memoryview(body))
+    except _TruncatedError:
+        status.problems.append(f"damaged record (opcode {op}) at byte {pos}")
+        return
+    if rec is not None:
+        if isinstance(rec, Message):
+            status.messages += 1
+        yield rec
 
 
 def status_text(status: ScanStatus, where: str) -> str:
@@ -457,9 +468,6 @@ def recover(src: str | Path, dst: str | Path) -> ScanStatus:
             "recover writes a new file: give an output path other than the input", where=str(src)
         )
     status = ScanStatus(size=src.stat().st_size)
-    schemas: dict[int, int] = {}
-    channels: dict[int, int] = {}
-    orphans = 0
     with src.open("rb") as f:
         records = scan(f, status)
         try:
@@ -467,33 +475,45 @@ def recover(src: str | Path, dst: str | Path) -> ScanStatus:
         except RecordingError as exc:
             raise RecordingError(exc.message, where=str(src)) from None
         with dst.open("wb") as g:
-            w = Writer(g, compression=CompressionType.ZSTD)
-            w.start(profile=PROFILE, library=LIBRARY)
+            copy = _Copy(Writer(g, compression=CompressionType.ZSTD))
             for rec in itertools.chain([first] if first is not None else [], records):
-                if isinstance(rec, Schema):
-                    if rec.id not in schemas:
-                        schemas[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
-                elif isinstance(rec, Channel):
-                    if rec.id not in channels:
-                        channels[rec.id] = w.register_channel(
-                            rec.topic,
-                            rec.message_encoding,
-                            schemas.get(rec.schema_id, 0),
-                            rec.metadata,
-                        )
-                elif isinstance(rec, Message):
-                    cid = channels.get(rec.channel_id)
-                    if cid is None:
-                        orphans += 1
-                        continue
-                    w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
-                elif isinstance(rec, Metadata):
-                    w.add_metadata(rec.name, rec.metadata)
-                elif isinstance(rec, Attachment):
-                    w.add_attachment(
-                        rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data
-                    )
-            w.finish()  # type: ignore[no-untyped-call]
-    if orphans:
-        status.problems.append(f"{orphans} messages of channels whose definition was lost")
+                copy.record(rec)
+            copy.writer.finish()  # type: ignore[no-untyped-call]
+    if copy.orphans:
+        status.problems.append(f"{copy.orphans} messages of channels whose definition was lost")
     return status
+
+
+class _Copy:
+    """Records into a new MCAP file, with the schema and channel ids its writer gives them."""
+
+    def __init__(self, writer: Writer) -> None:
+        self.writer = writer
+        self.writer.start(profile=PROFILE, library=LIBRARY)
+        self.schemas: dict[int, int] = {}
+        self.channels: dict[int, int] = {}
+        self.orphans = 0  # messages whose channel record was lost
+
+    def record(self, rec: Record) -> None:
+        w = self.writer
+        if isinstance(rec, Schema):
+            if rec.id not in self.schemas:
+                self.schemas[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
+        elif isinstance(rec, Channel):
+            if rec.id not in self.channels:
+                self.channels[rec.id] = w.register_channel(
+                    rec.topic,
+                    rec.message_encoding,
+                    self.schemas.get(rec.schema_id, 0),
+                    rec.metadata,
+                )
+        elif isinstance(rec, Message):
+            cid = self.channels.get(rec.channel_id)
+            if cid is None:
+                self.orphans += 1
+                return
+            w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
+        elif isinstance(rec, Metadata):
+            w.add_metadata(rec.name, rec.metadata)
+        else:
+            w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)

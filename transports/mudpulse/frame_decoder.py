@@ -122,18 +122,20 @@ class MudpulseStage:
         if kind == "survey":
             out.stations.append(self._station(doc, t, where, shift))
         else:
-            values = {k: doc.get(k) for k in ("seq", *(f.name for f in BY_NAME[kind].fields))}
-            for k, v in values.items():
-                if not (isinstance(v, int | float | str) or v is None) or isinstance(v, bool):
-                    raise _BadFrameError("json", f"{where}: {k} is {v!r}")
-            if kind == "shock":
-                peak = _number(doc, "peak_g")
-                if peak is None:
-                    raise _BadFrameError("json", f"{where}: peak_g is {doc.get('peak_g')!r}")
-                self._shock_max_g = max(self._shock_max_g, peak)
-            out.events.append(
-                Event(t + shift, kind, _event_text(kind, values), self.stream or raw.stream, values)
-            )
+            out.events.append(self._event(doc, kind, where, t + shift, self.stream or raw.stream))
+
+    def _event(self, doc: dict[str, Any], kind: str, where: str, t_s: float, stream: str) -> Event:
+        """A TOOLFACE or SHOCK frame as an event (a SHOCK's peak kept for the next survey)."""
+        values = {k: doc.get(k) for k in ("seq", *(f.name for f in BY_NAME[kind].fields))}
+        for k, v in values.items():
+            if not (isinstance(v, int | float | str) or v is None) or isinstance(v, bool):
+                raise _BadFrameError("json", f"{where}: {k} is {v!r}")
+        if kind == "shock":
+            peak = _number(doc, "peak_g")
+            if peak is None:
+                raise _BadFrameError("json", f"{where}: peak_g is {doc.get('peak_g')!r}")
+            self._shock_max_g = max(self._shock_max_g, peak)
+        return Event(t_s, kind, _event_text(kind, values), stream, values)
 
     def _station(
         self, doc: dict[str, Any], t: float, where: str, shift: float = 0.0

@@ -144,26 +144,37 @@ class FrameAssembler:
         return out
 
     def _step(self, t: float, dt: float, code: int, out: list[dict[str, Any]]) -> None:
+        """One pulse, ``dt`` after the previous one, its interval classified as ``code``."""
         fr = self._open
         if fr is None:
-            if code == SYNC:
-                self._open = _Open([t])
-            elif self._last is not None and code >= 0:
-                # pulses that carry nibbles without a sync before them: a frame whose sync
-                # pulse was lost, or the rest of a frame cut short; published as invalid
-                self._open = _Open([self._last, t], [code], synced=False)
-            elif self._last is not None and code == BAD:
-                self.stats.stray_pulses += 1
+            self._between_frames(t, code)
+        elif not fr.synced:
+            self._unsynced(fr, t, code, out)
+        else:
+            self._in_frame(fr, t, dt, code, out)
+
+    def _between_frames(self, t: float, code: int) -> None:
+        if code == SYNC:
+            self._open = _Open([t])
+        elif self._last is not None and code >= 0:
+            # pulses that carry nibbles without a sync before them: a frame whose sync
+            # pulse was lost, or the rest of a frame cut short; published as invalid
+            self._open = _Open([self._last, t], [code], synced=False)
+        elif self._last is not None and code == BAD:
+            self.stats.stray_pulses += 1
+
+    def _unsynced(self, fr: _Open, t: float, code: int, out: list[dict[str, Any]]) -> None:
+        if code >= 0 and len(fr.nibbles) < MAX_UNKNOWN_NIBBLES:
+            fr.nibbles.append(code)
+            fr.pulses.append(t)
             return
-        if not fr.synced:
-            if code >= 0 and len(fr.nibbles) < MAX_UNKNOWN_NIBBLES:
-                fr.nibbles.append(code)
-                fr.pulses.append(t)
-                return
-            self._close_unsynced(out)
-            if code == SYNC:
-                self._open = _Open([t])
-            return
+        self._close_unsynced(out)
+        if code == SYNC:
+            self._open = _Open([t])
+
+    def _in_frame(
+        self, fr: _Open, t: float, dt: float, code: int, out: list[dict[str, Any]]
+    ) -> None:
         if code >= 0:
             fr.nibbles.append(code)
             fr.pulses.append(t)
@@ -173,8 +184,7 @@ class FrameAssembler:
                 self._close(out, None)
             elif fr.expected is None and len(fr.nibbles) >= MAX_UNKNOWN_NIBBLES:
                 self._close(out, "timing", "no sync after the longest frame")
-            return
-        if code == SYNC:
+        elif code == SYNC:
             self._close_cut(out, f"a sync {dt:.2f} s after pulse {len(fr.pulses)}")
             self._open = _Open([t])
         elif code == GAP:
