@@ -90,7 +90,8 @@ def test_every_registered_name_resolves_to_what_its_kind_needs(key: tuple[Kind, 
 
 
 def test_the_table_opens_every_log_format_the_reader_reads() -> None:
-    logs = {n for (k, n), target in registry.PLUGINS.items() if target == registry._CAN_LOG}
+    log_reader = ("transports.can.logs", "CanLogTransport")
+    logs = {n for (k, n), target in registry.PLUGINS.items() if target == log_reader}
     assert logs == set(LOG_SUFFIXES)
     assert registry.load("suffix", ".log") is CanLogTransport
     assert registry.load("decoder", CHANNEL) is UnparsedDecoder

@@ -2,8 +2,9 @@
 
 Owns the DBC as numpy bit operations (``dbc``; the database ships in ``data/``), frames to samples
 (``decoder``) and back (``encoder``), log files of every format python-can reads (``logs``, with
-the fast candump reader ``candump``) and live python-can buses (``bus``). Imports the transports
-core (``transports.base``, ``decode``, ``unparsed``, ``errors``) and :mod:`estimators.core`.
+the fast candump reader ``candump`` and its column-wise parser ``candump_columns``) and live
+python-can buses (``bus``). Imports the transports core (``transports.base``, ``decode``,
+``unparsed``, ``errors``) and :mod:`estimators.core`.
 """
 
 from __future__ import annotations
