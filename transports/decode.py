@@ -1,6 +1,7 @@
 """The decoding stage: raw frames in, samples and station readings out, problems counted.
 
-Each kind of raw frame has a decoder registered by channel prefix (``"can"``, ``"mudpulse/"``);
+Each kind of raw frame has a decoder registered by channel prefix (``"can"``, ``"mudpulse/"``,
+in :mod:`transports.registry`: a decoder's module is imported when its channel first comes by);
 the runtime hands every block of frames to the decoder of its channel. A decoder never raises
 on bad frames: it counts them in ``Decoded.problems`` (the raw frames are already recorded).
 
@@ -17,10 +18,11 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 from estimators.core.samples import Samples
 from estimators.core.stations import StationReading
+from transports import registry
 from transports.base import RawFrame
 
 
@@ -108,12 +110,15 @@ class DecoderFactory(Protocol):
     def __call__(self, stream: str, *, t0_s: float) -> Decoder: ...
 
 
-_DECODERS: dict[str, DecoderFactory] = {}
-
-
 def register_decoder(channel_prefix: str) -> Callable[[DecoderFactory], DecoderFactory]:
+    """Register a decoder factory for channels starting with ``channel_prefix``.
+
+    For decoders of other layers (tests); the layer's own are named in
+    :mod:`transports.registry` and imported when first used.
+    """
+
     def deco(factory: DecoderFactory) -> DecoderFactory:
-        _DECODERS[channel_prefix] = factory
+        registry.add("decoder", channel_prefix, factory)
         return factory
 
     return deco
@@ -123,9 +128,11 @@ def decoder_key(channel: str) -> str | None:
     """The registered prefix that decodes ``channel`` (longest wins), or None.
 
     The runtime keeps one decoder per (key, stream): all channels of one prefix and one tool
-    (``mudpulse/survey``, ``mudpulse/shock`` ...) share a decoder.
+    (``mudpulse/survey``, ``mudpulse/shock`` ...) share a decoder. Nothing is imported.
     """
-    return max((p for p in _DECODERS if channel.startswith(p)), key=len, default=None)
+    return max(
+        (p for p in registry.names("decoder") if channel.startswith(p)), key=len, default=None
+    )
 
 
 def decoder_for(channel: str, stream: str, *, t0_s: float) -> Decoder | None:
@@ -134,4 +141,5 @@ def decoder_for(channel: str, stream: str, *, t0_s: float) -> Decoder | None:
     ``t0_s``: the run's first message on the source's clock (see the module docstring).
     """
     best = decoder_key(channel)
-    return None if best is None else _DECODERS[best](stream, t0_s=t0_s)
+    factory = cast(DecoderFactory, registry.load("decoder", best)) if best is not None else None
+    return None if factory is None else factory(stream, t0_s=t0_s)

@@ -18,7 +18,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
@@ -31,30 +31,26 @@ from pipeline.cliargs import (
 )
 from pipeline.files.calibration_file import save_calibration
 from pipeline.messages import info, warn
-from pipeline.runtime import (
-    LiveViewSettings,
-    McapSink,
-    RunContext,
-    Runtime,
-    SurveyCsvSink,
-    WellDepth,
-)
-from pipeline.runtime.records import RunSummary
-from pipeline.runtime.sinks.base import RawTap, Sink
-from pipeline.runtime.sinks.latency import LatencyProbe
-from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, slug
-from pipeline.runtime.sinks.rerun_viewer import ViewerServer, spawn_viewer
-from pipeline.runtime.sinks.status import MonitorTerminal
-from pipeline.runtime.stages.base import StageFactory, insert_after
-from pipeline.runtime.stages.chains import tracking_stages, with_alerts
-from pipeline.runtime.stages.live_attitude import LiveAttitude
-from pipeline.runtime.summary_text import count_text
-from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
-from pipeline.sim import Scenario, SimulatedRun, simulate_run
-from pipeline.sim.args import scenario_from_args
-from pipeline.sim.live import SimulatedSource
-from transports.base import Transport, open_transport
-from transports.decode import EventKind
+
+# The runtime (scipy, filterpy), rerun and the transports are imported by the functions that run
+# the monitor, not for its parser: `pipeline monitor --help` starts in a fraction of a second.
+if TYPE_CHECKING:
+    from pipeline.runtime import (
+        McapSink,
+        RunContext,
+        Runtime,
+        WellDepth,
+    )
+    from pipeline.runtime.records import RunSummary
+    from pipeline.runtime.sinks.base import RawTap, Sink
+    from pipeline.runtime.sinks.latency import LatencyProbe
+    from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget
+    from pipeline.runtime.sinks.rerun_viewer import ViewerServer
+    from pipeline.runtime.sinks.status import MonitorTerminal
+    from pipeline.runtime.stages.base import StageFactory
+    from pipeline.runtime.tool_chains import CalibrationBook
+    from pipeline.sim import Scenario, SimulatedRun
+    from transports.base import Transport
 
 BAD_INPUT = 2
 COMMAND = "monitor"
@@ -71,10 +67,16 @@ def monitor_stages(track: bool) -> list[StageFactory]:
     station (:mod:`pipeline.runtime.stages.alerts`); any stage that raises ``Event`` s of kind
     ``EventKind.ALERT`` is shown by the rerun sink and the terminal, in the log and as markers.
     """
+    from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
+    from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
+    from pipeline.runtime.stages.live_attitude import LiveAttitude  # noqa: PLC0415
+
     return insert_after(with_alerts(tracking_stages(track)), "qc", LiveAttitude)
 
 
 def register(sub: Any) -> argparse.ArgumentParser:
+    from pipeline.sim import Scenario  # noqa: PLC0415
+
     p: argparse.ArgumentParser = sub.add_parser(
         "monitor",
         help="live run: telemetry in, surveys, drift tracking, QC and alerts out, in rerun",
@@ -183,6 +185,8 @@ def _check_live(spec: str) -> None:
 
 def open_live(spec: str) -> Transport:
     """A live source as the monitor opens it (CAN frames gathered for 2 ms at most)."""
+    from transports.base import open_transport  # noqa: PLC0415
+
     if spec.startswith("can:") and "batch_s=" not in spec:
         spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
     return open_transport(spec)
@@ -206,6 +210,8 @@ class _Outputs:
                 path.parent.mkdir(parents=True, exist_ok=True)
 
     def rrd_for(self, stream: str) -> Path:
+        from pipeline.runtime.sinks.rerun_log import slug  # noqa: PLC0415
+
         assert self.rrd is not None
         if not self.multi_tool:
             return self.rrd
@@ -252,6 +258,12 @@ def build_pipeline(
     the chain of :func:`monitor_stages`, then the sinks (MCAP derived channels, survey CSV,
     rerun, terminal: a ``MonitorTerminal()`` unless given) and, last, the latency probe (so
     "logged" means after all of them)."""
+    from pipeline.runtime import McapSink, Runtime, SurveyCsvSink  # noqa: PLC0415
+    from pipeline.runtime.sinks.latency import LatencyProbe  # noqa: PLC0415
+    from pipeline.runtime.sinks.rerun_log import RerunSink  # noqa: PLC0415
+    from pipeline.runtime.sinks.status import MonitorTerminal  # noqa: PLC0415
+    from pipeline.runtime.tool_chains import ToolChains  # noqa: PLC0415
+
     mcap = McapSink(record, flush_interval_s=2.0)
     for where, cal in book.entries if book.single is None else []:
         mcap.recorder.add_metadata(
@@ -284,6 +296,10 @@ class _Live:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pipeline.runtime import LiveViewSettings, RunContext  # noqa: PLC0415
+    from pipeline.runtime.sinks.rerun_log import RerunTarget  # noqa: PLC0415
+    from pipeline.runtime.sinks.status import MonitorTerminal  # noqa: PLC0415
+
     scenario = _scenario(args)
     ref = reference_from_args(args)
     live = _open(args, scenario)
@@ -333,6 +349,8 @@ def run(args: argparse.Namespace) -> int:
 def _scenario(args: argparse.Namespace) -> Scenario | None:
     """The simulated tool's scenario (``--source sim``), with its site and date as the
     references' unless the references are given; None for a live source."""
+    from pipeline.sim.args import scenario_from_args  # noqa: PLC0415
+
     if not args.view_rate > 0:
         raise InputError(f"--view-rate {args.view_rate} must be positive")
     if args.source.startswith("sim:"):
@@ -348,6 +366,11 @@ def _scenario(args: argparse.Namespace) -> Scenario | None:
 
 def _open(args: argparse.Namespace, scenario: Scenario | None) -> _Live:
     """The source and the calibrations (the simulated tool's own unless ``--cal``)."""
+    from pipeline.runtime import WellDepth  # noqa: PLC0415
+    from pipeline.runtime.tool_chains import CalibrationBook  # noqa: PLC0415
+    from pipeline.sim import simulate_run  # noqa: PLC0415
+    from pipeline.sim.live import SimulatedSource  # noqa: PLC0415
+
     if scenario is None:
         _check_live(args.source)
         if not args.cal:
@@ -380,6 +403,8 @@ def _save_truth(truth: SimulatedRun, folder: Path) -> None:
 def _viewer(args: argparse.Namespace, folder: Path) -> tuple[ViewerServer | None, str | None]:
     """The web viewer's server (``--serve``, started) or the native viewer (``--spawn``), and
     the gRPC URL the recordings go to (None: to files)."""
+    from pipeline.runtime.sinks.rerun_viewer import ViewerServer, spawn_viewer  # noqa: PLC0415
+
     if args.serve:
         viewer = ViewerServer(args.grpc_port, args.web_port, folder / "rerun-server.log")
         viewer.start()
@@ -442,6 +467,9 @@ def _summary(
     rerun_sink: RerunSink,
     stopped: bool,
 ) -> None:
+    from pipeline.runtime.summary_text import count_text  # noqa: PLC0415
+    from transports.decode import EventKind  # noqa: PLC0415
+
     for e in summary.events:
         if e.kind in (EventKind.WARNING, EventKind.ALERT) and args.quiet:
             warn(COMMAND, f"{e.stream + ': ' if e.stream else ''}{e.text}")

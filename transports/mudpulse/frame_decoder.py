@@ -36,7 +36,7 @@ import numpy as np
 
 from estimators.core.stations import StationReading
 from transports.base import RawFrame
-from transports.decode import Decoded, Event, EventKind, FrameProblem, register_decoder
+from transports.decode import Decoded, Event, EventKind, FrameProblem
 from transports.mudpulse.frames import BY_NAME, nibbles_from_hex, parse_frame
 
 PRESSURE_CHANNEL = "mudpulse/pressure"
@@ -127,19 +127,21 @@ class MudpulseStage:
         if kind == "survey":
             out.stations.append(self._station(doc, t, where, shift))
         else:
-            values = {k: doc.get(k) for k in ("seq", *(f.name for f in BY_NAME[kind].fields))}
-            for k, v in values.items():
-                if not (isinstance(v, int | float | str) or v is None) or isinstance(v, bool):
-                    raise _BadFrameError("json", f"{where}: {k} is {v!r}")
-            if kind == "shock":
-                peak = _number(doc, "peak_g")
-                if peak is None:
-                    raise _BadFrameError("json", f"{where}: peak_g is {doc.get('peak_g')!r}")
-                self._shock_max_g = max(self._shock_max_g, peak)
-            text = _event_text(kind, values)
-            out.events.append(
-                Event(run_time, EventKind(kind), text, self.stream or raw.stream, values)
-            )
+            out.events.append(self._event(doc, kind, where, run_time, self.stream or raw.stream))
+
+    def _event(self, doc: dict[str, Any], kind: str, where: str, t_s: float, stream: str) -> Event:
+        """A TOOLFACE or SHOCK frame as an event at ``t_s`` on the run's time base (a SHOCK's peak
+        kept for the next survey)."""
+        values = {k: doc.get(k) for k in ("seq", *(f.name for f in BY_NAME[kind].fields))}
+        for k, v in values.items():
+            if not (isinstance(v, int | float | str) or v is None) or isinstance(v, bool):
+                raise _BadFrameError("json", f"{where}: {k} is {v!r}")
+        if kind == "shock":
+            peak = _number(doc, "peak_g")
+            if peak is None:
+                raise _BadFrameError("json", f"{where}: peak_g is {doc.get('peak_g')!r}")
+            self._shock_max_g = max(self._shock_max_g, peak)
+        return Event(t_s, EventKind(kind), _event_text(kind, values), stream, values)
 
     def _station(
         self, doc: dict[str, Any], t: float, where: str, shift: float = 0.0
@@ -206,11 +208,6 @@ def _check_nibbles(doc: dict[str, Any], kind: str, where: str) -> None:
             raise _BadFrameError(
                 "mismatch", f"{where}: {f} = {doc.get(f)!r} but its nibbles say {again[f]!r}"
             )
-
-
-@register_decoder("mudpulse/")
-def _factory(stream: str, *, t0_s: float) -> MudpulseStage:
-    return MudpulseStage(stream, t0_s=t0_s)
 
 
 def _event_text(kind: str, values: dict[str, Any]) -> str:
