@@ -66,7 +66,8 @@ def test_naming_a_channel_imports_nothing_until_a_decoder_is_made() -> None:
     assert not within(got, "transports.mudpulse")
     made = modules_after(
         "from transports.decode import decoder_for\n"
-        "assert type(decoder_for('mudpulse/survey', 'rig1/7')).__name__ == 'MudpulseStage'\n"
+        "made = decoder_for('mudpulse/survey', 'rig1/7', t0_s=0.0)\n"
+        "assert type(made).__name__ == 'MudpulseStage'\n"
     )
     assert "transports.mudpulse.frame_decoder" in made
     assert not within(made, "transports.mudpulse.detect", "transports.mudpulse.waveform", "scipy")
@@ -80,7 +81,7 @@ def test_every_registered_name_resolves_to_what_its_kind_needs(key: tuple[Kind, 
     assert obj == functools.reduce(getattr, attr.split("."), importlib.import_module(module))
     assert obj.__module__ == module
     if kind == "decoder":
-        decoder = obj(name)
+        decoder = obj(name, t0_s=0.0)
         assert callable(decoder.decode)
         assert callable(decoder.flush)
     elif inspect.isclass(obj):
