@@ -30,8 +30,7 @@ def _stands() -> tuple[AccelStand, MagStand]:
     tool = draw_tool(1)
     ref = scenario_reference(Scenario(seed=1))
     assert ref.field_nt is not None
-    tilt, roll, azi, temp = stand_grid()
-    rows = simulate_stand(tool, tilt, roll, azi, temp, ref, 20e-6, 3.0, seed=1)
+    rows = simulate_stand(tool, stand_grid(), ref, 20e-6, 3.0, seed=1)
     accel = AccelStand(rows.v[:, :3], rows.temp_c, rows.g_ref, rows.tilt_deg, rows.toolface_deg)
     G = fit_triad(accel, 30).coefficients.to_vector_frame(rows.v[:, :3], rows.temp_c)
     mag = MagStand(

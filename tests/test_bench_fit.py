@@ -22,7 +22,7 @@ from estimators.core.survey import compute_surveys, wrap_deg
 from estimators.errors import InputError, InsufficientDataError
 from pipeline.sim import Scenario, SimulatedTool, draw_tool, random_attitudes, simulate_stand
 from pipeline.sim.run import scenario_reference
-from pipeline.sim.stand import StandRows, stand_grid
+from pipeline.sim.stand import StandPositions, StandRows, stand_grid
 
 SEED = 1
 NOISE_G, NOISE_NT = 20e-6, 3.0
@@ -62,8 +62,8 @@ def _stands(
 def _bench(n_params: int, temps: tuple[float, ...], noise_seed: int) -> Bench:
     tool = draw_tool(SEED)
     ref = scenario_reference(Scenario(seed=SEED))
-    tilt, roll, azi, temp = stand_grid((0, 45, 90, 135), 12, temps)
-    rows = simulate_stand(tool, tilt, roll, azi, temp, ref, NOISE_G, NOISE_NT, noise_seed)
+    positions = stand_grid((0, 45, 90, 135), 12, temps)
+    rows = simulate_stand(tool, positions, ref, NOISE_G, NOISE_NT, noise_seed)
     a, _ = _stands(rows, ref)
     accel = fit_triad(a, n_params)
     _, m = _stands(rows, ref, accel)
@@ -87,8 +87,9 @@ def _validation_errors(
     """RMS errors of inclination, azimuth, G_L, H_L and dip over random attitudes."""
     assert ref.field_nt is not None
     assert ref.dip_deg is not None
-    inc, tf, azi, temp = random_attitudes(1000, 77, temp_range)
-    val = simulate_stand(tool, inc, tf, azi, temp, ref, NOISE_G, NOISE_NT, seed=12345)
+    positions = random_attitudes(1000, 77, temp_range)
+    val = simulate_stand(tool, positions, ref, NOISE_G, NOISE_NT, seed=12345)
+    inc, azi, temp = positions.tilt_deg, positions.azimuth_deg, positions.temp_c
     sv = compute_surveys(cal.gravity(val.v[:, :3], temp), cal.field(val.v[:, 3:], temp))
     # azimuth is undefined at vertical and ill-conditioned near it: judged away from it
     away = np.abs(np.sin(np.radians(inc))) > np.sin(np.radians(5.0))
@@ -212,7 +213,8 @@ def _six_positions(
     att: tuple[tuple[float, float], ...] = six + extra
     tilt = np.array([a[0] for a in att])
     roll = np.array([a[1] for a in att])
-    return simulate_stand(tool, tilt, roll, 30.0, 30.0, ref, NOISE_G, NOISE_NT, seed=9)
+    positions = StandPositions(tilt, roll, 30.0, 30.0)
+    return simulate_stand(tool, positions, ref, NOISE_G, NOISE_NT, seed=9)
 
 
 def test_cross_axis_term_undetermined_by_six_positions_is_held_at_prior(bench30: Bench) -> None:
@@ -261,9 +263,8 @@ def test_too_few_positions_fail_saying_how_many_are_needed(bench30: Bench) -> No
     with pytest.raises(InsufficientDataError, match="at least 6 positions"):
         fit_triad(four, 12)
     # six positions all with the C axis vertical cannot give SF_A
-    flat = simulate_stand(
-        bench30.tool, np.array([0.0, 180.0] * 3), np.zeros(6), 30.0, 30.0, bench30.ref, seed=3
-    )
+    flat_positions = StandPositions(np.array([0.0, 180.0] * 3), np.zeros(6), 30.0, 30.0)
+    flat = simulate_stand(bench30.tool, flat_positions, bench30.ref, seed=3)
     with pytest.raises(InsufficientDataError, match=r"SF_A.*cannot be determined.*6 positions"):
         fit_triad(AccelStand(flat.v[:, :3], flat.temp_c, flat.g_ref, flat.tilt_deg), 12)
 

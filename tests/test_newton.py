@@ -48,8 +48,7 @@ def test_eq22_floor_keeps_a_zero_parameter_from_stalling_it() -> None:
 def test_not_converging_is_a_clear_error() -> None:
     tool = draw_tool(1)
     ref = scenario_reference(Scenario(seed=1))
-    tilt, roll, azi, temp = stand_grid(temps_c=(30.0,))
-    rows = simulate_stand(tool, tilt, roll, azi, temp, ref)
+    rows = simulate_stand(tool, stand_grid(temps_c=(30.0,)), ref)
     stand = AccelStand(rows.v[:, :3], rows.temp_c, rows.g_ref, rows.tilt_deg, rows.toolface_deg)
     with pytest.raises(NotConvergedError, match=r"accel fit did not converge: eq \(22\) not met"):
         fit_triad(stand, 12, max_iter=2)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from estimators.core.samples import FLOW, OVERFLOW_BITS
 from estimators.core.sensor_model import TriadCoefficients
 from estimators.core.sheets import SHEETS
 from estimators.core.survey import compute_surveys, wrap_deg
+from pipeline.cli import build_parser
 from pipeline.sim import (
     FaultSpec,
     ImpactSpec,
@@ -21,6 +24,7 @@ from pipeline.sim import (
     simulate_stand,
     stand_grid,
 )
+from pipeline.sim.args import add_scenario_args, scenario_from_args
 from pipeline.sim.run import SimulatedRun, scenario_reference
 from pipeline.sim.tool import draw_tool
 
@@ -172,14 +176,44 @@ def test_interference_shows_in_total_field_at_its_stations_only() -> None:
 def test_stand_rows_reproduce_gravity_and_tilt() -> None:
     tool = draw_tool(5)
     ref = scenario_reference(Scenario())
-    tilt, roll, azi, temp = stand_grid()
-    rows = simulate_stand(tool, tilt, roll, azi, temp, ref, noise_g=0.0, noise_nt=0.0)
+    rows = simulate_stand(tool, stand_grid(), ref, noise_g=0.0, noise_nt=0.0)
     assert len(rows) == 4 * 12 * 6
     cal = tool.calibration()
     sv = compute_surveys(
         cal.gravity(rows.v[:, :3], rows.temp_c), cal.field(rows.v[:, 3:], rows.temp_c)
     )
-    np.testing.assert_allclose(sv.inc_deg, tilt, atol=1e-9)
+    np.testing.assert_allclose(sv.inc_deg, rows.tilt_deg, atol=1e-9)
     np.testing.assert_allclose(sv.gl_g, 1.0, atol=1e-12)
     assert ref.field_nt is not None
     np.testing.assert_allclose(sv.hl_nt, ref.field_nt, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        [],
+        ["--seed", "7", "--serial", "5101", "--stations", "9", "--no-drift"],
+        ["--station-s", "45", "--drill-s", "120", "--impact-after", "2", "--impact-after", "5"],
+        ["--impact-after", "3", "--impact-peak", "600", "--fault", "b:bias_jump:0.004"],
+    ],
+)
+def test_simulate_and_monitor_read_the_same_scenario_from_the_same_flags(flags: list[str]) -> None:
+    """One set of flag definitions (``add_scenario_args``): the same defaults, the same parse."""
+    simulate = build_parser(["simulate"]).parse_args(["simulate", "-o", "out", *flags])
+    monitor = build_parser(["monitor"]).parse_args(["monitor", *flags])
+    assert scenario_from_args(simulate) == scenario_from_args(monitor)
+    if not flags:
+        assert scenario_from_args(simulate) == Scenario()
+
+
+def test_every_scenario_flag_says_its_unit_or_kind() -> None:
+    parser = argparse.ArgumentParser()
+    add_scenario_args(parser)
+    helps = {a.option_strings[0]: a.help or "" for a in parser._actions if a.option_strings}
+    del helps["-h"]
+    assert helps["--station-s"].count(", s ") == 1
+    assert helps["--drill-s"].count(", s ") == 1
+    assert ", g " in helps["--impact-peak"]
+    assert "g or nT" in helps["--fault"]
+    for flag in ("--seed", "--serial", "--stations", "--impact-after", "--no-drift"):
+        assert re.search(r"\((integer|count|station index|no drift)", helps[flag]), flag

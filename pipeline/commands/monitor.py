@@ -43,8 +43,8 @@ from pipeline.runtime.stages.chains import tracking_stages, with_alerts
 from pipeline.runtime.stages.live_attitude import LiveAttitude
 from pipeline.runtime.summary_text import count_text
 from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
-from pipeline.sim import Scenario, simulate_run
-from pipeline.sim.args import scenario_from_args
+from pipeline.sim import simulate_run
+from pipeline.sim.args import add_scenario_args, scenario_from_args
 from pipeline.sim.live import SimulatedSource
 from transports.base import Transport, open_transport
 
@@ -146,15 +146,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         metavar="X",
         help=f"X times real time (default {DEFAULT_SPEED:g}; 1 real time, 0 as fast as it goes)",
     )
-    s.add_argument("--stations", type=int, default=Scenario.n_stations)
-    s.add_argument("--seed", type=int, default=1)
-    s.add_argument("--serial", type=int, default=Scenario.serial)
-    s.add_argument("--station-s", type=float, default=Scenario.station_s, metavar="S")
-    s.add_argument("--drill-s", type=float, default=Scenario.drill_s, metavar="S")
-    s.add_argument("--impact-after", type=int, action="append", default=[], metavar="K")
-    s.add_argument("--impact-peak", type=float, default=1000.0, metavar="G")
-    s.add_argument("--fault", metavar="SENSOR:KIND[:SIZE]")
-    s.add_argument("--no-drift", action="store_true")
+    add_scenario_args(s)
     add_reference_args(p)
     return p
 

@@ -10,8 +10,8 @@ from estimators.errors import InputError
 from pipeline.files.bench_csv import write_columns
 from pipeline.files.calibration_file import save_calibration
 from pipeline.messages import info
-from pipeline.sim import FAULT_KINDS, Scenario, simulate_run, simulate_stand
-from pipeline.sim.args import floats, scenario_from_args
+from pipeline.sim import Scenario, simulate_run, simulate_stand
+from pipeline.sim.args import add_scenario_args, floats, scenario_from_args
 from pipeline.sim.can_outputs import send_run
 from pipeline.sim.outputs import DEFAULT_OUTPUTS, WRITERS, write_outputs
 from pipeline.sim.run import scenario_reference
@@ -30,33 +30,9 @@ def register(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("-o", "--out", required=True, type=Path, metavar="DIR", help="output folder")
     p.add_argument("--kind", choices=("run", "stand"), default="run")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--serial", type=int, default=4242)
     p.add_argument("--quiet", action="store_true")
+    add_scenario_args(p.add_argument_group("the simulated tool (the stand: --seed, --serial)"))
     r = p.add_argument_group("run")
-    r.add_argument("--stations", type=int, default=48, help="number of survey stations")
-    r.add_argument("--no-drift", action="store_true", help="hold every coefficient constant")
-    r.add_argument(
-        "--station-s", type=float, default=Scenario.station_s, metavar="S", help="static dwell"
-    )
-    r.add_argument(
-        "--drill-s", type=float, default=Scenario.drill_s, metavar="S", help="drilling stretch"
-    )
-    r.add_argument(
-        "--impact-after",
-        type=int,
-        action="append",
-        default=[],
-        metavar="K",
-        help="a jar impact in the drilling stretch after station K (repeatable)",
-    )
-    r.add_argument("--impact-peak", type=float, default=1000.0, metavar="G")
-    r.add_argument(
-        "--fault",
-        metavar="SENSOR:KIND[:SIZE]",
-        help=f"damage from the first impact on: KIND one of {', '.join(FAULT_KINDS)}; "
-        "SIZE in g or nT (bias_jump), relative (scale_change), x noise (noisy)",
-    )
     r.add_argument(
         "--outputs",
         default=",".join(DEFAULT_OUTPUTS),
@@ -77,11 +53,23 @@ def register(sub: Any) -> argparse.ArgumentParser:
     )
     s = p.add_argument_group("stand")
     s.add_argument("--tilts", default="0,45,90,135", help="stand tilts, deg")
-    s.add_argument("--rolls", type=int, default=12, help="roll positions per tilt")
+    s.add_argument("--rolls", type=int, default=12, help="roll positions per tilt (count)")
     s.add_argument("--temps", default="25,36,47,58,69,80", help="temperatures, degC")
     s.add_argument("--heading", type=float, default=30.0, help="stand heading (magnetic), deg")
-    s.add_argument("--noise-g", type=float, default=20e-6)
-    s.add_argument("--noise-nt", type=float, default=3.0)
+    s.add_argument(
+        "--noise-g",
+        type=float,
+        default=20e-6,
+        metavar="G",
+        help="white noise on each accelerometer reading, g (1 sigma; default %(default)g)",
+    )
+    s.add_argument(
+        "--noise-nt",
+        type=float,
+        default=3.0,
+        metavar="NT",
+        help="white noise on each magnetometer reading, nT (1 sigma; default %(default)g)",
+    )
     s.add_argument(
         "--random",
         type=int,
@@ -152,16 +140,16 @@ def _stand(args: argparse.Namespace) -> int:
         lo_hi = floats(args.temp_range, "--temp-range")
         if len(lo_hi) != 2 or args.random < 1:
             raise InputError("--random N needs N >= 1 and --temp-range LO,HI")
-        tilt, roll, azi, temp = random_attitudes(args.random, args.seed, (lo_hi[0], lo_hi[1]))
+        positions = random_attitudes(args.random, args.seed, (lo_hi[0], lo_hi[1]))
     else:
-        tilt, roll, azi, temp = stand_grid(
+        positions = stand_grid(
             floats(args.tilts, "--tilts"),
             args.rolls,
             floats(args.temps, "--temps"),
             args.heading,
         )
     noise_seed = args.seed if args.noise_seed is None else args.noise_seed
-    rows = simulate_stand(tool, tilt, roll, azi, temp, ref, args.noise_g, args.noise_nt, noise_seed)
+    rows = simulate_stand(tool, positions, ref, args.noise_g, args.noise_nt, noise_seed)
     args.out.mkdir(parents=True, exist_ok=True)
     write_columns(args.out / "bench.csv", rows.columns())
     save_calibration(tool.calibration(), args.out / "cal_true.json")

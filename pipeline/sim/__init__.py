@@ -7,14 +7,20 @@ source, ``args`` holds its command-line flags. Imports estimators (its value typ
 (to write what the tool's bus carries) and :mod:`pipeline.files`.
 """
 
-from pipeline.sim.args import floats, scenario_from_args
+from pipeline.sim.args import add_scenario_args, floats, scenario_from_args
 from pipeline.sim.can_outputs import send_run
 from pipeline.sim.live import SimulatedSource
 from pipeline.sim.mudpulse import simulate_mudpulse
 from pipeline.sim.outputs import DEFAULT_OUTPUTS, WRITERS, write_outputs
 from pipeline.sim.run import SimulatedRun, scenario_reference, simulate_run
 from pipeline.sim.scenario import FAULT_KINDS, FaultSpec, ImpactSpec, InterferenceSpec, Scenario
-from pipeline.sim.stand import StandRows, random_attitudes, simulate_stand, stand_grid
+from pipeline.sim.stand import (
+    StandPositions,
+    StandRows,
+    random_attitudes,
+    simulate_stand,
+    stand_grid,
+)
 from pipeline.sim.tool import SimulatedTool, draw_tool
 
 __all__ = [
@@ -28,7 +34,9 @@ __all__ = [
     "SimulatedRun",
     "SimulatedSource",
     "SimulatedTool",
+    "StandPositions",
     "StandRows",
+    "add_scenario_args",
     "draw_tool",
     "floats",
     "random_attitudes",

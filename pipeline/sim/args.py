@@ -6,7 +6,71 @@ import argparse
 from typing import cast
 
 from estimators.errors import InputError
-from pipeline.sim.scenario import FaultKind, FaultSpec, ImpactSpec, Scenario
+from pipeline.sim.scenario import FAULT_KINDS, FaultKind, FaultSpec, ImpactSpec, Scenario
+
+
+def add_scenario_args(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """The flags :func:`scenario_from_args` reads, on a parser or an argument group."""
+    group.add_argument(
+        "--seed",
+        type=int,
+        default=Scenario.seed,
+        metavar="N",
+        help="seed of the tool's coefficients, path and noise (integer; default %(default)s)",
+    )
+    group.add_argument(
+        "--serial",
+        type=int,
+        default=Scenario.serial,
+        metavar="N",
+        help="the tool's serial number (integer; default %(default)s)",
+    )
+    group.add_argument(
+        "--stations",
+        type=int,
+        default=Scenario.n_stations,
+        metavar="N",
+        help="number of survey stations (count; default %(default)s)",
+    )
+    group.add_argument(
+        "--station-s",
+        type=float,
+        default=Scenario.station_s,
+        metavar="S",
+        help="static dwell at each station, s (default %(default)g)",
+    )
+    group.add_argument(
+        "--drill-s",
+        type=float,
+        default=Scenario.drill_s,
+        metavar="S",
+        help="drilling stretch between stations, s (default %(default)g)",
+    )
+    group.add_argument(
+        "--impact-after",
+        type=int,
+        action="append",
+        default=[],
+        metavar="K",
+        help="a jar impact in the drilling stretch after station K (station index, from 0; "
+        "repeatable)",
+    )
+    group.add_argument(
+        "--impact-peak",
+        type=float,
+        default=ImpactSpec.peak_g,
+        metavar="G",
+        help="peak of each jar impact, g (default %(default)g)",
+    )
+    group.add_argument(
+        "--fault",
+        metavar="SENSOR:KIND[:SIZE]",
+        help=f"damage from the first impact on: KIND one of {', '.join(FAULT_KINDS)}; "
+        "SIZE in g or nT (bias_jump), relative (scale_change), x noise (noisy)",
+    )
+    group.add_argument(
+        "--no-drift", action="store_true", help="hold every coefficient constant (no drift)"
+    )
 
 
 def floats(text: str, flag: str) -> list[float]:

@@ -18,7 +18,12 @@ import numpy as np
 
 from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import FloatArray
-from estimators.core.survey import gravity_toolface_rad, inclination_rad, magnetic_toolface_rad
+from pipeline.sim.firmware import (
+    gravity_toolface_deg,
+    inclination_deg,
+    magnetic_toolface_deg,
+    triad_vectors,
+)
 from pipeline.sim.run import SimulatedRun
 from transports.mudpulse.frames import (
     SURVEY_STATUS_OVERFLOW,
@@ -78,7 +83,6 @@ class _Tool:
 
     def __init__(self, run: SimulatedRun) -> None:
         self.run = run
-        self.cal = run.tool.calibration()
         s = run.samples
         self.t = s.t_s
         self.shock = s.shock_g
@@ -112,13 +116,13 @@ class _Tool:
         sel = self._between(t_s - 0.3, t_s)
         if sel.stop - sel.start < 1:
             return None
-        s = self.run.samples
+        s, tool = self.run.samples, self.run.tool
         temp = s.temp_c[sel]
-        G = self.cal.gravity(s.v[sel, :3], temp).mean(axis=0, keepdims=True)
-        H = self.cal.field(s.v[sel, 3:], temp).mean(axis=0, keepdims=True)
-        if np.degrees(inclination_rad(G))[0] < MAG_TOOLFACE_BELOW_DEG:
-            return {"tf_deg": float(np.degrees(magnetic_toolface_rad(H))[0]), "tf_kind": 1}
-        return {"tf_deg": float(np.degrees(gravity_toolface_rad(G))[0]), "tf_kind": 0}
+        G = triad_vectors(tool.accel, s.v[sel, :3], temp, tool.T_C).mean(axis=0, keepdims=True)
+        H = triad_vectors(tool.mag, s.v[sel, 3:], temp, tool.T_C).mean(axis=0, keepdims=True)
+        if inclination_deg(G)[0] < MAG_TOOLFACE_BELOW_DEG:
+            return {"tf_deg": float(magnetic_toolface_deg(H)[0]), "tf_kind": 1}
+        return {"tf_deg": float(gravity_toolface_deg(G)[0]), "tf_kind": 0}
 
     def shock_frame(self, t_s: float) -> dict[str, float]:
         sel = self._between(self.last_shock_t, t_s)

@@ -15,24 +15,27 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from estimators.core.attitude import earth_field_ned, tool_vectors
 from estimators.core.reference import Reference
 from estimators.core.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
 from estimators.core.sensor_model import (
     ALL_SENSORS,
-    SENSORS,
-    SIGN,
     FloatArray,
     TriadCoefficients,
-    TriadKind,
-    axes_to_volts,
     coefficient_names,
-    vector_to_axes,
 )
 from estimators.core.sheets import SHEETS
 from estimators.errors import InputError
 from pipeline.geomag import reference_for_site
-from pipeline.sim.scenario import Scenario
+from pipeline.sim.forward_model import (
+    axis_readings,
+    earth_field_ned_nt,
+    earth_vectors_in_tool,
+    full_bias,
+    full_scale_factor,
+    sensor_volts,
+    tool_to_ned,
+)
+from pipeline.sim.scenario import FaultKind, ImpactSpec, Scenario
 from pipeline.sim.tool import SimulatedTool, draw_tool
 from pipeline.sim.trajectory import Trajectory, build_trajectory
 
@@ -255,37 +258,70 @@ def _temperature(
     return np.interp(t, grid, np.asarray(lagged, dtype=np.float64))
 
 
-def simulate_run(sc: Scenario) -> SimulatedRun:
-    """Simulate a whole run. Deterministic for a given scenario (seed included)."""
-    rng = np.random.default_rng([sc.seed, 0x5EED])
-    tool = draw_tool(sc.seed, sc.serial, sc.nominal_tool)
-    ref = scenario_reference(sc)
-    if ref.field_nt is None or ref.dip_deg is None:
-        raise InputError("a simulated run needs a field reference")
-    traj = build_trajectory(sc)
+@dataclass(frozen=True)
+class _Timeline:
+    """Every sample's time and where it falls: its segment, the segment's kind, depth."""
+
+    segs: _Segments
+    impact_times: list[float]
+    t: FloatArray
+    seg: NDArray[np.int_]  # the segment each sample falls in
+    kind: NDArray[np.int_]
+    tau_s: FloatArray  # time since the segment began
+    md_m: FloatArray
+
+    @property
+    def t_end_s(self) -> float:
+        return float(self.segs.t1[-1])
+
+    @property
+    def moving(self) -> NDArray[np.bool_]:
+        return np.asarray(self.kind != STATIC)
+
+    def at_station(self, k: int) -> NDArray[np.bool_]:
+        return np.asarray((self.kind == STATIC) & (self.segs.station[self.seg] == k))
+
+
+def _timeline(sc: Scenario, traj: Trajectory, rng: np.random.Generator) -> _Timeline:
     segs = _segments(sc, traj, rng)
-    t_end = float(segs.t1[-1])
     drill_index = {int(segs.station[i]): i for i in range(len(segs.kind)) if segs.kind[i] != STATIC}
     impact_times = [
         float(segs.t0[drill_index[i.after_station]] + i.fraction * sc.drill_s) for i in sc.impacts
     ]
-    t = _sample_times(sc, t_end, impact_times)
-    n = t.size
+    t = _sample_times(sc, float(segs.t1[-1]), impact_times)
     seg = np.clip(np.searchsorted(segs.t0, t, side="right") - 1, 0, len(segs.t0) - 1)
-    kind = segs.kind[seg]
     tau = t - segs.t0[seg]
     frac = tau / (segs.t1[seg] - segs.t0[seg])
     md = segs.md0[seg] + frac * (segs.md1[seg] - segs.md0[seg])
-    inc_deg, azi_deg, _ = traj.at_md(md)
+    return _Timeline(segs, impact_times, t, seg, segs.kind[seg], tau, md)
 
-    # toolface: fixed when static; slow wander when sliding; turning with stick-slip when rotary
-    tf_deg = segs.tf0[seg].copy()
-    rot = kind == ROTARY
+
+def _toolface_deg(sc: Scenario, tl: _Timeline) -> FloatArray:
+    """Fixed when static; a slow wander when sliding; turning with stick-slip when rotary."""
+    tf_deg = tl.segs.tf0[tl.seg].copy()
+    tau = tl.tau_s
+    rot = tl.kind == ROTARY
     tf_deg[rot] += 360.0 * (sc.rpm / 60.0 * tau[rot] + 0.25 * np.sin(2 * np.pi * 0.2 * tau[rot]))
-    sl = kind == SLIDE
+    sl = tl.kind == SLIDE
     tf_deg[sl] += 5.0 * np.sin(2 * np.pi * tau[sl] / 120.0)
+    return tf_deg
 
-    field_ned = np.tile(earth_field_ned(ref.field_nt, ref.dip_deg), (n, 1))
+
+@dataclass(frozen=True)
+class _Surroundings:
+    """What the tool sits in, per sample: gravity G (g) and the Earth's field H (nT), tool
+    frame, without the drilling dynamics; and which stations an extra field disturbs."""
+
+    G: FloatArray
+    H: FloatArray
+    interfered: NDArray[np.bool_]
+
+
+def _surroundings(sc: Scenario, ref: Reference, traj: Trajectory, tl: _Timeline) -> _Surroundings:
+    assert ref.field_nt is not None
+    assert ref.dip_deg is not None
+    n = tl.t.size
+    field_ned = np.tile(earth_field_ned_nt(ref.field_nt, ref.dip_deg), (n, 1))
     gravity_scale = np.ones(n)
     if sc.ref_noise_gravity_g or sc.ref_noise_field_nt or sc.ref_noise_dip_deg:
         # its own generator: the other random streams stay as they were without it
@@ -294,22 +330,50 @@ def simulate_run(sc: Scenario) -> SimulatedRun:
             [[sc.ref_noise_gravity_g], [sc.ref_noise_field_nt], [sc.ref_noise_dip_deg]]
         )
         for k in range(sc.n_stations):
-            mask = (kind == STATIC) & (segs.station[seg] == k)
-            field_ned[mask] = earth_field_ned(ref.field_nt + dF[k], ref.dip_deg + ddip[k])
+            mask = tl.at_station(k)
+            field_ned[mask] = earth_field_ned_nt(ref.field_nt + dF[k], ref.dip_deg + ddip[k])
             gravity_scale[mask] = 1.0 + dg[k] / sc.gravity_g
-    interfered = np.zeros(len(segs.kind), dtype=bool)
+    interfered = np.zeros(len(tl.segs.kind), dtype=bool)
     for interference in sc.interference:
         for k in interference.stations:
-            mask = (kind == STATIC) & (segs.station[seg] == k)
-            field_ned[mask] += np.asarray(interference.field_ned_nt)
+            field_ned[tl.at_station(k)] += np.asarray(interference.field_ned_nt)
             interfered[k] = True
-    G, H = tool_vectors(
-        np.radians(inc_deg), np.radians(azi_deg), np.radians(tf_deg), sc.gravity_g, field_ned
+    inc_deg, azi_deg, _ = traj.at_md(tl.md_m)
+    attitude = tool_to_ned(
+        np.radians(inc_deg), np.radians(azi_deg), np.radians(_toolface_deg(sc, tl))
     )
+    G, H = earth_vectors_in_tool(attitude, sc.gravity_g, field_ned)
     G *= gravity_scale[:, None]
+    return _Surroundings(G, H, interfered)
 
-    # dynamics: vibration while drilling, the impact bursts on top
-    moving = kind != STATIC
+
+def _impact_burst(
+    spec: ImpactSpec, ti: float, t: FloatArray, rng: np.random.Generator
+) -> tuple[FloatArray, FloatArray]:
+    """One jar impact: its ringing acceleration ``(N, 3)`` (g) and, per sample, its envelope at
+    the start of the interval the sample closes (the peak the shock sensor reports)."""
+    decay = spec.duration_s / 3
+    after = t >= ti
+    dtime = np.where(after, t - ti, 0.0)
+    env = np.where(after, spec.peak_g * np.exp(-dtime / decay), 0.0)
+    direction = np.array([0.3, -0.2, 1.0]) + rng.normal(0, 0.1, 3)
+    direction /= np.linalg.norm(direction)
+    accel = (env * np.sin(2 * np.pi * 310.0 * dtime + 0.4))[:, None] * direction
+    t_prev = np.concatenate([[t[0]], t[:-1]])
+    env_prev = np.where(
+        t_prev >= ti,
+        spec.peak_g * np.exp(-(t_prev - ti).clip(0) / decay),
+        np.where(after, spec.peak_g, 0.0),
+    )
+    return accel, env_prev
+
+
+def _dynamics(
+    sc: Scenario, tl: _Timeline, rng: np.random.Generator
+) -> tuple[FloatArray, FloatArray, list[ImpactTruth]]:
+    """Vibration while drilling with the impact bursts on top (g, ``(N, 3)``), the shock
+    sensor's readings (g, ``(N,)``) and the impacts."""
+    n, moving = tl.t.size, tl.moving
     accel_dyn = np.zeros((n, 3))
     accel_dyn[moving] = rng.standard_normal((int(moving.sum()), 3)) * np.array(
         [sc.vib_lateral_g, sc.vib_lateral_g, sc.vib_axial_g]
@@ -319,93 +383,137 @@ def simulate_run(sc: Scenario) -> SimulatedRun:
     vibration_peak = np.linalg.norm(accel_dyn, axis=1) * 1.4
     envelope_prev = np.zeros(n)
     impacts = []
-    for spec, ti in zip(sc.impacts, impact_times, strict=True):
-        decay = spec.duration_s / 3
-        after = t >= ti
-        dtime = np.where(after, t - ti, 0.0)
-        env = np.where(after, spec.peak_g * np.exp(-dtime / decay), 0.0)
-        direction = np.array([0.3, -0.2, 1.0]) + rng.normal(0, 0.1, 3)
-        direction /= np.linalg.norm(direction)
-        accel_dyn += (env * np.sin(2 * np.pi * 310.0 * dtime + 0.4))[:, None] * direction
-        t_prev = np.concatenate([[t[0]], t[:-1]])
-        env_prev = np.where(
-            t_prev >= ti,
-            spec.peak_g * np.exp(-(t_prev - ti).clip(0) / decay),
-            np.where(after, spec.peak_g, 0.0),
-        )
+    for spec, ti in zip(sc.impacts, tl.impact_times, strict=True):
+        accel, env_prev = _impact_burst(spec, ti, tl.t, rng)
+        accel_dyn += accel
         envelope_prev = np.maximum(envelope_prev, env_prev)
         impacts.append(ImpactTruth(ti, spec.peak_g, spec.duration_s))
     shock = np.maximum(vibration_peak, envelope_prev)
     shock += np.abs(rng.normal(0, 0.05, n))
+    return accel_dyn, shock, impacts
 
-    temp_true = _temperature(sc, t_end, segs, traj, t)
-    db, dsf = _random_walks(sc, t_end, t, rng)
 
-    fault = sc.fault
-    fault_time = impact_times[fault.impact] if fault is not None else None
-    fault_idx = ALL_SENSORS.index(fault.sensor) if fault is not None else -1
-    after_fault = t >= fault_time if fault_time is not None else np.zeros(n, dtype=bool)
-    if fault is not None and fault.kind == "bias_jump":
-        db[after_fault, fault_idx] += fault.size
-    if fault is not None and fault.kind == "scale_change":
-        dsf[after_fault, fault_idx] = (1 + dsf[after_fault, fault_idx]) * (1 + fault.size) - 1
+@dataclass(frozen=True)
+class _Damage:
+    """The scenario's fault as it acts on the samples: which channel, from which sample on."""
 
+    kind: FaultKind
+    size: float
+    channel: int  # index into ALL_SENSORS
+    after: NDArray[np.bool_]
+    time_s: float
+
+
+def _damage(sc: Scenario, tl: _Timeline) -> _Damage | None:
+    if sc.fault is None:
+        return None
+    time_s = tl.impact_times[sc.fault.impact]
+    channel = ALL_SENSORS.index(sc.fault.sensor)
+    return _Damage(sc.fault.kind, sc.fault.size, channel, np.asarray(tl.t >= time_s), time_s)
+
+
+@dataclass(frozen=True)
+class _Drift:
+    """Every sensor's deviation from its true bench coefficients per sample, ``(N, 6)``: bias
+    (g | nT) and relative scale factor, the random walks with any bias jump or scale change."""
+
+    bias: FloatArray
+    sf: FloatArray
+
+
+def _drift(sc: Scenario, tl: _Timeline, damage: _Damage | None, rng: np.random.Generator) -> _Drift:
+    db, dsf = _random_walks(sc, tl.t_end_s, tl.t, rng)
+    if damage is not None and damage.kind == "bias_jump":
+        db[damage.after, damage.channel] += damage.size
+    if damage is not None and damage.kind == "scale_change":
+        j, after = damage.channel, damage.after
+        dsf[after, j] = (1 + dsf[after, j]) * (1 + damage.size) - 1
+    return _Drift(db, dsf)
+
+
+def _sensor_outputs(
+    sc: Scenario,
+    tool: SimulatedTool,
+    vectors: tuple[FloatArray, FloatArray],
+    temp_c: FloatArray,
+    drift: _Drift,
+    damage: _Damage | None,
+    rng: np.random.Generator,
+) -> tuple[FloatArray, NDArray[np.uint16]]:
+    """Volts ``(N, 6)`` of the six sensors sitting in ``vectors`` (G with its dynamics, H), with
+    white noise on each axis, clipped at full scale, and the overflow bits of the clipped."""
+    n = temp_c.size
     volts = np.zeros((n, 6))
-    status = np.full(n, POWER_GOOD, dtype=np.uint16)
-    status[moving] |= FLOW
-    triads: tuple[tuple[TriadKind, TriadCoefficients, FloatArray], ...] = (
-        ("accel", tool.accel, G + accel_dyn),
-        ("mag", tool.mag, H),
+    overflow = np.zeros(n, dtype=np.uint16)
+    triads = (
+        (0, tool.accel, vectors[0], sc.noise_accel_g),
+        (3, tool.mag, vectors[1], sc.noise_mag_nt),
     )
-    for j0, (tkind, coeffs, vec) in zip((0, 3), triads, strict=True):
-        sheet = SHEETS[tkind]
-        noise = {"accel": sc.noise_accel_g, "mag": sc.noise_mag_nt}[tkind]
+    for j0, coeffs, vec, noise in triads:
         sigma = np.full((n, 3), noise)
-        if fault is not None and fault.kind == "noisy" and j0 <= fault_idx < j0 + 3:
-            sigma[after_fault, fault_idx - j0] *= fault.size
-        u = vector_to_axes(vec, coeffs.m, SIGN[tkind]) + rng.standard_normal((n, 3)) * sigma
-        sf_star = coeffs.sf_star(temp_true, tool.T_C) * (1 + dsf[:, j0 : j0 + 3])
-        b_star = coeffs.bias_star(temp_true, tool.T_C) + db[:, j0 : j0 + 3]
-        limit = sf_star * sheet.range
-        raw = axes_to_volts(u, sf_star, b_star)
-        clipped = np.abs(raw) >= np.abs(limit)
-        volts[:, j0 : j0 + 3] = np.clip(raw, -np.abs(limit), np.abs(limit))
-        for c, s in enumerate(SENSORS[tkind]):
-            status[clipped[:, c]] |= OVERFLOW_BITS[s]
-    if fault is not None and fault.kind in ("stuck", "dead"):
-        first = int(np.argmax(after_fault))
-        volts[after_fault, fault_idx] = (
-            volts[max(first - 1, 0), fault_idx] if (fault.kind == "stuck") else 0.0
-        )
+        if damage is not None and damage.kind == "noisy" and j0 <= damage.channel < j0 + 3:
+            sigma[damage.after, damage.channel - j0] *= damage.size
+        u = axis_readings(vec, coeffs) + rng.standard_normal((n, 3)) * sigma
+        sf_star = full_scale_factor(coeffs, temp_c, tool.T_C) * (1 + drift.sf[:, j0 : j0 + 3])
+        b_star = full_bias(coeffs, temp_c, tool.T_C) + drift.bias[:, j0 : j0 + 3]
+        limit = np.abs(sf_star * SHEETS[coeffs.kind].range)
+        raw = sensor_volts(u, sf_star, b_star)
+        volts[:, j0 : j0 + 3] = np.clip(raw, -limit, limit)
+        for c, s in enumerate(coeffs.sensors):
+            overflow[np.abs(raw[:, c]) >= limit[:, c]] |= OVERFLOW_BITS[s]
+    if damage is not None and damage.kind in ("stuck", "dead"):
+        first = int(np.argmax(damage.after))
+        j = damage.channel
+        volts[damage.after, j] = volts[max(first - 1, 0), j] if damage.kind == "stuck" else 0.0
+    return volts, overflow
 
-    samples = Samples(t, volts, temp_true + rng.normal(0, sc.noise_temp_c, n), shock, status)
-    stations = _station_truth(sc, tool, segs, traj, t, G, H, temp_true, db, dsf, interfered)
-    return SimulatedRun(sc, tool, ref, traj, samples, stations, impacts, fault_time)
+
+def simulate_run(sc: Scenario) -> SimulatedRun:
+    """Simulate a whole run. Deterministic for a given scenario (seed included)."""
+    rng = np.random.default_rng([sc.seed, 0x5EED])
+    tool = draw_tool(sc.seed, sc.serial, sc.nominal_tool)
+    ref = scenario_reference(sc)
+    if ref.field_nt is None or ref.dip_deg is None:
+        raise InputError("a simulated run needs a field reference")
+    traj = build_trajectory(sc)
+    tl = _timeline(sc, traj, rng)
+    env = _surroundings(sc, ref, traj, tl)
+    accel_dyn, shock, impacts = _dynamics(sc, tl, rng)
+    temp_true = _temperature(sc, tl.t_end_s, tl.segs, traj, tl.t)
+    damage = _damage(sc, tl)
+    drift = _drift(sc, tl, damage, rng)
+    volts, overflow = _sensor_outputs(
+        sc, tool, (env.G + accel_dyn, env.H), temp_true, drift, damage, rng
+    )
+    status = np.full(tl.t.size, POWER_GOOD, dtype=np.uint16) | overflow
+    status[tl.moving] |= FLOW
+    temp_measured = temp_true + rng.normal(0, sc.noise_temp_c, tl.t.size)
+    samples = Samples(tl.t, volts, temp_measured, shock, status)
+    stations = _station_truth(tool, traj, tl, env, temp_true, drift)
+    return SimulatedRun(
+        sc, tool, ref, traj, samples, stations, impacts, None if damage is None else damage.time_s
+    )
 
 
 def _station_truth(
-    sc: Scenario,
     tool: SimulatedTool,
-    segs: _Segments,
     traj: Trajectory,
-    t: FloatArray,
-    G: FloatArray,
-    H: FloatArray,
+    tl: _Timeline,
+    env: _Surroundings,
     temp: FloatArray,
-    db: FloatArray,
-    dsf: FloatArray,
-    interfered: NDArray[np.bool_],
+    drift: _Drift,
 ) -> list[StationTruth]:
     out = []
+    segs, t = tl.segs, tl.t
     for i in np.flatnonzero(segs.kind == STATIC):
         k = int(segs.station[i])
         mask = (t >= segs.t0[i]) & (t < segs.t1[i])
         mid = int(np.flatnonzero(mask)[mask.sum() // 2])
         coeffs = []
         for j0, c in ((0, tool.accel), (3, tool.mag)):
-            sf = c.sf * (1 + dsf[mid, j0 : j0 + 3])[:, None]
+            sf = c.sf * (1 + drift.sf[mid, j0 : j0 + 3])[:, None]
             bias = c.bias.copy()
-            bias[:, 0] += db[mid, j0 : j0 + 3]
+            bias[:, 0] += drift.bias[mid, j0 : j0 + 3]
             coeffs.append(TriadCoefficients(c.kind, sf, bias, c.m).to_vector())
         out.append(
             StationTruth(
@@ -417,10 +525,10 @@ def _station_truth(
                 azi_deg=float(traj.azi_deg[k]),
                 gtf_deg=float(np.mod(segs.tf0[i], 360.0)),
                 temp_c=float(temp[mask].mean()),
-                G=G[mid],
-                H=H[mid],
+                G=env.G[mid],
+                H=env.H[mid],
                 coefficients=np.concatenate(coeffs),
-                interference=bool(interfered[k]),
+                interference=bool(env.interfered[k]),
             )
         )
     return out
