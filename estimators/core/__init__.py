@@ -29,7 +29,7 @@ from estimators.core.sensor_model import (
     vector_to_axes,
     volts_to_axes,
 )
-from estimators.core.sheets import FLUXGATE, JA5M36, SHEETS, SensorSheet
+from estimators.core.sheets import FLUXGATE, JA5M36, SEVERE_SHOCK_G, SHEETS, SensorSheet
 from estimators.core.stations import COMPACT_PARTS, StationCriteria, StationDetector, StationReading
 from estimators.core.survey import (
     Surveys,
@@ -55,6 +55,7 @@ __all__ = [
     "OVERFLOW_BITS",
     "POWER_GOOD",
     "SENSORS",
+    "SEVERE_SHOCK_G",
     "SHEETS",
     "SIGN",
     "Calibration",

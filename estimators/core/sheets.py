@@ -87,3 +87,10 @@ FLUXGATE = SensorSheet(
 )
 
 SHEETS: dict[TriadKind, SensorSheet] = {"accel": JA5M36, "mag": FLUXGATE}
+
+# The tool's severe-shock level, g: a shock over it is what the tool counts in its mud-pulse
+# SURVEY status (bit 0, "shock over 100 g") and SHOCK frames (mudpulse.md). Jar impacts reach
+# hundreds to thousands of g and may damage a sensor; drilling vibration stays at a few g. Over
+# it the doctor calls an impact a jar, the drift tracker stops learning, the live view raises
+# a shock event.
+SEVERE_SHOCK_G = 100.0

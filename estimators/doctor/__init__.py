@@ -5,8 +5,9 @@ Owns shock detection (``impacts``), per-channel statistics and checks at the sta
 fault hypotheses and their fit (``faults``, ``fault_fit``, ``rotation_conic``), the judgement of
 one impact (``episode_judgement``, in the words of ``sensor_judgement``), the whole diagnosis
 (``diagnosis``), surveying without a failed sensor (``degraded_survey``, ``degraded_run``), what
-the drift tracker adds as evidence (``drift_evidence``) and the same judgement live
-(``live_watch``). Imports :mod:`estimators.core` and :mod:`estimators.drift`.
+the drift tracker adds as evidence (``drift_evidence``), the same judgement live
+(``live_watch``) and the normal CDF of its confidences (``gaussian``). Imports
+:mod:`estimators.core` and :mod:`estimators.drift`.
 """
 
 from estimators.doctor.diagnosis import STATION_CRITERIA, Diagnosis, DoctorConfig, diagnose

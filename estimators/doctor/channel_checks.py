@@ -15,7 +15,7 @@ no station before, with the other two channels of its triad, which share its dat
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import erf, log, sqrt
+from math import log, sqrt
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from estimators.core.sensor_model import ALL_SENSORS, SENSORS, FloatArray, triad_of
 from estimators.doctor.channel_stats import RotationSwing, StationChannels
 from estimators.doctor.faults import FaultClass
+from estimators.doctor.gaussian import normal_cdf
 
 
 @dataclass(frozen=True)
@@ -47,10 +48,6 @@ class ChannelVerdict:
     follows: bool | None  # follows toolface while rotating (cross-axis channels), None if unknown
     summary: str = ""
     overflow: bool = False  # its ADC overflow flag was set at a station after the impact
-
-
-def _phi(z: float) -> float:
-    return 0.5 * (1.0 + erf(z / sqrt(2.0)))
 
 
 def _fmt_noise(volts: float, unit_per_v: float, unit: str) -> str:
@@ -155,7 +152,7 @@ def channel_verdicts(
         elif ratio >= limits.noise_ratio:
             n_eff = float(np.sum(ch.n[after])) + float(np.sum(ch.n[before]))
             rel = 1.0 / sqrt(max(n_eff, 2.0))  # relative precision of a noise estimate
-            conf = min(0.999, _phi(log(ratio / limits.noise_ratio) / max(rel, 1e-3)))
+            conf = min(0.999, normal_cdf(log(ratio / limits.noise_ratio) / max(rel, 1e-3)))
             lf_after = float(np.nanmedian(ch.lf_ratio[after, j]))
             lf_before = float(np.nanmedian(ch.lf_ratio[before, j])) if before.any() else np.nan
             coloured = np.isfinite(lf_after) and lf_after > limits.wander_ratio * (
@@ -196,7 +193,7 @@ def _ok_confidence(ratio: float, limits: ChannelLimits) -> float:
     if not np.isfinite(ratio):
         return 0.5
     margin = min(log(limits.noise_ratio / max(ratio, 1e-9)), log(ratio / limits.pinned_ratio))
-    return float(min(0.999, _phi(margin / 0.1)))
+    return float(min(0.999, normal_cdf(margin / 0.1)))
 
 
 _CROSS = {"A": (0, 1), "B": (1, 0), "X": (2, 3), "Y": (3, 2)}

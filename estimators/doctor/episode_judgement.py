@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from math import erf, sqrt
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +30,7 @@ from estimators.doctor.fault_fit import (
     rank_hypotheses,
 )
 from estimators.doctor.faults import Correction, FaultClass, Status
+from estimators.doctor.gaussian import normal_cdf
 from estimators.doctor.impacts import Impact
 from estimators.doctor.rotation_conic import RotationBlock, Stretch
 from estimators.doctor.sensor_judgement import (
@@ -228,7 +228,7 @@ def judge_episode(
             tol = tolerance(f.sensor, f.fault, cfg, ref) * cfg.materiality
             size = float(np.linalg.norm(f.params))
             spread = float(np.linalg.norm(f.sigma)) + 1e-30
-            p_big = 0.5 * (1 - erf((tol - size) / (spread * sqrt(2))))
+            p_big = normal_cdf((size - tol) / spread)  # that the true size is over tol
             risk = float(p_fits[k]) * p_big
             ok_conf[f.sensor] = min(ok_conf.get(f.sensor, 1.0), 1.0 - risk)
     # 3. one judgement per sensor

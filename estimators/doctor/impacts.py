@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from estimators.core.samples import OVERFLOW_BITS, Samples
 from estimators.core.sensor_model import SENSORS, FloatArray
+from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationReading
 
 ImpactKind = Literal["jar", "shock", "saturation"]
@@ -36,7 +37,7 @@ ImpactKind = Literal["jar", "shock", "saturation"]
 @dataclass(frozen=True)
 class ImpactConfig:
     shock_g: float = 20.0  # well above drilling vibration peaks (a few g)
-    jar_g: float = 100.0
+    jar_g: float = SEVERE_SHOCK_G
     merge_s: float = 0.5
     max_saturation_s: float = 5.0  # longer overflow without shock is a stuck rail, not a shock
     decay_fraction: float = 0.05

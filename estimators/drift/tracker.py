@@ -51,6 +51,7 @@ from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference, Tolerances, qc_flags, qc_text
 from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import ALL_SENSORS, FloatArray
+from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationReading
 from estimators.drift.model import (
     MEASUREMENT_NAMES,
@@ -131,7 +132,7 @@ class TrackerConfig:
     prior_sigma: tuple[float, ...] = ISCWSA_PRIOR_SIGMA
     walk_per_sqrt_h: tuple[float, ...] | None = None
     gate_confidence: float = 0.99
-    shock_limit_g: float = 100.0
+    shock_limit_g: float = SEVERE_SHOCK_G
     freeze_stations_after_shock: int = 1
     reopen_after_rejections: int = 5
     consider_fraction: float = 1e-3

@@ -18,6 +18,7 @@ import numpy as np
 
 from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import FloatArray
+from estimators.core.sheets import SEVERE_SHOCK_G
 from pipeline.sim.firmware import (
     gravity_toolface_deg,
     inclination_deg,
@@ -34,7 +35,6 @@ from transports.mudpulse.frames import (
 from transports.mudpulse.timing import SYNC_S, frame_duration_s, pulse_train
 from transports.mudpulse.waveform import PressureSpec, PumpingPeriod, synthesize_pressure
 
-SHOCK_THRESHOLD_G = 100.0
 MAG_TOOLFACE_BELOW_DEG = 5.0  # near vertical the tool reports magnetic toolface
 
 
@@ -90,7 +90,7 @@ class _Tool:
         for bit in OVERFLOW_BITS.values():
             over |= (s.status & bit) != 0
         self.overflow = over
-        above = s.shock_g > SHOCK_THRESHOLD_G
+        above = s.shock_g > SEVERE_SHOCK_G
         self.rising = np.flatnonzero(above & ~np.concatenate([[False], above[:-1]]))
         self.v_mean, self.temp_mean = run.station_means()
         self.last_survey_t = 0.0
@@ -103,7 +103,7 @@ class _Tool:
     def survey(self, k: int) -> dict[str, float]:
         st = self.run.stations[k]
         status = 0
-        if np.any(self.shock[self._between(self.last_survey_t, st.t_start_s)] > SHOCK_THRESHOLD_G):
+        if np.any(self.shock[self._between(self.last_survey_t, st.t_start_s)] > SEVERE_SHOCK_G):
             status |= SURVEY_STATUS_SHOCK
         if np.any(self.overflow[self._between(st.t_start_s, st.t_end_s)]):
             status |= SURVEY_STATUS_OVERFLOW

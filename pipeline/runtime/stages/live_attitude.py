@@ -32,12 +32,13 @@ import numpy as np
 
 from estimators.core.samples import FLOW, Samples
 from estimators.core.sensor_model import FloatArray
+from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.survey import compute_surveys
 from pipeline.runtime.records import RunContext, StreamBatch, StreamState
 from pipeline.runtime.stages.base import Stage
 from transports.decode import Event
 
-SHOCK_EVENT_G = 100.0
+SHOCK_EVENT_G = SEVERE_SHOCK_G
 DEFAULT_DT_S = 0.5
 LIVE_GATE_G = 0.01
 
