@@ -1,4 +1,5 @@
-"""Drift tracking: the cost of one station against a bare filterpy EKF of the same size."""
+"""Drift tracking: the cost of one station against a bare filterpy EKF of the same size, and our
+RTS pass against filterpy's on the tracker's own filtered run."""
 
 from __future__ import annotations
 
@@ -8,12 +9,13 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
+from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 
 from benchmarks.harness import Row, best_of
 from estimators.core.sensor_model import FloatArray
 from estimators.core.stations import StationReading
 from estimators.drift.model import N_MEASUREMENTS, N_STATES, process_noise
+from estimators.drift.smoothing import rts_smooth
 from estimators.drift.tracker import DriftTracker
 from estimators.drift.update import innovation, schmidt_joseph_update
 from pipeline.runtime import RunContext
@@ -27,9 +29,11 @@ from pipeline.sim.scenario import Scenario
 from transports.base import open_transport
 
 REPEATS = 200  # station updates per timing
+RTS_STATIONS = (48, 400)
 
 
-def _stations() -> tuple[DriftTracker, list[StationReading]]:
+def _stations(n: int = REPEATS) -> tuple[DriftTracker, list[StationReading]]:
+    """A fresh tracker and ``n`` station readings: a 48-station run, repeated later in time."""
     run = simulate_run(
         Scenario(seed=1, drill_s=30.0, field_nt=46639.0, dip_deg=49.01, declination_deg=4.09)
     )
@@ -37,9 +41,9 @@ def _stations() -> tuple[DriftTracker, list[StationReading]]:
     span = base[-1].t_end_s + 60.0
     readings = [
         dataclasses.replace(r, t_start_s=r.t_start_s + i * span, t_end_s=r.t_end_s + i * span)
-        for i in range(REPEATS // len(base) + 1)
+        for i in range(n // len(base) + 1)
         for r in base
-    ][:REPEATS]
+    ][:n]
     return DriftTracker(run.tool.calibration(), run.reference), readings
 
 
@@ -92,7 +96,44 @@ def rows() -> Iterable[Row]:
         goal="<= 2",
     )
 
+    yield from (_rts_row(n) for n in RTS_STATIONS)
     yield from _replay_rows()
+
+
+def _filtered_run(n: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The tracker's filtered ``x``, ``P`` after each of ``n`` stations, with the ``F`` (I: random
+    walks) and ``Q`` that take each station to the next (:func:`rts_smooth`'s convention)."""
+    tracker, readings = _stations(n)
+    for r in readings:
+        tracker.update(r)
+    history = tracker.history
+    xs = np.array([h.x for h in history])
+    Ps = np.array([h.P for h in history])
+    walk = tracker.config.walk()
+    steps = np.diff([h.time_s for h in history])
+    Qs = np.array([process_noise(dt, walk) for dt in steps] + [np.zeros((N_STATES, N_STATES))])
+    Fs = np.array([np.eye(N_STATES)] * len(history))
+    return xs, Ps, Fs, Qs
+
+
+def _rts_row(n: int) -> Row:
+    """Our RTS pass against filterpy's ``KalmanFilter.rts_smoother`` on the same sequence.
+
+    filterpy's method takes ``Fs[k+1]``, ``Qs[k+1]`` to step k to k+1, hence the shift. Ours
+    stays: filterpy's (an explicit inverse, no symmetrisation) agrees to ~1e-13 but moves the
+    doctor's fitted bias jump on recordings/jar-damaged in its 11th digit, and the shipped
+    outputs are kept byte for byte.
+    """
+    xs, Ps, Fs, Qs = _filtered_run(n)
+    Fs_next, Qs_next = np.roll(Fs, 1, axis=0), np.roll(Qs, 1, axis=0)
+    kf = KalmanFilter(dim_x=N_STATES, dim_z=N_MEASUREMENTS)
+    return Row(
+        f"RTS pass over the tracker's {n} stations (12 states, Schmidt-filtered, per-step Q)",
+        best_of(lambda: rts_smooth(xs, Ps, Fs, Qs), repeat=7),
+        "filterpy KalmanFilter.rts_smoother",
+        best_of(lambda: kf.rts_smoother(xs, Ps, Fs_next, Qs_next), repeat=7),
+        goal="<= 1.3: ours kept for byte-identical outputs (see bench_drift._rts_row)",
+    )
 
 
 def _replay_rows() -> Iterable[Row]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, rts_smoother
 
 from estimators.core.sensor_model import FloatArray
@@ -122,3 +123,50 @@ def test_rts_matches_filterpy_on_a_random_walk_with_varying_steps() -> None:
     x_s, P_s, _ = rts_smooth(xs, Ps, Fs, Qs)
     np.testing.assert_allclose(x_s, x_ref, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(P_s, P_ref, rtol=1e-9, atol=1e-12)
+
+
+RTS_RTOL = 1e-9  # ours against filterpy's: the same algebra, solve against inverse
+N_STEPS = (48, 400)
+
+
+def _schmidt_filtered(
+    n: int, seed: int, random_walk: bool
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """A 12-state filtered run as the tracker makes one: Schmidt updates holding consider
+    states that change from step to step, a different ``Q`` (and ``F`` unless a random walk)
+    every step. Returns ``xs, Ps, Fs, Qs`` with ``Fs[k]``, ``Qs[k]`` taking step k to k+1."""
+    rng = np.random.default_rng(seed)
+    dim = 12
+    Qs = np.array([np.diag(rng.uniform(0.01, 0.5, dim)) for _ in range(n)])
+    if random_walk:
+        Fs = np.array([np.eye(dim)] * n)
+    else:
+        Fs = np.eye(dim) + 0.05 * rng.standard_normal((n, dim, dim))
+    R = np.eye(3) * 0.3
+    x: FloatArray = np.zeros(dim)
+    P: FloatArray = np.eye(dim) * 4.0
+    xs, Ps = [], []
+    for k in range(n):
+        if k:
+            x, P = Fs[k - 1] @ x, Fs[k - 1] @ P @ Fs[k - 1].T + Qs[k - 1]
+        H = rng.standard_normal((3, dim))
+        consider = rng.uniform(size=dim) < 0.2
+        z = rng.standard_normal(3)
+        x, P, _ = schmidt_joseph_update(x, P, H, R, z - H @ x, consider)
+        xs.append(x)
+        Ps.append(P)
+    return np.array(xs), np.array(Ps), Fs, Qs
+
+
+@pytest.mark.parametrize("n", N_STEPS)
+@pytest.mark.parametrize("random_walk", [True, False])
+def test_rts_is_filterpys_kalman_filter_rts_smoother(n: int, random_walk: bool) -> None:
+    """The same x, P, F, Q through ours and ``KalmanFilter.rts_smoother`` (which takes
+    ``Fs[k+1]``, ``Qs[k+1]`` to step k to k+1): equal to RTS_RTOL of each result's size."""
+    xs, Ps, Fs, Qs = _schmidt_filtered(n, seed=n, random_walk=random_walk)
+    kf = KalmanFilter(dim_x=12, dim_z=3)
+    x_ref, P_ref, C_ref, _ = kf.rts_smoother(xs, Ps, np.roll(Fs, 1, axis=0), np.roll(Qs, 1, axis=0))
+    x_s, P_s, C = rts_smooth(xs, Ps, Fs, Qs)
+    for ours, ref in ((x_s, x_ref), (P_s, P_ref), (C, C_ref)):
+        np.testing.assert_allclose(ours, ref, rtol=RTS_RTOL, atol=RTS_RTOL * np.abs(ref).max())
+    assert not np.allclose(x_s, xs)  # the pass moved the estimates: there was something to match
