@@ -64,40 +64,56 @@ def _median(x: FloatArray) -> float:
     return float(np.nanmedian(x)) if np.any(np.isfinite(x)) else float("nan")
 
 
+@dataclass(frozen=True)
+class ChannelWindow:
+    """What the channel checks compare across one impact.
+
+    ``before``/``after`` mark the stations either side, ``(K,)``; ``overflow_after`` is
+    ``(6,)``: the channel's overflow bit was set at a station after; the rotation swings are
+    those of the rotating stretches either side.
+    """
+
+    before: NDArray[np.bool_]
+    after: NDArray[np.bool_]
+    overflow_after: NDArray[np.bool_]
+    swings_before: list[RotationSwing]
+    swings_after: list[RotationSwing]
+
+
+@dataclass(frozen=True)
+class _Channel:
+    """One channel's statistics across the impact, and the words that describe them."""
+
+    sensor: str
+    j: int  # its column, A..Z
+    unit: str  # "g" or "nT"
+    rail_v: float  # full scale, volts
+    normal: float  # its normal noise, volts (before, or its siblings')
+    versus: str  # what "normal" is
+    post_noise: float  # noise after, volts
+    level: float  # median level after, volts
+    follows: bool | None
+    n_txt: str
+    rot: str  # what it does while rotating, or ""
+    noise_txt: str
+
+
 def channel_verdicts(
     ch: StationChannels,
-    before: NDArray[np.bool_],
-    after: NDArray[np.bool_],
+    window: ChannelWindow,
     rail_v: FloatArray,
     sf_v_per_unit: FloatArray,
-    overflow_after: NDArray[np.bool_],
-    swings_before: list[RotationSwing],
-    swings_after: list[RotationSwing],
     limits: ChannelLimits = ChannelLimits(),
 ) -> dict[str, ChannelVerdict]:
     """One verdict per channel (A..Z) from the stations before and after an impact.
 
-    ``rail_v`` and ``sf_v_per_unit`` are ``(6,)`` (full-scale volts; V/g or V/nT);
-    ``overflow_after`` is ``(6,)``: the channel's overflow bit was set at a station after.
+    ``rail_v`` and ``sf_v_per_unit`` are ``(6,)`` (full-scale volts; V/g or V/nT).
     """
     out: dict[str, ChannelVerdict] = {}
-    n_after = int(after.sum())
+    n_after = int(window.after.sum())
     for j, sensor in enumerate(ALL_SENSORS):
-        kind = triad_of(sensor)
-        unit = "g" if kind == "accel" else "nT"
-        per_v = 1.0 / abs(float(sf_v_per_unit[j]))
-        siblings = [ALL_SENSORS.index(s) for s in SENSORS[kind] if s != sensor]
-        post = ch.noise_v[after, j]
-        post_noise = _median(post) if n_after else np.nan
-        if before.any() and np.isfinite(_median(ch.noise_v[before, j])):
-            normal = _median(ch.noise_v[before, j])
-            versus = "before the impact"
-        else:
-            normal = _median(ch.noise_v[after][:, siblings]) if n_after else np.nan
-            versus = "of the other two channels of its triad"
-        level = _median(ch.mean_v[after, j]) if n_after else np.nan
-        follows = _follows(sensor, swings_after)
-        if n_after == 0 or not np.isfinite(post_noise):
+        c = _channel(ch, window, j, float(rail_v[j]), 1.0 / abs(float(sf_v_per_unit[j])))
+        if n_after == 0 or not np.isfinite(c.post_noise):
             why, short = (
                 ("no station after the impact to judge it by", "not judged: no station after")
                 if n_after == 0
@@ -108,85 +124,129 @@ def channel_verdicts(
                 )
             )
             out[sensor] = ChannelVerdict(
-                sensor, None, 0.0, why, normal, post_noise, np.nan, level, follows, short
+                sensor, None, 0.0, why, c.normal, c.post_noise, np.nan, c.level, c.follows, short
             )
             continue
-        ratio = post_noise / normal if normal > 0 else np.inf
-        flat = bool(np.all(ch.ptp_v[after, j] == 0.0))
-        pinned = flat or ratio <= limits.pinned_ratio
-        means = ch.mean_v[after, j]
-        at_zero = bool(np.all(np.abs(means) < limits.zero_v))
-        at_rail = bool(np.all(np.abs(means) >= limits.rail_fraction * abs(rail_v[j])))
-        n_txt = f"{n_after} station{'s' if n_after != 1 else ''} after the impact"
-        rot = _rotation_text(sensor, swings_before, swings_after, unit)
-        noise_txt = (
-            f"noise {_fmt_noise(normal, per_v, unit)} {versus}, "
-            f"{_fmt_noise(post_noise, per_v, unit)} after"
-        )
-        fault: FaultClass | None = None
-        conf = 0.0
-        if at_rail:
-            fault = "saturated"
-            conf = 0.99
-            summary = f"pinned at the rail ({level:+.2f} V)"
-            text = (
-                f"pinned at its rail ({level:+.3f} V, full scale {abs(rail_v[j]):.2f} V) at "
-                f"{n_txt}" + ("; ADC overflow flagged at the stations" if overflow_after[j] else "")
-            )
-        elif pinned and at_zero:
-            fault, conf = "dead", 0.99
-            summary = "reads 0 V, no noise"
-            text = f"reads {level:+.4f} V with no noise at all at {n_txt} ({noise_txt}){rot}"
-        elif at_zero:
-            fault, conf = "dead", 0.95
-            summary = "reads 0 V"
-            text = f"reads 0 V (|mean| < {limits.zero_v * 1e3:g} mV) at {n_txt}; {noise_txt}{rot}"
-        elif pinned:
-            fault = "stuck"
-            conf = 0.99 if flat else 0.95
-            what = "the same value with no noise at all" if flat else "an almost constant value"
-            summary = f"stuck at {level:+.4f} V" + (", no noise" if flat else "")
-            text = (
-                f"holds {level:+.4f} V, {what}, at {n_txt} whatever the attitude ({noise_txt}){rot}"
-            )
-        elif ratio >= limits.noise_ratio:
-            n_eff = float(np.sum(ch.n[after])) + float(np.sum(ch.n[before]))
-            rel = 1.0 / sqrt(max(n_eff, 2.0))  # relative precision of a noise estimate
-            conf = min(0.999, normal_cdf(log(ratio / limits.noise_ratio) / max(rel, 1e-3)))
-            lf_after = float(np.nanmedian(ch.lf_ratio[after, j]))
-            lf_before = float(np.nanmedian(ch.lf_ratio[before, j])) if before.any() else np.nan
-            coloured = np.isfinite(lf_after) and lf_after > limits.wander_ratio * (
-                lf_before if np.isfinite(lf_before) else 1.0
-            )
-            fault = "other" if coloured else "noisy"
-            spectrum = (
-                "mostly at low frequency (the output wanders)" if coloured else "white spectrum"
-            )
-            text = f"{noise_txt} ({ratio:.1f}x), {spectrum}{rot}"
-            summary = f"noise {ratio:.1f}x" + (", wandering" if coloured else "")
-            if overflow_after[j]:
-                text += "; so noisy that its ADC overflows at the stations"
-                summary += ", overflowing"
-        elif overflow_after[j]:
-            fault, conf = "saturated", 0.9
-            summary = "ADC overflows at the stations"
-            text = (
-                f"its ADC overflow flag is set at the stations after the impact, though it reads "
-                f"{level:+.3f} V (full scale {abs(rail_v[j]):.2f} V) with {noise_txt}{rot}"
-            )
-        else:
-            conf = _ok_confidence(ratio, limits)
-            text = f"noise {ratio:.2g}x {versus.replace('of the other', 'the other')}{rot}"
-            summary = f"noise {ratio:.2g}x" + (
-                ", follows toolface"
-                if follows
-                else (", does NOT follow toolface" if follows is False else "")
-            )
+        ratio = c.post_noise / c.normal if c.normal > 0 else np.inf
+        fault, conf, summary, text = _classify(c, ratio, ch, window, limits)
         out[sensor] = ChannelVerdict(
-            sensor, fault, conf, text, normal, post_noise, ratio, level, follows, summary,
-            bool(overflow_after[j]),
+            sensor, fault, conf, text, c.normal, c.post_noise, ratio, c.level, c.follows, summary,
+            bool(window.overflow_after[j]),
         )  # fmt: skip
     return out
+
+
+def _channel(
+    ch: StationChannels, window: ChannelWindow, j: int, rail_v: float, per_v: float
+) -> _Channel:
+    sensor = ALL_SENSORS[j]
+    kind = triad_of(sensor)
+    unit = "g" if kind == "accel" else "nT"
+    before, after = window.before, window.after
+    n_after = int(after.sum())
+    siblings = [ALL_SENSORS.index(s) for s in SENSORS[kind] if s != sensor]
+    post_noise = _median(ch.noise_v[after, j]) if n_after else np.nan
+    if before.any() and np.isfinite(_median(ch.noise_v[before, j])):
+        normal = _median(ch.noise_v[before, j])
+        versus = "before the impact"
+    else:
+        normal = _median(ch.noise_v[after][:, siblings]) if n_after else np.nan
+        versus = "of the other two channels of its triad"
+    noise_txt = (
+        f"noise {_fmt_noise(normal, per_v, unit)} {versus}, "
+        f"{_fmt_noise(post_noise, per_v, unit)} after"
+    )
+    return _Channel(
+        sensor=sensor,
+        j=j,
+        unit=unit,
+        rail_v=rail_v,
+        normal=normal,
+        versus=versus,
+        post_noise=post_noise,
+        level=_median(ch.mean_v[after, j]) if n_after else np.nan,
+        follows=_follows(sensor, window.swings_after),
+        n_txt=f"{n_after} station{'s' if n_after != 1 else ''} after the impact",
+        rot=_rotation_text(sensor, window.swings_before, window.swings_after, unit),
+        noise_txt=noise_txt,
+    )
+
+
+def _classify(
+    c: _Channel,
+    ratio: float,
+    ch: StationChannels,
+    window: ChannelWindow,
+    limits: ChannelLimits,
+) -> tuple[FaultClass | None, float, str, str]:
+    """Fault (None: ok), confidence, summary and evidence of one judged channel."""
+    after, j, level, rot, noise_txt = window.after, c.j, c.level, c.rot, c.noise_txt
+    overflow = bool(window.overflow_after[j])
+    flat = bool(np.all(ch.ptp_v[after, j] == 0.0))
+    pinned = flat or ratio <= limits.pinned_ratio
+    means = ch.mean_v[after, j]
+    at_zero = bool(np.all(np.abs(means) < limits.zero_v))
+    if np.all(np.abs(means) >= limits.rail_fraction * abs(c.rail_v)):
+        text = (
+            f"pinned at its rail ({level:+.3f} V, full scale {abs(c.rail_v):.2f} V) at "
+            f"{c.n_txt}" + ("; ADC overflow flagged at the stations" if overflow else "")
+        )
+        return "saturated", 0.99, f"pinned at the rail ({level:+.2f} V)", text
+    if pinned and at_zero:
+        text = f"reads {level:+.4f} V with no noise at all at {c.n_txt} ({noise_txt}){rot}"
+        return "dead", 0.99, "reads 0 V, no noise", text
+    if at_zero:
+        text = f"reads 0 V (|mean| < {limits.zero_v * 1e3:g} mV) at {c.n_txt}; {noise_txt}{rot}"
+        return "dead", 0.95, "reads 0 V", text
+    if pinned:
+        what = "the same value with no noise at all" if flat else "an almost constant value"
+        summary = f"stuck at {level:+.4f} V" + (", no noise" if flat else "")
+        text = (
+            f"holds {level:+.4f} V, {what}, at {c.n_txt} whatever the attitude ({noise_txt}){rot}"
+        )
+        return "stuck", 0.99 if flat else 0.95, summary, text
+    if ratio >= limits.noise_ratio:
+        return _noisy(c, ratio, ch, window, limits)
+    if overflow:
+        text = (
+            f"its ADC overflow flag is set at the stations after the impact, though it reads "
+            f"{level:+.3f} V (full scale {abs(c.rail_v):.2f} V) with {noise_txt}{rot}"
+        )
+        return "saturated", 0.9, "ADC overflows at the stations", text
+    text = f"noise {ratio:.2g}x {c.versus.replace('of the other', 'the other')}{rot}"
+    follows = (
+        ", follows toolface"
+        if c.follows
+        else (", does NOT follow toolface" if c.follows is False else "")
+    )
+    return None, _ok_confidence(ratio, limits), f"noise {ratio:.2g}x" + follows, text
+
+
+def _noisy(
+    c: _Channel,
+    ratio: float,
+    ch: StationChannels,
+    window: ChannelWindow,
+    limits: ChannelLimits,
+) -> tuple[FaultClass, float, str, str]:
+    """Noise over ``noise_ratio`` times normal: ``noisy``, or ``other`` when its excess is at low
+    frequency (the output wanders)."""
+    before, after, j = window.before, window.after, c.j
+    n_eff = float(np.sum(ch.n[after])) + float(np.sum(ch.n[before]))
+    rel = 1.0 / sqrt(max(n_eff, 2.0))  # relative precision of a noise estimate
+    conf = min(0.999, normal_cdf(log(ratio / limits.noise_ratio) / max(rel, 1e-3)))
+    lf_after = float(np.nanmedian(ch.lf_ratio[after, j]))
+    lf_before = float(np.nanmedian(ch.lf_ratio[before, j])) if before.any() else np.nan
+    coloured = np.isfinite(lf_after) and lf_after > limits.wander_ratio * (
+        lf_before if np.isfinite(lf_before) else 1.0
+    )
+    spectrum = "mostly at low frequency (the output wanders)" if coloured else "white spectrum"
+    text = f"{c.noise_txt} ({ratio:.1f}x), {spectrum}{c.rot}"
+    summary = f"noise {ratio:.1f}x" + (", wandering" if coloured else "")
+    if window.overflow_after[j]:
+        text += "; so noisy that its ADC overflows at the stations"
+        summary += ", overflowing"
+    return ("other" if coloured else "noisy"), conf, summary, text
 
 
 def _ok_confidence(ratio: float, limits: ChannelLimits) -> float:

@@ -44,6 +44,13 @@ class StationChannels:
     psd_freq_hz: FloatArray  # (F,)
     psd: FloatArray  # (K, F, 6) V^2/Hz, NaN for stations too short
 
+    def select(self, idx: NDArray[np.intp]) -> StationChannels:
+        """The statistics of the stations ``idx``, in that order."""
+        return StationChannels(
+            self.t_mid_s[idx], self.n[idx], self.mean_v[idx], self.noise_v[idx], self.ptp_v[idx],
+            self.lf_ratio[idx], self.psd_freq_hz, self.psd[idx],
+        )  # fmt: skip
+
     @classmethod
     def from_readings(cls, stations: Sequence[StationReading]) -> StationChannels:
         """Only what the readings hold (mud-pulse surveys): means and, where given, spreads."""

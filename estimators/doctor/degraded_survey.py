@@ -127,35 +127,55 @@ def _method(sensor: str) -> str:
     )
 
 
+@dataclass(frozen=True)
+class _Problem:
+    """One evaluation of the reconstruction, per station: the failed triad's vector with the
+    failed axis read as 0 (``V0``, ``(K, 3)``), the column one unit of that reading adds
+    (``c``), the healthy triad (``W``), and the constraints' references: the magnitude ``R``
+    (g or F) and ``g``, ``F``, ``dip_rad`` of the dip constraint."""
+
+    V0: FloatArray
+    c: FloatArray
+    W: FloatArray
+    R: FloatArray
+    g: FloatArray
+    F: FloatArray
+    dip_rad: FloatArray
+
+
+@dataclass(frozen=True)
+class _Sigmas:
+    """1-sigma errors: each healthy component of the failed triad (``V``) and of the other
+    (``W``), the magnitude reference (``R``) and ``g F sin(dip)`` (``dot``)."""
+
+    V: FloatArray
+    W: FloatArray
+    R: float
+    dot: FloatArray
+
+
 def _reconstruct(
-    V0: FloatArray,
-    c: FloatArray,
-    W: FloatArray,
+    p: _Problem,
     i: int,
-    R: FloatArray,
-    g: FloatArray,
-    F: FloatArray,
-    dip_rad: FloatArray,
+    sig: _Sigmas,
     root: FloatArray | None,
-    sig_V: FloatArray,
-    sig_W: FloatArray,
-    sig_R: float,
-    sig_dot: FloatArray,
     downhole_default: bool,
     ambiguity_k: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
-    """The failed axis' reading ``x`` in ``V = V0 + x c``: value, variance, root used
+    """The failed axis' (``i``) reading ``x`` in ``V = V0 + x c``: value, variance, root used
     (+1 or -1), ambiguous, constraints disagree.
 
     Magnitude: ``|V0 + x c|^2 = R^2``, roots ``x = (-V0.c +- sqrt(d)) / c.c`` with
     ``d = (V0.c)^2 - c.c (|V0|^2 - R^2)``; dip: ``x = (g F sin dip - V0.W) / (c.W)``.
     """
+    V0, c, W, R = p.V0, p.c, p.W, p.R
+    sig_V, sig_W, sig_R, sig_dot = sig.V, sig.W, sig.R, sig.dot
     others = [j for j in range(3) if j != i]
     a = np.einsum("ij,ij->i", c, c)
     b = np.einsum("ij,ij->i", V0, c)
     disc = np.maximum(b**2 - a * (np.einsum("ij,ij->i", V0, V0) - R**2), 0.0)
     half = np.sqrt(disc) / a  # half the distance between the two roots
-    dot = g * F * np.sin(dip_rad)
+    dot = p.g * p.F * np.sin(p.dip_rad)
     cW = np.einsum("ij,ij->i", c, W)
     cW = np.where(np.abs(cW) > _TINY, cW, _TINY)
     x_lin = (dot - np.einsum("ij,ij->i", V0, W)) / cW
@@ -321,7 +341,7 @@ def _propagate(
             + (g * F * np.cos(dip) * dip_sigma) ** 2
         )
         x, var, used, amb, dis = _reconstruct(
-            V0, c, W, i, R, g, F, dip, root, sig_V, sig_W, sig_R, sig_dot,
+            _Problem(V0, c, W, R, g, F, dip), i, _Sigmas(sig_V, sig_W, sig_R, sig_dot), root,
             downhole_default=failed == "C", ambiguity_k=limits.ambiguity_k,
         )  # fmt: skip
         V = V0 + x[:, None] * c

@@ -35,7 +35,7 @@ from estimators.core.samples import OVERFLOW_BITS, Samples
 from estimators.core.sensor_model import ALL_SENSORS, FloatArray, triad_of
 from estimators.core.stations import StationCriteria, StationReading
 from estimators.core.survey import compute_surveys
-from estimators.doctor.channel_checks import channel_verdicts
+from estimators.doctor.channel_checks import ChannelWindow, channel_verdicts
 from estimators.doctor.channel_stats import (
     RotationSwing,
     StationChannels,
@@ -45,8 +45,8 @@ from estimators.doctor.channel_stats import (
 )
 from estimators.doctor.degraded_run import degraded_for
 from estimators.doctor.degraded_survey import DegradedSurveys
-from estimators.doctor.drift_evidence import TrackedState
-from estimators.doctor.episode_judgement import judge_episode
+from estimators.doctor.drift_evidence import DriftInputs
+from estimators.doctor.episode_judgement import EarlierFindings, EpisodeWindow, judge_episode
 from estimators.doctor.fault_fit import (
     EvidenceBlock,
     StationBlock,
@@ -58,7 +58,13 @@ from estimators.doctor.faults import (
 )
 from estimators.doctor.impacts import Impact, detect_impacts, impacts_from_readings
 from estimators.doctor.rotation_conic import Stretch
-from estimators.doctor.sensor_judgement import DoctorConfig, Episode, SensorJudgement, rails
+from estimators.doctor.sensor_judgement import (
+    DoctorConfig,
+    Episode,
+    SensorJudgement,
+    StationSet,
+    rails,
+)
 from estimators.errors import InsufficientDataError
 
 __all__ = [
@@ -165,6 +171,15 @@ def _episodes(
     return groups
 
 
+@dataclass(frozen=True)
+class _Motion:
+    """What the rotating stretches of the raw samples show: the swing of each channel, and the
+    stretches themselves (magnetometer volts) for the rotation-circle evidence."""
+
+    swings: list[RotationSwing] = field(default_factory=list)
+    stretches: list[Stretch] = field(default_factory=list)
+
+
 def diagnose(
     samples: Samples | None,
     stations: Sequence[StationReading],
@@ -174,8 +189,7 @@ def diagnose(
     impacts: Sequence[Impact] | None = None,
     evidence: Sequence[EvidenceBlock] = (),
     config: DoctorConfig | None = None,
-    tracked: Sequence[TrackedState] = (),
-    baseline: FloatArray | None = None,
+    drift: DriftInputs | None = None,
 ) -> Diagnosis:
     """Judge every sensor across every impact in a recording (or the live buffer so far).
 
@@ -188,114 +202,58 @@ def diagnose(
         before the impact)
     impacts : the shocks, if already known; found in ``samples`` (or in the readings' shock
         peaks) otherwise
-    evidence : extra evidence blocks (e.g. :class:`estimators.doctor.fault_fit.CoefficientJumps`
-        from the drift filter, :func:`estimators.doctor.drift_evidence.impact_jumps`); one with a
-        ``t_s`` attribute only joins the impact it belongs to
-    tracked : the drift tracker's calibration before each impact
-        (:func:`estimators.doctor.drift_evidence.tracked_states`): the degraded survey starts from
-    it baseline : ``(K, 3)`` residuals the drift tracker accounts for, in the order of
-        ``stations`` (:func:`estimators.doctor.drift_evidence.tracked_baseline`): the residual fit
-        judges what is left (drift is not damage; after an impact, the tracker's innovations)
+    evidence : extra evidence blocks (e.g. :class:`estimators.doctor.fault_fit.CoefficientJumps`);
+        one with a ``t_s`` attribute only joins the impact it belongs to
+    drift : what the drift tracker adds (:func:`estimators.doctor.drift_evidence.drift_inputs`,
+        ``baseline`` in the order of ``stations``): its coefficient jumps join ``evidence``; the
+        residual fit judges what its baseline leaves (drift is not damage; after an impact,
+        the tracker's innovations); the degraded survey starts from its calibration before
+        each impact
     """
     config = config or DoctorConfig()
+    drift = drift or DriftInputs()
     cal.require("accel")
     cal.require("mag")
-    order = sorted(range(len(stations)), key=lambda k: stations[k].t_start_s)
-    stations = [stations[k] for k in order]
-    if baseline is not None:
-        baseline = np.asarray(baseline, dtype=np.float64)[order]
     if not stations:
         raise InsufficientDataError("no static survey station to judge the sensors by")
-    rail_v, sf = rails(cal)
-    notes: list[str] = []
-    if impacts is None:
-        if samples is not None and len(samples):
-            impacts = detect_impacts(samples, rail_v[:3], config.impact)
-        else:
-            impacts = impacts_from_readings(stations, config.impact)
-    impacts = sorted(impacts, key=lambda i: i.time_s)
-    ref_used = _self_reference(ref, stations, cal, impacts, notes)
-
+    order = sorted(range(len(stations)), key=lambda k: stations[k].t_start_s)
+    stations = [stations[k] for k in order]
+    baseline = None if drift.baseline is None else np.asarray(drift.baseline, np.float64)[order]
     have_samples = samples is not None and len(samples) > 0
-    ch = (
+    notes: list[str] = []
+    impacts = _impacts(samples if have_samples else None, stations, cal, impacts, config)
+    ref_used = _self_reference(ref, stations, cal, impacts, notes)
+    channels = (
         station_channels(samples, stations)
         if samples is not None and have_samples
         else StationChannels.from_readings(stations)
     )
-    swings: list[RotationSwing] = []
-    rotating: list[Stretch] = []
-    if samples is not None and have_samples:
-        G_all = cal.gravity(samples.accel_v, samples.temp_c)
-        H_all = cal.field(samples.mag_v, samples.temp_c)
-        exclude = [(i.time_s - config.burst_s, i.t_end_s + config.burst_s) for i in impacts]
-        stretches = rotating_stretches(samples, H_all, exclude)
-        swings = rotation_swings(samples, G_all, H_all, stretches)
-        rotating = [
-            Stretch(samples.t_s[sl], samples.mag_v[sl], samples.temp_c[sl]) for sl in stretches
-        ]
-
-    t_start = np.array([s.t_start_s for s in stations])
-    t_end = np.array([s.t_end_s for s in stations])
-    t_mid = np.array([s.t_mid_s for s in stations])
-    v = np.array([s.v for s in stations])
-    temp = np.array([s.temp_c for s in stations])
-    status = np.array([s.status for s in stations], dtype=np.int64)
-
-    groups = _episodes(impacts, stations) or [([], -np.inf, -np.inf)]
-    episodes: list[Episode] = []
-    found: list[Correction] = []
-    failed: set[str] = set()
-    for n, (members, t0, t1) in enumerate(groups):
-        prev_end = groups[n - 1][2] if n > 0 else -np.inf
-        next_start = groups[n + 1][1] if n + 1 < len(groups) else np.inf
-        before_idx = np.flatnonzero((t_end < t0) & (t_start > prev_end))[-config.max_before :]
-        after_idx = np.flatnonzero((t_start > t1) & (t_end < next_start))
-        before = np.zeros(len(stations), dtype=bool)
-        after = np.zeros(len(stations), dtype=bool)
-        before[before_idx] = True
-        after[after_idx] = True
-        overflow_after = np.array(
-            [bool(np.any(status[after] & OVERFLOW_BITS[s])) for s in ALL_SENSORS]
-        )
-        sw_before = [s for s in swings if prev_end < s.t_start_s and s.t_end_s < t0]
-        sw_after = [s for s in swings if t1 < s.t_start_s and s.t_end_s < next_start]
-        verdicts = channel_verdicts(
-            ch, before, after, rail_v, sf, overflow_after, sw_before, sw_after, config.channel
-        )
-        # a block measured across an impact joins that impact's judgement only: its time lies
-        # between the last station before and the first station after
-        lo = float(t_end[before_idx[-1]]) if before_idx.size else prev_end
-        hi = float(t_start[after_idx[0]]) if after_idx.size else next_start
-        blocks_extra = [b for b in evidence if _joins(b, lo, hi)]
-        used_after = after_idx[: config.max_after]
-        t_last = float(t_end[used_after[-1]]) if used_after.size else t1
-        nearest = config.max_stretches
-        rot_before = tuple(r for r in rotating if prev_end < r.t_s[0] and r.t_s[-1] < t0)
-        rot_before = rot_before[len(rot_before) - nearest :] if nearest else ()
-        rot_after = tuple(r for r in rotating if t1 < r.t_s[0] and r.t_s[-1] < t_last)
-        rot_after = rot_after[:nearest]
-        episode = judge_episode(
-            tuple(members), t0, before_idx, after_idx, verdicts, ch, cal, ref_used,
-            v, temp, t_mid, found, failed, blocks_extra, (rot_before, rot_after), config,
-            baseline,
-        )  # fmt: skip
-        episodes.append(episode)
-        found.extend(episode.found)
-        failed |= {s for s, j in episode.sensors.items() if j.status == "failed"}
-
+    motion = (
+        _motion(samples, cal, impacts, config)
+        if samples is not None and have_samples
+        else _Motion()
+    )
+    station_set = StationSet(
+        np.array([s.v for s in stations]),
+        np.array([s.temp_c for s in stations]),
+        np.array([s.t_mid_s for s in stations]),
+        channels,
+        baseline,
+    )
+    episodes = _judge_episodes(
+        stations, station_set, impacts, motion, [*evidence, *drift.evidence], cal, ref_used, config
+    )
     sensors = _accumulate(episodes)
-    block0 = StationBlock(
-        cal, ref_used, v, temp, t_mid, np.ones((len(stations), 3)), np.ones(3),
-        np.ones(3, dtype=bool),
-    )  # fmt: skip
-    residuals = block0.raw_residuals()
-    compensated_res = block0.raw_residuals(found)
-    last = episodes[-1]
+    found = [c for ep in episodes for c in ep.found]
     degraded, degraded_idx = degraded_for(
-        sensors, last, cal, ref_used, v, temp, t_mid, found, episodes, block0, config, notes,
-        tracked,
-    )  # fmt: skip
+        sensors, episodes, cal, ref_used, station_set, config, notes, drift.tracked
+    )
     verdict, next_step = _verdict(sensors, degraded, found, notes)
+    k = len(stations)
+    block0 = StationBlock(
+        cal, ref_used, station_set.v, station_set.temp_c, station_set.t_mid_s, np.ones((k, 3)),
+        np.ones(3), np.ones(3, dtype=bool),
+    )  # fmt: skip
     return Diagnosis(
         impacts=list(impacts),
         episodes=episodes,
@@ -304,15 +262,124 @@ def diagnose(
         next_step=next_step,
         degraded=degraded,
         degraded_stations=degraded_idx,
-        station_t_s=t_mid,
-        residuals=residuals,
-        compensated_residuals=compensated_res,
-        channels=ch,
-        swings=swings,
+        station_t_s=station_set.t_mid_s,
+        residuals=block0.raw_residuals(),
+        compensated_residuals=block0.raw_residuals(found),
+        channels=channels,
+        swings=motion.swings,
         corrections=tuple(found),
         compensated=corrected_calibration(cal, found),
         notes=tuple(notes),
     )
+
+
+def _impacts(
+    samples: Samples | None,
+    stations: Sequence[StationReading],
+    cal: Calibration,
+    impacts: Sequence[Impact] | None,
+    config: DoctorConfig,
+) -> list[Impact]:
+    """The impacts given, or found in the samples (in the readings' shock peaks without)."""
+    if impacts is None:
+        if samples is not None:
+            impacts = detect_impacts(samples, rails(cal)[0][:3], config.impact)
+        else:
+            impacts = impacts_from_readings(stations, config.impact)
+    return sorted(impacts, key=lambda i: i.time_s)
+
+
+def _motion(
+    samples: Samples, cal: Calibration, impacts: Sequence[Impact], config: DoctorConfig
+) -> _Motion:
+    G_all = cal.gravity(samples.accel_v, samples.temp_c)
+    H_all = cal.field(samples.mag_v, samples.temp_c)
+    exclude = [(i.time_s - config.burst_s, i.t_end_s + config.burst_s) for i in impacts]
+    stretches = rotating_stretches(samples, H_all, exclude)
+    return _Motion(
+        rotation_swings(samples, G_all, H_all, stretches),
+        [Stretch(samples.t_s[sl], samples.mag_v[sl], samples.temp_c[sl]) for sl in stretches],
+    )
+
+
+def _judge_episodes(
+    stations: Sequence[StationReading],
+    station_set: StationSet,
+    impacts: Sequence[Impact],
+    motion: _Motion,
+    evidence: Sequence[EvidenceBlock],
+    cal: Calibration,
+    ref: Reference,
+    config: DoctorConfig,
+) -> list[Episode]:
+    """Every impact group in time order, each judged with what the earlier ones found."""
+    groups = _episodes(impacts, stations) or [([], -np.inf, -np.inf)]
+    episodes: list[Episode] = []
+    found: list[Correction] = []
+    failed: set[str] = set()
+    for n, (members, t0, t1) in enumerate(groups):
+        prev_end = groups[n - 1][2] if n > 0 else -np.inf
+        next_start = groups[n + 1][1] if n + 1 < len(groups) else np.inf
+        window = _window(
+            stations, station_set, (members, t0, t1), (prev_end, next_start), motion, evidence,
+            cal, config,
+        )  # fmt: skip
+        episode = judge_episode(
+            window, station_set, cal, ref, EarlierFindings(tuple(found), frozenset(failed)), config
+        )
+        episodes.append(episode)
+        found.extend(episode.found)
+        failed |= {s for s, j in episode.sensors.items() if j.status == "failed"}
+    return episodes
+
+
+def _window(
+    stations: Sequence[StationReading],
+    station_set: StationSet,
+    group: tuple[list[Impact], float, float],
+    neighbours: tuple[float, float],
+    motion: _Motion,
+    evidence: Sequence[EvidenceBlock],
+    cal: Calibration,
+    config: DoctorConfig,
+) -> EpisodeWindow:
+    """The stations, channel checks, evidence and rotating stretches of one impact group,
+    bounded by the groups either side (``neighbours``: the one before ends, the next starts)."""
+    members, t0, t1 = group
+    prev_end, next_start = neighbours
+    t_start = np.array([s.t_start_s for s in stations])
+    t_end = np.array([s.t_end_s for s in stations])
+    status = np.array([s.status for s in stations], dtype=np.int64)
+    before_idx = np.flatnonzero((t_end < t0) & (t_start > prev_end))[-config.max_before :]
+    after_idx = np.flatnonzero((t_start > t1) & (t_end < next_start))
+    before = np.zeros(len(stations), dtype=bool)
+    after = np.zeros(len(stations), dtype=bool)
+    before[before_idx] = True
+    after[after_idx] = True
+    overflow_after = np.array([bool(np.any(status[after] & OVERFLOW_BITS[s])) for s in ALL_SENSORS])
+    channel_window = ChannelWindow(
+        before,
+        after,
+        overflow_after,
+        [s for s in motion.swings if prev_end < s.t_start_s and s.t_end_s < t0],
+        [s for s in motion.swings if t1 < s.t_start_s and s.t_end_s < next_start],
+    )
+    rail_v, sf = rails(cal)
+    verdicts = channel_verdicts(station_set.channels, channel_window, rail_v, sf, config.channel)
+    # a block measured across an impact joins that impact's judgement only: its time lies
+    # between the last station before and the first station after
+    lo = float(t_end[before_idx[-1]]) if before_idx.size else prev_end
+    hi = float(t_start[after_idx[0]]) if after_idx.size else next_start
+    used_after = after_idx[: config.max_after]
+    t_last = float(t_end[used_after[-1]]) if used_after.size else t1
+    nearest = config.max_stretches
+    rot_before = tuple(r for r in motion.stretches if prev_end < r.t_s[0] and r.t_s[-1] < t0)
+    rot_before = rot_before[len(rot_before) - nearest :] if nearest else ()
+    rot_after = tuple(r for r in motion.stretches if t1 < r.t_s[0] and r.t_s[-1] < t_last)
+    return EpisodeWindow(
+        tuple(members), t0, before_idx, after_idx, verdicts,
+        [b for b in evidence if _joins(b, lo, hi)], (rot_before, rot_after[:nearest]),
+    )  # fmt: skip
 
 
 def _joins(block: EvidenceBlock, lo: float, hi: float) -> bool:

@@ -228,7 +228,7 @@ def tracked_baseline(
 @dataclass(frozen=True)
 class DriftInputs:
     """Everything the doctor takes from a drift tracker, ready for
-    :func:`estimators.doctor.diagnosis.diagnose` (``evidence=``, ``tracked=``, ``baseline=``)."""
+    :func:`estimators.doctor.diagnosis.diagnose` (``drift=``)."""
 
     evidence: tuple[CoefficientJumps, ...] = ()
     tracked: tuple[TrackedState, ...] = ()

@@ -11,7 +11,7 @@ confidence that it did not change materially.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +39,7 @@ from estimators.doctor.sensor_judgement import (
     DoctorConfig,
     Episode,
     SensorJudgement,
+    StationSet,
     rails,
     size_text,
     tolerance,
@@ -100,207 +101,308 @@ def _accepted(
     return ok, size / tol
 
 
+@dataclass(frozen=True)
+class EpisodeWindow:
+    """One impact (or several with no station between them) and what is known across it.
+
+    ``before_idx``/``after_idx`` index the :class:`StationSet`; ``verdicts`` are the channel
+    checks; ``evidence`` more evidence blocks (drift filter) measured across this impact;
+    ``rotation`` the rotating stretches (before, after) nearest it.
+    """
+
+    members: tuple[Impact, ...]
+    t0: float
+    before_idx: NDArray[np.intp]
+    after_idx: NDArray[np.intp]
+    verdicts: dict[str, ChannelVerdict]
+    evidence: Sequence[EvidenceBlock] = ()
+    rotation: tuple[tuple[Stretch, ...], tuple[Stretch, ...]] = ((), ())
+
+    @property
+    def when(self) -> str:
+        return (
+            f"the impact at {self.t0:.1f} s"
+            if np.isfinite(self.t0)
+            else "the start of the recording"
+        )
+
+
+@dataclass(frozen=True)
+class EarlierFindings:
+    """What earlier impacts left: the changes found (held fixed) and the sensors failed."""
+
+    fixed: Sequence[Correction] = ()
+    failed: frozenset[str] = frozenset()
+
+
+@dataclass(frozen=True)
+class _ResidualCheck:
+    """The station-residual check of one impact: the stations it uses (those before, then at
+    most ``max_after`` after), the residuals that count, and every block built from them."""
+
+    cal: Calibration
+    ref: Reference
+    stations: StationSet  # the stations used, in the check's own order
+    n_before: int
+    broken: frozenset[str]  # pinned, dead or saturated now, or failed at an earlier impact
+    use: NDArray[np.bool_]  # G_L, H_L, dip: a failed triad leaves its own and the dip out
+    usable: dict[TriadKind, bool]
+    offset_sigma: FloatArray
+
+    def block(
+        self,
+        sigma: FloatArray,
+        fixed: Sequence[Correction],
+        common: tuple[float, float] | None = None,
+    ) -> StationBlock:
+        st = self.stations
+        return StationBlock(
+            self.cal, self.ref, st.v, st.temp_c, st.t_mid_s, sigma, self.offset_sigma, self.use,
+            common, st.baseline, fixed=tuple(fixed),
+        )  # fmt: skip
+
+
+@dataclass
+class _ResidualFindings:
+    """What the residual check found: the ranking, the changes accepted (at most one per
+    triad) with their evidence, and the confidence that each other sensor did not change."""
+
+    ranking: Ranking | None = None
+    found: list[Correction] = field(default_factory=list)
+    faults: dict[str, _Finding] = field(default_factory=dict)
+    texts: dict[str, str] = field(default_factory=dict)
+    ok_confidence: dict[str, float] = field(default_factory=dict)
+
+
 def judge_episode(
-    members: tuple[Impact, ...],
-    t0: float,
-    before_idx: NDArray[np.intp],
-    after_idx: NDArray[np.intp],
-    verdicts: dict[str, ChannelVerdict],
-    ch: StationChannels,
+    window: EpisodeWindow,
+    stations: StationSet,
     cal: Calibration,
     ref: Reference,
-    v: FloatArray,
-    temp: FloatArray,
-    t_mid: FloatArray,
-    fixed: Sequence[Correction],
-    failed_before: set[str],
-    extra: Sequence[EvidenceBlock],
-    rotation: tuple[tuple[Stretch, ...], tuple[Stretch, ...]],
+    earlier: EarlierFindings,
     cfg: DoctorConfig,
-    baseline: FloatArray | None = None,
 ) -> Episode:
-    """Judge every sensor across one impact at ``t0``.
+    """Judge every sensor across one impact at ``window.t0``.
 
-    ``before_idx``/``after_idx`` index the station arrays ``v``, ``temp``, ``t_mid``;
-    ``verdicts`` are the channel checks; ``fixed`` the changes found at earlier impacts and
-    ``failed_before`` the sensors already failed; ``extra`` more evidence blocks (drift
-    filter); ``rotation`` the rotating stretches (before, after) nearest the impact;
-    ``baseline`` ``(K, 3)`` residuals to subtract first (the drift tracker's, see
-    :func:`estimators.doctor.drift_evidence.tracked_baseline`), indexed like ``v``.
+    ``stations`` are every station of the diagnosis (``baseline``: the drift tracker's
+    residuals to subtract first, see
+    :func:`estimators.doctor.drift_evidence.tracked_baseline`); ``earlier`` the changes found at
+    earlier impacts and the sensors already failed.
     """
-    sensors: dict[str, SensorJudgement] = {}
-    n_after = len(after_idx)
-    when = f"the impact at {t0:.1f} s" if np.isfinite(t0) else "the start of the recording"
     # 1. channel-level faults
-    pinned = {s for s, c in verdicts.items() if c.fault in ("stuck", "dead", "saturated")}
-    broken = pinned | failed_before
-    extra = [b.without(broken) if isinstance(b, CoefficientJumps) else b for b in extra]
+    pinned = {s for s, c in window.verdicts.items() if c.fault in ("stuck", "dead", "saturated")}
     # 2. station residuals on the triads that still hold together
+    check = _residual_check(window, stations, cal, ref, frozenset(pinned | earlier.failed), cfg)
+    findings = _ResidualFindings()
+    if len(window.after_idx) and check.use.any():
+        findings = _find_changes(window, check, earlier.fixed, cfg)
+    # 3. one judgement per sensor
+    sensors = {
+        s: _judge_sensor(s, window, stations.channels, check, findings, earlier, cfg)
+        for s in ALL_SENSORS
+    }
+    return Episode(
+        window.members, window.t0, window.before_idx, window.after_idx, sensors,
+        window.verdicts, findings.ranking, tuple(findings.found),
+    )  # fmt: skip
+
+
+def _residual_check(
+    window: EpisodeWindow,
+    stations: StationSet,
+    cal: Calibration,
+    ref: Reference,
+    broken: frozenset[str],
+    cfg: DoctorConfig,
+) -> _ResidualCheck:
     usable: dict[TriadKind, bool] = {k: not (set(SENSORS[k]) & broken) for k in ("accel", "mag")}
     use = np.array([usable["accel"], usable["mag"], usable["accel"] and usable["mag"]])
-    idx = np.concatenate([before_idx, after_idx[: cfg.max_after]])
-    base = None if baseline is None else baseline[idx]
-    ranking: Ranking | None = None
-    found: list[Correction] = []
-    residual_text: dict[str, str] = {}
-    residual_fault: dict[str, _Finding] = {}
-    ok_conf: dict[str, float] = {}
-    if n_after and use.any():
-        block_all = StationBlock(
-            cal, ref, v[idx], temp[idx], t_mid[idx], np.ones((len(idx), 3)),
-            np.array(cfg.offset_sigma), use, baseline=base, fixed=tuple(fixed),
+    idx = np.concatenate([window.before_idx, window.after_idx[: cfg.max_after]])
+    return _ResidualCheck(
+        cal, ref, stations.select(idx), len(window.before_idx), broken, use, usable,
+        np.array(cfg.offset_sigma),
+    )  # fmt: skip
+
+
+def _find_changes(
+    window: EpisodeWindow, check: _ResidualCheck, fixed: Sequence[Correction], cfg: DoctorConfig
+) -> _ResidualFindings:
+    """The best single-sensor change, then a second one in the other triad with the first
+    held, each taken when significant and material."""
+    t0, ref, st = window.t0, check.ref, check.stations
+    block_all = check.block(np.ones((len(st.t_mid_s), 3)), fixed)
+    local_before = np.arange(check.n_before)
+    sigma = residual_sigma(block_all, t0, local_before, st.channels, check.cal, ref, cfg)
+    # with stations before, a change is judged against the error the tool already had
+    common = cfg.bias_sigma if check.n_before else None
+    block = check.block(sigma, fixed, common)
+    candidates = [s for s in ALL_SENSORS if check.usable[triad_of(s)] and s not in check.broken]
+    extra = _extra_evidence(window, check, fixed, cfg)
+    ranking = rank_hypotheses([block, *extra], t0, candidates)
+    out = _ResidualFindings(ranking)
+    if _take_best(ranking, block, window, check, cfg, out):
+        # a second change in the other triad, with the first one held
+        other = "mag" if out.found[0].kind == "accel" else "accel"
+        cands2 = [s for s in candidates if triad_of(s) == other]
+        if cands2:
+            held = (*fixed, *out.found)
+            extra2 = [replace(b, fixed=held) if isinstance(b, RotationBlock) else b for b in extra]
+            ranked = rank_hypotheses([check.block(sigma, held, common), *extra2], t0, cands2)
+            _take_best(ranked, block, window, check, cfg, out)
+    out.ok_confidence = _ok_confidences(ranking, cfg, ref)
+    return out
+
+
+def _extra_evidence(
+    window: EpisodeWindow, check: _ResidualCheck, fixed: Sequence[Correction], cfg: DoctorConfig
+) -> list[EvidenceBlock]:
+    """The window's evidence blocks without the broken sensors' coefficients, and the rotating
+    stretches either side as a block on X and Y where the magnetometers allow."""
+    extra: list[EvidenceBlock] = [
+        b.without(check.broken) if isinstance(b, CoefficientJumps) else b for b in window.evidence
+    ]
+    before, after = window.rotation
+    quiet_xy = all(window.verdicts[s].fault is None for s in ("X", "Y"))
+    if check.usable["mag"] and quiet_xy and after and np.isfinite(window.t0):
+        field_nt = float(check.ref.field_nt or 50000.0)
+        per_field = np.array([field_nt, field_nt, 1, 1])
+        rotation = RotationBlock(
+            check.cal, field_nt, before, after,
+            np.array(cfg.rotation_sigma) / per_field, np.array(cfg.rotation_prior) / per_field,
+            tuple(fixed), cfg.drift_mag_nt_rt_s / field_nt, window.t0,
         )  # fmt: skip
-        local_before = np.arange(len(before_idx))
-        sub = StationChannels(
-            ch.t_mid_s[idx], ch.n[idx], ch.mean_v[idx], ch.noise_v[idx], ch.ptp_v[idx],
-            ch.lf_ratio[idx], ch.psd_freq_hz, ch.psd[idx],
+        extra = [rotation, *extra]
+    return extra
+
+
+def _take_best(
+    ranked: Ranking,
+    block: StationBlock,
+    window: EpisodeWindow,
+    check: _ResidualCheck,
+    cfg: DoctorConfig,
+    out: _ResidualFindings,
+) -> bool:
+    """Take the best fit of ``ranked`` into ``out`` if it is significant and material (against
+    the ranking's own no-change fit); ``block`` is the evidence its words describe."""
+    best = ranked.best
+    if best is None or best.sensor is None:
+        return False
+    ok, in_tol = _accepted(best, ranked.null.chi2, cfg, check.ref)
+    if not ok:
+        return False
+    corr = best.correction(window.t0)
+    assert corr is not None
+    out.found.append(corr)
+    # the posterior of this (sensor, class) among all hypotheses of its ranking
+    conf = float(ranked.posterior()[1][0])
+    reduced = best.chi2 / max(best.n_obs - best.n_params, 1)
+    unexplained = reduced > cfg.explained
+    out.faults[best.sensor] = _Finding(
+        best, in_tol, 0.5 * conf if unexplained else conf, unexplained
+    )
+    out.texts[best.sensor] = _residual_evidence(
+        best, ranked, block, check.n_before, in_tol, unexplained, window.when
+    )
+    return True
+
+
+def _ok_confidences(ranking: Ranking, cfg: DoctorConfig, ref: Reference) -> dict[str, float]:
+    """The confidence that a sensor did not change materially: one minus the largest risk, over
+    its hypotheses, that the hypothesis holds and its change is over the materiality."""
+    p_fits = ranking.posterior()[1]
+    out: dict[str, float] = {}
+    for k, f in enumerate(ranking.fits):
+        if f.sensor is None or f.fault is None:
+            continue
+        tol = tolerance(f.sensor, f.fault, cfg, ref) * cfg.materiality
+        size = float(np.linalg.norm(f.params))
+        spread = float(np.linalg.norm(f.sigma)) + 1e-30
+        p_big = normal_cdf((size - tol) / spread)  # that the true size is over tol
+        risk = float(p_fits[k]) * p_big
+        out[f.sensor] = min(out.get(f.sensor, 1.0), 1.0 - risk)
+    return out
+
+
+def _judge_sensor(
+    s: str,
+    window: EpisodeWindow,
+    ch: StationChannels,
+    check: _ResidualCheck,
+    findings: _ResidualFindings,
+    earlier: EarlierFindings,
+    cfg: DoctorConfig,
+) -> SensorJudgement:
+    """One sensor's judgement: a channel fault first, then a residual change, else ok."""
+    cv, t0, ref = window.verdicts[s], window.t0, check.ref
+    if s in earlier.failed and cv.fault is None:
+        return SensorJudgement(
+            s, "ok", None, 0.5, "failed at an earlier impact; " + cv.evidence, None, t0,
+            "failed earlier",
         )  # fmt: skip
-        sigma = residual_sigma(block_all, t0, local_before, sub, cal, ref, cfg)
-        # with stations before, a change is judged against the error the tool already had
-        common = cfg.bias_sigma if len(before_idx) else None
-        block = StationBlock(
-            cal, ref, v[idx], temp[idx], t_mid[idx], sigma, np.array(cfg.offset_sigma), use,
-            common, base, fixed=tuple(fixed),
-        )  # fmt: skip
-        candidates = [s for s in ALL_SENSORS if usable[triad_of(s)] and s not in broken]
-        quiet_xy = all(verdicts[s].fault is None for s in ("X", "Y"))
-        if usable["mag"] and quiet_xy and rotation[1] and np.isfinite(t0):
-            field_nt = float(ref.field_nt or 50000.0)
-            extra = [
-                RotationBlock(
-                    cal, field_nt, rotation[0], rotation[1],
-                    np.array(cfg.rotation_sigma) / [field_nt, field_nt, 1, 1],
-                    np.array(cfg.rotation_prior) / [field_nt, field_nt, 1, 1],
-                    tuple(fixed), cfg.drift_mag_nt_rt_s / field_nt, t0,
-                ),
-                *extra,
-            ]  # fmt: skip
-        blocks: list[EvidenceBlock] = [block, *extra]
-        ranking = rank_hypotheses(blocks, t0, candidates)
-        p_fits = ranking.posterior()[1]
-        for pass_no in range(2):
-            best = ranking.best if pass_no == 0 else None
-            ranked = ranking
-            if pass_no == 1:
-                if not found:
-                    break
-                # a second change in the other triad, with the first one held
-                other = "mag" if found[0].kind == "accel" else "accel"
-                cands2 = [s for s in candidates if triad_of(s) == other]
-                if not cands2:
-                    break
-                block2 = StationBlock(
-                    cal, ref, v[idx], temp[idx], t_mid[idx], sigma,
-                    np.array(cfg.offset_sigma), use, common, base, fixed=(*fixed, *found),
-                )  # fmt: skip
-                extra2 = [
-                    replace(b, fixed=(*fixed, *found)) if isinstance(b, RotationBlock) else b
-                    for b in extra
-                ]
-                ranked = rank_hypotheses([block2, *extra2], t0, cands2)
-                best = ranked.best
-                null_chi2 = ranked.null.chi2
-            else:
-                null_chi2 = ranking.null.chi2
-            if best is None or best.sensor is None:
-                break
-            ok, in_tol = _accepted(best, null_chi2, cfg, ref)
-            if not ok:
-                break
-            corr = best.correction(t0)
-            assert corr is not None
-            found.append(corr)
-            # the posterior of this (sensor, class) among all hypotheses of its ranking
-            conf = float(ranked.posterior()[1][0])
-            reduced = best.chi2 / max(best.n_obs - best.n_params, 1)
-            unexplained = reduced > cfg.explained
-            residual_fault[best.sensor] = _Finding(
-                best, in_tol, 0.5 * conf if unexplained else conf, unexplained
-            )
-            residual_text[best.sensor] = _residual_evidence(
-                best, ranked, block, len(before_idx), in_tol,
-                unexplained, when,
-            )  # fmt: skip
-        # confidence that an unflagged sensor did not change materially
-        for k, f in enumerate(ranking.fits):
-            if f.sensor is None or f.fault is None:
-                continue
-            tol = tolerance(f.sensor, f.fault, cfg, ref) * cfg.materiality
-            size = float(np.linalg.norm(f.params))
-            spread = float(np.linalg.norm(f.sigma)) + 1e-30
-            p_big = normal_cdf((size - tol) / spread)  # that the true size is over tol
-            risk = float(p_fits[k]) * p_big
-            ok_conf[f.sensor] = min(ok_conf.get(f.sensor, 1.0), 1.0 - risk)
-    # 3. one judgement per sensor
-    for s in ALL_SENSORS:
-        cv = verdicts[s]
-        if s in failed_before and cv.fault is None:
-            sensors[s] = SensorJudgement(
-                s, "ok", None, 0.5, "failed at an earlier impact; " + cv.evidence, None, t0,
-                "failed earlier",
-            )  # fmt: skip
-            continue
-        if cv.fault is not None and cv.fault != "noisy":
-            sensors[s] = SensorJudgement(
-                s, "failed", cv.fault, cv.confidence, cv.evidence, None, t0, cv.summary
-            )
-            continue
-        if cv.fault == "noisy":
-            status: Status = _noise_status(s, cv, ch, after_idx, rails(cal)[1], cfg, ref)
-            extra_txt = f"; residuals also suggest {residual_text[s]}" if s in residual_text else ""
-            usable_txt = "averages still good" if status == "degraded" else "too noisy to use"
-            sensors[s] = SensorJudgement(
-                s, status, "noisy", cv.confidence, cv.evidence + extra_txt, None, t0,
-                f"{cv.summary}, station {usable_txt}",
-            )  # fmt: skip
-            continue
-        if s in residual_fault:
-            finding = residual_fault[s]
-            fit, in_tol, conf, unexplained = (
-                finding.fit,
-                finding.in_tol,
-                finding.confidence,
-                finding.unexplained,
-            )
-            assert fit.fault is not None
-            fault: FaultClass = "other" if unexplained else fit.fault
-            tol = tolerance(s, fit.fault, cfg, ref)
-            sigma_tol = float(np.linalg.norm(fit.sigma)) / tol
-            status = (
-                "failed"
-                if unexplained or in_tol > cfg.gross or sigma_tol > cfg.well_determined
-                else "degraded"
-            )
-            text = residual_text[s] + "; " + cv.evidence
-            if status == "degraded":
-                text += "; compensate with the fitted change (the drift tracker can follow it)"
-            elif not unexplained:
-                text += "; too large to trust the sensor after it"
-            words = "unexplained change, closest" if unexplained else SHORT_WORDS[fit.fault]
-            summary = f"{words} {size_text(s, fit.fault, fit.params, fit.sigma)}, {in_tol:.1f}x tol"
-            sensors[s] = SensorJudgement(
-                s, status, fault, conf, text, fit.correction(t0), t0, summary
-            )
-            continue
-        if n_after == 0:
-            sensors[s] = SensorJudgement(
-                s, "ok", None, 0.0, cv.evidence, None, t0, "not judged: no station after"
-            )
-            continue
-        if not usable[triad_of(s)]:
-            why = ", ".join(sorted(set(SENSORS[triad_of(s)]) & broken))
-            text = f"{cv.evidence}; residual check not possible while {why} is failed"
-            sensors[s] = SensorJudgement(
-                s, "ok", None, min(cv.confidence, 0.8), text, None, t0,
-                f"{cv.summary}; residuals not checkable",
-            )  # fmt: skip
-            continue
-        conf = min(cv.confidence, ok_conf.get(s, 0.99))
-        text = f"no change at {when}: {_ok_residual_text(s, ranking, cfg, ref)}; {cv.evidence}"
-        sensors[s] = SensorJudgement(
-            s, "ok", None, conf, text, None, t0, f"no change, {cv.summary}"
+    if cv.fault is not None and cv.fault != "noisy":
+        return SensorJudgement(
+            s, "failed", cv.fault, cv.confidence, cv.evidence, None, t0, cv.summary
         )
-    return Episode(members, t0, before_idx, after_idx, sensors, verdicts, ranking, tuple(found))
+    if cv.fault == "noisy":
+        status: Status = _noise_status(s, cv, ch, window.after_idx, rails(check.cal)[1], cfg, ref)
+        also = findings.texts.get(s)
+        extra_txt = f"; residuals also suggest {also}" if also is not None else ""
+        usable_txt = "averages still good" if status == "degraded" else "too noisy to use"
+        return SensorJudgement(
+            s, status, "noisy", cv.confidence, cv.evidence + extra_txt, None, t0,
+            f"{cv.summary}, station {usable_txt}",
+        )  # fmt: skip
+    if s in findings.faults:
+        return _changed(s, findings.faults[s], findings.texts[s], cv, t0, cfg, ref)
+    if len(window.after_idx) == 0:
+        return SensorJudgement(
+            s, "ok", None, 0.0, cv.evidence, None, t0, "not judged: no station after"
+        )
+    if not check.usable[triad_of(s)]:
+        why = ", ".join(sorted(set(SENSORS[triad_of(s)]) & check.broken))
+        text = f"{cv.evidence}; residual check not possible while {why} is failed"
+        return SensorJudgement(
+            s, "ok", None, min(cv.confidence, 0.8), text, None, t0,
+            f"{cv.summary}; residuals not checkable",
+        )  # fmt: skip
+    conf = min(cv.confidence, findings.ok_confidence.get(s, 0.99))
+    residual = _ok_residual_text(s, findings.ranking, cfg, ref)
+    text = f"no change at {window.when}: {residual}; {cv.evidence}"
+    return SensorJudgement(s, "ok", None, conf, text, None, t0, f"no change, {cv.summary}")
+
+
+def _changed(
+    s: str,
+    finding: _Finding,
+    residual_text: str,
+    cv: ChannelVerdict,
+    t0: float,
+    cfg: DoctorConfig,
+    ref: Reference,
+) -> SensorJudgement:
+    """A sensor the residuals single out: degraded (compensate) or failed (too large, too
+    uncertain, or a change no single-sensor hypothesis explains)."""
+    fit, in_tol, unexplained = finding.fit, finding.in_tol, finding.unexplained
+    assert fit.fault is not None
+    fault: FaultClass = "other" if unexplained else fit.fault
+    tol = tolerance(s, fit.fault, cfg, ref)
+    sigma_tol = float(np.linalg.norm(fit.sigma)) / tol
+    status: Status = (
+        "failed"
+        if unexplained or in_tol > cfg.gross or sigma_tol > cfg.well_determined
+        else "degraded"
+    )
+    text = residual_text + "; " + cv.evidence
+    if status == "degraded":
+        text += "; compensate with the fitted change (the drift tracker can follow it)"
+    elif not unexplained:
+        text += "; too large to trust the sensor after it"
+    words = "unexplained change, closest" if unexplained else SHORT_WORDS[fit.fault]
+    summary = f"{words} {size_text(s, fit.fault, fit.params, fit.sigma)}, {in_tol:.1f}x tol"
+    return SensorJudgement(
+        s, status, fault, finding.confidence, text, fit.correction(t0), t0, summary
+    )
 
 
 @dataclass(frozen=True)

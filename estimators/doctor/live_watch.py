@@ -206,9 +206,8 @@ class ImpactWatch:
             history, self.cal, self.ref, self._stations, self._impacts, self.jumps
         )
         d = diagnose(
-            samples, self._stations, self.cal, self.ref, impacts=self._impacts,
-            evidence=[*extra, *tracked.evidence], config=self.config, tracked=tracked.tracked,
-            baseline=tracked.baseline,
+            samples, self._stations, self.cal, self.ref, impacts=self._impacts, evidence=extra,
+            config=self.config, drift=tracked,
         )  # fmt: skip
         self._latest = d
         flagged = [

@@ -18,6 +18,7 @@ from estimators.core.reference import Reference, Tolerances
 from estimators.core.sensor_model import FloatArray, triad_of
 from estimators.core.sheets import SHEETS
 from estimators.doctor.channel_checks import ChannelLimits, ChannelVerdict
+from estimators.doctor.channel_stats import StationChannels
 from estimators.doctor.degraded_survey import DegradedLimits
 from estimators.doctor.fault_fit import Ranking
 from estimators.doctor.faults import Correction, FaultClass, Status
@@ -76,6 +77,32 @@ class SensorJudgement:
             "evidence": self.evidence,
             "confidence": round(float(self.confidence), 3),
         }
+
+
+@dataclass(frozen=True)
+class StationSet:
+    """The static stations a diagnosis judges by, in time order.
+
+    Attributes
+    ----------
+    v : (K, 6) mean volts A, B, C, X, Y, Z; temp_c : (K,) degC; t_mid_s : (K,) mid-times
+    channels : the per-channel statistics of each station
+    baseline : (K, 3) or None: the residuals the drift tracker accounts for
+        (:func:`estimators.doctor.drift_evidence.tracked_baseline`), subtracted before judging
+    """
+
+    v: FloatArray
+    temp_c: FloatArray
+    t_mid_s: FloatArray
+    channels: StationChannels
+    baseline: FloatArray | None = None
+
+    def select(self, idx: NDArray[np.intp]) -> StationSet:
+        """The stations ``idx``, in that order."""
+        baseline = None if self.baseline is None else self.baseline[idx]
+        return StationSet(
+            self.v[idx], self.temp_c[idx], self.t_mid_s[idx], self.channels.select(idx), baseline
+        )
 
 
 @dataclass(frozen=True)

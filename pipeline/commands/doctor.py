@@ -164,9 +164,8 @@ def judge(
         else DriftInputs()
     )
     return diagnose(
-        stream.samples, stream.stations, cal, ref, impacts=impacts, evidence=inputs.evidence,
-        config=config, tracked=inputs.tracked, baseline=inputs.baseline,
-    )  # fmt: skip
+        stream.samples, stream.stations, cal, ref, impacts=impacts, config=config, drift=inputs
+    )
 
 
 def run(args: argparse.Namespace) -> int:
