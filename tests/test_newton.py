@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import least_squares
 
 from estimators.bench.fit import fit_triad
-from estimators.bench.newton import damped_newton, relative_change
+from estimators.bench.newton import NewtonSettings, damped_newton, relative_change
 from estimators.bench.stand import AccelStand
 from estimators.errors import NotConvergedError
 from pipeline.sim import Scenario, draw_tool, simulate_stand, stand_grid
@@ -51,4 +51,4 @@ def test_not_converging_is_a_clear_error() -> None:
     rows = simulate_stand(tool, stand_grid(temps_c=(30.0,)), ref)
     stand = AccelStand(rows.v[:, :3], rows.temp_c, rows.g_ref, rows.tilt_deg, rows.toolface_deg)
     with pytest.raises(NotConvergedError, match=r"accel fit did not converge: eq \(22\) not met"):
-        fit_triad(stand, 12, max_iter=2)
+        fit_triad(stand, 12, newton=NewtonSettings(max_iter=2))

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimators.bench.stand_free import stand_free_fit
+from estimators.bench.stand_free import StillSearch, stand_free_fit
 from estimators.bench.static_intervals import moving_variance_norm, static_intervals
 from estimators.core.attitude import tool_vectors
 from estimators.core.reference import STANDARD_GRAVITY_MS2
@@ -91,7 +91,7 @@ def _synthetic_series(n_pos: int, seed: int) -> tuple[FloatArray, FloatArray, Fl
 
 def test_synthetic_series_recovers_the_tools_scale_and_bias() -> None:
     volts, sf, bias = _synthetic_series(24, 11)
-    r = stand_free_fit(volts, "accel", 1.0, n_init=1000)
+    r = stand_free_fit(volts, "accel", 1.0, search=StillSearch(n_init=1000))
     assert len(r.intervals) == 24
     c = r.fit.coefficients
     sd = r.fit.std_errors

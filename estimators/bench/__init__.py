@@ -9,11 +9,11 @@ eqs 13-15). Imports :mod:`estimators.core`.
 """
 
 from estimators.bench.fit import TriadFit, fit_triad
-from estimators.bench.newton import EPS_PAPER
+from estimators.bench.newton import EPS_PAPER, NewtonSettings
 from estimators.bench.outliers import Outlier, find_outliers
 from estimators.bench.rolltest import Criterion, RollLimits, RollTest, roll_test
 from estimators.bench.stand import AZIMUTH_MIN_SIN, AccelStand, MagStand, Noise, Stand
-from estimators.bench.stand_free import stand_free_fit
+from estimators.bench.stand_free import StillSearch, stand_free_fit
 
 __all__ = [
     "AZIMUTH_MIN_SIN",
@@ -21,11 +21,13 @@ __all__ = [
     "AccelStand",
     "Criterion",
     "MagStand",
+    "NewtonSettings",
     "Noise",
     "Outlier",
     "RollLimits",
     "RollTest",
     "Stand",
+    "StillSearch",
     "TriadFit",
     "find_outliers",
     "fit_triad",

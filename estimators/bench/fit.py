@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from estimators.bench import observability as obs
-from estimators.bench.newton import EPS_PAPER, Iteration, damped_newton
+from estimators.bench.newton import Iteration, NewtonSettings, damped_newton
 from estimators.bench.problem import (
     TriadProblem,
     core_indices,
@@ -231,8 +231,7 @@ def fit_triad(
     noise: Noise | None = None,
     x_start: FloatArray | None = None,
     sheet: SensorSheet | None = None,
-    eps: float = EPS_PAPER,
-    max_iter: int = 50,
+    newton: NewtonSettings | None = None,
     design: bool = True,
 ) -> TriadFit:
     """Fit one triad's 12 or 30 coefficients to stand data (see the module docstring).
@@ -242,14 +241,14 @@ def fit_triad(
     InsufficientDataError
         Too few positions, or SF/B not determined by them (the message says what is needed).
     NotConvergedError
-        Eq (22) not met within ``max_iter`` iterations.
+        Eq (22) not met within ``newton.max_iter`` iterations.
     """
     prep = prepare_fit(stand, n_params, T_C, noise, x_start, sheet)
     problem, param, held, gauge = prep.problem, prep.problem.param, prep.held, prep.gauge
     kind, n, noise = stand.kind, len(stand), problem.noise
     labels = param.labels()
     result = damped_newton(
-        problem.residuals, prep.q0, n, param.x, prep.x_floor, eps=eps, max_iter=max_iter
+        problem.residuals, prep.q0, n, param.x, prep.x_floor, newton or NewtonSettings()
     )
     if not result.converged:
         raise NotConvergedError(f"{kind} fit did not converge: {result.reason}")

@@ -50,6 +50,24 @@ ResidualFn = Callable[[FloatArray, bool], tuple[FloatArray, FloatArray | None]]
 
 
 @dataclass(frozen=True)
+class NewtonSettings:
+    """When the iteration stops and how its line search backs off.
+
+    Attributes
+    ----------
+    eps : the eq (22) threshold on the largest relative change
+    max_iter : iterations before giving up
+    armijo : ``c`` of the Armijo condition
+    min_alpha : the smallest damping tried before the line search gives up
+    """
+
+    eps: float = EPS_PAPER
+    max_iter: int = 50
+    armijo: float = 1e-4
+    min_alpha: float = 2.0**-30
+
+
+@dataclass(frozen=True)
 class Iteration:
     E: float
     alpha: float
@@ -95,10 +113,7 @@ def damped_newton(
     n_terms: int,
     to_x: Callable[[FloatArray], FloatArray],
     x_floor: FloatArray,
-    eps: float = EPS_PAPER,
-    max_iter: int = 50,
-    armijo: float = 1e-4,
-    min_alpha: float = 2.0**-30,
+    settings: NewtonSettings = NewtonSettings(),
 ) -> NewtonResult:
     """Minimise ``E = |r|^2 / n_terms`` from ``q0``; see the module docstring for the method.
 
@@ -109,7 +124,10 @@ def damped_newton(
     n_terms : N of eqs (18)-(19), the number of stand positions
     to_x : maps ``q`` to the physical parameters the eq (22) rule is measured on
     x_floor : floor of the eq (22) denominators, same shape as ``to_x(q)``
+    settings : the stopping rule and the line search's constants
     """
+    eps, max_iter = settings.eps, settings.max_iter
+    armijo, min_alpha = settings.armijo, settings.min_alpha
     q = np.array(q0, dtype=np.float64)
     r, J = fun(q, True)
     assert J is not None

@@ -66,6 +66,24 @@ def hand_start(kind: TriadKind, means: FloatArray, magnitude: float) -> FloatArr
     return TriadCoefficients(kind, s, b, c.m).to_vector()
 
 
+@dataclass(frozen=True)
+class StillSearch:
+    """How still intervals are looked for (imu_tk's way, samples of the series).
+
+    Attributes
+    ----------
+    n_init : the still stretch at the start that sets the variance threshold
+    window : the variance window
+    min_samples : the shortest still interval kept
+    multipliers : threshold multipliers tried, the best fit kept
+    """
+
+    n_init: int = DEFAULT_INIT_SAMPLES
+    window: int = DEFAULT_WINDOW
+    min_samples: int = DEFAULT_MIN_SAMPLES
+    multipliers: Sequence[float] = MULTIPLIERS
+
+
 def stand_free_fit(
     volts: ArrayLike,
     kind: TriadKind,
@@ -73,19 +91,17 @@ def stand_free_fit(
     temp_c: ArrayLike | None = None,
     n_params: int = 12,
     T_C: float = 30.0,
-    n_init: int = DEFAULT_INIT_SAMPLES,
-    window: int = DEFAULT_WINDOW,
-    min_samples: int = DEFAULT_MIN_SAMPLES,
-    multipliers: Sequence[float] = MULTIPLIERS,
+    search: StillSearch = StillSearch(),
 ) -> StandFreeFit:
     """Find still intervals and fit the magnitude-only model; see the module docstring."""
     v = np.asarray(volts, dtype=np.float64)
     temp = None if temp_c is None else np.asarray(temp_c, dtype=np.float64)
-    tau0 = init_threshold(v, n_init)
+    window, min_samples = search.window, search.min_samples
+    tau0 = init_threshold(v, search.n_init)
     best: StandFreeFit | None = None
     tried: list[dict[str, float | str]] = []
     most = 0
-    for k in multipliers:
+    for k in search.multipliers:
         intervals = static_intervals(v, k * tau0, window, min_samples)
         most = max(most, len(intervals))
         if len(intervals) < MIN_INTERVALS:

@@ -23,7 +23,7 @@ import numpy as np
 from estimators.bench.fit import TriadFit, fit_triad
 from estimators.bench.outliers import Outlier, find_outliers
 from estimators.bench.stand import AccelStand, MagStand, Noise, Stand
-from estimators.bench.stand_free import stand_free_fit
+from estimators.bench.stand_free import StillSearch, stand_free_fit
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference
 from estimators.core.sensor_model import DEFAULT_T_C, FloatArray, TriadCoefficients, TriadKind
@@ -168,11 +168,57 @@ def _exclude(table: BenchTable, items: list[str]) -> tuple[BenchTable, list[str]
     return table.select(keep), ids
 
 
+@dataclass(frozen=True)
+class _Rows:
+    """The table's columns the fits take, each with its default where the file has none."""
+
+    temp_c: FloatArray
+    g_ref: FloatArray
+    tilt_deg: FloatArray | None
+    toolface_deg: FloatArray | None
+    azimuth_deg: FloatArray | None
+
+
+@dataclass(frozen=True)
+class _Fits:
+    """The fits of the triads, and the gravity the magnetometers were fitted with."""
+
+    results: dict[str, _Result]
+    G: FloatArray  # (N, 3) g at each row
+    gravity_from: str
+
+
 def _stand(args: argparse.Namespace) -> int:
     ref = reference_from_args(args)
-    path = str(args.bench)
+    need_accel_fit = args.sensors != "mag" or args.cal is None
+    table, excluded = _bench_table(args, need_accel_fit)
+    sensors = _sensors(args.sensors, table, ref)
+    if len(table) == 0:
+        raise InsufficientDataError("no usable rows", where=str(args.bench))
+    rows = _rows(args, table, ref)
+    fits = _fit_triads(args, table, rows, ref, sensors, need_accel_fit)
+    results = fits.results
+    written = [k for k in ("accel", "mag") if k in results and (k != "accel" or sensors != "mag")]
+    magnitude = {"accel": float(np.median(rows.g_ref)), "mag": ref.field_nt or 0.0}
+    extra = _provenance(args, ref, table, excluded, fits, written, magnitude)
+    cal = Calibration(
+        results["accel"].fit.coefficients if "accel" in written else None,
+        results["mag"].fit.coefficients if "mag" in written else None,
+        args.tc,
+        extra,
+    )
+    save_calibration(cal, args.out)
+    _report(args, results, written, table, magnitude)
+    if args.plot is not None:
+        _plots(args, table, rows, fits, ref)
+    info(CMD, f"wrote {args.out}", args.quiet)
+    return BAD_INPUT if table.problems else 0
+
+
+def _bench_table(args: argparse.Namespace, need_accel_fit: bool) -> tuple[BenchTable, list[str]]:
+    """The stand rows with the columns the fits need, the stations ``--exclude`` names left
+    out (and their ids); every row left out of the file is warned about."""
     sensors = args.sensors
-    need_accel_fit = sensors != "mag" or args.cal is None
     required: list[str] = []
     if need_accel_fit:
         required += ["tilt_deg", *ACCEL_COLUMNS]
@@ -184,8 +230,12 @@ def _stand(args: argparse.Namespace) -> int:
         required.append("temp_c")
     table = read_bench_csv(args.bench, required=required)
     for problem in table.problems:
-        warn(CMD, problem.text(path))
-    table, excluded = _exclude(table, args.exclude)
+        warn(CMD, problem.text(str(args.bench)))
+    return _exclude(table, args.exclude)
+
+
+def _sensors(sensors: str | None, table: BenchTable, ref: Reference) -> str:
+    """``--sensors``, or its default: both where the file and the references allow."""
     if sensors is None:
         sensors = "both" if table.has(*MAG_COLUMNS) and ref.has_field else "accel"
         if table.has(*MAG_COLUMNS) and not ref.has_field:
@@ -199,82 +249,105 @@ def _stand(args: argparse.Namespace) -> int:
             "magnetometer calibration needs the field and dip: --ref-field NT --ref-dip DEG, "
             "or --site LAT,LON --date YYYY-MM-DD"
         )
-    n = len(table)
-    if n == 0:
-        raise InsufficientDataError("no usable rows", where=path)
-    T_C = args.tc
+    return sensors
+
+
+def _rows(args: argparse.Namespace, table: BenchTable, ref: Reference) -> _Rows:
+    n, T_C = len(table), args.tc
     if table.has("temp_c"):
         temp = table.get("temp_c")
     else:
         temp = np.full(n, T_C)
-        warn(CMD, f"{path}: no temp_c column: the rows are taken at T_C = {T_C:g} degC")
+        warn(CMD, f"{args.bench}: no temp_c column: the rows are taken at T_C = {T_C:g} degC")
     if args.params == 12 and np.ptp(temp) > 5.0:
         warn(
             CMD,
             f"the rows span {np.ptp(temp):.0f} degC but the 12-parameter model has no "
             "temperature terms: its coefficients average over that span (use --params 30)",
         )
-    g_ref = table.get("g_ref") if table.has("g_ref") else np.full(n, ref.gravity_g)
-    optional = {c: table.get(c) if table.has(c) else None for c in ("toolface_deg", "azimuth_deg")}
-    tilt = table.get("tilt_deg") if table.has("tilt_deg") else None
-    fits: dict[str, _Result] = {}
-    Gs: dict[str, FloatArray] = {}
-    gravity_from = ""
+    return _Rows(
+        temp,
+        table.get("g_ref") if table.has("g_ref") else np.full(n, ref.gravity_g),
+        *(
+            table.get(c) if table.has(c) else None
+            for c in ("tilt_deg", "toolface_deg", "azimuth_deg")
+        ),
+    )
+
+
+def _fit_triads(
+    args: argparse.Namespace,
+    table: BenchTable,
+    rows: _Rows,
+    ref: Reference,
+    sensors: str,
+    need_accel_fit: bool,
+) -> _Fits:
+    """The accelerometers (or the G of ``--cal``), then the magnetometers with that G."""
+    T_C, temp = args.tc, rows.temp_c
+    results: dict[str, _Result] = {}
     if need_accel_fit:
-        stand = AccelStand(table.stack(ACCEL_COLUMNS), temp, g_ref, tilt, optional["toolface_deg"])
-        fits["accel"] = _fit_checked(
+        stand = AccelStand(
+            table.stack(ACCEL_COLUMNS), temp, rows.g_ref, rows.tilt_deg, rows.toolface_deg
+        )
+        results["accel"] = _fit_checked(
             stand, args.params, T_C, Noise(args.noise_g), args.drop_outliers
         )
-        G = fits["accel"].fit.coefficients.to_vector_frame(stand.volts, temp, T_C)
+        G = results["accel"].fit.coefficients.to_vector_frame(stand.volts, temp, T_C)
         gravity_from = "the accelerometer fit of the same rows"
     else:
         prior = load_calibration(args.cal)
         G = prior.gravity(table.stack(ACCEL_COLUMNS), temp)
         gravity_from = f"the accelerometers of {args.cal}"
-    Gs["accel"] = G
     if sensors in ("mag", "both"):
         assert ref.field_nt is not None
         mstand = MagStand(
-            table.stack(MAG_COLUMNS),
-            temp,
-            G,
-            ref.field_nt,
-            ref.dip_deg,
-            optional["azimuth_deg"],
-            tilt,
-        )
-        fits["mag"] = _fit_checked(
+            table.stack(MAG_COLUMNS), temp, G, ref.field_nt, ref.dip_deg, rows.azimuth_deg,
+            rows.tilt_deg,
+        )  # fmt: skip
+        results["mag"] = _fit_checked(
             mstand, args.params, T_C, Noise(args.noise_nt, args.noise_g), args.drop_outliers
         )
-    written = [k for k in ("accel", "mag") if k in fits and (k != "accel" or sensors != "mag")]
-    magnitude = {"accel": float(np.median(g_ref)), "mag": ref.field_nt or 0.0}
-    kinds: tuple[TriadKind, ...] = ("accel", "mag")
+    return _Fits(results, G, gravity_from)
+
+
+def _provenance(
+    args: argparse.Namespace,
+    ref: Reference,
+    table: BenchTable,
+    excluded: list[str],
+    fits: _Fits,
+    written: Sequence[str],
+    magnitude: dict[str, float],
+) -> dict[str, Any]:
+    """What the calibration file says of itself: source, bench file, references, fits."""
+    results = fits.results
     starts = {
         k: f"manufacturer's values ({SHEETS[k].name} sheet; paper Table 1): SF "
         f"{SHEETS[k].sf_nominal:g} {'V/g' if k == 'accel' else 'V/nT'}, B 0, m 0"
-        for k in kinds
+        for k in ("accel", "mag")
     }
     extra: dict[str, Any] = {
         "serial": args.serial,
         "source": "pipeline calibrate",
         "created": dt.date.today().isoformat(),
         "bench": {
-            "file": path,
+            "file": str(args.bench),
             "sha256": _digest(args.bench),
-            "rows_used": n,
+            "rows_used": len(table),
             "rows_left_out": [{"line": p.line, "problem": p.message} for p in table.problems],
             "excluded_stations": excluded,
         },
         "reference": ref.to_mapping(),
-        "gravity_for_magnetometers": gravity_from if "mag" in fits else None,
+        "gravity_for_magnetometers": fits.gravity_from if "mag" in results else None,
         "fit": {
             k: fit_mapping(
-                fits[k].fit,
+                results[k].fit,
                 table.station,
                 table.lines,
                 magnitude[k],
-                fits[k].outliers,
-                fits[k].dropped,
+                results[k].outliers,
+                results[k].dropped,
                 starts[k],
             )
             for k in written
@@ -282,18 +355,7 @@ def _stand(args: argparse.Namespace) -> int:
     }
     if args.serial is None:
         del extra["serial"]
-    cal = Calibration(
-        fits["accel"].fit.coefficients if "accel" in written else None,
-        fits["mag"].fit.coefficients if "mag" in written else None,
-        T_C,
-        extra,
-    )
-    save_calibration(cal, args.out)
-    _report(args, fits, written, table, magnitude)
-    if args.plot is not None:
-        _plots(args, table, temp, g_ref, tilt, optional["azimuth_deg"], fits, Gs, ref)
-    info(CMD, f"wrote {args.out}", args.quiet)
-    return BAD_INPUT if table.problems else 0
+    return extra
 
 
 def _report(
@@ -334,48 +396,29 @@ def _report(
 
 
 def _plots(
-    args: argparse.Namespace,
-    table: BenchTable,
-    temp: FloatArray,
-    g_ref: FloatArray,
-    tilt: FloatArray | None,
-    azimuth: FloatArray | None,
-    fits: dict[str, _Result],
-    Gs: dict[str, FloatArray],
-    ref: Reference,
+    args: argparse.Namespace, table: BenchTable, rows: _Rows, fits: _Fits, ref: Reference
 ) -> None:
     # matplotlib takes longer to import than a fit takes to run: only when figures are asked for
-    from pipeline.reports.calibration_plots import plot_accel, plot_mag  # noqa: PLC0415
+    from pipeline.reports.calibration_plots import (  # noqa: PLC0415
+        StandReadings,
+        plot_accel,
+        plot_mag,
+    )
 
-    T_C = args.tc
+    T_C, temp, results = args.tc, rows.temp_c, fits.results
+    stand = StandReadings(temp, rows.tilt_deg, rows.azimuth_deg)
     written: list[Path] = []
-    if "accel" in fits:
+    if "accel" in results:
         before = TriadCoefficients.nominal("accel", JA5M36.sf_nominal)
         v = table.stack(ACCEL_COLUMNS)
-        written += plot_accel(
-            args.plot,
-            tilt,
-            temp,
-            before.to_vector_frame(v, temp, T_C),
-            Gs["accel"],
-            g_ref,
-            args.params,
-        )
-    if "mag" in fits and ref.field_nt is not None:
+        G_before = before.to_vector_frame(v, temp, T_C)
+        written += plot_accel(args.plot, stand, G_before, fits.G, rows.g_ref, args.params)
+    if "mag" in results and ref.field_nt is not None:
         before = TriadCoefficients.nominal("mag", FLUXGATE.sf_nominal)
         v = table.stack(MAG_COLUMNS)
-        written += plot_mag(
-            args.plot,
-            temp,
-            Gs["accel"],
-            before.to_vector_frame(v, temp, T_C),
-            fits["mag"].fit.coefficients.to_vector_frame(v, temp, T_C),
-            ref.field_nt,
-            ref.dip_deg,
-            azimuth,
-            args.params,
-            tilt,
-        )
+        H_before = before.to_vector_frame(v, temp, T_C)
+        H_after = results["mag"].fit.coefficients.to_vector_frame(v, temp, T_C)
+        written += plot_mag(args.plot, stand, fits.G, H_before, H_after, ref, args.params)
     info(CMD, f"figures: {', '.join(str(p) for p in written)}", args.quiet)
 
 
@@ -403,9 +446,7 @@ def _stand_free(args: argparse.Namespace) -> int:
         series.temp_c,
         args.params,
         args.tc,
-        n_init=n_init,
-        window=args.window,
-        min_samples=min_samples,
+        StillSearch(n_init=n_init, window=args.window, min_samples=min_samples),
     )
     fit = result.fit
     stations = [str(i + 1) for i in range(len(result.intervals))]

@@ -14,10 +14,11 @@ from pipeline.reports.doctor_text import render
 from pipeline.reports.fit_stats import fit_mapping, outlier_text, summary_lines
 
 if TYPE_CHECKING:  # matplotlib takes a second to import: imported on first use (__getattr__)
-    from pipeline.reports.calibration_plots import plot_accel, plot_mag
+    from pipeline.reports.calibration_plots import StandReadings, plot_accel, plot_mag
     from pipeline.reports.doctor_plots import write_plots
 
 _LAZY = {
+    "StandReadings": "pipeline.reports.calibration_plots",
     "plot_accel": "pipeline.reports.calibration_plots",
     "plot_mag": "pipeline.reports.calibration_plots",
     "write_plots": "pipeline.reports.doctor_plots",
@@ -31,6 +32,7 @@ def __getattr__(name: str) -> object:
 
 
 __all__ = [
+    "StandReadings",
     "fit_mapping",
     "outlier_text",
     "plot_accel",

@@ -8,6 +8,7 @@ same errors against temperature show what the temperature terms buy.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,19 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from estimators.bench.stand import AZIMUTH_MIN_SIN
+from estimators.core.reference import Reference
 from estimators.core.sensor_model import FloatArray
 from estimators.core.survey import compute_surveys, inclination_rad, wrap_deg
+
+
+@dataclass(frozen=True)
+class StandReadings:
+    """The stand's own columns the figures plot against, one entry per row: temperature
+    (degC), and where the file has them the stand's tilt and heading (deg)."""
+
+    temp_c: FloatArray
+    tilt_deg: FloatArray | None = None
+    azimuth_deg: FloatArray | None = None
 
 
 def _pair(
@@ -51,14 +63,14 @@ def _pair(
 
 def plot_accel(
     folder: Path,
-    tilt_deg: FloatArray | None,
-    temp_c: FloatArray,
+    stand: StandReadings,
     G_before: FloatArray,
     G_after: FloatArray,
     gravity_g: FloatArray,
     n_params: int,
 ) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
+    tilt_deg, temp_c = stand.tilt_deg, stand.temp_c
     k = np.arange(1, len(G_after) + 1)
     label = f"{n_params}-parameter calibration"
     fig_gl, fig_tilt = ("5", "6") if n_params == 12 else ("7", "8")
@@ -111,17 +123,19 @@ def plot_accel(
 
 def plot_mag(
     folder: Path,
-    temp_c: FloatArray,
+    stand: StandReadings,
     G: FloatArray,
     H_before: FloatArray,
     H_after: FloatArray,
-    field_nt: float,
-    dip_deg: float | None,
-    azimuth_deg: FloatArray | None,
+    ref: Reference,
     n_params: int,
-    tilt_deg: FloatArray | None = None,
 ) -> list[Path]:
+    """The magnetometer figures; ``ref`` must hold the total field (its dip where given)."""
+    if ref.field_nt is None:
+        raise ValueError("the magnetometer figures need the total field reference")
     folder.mkdir(parents=True, exist_ok=True)
+    field_nt, dip_deg = ref.field_nt, ref.dip_deg
+    temp_c, tilt_deg, azimuth_deg = stand.temp_c, stand.tilt_deg, stand.azimuth_deg
     k = np.arange(1, len(H_after) + 1)
     label = f"{n_params}-parameter magnetometer calibration"
     sb, sa = compute_surveys(G, H_before), compute_surveys(G, H_after)

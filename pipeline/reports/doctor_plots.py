@@ -19,7 +19,7 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from estimators.core.reference import Tolerances
-from estimators.core.sensor_model import ALL_SENSORS
+from estimators.core.sensor_model import ALL_SENSORS, FloatArray
 from estimators.doctor.diagnosis import Diagnosis
 
 
@@ -85,16 +85,27 @@ def _residuals(d: Diagnosis, path: Path, tol: Tolerances) -> Path:
 
 
 def _noise(d: Diagnosis, path: Path) -> Path:
-    ch = d.channels
     cal = d.compensated
     sf = np.abs(np.concatenate([cal.require("accel").sf[:, 0], cal.require("mag").sf[:, 0]]))
     # physical units: mg for the accelerometers, nT for the magnetometers
     to_unit = np.concatenate([1e3 / sf[:3], 1.0 / sf[3:]])
     fig, axes = plt.subplots(3, 1, figsize=(9, 10))
-    ax = axes[0]
+    _noise_ratios(axes[0], d, to_unit)
+    _spectra((axes[1], axes[2]), d, to_unit)
+    axes[2].set_xlabel("frequency (Hz); dotted: before the last impact")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def _noise_ratios(ax: Axes, d: Diagnosis, to_unit: FloatArray) -> None:
+    """Each channel's station noise after each impact against before, labelled with its level."""
+    ch = d.channels
     x = np.arange(6)
     w = 0.8 / max(len(d.episodes), 1)
     floor = 0.01
+    units = ["mg"] * 3 + ["nT"] * 3
     for n, ep in enumerate(d.episodes):
         if not len(ep.after):
             continue
@@ -109,7 +120,6 @@ def _noise(d: Diagnosis, path: Path) -> Path:
             ratio = np.where(before > 0, after / before, np.nan)
         xs = x - 0.4 + w * (n + 0.5)
         ax.bar(xs, np.maximum(np.nan_to_num(ratio), floor), w, label=f"impact {n + 1}")
-        units = ["mg"] * 3 + ["nT"] * 3
         for xi, r, a, u, unit in zip(xs, ratio, after, to_unit, units, strict=True):
             label = "pinned" if np.isfinite(r) and r < 0.05 else f"{a * u:.2g} {unit}"
             ax.text(xi, max(np.nan_to_num(r), floor) * 1.15, label, ha="center", fontsize=7)
@@ -122,8 +132,13 @@ def _noise(d: Diagnosis, path: Path) -> Path:
     ax.set_title("station noise per sample (labels: level after the impact)", fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3, which="both")
+
+
+def _spectra(axes: tuple[Axes, Axes], d: Diagnosis, to_unit: FloatArray) -> None:
+    """The noise spectrum of each channel at the stations after the last impact (and before)."""
+    ch = d.channels
     last = d.episodes[-1] if d.episodes else None
-    for ax, cols, unit in ((axes[1], range(3), "mg"), (axes[2], range(3, 6), "nT")):
+    for ax, cols, unit in ((axes[0], range(3), "mg"), (axes[1], range(3, 6), "nT")):
         if last is None or not ch.psd.shape[1] or not len(last.after):
             ax.text(0.5, 0.5, "no raw samples at the stations: no spectrum", ha="center")
             continue
@@ -140,11 +155,6 @@ def _noise(d: Diagnosis, path: Path) -> Path:
         ax.set_ylabel(f"spectrum ({unit}^2/Hz)")
         ax.legend(fontsize=7, ncol=3)
         ax.grid(alpha=0.3, which="both")
-    axes[2].set_xlabel("frequency (Hz); dotted: before the last impact")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
 
 
 def _degraded(d: Diagnosis, path: Path) -> Path:
