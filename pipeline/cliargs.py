@@ -79,35 +79,8 @@ def parse_site(text: str) -> tuple[float, float, float]:
 
 
 def reference_from_args(args: argparse.Namespace) -> Reference:
-    field = dip = None
-    declination = 0.0
-    source = "explicit"
-    site = None
-    if args.site:
-        site = parse_site(args.site)
-        if not args.date:
-            raise ReferenceValueError("--site needs --date YYYY-MM-DD for the geomagnetic model")
-        try:
-            date = dt.date.fromisoformat(args.date)
-        except ValueError:
-            raise ReferenceValueError(f"--date {args.date!r} is not YYYY-MM-DD") from None
-        field, dip, declination = igrf_field(*site, date)
-        source = f"IGRF-14 at {args.site} on {args.date}"
-    elif args.date:
-        raise ReferenceValueError("--date is only used with --site")
-    if args.ref_gravity == "normal":
-        if site is None:
-            raise ReferenceValueError("--ref-gravity normal needs --site")
-        gravity = normal_gravity_g(site[0], site[2])
-    else:
-        try:
-            gravity = float(args.ref_gravity)
-        except ValueError:
-            raise ReferenceValueError(
-                f"--ref-gravity {args.ref_gravity!r} is not a number or 'normal'"
-            ) from None
-    if not 0.9 <= gravity <= 1.1:
-        raise ReferenceValueError(f"--ref-gravity {gravity} g is not near 1 g (units are g)")
+    site, field, dip, declination, source = _site_field(args)
+    gravity = _gravity(args.ref_gravity, site)
     if args.ref_field is not None:
         if not 10000 <= args.ref_field <= 70000:
             raise ReferenceValueError(
@@ -123,6 +96,44 @@ def reference_from_args(args: argparse.Namespace) -> Reference:
     if args.declination is not None:
         declination = args.declination
     return Reference(gravity, field, dip, declination, source)
+
+
+def _site_field(
+    args: argparse.Namespace,
+) -> tuple[tuple[float, float, float] | None, float | None, float | None, float, str]:
+    """``--site`` and ``--date``: the site, and IGRF's field, dip and declination there
+    (``None``, ``None``, 0 without a site) with the source's words."""
+    if not args.site:
+        if args.date:
+            raise ReferenceValueError("--date is only used with --site")
+        return None, None, None, 0.0, "explicit"
+    site = parse_site(args.site)
+    if not args.date:
+        raise ReferenceValueError("--site needs --date YYYY-MM-DD for the geomagnetic model")
+    try:
+        date = dt.date.fromisoformat(args.date)
+    except ValueError:
+        raise ReferenceValueError(f"--date {args.date!r} is not YYYY-MM-DD") from None
+    field, dip, declination = igrf_field(*site, date)
+    return site, field, dip, declination, f"IGRF-14 at {args.site} on {args.date}"
+
+
+def _gravity(text: str, site: tuple[float, float, float] | None) -> float:
+    """``--ref-gravity``: a number of g, or ``normal`` (WGS84 normal gravity at the site)."""
+    if text == "normal":
+        if site is None:
+            raise ReferenceValueError("--ref-gravity normal needs --site")
+        gravity = normal_gravity_g(site[0], site[2])
+    else:
+        try:
+            gravity = float(text)
+        except ValueError:
+            raise ReferenceValueError(
+                f"--ref-gravity {text!r} is not a number or 'normal'"
+            ) from None
+    if not 0.9 <= gravity <= 1.1:
+        raise ReferenceValueError(f"--ref-gravity {gravity} g is not near 1 g (units are g)")
+    return gravity
 
 
 __all__ = [

@@ -20,10 +20,12 @@ from estimators.core.reference import Reference
 from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import FloatArray
 from estimators.drift.model import N_STATES, axis_noise, process_noise, reference_vector
+from estimators.drift.rotation_circle import RotationReading
 from estimators.drift.tracker import (
     STATE_NAMES,
     TRACKED_COLUMNS,
     DriftTracker,
+    TrackedSurvey,
     TrackerConfig,
     observed_mask,
 )
@@ -346,6 +348,40 @@ def test_gate_reopens_after_a_lock_out(
     assert np.mean([s == "accepted" for s in statuses[limit:]]) > 0.9
 
 
+def _station_whitening(tr: DriftTracker, recs: list[TrackedSurvey]) -> FloatArray:
+    """Per accepted station, the inverse Cholesky factor of its measurement covariance: the
+    readings' own scatter through the model, plus the references'."""
+    model, cfg = tr.model, tr.config
+    v = np.array([r.station.v for r in recs])
+    temp = np.array([r.station.temp_c for r in recs])
+    J_u = model.axes_jacobian(model.terms(v, temp), np.zeros(N_STATES))
+    W_st = []
+    for j, r in enumerate(recs):
+        assert r.station.v_std is not None
+        one = model.terms(v[j : j + 1], temp[j : j + 1])
+        su = axis_noise(one, r.station.v_std[None], r.station.n_samples)
+        R = J_u[j] @ np.diag(su[0] ** 2) @ J_u[j].T + cfg.reference_sigma.R()
+        W_st.append(np.linalg.inv(np.linalg.cholesky(R)))
+    return np.array(W_st)
+
+
+def _circle_rows(
+    tr: DriftTracker, rots: list[RotationReading]
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    """Per accepted rotating stretch, the circle centre's Jacobian in the state and its
+    whitening."""
+    M = np.eye(3) - tr.model.mag.m
+    H_rot: list[FloatArray] = []
+    W_rot: list[FloatArray] = []
+    for rd in rots:
+        H = np.zeros((2, N_STATES))
+        H[:, 3:6] = M[:2]
+        H[:, 9:12] = M[:2] * rd.lever_nt * 1e-6
+        H_rot.append(H)
+        W_rot.append(np.linalg.inv(np.linalg.cholesky(rd.centre_cov)))
+    return H_rot, W_rot
+
+
 def _batch_fit(t: Tracked) -> tuple[FloatArray, FloatArray, list[int]]:
     """The whole run as one nonlinear least-squares problem (scipy), independent of the filter.
 
@@ -370,24 +406,9 @@ def _batch_fit(t: Tracked) -> tuple[FloatArray, FloatArray, list[int]]:
     v = np.array([r.station.v for r in recs])
     temp = np.array([r.station.temp_c for r in recs])
     terms = model.terms(v, temp)
-    J_u = model.axes_jacobian(terms, np.zeros(N_STATES))
-    W_st = []
-    for j, r in enumerate(recs):
-        assert r.station.v_std is not None
-        one = model.terms(v[j : j + 1], temp[j : j + 1])
-        su = axis_noise(one, r.station.v_std[None], r.station.n_samples)
-        R = J_u[j] @ np.diag(su[0] ** 2) @ J_u[j].T + cfg.reference_sigma.R()
-        W_st.append(np.linalg.inv(np.linalg.cholesky(R)))
-    W = np.array(W_st)
-    M = np.eye(3) - model.mag.m
+    W = _station_whitening(tr, recs)
     rots = [t.rotations[items[k][2]].reading for k in rot_k]
-    H_rot, W_rot = [], []
-    for rd in rots:
-        H = np.zeros((2, N_STATES))
-        H[:, 3:6] = M[:2]
-        H[:, 9:12] = M[:2] * rd.lever_nt * 1e-6
-        H_rot.append(H)
-        W_rot.append(np.linalg.inv(np.linalg.cholesky(rd.centre_cov)))
+    H_rot, W_rot = _circle_rows(tr, rots)
     times = np.array([it[0] for it in items])
     q = np.array([np.diag(process_noise(dt, cfg.walk())) for dt in np.diff(times)])
     W0 = np.diag(1.0 / np.asarray(cfg.prior_sigma))

@@ -98,27 +98,15 @@ volts_m = st.floats(-5.2, 5.2)
 
 @given(
     seq=st.integers(0, 15),
-    va=volts_a,
-    vb=volts_a,
-    vc=volts_a,
-    vx=volts_m,
-    vy=volts_m,
-    vz=volts_m,
+    volts=st.tuples(volts_a, volts_a, volts_a, volts_m, volts_m, volts_m),
     temp=st.floats(-20.0, 184.0),
     status=st.integers(0, 15),
 )
 def test_survey_round_trip_to_the_field_resolution(
-    seq: int,
-    va: float,
-    vb: float,
-    vc: float,
-    vx: float,
-    vy: float,
-    vz: float,
-    temp: float,
-    status: int,
+    seq: int, volts: tuple[float, ...], temp: float, status: int
 ) -> None:
-    values = {"v_a": va, "v_b": vb, "v_c": vc, "v_x": vx, "v_y": vy, "v_z": vz}
+    names = ("v_a", "v_b", "v_c", "v_x", "v_y", "v_z")
+    values = dict(zip(names, volts, strict=True))
     f = parse_frame(encode_frame("survey", seq, {**values, "temp_c": temp, "status": status}))
     assert f["valid"]
     assert f["seq"] == seq

@@ -13,7 +13,9 @@ from typing import Any
 import numpy as np
 
 from estimators.bench.rolltest import Criterion, RollLimits, RollTest, roll_test
+from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference
+from estimators.core.sensor_model import FloatArray
 from pipeline.cliargs import (
     add_reference_args,
     add_tolerance_args,
@@ -64,22 +66,8 @@ def run(args: argparse.Namespace) -> int:
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", args.cal)
-    table = read_bench_csv(args.csv, required=("tilt_deg", *ACCEL_COLUMNS))
-    for problem in table.problems:
-        warn(CMD, problem.text(args.csv))
+    table = _roll_table(args.csv)
     n = len(table)
-    if n < 2:
-        raise CsvFormatError(
-            f"{n} usable rows: a roll test needs several positions", where=args.csv
-        )
-    tilt = table.get("tilt_deg")
-    if n != ROLL_TEST_POSITIONS or np.any(np.abs(tilt - ROLL_TEST_TILT_DEG) > 1.0):
-        warn(
-            CMD,
-            f"{args.csv}: the paper's roll test is {ROLL_TEST_POSITIONS} positions at "
-            f"{ROLL_TEST_TILT_DEG:g} deg; this one has {n} at {np.min(tilt):g}..{np.max(tilt):g}"
-            " deg (checked all the same)",
-        )
     if table.has("temp_c"):
         temp = table.get("temp_c")
     else:
@@ -94,22 +82,9 @@ def run(args: argparse.Namespace) -> int:
             ref.source,
         )
     G = cal.gravity(table.stack(ACCEL_COLUMNS), temp)
-    H = None
-    if not table.has(*MAG_COLUMNS):
-        warn(CMD, f"{args.csv}: no magnetometer columns: azimuth, H_L and dip not checked")
-    elif cal.mag is None:
-        warn(CMD, f"{args.cal}: no 'mag' section: azimuth, H_L and dip not checked")
-    else:
-        H = cal.field(table.stack(MAG_COLUMNS), temp)
-        if not ref.has_field:
-            warn(
-                CMD,
-                "no field reference (--ref-field/--ref-dip or --site/--date): H_L, dip "
-                "not checked against it",
-            )
     rt = roll_test(
         G,
-        H,
+        _field(args, table, cal, temp, ref),
         ref,
         RollLimits(args.max_inc_spread, args.max_azi_spread, args.max_gl_spread),
         tolerances_from_args(args),
@@ -121,6 +96,45 @@ def run(args: argparse.Namespace) -> int:
     if table.problems:
         return BAD_INPUT
     return 0 if rt.passed else FAIL
+
+
+def _roll_table(csv: str) -> BenchTable:
+    """The roll-test rows; a test that is not the paper's 12 positions at 45 deg is checked all
+    the same, with a warning."""
+    table = read_bench_csv(csv, required=("tilt_deg", *ACCEL_COLUMNS))
+    for problem in table.problems:
+        warn(CMD, problem.text(csv))
+    n = len(table)
+    if n < 2:
+        raise CsvFormatError(f"{n} usable rows: a roll test needs several positions", where=csv)
+    tilt = table.get("tilt_deg")
+    if n != ROLL_TEST_POSITIONS or np.any(np.abs(tilt - ROLL_TEST_TILT_DEG) > 1.0):
+        warn(
+            CMD,
+            f"{csv}: the paper's roll test is {ROLL_TEST_POSITIONS} positions at "
+            f"{ROLL_TEST_TILT_DEG:g} deg; this one has {n} at {np.min(tilt):g}..{np.max(tilt):g}"
+            " deg (checked all the same)",
+        )
+    return table
+
+
+def _field(
+    args: argparse.Namespace, table: BenchTable, cal: Calibration, temp: FloatArray, ref: Reference
+) -> FloatArray | None:
+    """H at each row, or None (with the reason warned) where the file or calibration has none."""
+    if not table.has(*MAG_COLUMNS):
+        warn(CMD, f"{args.csv}: no magnetometer columns: azimuth, H_L and dip not checked")
+        return None
+    if cal.mag is None:
+        warn(CMD, f"{args.cal}: no 'mag' section: azimuth, H_L and dip not checked")
+        return None
+    if not ref.has_field:
+        warn(
+            CMD,
+            "no field reference (--ref-field/--ref-dip or --site/--date): H_L, dip "
+            "not checked against it",
+        )
+    return cal.field(table.stack(MAG_COLUMNS), temp)
 
 
 def _result(c: Criterion) -> str:

@@ -9,8 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from estimators.core.reference import qc_flags, qc_text
-from estimators.core.survey import compute_surveys, true_azimuth_deg
+from estimators.core.calibration import Calibration
+from estimators.core.reference import Reference, qc_flags, qc_text
+from estimators.core.sensor_model import FloatArray
+from estimators.core.survey import Surveys, compute_surveys, true_azimuth_deg
 from pipeline.cliargs import (
     add_reference_args,
     add_tolerance_args,
@@ -22,6 +24,7 @@ from pipeline.files.bench_csv import (
     ACCEL_COLUMNS,
     MAG_COLUMNS,
     SURVEY_COLUMNS,
+    BenchTable,
     read_bench_csv,
     write_rows,
 )
@@ -69,16 +72,7 @@ def run(args: argparse.Namespace) -> int:
     elif cal.mag is None:
         warn("survey", f"{args.cal}: no 'mag' section: azimuth, H_L and dip not computed")
         has_mag = False
-    if table.has("temp_c"):
-        temp = table.get("temp_c")
-    else:
-        temp = np.full(len(table), cal.T_C)
-        if _has_temperature_terms(cal):
-            warn(
-                "survey",
-                f"{args.csv}: no temp_c column: the calibration's temperature terms "
-                f"are evaluated at T_C = {cal.T_C} degC",
-            )
+    temp = _temperature(args.csv, table, cal)
     G = cal.gravity(table.stack(ACCEL_COLUMNS), temp)
     H = cal.field(table.stack(MAG_COLUMNS), temp) if has_mag else np.full_like(G, np.nan)
     sv = compute_surveys(G, H, args.min_inc)
@@ -93,11 +87,51 @@ def run(args: argparse.Namespace) -> int:
     if not has_mag:
         flags = {k: v for k, v in flags.items() if k == "gl"}
     qc = qc_text(flags)
+    rows = _rows(table, sv, temp, qc, ref, args.min_inc)
+    columns = SURVEY_COLUMNS + EXTRA_COLUMNS
+    if args.out == "-":
+        write_rows(sys.stdout, columns, rows)
+    else:
+        with open(args.out, "w", encoding="utf-8", newline="") as f:
+            write_rows(f, columns, rows)
+    failed = sum(q != "pass" for q in qc)
+    info(
+        "survey",
+        f"{len(rows)} surveys{'' if args.out == '-' else ' written to ' + args.out}; "
+        f"{failed} fail QC; {len(table.problems)} bad rows left out",
+    )
+    return BAD_INPUT if table.problems else 0
+
+
+def _temperature(csv: str, table: BenchTable, cal: Calibration) -> FloatArray:
+    """The rows' temperatures, or T_C for every row (warned where the calibration has
+    temperature terms)."""
+    if table.has("temp_c"):
+        temp: FloatArray = table.get("temp_c")
+        return temp
+    if _has_temperature_terms(cal):
+        warn(
+            "survey",
+            f"{csv}: no temp_c column: the calibration's temperature terms "
+            f"are evaluated at T_C = {cal.T_C} degC",
+        )
+    return np.full(len(table), cal.T_C)
+
+
+def _rows(
+    table: BenchTable,
+    sv: Surveys,
+    temp: FloatArray,
+    qc: list[str],
+    ref: Reference,
+    min_inc_deg: float,
+) -> list[dict[str, Any]]:
+    """One survey row per table row, the columns of bench-csv.md."""
     rows = []
     for i in range(len(table)):
         note = ""
         if np.isnan(sv.gtf_deg[i]):
-            note = f"inclination below {args.min_inc:g} deg: azimuth and gravity toolface undefined"
+            note = f"inclination below {min_inc_deg:g} deg: azimuth and gravity toolface undefined"
         rows.append(
             {
                 "station": table.station[i],
@@ -118,19 +152,7 @@ def run(args: argparse.Namespace) -> int:
                 "note": note,
             }
         )
-    columns = SURVEY_COLUMNS + EXTRA_COLUMNS
-    if args.out == "-":
-        write_rows(sys.stdout, columns, rows)
-    else:
-        with open(args.out, "w", encoding="utf-8", newline="") as f:
-            write_rows(f, columns, rows)
-    failed = sum(q != "pass" for q in qc)
-    info(
-        "survey",
-        f"{len(rows)} surveys{'' if args.out == '-' else ' written to ' + args.out}; "
-        f"{failed} fail QC; {len(table.problems)} bad rows left out",
-    )
-    return BAD_INPUT if table.problems else 0
+    return rows
 
 
 def _has_temperature_terms(cal: Any) -> bool:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -113,10 +113,54 @@ def read_bench_csv(
         except UnicodeDecodeError as exc:
             raise CsvFormatError(f"not a text CSV file ({exc.reason})", where=where) from None
     rows = csv.reader(io.StringIO(text))
+    header, header_line, names = _header(rows, required, where)
+    numeric = [(i, n) for i, n in enumerate(names) if n in NUMERIC_COLUMNS]
+    station_col = names.index("station") if "station" in names else None
+    values: dict[str, list[float]] = {n: [] for _, n in numeric}
+    stations: list[str] = []
+    lines: list[int] = []
+    problems: list[RowProblem] = []
+    for line, row in enumerate(rows, start=header_line + 1):
+        if _blank(row):
+            continue
+        if len(row) != len(header):
+            problems.append(
+                RowProblem(line, f"{len(row)} fields where the header has {len(header)}")
+            )
+            continue
+        parsed, bad = _numbers(row, numeric)
+        if bad:
+            problems.append(RowProblem(line, "; ".join(bad) + " (row left out)"))
+            continue
+        for n, x in parsed.items():
+            values[n].append(x)
+        stations.append(
+            row[station_col].strip() if station_col is not None else str(len(lines) + 1)
+        )
+        lines.append(line)
+    return BenchTable(
+        where,
+        {n: np.asarray(v, dtype=np.float64) for n, v in values.items()},
+        stations,
+        lines,
+        problems,
+    )
+
+
+def _blank(row: list[str]) -> bool:
+    """An empty row, or a ``#`` comment."""
+    return not row or not any(c.strip() for c in row) or row[0].lstrip().startswith("#")
+
+
+def _header(
+    rows: Iterator[list[str]], required: Iterable[str], where: str
+) -> tuple[list[str], int, list[str]]:
+    """The first row that is not blank: the header, its line and its canonical names, which
+    must be unique and hold every ``required`` column."""
     header: list[str] | None = None
     header_line = 0
     for header_line, row in enumerate(rows, start=1):  # noqa: B007
-        if row and any(c.strip() for c in row) and not row[0].lstrip().startswith("#"):
+        if not _blank(row):
             header = row
             break
     if header is None:
@@ -135,49 +179,26 @@ def read_bench_csv(
             where=where,
             line=header_line,
         )
-    numeric = [(i, n) for i, n in enumerate(names) if n in NUMERIC_COLUMNS]
-    station_col = names.index("station") if "station" in names else None
-    values: dict[str, list[float]] = {n: [] for _, n in numeric}
-    stations: list[str] = []
-    lines: list[int] = []
-    problems: list[RowProblem] = []
-    for line, row in enumerate(rows, start=header_line + 1):
-        if not row or not any(c.strip() for c in row) or row[0].lstrip().startswith("#"):
+    return header, header_line, names
+
+
+def _numbers(row: list[str], numeric: list[tuple[int, str]]) -> tuple[dict[str, float], list[str]]:
+    """The row's numeric cells by column name, and what is wrong with those that are not
+    finite numbers."""
+    parsed: dict[str, float] = {}
+    bad = []
+    for i, n in numeric:
+        cell = row[i].strip()
+        try:
+            x = float(cell)
+        except ValueError:
+            bad.append(f"{n} {cell!r} is not a number" if cell else f"{n} is empty")
             continue
-        if len(row) != len(header):
-            problems.append(
-                RowProblem(line, f"{len(row)} fields where the header has {len(header)}")
-            )
+        if not math.isfinite(x):
+            bad.append(f"{n} is {cell}")
             continue
-        parsed: dict[str, float] = {}
-        bad = []
-        for i, n in numeric:
-            cell = row[i].strip()
-            try:
-                x = float(cell)
-            except ValueError:
-                bad.append(f"{n} {cell!r} is not a number" if cell else f"{n} is empty")
-                continue
-            if not math.isfinite(x):
-                bad.append(f"{n} is {cell}")
-                continue
-            parsed[n] = x
-        if bad:
-            problems.append(RowProblem(line, "; ".join(bad) + " (row left out)"))
-            continue
-        for n, x in parsed.items():
-            values[n].append(x)
-        stations.append(
-            row[station_col].strip() if station_col is not None else str(len(lines) + 1)
-        )
-        lines.append(line)
-    return BenchTable(
-        where,
-        {n: np.asarray(v, dtype=np.float64) for n, v in values.items()},
-        stations,
-        lines,
-        problems,
-    )
+        parsed[n] = x
+    return parsed, bad
 
 
 SURVEY_COLUMNS = (

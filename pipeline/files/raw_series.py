@@ -52,6 +52,15 @@ def _is_number(token: str) -> bool:
     return True
 
 
+@dataclass(frozen=True)
+class _Layout:
+    """Where the columns are: time and the three sensors, temperature, and the row width."""
+
+    columns: list[int]
+    temp_col: int | None
+    width: int
+
+
 def read_raw_series(path: str | Path, kind: TriadKind) -> RawSeries:
     where = str(path)
     try:
@@ -59,9 +68,7 @@ def read_raw_series(path: str | Path, kind: TriadKind) -> RawSeries:
     except UnicodeDecodeError as exc:
         raise InputError(f"not a text file ({exc.reason})", where=where) from None
     sensors = [f"v_{s.lower()}" for s in SENSORS[kind]]
-    columns: list[int] | None = None
-    temp_col: int | None = None
-    width: int | None = None
+    layout: _Layout | None = None
     rows: list[list[float]] = []
     lines: list[int] = []
     for line_no, raw in enumerate(text.splitlines(), start=1):
@@ -69,51 +76,61 @@ def read_raw_series(path: str | Path, kind: TriadKind) -> RawSeries:
         if not line:
             continue
         tokens = [t for t in _SPLIT.split(line) if t]
-        if columns is None:
+        if layout is None:
+            layout = _layout(tokens, sensors, where, line_no)
             if not all(_is_number(t) for t in tokens):
-                names = [t.strip().lower() for t in tokens]
-                names = ["t_s" if n in ("time_s", "time", "t") else n for n in names]
-                missing = [n for n in ["t_s", *sensors] if n not in names]
-                if missing:
-                    raise InputError(
-                        f"header lacks {', '.join(missing)} (has {', '.join(tokens)})",
-                        where=where,
-                        line=line_no,
-                    )
-                columns = [names.index(n) for n in ["t_s", *sensors]]
-                temp_col = names.index("temp_c") if "temp_c" in names else None
-                width = len(names)
-                continue
-            if len(tokens) not in (4, 5):
-                raise InputError(
-                    f"{len(tokens)} columns: expected t_s and 3 sensor columns (and temp_c)",
-                    where=where,
-                    line=line_no,
-                )
-            columns = [0, 1, 2, 3]
-            temp_col = 4 if len(tokens) == 5 else None
-            width = len(tokens)
-        if len(tokens) != width:
+                continue  # the header
+        if len(tokens) != layout.width:
             raise InputError(
-                f"{len(tokens)} fields where the others have {width}", where=where, line=line_no
+                f"{len(tokens)} fields where the others have {layout.width}",
+                where=where,
+                line=line_no,
             )
-        values = []
-        for t in tokens:
-            try:
-                x = float(t)
-            except ValueError:
-                raise InputError(f"{t!r} is not a number", where=where, line=line_no) from None
-            if not math.isfinite(x):
-                raise InputError(f"{t} is not a finite number", where=where, line=line_no)
-            values.append(x)
-        rows.append(values)
+        rows.append(_numbers(tokens, where, line_no))
         lines.append(line_no)
-    if columns is None or not rows:
+    if layout is None or not rows:
         raise InputError("no samples", where=where)
     a = np.asarray(rows, dtype=np.float64)
-    t_s = a[:, columns[0]]
+    t_s = a[:, layout.columns[0]]
     if np.any(np.diff(t_s) <= 0):
         bad = int(np.flatnonzero(np.diff(t_s) <= 0)[0]) + 1
         raise InputError("time does not increase", where=where, line=lines[bad])
-    temp = a[:, temp_col] if temp_col is not None else None
-    return RawSeries(t_s, a[:, columns[1:]], temp)
+    temp = a[:, layout.temp_col] if layout.temp_col is not None else None
+    return RawSeries(t_s, a[:, layout.columns[1:]], temp)
+
+
+def _layout(tokens: list[str], sensors: list[str], where: str, line_no: int) -> _Layout:
+    """The layout a header row names, or, from a first row of numbers, imu_tk's: ``t_s``, the
+    three sensors and optionally ``temp_c``."""
+    if not all(_is_number(t) for t in tokens):
+        names = [t.strip().lower() for t in tokens]
+        names = ["t_s" if n in ("time_s", "time", "t") else n for n in names]
+        missing = [n for n in ["t_s", *sensors] if n not in names]
+        if missing:
+            raise InputError(
+                f"header lacks {', '.join(missing)} (has {', '.join(tokens)})",
+                where=where,
+                line=line_no,
+            )
+        temp_col = names.index("temp_c") if "temp_c" in names else None
+        return _Layout([names.index(n) for n in ["t_s", *sensors]], temp_col, len(names))
+    if len(tokens) not in (4, 5):
+        raise InputError(
+            f"{len(tokens)} columns: expected t_s and 3 sensor columns (and temp_c)",
+            where=where,
+            line=line_no,
+        )
+    return _Layout([0, 1, 2, 3], 4 if len(tokens) == 5 else None, len(tokens))
+
+
+def _numbers(tokens: list[str], where: str, line_no: int) -> list[float]:
+    values = []
+    for t in tokens:
+        try:
+            x = float(t)
+        except ValueError:
+            raise InputError(f"{t!r} is not a number", where=where, line=line_no) from None
+        if not math.isfinite(x):
+            raise InputError(f"{t} is not a finite number", where=where, line=line_no)
+        values.append(x)
+    return values
