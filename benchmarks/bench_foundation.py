@@ -1,4 +1,5 @@
-"""Survey maths and minimum curvature against welleng and scipy."""
+"""Survey maths and minimum curvature against welleng and scipy; the simulator's own forward
+model against the estimators'."""
 
 from __future__ import annotations
 
@@ -10,8 +11,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from benchmarks.harness import Row, best_of
-from estimators.core.attitude import tool_vectors
+from estimators.core.attitude import earth_field_ned, tool_vectors
 from estimators.core.wellpath import minimum_curvature
+from pipeline.sim.forward_model import (
+    earth_field_ned_nt,
+    earth_vectors_in_tool,
+    tool_to_ned,
+    triad_volts,
+)
+from pipeline.sim.tool import draw_tool
 
 ISCWSA = (
     Path(__file__).resolve().parents[2] / "shared" / "data" / "iscwsa" / "iscwsa1_mwd_rev5.json"
@@ -49,4 +57,23 @@ def rows() -> Iterable[Row]:
         "scipy Rotation",
         best_of(scipy_vectors),
         goal="<= 1",
+    )
+
+    tool = draw_tool(1)
+    temp = rng.uniform(20.0, 130.0, n)
+
+    def sim_volts() -> object:
+        G, H = earth_vectors_in_tool(tool_to_ned(i, a, t), 1.0, earth_field_ned_nt(46639.0, 49.0))
+        return triad_volts(tool.accel, G, temp, 30.0), triad_volts(tool.mag, H, temp, 30.0)
+
+    def estimators_volts() -> object:
+        G, H = tool_vectors(i, a, t, 1.0, earth_field_ned(46639.0, 49.0))
+        return tool.accel.to_volts(G, temp, 30.0), tool.mag.to_volts(H, temp, 30.0)
+
+    yield Row(
+        f"simulator forward model (scipy Rotation, eqs 1-8 written out), {n} attitudes to volts",
+        best_of(sim_volts),
+        "the estimators' forward model (tool_vectors, to_volts)",
+        best_of(estimators_volts),
+        goal="<= 4: the price of an independent oracle (scipy's from_euler), ~0.2 s a 5-h run",
     )

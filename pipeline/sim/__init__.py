@@ -1,10 +1,14 @@
 """The built-in simulated MWD tool: seeded scenarios with known truth.
 
 ``simulate_run(Scenario(...))`` gives a downhole run (raw samples plus truth);
-``simulate_stand(...)`` gives calibration-stand rows. Writers in :mod:`pipeline.sim.outputs`
-turn a run into files (CAN logs, MCAP, mud-pulse pressure), ``live`` plays a run out in time as a
-source, ``args`` holds its command-line flags. Imports estimators (its value types), transports
-(to write what the tool's bus carries) and :mod:`pipeline.files`.
+``simulate_stand(...)`` gives calibration-stand rows. Its volts come from its own physics,
+``forward_model`` (scipy's Rotation and the paper's eqs 1-8 written out), and what the tool
+computes itself (toolface for its mud-pulse frames) from ``firmware``: the simulator is the
+oracle the estimators are tested against and calls none of their functions that compute a
+reading. Writers in :mod:`pipeline.sim.outputs` turn a run into files (CAN logs, MCAP, mud-pulse
+pressure), ``live`` plays a run out in time as a source, ``args`` holds its command-line flags
+(``add_scenario_args``, ``scenario_from_args``). Imports estimators (its value types),
+transports (to write what the tool's bus carries) and :mod:`pipeline.files`.
 """
 
 from pipeline.sim.args import add_scenario_args, floats, scenario_from_args
