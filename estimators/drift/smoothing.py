@@ -14,10 +14,10 @@ With the filtered ``x_k|k``, ``P_k|k`` and the transition ``x_{k+1} = F_k x_k + 
 the last entries are unused.
 
 Why not filterpy's ``KalmanFilter.rts_smoother``: it gives the same result (to 5e-15 of its
-size, seen; tested to 1e-9) and is about 1.4 times faster (``python -m benchmarks.run --only
-drift``: 2.3 against 3.2 ms over 48 stations), but its explicit inverse and unsymmetrised ``P``
-move the doctor's fitted bias jump on ``recordings/jar-damaged`` in the 11th digit, and the
-shipped outputs stay byte for byte; a millisecond a run is not worth that.
+size, seen; tested to 1e-9) and is about 1.35 times faster (``python -m benchmarks.run --only
+drift``, 48 and 400 stations), but its explicit inverse and unsymmetrised ``P`` move the
+doctor's fitted bias jump on ``recordings/jar-damaged`` in the 11th digit, and the shipped
+outputs stay byte for byte; half a millisecond a run is not worth that.
 """
 
 from __future__ import annotations
