@@ -11,6 +11,8 @@ from __future__ import annotations
 import ast
 import re
 
+import pytest
+
 from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.doctor.impacts import ImpactConfig
 from estimators.drift.tracker import TrackerConfig
@@ -26,7 +28,10 @@ USERS = (
 
 
 def test_the_level_is_the_telemetry_specs() -> None:
-    spec = (SHARED / "spec" / "mudpulse.md").read_text()
+    path = SHARED / "spec" / "mudpulse.md"
+    if not path.exists():  # a clone without the specs beside it: only this comparison skips
+        pytest.skip(f"{path} is not beside the checkout")
+    spec = path.read_text()
     levels = {float(g) for g in re.findall(r"shock over (\d+) g", spec)}
     assert levels == {SEVERE_SHOCK_G}
 
