@@ -11,10 +11,6 @@ from pipeline.cli import COMMANDS
 from tests.imported_modules import HEAVY, modules_after, within
 
 # a parser that needs a heavy library for its defaults, and why
-PARSER_NEEDS = {
-    "doctor": "its --min-station-s default is estimators.doctor's STATION_CRITERIA, and the "
-    "doctor's front door imports the drift tracker (filterpy, scipy.stats)",
-}
 
 
 def help_modules(command: str) -> set[str]:
@@ -32,12 +28,7 @@ def help_modules(command: str) -> set[str]:
 
 @pytest.mark.parametrize(
     "command",
-    [
-        pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=PARSER_NEEDS[c]))
-        if c in PARSER_NEEDS
-        else c
-        for c in (name.replace("_", "-") for name in COMMANDS)
-    ],
+    [name.replace("_", "-") for name in COMMANDS],
 )
 def test_a_command_parser_imports_no_heavy_library(command: str) -> None:
     got = help_modules(command)

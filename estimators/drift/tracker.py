@@ -43,15 +43,13 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
-from scipy.stats import chi2
 
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference
 from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import ALL_SENSORS, FloatArray
+from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationReading
 from estimators.core.survey import Surveys
 from estimators.drift.model import (
@@ -132,7 +130,7 @@ class TrackerConfig:
     prior_sigma: tuple[float, ...] = ISCWSA_PRIOR_SIGMA
     walk_per_sqrt_h: tuple[float, ...] | None = None
     gate_confidence: float = 0.99
-    shock_limit_g: float = 100.0
+    shock_limit_g: float = SEVERE_SHOCK_G
     freeze_stations_after_shock: int = 1
     reopen_after_rejections: int = 5
     consider_fraction: float = 1e-3
@@ -263,6 +261,11 @@ class DriftTracker:
                 "drift tracking needs a field reference (total field and dip)"
             )
         self.reference = reference
+        # filterpy and scipy.stats take over a second to import: paid by the run that tracks, not
+        # by every command that names a tracker's type (the doctor's parser, for one)
+        from filterpy.kalman import ExtendedKalmanFilter  # noqa: PLC0415
+        from scipy.stats import chi2  # noqa: PLC0415
+
         self.model = DriftModel(bench)
         self.kf = ExtendedKalmanFilter(dim_x=N_STATES, dim_z=N_MEASUREMENTS)
         self.kf.x = np.zeros(N_STATES)
@@ -589,6 +592,9 @@ def _covariance_scale(
 ) -> float:
     """The factor ``a >= 1`` with ``y^T (a H P H^T + R)^-1 y = target``."""
     HPH = Hj @ P @ Hj.T
+
+    # scipy.optimize takes half a second to import: paid only when a gate streak is rescued
+    from scipy.optimize import brentq  # noqa: PLC0415
 
     def excess(log_a: float) -> float:
         return float(y @ np.linalg.solve(math.exp(log_a) * HPH + R, y)) - target

@@ -31,6 +31,7 @@ from pipeline.cliargs import (
 )
 from pipeline.files.calibration_file import save_calibration
 from pipeline.messages import info, warn
+from pipeline.sim.args import add_scenario_args
 
 # The runtime (scipy, filterpy), rerun and the transports are imported by the functions that run
 # the monitor, not for its parser: `pipeline monitor --help` starts in a fraction of a second.
@@ -75,8 +76,6 @@ def monitor_stages(track: bool) -> list[StageFactory]:
 
 
 def register(sub: Any) -> argparse.ArgumentParser:
-    from pipeline.sim import Scenario  # noqa: PLC0415
-
     p: argparse.ArgumentParser = sub.add_parser(
         "monitor",
         help="live run: telemetry in, surveys, drift tracking, QC and alerts out, in rerun",
@@ -156,15 +155,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         metavar="X",
         help=f"X times real time (default {DEFAULT_SPEED:g}; 1 real time, 0 as fast as it goes)",
     )
-    s.add_argument("--stations", type=int, default=Scenario.n_stations)
-    s.add_argument("--seed", type=int, default=1)
-    s.add_argument("--serial", type=int, default=Scenario.serial)
-    s.add_argument("--station-s", type=float, default=Scenario.station_s, metavar="S")
-    s.add_argument("--drill-s", type=float, default=Scenario.drill_s, metavar="S")
-    s.add_argument("--impact-after", type=int, action="append", default=[], metavar="K")
-    s.add_argument("--impact-peak", type=float, default=1000.0, metavar="G")
-    s.add_argument("--fault", metavar="SENSOR:KIND[:SIZE]")
-    s.add_argument("--no-drift", action="store_true")
+    add_scenario_args(s)
     add_reference_args(p)
     return p
 

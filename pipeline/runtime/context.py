@@ -7,11 +7,12 @@ from dataclasses import dataclass, field
 
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference, Tolerances
+from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationCriteria
 from estimators.drift.tracker import TrackerConfig
 
 # a shock peak above this (g) is a shock event of the live view: the drift tracker's freeze level
-SHOCK_EVENT_G = 100.0
+SHOCK_EVENT_G = SEVERE_SHOCK_G
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,13 @@ import numpy as np
 
 from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import FloatArray
-from estimators.core.survey import gravity_toolface_rad, inclination_rad, magnetic_toolface_rad
+from estimators.core.sheets import SEVERE_SHOCK_G
+from pipeline.sim.firmware import (
+    gravity_toolface_deg,
+    inclination_deg,
+    magnetic_toolface_deg,
+    triad_vectors,
+)
 from pipeline.sim.run import SimulatedRun
 from transports.mudpulse.frames import (
     SURVEY_STATUS_OVERFLOW,
@@ -29,7 +35,6 @@ from transports.mudpulse.frames import (
 from transports.mudpulse.timing import SYNC_S, frame_duration_s, pulse_train
 from transports.mudpulse.waveform import PressureSpec, PumpingPeriod, synthesize_pressure
 
-SHOCK_THRESHOLD_G = 100.0
 MAG_TOOLFACE_BELOW_DEG = 5.0  # near vertical the tool reports magnetic toolface
 
 
@@ -78,7 +83,6 @@ class _Tool:
 
     def __init__(self, run: SimulatedRun) -> None:
         self.run = run
-        self.cal = run.tool.calibration()
         s = run.samples
         self.t = s.t_s
         self.shock = s.shock_g
@@ -86,7 +90,7 @@ class _Tool:
         for bit in OVERFLOW_BITS.values():
             over |= (s.status & bit) != 0
         self.overflow = over
-        above = s.shock_g > SHOCK_THRESHOLD_G
+        above = s.shock_g > SEVERE_SHOCK_G
         self.rising = np.flatnonzero(above & ~np.concatenate([[False], above[:-1]]))
         self.v_mean, self.temp_mean = run.station_means()
         self.last_survey_t = 0.0
@@ -99,7 +103,7 @@ class _Tool:
     def survey(self, k: int) -> dict[str, float]:
         st = self.run.stations[k]
         status = 0
-        if np.any(self.shock[self._between(self.last_survey_t, st.t_start_s)] > SHOCK_THRESHOLD_G):
+        if np.any(self.shock[self._between(self.last_survey_t, st.t_start_s)] > SEVERE_SHOCK_G):
             status |= SURVEY_STATUS_SHOCK
         if np.any(self.overflow[self._between(st.t_start_s, st.t_end_s)]):
             status |= SURVEY_STATUS_OVERFLOW
@@ -112,13 +116,13 @@ class _Tool:
         sel = self._between(t_s - 0.3, t_s)
         if sel.stop - sel.start < 1:
             return None
-        s = self.run.samples
+        s, tool = self.run.samples, self.run.tool
         temp = s.temp_c[sel]
-        G = self.cal.gravity(s.v[sel, :3], temp).mean(axis=0, keepdims=True)
-        H = self.cal.field(s.v[sel, 3:], temp).mean(axis=0, keepdims=True)
-        if np.degrees(inclination_rad(G))[0] < MAG_TOOLFACE_BELOW_DEG:
-            return {"tf_deg": float(np.degrees(magnetic_toolface_rad(H))[0]), "tf_kind": 1}
-        return {"tf_deg": float(np.degrees(gravity_toolface_rad(G))[0]), "tf_kind": 0}
+        G = triad_vectors(tool.accel, s.v[sel, :3], temp, tool.T_C).mean(axis=0, keepdims=True)
+        H = triad_vectors(tool.mag, s.v[sel, 3:], temp, tool.T_C).mean(axis=0, keepdims=True)
+        if inclination_deg(G)[0] < MAG_TOOLFACE_BELOW_DEG:
+            return {"tf_deg": float(magnetic_toolface_deg(H)[0]), "tf_kind": 1}
+        return {"tf_deg": float(gravity_toolface_deg(G)[0]), "tf_kind": 0}
 
     def shock_frame(self, t_s: float) -> dict[str, float]:
         sel = self._between(self.last_shock_t, t_s)
