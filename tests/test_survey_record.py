@@ -139,7 +139,7 @@ def test_the_survey_csv_columns_and_the_mcap_schema_are_the_record_s(tmp_path: P
     fields, each in its schema (a field added to the record and not to the schema fails here)."""
     assert ROW_COLUMNS[: len(SURVEY_COLUMNS)] == SURVEY_COLUMNS
     path = tmp_path / "r.mcap"
-    mcap = McapSink(path, flush_interval_s=None)
+    mcap = McapSink(path, live=False)
     got = _replay(mcap)
     record: Survey = got.survey_list()[0]
     assert list(record.row()) == [*ROW_COLUMNS, *TRACKED_COLUMNS]

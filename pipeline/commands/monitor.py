@@ -30,6 +30,7 @@ from pipeline.cliargs import (
     tolerances_from_args,
 )
 from pipeline.files.calibration_file import save_calibration
+from pipeline.files.outputs import STDOUT, refuse_overwrite, write_text
 from pipeline.messages import info, warn
 from pipeline.sim.args import add_scenario_args
 
@@ -185,7 +186,13 @@ def open_live(spec: str) -> Transport:
 
 # --- outputs -----------------------------------------------------------------------------------
 class _Outputs:
-    """Where everything goes: flags first, the run's folder for the rest (made on demand)."""
+    """Where everything goes: flags first, the run's folder for the rest.
+
+    Only named here; ``make_folders`` makes the folders once no output was found to be an input.
+    The MCAP recording and the survey CSV are written in place as the run goes (a kill -9 loses
+    at most 2 s of the recording); ``summary.json`` and the simulated tool's ``cal_true.json``
+    and ``truth.json`` are renamed into place whole (:mod:`pipeline.files.outputs`).
+    """
 
     def __init__(self, args: argparse.Namespace, multi_tool: bool) -> None:
         stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -193,11 +200,26 @@ class _Outputs:
         self.multi_tool = multi_tool
         self.record = args.record or self.folder / "run.mcap"
         self.surveys = args.surveys or str(self.folder / "surveys.csv")
+        self.summary = self.folder / "summary.json"
         self.rrd: Path | None = None
         if not (args.spawn or args.serve):
             self.rrd = args.rrd or self.folder / "run.rrd"
-        for path in (self.record, Path(self.surveys), self.rrd):
-            if path is not None and str(path) != "-":
+
+    def named(self, truth: bool) -> list[tuple[str, Path | str | None]]:
+        """Every output with the flag that places it (``truth``: the simulated tool's files)."""
+        out: list[tuple[str, Path | str | None]] = [
+            ("--record", self.record),
+            ("--surveys", self.surveys),
+            ("--rrd", self.rrd),
+            ("--out", self.summary),
+        ]
+        if truth:
+            out += [("--out", self.folder / "cal_true.json"), ("--out", self.folder / "truth.json")]
+        return out
+
+    def make_folders(self) -> None:
+        for path in (self.record, Path(self.surveys), self.rrd, self.summary):
+            if path is not None and str(path) != STDOUT:
                 path.parent.mkdir(parents=True, exist_ok=True)
 
     def rrd_for(self, stream: str) -> Path:
@@ -301,6 +323,11 @@ def run(args: argparse.Namespace) -> int:
             "H_L and dip not checked, drift not tracked",
         )
     out = _Outputs(args, multi_tool=args.source.startswith("zenoh"))
+    refuse_overwrite(
+        [("--cal", where) for where, _ in live.book.entries] if args.cal else [],
+        out.named(truth=live.truth is not None),
+    )
+    out.make_folders()
     if live.truth is not None:
         _save_truth(live.truth, out.folder)
     ctx = RunContext(
@@ -386,9 +413,7 @@ def _open(args: argparse.Namespace, scenario: Scenario | None) -> _Live:
 def _save_truth(truth: SimulatedRun, folder: Path) -> None:
     """The simulated tool's true calibration and what it really did, to score the run against."""
     save_calibration(truth.tool.calibration(), folder / "cal_true.json")
-    (folder / "truth.json").write_text(
-        json.dumps(truth.truth_mapping(), indent=1) + "\n", encoding="utf-8"
-    )
+    write_text(folder / "truth.json", json.dumps(truth.truth_mapping(), indent=1) + "\n")
 
 
 def _viewer(args: argparse.Namespace, folder: Path) -> tuple[ViewerServer | None, str | None]:
@@ -486,7 +511,7 @@ def _summary(
         f"in {summary.wall_s:.1f} s" + (f"; latency {lat}" if lat else ""),
     )
     wrote = [str(p) for p in rerun_sink.files.values()]
-    wrote += [str(out.record), str(out.surveys), str(out.folder / "summary.json")]
+    wrote += [str(out.record), str(out.surveys), str(out.summary)]
     info(COMMAND, "wrote " + ", ".join(wrote))
 
 
@@ -527,6 +552,4 @@ def _summary_json(
         "streams": streams,
         "files": {"mcap": str(out.record), "surveys": str(out.surveys)},
     }
-    path = out.folder / "summary.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    write_text(out.summary, json.dumps(doc, indent=1) + "\n")

@@ -19,6 +19,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 
 from estimators.errors import InputError
+from pipeline.files.outputs import PendingFile, refuse_overwrite
 from pipeline.messages import info
 from transports.base import RawFrame
 from transports.mudpulse.frames import frame_json
@@ -108,9 +109,12 @@ class _Out:
             )
             self.zenoh.open()
         self.files: list[IO[str]] = []
+        self.frames_file: PendingFile | None = None  # renamed into place when closed
         if args.frames:
             args.frames.parent.mkdir(parents=True, exist_ok=True)
-            self.files.append(args.frames.open("w", encoding="utf-8"))
+            self.frames_file = PendingFile(args.frames)
+            assert self.frames_file.file is not None
+            self.files.append(self.frames_file.file)
         if args.json:
             self.files.append(sys.stdout)
         self.counts: Counter[str] = Counter()
@@ -132,11 +136,15 @@ class _Out:
             for fh in self.files:
                 fh.write(data.decode() + "\n")
 
-    def close(self, linger_s: float) -> None:
-        for fh in self.files:
-            fh.flush()
-            if fh is not sys.stdout:
-                fh.close()
+    def close(self, linger_s: float, failed: bool) -> None:
+        """Files closed (the frames file renamed into place, or left out if ``failed``), then
+        the session."""
+        sys.stdout.flush()
+        if self.frames_file is not None:
+            if failed:
+                self.frames_file.discard()
+            else:
+                self.frames_file.commit()
         if self.zenoh is not None:
             time.sleep(max(0.0, linger_s))  # let the last samples leave before the link closes
             self.zenoh.close()
@@ -145,13 +153,17 @@ class _Out:
 def run(args: argparse.Namespace) -> int:
     if not args.block_s > 0:
         raise InputError(f"--block-s {args.block_s} must be positive")
+    source = None if args.source == "sim" and not args.pulses else args.source
+    refuse_overwrite([("SOURCE", source)], [("--frames", args.frames)])
     if args.pulses:
         times = load_pulse_times(args.source)
         out = _Out(args, args.tool or "tool1")
+        failed = True
         try:
             out.frames(decode_pulse_times(times))
+            failed = False
         finally:
-            out.close(args.linger_s)
+            out.close(args.linger_s, failed)
         _summary(args, out, f"{times.size} pulse times")
         return 0
     from transports.mudpulse.surface_decoder import MudpulseDecoder  # noqa: PLC0415
@@ -161,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
     dec = MudpulseDecoder(rec.rate_hz, rec.t_start_s)
     n = max(1, round(args.block_s * rec.rate_hz))
     wall0 = time.monotonic()
+    failed = True
     try:
         for i0 in range(0, rec.pressure_psi.size, n):
             block = rec.pressure_psi[i0 : i0 + n]
@@ -172,10 +185,11 @@ def run(args: argparse.Namespace) -> int:
                 out.pressure(t0, rec.rate_hz, block)
             out.frames(dec.push(block))
         out.frames(dec.flush())
+        failed = False
     except KeyboardInterrupt:
-        pass
+        failed = False  # a clean stop: the frames decoded so far are the file
     finally:
-        out.close(args.linger_s)
+        out.close(args.linger_s, failed)
     dur = rec.pressure_psi.size / rec.rate_hz
     _summary(args, out, f"{dur:.0f} s of pressure at {rec.rate_hz:g} Hz, {dec.n_pulses} pulses")
     return 0

@@ -13,6 +13,7 @@ from estimators.core.reference import Tolerances
 from estimators.core.stations import StationCriteria
 from pipeline.cliargs import add_reference_args, reference_from_args
 from pipeline.files.calibration_file import load_calibration
+from pipeline.files.outputs import refuse_overwrite
 from pipeline.messages import info, warn
 
 if TYPE_CHECKING:
@@ -60,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.runtime.summary_text import count_text  # noqa: PLC0415
     from transports.base import open_transport  # noqa: PLC0415
 
+    # written in place as it records (flushed every --flush-s), so never over an input
+    refuse_overwrite([("--cal", args.cal)], [("-o", args.out), ("--surveys", args.surveys)])
     ref = reference_from_args(args)
     cal = load_calibration(args.cal) if args.cal else None
     if cal is not None:

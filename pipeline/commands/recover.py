@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from pipeline.files.outputs import refuse_overwrite, replacing_path
 from pipeline.messages import info, warn
 from transports.errors import RecordingError
 
@@ -30,9 +31,11 @@ def register(sub: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from transports.mcap.source import recover, status_text  # noqa: PLC0415 - the MCAP libraries
 
+    refuse_overwrite([("IN.mcap", args.recording)], [("-o", args.out)])
     if not args.recording.is_file():
         raise RecordingError("no such file", where=str(args.recording))
-    status = recover(args.recording, args.out)
+    with replacing_path(args.out) as tmp:
+        status = recover(args.recording, tmp)
     for problem in status.problems:
         warn(COMMAND, f"{args.recording}: {problem}")
     if status.complete:

@@ -25,6 +25,7 @@ from pipeline.cliargs import (
     tolerances_from_args,
 )
 from pipeline.files.calibration_file import load_calibration
+from pipeline.files.outputs import refuse_overwrite
 from pipeline.messages import info, warn
 from transports.errors import RecordingError, TransportError
 
@@ -125,6 +126,10 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
     from transports.base import open_transport  # noqa: PLC0415
 
+    refuse_overwrite(
+        [("RECORDING", args.recording), ("--cal", args.cal)],
+        [("--surveys", args.surveys), ("--record", args.record), ("--rrd", args.rrd)],
+    )
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
@@ -157,10 +162,6 @@ def run(args: argparse.Namespace) -> int:
         command="pipeline replay",
         drift=DriftSettings(smooth=not args.no_smooth),
     )
-    if args.record is not None and args.record.resolve() == args.recording.resolve():
-        raise InputError(
-            "--record would overwrite the recording being replayed", where=str(args.record)
-        )
     stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
     sinks: list[Sink] = []
     rerun_sink = None

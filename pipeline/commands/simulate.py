@@ -9,6 +9,7 @@ from typing import Any
 from estimators.errors import InputError
 from pipeline.files.bench_csv import write_columns
 from pipeline.files.calibration_file import save_calibration
+from pipeline.files.outputs import replacing_path
 from pipeline.messages import info
 from pipeline.sim import Scenario, simulate_run, simulate_stand
 from pipeline.sim.args import add_scenario_args, floats, scenario_from_args
@@ -151,7 +152,8 @@ def _stand(args: argparse.Namespace) -> int:
     noise_seed = args.seed if args.noise_seed is None else args.noise_seed
     rows = simulate_stand(tool, positions, ref, args.noise_g, args.noise_nt, noise_seed)
     args.out.mkdir(parents=True, exist_ok=True)
-    write_columns(args.out / "bench.csv", rows.columns())
+    with replacing_path(args.out / "bench.csv") as tmp:
+        write_columns(tmp, rows.columns())
     save_calibration(tool.calibration(), args.out / "cal_true.json")
     info(
         "simulate",

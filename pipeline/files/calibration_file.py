@@ -7,6 +7,7 @@ from pathlib import Path
 
 from estimators.core.calibration import Calibration
 from estimators.errors import CalibrationFileError
+from pipeline.files.outputs import write_text
 
 
 def load_calibration(path: str | Path) -> Calibration:
@@ -27,4 +28,5 @@ def load_calibration(path: str | Path) -> Calibration:
 
 
 def save_calibration(cal: Calibration, path: str | Path) -> None:
-    Path(path).write_text(json.dumps(cal.to_mapping(), indent=2) + "\n", encoding="utf-8")
+    """The file of cli.md, whole or not at all (:mod:`pipeline.files.outputs`)."""
+    write_text(path, json.dumps(cal.to_mapping(), indent=2) + "\n")

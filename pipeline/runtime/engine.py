@@ -251,6 +251,9 @@ class Runtime:
                     break
         except KeyboardInterrupt:
             pass
+        except BaseException:
+            self.summary.failed = True
+            raise
         finally:
             self.finish()
         return self.summary

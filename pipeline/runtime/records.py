@@ -292,7 +292,8 @@ class RunSummary:
     """How a run went: counts per stream, the problems seen, every survey's last revision.
 
     ``t0_s`` and ``t_last_s`` are the first and the last raw item's times, on the source's clock
-    (like the frames'); everything else is on the run's time base.
+    (like the frames'); everything else is on the run's time base. ``failed``: the run stopped on
+    an error, so a sink that renames its file into place at the end leaves the old one instead.
     """
 
     frames: int = 0
@@ -304,6 +305,7 @@ class RunSummary:
     problems: list[tuple[str, FrameProblem]] = field(default_factory=list)
     surveys: dict[tuple[str, int], Survey] = field(default_factory=dict)
     events: list[Event] = field(default_factory=list)
+    failed: bool = False
 
     def counter(self, key: str) -> int:
         return sum(s.counters.get(key, 0) for s in self.streams.values())

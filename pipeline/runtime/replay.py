@@ -35,7 +35,7 @@ def replay(
     out: list[Sink] = []
     taps = []
     if record is not None:
-        mcap = McapSink(record, flush_interval_s=None)  # a replay's file: the same bytes each time
+        mcap = McapSink(record, live=False)  # the same bytes each time, renamed into place
         out.append(mcap)
         taps.append(mcap)
     if surveys:

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from estimators.errors import InputError
+from pipeline.files.outputs import replacing_path
 from pipeline.sim.outputs import register
 from pipeline.sim.run import SimulatedRun
 from transports.base import FrameBlock, open_transport
@@ -50,7 +51,8 @@ def _log_writer(suffix: str) -> None:
     @register(name)
     def write(run: SimulatedRun, folder: Path) -> list[Path]:
         path = folder / f"run{suffix}"
-        write_log(path, run_frames(run))
+        with replacing_path(path) as tmp:
+            write_log(tmp, run_frames(run))
         return [path]
 
     write.__doc__ = f"``run{suffix}``: every CAN frame of the run as a {suffix} log."
@@ -69,7 +71,10 @@ def write_mcap(run: SimulatedRun, folder: Path) -> list[Path]:
         "mwd.run": {"command": "pipeline simulate", "source": "simulated tool"},
         "mwd.scenario": {"json": json.dumps(run.scenario.to_mapping(), sort_keys=True)},
     }
-    with McapRecorder(path, flush_interval_s=None, metadata=meta) as rec:
+    with (
+        replacing_path(path) as tmp,
+        McapRecorder(tmp, flush_interval_s=None, metadata=meta) as rec,
+    ):
         step = 16384
         for i in range(0, len(frames), step):
             rec.record([frames.select(slice(i, i + step))])

@@ -19,6 +19,7 @@ import numpy as np
 from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import FloatArray
 from estimators.core.sheets import SEVERE_SHOCK_G
+from pipeline.files.outputs import replacing_path, write_text
 from pipeline.sim.firmware import (
     gravity_toolface_deg,
     inclination_deg,
@@ -210,13 +211,14 @@ def write_mudpulse(run: SimulatedRun, folder: Path) -> list[Path]:
     ``mudpulse_truth.json`` (every frame sent: fields, nibbles, pulse times)."""
     mp = simulate_mudpulse(run)
     npz, truth = folder / "mudpulse.npz", folder / "mudpulse_truth.json"
-    np.savez_compressed(
-        npz,
-        pressure_psi=mp.pressure_psi.astype(np.float32),
-        rate_hz=mp.rate_hz,
-        t_start_s=mp.t_start_s,
-        edges_s=mp.edges_s,
-        tool=str(run.tool.serial),
-    )
-    truth.write_text(json.dumps(mp.truth_mapping(), indent=1) + "\n", encoding="utf-8")
+    with replacing_path(npz) as tmp:
+        np.savez_compressed(
+            tmp,
+            pressure_psi=mp.pressure_psi.astype(np.float32),
+            rate_hz=mp.rate_hz,
+            t_start_s=mp.t_start_s,
+            edges_s=mp.edges_s,
+            tool=str(run.tool.serial),
+        )
+    write_text(truth, json.dumps(mp.truth_mapping(), indent=1) + "\n")
     return [npz, truth]

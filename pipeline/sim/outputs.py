@@ -2,7 +2,8 @@
 
 Each writer takes the run and an output folder and returns the paths it wrote. Transports add
 their own (CAN logs, MCAP, mud-pulse) with :func:`register`, so ``pipeline simulate --outputs``
-offers whatever is installed.
+offers whatever is installed. Every file is written whole or not at all, through a temporary
+renamed into place (:mod:`pipeline.files.outputs`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from estimators.core.calibration import Calibration
 from estimators.core.sensor_model import FloatArray
 from pipeline.files.bench_csv import write_columns
 from pipeline.files.calibration_file import save_calibration
+from pipeline.files.outputs import replacing_path, write_text
 from pipeline.sim import mudpulse
 from pipeline.sim.run import SimulatedRun
 
@@ -47,7 +49,8 @@ def write_stations(run: SimulatedRun, folder: Path) -> list[Path]:
     for j, name in enumerate(("v_a", "v_b", "v_c", "v_x", "v_y", "v_z")):
         cols[name] = v[:, j]
     path = folder / "stations.csv"
-    write_columns(path, cols)
+    with replacing_path(path) as tmp:
+        write_columns(tmp, cols)
     return [path]
 
 
@@ -55,7 +58,7 @@ def write_stations(run: SimulatedRun, folder: Path) -> list[Path]:
 def write_truth(run: SimulatedRun, folder: Path) -> list[Path]:
     """``truth.json``: scenario, reference, attitude and coefficients per station, events."""
     path = folder / "truth.json"
-    path.write_text(json.dumps(run.truth_mapping(), indent=1) + "\n", encoding="utf-8")
+    write_text(path, json.dumps(run.truth_mapping(), indent=1) + "\n")
     return [path]
 
 
@@ -77,16 +80,17 @@ def write_raw(run: SimulatedRun, folder: Path) -> list[Path]:
     serial (what CAN TOOL_ID frames carry) so a reader can check the calibration against it."""
     path = folder / "samples.npz"
     s = run.samples
-    np.savez_compressed(
-        path,
-        t_s=s.t_s,
-        v=s.v,
-        temp_c=s.temp_c,
-        shock_g=s.shock_g,
-        status=s.status,
-        serial=np.array(str(run.tool.serial)),
-        format=np.array("mwd-samples/1"),
-    )
+    with replacing_path(path) as tmp:
+        np.savez_compressed(
+            tmp,
+            t_s=s.t_s,
+            v=s.v,
+            temp_c=s.temp_c,
+            shock_g=s.shock_g,
+            status=s.status,
+            serial=np.array(str(run.tool.serial)),
+            format=np.array("mwd-samples/1"),
+        )
     return [path]
 
 

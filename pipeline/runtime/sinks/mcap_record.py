@@ -14,6 +14,11 @@ Derived channels (JSON schema, JSON messages; Foxglove plots any numeric field):
 
 The file's metadata records the command, the source and the calibration; its summary carries
 the run's totals (``mwd.summary`` metadata at the end).
+
+A live run's file (``live``: monitor, record) is written in place while the run goes on,
+flushed every ``flush_interval_s`` (a kill -9 loses at most that much, and ``pipeline recover``
+saves the rest); a replay's is written to a temporary beside it and renamed into place when it
+is closed (:mod:`pipeline.files.outputs`): whole, or the old file left as it was.
 """
 
 from __future__ import annotations
@@ -27,10 +32,12 @@ import numpy as np
 from estimators.core.samples import FLOW, Samples
 from estimators.drift.tracker import TRACKED_COLUMNS
 from pipeline import __version__
+from pipeline.files.outputs import PendingFile
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch
 from pipeline.runtime.sinks.base import Sink
 from transports.base import Item
+from transports.errors import RecordingError
 from transports.mcap.recorder import McapRecorder
 
 _NUM = {"type": ["number", "null"]}
@@ -176,12 +183,23 @@ class McapSink(Sink):
         self,
         path: str | Path,
         *,
-        flush_interval_s: float | None = 2.0,
+        live: bool = True,
+        flush_interval_s: float = 2.0,
         samples_period_s: float = 10.0,
     ) -> None:
         self.samples_period_s = samples_period_s
-        self.recorder = McapRecorder(path, flush_interval_s=flush_interval_s)
         self.path = Path(path)
+        self._pending: PendingFile | None = None
+        if live:
+            self.recorder = McapRecorder(path, flush_interval_s=flush_interval_s)
+        else:  # flushed only when closed: a replay's file is the same bytes each time
+            try:
+                self._pending = PendingFile(path, open_file=False)
+            except OSError as exc:
+                raise RecordingError(
+                    f"cannot write the recording: {exc.strerror}", where=str(path)
+                ) from None
+            self.recorder = McapRecorder(self._pending.temp, flush_interval_s=None)
         self._t0 = 0.0
         self._carry: dict[str, Samples] = {}
 
@@ -306,3 +324,8 @@ class McapSink(Sink):
             {"frames": str(summary.frames), "surveys": str(len(summary.surveys)), **totals},
         )
         self.recorder.close()
+        if self._pending is not None:
+            if summary.failed:
+                self._pending.discard()
+            else:
+                self._pending.commit()

@@ -18,7 +18,9 @@ The entity tree and the layout are :mod:`pipeline.runtime.sinks.rerun_blueprint`
 The well path needs measured depths, which the tool does not send: station k is at
 ``md_start_m + k * course_m`` (``ctx.depth``; one stand a station by default). Recordings
 go to a file per tool or to a gRPC server (a viewer, or the web viewer's proxy); one tool's
-logging failing disables that tool's recording only.
+logging failing disables that tool's recording only. A live run's files are written as it goes
+(a viewer can open them meanwhile); a replay's are written to a temporary beside each and
+renamed into place when closed (:mod:`pipeline.files.outputs`).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from scipy.stats import chi2
 from estimators.core.sensor_model import FloatArray
 from estimators.core.wellpath import minimum_curvature
 from estimators.drift.tracker import STATE_NAMES
+from pipeline.files.outputs import PendingFile
 from pipeline.messages import warn
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import LiveRows, RunSummary, StreamBatch, Survey
@@ -547,6 +550,7 @@ class RerunSink(Sink):
         self.tools: dict[str, ToolRecording] = {}
         self.broken: dict[str, str] = {}
         self.files: dict[str, Path] = {}
+        self._pending: dict[str, PendingFile] = {}  # a replay's files, renamed at the end
         self._ctx: RunContext | None = None
 
     def open(self, ctx: RunContext) -> None:
@@ -564,7 +568,12 @@ class RerunSink(Sink):
         if self.target.rrd is not None:
             path = self.target.rrd(stream)
             path.parent.mkdir(parents=True, exist_ok=True)
-            rec.save(path, default_blueprint=blueprint)
+            if not self._ctx.live:
+                self._pending[stream] = PendingFile(path, open_file=False)
+            rec.save(
+                self._pending[stream].temp if stream in self._pending else path,
+                default_blueprint=blueprint,
+            )
             self.files[stream] = path
         else:
             rec.connect_grpc(self.target.url, default_blueprint=blueprint)
@@ -597,3 +606,8 @@ class RerunSink(Sink):
                 view.rec.disconnect()
             except Exception as exc:  # close every other tool's recording regardless
                 warn("monitor", f"{stream or 'tool'}: closing the rerun recording: {exc}")
+        for pending in self._pending.values():
+            if summary.failed:
+                pending.discard()
+            else:
+                pending.commit()

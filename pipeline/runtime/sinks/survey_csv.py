@@ -9,6 +9,7 @@ from typing import IO, Any
 
 from estimators.errors import InputError
 from pipeline.files.bench_csv import write_rows
+from pipeline.files.outputs import STDOUT, PendingFile, replacing
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import ROW_COLUMNS, RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks.base import Sink
@@ -18,9 +19,12 @@ class SurveyCsvSink(Sink):
     """Survey rows (the record's ``ROW_COLUMNS``, bench-csv.md's first, then the columns the
     stages add) to a file, or ``-`` for stdout.
 
-    Rows are appended and flushed as surveys arrive (a live run's file is always current); if
-    a stage revised surveys (``revision`` > 0) the file is rewritten at the end with the last
-    revision of each station, in the order stations were first surveyed.
+    A live run (``ctx.live``) appends and flushes rows as surveys arrive, so its file is always
+    current (a kill -9 loses no survey shown); if a stage revised surveys (``revision`` > 0)
+    the file is replaced at the end, whole, by the last revision of each station, in the order
+    stations were first surveyed. A replay writes its file once, at the end, through a
+    temporary renamed into place (:mod:`pipeline.files.outputs`): whole, or the old file left
+    as it was if the run fails.
     """
 
     def __init__(self, path: str | Path, columns: tuple[str, ...] = ()) -> None:
@@ -28,16 +32,22 @@ class SurveyCsvSink(Sink):
         self.columns = ROW_COLUMNS + tuple(columns)
         self._rows: dict[tuple[str, int], Survey] = {}
         self._revised = False
-        self._f: IO[str] | None = None
+        self._f: IO[str] | None = None  # a live run's file, written in place
+        self._pending: PendingFile | None = None  # a replay's, renamed into place at the end
 
     def open(self, ctx: RunContext) -> None:
         extra = tuple(c for c in ctx.survey_columns if c not in self.columns)
         self.columns += extra
-        if self.path != "-":
-            try:
+        if self.path == STDOUT:
+            return
+        try:
+            if ctx.live:
                 self._f = open(self.path, "w", encoding="utf-8", newline="")  # noqa: SIM115
-            except OSError as exc:
-                raise InputError(f"cannot write surveys: {exc.strerror}", where=self.path) from None
+            else:
+                self._pending = PendingFile(self.path, newline="")
+        except OSError as exc:
+            raise InputError(f"cannot write surveys: {exc.strerror}", where=self.path) from None
+        if self._f is not None:
             write_rows(self._f, self.columns, [])
             self._f.flush()
 
@@ -53,17 +63,21 @@ class SurveyCsvSink(Sink):
 
     def close(self, summary: RunSummary) -> None:
         rows = [s.row() for s in self._rows.values()]
-        if self.path == "-":
+        if self.path == STDOUT:
             write_rows(sys.stdout, self.columns, rows)
             sys.stdout.flush()
-            return
-        if self._f is None:
-            return
-        if self._revised:
-            self._f.seek(0)
-            self._f.truncate()
-            write_rows(self._f, self.columns, rows)
-        self._f.close()
+        elif self._pending is not None:
+            if summary.failed:
+                self._pending.discard()
+                return
+            assert self._pending.file is not None
+            write_rows(self._pending.file, self.columns, rows)
+            self._pending.commit()
+        elif self._f is not None:
+            self._f.close()
+            if self._revised:
+                with replacing(self.path, newline="") as f:
+                    write_rows(f, self.columns, rows)
 
 
 def _write_body(f: IO[str], columns: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
