@@ -36,15 +36,16 @@ def run(args: argparse.Namespace) -> int:
         raise RecordingError("no such file", where=str(args.recording))
     with replacing_path(args.out) as tmp:
         status = recover(args.recording, tmp)
-    for problem in status.problems:
+    for problem in status.damaged + status.problems:
         warn(COMMAND, f"{args.recording}: {problem}")
-    if status.complete:
+    if status.complete and not status.damaged:
         info(
             COMMAND,
             f"{args.recording} was whole: {status.messages} messages copied to {args.out}",
             args.quiet,
         )
-    else:
+        return 0
+    if not status.complete:
         warn(COMMAND, status_text(status, str(args.recording)))
-        info(COMMAND, f"saved {status.messages} messages to {args.out}", args.quiet)
+    info(COMMAND, f"saved {status.messages} messages to {args.out}", args.quiet)
     return 0

@@ -8,11 +8,12 @@ from pipeline.runtime.records import RunSummary
 from transports.decode import FrameProblem
 
 # problems that mean the input itself is bad (exit code 2), as opposed to a lossy bus
-BAD_INPUT = ("garbage", "truncated", "unreadable", "dlc", "range", "invalid", "crc")
+BAD_INPUT = ("garbage", "truncated", "damaged", "unreadable", "dlc", "range", "invalid", "crc")
 LOSSY = ("incomplete", "orphan", "seq_gap", "error_frame", "remote", "timing")
 _LABELS = {
     "garbage": "garbage lines",
     "truncated": "truncation",
+    "damaged": "damaged records in the file",
     "unreadable": "unreadable",
     "dlc": "wrong DLC",
     "range": "values outside the DBC range",
@@ -30,7 +31,7 @@ EXAMPLES_PER_KIND = 5
 
 
 def problem_line(where: str, p: FrameProblem, line_numbers: bool) -> str:
-    if p.what in ("garbage", "truncated", "unreadable"):
+    if p.what in ("garbage", "truncated", "damaged", "unreadable"):
         return p.detail  # already names the file and line
     if p.index >= 0:
         place = f"{where}:{p.index}" if line_numbers else f"{where}: frame {p.index}"

@@ -1,8 +1,9 @@
 """MCAP recordings: the channels' schemas, the crash-safe recorder, and reading back.
 
 Owns the channel layout and JSON schemas (``format``), the recorder (``recorder``: raw frames
-first, chunked by time) and the reader (``source``: whole or cut files, replay of the raw
-channels, ``recover``). Imports the transports core.
+first, chunked by time) and the reader (``source``: whole, cut or damaged files, replay of the
+raw channels, ``recover``; ``chunk_index``: where a whole file's chunks are, so that damage
+costs at most a chunk). Imports the transports core.
 """
 
 from transports.mcap.recorder import McapRecorder

@@ -11,10 +11,11 @@ strings and byte arrays length-prefixed, little-endian).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import struct
 import zlib
-from collections.abc import Container, Iterator
+from collections.abc import Container, Generator, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -25,6 +26,7 @@ from mcap.writer import CompressionType, Writer
 from transports.base import Item, RawFrame, Transport
 from transports.errors import RecordingError
 from transports.frame_json import decode_can_block, decode_raw_frame
+from transports.mcap.chunk_index import ChunkIndex, IndexedChunk, read_chunk_index
 from transports.mcap.format import RAW_KIND
 from transports.mcap.recorder import LIBRARY, PROFILE
 from transports.unparsed import problem_frame
@@ -83,7 +85,17 @@ class Attachment:
     data: bytes
 
 
-Record = Schema | Channel | Message | Metadata | Attachment
+@dataclass(frozen=True)
+class Damage:
+    """Damage the walk stepped over, in its place in the file: where (byte offset), what it cost
+    (one line), and the first message time it concerns (s, the source's clock)."""
+
+    offset: int
+    detail: str
+    t_s: float
+
+
+Record = Schema | Channel | Message | Metadata | Attachment | Damage
 
 
 @dataclass
@@ -98,6 +110,8 @@ class ScanStatus:
     messages: int = 0
     chunks: int = 0
     problems: list[str] = field(default_factory=list)
+    damaged: list[str] = field(default_factory=list)  # what the walk stepped over, and its cost
+    t0_ns: int | None = None  # the first message's time: the index's, else the first one read
 
 
 class _TruncatedError(Exception):
@@ -179,6 +193,8 @@ def _inner(
             if not partial:
                 status.problems.append(f"chunk record at {pos} runs past the chunk's end")
             return
+        if op == OP_MESSAGE and status.t0_ns is None and n >= _MSG_HEAD.size:
+            status.t0_ns = int(_U64.unpack_from(buf, pos + 9 + 6)[0])
         if op == OP_MESSAGE and wanted is not None and n >= 2:
             (cid,) = _U16.unpack_from(buf, pos + 9)
             if cid not in wanted:
@@ -219,24 +235,47 @@ def _chunk(
     partial: bool,
     validate_crc: bool,
     wanted: Container[int] | None = None,
+    *,
+    at: int,
+    span_ns: tuple[int, int] | None = None,
 ) -> Iterator[Record]:
+    """A chunk's records; a whole chunk that cannot be read is one :class:`Damage` (``at``: its
+    byte offset; ``span_ns``: the time span of its data, from the index, else its own header's
+    first and last message times)."""
     try:
-        _, _, size, crc = struct.unpack_from("<QQQI", body, 0)
+        t_first, t_last, size, crc = struct.unpack_from("<QQQI", body, 0)
         compression, p = _str(body, 28)
         (n,) = _U64.unpack_from(body, p)
     except (struct.error, _TruncatedError):
-        return  # the cut fell inside the chunk's header: nothing in it can be read
+        if span_ns is not None:
+            yield _lost(status, at, "has a damaged header", span_ns)
+        return  # a cut fell inside the chunk's header: nothing in it can be read
+    span_ns = span_ns or (t_first, t_last)
     records = bytes(body[p + 8 : p + 8 + n])
     try:
         data = _decompress(compression, records, None if partial else size)
     except (zstandard.ZstdError, RecordingError, ValueError) as exc:
-        status.problems.append(f"chunk cannot be decompressed ({exc})")
+        if partial:
+            status.problems.append(f"chunk cannot be decompressed ({exc})")
+        else:
+            yield _lost(status, at, f"cannot be decompressed ({exc})", span_ns)
         return
     if not partial and validate_crc and crc and zlib.crc32(data) != crc:
-        status.problems.append("chunk fails its CRC check (damaged): left out")
+        yield _lost(status, at, "fails its CRC check (damaged)", span_ns)
         return
     status.chunks += 1
     yield from _inner(data, status, partial, wanted)
+
+
+def _lost(status: ScanStatus, at: int, why: str, span_ns: tuple[int, int]) -> Damage:
+    """A chunk left out, with the time span of its data (s since the first message)."""
+    t0 = status.t0_ns if status.t0_ns is not None else span_ns[0]
+    text = (
+        f"chunk at byte {at} {why}: the data it held, from {(span_ns[0] - t0) / 1e9:.1f} s to "
+        f"{(span_ns[1] - t0) / 1e9:.1f} s (since the recording's first message), is lost"
+    )
+    status.damaged.append(text)
+    return Damage(at, text, span_ns[0] / 1e9)
 
 
 def scan(
@@ -248,52 +287,152 @@ def scan(
     """Every record a replay needs, in file order; ``status`` says how the walk ended.
 
     ``wanted``: the channel ids whose messages to parse (a live set: the caller may add ids
-    as their channel records go by); None for all.
+    as their channel records go by); None for all. In a whole file, damage is stepped over with
+    the summary's chunk index (:mod:`transports.mcap.chunk_index`), each time a
+    :class:`Damage` in the records' place.
     """
     head = f.read(len(MAGIC))
     if head != MAGIC:
         raise RecordingError("not an MCAP file (no MCAP magic at the start)")
-    pos = len(MAGIC)
-    while True:
-        header = _record_header(f.read(9), pos, status)
-        if header is None:
-            return
+    yield from _Walk(f, status, validate_crc, wanted).records()
+
+
+class _Walk:
+    """The records of a file front to back, with its chunk index (if it has one) as a guide."""
+
+    def __init__(
+        self, f: IO[bytes], status: ScanStatus, validate_crc: bool, wanted: Container[int] | None
+    ) -> None:
+        self.f, self.status, self.validate_crc, self.wanted = f, status, validate_crc, wanted
+        self.index = read_chunk_index(f, status.size)
+        if self.index is not None:
+            status.t0_ns = self.index.t0_ns
+        self._summary_given = False
+
+    def records(self) -> Iterator[Record]:
+        pos: int | None = len(MAGIC)
+        while pos is not None:
+            pos = yield from self._step(pos)
+
+    def _step(self, pos: int) -> Generator[Record, None, int | None]:
+        """The records of the record at ``pos``; where the walk goes next (None: it ends)."""
+        if self.index is not None and (chunk := self.index.at(pos)) is not None:
+            return (yield from self._indexed_chunk(self.index, chunk))
+        self.f.seek(pos)
+        header = _record_header(self.f.read(9))
+        if isinstance(header, str) or self._out_of_place(pos, *header):
+            return (yield from self._skip(pos, header))
         op, n = header
-        body = f.read(n)
+        body = self.f.read(n)
         whole = len(body) == n
         if op == OP_CHUNK:
-            yield from _chunk(memoryview(body), status, not whole, validate_crc, wanted)
+            yield from _chunk(
+                memoryview(body), self.status, not whole, self.validate_crc, self.wanted, at=pos
+            )
         elif whole and op == OP_FOOTER:
-            status.complete = f.read(len(MAGIC)) == MAGIC
-            if not status.complete:
-                status.stopped_at, status.reason = (
-                    pos,
-                    "the footer is not followed by the MCAP magic",
-                )
-            return
+            self.status.complete = self.f.read(len(MAGIC)) == MAGIC
+            if not self.status.complete:
+                self._stop(pos, "the footer is not followed by the MCAP magic")
+            return None
         elif whole:
-            yield from _top_level(op, body, pos, status, wanted)
+            yield from _top_level(op, body, pos, self.status, self.wanted)
         if not whole:
-            status.stopped_at = pos
-            status.reason = f"the file ends inside a record (opcode {op}, {len(body)} of {n} bytes)"
+            cut = f"the file ends inside a record (opcode {op}, {len(body)} of {n} bytes)"
+            self._stop(pos, cut)
+            return None
+        return pos + 9 + n
+
+    def _stop(self, pos: int, reason: str) -> None:
+        self.status.stopped_at, self.status.reason = pos, reason
+
+    def _out_of_place(self, pos: int, op: int, n: int) -> bool:
+        """A record the index says cannot be there: a chunk it does not list, or one that runs
+        into the next chunk."""
+        if self.index is None:
+            return False
+        landmark = self.index.next_landmark(pos)
+        return op == OP_CHUNK or (landmark is not None and pos + 9 + n > landmark)
+
+    def _skip(self, pos: int, header: tuple[int, int] | str) -> Generator[Record, None, int | None]:
+        """Damage outside the chunks: on at the next chunk the index knows, or the walk ends."""
+        why = header if isinstance(header, str) else f"damaged record header ({_said(header)})"
+        landmark = self.index.next_landmark(pos) if self.index is not None else None
+        if landmark is None or why == _END:
+            self._stop(pos, why)
+            return None
+        text = f"{why} at byte {pos}: skipped to byte {landmark} by the chunk index; no chunk lost"
+        self.status.damaged.append(text)
+        yield Damage(pos, text, (self.status.t0_ns or 0) / 1e9)
+        yield from self._summary_records()
+        return landmark
+
+    def _indexed_chunk(
+        self, index: ChunkIndex, chunk: IndexedChunk
+    ) -> Generator[Record, None, int]:
+        """A chunk where the index places it, read to the length the index gives."""
+        self.f.seek(chunk.start)
+        header = _record_header(self.f.read(9))
+        body = self.f.read(chunk.length - 9)
+        records = _chunk(
+            memoryview(body),
+            self.status,
+            False,
+            self.validate_crc,
+            self.wanted,
+            at=chunk.start,
+            span_ns=index.span_ns(chunk),
+        )
+        first = next(records, None)
+        if isinstance(first, Damage):
+            yield first
+            yield from self._summary_records()
+            return chunk.end
+        if header != (OP_CHUNK, chunk.length - 9):
+            said = header if isinstance(header, str) else _said(header)
+            text = (
+                f"chunk at byte {chunk.start}: its record header is damaged ({said}; the index "
+                f"says opcode {OP_CHUNK}, length {chunk.length - 9}): read by the chunk index, "
+                "nothing lost"
+            )
+            self.status.damaged.append(text)
+            yield Damage(chunk.start, text, chunk.t_first_ns / 1e9)
+        if first is not None:
+            yield first
+        yield from records
+        return chunk.end
+
+    def _summary_records(self) -> Iterator[Record]:
+        """The summary's schemas and channels, once, after damage: the chunk lost or skipped may
+        have held the only other copy of a channel the rest of the file uses."""
+        if self._summary_given or self.index is None:
             return
-        pos += 9 + n
+        self._summary_given = True
+        for op, body in self.index.summary_records:
+            if op in (OP_SCHEMA, OP_CHANNEL):
+                with contextlib.suppress(_TruncatedError):
+                    rec = _parse(op, memoryview(body))
+                    if rec is not None:
+                        yield rec
 
 
-def _record_header(header: bytes, pos: int, status: ScanStatus) -> tuple[int, int] | None:
-    """``(opcode, length)`` of the record at ``pos``, or None (and why, in ``status``) where the
-    walk stops: the end of the file, a cut header, a damaged one."""
+_END = "the file ends without its footer"
+
+
+def _said(header: tuple[int, int]) -> str:
+    return f"opcode {header[0]}, length {header[1]}"
+
+
+def _record_header(header: bytes) -> tuple[int, int] | str:
+    """``(opcode, length)`` of a record, or why the walk cannot read it: the end of the file, a
+    cut header, a damaged one."""
     if len(header) == 0:
-        status.stopped_at, status.reason = pos, "the file ends without its footer"
-        return None
+        return _END
     if len(header) < 9:
-        status.stopped_at, status.reason = pos, "the file ends inside a record header"
-        return None
+        return "the file ends inside a record header"
     op = header[0]
     (n,) = _U64.unpack_from(header, 1)
     if n > _MAX_RECORD or op == 0:
-        status.stopped_at, status.reason = pos, f"damaged record header (opcode {op}, length {n})"
-        return None
+        return f"damaged record header (opcode {op}, length {n})"
     return op, n
 
 
@@ -362,6 +501,8 @@ class McapTransport(Transport):
         return next(self._records, None)
 
     def _item(self, rec: Record) -> Item | None:
+        if isinstance(rec, Damage):
+            return problem_frame(rec.t_s, str(self.path), "damaged", rec.detail, offset=rec.offset)
         if isinstance(rec, Message):
             raw = self._raw.get(rec.channel_id)
             if raw is None:
@@ -515,5 +656,5 @@ class _Copy:
             w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
         elif isinstance(rec, Metadata):
             w.add_metadata(rec.name, rec.metadata)
-        else:
+        elif isinstance(rec, Attachment):
             w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)

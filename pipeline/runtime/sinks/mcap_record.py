@@ -163,6 +163,7 @@ _PROBLEM_KEYS = (
     "seq_gap",
     "garbage",
     "truncated",
+    "damaged",
     "unreadable",
     "error_frame",
     "remote",
