@@ -22,7 +22,7 @@ from transports.base import FrameBlock, Item, RawFrame
 from transports.can.encoder import encode_samples
 from transports.errors import RecordingError
 from transports.frame_json import decode_can_block, encode_can_block
-from transports.mcap.recorder import McapRecorder
+from transports.mcap.recorder import MAX_MESSAGE_S, McapRecorder, by_time
 from transports.mcap.source import McapTransport, recover
 
 
@@ -82,7 +82,8 @@ def test_round_trip_is_exact_and_in_order(tmp_path: Path) -> None:
     assert _problems(got) == []
     assert _frames(got) == _frames(items)
     blocks = [i for i in got if isinstance(i, FrameBlock)]
-    assert [len(b) for b in blocks] == [len(i) for i in items if isinstance(i, FrameBlock)]
+    parts = [by_time(i, MAX_MESSAGE_S) for i in items if isinstance(i, FrameBlock)]
+    assert [len(b) for b in blocks] == [len(p) for ps in parts for p in ps]  # 2 s a message
 
 
 def test_opens_with_the_indexed_reader_every_channel_with_a_schema(tmp_path: Path) -> None:
@@ -112,7 +113,9 @@ def test_opens_with_the_indexed_reader_every_channel_with_a_schema(tmp_path: Pat
 
 def test_a_raw_block_decodes_with_nothing_but_json_and_hex(tmp_path: Path) -> None:
     path = tmp_path / "r.mcap"
-    block = sim_block().select(slice(0, 100))
+    whole = sim_block()
+    block = whole.select(whole.t_s <= whole.t_s[0] + MAX_MESSAGE_S)  # one message
+    assert len(block) > 10
     with McapRecorder(path) as rec:
         rec.record([block])
     with path.open("rb") as f:
@@ -192,7 +195,7 @@ CHILD = """
 import sys, time
 from transports.base import RawFrame
 from transports.frame_json import decode_can_block, encode_can_block
-from transports.mcap.recorder import McapRecorder
+from transports.mcap.recorder import MAX_MESSAGE_S, McapRecorder, by_time
 rec = McapRecorder(sys.argv[1], flush_interval_s=float(sys.argv[2]))
 i = 0
 while True:

@@ -168,8 +168,9 @@ def test_replay_of_a_damaged_file_surveys_every_station_outside_the_lost_span(
     }
     assert len(outside) >= len(whole) - 2
     by_time = {row["t_start_s"]: row for row in damaged.values()}
+    # the station number counts the stations lost; shock_max_g is the largest shock since the
+    # station before, whose stretch may have been in the lost span
+    same = [c for c in next(iter(whole.values())) if c not in ("station", "shock_max_g")]
     for row in outside.values():
         twin = by_time[row["t_start_s"]]
-        assert {c: twin[c] for c in row if c != "station"} == {
-            c: row[c] for c in row if c != "station"
-        }
+        assert {c: twin[c] for c in same} == {c: row[c] for c in same}

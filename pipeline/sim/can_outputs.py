@@ -4,8 +4,9 @@ The run's samples become the frames the tool's firmware sends (transports.can.en
 stamped from midnight UTC of the scenario's date as a logger at the rig would stamp them.
 Writers (``pipeline simulate --outputs``): ``can-log`` (candump ``run.log``), ``can-asc``,
 ``can-blf``, ``can-trc``, ``can-csv`` (python-can's formats), ``mcap`` (``run.mcap``: the raw
-channel exactly as ``pipeline record`` would have recorded it, plus the scenario as
-metadata). ``send_run`` plays the frames onto a live bus (``--send can:slcan:/dev/pts/3``).
+channel as ``pipeline record`` would have recorded it, a message per 2 s of frames, plus the
+scenario as metadata). ``send_run`` plays the frames onto a live bus
+(``--send can:slcan:/dev/pts/3``).
 """
 
 from __future__ import annotations
@@ -75,9 +76,7 @@ def write_mcap(run: SimulatedRun, folder: Path) -> list[Path]:
         replacing_path(path) as tmp,
         McapRecorder(tmp, flush_interval_s=None, metadata=meta) as rec,
     ):
-        step = 16384
-        for i in range(0, len(frames), step):
-            rec.record([frames.select(slice(i, i + step))])
+        rec.record([frames])  # a message per 2 s of frames, as a live recording has them
     return [path]
 
 

@@ -2,10 +2,14 @@
 
 Raw frames are written the moment they arrive, before anything decodes them (``record``);
 derived data (samples, surveys, events: whatever the runtime's sinks produce) goes on JSON
-channels of its own (``write_json``). Chunks are zstd-compressed and small, and the file is
-flushed (chunk closed, buffers written) at least every ``flush_interval_s`` of wall time, so a
-crash or a pulled cable loses at most the last seconds; ``pipeline recover`` saves the rest of
-a file that was never closed.
+channels of its own (``write_json``). Raw data is chunked by time, whoever wrote it (a live
+bus, a log read 65536 frames at a time, the simulator's whole run): a block of CAN frames is a
+message per ``max_message_s`` (2 s) of its frames at most, and a chunk (zstd-compressed) holds
+at most ``max_chunk_s`` (60 s) of raw data or ``chunk_size`` bytes, so that a file cut anywhere
+or a damaged chunk loses a minute at most, not the ten minutes one message held before. A live
+file is also flushed (chunk closed, buffers written) at least every ``flush_interval_s`` of
+wall time, so a crash or a pulled cable loses at most the last seconds; ``pipeline recover``
+saves the rest of a file that was never closed.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from transports.base import FrameBlock, Item, RawFrame
@@ -34,9 +39,31 @@ PROFILE = "mwd-pipeline"
 LIBRARY = "mwd-pipeline transports.mcap_recorder"
 
 
+MAX_MESSAGE_S = 2.0  # of frames in one raw message
+# of raw data in one chunk: what a damaged chunk costs at most, and a cut (a chunk is one zstd
+# block, ~90 kB of the simulated tool's frames, and a cut chunk's last whole block is kept)
+MAX_CHUNK_S = 60.0
+
+
 def to_ns(t_s: float) -> int:
     """MCAP log time: ns, never negative (a log whose clock starts at 0 may jitter below)."""
     return max(0, round(t_s * 1e9))
+
+
+def by_time(block: FrameBlock, max_s: float) -> list[FrameBlock]:
+    """``block`` in consecutive parts of at most ``max_s`` of receive time each (the block
+    itself, ``encoded`` bytes and all, when it is that short already). Times that step back (a
+    bus's jitter, logs merged) count by the latest time so far, so every part is contiguous."""
+    latest = np.maximum.accumulate(block.t_s)
+    if latest[-1] - block.t_s[0] <= max_s:
+        return [block]
+    parts = []
+    start = 0
+    while start < len(block):
+        end = int(np.searchsorted(latest, latest[start] + max_s, side="right"))
+        parts.append(block.select(slice(start, end)))
+        start = end
+    return parts
 
 
 class McapRecorder:
@@ -48,9 +75,14 @@ class McapRecorder:
         *,
         chunk_size: int = 512 * 1024,
         flush_interval_s: float | None = 2.0,
+        max_message_s: float = MAX_MESSAGE_S,
+        max_chunk_s: float = MAX_CHUNK_S,
         metadata: Mapping[str, Mapping[str, str]] | None = None,
     ) -> None:
         self.path = Path(path)
+        self.max_message_s = max_message_s
+        self.max_chunk_s = max_chunk_s
+        self._chunk_t0: float | None = None  # the first raw frame in the open chunk
         try:
             self._file: IO[bytes] = self.path.open("wb")
         except OSError as exc:
@@ -119,17 +151,27 @@ class McapRecorder:
         self.messages += 1
 
     def record(self, items: Sequence[Item]) -> None:
-        """Raw frames exactly as they arrived: a ``FrameBlock`` is one message."""
+        """Raw frames exactly as they arrived: a ``FrameBlock`` is a message per
+        ``max_message_s`` of its frames."""
         for item in items:
             if isinstance(item, FrameBlock):
                 if len(item):
                     cid = self._raw_channel(item.channel, item.stream, block=True)
-                    data = item.encoded if item.encoded is not None else encode_can_block(item)
-                    self._add(cid, item.t_first_s, data)
+                    for part in by_time(item, self.max_message_s):
+                        self._chunk_by_time(part)
+                        data = part.encoded if part.encoded is not None else encode_can_block(part)
+                        self._add(cid, part.t_first_s, data)
             else:
                 cid = self._raw_channel(item.channel, item.stream, block=False)
                 self._add(cid, item.t_s, encode_raw_frame(item))
         self.maybe_flush()
+
+    def _chunk_by_time(self, part: FrameBlock) -> None:
+        """The open chunk closed first if ``part`` would take it past ``max_chunk_s``."""
+        if self._chunk_t0 is not None and float(part.t_s.max()) - self._chunk_t0 > self.max_chunk_s:
+            self.flush()
+        if self._chunk_t0 is None:
+            self._chunk_t0 = part.t_first_s
 
     def record_frames(self, frames: Sequence[RawFrame]) -> None:
         self.record(list(frames))
@@ -167,6 +209,7 @@ class McapRecorder:
         if not self.closed:
             self._writer.flush()  # type: ignore[no-untyped-call]
             self._last_flush = time.monotonic()
+            self._chunk_t0 = None
 
     def close(self) -> None:
         if not self.closed:

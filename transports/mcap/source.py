@@ -111,6 +111,7 @@ class ScanStatus:
     chunks: int = 0
     problems: list[str] = field(default_factory=list)
     damaged: list[str] = field(default_factory=list)  # what the walk stepped over, and its cost
+    orphans: int = 0  # messages recover could not copy: their channel's definition was lost
     t0_ns: int | None = None  # the first message's time: the index's, else the first one read
 
 
@@ -621,6 +622,7 @@ def recover(src: str | Path, dst: str | Path) -> ScanStatus:
                 copy.record(rec)
             copy.writer.finish()  # type: ignore[no-untyped-call]
     if copy.orphans:
+        status.orphans = copy.orphans
         status.problems.append(f"{copy.orphans} messages of channels whose definition was lost")
     return status
 
