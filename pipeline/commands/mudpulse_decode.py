@@ -55,7 +55,14 @@ def register(sub: Any) -> argparse.ArgumentParser:
         metavar="ENDPOINT",
         help="e.g. tcp/127.0.0.1:7447 (repeatable)",
     )
-    z.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    z.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="where a peer or router listens (repeatable; default: 127.0.0.1 only, "
+        "tcp/127.0.0.1:7447 for a router)",
+    )
     z.add_argument("--mode", choices=("client", "peer", "router"), default="client")
     z.add_argument("--rig", default="rig1")
     z.add_argument("--tool", help="tool name in the keys (default: the record's, else tool1)")

@@ -92,15 +92,22 @@ def pressure_block(t_start_s: float, rate_hz: float, pressure_psi: ArrayLike) ->
     return json.dumps(doc, separators=(",", ":")).encode()
 
 
+# where a peer or router listens when not told: this host only (Zenoh's own default is every
+# interface, tcp/[::]; a rig network is reached by naming the endpoint with --listen)
+DEFAULT_LISTEN = {"peer": ("tcp/127.0.0.1:0",), "router": ("tcp/127.0.0.1:7447",)}
+
+
 def session_config(
     connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str = "client"
 ) -> zenoh.Config:
-    """A session config on explicit endpoints only (no multicast scouting)."""
+    """A session config on explicit endpoints only (no multicast scouting); a peer or router
+    not told where to listen listens on 127.0.0.1 (``DEFAULT_LISTEN``)."""
     if not connect and not listen and os.environ.get("ZENOH_CONFIG"):
         cfg = zenoh.Config.from_env()
     else:
         cfg = zenoh.Config()
         cfg.insert_json5("mode", json.dumps(mode))
+        listen = listen or DEFAULT_LISTEN.get(mode, ())
     cfg.insert_json5("scouting/multicast/enabled", "false")
     if connect:
         cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
