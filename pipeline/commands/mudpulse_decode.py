@@ -20,7 +20,7 @@ import numpy as np
 
 from estimators.errors import InputError
 from pipeline.files.outputs import PendingFile, refuse_overwrite
-from pipeline.messages import info
+from pipeline.messages import info, warn
 from transports.base import RawFrame
 from transports.mudpulse.frames import frame_json
 from transports.mudpulse.pressurefile import PressureRecord, load_pressure, load_pulse_times
@@ -28,6 +28,9 @@ from transports.mudpulse.timing import decode_pulse_times
 
 if TYPE_CHECKING:
     from transports.zenoh.transport import ZenohTransport
+
+NO_VALID_FRAME = 1  # the input was read, but nothing in it decoded with a good CRC
+COMMAND = "mudpulse-decode"
 
 # The simulator, the pressure decoder (scipy.ndimage) and Zenoh are imported on the paths that
 # use them, not for the parser.
@@ -40,7 +43,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "mudpulse-decode",
         help="decode mud-pulse standpipe pressure into frames and publish them on Zenoh",
         description="The surface decoder: pressure (or pulse times) in, mud-pulse frames out, "
-        "CRC checked, published on Zenoh at the keys of mudpulse.md.",
+        "CRC checked, published on Zenoh at the keys of mudpulse.md. Exit 0 some frame valid, "
+        "1 no frame valid, 2 bad input.",
     )
     p.add_argument(
         "source",
@@ -171,8 +175,7 @@ def run(args: argparse.Namespace) -> int:
             failed = False
         finally:
             out.close(args.linger_s, failed)
-        _summary(args, out, f"{times.size} pulse times")
-        return 0
+        return _summary(args, out, f"{times.size} pulse times")
     from transports.mudpulse.surface_decoder import MudpulseDecoder  # noqa: PLC0415
 
     rec = _record(args)
@@ -198,17 +201,20 @@ def run(args: argparse.Namespace) -> int:
     finally:
         out.close(args.linger_s, failed)
     dur = rec.pressure_psi.size / rec.rate_hz
-    _summary(args, out, f"{dur:.0f} s of pressure at {rec.rate_hz:g} Hz, {dec.n_pulses} pulses")
-    return 0
+    return _summary(
+        args, out, f"{dur:.0f} s of pressure at {rec.rate_hz:g} Hz, {dec.n_pulses} pulses"
+    )
 
 
-def _summary(args: argparse.Namespace, out: _Out, what: str) -> None:
+def _summary(args: argparse.Namespace, out: _Out, what: str) -> int:
+    """The run's one line, and its exit code: ``NO_VALID_FRAME`` when no frame was valid."""
     c = out.counts
     total = sum(c.values())
     bad = ", ".join(f"{k} {v}" for k, v in sorted(c.items()) if k != "valid") or "none"
     where = f"; published on {', '.join(args.connect + args.listen)}" if out.zenoh else ""
-    info(
-        "mudpulse-decode",
-        f"{what}: {total} frames, {c['valid']} valid, invalid: {bad}{where}",
-        args.quiet,
-    )
+    line = f"{what}: {total} frames, {c['valid']} valid, invalid: {bad}{where}"
+    if not c["valid"]:
+        warn(COMMAND, f"no valid frame: {line}")
+        return NO_VALID_FRAME
+    info(COMMAND, line, args.quiet)
+    return 0
