@@ -85,6 +85,11 @@ def register(sub: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="no impact alerts (the doctor's live judgement; on by default, as in a live run)",
     )
+    p.add_argument(
+        "--force-serial",
+        action="store_true",
+        help="replay with a calibration whose tool serial is not the recording's (else exit 2)",
+    )
     p.add_argument("--quiet", action="store_true", help="no line per survey")
     add_reference_args(p)
     return p
@@ -161,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
         source=str(args.recording),
         command="pipeline replay",
         drift=DriftSettings(smooth=not args.no_smooth),
+        refuse_other_serial=not args.force_serial,
     )
     stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
     sinks: list[Sink] = []
@@ -187,19 +193,32 @@ def run(args: argparse.Namespace) -> int:
     return report(args, summary, source)
 
 
-def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
-    from pipeline.runtime.summary_text import bad_input, count_text, examples  # noqa: PLC0415
-    from transports.can.logs import TEXT_FORMATS, CanLogTransport  # noqa: PLC0415 - python-can
+def _echo_events(args: argparse.Namespace, summary: Any) -> None:
+    """Warnings and alerts when ``--quiet`` kept the terminal sink silent, and what
+    ``--force-serial`` let through."""
     from transports.decode import EventKind  # noqa: PLC0415
 
-    where = str(args.recording)
-    line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
-    if args.quiet:  # otherwise the terminal sink has shown them as they came
-        for e in summary.events:
+    for e in summary.events:
+        if args.quiet:  # otherwise the terminal sink has shown them as they came
             if e.kind is EventKind.WARNING:
                 warn(COMMAND, f"{e.stream + ': ' if e.stream else ''}{e.text}")
             elif e.kind is EventKind.ALERT:
                 info(COMMAND, f"ALERT: {e.stream + ': ' if e.stream else ''}{e.text}")
+        if "calibration_serial" in e.data:  # only with --force-serial: else the run stopped
+            warn(
+                COMMAND,
+                f"--force-serial: surveyed with the calibration of serial "
+                f"{e.data['calibration_serial']} on tool {e.data['tool_serial']}'s data anyway",
+            )
+
+
+def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
+    from pipeline.runtime.summary_text import bad_input, count_text, examples  # noqa: PLC0415
+    from transports.can.logs import TEXT_FORMATS, CanLogTransport  # noqa: PLC0415 - python-can
+
+    where = str(args.recording)
+    line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
+    _echo_events(args, summary)
     for line in examples(summary, where, line_numbers):
         warn(COMMAND, line)
     counts = count_text(summary)
@@ -223,5 +242,8 @@ def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
         raise RecordingError("no frames: nothing to replay", where=where)
     if samples == 0 and not surveys:  # a mud-pulse recording has surveys and no samples
         warn(COMMAND, f"{where}: no samples and no surveys decoded (is this the tool's bus?)")
+        return BAD_INPUT
+    if not surveys:  # samples, but not one station in them: nothing usable (a shuffled log)
+        warn(COMMAND, f"{where}: {samples} samples but no survey station found in them")
         return BAD_INPUT
     return BAD_INPUT if bad_input(summary) else 0

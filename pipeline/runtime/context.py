@@ -80,3 +80,6 @@ class RunContext:
     drift: DriftSettings = field(default_factory=DriftSettings)
     depth: WellDepth = field(default_factory=WellDepth)
     survey_columns: tuple[str, ...] = ()
+    # a calibration whose serial is not the tool's: a warning (live: the rig decides), or bad
+    # input that stops the run before anything is written (replay, unless --force-serial)
+    refuse_other_serial: bool = False

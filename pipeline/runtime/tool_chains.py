@@ -213,6 +213,8 @@ class ToolChain(Stage):
                     stage.finish(batch)
                 else:
                     stage.process(batch)
+        except InputError:  # bad input (another tool's calibration) stops the run
+            raise
         except Exception as exc:  # one tool's failure must not stop the others
             self._fail(batch, exc)
 

@@ -9,6 +9,7 @@ import numpy as np
 from estimators.core.calibration import Calibration
 from estimators.core.stations import StationReading
 from estimators.core.survey import Surveys, compute_surveys
+from estimators.errors import InputError
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import StreamBatch, StreamState, Survey
 from pipeline.runtime.stages.base import Stage
@@ -43,7 +44,8 @@ class BenchSurvey(Stage):
         self._said: int | None = None  # the tool serial last checked
 
     def _check_serial(self, batch: StreamBatch) -> None:
-        """A warning where the tool says a serial that is not the calibration's (once a change)."""
+        """A warning where the tool says a serial that is not the calibration's (once a change),
+        or bad input (``InputError``) when the context refuses another tool's calibration."""
         tool, serial = self.state.tool, self.cal.serial
         if tool is None or tool.serial == self._said or serial is None:
             return
@@ -51,6 +53,12 @@ class BenchSurvey(Stage):
         said = str(tool.serial)
         if said == serial:
             return
+        if self.ctx.refuse_other_serial:
+            raise InputError(
+                f"the calibration is for tool serial {serial}, but the tool on "
+                f"{self.state.stream or 'the bus'} says serial {said}: give the calibration of "
+                "that tool, or --force-serial to use this one anyway"
+            )
         t = next((e.t_s for e in batch.events if e.kind is EventKind.TOOL), 0.0)
         batch.events.append(
             Event(
