@@ -1,4 +1,4 @@
-"""Shared fixtures: the public data beside the checkout, and a CLI runner in a subprocess."""
+"""Shared fixtures: the public test data the repository carries, a CLI runner in a subprocess."""
 
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
+DATA = ROOT / "tests" / "data"  # public data from outside the project, and golden outputs
+DOCS = ROOT / "docs"  # the specs the project follows, copies of ../shared/spec
+SHARED = ROOT.parent / "shared"  # the project's shared folder, beside a checkout that has one
 
 settings.register_profile(
     "project", deadline=None, max_examples=200, suppress_health_check=[HealthCheck.too_slow]
@@ -21,11 +23,9 @@ settings.load_profile("project")
 
 
 @pytest.fixture(scope="session")
-def shared_data() -> Path:
-    path = SHARED / "data"
-    if not path.is_dir():
-        pytest.fail(f"the public test data is missing: expected {path} beside the checkout")
-    return path
+def public_data() -> Path:
+    """``tests/data``: the public data the tests compare against (its README gives the sources)."""
+    return DATA
 
 
 def run_cli(

@@ -241,9 +241,9 @@ def test_bad_rows_missing_columns_and_thin_data(
 
 
 def test_no_stand_on_the_xsens_series(
-    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    public_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    t, v = xsens_volts(shared_data)
+    t, v = xsens_volts(public_data)
     raw = tmp_path / "xsens_volts.txt"
     np.savetxt(raw, np.column_stack([t, v]), fmt="%.10g", header="t_s v_a v_b v_c", comments="")
     r = run_cli(

@@ -1,6 +1,6 @@
 """The stand-free check (`--no-stand`): still intervals and the magnitude-only fit.
 
-Against imu_tk's public Xsens data and the figures in ../shared/data/README.md, and against a
+Against imu_tk's public Xsens data and the figures in tests/data/README.md, and against a
 synthetic series of a simulated tool whose coefficients are known.
 """
 
@@ -18,7 +18,7 @@ from estimators.core.reference import STANDARD_GRAVITY_MS2
 from estimators.core.sensor_model import FloatArray
 from pipeline.sim.tool import draw_tool
 
-# ../shared/data/README.md
+# tests/data/README.md
 XSENS_G_MS2 = 9.81744  # what imu_tk uses
 XSENS_SCALE = np.array([414.4, 412.1, 414.5])  # counts per m/s^2
 XSENS_BIAS = np.array([33124.0, 33275.0, 32364.0])  # counts
@@ -29,14 +29,14 @@ ZERO_COUNTS = 32768.0
 VOLTS_PER_COUNT = 10.0 / 65536.0
 
 
-def xsens_volts(shared_data: Path) -> tuple[FloatArray, FloatArray]:
-    d = np.loadtxt(shared_data / "imu_tk" / "xsens_acc.mat")
+def xsens_volts(public_data: Path) -> tuple[FloatArray, FloatArray]:
+    d = np.loadtxt(public_data / "imu_tk" / "xsens_acc.mat")
     return d[:, 0], (d[:, 1:] - ZERO_COUNTS) * VOLTS_PER_COUNT
 
 
 @pytest.fixture(scope="module")
-def xsens(shared_data: Path) -> tuple[FloatArray, FloatArray]:
-    return xsens_volts(shared_data)
+def xsens(public_data: Path) -> tuple[FloatArray, FloatArray]:
+    return xsens_volts(public_data)
 
 
 def test_moving_variance_matches_direct_computation() -> None:

@@ -14,15 +14,15 @@ TD_TOL_M = 0.01
 WELLENG_TOL_M = 1e-6
 
 
-def _iscwsa(shared_data: Path) -> dict[str, list[float]]:
+def _iscwsa(public_data: Path) -> dict[str, list[float]]:
     data: dict[str, list[float]] = json.loads(
-        (shared_data / "iscwsa" / "iscwsa1_mwd_rev5.json").read_text()
+        (public_data / "iscwsa" / "iscwsa1_mwd_rev5.json").read_text()
     )["survey"]
     return data
 
 
-def test_iscwsa_well_1_at_td(shared_data: Path) -> None:
-    s = _iscwsa(shared_data)
+def test_iscwsa_well_1_at_td(public_data: Path) -> None:
+    s = _iscwsa(public_data)
     p = minimum_curvature(s["md"], s["inc"], s["azi"])
     assert p.md_m[-1] == 8000.0
     assert p.north_m[-1] == pytest.approx(1530.73, abs=TD_TOL_M)
@@ -30,9 +30,9 @@ def test_iscwsa_well_1_at_td(shared_data: Path) -> None:
     assert p.tvd_m[-1] == pytest.approx(3521.06, abs=TD_TOL_M)
 
 
-def test_matches_welleng_at_every_station(shared_data: Path) -> None:
+def test_matches_welleng_at_every_station(public_data: Path) -> None:
     welleng_survey = pytest.importorskip("welleng.survey")
-    s = _iscwsa(shared_data)
+    s = _iscwsa(public_data)
     ours = minimum_curvature(s["md"], s["inc"], s["azi"])
     theirs = welleng_survey.Survey(
         md=np.array(s["md"]), inc=np.array(s["inc"]), azi=np.array(s["azi"]), deg=True
