@@ -269,3 +269,50 @@ def test_no_stand_on_the_xsens_series(
     )
     assert code == 2
     assert f"{raw}:501: nan is not a finite number" in err
+
+
+def _no_traceback_or_numpy_warning(stderr: str) -> None:
+    assert "Traceback" not in stderr
+    assert "Warning" not in stderr  # numpy's RuntimeWarning lines
+
+
+def test_implausible_rows_are_named_by_line_and_left_out_and_the_fit_goes_on(
+    lab: Path, tmp_path: Path
+) -> None:
+    """Issue 12 item 9: one ``v_a = 1e300`` row crashed calibrate (cho_factor's ValueError), one
+    ``temp_c = -1e9`` row lost the whole 30-parameter calibration; survey and qc printed numpy's
+    overflow warnings for them."""
+    rows = _rows(lab / "stand" / "bench.csv")
+    clean = load_calibration(lab / "cal.json")
+    assert clean.accel is not None
+    sd = clean.extra["fit"]["accel"]["std_errors"]
+    for column, value, unit, where in (
+        ("v_a", "1e300", "V", "the ADC's range (mwd.dbc) -12.5829..12.5829 V"),
+        ("v_y", "-6", "V", "the ADC's range (mwd.dbc) -5.24288..5.24287 V"),
+        ("temp_c", "-1e9", "degC", "the sensors' operating range -40..175 degC"),
+    ):
+        bad = [dict(r) for r in rows]
+        bad[10][column] = value
+        path = _write(tmp_path / f"{column}.csv", bad)
+        out = tmp_path / f"{column}.json"
+        r = run_cli("calibrate", path, "--params", "30", "-o", out, *SITE, "--quiet")
+        _no_traceback_or_numpy_warning(r.stderr)
+        problem = f"{column} = {value} {unit} is outside {where} (row left out)"
+        assert r.returncode == 2, (
+            r.stderr
+        )  # bad rows are bad input: the fit is written all the same
+        assert f"{path}:12: {problem}" in r.stderr
+        cal = load_calibration(out)
+        assert cal.extra["bench"]["rows_left_out"] == [{"line": 12, "problem": problem}]
+        assert cal.extra["bench"]["rows_used"] == 287
+        assert cal.accel is not None
+        a, b = cal.accel.as_dict(), clean.accel.as_dict()
+        assert max(abs(a[n] - b[n]) / sd[n] for n in sd) < 1.0  # one position of 288 fewer
+        for command in (
+            ("survey", path, "--cal", lab / "cal.json", *SITE, "-o", tmp_path / "s.csv"),
+            ("qc", path, "--cal", lab / "cal.json", *SITE),
+        ):
+            r = run_cli(*command)
+            _no_traceback_or_numpy_warning(r.stderr)
+            assert r.returncode == 2, r.stderr
+            assert f"{path}:12: {problem}" in r.stderr

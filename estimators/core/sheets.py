@@ -3,6 +3,13 @@
 The accelerometer figures are the JA5M36's (the paper's Table 1). The magnetometer sheet is a
 generic MWD fluxgate triad of the same class; its numbers are the project's assumption, chosen
 to match the tools the paper describes (8e-5 V/nT puts the Earth's field at a few volts).
+
+Operating temperature: Table 1 gives none, and the maker's sheet it cites (JAE, "MWD Servo
+Accelerometers", the paper's reference [19]) is not in the repository. The range below is the
+project's assumption for both triads: -40 to +175 degC, the rating of MWD directional modules of
+this class (downhole tools are rated 150 or 175 degC; the paper's wells reach about 130 degC, its
+calibration runs 25 to 80 degC). A reading outside it is not a sensor's: a corrupt row, or a
+temperature in the wrong unit.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ class SensorSheet:
     bias_tempco_max : g or nT per degC
     noise : white noise of one averaged static reading, g or nT (1 sigma)
     range : full scale, g or nT
+    operating_temp_c : (low, high) temperatures the sensor is rated to work at, degC
     sf_plausible : (low, high) range of SF values accepted in a calibration file at all
     bias_walk_per_sqrt_h : in-run bias drift as a random walk, g/sqrt(h) or nT/sqrt(h) (1 sigma)
     sf_walk_per_sqrt_h : in-run relative SF drift as a random walk, 1/sqrt(h) (1 sigma)
@@ -47,10 +55,13 @@ class SensorSheet:
     bias_tempco_max: float
     noise: float
     range: float
+    operating_temp_c: tuple[float, float]
     sf_plausible: tuple[float, float]
     bias_walk_per_sqrt_h: float = 0.0
     sf_walk_per_sqrt_h: float = 0.0
 
+
+OPERATING_TEMP_C = (-40.0, 175.0)  # the project's assumption: see the module docstring
 
 JA5M36 = SensorSheet(
     name="JA5M36",
@@ -64,6 +75,7 @@ JA5M36 = SensorSheet(
     bias_tempco_max=100e-6,
     noise=20e-6,
     range=4.0,
+    operating_temp_c=OPERATING_TEMP_C,
     sf_plausible=(0.5, 20.0),
     bias_walk_per_sqrt_h=1.0e-3,
     sf_walk_per_sqrt_h=150e-6,
@@ -81,6 +93,7 @@ FLUXGATE = SensorSheet(
     bias_tempco_max=2.0,
     noise=3.0,
     range=65000.0,
+    operating_temp_c=OPERATING_TEMP_C,
     sf_plausible=(8.0e-6, 8.0e-4),
     bias_walk_per_sqrt_h=100.0,
     sf_walk_per_sqrt_h=150e-6,

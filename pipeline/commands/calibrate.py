@@ -31,7 +31,13 @@ from estimators.errors import (
     ReferenceValueError,
 )
 from pipeline.cliargs import add_reference_args, reference_from_args
-from pipeline.files.bench_csv import ACCEL_COLUMNS, MAG_COLUMNS, BenchTable, read_bench_csv
+from pipeline.files.bench_csv import (
+    ACCEL_COLUMNS,
+    MAG_COLUMNS,
+    BenchTable,
+    read_bench_csv,
+    reading_limits,
+)
 from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.files.raw_series import read_raw_series
 from pipeline.messages import info, warn
@@ -225,6 +231,8 @@ def _stand(args: argparse.Namespace) -> int:
 def _bench_table(args: argparse.Namespace, need_accel_fit: bool) -> tuple[BenchTable, list[str]]:
     """The stand rows with the columns the fits need, the stations ``--exclude`` names left
     out (and their ids); every row left out of the file is warned about."""
+    from transports.can import voltage_ranges  # noqa: PLC0415  (cantools: for the DBC's ranges)
+
     sensors = args.sensors
     required: list[str] = []
     if need_accel_fit:
@@ -235,7 +243,7 @@ def _bench_table(args: argparse.Namespace, need_accel_fit: bool) -> tuple[BenchT
         required += list(MAG_COLUMNS)
     if args.params == 30:
         required.append("temp_c")
-    table = read_bench_csv(args.bench, required=required)
+    table = read_bench_csv(args.bench, required=required, limits=reading_limits(voltage_ranges()))
     for problem in table.problems:
         warn(CMD, problem.text(str(args.bench)))
     return _exclude(table, args.exclude)

@@ -29,6 +29,7 @@ from pipeline.files.bench_csv import (
     BenchTable,
     format_cell,
     read_bench_csv,
+    reading_limits,
 )
 from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import warn
@@ -101,7 +102,11 @@ def run(args: argparse.Namespace) -> int:
 def _roll_table(csv: str) -> BenchTable:
     """The roll-test rows; a test that is not the paper's 12 positions at 45 deg is checked all
     the same, with a warning."""
-    table = read_bench_csv(csv, required=("tilt_deg", *ACCEL_COLUMNS))
+    from transports.can import voltage_ranges  # noqa: PLC0415  (cantools: for the DBC's ranges)
+
+    table = read_bench_csv(
+        csv, required=("tilt_deg", *ACCEL_COLUMNS), limits=reading_limits(voltage_ranges())
+    )
     for problem in table.problems:
         warn(CMD, problem.text(csv))
     n = len(table)

@@ -26,6 +26,7 @@ from pipeline.files.bench_csv import (
     SURVEY_COLUMNS,
     BenchTable,
     read_bench_csv,
+    reading_limits,
     write_rows,
 )
 from pipeline.files.calibration_file import load_calibration
@@ -58,10 +59,14 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from transports.can import voltage_ranges  # noqa: PLC0415  (cantools: for the DBC's ranges)
+
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
-    table = read_bench_csv(args.csv, required=ACCEL_COLUMNS)
+    table = read_bench_csv(
+        args.csv, required=ACCEL_COLUMNS, limits=reading_limits(voltage_ranges())
+    )
     for problem in table.problems:
         warn("survey", problem.text(str(args.csv)))
     if len(table) == 0:

@@ -12,6 +12,7 @@ from pipeline.files.bench_csv import (
     BenchTable,
     format_cell,
     read_bench_csv,
+    reading_limits,
     write_columns,
     write_rows,
 )
@@ -27,6 +28,7 @@ __all__ = [
     "load_calibration",
     "read_bench_csv",
     "read_raw_series",
+    "reading_limits",
     "save_calibration",
     "write_columns",
     "write_rows",

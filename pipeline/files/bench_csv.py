@@ -1,8 +1,11 @@
 """Bench CSV (bench-csv.md): read stand and survey rows, write survey rows.
 
 Reading never raises for a bad row: each one becomes a ``RowProblem`` naming its line, and the
-row is left out. Only a file that cannot be read at all (no header, a required column missing)
-raises ``CsvFormatError``.
+row is left out. A row is bad when a numeric cell is not a finite number, or lies outside what
+the sensor can read at all (``reading_limits``: the ADC's range for the voltages, the sensors'
+operating range for the temperature): such a value is a corrupt row, not a reading, and would
+only overflow the fit. Only a file that cannot be read at all (no header, a required column
+missing) raises ``CsvFormatError``.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from typing import IO
 import numpy as np
 
 from estimators.core.sensor_model import FloatArray
+from estimators.core.sheets import SHEETS
 from pipeline.errors import CsvFormatError
 
 NUMERIC_COLUMNS = (
@@ -45,6 +49,38 @@ ALIASES = {
     "time": "time_s",
     "md": "md_m",
 }
+
+
+@dataclass(frozen=True)
+class Plausible:
+    """The values a column can hold at all, in its unit, and where that range comes from."""
+
+    low: float
+    high: float
+    unit: str
+    source: str
+
+    def problem(self, name: str, cell: str, x: float) -> str | None:
+        if self.low <= x <= self.high:
+            return None
+        return (
+            f"{name} = {cell} {self.unit} is outside {self.source} "
+            f"{self.low:g}..{self.high:g} {self.unit}"
+        )
+
+
+def reading_limits(adc_range_v: Mapping[str, tuple[float, float]]) -> dict[str, Plausible]:
+    """What a stand or survey row can read: each sensor voltage within the range of its ADC
+    (``adc_range_v`` by signal name, ``V_A`` ... ``V_Z``: the tool's CAN database), the
+    temperature within every sensor's operating range (the data sheets)."""
+    limits = {
+        column: Plausible(*adc_range_v[column.upper()], "V", "the ADC's range (mwd.dbc)")
+        for column in (*ACCEL_COLUMNS, *MAG_COLUMNS)
+    }
+    low = max(sheet.operating_temp_c[0] for sheet in SHEETS.values())
+    high = min(sheet.operating_temp_c[1] for sheet in SHEETS.values())
+    limits["temp_c"] = Plausible(low, high, "degC", "the sensors' operating range")
+    return limits
 
 
 @dataclass(frozen=True)
@@ -99,12 +135,17 @@ def canonical(name: str) -> str:
 
 
 def read_bench_csv(
-    path: str | Path, required: Iterable[str] = (), *, text: str | None = None
+    path: str | Path,
+    required: Iterable[str] = (),
+    *,
+    limits: Mapping[str, Plausible] | None = None,
+    text: str | None = None,
 ) -> BenchTable:
     """Read a bench CSV. ``required`` columns must be in the header; each row needs them valid.
 
-    Any known numeric column present in the header must parse as a finite number in a row for
-    the row to be used; unknown columns are ignored.
+    Any known numeric column present in the header must parse as a finite number in a row, and
+    lie within its ``limits`` where it has one, for the row to be used; unknown columns are
+    ignored.
     """
     where = str(path)
     if text is None:
@@ -128,7 +169,7 @@ def read_bench_csv(
                 RowProblem(line, f"{len(row)} fields where the header has {len(header)}")
             )
             continue
-        parsed, bad = _numbers(row, numeric)
+        parsed, bad = _numbers(row, numeric, limits or {})
         if bad:
             problems.append(RowProblem(line, "; ".join(bad) + " (row left out)"))
             continue
@@ -182,9 +223,11 @@ def _header(
     return header, header_line, names
 
 
-def _numbers(row: list[str], numeric: list[tuple[int, str]]) -> tuple[dict[str, float], list[str]]:
+def _numbers(
+    row: list[str], numeric: list[tuple[int, str]], limits: Mapping[str, Plausible]
+) -> tuple[dict[str, float], list[str]]:
     """The row's numeric cells by column name, and what is wrong with those that are not
-    finite numbers."""
+    finite numbers within their limits."""
     parsed: dict[str, float] = {}
     bad = []
     for i, n in numeric:
@@ -196,6 +239,10 @@ def _numbers(row: list[str], numeric: list[tuple[int, str]]) -> tuple[dict[str, 
             continue
         if not math.isfinite(x):
             bad.append(f"{n} is {cell}")
+            continue
+        outside = limits[n].problem(n, cell, x) if n in limits else None
+        if outside is not None:
+            bad.append(outside)
             continue
         parsed[n] = x
     return parsed, bad

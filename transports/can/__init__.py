@@ -13,6 +13,7 @@ import importlib
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # python-can and cantools take a few tenths of a second: imported on first use
+    from transports.can.dbc import voltage_ranges
     from transports.can.encoder import encode_samples
     from transports.can.logs import LOG_SUFFIXES, TEXT_FORMATS, CanLogTransport, write_log
 
@@ -22,6 +23,7 @@ _LAZY = {
     "TEXT_FORMATS": "transports.can.logs",
     "CanLogTransport": "transports.can.logs",
     "write_log": "transports.can.logs",
+    "voltage_ranges": "transports.can.dbc",
 }
 
 
@@ -36,5 +38,6 @@ __all__ = [
     "TEXT_FORMATS",
     "CanLogTransport",
     "encode_samples",
+    "voltage_ranges",
     "write_log",
 ]

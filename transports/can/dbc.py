@@ -289,3 +289,14 @@ def packaged_dbc_path() -> Path:
 def mwd_database() -> CanDatabase:
     """The tool's database (can.md), loaded once."""
     return CanDatabase.load(packaged_dbc_path())
+
+
+def voltage_ranges() -> dict[str, tuple[float, float]]:
+    """The physical range of every voltage signal of the tool's database, by signal name
+    (``V_A`` ... ``V_Z``): what its ADC can report at all, in volts."""
+    return {
+        s.name: (s.raw_min * s.scale + s.offset, s.raw_max * s.scale + s.offset)
+        for m in mwd_database().messages.values()
+        for s in m.signals
+        if s.unit == "V"
+    }
