@@ -26,18 +26,39 @@ fails, saying how many positions are needed.
 Standard errors come from ``s^2 (J^T J)^{-1}`` at the solution with ``s^2 = max(1, chi^2_red)``:
 the expected noise sets them, and residuals larger than that noise inflate them. The condition
 number is that of the tolerance-scaled ``J``.
+
+The data are judged again at the solution, at the noise they show. Residuals ``s`` times their
+expected noise (stand positions set by eye, tilts known to a degree where the weights assume
+20 urad) mean the data carry ``1/s^2`` of the information their weights claim, so a coefficient
+is weakly determined where ``J^T J / s^2`` puts it below 1, the sheet's own information; at the
+start (a start far from the solution) or at the expected noise it may have looked determined,
+and left free it takes up the references' errors (six positions with rough tilts gave
+m_AB = m_BA = 0.479 rad). Such coefficients join the held ones, and every prior residual is then
+weighted by ``s``: the maximum a posteriori estimate when the data's noise is ``s`` times the
+expected (``E = |r_data|^2 / s^2 + |q_held|^2``, times ``s^2``). The fit is repeated from where it
+stood until no coefficient joins and ``s`` settles. Where ``s = 1`` (data at their expected
+noise) no coefficient joins and the fit is what it was: a prior that pulled a well determined fit
+would be wrong.
+
+Two more things no data set can decide are fixed, or refused. Tilts of 0, 90 and 180 deg alone
+(no other tilt, no roll position) cannot tell G from -G: the scale factors and biases of all three
+sensors may change sign together; the fit then takes the solution whose scale factors have the
+sheet's sign. And a solution no calibration file may hold (a scale factor or bias of another
+sign or unit: cli.md's checks) or a non-orthogonality term beyond ``PHYSICAL_M_RAD`` is no
+triad's: the fit is refused, with the term (and its standard error), rather than written.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from estimators.bench import observability as obs
-from estimators.bench.newton import Iteration, NewtonSettings, damped_newton
+from estimators.bench.newton import Iteration, NewtonResult, NewtonSettings, damped_newton
 from estimators.bench.problem import (
     TriadProblem,
     core_indices,
@@ -48,9 +69,10 @@ from estimators.bench.problem import (
     station_residuals,
 )
 from estimators.bench.stand import AccelStand, Noise, Stand
+from estimators.core.calibration import Calibration
 from estimators.core.sensor_model import FloatArray, TriadCoefficients, TriadKind, coefficient_names
 from estimators.core.sheets import SHEETS, SensorSheet
-from estimators.errors import InsufficientDataError, NotConvergedError
+from estimators.errors import CalibrationFileError, InsufficientDataError, NotConvergedError
 
 ModelSize = Literal[12, 30]
 IntArray = NDArray[np.intp]
@@ -61,6 +83,10 @@ GAUGE_RTOL = 1e-9  # relative change of every position's E below this: an exact 
 DESIGN_MAX_PICKS = 48
 DESIGN_TARGET = 100.0  # suggested positions should bring each weak direction to tolerance/10
 EXTRA_DESIGN_TEMPS = (-5.0, 15.0, 35.0, 55.0)  # offsets from T_C offered for temperature terms
+# beyond this the axes are out of square by ~3 deg: the fit took up something else (a tilt in
+# another convention, a sensor wired to another column), 25x the sheet's 2 mrad tolerance
+PHYSICAL_M_RAD = 0.05
+NOISE_SCALE_SETTLED = 0.1  # relative change of s below which the MAP rounds stop
 
 
 @dataclass(frozen=True)
@@ -80,6 +106,8 @@ class Undetermined:
     eigenvalues: list[float]
     suggested_positions: list[dict[str, float]]
     resolved_by_suggestion: bool
+    prior: dict[str, tuple[float, float]]  # value and sigma of each, in the coefficient's unit
+    noise_scale: float  # s: the data judged at s times their expected noise (1: as expected)
 
 
 @dataclass(frozen=True)
@@ -115,6 +143,7 @@ class TriadFit:
     station_raw: dict[str, FloatArray]  # in the block's unit, per position
     units: dict[str, str] = field(default_factory=dict)
     E_with_priors: float = 0.0
+    sign_fixed_by: str | None = None  # set where the data could not tell G from -G
 
     @property
     def std_dict(self) -> dict[str, float]:
@@ -239,24 +268,21 @@ def fit_triad(
     Raises
     ------
     InsufficientDataError
-        Too few positions, or SF/B not determined by them (the message says what is needed).
+        Too few positions, SF/B not determined by them (the message says what is needed), or a
+        solution no triad has (a non-orthogonality beyond ``PHYSICAL_M_RAD``): refused.
     NotConvergedError
         Eq (22) not met within ``newton.max_iter`` iterations.
     """
     prep = prepare_fit(stand, n_params, T_C, noise, x_start, sheet)
-    problem, param, held, gauge = prep.problem, prep.problem.param, prep.held, prep.gauge
+    problem, result, w = _solve_map(prep, newton or NewtonSettings())
+    result, sign = _sheet_sign(problem, result)
+    param, held = problem.param, problem.prior_q
     kind, n, noise = stand.kind, len(stand), problem.noise
     labels = param.labels()
-    result = damped_newton(
-        problem.residuals, prep.q0, n, param.x, prep.x_floor, newton or NewtonSettings()
-    )
-    if not result.converged:
-        raise NotConvergedError(f"{kind} fit did not converge: {result.reason}")
 
     # 4. statistics at the solution
     J, r = result.J, result.r
-    dof = max(r.size - param.size, 1)
-    chi2_red = float(r @ r) / dof
+    chi2_red = _chi2_reduced(problem, result)
     JtJ_inv = np.linalg.pinv(J.T @ J)
     # expected noise sets the errors; residuals larger than it (model error, a noisier bench)
     # inflate them, smaller ones never shrink them below what the noise allows
@@ -264,6 +290,8 @@ def fit_triad(
     T = param.Z
     cov_x = T @ cov_q @ T.T
     x_hat = param.x(result.q)
+    std_errors = np.sqrt(np.clip(np.diag(cov_x), 0.0, None))
+    _refuse_unphysical(kind, x_hat, std_errors)
     blocks = problem.blocks(x_hat)
     weighted, raw = station_residuals(blocks, problem.sigma, n)
     E_terms: dict[str, dict[str, float | str]] = {}
@@ -285,13 +313,13 @@ def fit_triad(
     held_names = [labels[i] for i in held]
     undetermined = None
     if held.size:
-        undetermined = _undetermined(stand, problem, result.q, held_names, n_params, design)
+        undetermined = _undetermined(stand, problem, result.q, n_params, design, w)
     return TriadFit(
         kind=kind,
         n_params=n_params,
         T_C=T_C,
         coefficients=TriadCoefficients.from_vector(kind, x_hat),
-        std_errors=np.sqrt(np.clip(np.diag(cov_x), 0.0, None)),
+        std_errors=std_errors,
         covariance=cov_x,
         fitted=[names[i] for i in free_indices(n_params)],
         iterations=result.iterations,
@@ -307,7 +335,7 @@ def fit_triad(
         references=stand.references,
         rank=obs.numerical_rank(J[: problem.n_data])[0],
         n_fitted=param.size,
-        gauge=gauge,
+        gauge=prep.gauge,
         condition_number=obs.condition_number(J),
         chi2_reduced=chi2_red,
         held_at_prior=held_names,
@@ -316,7 +344,113 @@ def fit_triad(
         station_raw=raw,
         units=units,
         E_with_priors=result.E,
+        sign_fixed_by=sign,
     )
+
+
+def _solve(
+    problem: TriadProblem, q0: FloatArray, prep: PreparedFit, settings: NewtonSettings
+) -> NewtonResult:
+    result = damped_newton(
+        problem.residuals, q0, prep.n_positions, problem.param.x, prep.x_floor, settings
+    )
+    if not result.converged:
+        raise NotConvergedError(f"{problem.stand.kind} fit did not converge: {result.reason}")
+    return result
+
+
+def _chi2_reduced(problem: TriadProblem, result: NewtonResult) -> float:
+    r = result.r
+    return float(r @ r) / max(r.size - problem.param.size, 1)
+
+
+def _solve_map(
+    prep: PreparedFit, settings: NewtonSettings
+) -> tuple[TriadProblem, NewtonResult, float]:
+    """Step 3: the fit, repeated while the data, judged at the noise they show, hold more
+    coefficients at their prior (see the module docstring). Returns the last problem, its
+    solution and the prior weight ``s`` it used (1 where one fit sufficed)."""
+    problem = prep.problem
+    result = _solve(problem, prep.q0, prep, settings)
+    w = 1.0
+    for _ in range(problem.param.size + 1):  # each round holds one more, or settles s
+        s = math.sqrt(max(1.0, _chi2_reduced(problem, result)))
+        weaker = _weak_at_noise(problem, result.J, s)
+        settled = w == 1.0 or abs(s - w) <= NOISE_SCALE_SETTLED * w
+        if weaker.size == 0 and settled:
+            break
+        w = s
+        held = np.union1d(problem.prior_q, weaker).astype(np.intp)
+        problem = TriadProblem(problem.stand, problem.param, problem.T_C, problem.noise, held, w)
+        q_start = result.q.copy()
+        q_start[held] = 0.0  # from where the fit stood, the held ones at their prior
+        result = _solve(problem, q_start, prep, settings)
+    return problem, result, w
+
+
+def _weak_at_noise(problem: TriadProblem, J: FloatArray, s: float) -> IntArray:
+    """Coefficients (q indices), neither held already nor SF/B, that data ``s`` times noisier
+    than expected determine less well than the sheet: below 1 in ``J^T J / s^2``."""
+    Jd = J[: problem.n_data]
+    weak = obs.weak_directions(Jd.T @ Jd / s**2)
+    core = core_indices()
+    return np.array(
+        [
+            i
+            for i in weak.involved()
+            if i not in problem.prior_q and not set(problem.param.members[i]) & core
+        ],
+        dtype=np.intp,
+    )
+
+
+def _mirrored(kind: TriadKind, x: FloatArray) -> FloatArray:
+    """The coefficients that read -G where ``x`` reads G: every SF and B power negated."""
+    c = TriadCoefficients.from_vector(kind, x)
+    return TriadCoefficients(kind, -c.sf, -c.bias, c.m).to_vector()
+
+
+def _sheet_sign(problem: TriadProblem, result: NewtonResult) -> tuple[NewtonResult, str | None]:
+    """The mirror of a solution whose scale factors are all negative, where the data cannot
+    tell the two apart (every position's E the same): the one with the sheet's sign."""
+    param, kind = problem.param, problem.stand.kind
+    x = param.x(result.q)
+    if not np.all(TriadCoefficients.from_vector(kind, x).sf[:, 0] < 0):
+        return result, None
+    x_m = _mirrored(kind, x)
+    E, E_m = _position_E(problem, x), _position_E(problem, x_m)
+    if float(np.max(np.abs(E_m - E) / (E + 1.0))) >= GAUGE_RTOL:
+        return result, None  # not a symmetry of these data: a solution to refuse, not to flip
+    q_m = np.linalg.lstsq(param.Z, x_m - param.x0, rcond=None)[0]
+    r, J = problem.residuals(q_m, True)
+    assert J is not None
+    E_total = float(r @ r) / len(problem.stand)
+    how = (
+        "convention SF > 0 (the sheet's sign): tilts of 0, 90 and 180 deg alone cannot tell G "
+        "from -G"
+    )
+    return replace(result, q=q_m, r=r, J=J, E=E_total), how
+
+
+def _refuse_unphysical(kind: TriadKind, x: FloatArray, std_errors: FloatArray) -> None:
+    """Axes out of square, or a solution no calibration file may hold (cli.md: a scale factor
+    of another sign or unit, a bias of another unit): refused, with the reason."""
+    names = coefficient_names(kind)
+    worst = 24 + int(np.argmax(np.abs(x[24:])))
+    m = float(x[worst])
+    if abs(m) > PHYSICAL_M_RAD:
+        raise InsufficientDataError(
+            f"{kind} fit refused: {names[worst]} = {m:.3g} rad puts two axes "
+            f"{math.degrees(abs(m)):.1f} deg out of square, beyond any real triad (|m| <= "
+            f"{PHYSICAL_M_RAD:g} rad), and the data determine it (standard error "
+            f"{std_errors[worst]:.2g} rad): check that each sensor column is the axis it names "
+            "and that the stand references are in this project's conventions (conventions.md)"
+        )
+    coeffs = TriadCoefficients.from_vector(kind, x)
+    try:
+        Calibration.from_mapping(Calibration().with_triad(kind, coeffs).to_mapping())
+    except CalibrationFileError as exc:
+        raise InsufficientDataError(f"{kind} fit refused: {exc.message}") from None
 
 
 def _position_E(problem: TriadProblem, x: FloatArray) -> FloatArray:
@@ -338,40 +472,51 @@ def _undetermined(
     stand: Stand,
     problem: TriadProblem,
     q_hat: FloatArray,
-    held_names: list[str],
     n_params: int,
     design: bool,
+    noise_scale: float,
 ) -> Undetermined:
-    """Which coefficients were held at the prior, and stand positions that would free them."""
+    """Which coefficients were held at the prior (with its value and sigma), and stand
+    positions that would free them, judged at the noise the data show."""
+    param = problem.param
+    labels = param.labels()
+    held_names = [labels[i] for i in problem.prior_q]
+    prior = {
+        labels[i]: (float(param.x0[param.members[i][0]]), float(param.Z[param.members[i][0], i]))
+        for i in problem.prior_q
+    }
     _, J = problem.residuals(q_hat, True)
     assert J is not None
-    Jd = J[: problem.n_data]
+    Jd = J[: problem.n_data] / noise_scale
     F = Jd.T @ Jd
     weak = obs.weak_directions(F)
     if not design or weak.count == 0:
-        return Undetermined(held_names, weak.eigenvalues.tolist(), [], False)
-    coeffs = TriadCoefficients.from_vector(stand.kind, problem.param.x(q_hat))
+        return Undetermined(held_names, weak.eigenvalues.tolist(), [], False, prior, noise_scale)
+    coeffs = TriadCoefficients.from_vector(stand.kind, param.x(q_hat))
     temps = sorted({float(round(float(t))) for t in stand.temp_c})
     if n_params == 30:
         temps = sorted(set(temps) | {problem.T_C + d for d in EXTRA_DESIGN_TEMPS})
-    cand, labels = stand.candidates(coeffs, problem.T_C, temps)
-    cp = TriadProblem(cand, problem.param, problem.T_C, problem.noise)
+    cand, cand_labels = stand.candidates(coeffs, problem.T_C, temps)
+    cp = TriadProblem(cand, param, problem.T_C, problem.noise)
     _, Jc = cp.residuals(q_hat, True)
     assert Jc is not None
-    station = np.concatenate([b.station for b in cp.blocks(problem.param.x(q_hat))])
+    Jc = Jc / noise_scale
+    station = np.concatenate([b.station for b in cp.blocks(param.x(q_hat))])
     rows = [Jc[station == c] for c in range(len(cand))]
     picks, final = obs.greedy_design(F, weak.vectors, rows, DESIGN_TARGET, DESIGN_MAX_PICKS)
     suggested: list[dict[str, float]] = []
     for i in picks:  # the same position may be worth repeating: count it instead of listing it
         for s in suggested:
-            if all(s[k] == v for k, v in labels[i].items()):
+            if all(s[k] == v for k, v in cand_labels[i].items()):
                 s["count"] += 1
                 break
         else:
-            suggested.append({**labels[i], "count": 1})
+            suggested.append({**cand_labels[i], "count": 1})
     return Undetermined(
         held_names,
         weak.eigenvalues.tolist(),
         suggested,
         bool(final.size and final.min() >= DESIGN_TARGET),
+        prior,
+        noise_scale,
     )

@@ -21,7 +21,7 @@ from estimators.bench.problem import station_residuals
 from estimators.bench.stand import Stand
 from estimators.bench.triad_jacobian import vectors
 from estimators.core.sensor_model import FloatArray
-from estimators.errors import InsufficientDataError
+from estimators.errors import InsufficientDataError, NotConvergedError
 
 OUTLIER_SCORE = 8.0  # robust sigmas
 MAX_OUTLIER_FRACTION = 0.1
@@ -56,34 +56,37 @@ def find_outliers(
     stand: Stand,
     threshold: float = OUTLIER_SCORE,
     max_fraction: float = MAX_OUTLIER_FRACTION,
+    fit: TriadFit | None = None,
     **fit_args: Any,
-) -> tuple[list[Outlier], NDArray[np.bool_], TriadFit | None]:
+) -> tuple[list[Outlier], NDArray[np.bool_], TriadFit]:
     """Remove the worst position while its score exceeds ``threshold``; see the module docstring.
 
-    Returns the outliers (worst first), the mask of positions kept, and the fit without them
-    (None when none were found, the caller's own fit then being the clean one).
+    ``fit`` is the fit of every position where the caller has it (else it is made here). The
+    search stops early where the positions left no longer give a fit (too few, or one that does
+    not converge): what it found until then stands. Returns the outliers (worst first), the mask
+    of positions kept, and the fit of those (``fit`` itself when none were found).
     """
     n = len(stand)
     keep = np.ones(n, dtype=bool)
     found: list[tuple[int, str, float]] = []
-    clean: TriadFit | None = None
+    args = {**fit_args, "design": False}
+    clean = fit if fit is not None else fit_triad(stand, **args)
     while len(found) < max_fraction * n:
-        try:
-            fit = fit_triad(stand.select(keep), design=False, **fit_args)
-        except InsufficientDataError:
-            break
-        scores, which = robust_scores(fit.station_residuals)
+        scores, which = robust_scores(clean.station_residuals)
         j = int(np.argmax(scores))
         if scores[j] < threshold:
-            clean = fit if found else None
             break
         pos = int(np.flatnonzero(keep)[j])
-        keep[pos] = False
+        trial = keep.copy()
+        trial[pos] = False
+        try:
+            clean = fit_triad(stand.select(trial), **args)
+        except (InsufficientDataError, NotConvergedError):
+            break
+        keep = trial
         found.append((pos, which[j], float(scores[j])))
     if not found:
-        return [], keep, None
-    if clean is None:
-        clean = fit_triad(stand.select(keep), design=False, **fit_args)
+        return [], keep, clean
     T_C = fit_args.get("T_C", clean.T_C)
     V = vectors(stand.kind, clean.coefficients.to_vector(), stand.volts, stand.temp_c, T_C)
     blocks = stand.blocks(V, clean.noise)

@@ -5,8 +5,10 @@ The coefficients are solved in coordinates scaled by the data-sheet tolerances,
 the scaling, which coefficients a 12- or 30-parameter model moves, and the gauge (pairs of
 non-orthogonality terms merged into one unknown). :class:`TriadProblem` evaluates the residuals of
 :mod:`estimators.bench.stand` divided by their expected noise, with the analytic Jacobian in
-``q`` through :mod:`estimators.bench.triad_jacobian`, plus ``q_j`` for every coefficient held at its
-prior (the prior's sigma being the sheet tolerance, that residual is the prior in ``q``).
+``q`` through :mod:`estimators.bench.triad_jacobian`, plus ``w q_j`` for every coefficient held at
+its prior (the prior's sigma being the sheet tolerance, ``q_j`` is the prior in ``q``; ``w``, 1
+unless the residuals show a noise ``w`` times the expected one, weighs it against data whose
+weights assume the expected noise: see :mod:`estimators.bench.fit`).
 """
 
 from __future__ import annotations
@@ -113,12 +115,14 @@ class TriadProblem:
         T_C: float,
         noise: Noise,
         prior_q: IntArray | None = None,
+        prior_weight: float = 1.0,
     ) -> None:
         self.stand = stand
         self.param = param
         self.T_C = T_C
         self.noise = noise
         self.prior_q = np.zeros(0, dtype=np.intp) if prior_q is None else prior_q
+        self.prior_weight = prior_weight
         blocks = self.blocks(param.x0)
         # weights fixed once, from the start: the objective must not move under the solver
         self.sigma = np.concatenate([b.sigma for b in blocks])
@@ -137,12 +141,13 @@ class TriadProblem:
             V, dV = vectors(s.kind, x, s.volts, s.temp_c, self.T_C), None
         blocks = s.blocks(V, self.noise)
         e = np.concatenate([b.e for b in blocks])
-        r = np.concatenate([e / self.sigma, q[self.prior_q]])
+        w = self.prior_weight
+        r = np.concatenate([e / self.sigma, w * q[self.prior_q]])
         if dV is None:
             return r, None
         Jx = np.concatenate([np.einsum("mi,mix->mx", b.de_dv, dV[b.station]) for b in blocks])
         Jq = np.einsum("mx,xq->mq", Jx, self.param.Z)  # einsum: see estimators.bench.newton
-        J = np.vstack([Jq / self.sigma[:, None], np.eye(len(q))[self.prior_q]])
+        J = np.vstack([Jq / self.sigma[:, None], w * np.eye(len(q))[self.prior_q]])
         return r, J
 
 

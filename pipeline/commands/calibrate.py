@@ -25,6 +25,7 @@ from estimators.core.reference import Reference
 from estimators.core.sensor_model import DEFAULT_T_C, FloatArray, TriadCoefficients, TriadKind
 from estimators.core.sheets import FLUXGATE, JA5M36, SHEETS
 from estimators.errors import (
+    CalibrationFileError,
     InputError,
     InsufficientDataError,
     NotConvergedError,
@@ -161,10 +162,11 @@ def _fit_checked(stand: Stand, n_params: int, T_C: float, noise: Noise, drop: bo
     from estimators.bench.fit import fit_triad  # noqa: PLC0415
     from estimators.bench.outliers import find_outliers  # noqa: PLC0415
 
-    outliers, keep, _ = find_outliers(stand, n_params=n_params, T_C=T_C, noise=noise)
-    if outliers and drop:
+    full = fit_triad(stand, n_params, T_C, noise)
+    outliers, keep, _ = find_outliers(stand, fit=full, n_params=n_params, T_C=T_C, noise=noise)
+    if outliers and drop:  # refit for the positions that would determine what is held
         return _Result(fit_triad(stand.select(keep), n_params, T_C, noise), outliers, True)
-    return _Result(fit_triad(stand, n_params, T_C, noise), outliers, False)
+    return _Result(full, outliers, False)
 
 
 def _digest(path: Path) -> str:
@@ -220,12 +222,25 @@ def _stand(args: argparse.Namespace) -> int:
         args.tc,
         extra,
     )
-    save_calibration(cal, args.out)
+    save_calibration(_as_others_read_it(cal), args.out)
     _report(args, results, written, table, magnitude)
     if args.plot is not None:
         _plots(args, table, rows, fits, ref)
     info(CMD, f"wrote {args.out}", args.quiet)
     return BAD_INPUT if table.problems else 0
+
+
+def _as_others_read_it(cal: Calibration) -> Calibration:
+    """The calibration, once the checks every command reading ``--cal`` makes accept it: a fit
+    the others would refuse is refused here, and nothing is written."""
+    try:
+        Calibration.from_mapping(cal.to_mapping())
+    except CalibrationFileError as exc:
+        raise InsufficientDataError(
+            f"fit refused: the commands that read a calibration would refuse this one "
+            f"({exc.message})"
+        ) from None
+    return cal
 
 
 def _bench_table(args: argparse.Namespace, need_accel_fit: bool) -> tuple[BenchTable, list[str]]:
@@ -396,24 +411,39 @@ def _report(
             tilt = float(table.get("tilt_deg")[o.position]) if table.has("tilt_deg") else None
             text = outlier_text(o, table.station, table.lines, magnitude[k], tilt)
             warn(CMD, f"{k}: {text}; {action}")
-        conventions = [g for g in res.fit.gauge if g.fixed_by.startswith("convention")]
-        if conventions and len(res.fit.references) > 1:
-            warn(
-                CMD,
-                f"{k}: the rows do not show the triad's rotation about the "
-                f"{', '.join(g.axis for g in conventions)}: fixed by "
-                f"{'; '.join(g.fixed_by for g in conventions)}; toolface from this calibration "
-                "carries that unknown roll offset (a toolface_deg column would remove it)",
-            )
-        if res.fit.undetermined is not None:
-            warn(
-                CMD,
-                f"{k}: not determined by these positions, held at the data-sheet prior: "
-                f"{', '.join(res.fit.undetermined.parameters)} (positions that would determine "
-                "them are in the summary and the calibration file)",
-            )
+        for text in _fit_warnings(res.fit):
+            warn(CMD, f"{k}: {text}")
         if not args.quiet and k in written:
             print("\n".join(summary_lines(res.fit, magnitude[k])))
+
+
+def _fit_warnings(fit: TriadFit) -> list[str]:
+    """What the data could not decide, and how it was decided for them."""
+    out = []
+    conventions = [g for g in fit.gauge if g.fixed_by.startswith("convention")]
+    if conventions and len(fit.references) > 1:
+        out.append(
+            f"the rows do not show the triad's rotation about the "
+            f"{', '.join(g.axis for g in conventions)}: fixed by "
+            f"{'; '.join(g.fixed_by for g in conventions)}; toolface from this calibration "
+            "carries that unknown roll offset (a toolface_deg column would remove it)"
+        )
+    if fit.sign_fixed_by is not None:
+        out.append(f"the sign of G is fixed by {fit.sign_fixed_by}")
+    u = fit.undetermined
+    if u is not None and u.noise_scale > 1.0:
+        out.append(
+            f"the residuals are {u.noise_scale:.3g} times their expected noise (reduced "
+            f"chi-square {fit.chi2_reduced:.3g}): the stand references (tilts set by eye?) or the "
+            "noise (--noise-g, --noise-nt) do not describe these rows; judged at that noise"
+        )
+    if u is not None:
+        prior = ", ".join(f"{name} {v:g} +- {sd:.2g}" for name, (v, sd) in u.prior.items())
+        out.append(
+            f"not determined by these positions, held at the data-sheet prior: {prior} "
+            "(positions that would determine them are in the summary and the calibration file)"
+        )
+    return out
 
 
 def _plots(
@@ -514,7 +544,7 @@ def _stand_free(args: argparse.Namespace) -> int:
         args.tc,
         extra,
     )
-    save_calibration(cal, args.out)
+    save_calibration(_as_others_read_it(cal), args.out)
     if not args.quiet:
         print(
             f"{kind}: {len(result.intervals)} still intervals in {len(series)} samples at "

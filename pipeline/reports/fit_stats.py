@@ -34,6 +34,13 @@ METHOD_TEXT = (
 )
 
 
+NOISE_SCALE_TEXT = (
+    "held where the data, at noise_scale times their expected noise (the square root of the "
+    "reduced chi-square, at least 1), determine a coefficient less well than the sheet; each "
+    "prior then weighs noise_scale times as much as at the expected noise (MAP)"
+)
+
+
 def display(name: str, value: float, magnitude: float) -> float:
     """A residual in its display unit: G_L or H_L error from the squared form, radians to deg."""
     if name in ("g", "field"):
@@ -85,6 +92,9 @@ def fit_mapping(
         undetermined = {
             "parameters": u.parameters,
             "held_at": "prior: the manufacturer's value, with the data sheet's tolerance as sigma",
+            "prior": {name: {"value": v, "sigma": sd} for name, (v, sd) in u.prior.items()},
+            "noise_scale": u.noise_scale,
+            "judged": NOISE_SCALE_TEXT,
             "information_eigenvalues": u.eigenvalues,
             "positions_that_would_determine_them": u.suggested_positions,
             "those_positions_suffice": u.resolved_by_suggestion,
@@ -107,6 +117,7 @@ def fit_mapping(
         "condition_number": fit.condition_number,
         "rank": f"{fit.rank} of {fit.n_fitted}",
         "gauge": [{"rotation_about": g.axis, "fixed_by": g.fixed_by} for g in fit.gauge],
+        **({"sign_of_G": fit.sign_fixed_by} if fit.sign_fixed_by else {}),
         "std_errors": fit.std_dict,
         "covariance": _covariance(fit),
         "undetermined": undetermined,
@@ -181,11 +192,14 @@ def summary_lines(fit: TriadFit, magnitude: float) -> list[str]:
         f"  condition number {fit.condition_number:.3g}; rank {fit.rank} of {fit.n_fitted}; "
         f"rotations: {gauge}",
     ]
+    if fit.sign_fixed_by:
+        out.append(f"  sign of G: {fit.sign_fixed_by}")
     if fit.undetermined is not None:
         u = fit.undetermined
+        prior = ", ".join(f"{name} {v:g} +- {sd:.2g}" for name, (v, sd) in u.prior.items())
+        at = "" if u.noise_scale == 1.0 else f" (the data at {u.noise_scale:.3g}x their noise)"
         out.append(
-            f"  undetermined by these positions, held at the data-sheet prior: "
-            f"{', '.join(u.parameters)}"
+            f"  undetermined by these positions{at}, held at the data-sheet prior (MAP): {prior}"
         )
         if u.suggested_positions:
             pos = "; ".join(
