@@ -21,9 +21,7 @@ from pipeline.sim.forward_model import (
 )
 from pipeline.sim.tool import draw_tool
 
-ISCWSA = (
-    Path(__file__).resolve().parents[2] / "shared" / "data" / "iscwsa" / "iscwsa1_mwd_rev5.json"
-)
+ISCWSA = Path(__file__).resolve().parents[1] / "tests" / "data" / "iscwsa" / "iscwsa1_mwd_rev5.json"
 
 
 def rows() -> Iterable[Row]:

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from estimators.errors import InputError
-from tests.conftest import SHARED
+from tests.conftest import DOCS
 from transports.can.dbc import CanDatabase, mwd_database, packaged_dbc_path, words
 
-SPEC_DBC = SHARED / "spec" / "mwd.dbc"
+SPEC_DBC = DOCS / "mwd.dbc"  # the spec's copy (tests/test_shipped_documents.py)
 
 
 def test_packaged_dbc_is_the_spec() -> None:

@@ -41,6 +41,19 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _need_browser() -> None:
+    """Chromium and npm, or a skip saying how to get them; in CI (``CI`` set) they are required."""
+    missing = [
+        n for n, ok in ((CHROMIUM, Path(CHROMIUM).exists()), ("npm", shutil.which("npm"))) if not ok
+    ]
+    if not missing:
+        return
+    why = f"the browser test needs {' and '.join(missing)}: apt-get install chromium npm"
+    if os.environ.get("CI"):  # .ci/run installs them: there, a missing browser is a failure
+        pytest.fail(why)
+    pytest.skip(why)
+
+
 def _playwright() -> None:
     """playwright-core from npm in tests/browser (installed here if it is missing)."""
     if (BROWSER_DIR / "node_modules" / "playwright-core").is_dir():
@@ -73,7 +86,7 @@ class Browser:
 
 @pytest.fixture
 def browser_for() -> Iterator[Any]:
-    assert Path(CHROMIUM).exists(), f"chromium is needed: {CHROMIUM} (apt-get install chromium)"
+    _need_browser()
     _playwright()
     procs: list[subprocess.Popen[str]] = []
 

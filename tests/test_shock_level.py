@@ -11,13 +11,11 @@ from __future__ import annotations
 import ast
 import re
 
-import pytest
-
 from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.doctor.impacts import ImpactConfig
 from estimators.drift.tracker import TrackerConfig
 from pipeline.runtime.context import SHOCK_EVENT_G
-from tests.conftest import ROOT, SHARED
+from tests.conftest import DOCS, ROOT
 
 USERS = (
     "estimators/doctor/impacts.py",
@@ -28,10 +26,7 @@ USERS = (
 
 
 def test_the_level_is_the_telemetry_specs() -> None:
-    path = SHARED / "spec" / "mudpulse.md"
-    if not path.exists():  # a clone without the specs beside it: only this comparison skips
-        pytest.skip(f"{path} is not beside the checkout")
-    spec = path.read_text()
+    spec = (DOCS / "mudpulse.md").read_text()
     levels = {float(g) for g in re.findall(r"shock over (\d+) g", spec)}
     assert levels == {SEVERE_SHOCK_G}
 

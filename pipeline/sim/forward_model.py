@@ -1,7 +1,7 @@
 """The simulated tool's physics, forward: volts from attitude, the Earth's field and temperature.
 
-Written from the paper (Seyed Moosavi et al., eqs 1-8, ``../shared/seed/``) and
-``../shared/spec/conventions.md``, not from :mod:`estimators`: the simulator is the oracle the
+Written from the paper (Seyed Moosavi et al., eqs 1-8) and
+``docs/conventions.md``, not from :mod:`estimators`: the simulator is the oracle the
 estimators are tested against, so it must not share their code.
 
 Attitude is the tool-to-NED rotation ``R = Rz(azimuth) Ry(inclination) Rz(toolface)``

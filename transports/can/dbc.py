@@ -4,7 +4,7 @@ cantools decodes one frame at a time; a replay decodes hundreds of thousands. Th
 the layout of every signal from cantools (start bit, length, byte order, sign, scale, offset,
 range) and decodes or encodes whole columns of frames at once. No frame layout number appears
 in code: everything comes from the DBC file, of which the package ships a copy
-(``transports/can/data/mwd.dbc``, tested equal to ``shared/spec/mwd.dbc``).
+(``transports/can/data/mwd.dbc``, tested equal to ``docs/mwd.dbc``).
 
 For a frame of up to 8 bytes read as one 64-bit word, a signal of ``n`` bits is
 
@@ -281,7 +281,7 @@ class CanDatabase:
 
 
 def packaged_dbc_path() -> Path:
-    """The copy of ``shared/spec/mwd.dbc`` shipped inside the package."""
+    """The copy of ``docs/mwd.dbc`` shipped inside the package."""
     return Path(str(resources.files("transports.can") / "data" / "mwd.dbc"))
 
 
