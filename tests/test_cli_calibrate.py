@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
+from pipeline.commands.qc import POSITIONS_SHOWN
+from pipeline.files.bench_csv import ROW_LINES_LIMIT
 from pipeline.files.calibration_file import load_calibration
 from tests.conftest import run_cli
 from tests.test_stand_free import ZERO_COUNTS, xsens_volts
@@ -316,3 +318,37 @@ def test_implausible_rows_are_named_by_line_and_left_out_and_the_fit_goes_on(
             _no_traceback_or_numpy_warning(r.stderr)
             assert r.returncode == 2, r.stderr
             assert f"{path}:12: {problem}" in r.stderr
+
+
+def test_many_bad_rows_and_positions_are_summarised_past_a_limit(
+    lab: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 12 item 12: ``qc`` printed 100 MB on a large file (a line per row left out and per
+    position). Past the limits their ``--help`` gives, one summary line says how many and where."""
+    rows = _rows(lab / "stand" / "bench.csv")
+    n_bad = ROW_LINES_LIMIT + 15
+    bad = [dict(r) for r in rows]
+    for r in bad[:n_bad]:
+        r["v_a"] = "1e300"
+    path = _write(tmp_path / "bad.csv", bad)
+    last_bad_line = n_bad + 1  # the header is line 1
+    for command in (
+        ("calibrate", path, "--params", "30", "-o", tmp_path / "c.json", *SITE, "--quiet"),
+        ("survey", path, "--cal", lab / "cal.json", *SITE, "-o", tmp_path / "s.csv"),
+        ("qc", path, "--cal", lab / "cal.json", *SITE),
+    ):
+        code, out, err = _main(capsys, *command)
+        assert code == 2, err
+        named = [line for line in err.splitlines() if "(row left out)" in line]
+        assert len(named) == ROW_LINES_LIMIT
+        summary = f"{path}: 15 more rows left out, lines {ROW_LINES_LIMIT + 2} to {last_bad_line}"
+        assert summary in err
+        if command[0] == "qc":
+            table = [ln for ln in out.splitlines() if ln.strip()[:1].isdigit()]
+            assert len(table) == POSITIONS_SHOWN
+            assert f"... {len(rows) - n_bad - POSITIONS_SHOWN} more positions, not listed" in out
+            assert "QC: " in out  # the verdict over every position still follows
+    for command in ("calibrate", "survey", "qc"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        assert f"the first {ROW_LINES_LIMIT}" in " ".join(capsys.readouterr().out.split())

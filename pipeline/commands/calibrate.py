@@ -35,7 +35,9 @@ from pipeline.cliargs import add_reference_args, reference_from_args
 from pipeline.files.bench_csv import (
     ACCEL_COLUMNS,
     MAG_COLUMNS,
+    ROW_LINES_LIMIT,
     BenchTable,
+    problem_lines,
     read_bench_csv,
     reading_limits,
 )
@@ -62,7 +64,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="fit the paper's model to bench rows (damped Newton-Raphson)",
         description="Fit the 12- or 30-coefficient model of each triad to calibration-stand "
         "rows by the paper's damped Newton-Raphson, and write the calibration with its fit "
-        "statistics. Exit 0 fitted; 1 not converged or not enough data; 2 bad input.",
+        "statistics. Exit 0 fitted; 1 not converged or not enough data; 2 bad input. Of the "
+        f"rows left out, the first {ROW_LINES_LIMIT} are named by line, the rest in one line.",
     )
     p.add_argument("bench", type=Path, metavar="BENCH.csv")
     p.add_argument("--params", type=int, choices=(12, 30), required=True)
@@ -259,8 +262,8 @@ def _bench_table(args: argparse.Namespace, need_accel_fit: bool) -> tuple[BenchT
     if args.params == 30:
         required.append("temp_c")
     table = read_bench_csv(args.bench, required=required, limits=reading_limits(voltage_ranges()))
-    for problem in table.problems:
-        warn(CMD, problem.text(str(args.bench)))
+    for line in problem_lines(table.problems, str(args.bench)):
+        warn(CMD, line)
     return _exclude(table, args.exclude)
 
 

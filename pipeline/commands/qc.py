@@ -26,8 +26,10 @@ from pipeline.errors import CsvFormatError
 from pipeline.files.bench_csv import (
     ACCEL_COLUMNS,
     MAG_COLUMNS,
+    ROW_LINES_LIMIT,
     BenchTable,
     format_cell,
+    problem_lines,
     read_bench_csv,
     reading_limits,
 )
@@ -39,6 +41,7 @@ FAIL = 1
 CMD = "qc"
 ROLL_TEST_TILT_DEG = 45.0
 ROLL_TEST_POSITIONS = 12
+POSITIONS_SHOWN = 50  # rows of the text table; past it, a summary line (--json has every one)
 
 
 def register(sub: Any) -> argparse.ArgumentParser:
@@ -48,7 +51,9 @@ def register(sub: Any) -> argparse.ArgumentParser:
         description="The paper's roll test: the tool at 45 deg turned through 12 rolls must read "
         "the same inclination (spread < 0.1 deg, eq 13), azimuth (< 1 deg, eq 14) and G_L "
         "(< 0.003 g, eq 15); G_L, H_L and dip are also checked against the references. "
-        "Exit 0 pass, 1 fail, 2 bad input.",
+        "Exit 0 pass, 1 fail, 2 bad input. The text lists the first "
+        f"{POSITIONS_SHOWN} positions and the first {ROW_LINES_LIMIT} rows left out, then a "
+        "summary of the rest (--json lists every one).",
     )
     p.add_argument("csv", metavar="ROLLTEST.csv")
     p.add_argument("--cal", required=True, metavar="CAL.json")
@@ -107,8 +112,8 @@ def _roll_table(csv: str) -> BenchTable:
     table = read_bench_csv(
         csv, required=("tilt_deg", *ACCEL_COLUMNS), limits=reading_limits(voltage_ranges())
     )
-    for problem in table.problems:
-        warn(CMD, problem.text(csv))
+    for line in problem_lines(table.problems, csv):
+        warn(CMD, line)
     n = len(table)
     if n < 2:
         raise CsvFormatError(f"{n} usable rows: a roll test needs several positions", where=csv)
@@ -200,7 +205,13 @@ def _text(rt: RollTest, table: BenchTable, temp: np.ndarray, cal: str) -> str:
     widths = [max(len(c), *(len(r[i]) for r in rows)) for i, c in enumerate(cols)]
     lines = [f"roll test of {cal}: {len(table)} positions"]
     lines.append("  ".join(c.rjust(w) for c, w in zip(cols, widths, strict=True)))
-    lines += ["  ".join(v.rjust(w) for v, w in zip(r, widths, strict=True)) for r in rows]
+    shown = rows[:POSITIONS_SHOWN]
+    lines += ["  ".join(v.rjust(w) for v, w in zip(r, widths, strict=True)) for r in shown]
+    if len(rows) > len(shown):
+        lines.append(
+            f"... {len(rows) - len(shown)} more positions, not listed: the criteria below are "
+            "over all of them (--json lists every one)"
+        )
     lines.append("")
     lines.append(f"{'criterion':<11} {'source':<9} {'value':>11} {'limit':>9} {'unit':<4} result")
     for c in rt.criteria:

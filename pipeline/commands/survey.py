@@ -23,8 +23,10 @@ from pipeline.errors import CsvFormatError
 from pipeline.files.bench_csv import (
     ACCEL_COLUMNS,
     MAG_COLUMNS,
+    ROW_LINES_LIMIT,
     SURVEY_COLUMNS,
     BenchTable,
+    problem_lines,
     read_bench_csv,
     reading_limits,
     write_rows,
@@ -41,7 +43,9 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "survey",
         help="bench-style rows + calibration -> surveys",
         description="Turn rows of sensor voltages into inclination, azimuth, toolface, G_L, H_L "
-        "and dip, with field QC against the references.",
+        "and dip, with field QC against the references. Every usable row gives a survey row; "
+        f"of the rows left out, the first {ROW_LINES_LIMIT} are named by line on stderr, the "
+        "rest in one summary line.",
     )
     p.add_argument("csv", type=Path, metavar="RAW.csv")
     p.add_argument("--cal", required=True, type=Path, metavar="CAL.json")
@@ -67,8 +71,8 @@ def run(args: argparse.Namespace) -> int:
     table = read_bench_csv(
         args.csv, required=ACCEL_COLUMNS, limits=reading_limits(voltage_ranges())
     )
-    for problem in table.problems:
-        warn("survey", problem.text(str(args.csv)))
+    for line in problem_lines(table.problems, str(args.csv)):
+        warn("survey", line)
     if len(table) == 0:
         raise CsvFormatError("no usable rows", where=str(args.csv))
     has_mag = table.has(*MAG_COLUMNS)

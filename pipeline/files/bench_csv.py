@@ -92,6 +92,21 @@ class RowProblem:
         return f"{path}:{self.line}: {self.message}"
 
 
+ROW_LINES_LIMIT = 20  # a line per bad row up to here; past it, one summary (a 1e6-row file)
+
+
+def problem_lines(problems: list[RowProblem], path: str, limit: int = ROW_LINES_LIMIT) -> list[str]:
+    """One line per row left out, the first ``limit`` of them, then one line for the rest."""
+    lines = [p.text(path) for p in problems[:limit]]
+    rest = problems[limit:]
+    if rest:
+        lines.append(
+            f"{path}: {len(rest)} more rows left out, lines {rest[0].line} to {rest[-1].line} "
+            f"(a line each for the first {limit} only)"
+        )
+    return lines
+
+
 @dataclass
 class BenchTable:
     """The usable rows of a bench CSV, column-wise, with what was wrong with the others."""
