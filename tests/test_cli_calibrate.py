@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
+from pipeline.commands.qc import POSITIONS_SHOWN
+from pipeline.files.bench_csv import ROW_LINES_LIMIT
 from pipeline.files.calibration_file import load_calibration
 from tests.conftest import run_cli
 from tests.test_stand_free import ZERO_COUNTS, xsens_volts
@@ -241,9 +243,9 @@ def test_bad_rows_missing_columns_and_thin_data(
 
 
 def test_no_stand_on_the_xsens_series(
-    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    public_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    t, v = xsens_volts(shared_data)
+    t, v = xsens_volts(public_data)
     raw = tmp_path / "xsens_volts.txt"
     np.savetxt(raw, np.column_stack([t, v]), fmt="%.10g", header="t_s v_a v_b v_c", comments="")
     r = run_cli(
@@ -269,3 +271,84 @@ def test_no_stand_on_the_xsens_series(
     )
     assert code == 2
     assert f"{raw}:501: nan is not a finite number" in err
+
+
+def _no_traceback_or_numpy_warning(stderr: str) -> None:
+    assert "Traceback" not in stderr
+    assert "Warning" not in stderr  # numpy's RuntimeWarning lines
+
+
+def test_implausible_rows_are_named_by_line_and_left_out_and_the_fit_goes_on(
+    lab: Path, tmp_path: Path
+) -> None:
+    """Issue 12 item 9: one ``v_a = 1e300`` row crashed calibrate (cho_factor's ValueError), one
+    ``temp_c = -1e9`` row lost the whole 30-parameter calibration; survey and qc printed numpy's
+    overflow warnings for them."""
+    rows = _rows(lab / "stand" / "bench.csv")
+    clean = load_calibration(lab / "cal.json")
+    assert clean.accel is not None
+    sd = clean.extra["fit"]["accel"]["std_errors"]
+    for column, value, unit, where in (
+        ("v_a", "1e300", "V", "the ADC's range (mwd.dbc) -12.5829..12.5829 V"),
+        ("v_y", "-6", "V", "the ADC's range (mwd.dbc) -5.24288..5.24287 V"),
+        ("temp_c", "-1e9", "degC", "the sensors' operating range -40..175 degC"),
+    ):
+        bad = [dict(r) for r in rows]
+        bad[10][column] = value
+        path = _write(tmp_path / f"{column}.csv", bad)
+        out = tmp_path / f"{column}.json"
+        r = run_cli("calibrate", path, "--params", "30", "-o", out, *SITE, "--quiet")
+        _no_traceback_or_numpy_warning(r.stderr)
+        problem = f"{column} = {value} {unit} is outside {where} (row left out)"
+        assert r.returncode == 2, (
+            r.stderr
+        )  # bad rows are bad input: the fit is written all the same
+        assert f"{path}:12: {problem}" in r.stderr
+        cal = load_calibration(out)
+        assert cal.extra["bench"]["rows_left_out"] == [{"line": 12, "problem": problem}]
+        assert cal.extra["bench"]["rows_used"] == 287
+        assert cal.accel is not None
+        a, b = cal.accel.as_dict(), clean.accel.as_dict()
+        assert max(abs(a[n] - b[n]) / sd[n] for n in sd) < 1.0  # one position of 288 fewer
+        for command in (
+            ("survey", path, "--cal", lab / "cal.json", *SITE, "-o", tmp_path / "s.csv"),
+            ("qc", path, "--cal", lab / "cal.json", *SITE),
+        ):
+            r = run_cli(*command)
+            _no_traceback_or_numpy_warning(r.stderr)
+            assert r.returncode == 2, r.stderr
+            assert f"{path}:12: {problem}" in r.stderr
+
+
+def test_many_bad_rows_and_positions_are_summarised_past_a_limit(
+    lab: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 12 item 12: ``qc`` printed 100 MB on a large file (a line per row left out and per
+    position). Past the limits their ``--help`` gives, one summary line says how many and where."""
+    rows = _rows(lab / "stand" / "bench.csv")
+    n_bad = ROW_LINES_LIMIT + 15
+    bad = [dict(r) for r in rows]
+    for r in bad[:n_bad]:
+        r["v_a"] = "1e300"
+    path = _write(tmp_path / "bad.csv", bad)
+    last_bad_line = n_bad + 1  # the header is line 1
+    for command in (
+        ("calibrate", path, "--params", "30", "-o", tmp_path / "c.json", *SITE, "--quiet"),
+        ("survey", path, "--cal", lab / "cal.json", *SITE, "-o", tmp_path / "s.csv"),
+        ("qc", path, "--cal", lab / "cal.json", *SITE),
+    ):
+        code, out, err = _main(capsys, *command)
+        assert code == 2, err
+        named = [line for line in err.splitlines() if "(row left out)" in line]
+        assert len(named) == ROW_LINES_LIMIT
+        summary = f"{path}: 15 more rows left out, lines {ROW_LINES_LIMIT + 2} to {last_bad_line}"
+        assert summary in err
+        if command[0] == "qc":
+            table = [ln for ln in out.splitlines() if ln.strip()[:1].isdigit()]
+            assert len(table) == POSITIONS_SHOWN
+            assert f"... {len(rows) - n_bad - POSITIONS_SHOWN} more positions, not listed" in out
+            assert "QC: " in out  # the verdict over every position still follows
+    for command in ("calibrate", "survey", "qc"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        assert f"the first {ROW_LINES_LIMIT}" in " ".join(capsys.readouterr().out.split())

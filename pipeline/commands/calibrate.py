@@ -25,13 +25,22 @@ from estimators.core.reference import Reference
 from estimators.core.sensor_model import DEFAULT_T_C, FloatArray, TriadCoefficients, TriadKind
 from estimators.core.sheets import FLUXGATE, JA5M36, SHEETS
 from estimators.errors import (
+    CalibrationFileError,
     InputError,
     InsufficientDataError,
     NotConvergedError,
     ReferenceValueError,
 )
 from pipeline.cliargs import add_reference_args, reference_from_args
-from pipeline.files.bench_csv import ACCEL_COLUMNS, MAG_COLUMNS, BenchTable, read_bench_csv
+from pipeline.files.bench_csv import (
+    ACCEL_COLUMNS,
+    MAG_COLUMNS,
+    ROW_LINES_LIMIT,
+    BenchTable,
+    problem_lines,
+    read_bench_csv,
+    reading_limits,
+)
 from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.files.raw_series import read_raw_series
 from pipeline.messages import info, warn
@@ -55,7 +64,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="fit the paper's model to bench rows (damped Newton-Raphson)",
         description="Fit the 12- or 30-coefficient model of each triad to calibration-stand "
         "rows by the paper's damped Newton-Raphson, and write the calibration with its fit "
-        "statistics. Exit 0 fitted; 1 not converged or not enough data; 2 bad input.",
+        "statistics. Exit 0 fitted; 1 not converged or not enough data; 2 bad input. Of the "
+        f"rows left out, the first {ROW_LINES_LIMIT} are named by line, the rest in one line.",
     )
     p.add_argument("bench", type=Path, metavar="BENCH.csv")
     p.add_argument("--params", type=int, choices=(12, 30), required=True)
@@ -155,10 +165,11 @@ def _fit_checked(stand: Stand, n_params: int, T_C: float, noise: Noise, drop: bo
     from estimators.bench.fit import fit_triad  # noqa: PLC0415
     from estimators.bench.outliers import find_outliers  # noqa: PLC0415
 
-    outliers, keep, _ = find_outliers(stand, n_params=n_params, T_C=T_C, noise=noise)
-    if outliers and drop:
+    full = fit_triad(stand, n_params, T_C, noise)
+    outliers, keep, _ = find_outliers(stand, fit=full, n_params=n_params, T_C=T_C, noise=noise)
+    if outliers and drop:  # refit for the positions that would determine what is held
         return _Result(fit_triad(stand.select(keep), n_params, T_C, noise), outliers, True)
-    return _Result(fit_triad(stand, n_params, T_C, noise), outliers, False)
+    return _Result(full, outliers, False)
 
 
 def _digest(path: Path) -> str:
@@ -214,7 +225,7 @@ def _stand(args: argparse.Namespace) -> int:
         args.tc,
         extra,
     )
-    save_calibration(cal, args.out)
+    save_calibration(_as_others_read_it(cal), args.out)
     _report(args, results, written, table, magnitude)
     if args.plot is not None:
         _plots(args, table, rows, fits, ref)
@@ -222,9 +233,24 @@ def _stand(args: argparse.Namespace) -> int:
     return BAD_INPUT if table.problems else 0
 
 
+def _as_others_read_it(cal: Calibration) -> Calibration:
+    """The calibration, once the checks every command reading ``--cal`` makes accept it: a fit
+    the others would refuse is refused here, and nothing is written."""
+    try:
+        Calibration.from_mapping(cal.to_mapping())
+    except CalibrationFileError as exc:
+        raise InsufficientDataError(
+            f"fit refused: the commands that read a calibration would refuse this one "
+            f"({exc.message})"
+        ) from None
+    return cal
+
+
 def _bench_table(args: argparse.Namespace, need_accel_fit: bool) -> tuple[BenchTable, list[str]]:
     """The stand rows with the columns the fits need, the stations ``--exclude`` names left
     out (and their ids); every row left out of the file is warned about."""
+    from transports.can import voltage_ranges  # noqa: PLC0415  (cantools: for the DBC's ranges)
+
     sensors = args.sensors
     required: list[str] = []
     if need_accel_fit:
@@ -235,9 +261,9 @@ def _bench_table(args: argparse.Namespace, need_accel_fit: bool) -> tuple[BenchT
         required += list(MAG_COLUMNS)
     if args.params == 30:
         required.append("temp_c")
-    table = read_bench_csv(args.bench, required=required)
-    for problem in table.problems:
-        warn(CMD, problem.text(str(args.bench)))
+    table = read_bench_csv(args.bench, required=required, limits=reading_limits(voltage_ranges()))
+    for line in problem_lines(table.problems, str(args.bench)):
+        warn(CMD, line)
     return _exclude(table, args.exclude)
 
 
@@ -388,24 +414,39 @@ def _report(
             tilt = float(table.get("tilt_deg")[o.position]) if table.has("tilt_deg") else None
             text = outlier_text(o, table.station, table.lines, magnitude[k], tilt)
             warn(CMD, f"{k}: {text}; {action}")
-        conventions = [g for g in res.fit.gauge if g.fixed_by.startswith("convention")]
-        if conventions and len(res.fit.references) > 1:
-            warn(
-                CMD,
-                f"{k}: the rows do not show the triad's rotation about the "
-                f"{', '.join(g.axis for g in conventions)}: fixed by "
-                f"{'; '.join(g.fixed_by for g in conventions)}; toolface from this calibration "
-                "carries that unknown roll offset (a toolface_deg column would remove it)",
-            )
-        if res.fit.undetermined is not None:
-            warn(
-                CMD,
-                f"{k}: not determined by these positions, held at the data-sheet prior: "
-                f"{', '.join(res.fit.undetermined.parameters)} (positions that would determine "
-                "them are in the summary and the calibration file)",
-            )
+        for text in _fit_warnings(res.fit):
+            warn(CMD, f"{k}: {text}")
         if not args.quiet and k in written:
             print("\n".join(summary_lines(res.fit, magnitude[k])))
+
+
+def _fit_warnings(fit: TriadFit) -> list[str]:
+    """What the data could not decide, and how it was decided for them."""
+    out = []
+    conventions = [g for g in fit.gauge if g.fixed_by.startswith("convention")]
+    if conventions and len(fit.references) > 1:
+        out.append(
+            f"the rows do not show the triad's rotation about the "
+            f"{', '.join(g.axis for g in conventions)}: fixed by "
+            f"{'; '.join(g.fixed_by for g in conventions)}; toolface from this calibration "
+            "carries that unknown roll offset (a toolface_deg column would remove it)"
+        )
+    if fit.sign_fixed_by is not None:
+        out.append(f"the sign of G is fixed by {fit.sign_fixed_by}")
+    u = fit.undetermined
+    if u is not None and u.noise_scale > 1.0:
+        out.append(
+            f"the residuals are {u.noise_scale:.3g} times their expected noise (reduced "
+            f"chi-square {fit.chi2_reduced:.3g}): the stand references (tilts set by eye?) or the "
+            "noise (--noise-g, --noise-nt) do not describe these rows; judged at that noise"
+        )
+    if u is not None:
+        prior = ", ".join(f"{name} {v:g} +- {sd:.2g}" for name, (v, sd) in u.prior.items())
+        out.append(
+            f"not determined by these positions, held at the data-sheet prior: {prior} "
+            "(positions that would determine them are in the summary and the calibration file)"
+        )
+    return out
 
 
 def _plots(
@@ -506,7 +547,7 @@ def _stand_free(args: argparse.Namespace) -> int:
         args.tc,
         extra,
     )
-    save_calibration(cal, args.out)
+    save_calibration(_as_others_read_it(cal), args.out)
     if not args.quiet:
         print(
             f"{kind}: {len(result.intervals)} still intervals in {len(series)} samples at "
