@@ -26,14 +26,24 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+@pytest.fixture(scope="module")
+def stand_csv(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A simulated stand's bench CSV: rows calibrate would fit and survey would survey."""
+    folder = tmp_path_factory.mktemp("stand")
+    r = run_cli("simulate", "-o", str(folder), "--kind", "stand", "--quiet", timeout=120)
+    assert r.returncode == 0, r.stderr
+    return folder / "bench.csv"
+
+
 @pytest.fixture
-def inputs(tmp_path: Path) -> Path:
+def inputs(tmp_path: Path, stand_csv: Path) -> Path:
     """A recording (MCAP and CAN log) and its calibration, copied so that a failure can only
     damage copies."""
     shutil.copy(RECORDINGS / "healthy" / "run.mcap", tmp_path / "x.mcap")
     shutil.copy(RECORDINGS / "short-dump" / "run.log", tmp_path / "x.log")
     shutil.copy(RECORDINGS / "short-dump" / "cal_true.json", tmp_path / "c.json")
     (tmp_path / "p.csv").write_text("time_s,pressure_psi\n0.0,2000.0\n0.01,2000.0\n")
+    shutil.copy(stand_csv, tmp_path / "b.csv")
     return tmp_path
 
 
@@ -91,6 +101,30 @@ CASES = {
     ),
     "monitor --surveys onto the calibration": (
         [*MONITOR, "--surveys", "{in}"],
+        "c.json",
+    ),
+    "survey -o onto its calibration": (
+        ["survey", "b.csv", "--cal", "c.json", "-o", "{in}"],
+        "c.json",
+    ),
+    "survey -o onto its rows": (["survey", "b.csv", "--cal", "c.json", "-o", "{in}"], "b.csv"),
+    "calibrate -o onto its bench rows": (
+        ["calibrate", "b.csv", "--params", "12", "-o", "{in}"],
+        "b.csv",
+    ),
+    "calibrate -o onto the accelerometers' calibration": (
+        [
+            "calibrate",
+            "b.csv",
+            "--params",
+            "12",
+            "--sensors",
+            "mag",
+            "--cal",
+            "c.json",
+            "-o",
+            "{in}",
+        ],
         "c.json",
     ),
     "mudpulse-decode --frames onto its pressure": (

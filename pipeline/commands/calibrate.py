@@ -42,6 +42,7 @@ from pipeline.files.bench_csv import (
     reading_limits,
 )
 from pipeline.files.calibration_file import load_calibration, save_calibration
+from pipeline.files.outputs import refuse_overwrite
 from pipeline.files.raw_series import read_raw_series
 from pipeline.messages import info, warn
 
@@ -147,6 +148,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    refuse_overwrite([("BENCH.csv", args.bench), ("--cal", args.cal)], [("-o", args.out)])
     try:
         return _stand_free(args) if args.no_stand else _stand(args)
     except (InsufficientDataError, NotConvergedError) as exc:

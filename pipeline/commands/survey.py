@@ -32,6 +32,7 @@ from pipeline.files.bench_csv import (
     write_rows,
 )
 from pipeline.files.calibration_file import load_calibration
+from pipeline.files.outputs import STDOUT, refuse_overwrite, replacing
 from pipeline.messages import info, warn
 
 BAD_INPUT = 2
@@ -65,6 +66,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from transports.can import voltage_ranges  # noqa: PLC0415  (cantools: for the DBC's ranges)
 
+    refuse_overwrite([("RAW.csv", args.csv), ("--cal", args.cal)], [("-o", args.out)])
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
@@ -98,15 +100,15 @@ def run(args: argparse.Namespace) -> int:
     qc = qc_text(flags)
     rows = _rows(table, sv, temp, qc, ref, args.min_inc)
     columns = SURVEY_COLUMNS + EXTRA_COLUMNS
-    if args.out == "-":
+    if args.out == STDOUT:
         write_rows(sys.stdout, columns, rows)
     else:
-        with open(args.out, "w", encoding="utf-8", newline="") as f:
+        with replacing(args.out, newline="") as f:
             write_rows(f, columns, rows)
     failed = sum(q != "pass" for q in qc)
     info(
         "survey",
-        f"{len(rows)} surveys{'' if args.out == '-' else ' written to ' + args.out}; "
+        f"{len(rows)} surveys{'' if args.out == STDOUT else ' written to ' + args.out}; "
         f"{failed} fail QC; {len(table.problems)} bad rows left out",
     )
     return BAD_INPUT if table.problems else 0
