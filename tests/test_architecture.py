@@ -29,6 +29,7 @@ ROOMS = (
     "estimators.bench",
     "estimators.drift",
     "estimators.doctor",
+    "estimators.uncertainty",
     "transports.can",
     "transports.mcap",
     "transports.mudpulse",
@@ -58,6 +59,8 @@ ALLOWED: dict[str, set[str]] = {
     "estimators.bench": E_CORE,
     "estimators.drift": E_CORE,
     "estimators.doctor": {*E_CORE, "estimators.drift"},  # the tracker's history is evidence
+    # the tracker's sigmas come in as plain arrays: no edge to estimators.drift
+    "estimators.uncertainty": E_CORE,
     "transports": E_CORE,
     "transports.can": T_CORE,
     "transports.mcap": T_CORE,
