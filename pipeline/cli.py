@@ -28,6 +28,8 @@ COMMANDS = (
     "mudpulse_decode",
     "doctor",
     "monitor",
+    "uncertainty",
+    "clearance",
 )
 
 

@@ -40,6 +40,7 @@ ROOMS = (
     "pipeline.messages",
     "pipeline.geomag",
     "pipeline.cliargs",
+    "pipeline.wells",
     "pipeline.cli",
     "pipeline.__main__",
     "pipeline.files",
@@ -72,6 +73,15 @@ ALLOWED: dict[str, set[str]] = {
     "pipeline.messages": set(),
     "pipeline.geomag": E_CORE,
     "pipeline.cliargs": {*E_CORE, "pipeline.geomag"},
+    # what uncertainty and clearance share: a well file under a named model; the drift
+    # tracker's names and units for its sigma columns (the tool's own model)
+    "pipeline.wells": {
+        *E_CORE,
+        "estimators.uncertainty",
+        "estimators.drift",
+        "pipeline.cliargs",
+        "pipeline.files",
+    },
     "pipeline.cli": {"estimators.errors", "pipeline"},  # commands by name (importlib) only
     "pipeline.__main__": {"pipeline.cli"},
     "pipeline.files": {*E_CORE, "pipeline.errors", "pipeline.messages"},

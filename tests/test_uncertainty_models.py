@@ -175,6 +175,7 @@ def test_every_source_matches_welleng_on_a_well_of_our_own(
     )
     v = evaluate(model, ours.stations, REFERENCE)
     ours_by_source = dict(zip(v.terms.codes, source_covariances(v), strict=True))
+    assert theirs.err is not None
     theirs_by_source = {k: e.cov_NEV for k, e in theirs.err.errors.errors.items()}
     assert set(theirs_by_source) == set(ours_by_source)
     for code, c in theirs_by_source.items():
@@ -192,7 +193,7 @@ def _draw_errors(
     terms = SourceTerms.of_model(model, st, ref)
     z = rng.standard_normal((n, len(terms.codes), len(st)))
     z[:, ~terms.random] = z[:, ~terms.random, :1]  # systematic: one draw over the well
-    dp = np.einsum("dsk,skc->dkc", z, terms.w)
+    dp: FloatArray = np.einsum("dsk,skc->dkc", z, terms.w)
     dp[:, :, 2] /= np.sin(st.inc_rad)  # back from sin(I) dA
     dp[:, 0] = 0.0  # the tie-on
     return dp
@@ -247,7 +248,7 @@ def test_station_by_station_equals_the_batch(model: ErrorModel) -> None:
         temp_c=np.full(md.size, 30.0),
     )
     sigma = np.abs(rng.normal(1.0, 0.2, (md.size, 12))) * np.r_[[4e-4] * 3, [50.0] * 3, [5e-4] * 6]
-    tool = tracker_sources(sensor_jacobian(att), sigma)
+    tool = tracker_sources(sensor_jacobian(att), sigma[:, :, None] * np.eye(12) * sigma[:, None, :])
     batch = position_covariance(model, st, REFERENCE, [tool])
     live = IncrementalCovariance(model, REFERENCE)
     one_by_one = np.array(

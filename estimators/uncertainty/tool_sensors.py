@@ -22,9 +22,9 @@ systematic along the well (one calibration, one drift history), with weights
   of each sensor at the station's temperature are linear in the coefficients (eqs 1, 2), so the
   error is ``T_k dc`` with ``dc ~ N(0, Sigma)``; ``Sigma = L L^T`` gives one source per column of
   ``L``.
-- From the tracker: one source per state, its sigma at each station as the weight's size
-  (the tracker's prior is the bench calibration's uncertainty, so its sigmas replace the
-  calibration's).
+- From the tracker: its posterior covariance at each station (the tracker's prior is the bench
+  calibration's uncertainty, so it replaces the calibration's), one source per column of its
+  Cholesky factor.
 """
 
 from __future__ import annotations
@@ -161,13 +161,20 @@ STATE_CODES: tuple[str, ...] = tuple(
 )
 
 
-def tracker_sources(jac: SensorJacobian, sigma: ArrayLike) -> SourceTerms:
-    """One systematic source per drift state, its size the tracker's sigma at each station.
+def tracker_sources(jac: SensorJacobian, covariance: ArrayLike) -> SourceTerms:
+    """Systematic sources from the tracker's posterior covariance at each station.
 
-    ``sigma`` ``(n, 12)``: biases in g (A, B, C) and nT (X, Y, Z), then relative scale factors.
+    ``covariance`` ``(n, 12, 12)``: the states' covariance in g (A, B, C), nT (X, Y, Z) and
+    relative scale factor. Its Cholesky factor ``P_k = L_k L_k^T`` gives source ``j`` the weight
+    ``J_k L_k[:, j]`` at station ``k``: the factor is continuous in ``P``, so column ``j`` is the
+    same direction of error from one station to the next, and systematic. A diagonal covariance
+    (the sigmas a survey CSV carries) drops the states' correlations, which the tracker's
+    measurements make strong: its ellipsoids are then conservative.
     """
-    s = np.asarray(sigma, dtype=np.float64)
-    return _terms(STATE_CODES, jac, jac.J * s[:, None, :])
+    P = np.asarray(covariance, dtype=np.float64)
+    jitter = 1e-12 * np.trace(P, axis1=1, axis2=2)[:, None, None] * np.eye(12)
+    L = np.linalg.cholesky(P + jitter)
+    return _terms(STATE_CODES, jac, np.einsum("nas,nsc->nac", jac.J, L))
 
 
 @dataclass(frozen=True)
