@@ -123,23 +123,23 @@ def well_from_file(
 
 def _tool_sources(wf: WellFile, azi: FloatArray, setting: Setting) -> SourceTerms:
     """The tool's own sensor terms: the tracker's sigmas, else the calibration's covariance."""
-    missing = [c for c in TOOL_COLUMNS if c not in wf.columns]
+    missing = [c for c in TOOL_COLUMNS if not wf.has(c)]
     if missing:
         raise InputError(
             f"--model tool needs a survey CSV with {', '.join(TOOL_COLUMNS)} "
             f"(this file has no {', '.join(missing)})",
             where=wf.path,
         )
-    ours = "azi_true_deg" in wf.columns or setting.azi_ref == "magnetic"
+    ours = wf.has("azi_true_deg") or setting.azi_ref == "magnetic"
     azi_mag = wf.azi_deg if ours else azi - setting.reference.declination_deg
     att = StationAttitudes.of(
         inc_deg=wf.inc_deg,
         azi_mag_deg=azi_mag,
-        gtf_deg=wf.columns["gtf_deg"],
-        gl_g=wf.columns["gl_g"],
+        gtf_deg=wf.column("gtf_deg"),
+        gl_g=wf.column("gl_g"),
         hl_nt=_filled(wf, "hl_nt", setting.reference.field_nt),
         dip_deg=_filled(wf, "dip_deg", setting.reference.dip_deg),
-        temp_c=wf.columns.get("temp_c", np.full(len(wf), np.nan)),
+        temp_c=wf.column("temp_c") if wf.has("temp_c") else np.full(len(wf), np.nan),
     )
     jac = sensor_jacobian(
         att, setting.calibration, setting.reference.gravity_ms2 / STANDARD_GRAVITY_MS2
@@ -160,7 +160,7 @@ def _tool_sources(wf: WellFile, azi: FloatArray, setting: Setting) -> SourceTerm
 
 def _filled(wf: WellFile, name: str, value: float) -> FloatArray:
     """A survey column, the reference where it is empty (no magnetometers at a station)."""
-    col = wf.columns[name]
+    col = wf.column(name)
     return np.where(np.isnan(col), value, col)
 
 
@@ -171,7 +171,7 @@ def _tracker_sigmas(wf: WellFile) -> FloatArray | None:
     names = [f"{s}_sigma" for s in STATE_NAMES]
     if not wf.has(*names):
         return None
-    sigma = np.stack([wf.columns[n] for n in names], axis=1)
+    sigma = np.stack([wf.column(n) for n in names], axis=1)
     empty = np.isnan(sigma).any(axis=1)
     if empty.any():
         k = int(np.flatnonzero(empty)[0])

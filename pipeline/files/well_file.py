@@ -42,7 +42,7 @@ class WellFile:
     inc_deg: FloatArray
     azi_deg: FloatArray
     tie_on_m: tuple[float, float, float]
-    columns: dict[str, FloatArray]
+    columns: dict[str, FloatArray]  # by lower-case name
     lines: list[int]
 
     @property
@@ -54,7 +54,11 @@ class WellFile:
         return int(self.md_m.size)
 
     def has(self, *names: str) -> bool:
-        return all(n in self.columns for n in names)
+        return all(n.lower() in self.columns for n in names)
+
+    def column(self, name: str) -> FloatArray:
+        """A numeric column by name, any case (KeyError where the file has none)."""
+        return self.columns[name.lower()]
 
     def azimuths(self, azi_ref: AziRef, declination_deg: float) -> FloatArray:
         """The azimuths in the frame of ``azi_ref`` (true, grid), magnetic ones made true."""
