@@ -29,6 +29,7 @@ ROOMS = (
     "estimators.bench",
     "estimators.drift",
     "estimators.doctor",
+    "estimators.uncertainty",
     "transports.can",
     "transports.mcap",
     "transports.mudpulse",
@@ -39,6 +40,7 @@ ROOMS = (
     "pipeline.messages",
     "pipeline.geomag",
     "pipeline.cliargs",
+    "pipeline.wells",
     "pipeline.cli",
     "pipeline.__main__",
     "pipeline.files",
@@ -58,6 +60,8 @@ ALLOWED: dict[str, set[str]] = {
     "estimators.bench": E_CORE,
     "estimators.drift": E_CORE,
     "estimators.doctor": {*E_CORE, "estimators.drift"},  # the tracker's history is evidence
+    # the tracker's sigmas come in as plain arrays: no edge to estimators.drift
+    "estimators.uncertainty": E_CORE,
     "transports": E_CORE,
     "transports.can": T_CORE,
     "transports.mcap": T_CORE,
@@ -69,6 +73,15 @@ ALLOWED: dict[str, set[str]] = {
     "pipeline.messages": set(),
     "pipeline.geomag": E_CORE,
     "pipeline.cliargs": {*E_CORE, "pipeline.geomag"},
+    # what uncertainty and clearance share: a well file under a named model; the drift
+    # tracker's names and units for its sigma columns (the tool's own model)
+    "pipeline.wells": {
+        *E_CORE,
+        "estimators.uncertainty",
+        "estimators.drift",
+        "pipeline.cliargs",
+        "pipeline.files",
+    },
     "pipeline.cli": {"estimators.errors", "pipeline"},  # commands by name (importlib) only
     "pipeline.__main__": {"pipeline.cli"},
     "pipeline.files": {*E_CORE, "pipeline.errors", "pipeline.messages"},

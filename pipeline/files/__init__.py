@@ -1,10 +1,12 @@
-"""The files the pipeline reads and writes itself: bench CSV, calibration JSON, raw series.
+"""The files the pipeline reads and writes itself: bench CSV, calibration JSON, raw series,
+well files.
 
 Owns the bench and survey CSV of bench-csv.md (``bench_csv``), the calibration file of cli.md
-(``calibration_file``) and the raw time series of the stand-free check (``raw_series``), each
-with messages naming the file and line, and how every command writes its outputs (``outputs``:
-never over an input, through a temporary renamed into place). Imports estimators,
-:mod:`pipeline.errors` and :mod:`pipeline.messages`.
+(``calibration_file``), the raw time series of the stand-free check (``raw_series``) and the well
+files of ``uncertainty`` and ``clearance`` (``well_file``), each with messages naming the file and
+line, and how every command writes its outputs (``outputs``: never over an input, through a
+temporary renamed into place). Imports estimators, :mod:`pipeline.errors` and
+:mod:`pipeline.messages`.
 """
 
 from pipeline.files.bench_csv import (
@@ -31,6 +33,7 @@ from pipeline.files.outputs import (
     write_text,
 )
 from pipeline.files.raw_series import read_raw_series
+from pipeline.files.well_file import AziRef, WellFile, read_well_file
 
 __all__ = [
     "ACCEL_COLUMNS",
@@ -38,13 +41,16 @@ __all__ = [
     "ROW_LINES_LIMIT",
     "STDOUT",
     "SURVEY_COLUMNS",
+    "AziRef",
     "BenchTable",
     "PendingFile",
+    "WellFile",
     "format_cell",
     "load_calibration",
     "problem_lines",
     "read_bench_csv",
     "read_raw_series",
+    "read_well_file",
     "reading_limits",
     "refuse_overwrite",
     "replacing",
