@@ -9,8 +9,11 @@ the square root of the duration, as a random walk's are.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
+from mcap.reader import make_reader
+from mcap.writer import Writer
 
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Tolerances
@@ -76,3 +79,34 @@ def run_doctor(run: SimulatedRun, cal: Calibration | None = None) -> Diagnosis:
 
 def simulate(scenario: Scenario) -> SimulatedRun:
     return simulate_run(scenario)
+
+
+def drop_chunk(src: Path, dst: Path, k: int) -> tuple[float, float]:
+    """``src`` without its ``k``-th message (one chunk of the simulator's recordings), as a
+    reader that skips a damaged chunk sees it; returns the lost message's log time and the
+    next one's, from the first message's (s: the recording's own clock)."""
+    with src.open("rb") as f, dst.open("wb") as out:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        writer = Writer(out)
+        writer.start(profile="", library="tests")
+        schemas = {
+            sid: writer.register_schema(sc.name, sc.encoding, sc.data)
+            for sid, sc in summary.schemas.items()
+        }
+        channels = {
+            cid: writer.register_channel(
+                ch.topic, ch.message_encoding, schemas[ch.schema_id], ch.metadata
+            )
+            for cid, ch in summary.channels.items()
+        }
+        for md in reader.iter_metadata():
+            writer.add_metadata(md.name, md.metadata)
+        times = []
+        for n, (_, ch, m) in enumerate(reader.iter_messages()):
+            times.append(m.log_time / 1e9)
+            if n != k:
+                writer.add_message(channels[ch.id], m.log_time, m.data, m.publish_time, m.sequence)
+        writer.finish()  # type: ignore[no-untyped-call]
+    return times[k] - times[0], times[k + 1] - times[0]

@@ -5,13 +5,15 @@ Owns shock detection (``impacts``), per-channel statistics and checks at the sta
 fault hypotheses and their fit (``faults``, ``fault_fit``, ``rotation_conic``), the judgement of
 one impact (``episode_judgement``, in the words of ``sensor_judgement``), the whole diagnosis
 (``diagnosis``), surveying without a failed sensor (``degraded_survey``, ``degraded_run``), what
-the drift tracker adds as evidence (``drift_evidence``), the same judgement live
-(``live_watch``) and the normal CDF of its confidences (``gaussian``). Imports
+the drift tracker adds as evidence (``drift_evidence``), the gaps of a recording and what they
+do to the evidence (``gaps``), the same judgement live (``live_watch``: provisional judgements
+only escalate) and the normal CDF of its confidences (``gaussian``). Imports
 :mod:`estimators.core` and :mod:`estimators.drift`.
 """
 
 from estimators.doctor.diagnosis import STATION_CRITERIA, Diagnosis, DoctorConfig, diagnose
 from estimators.doctor.drift_evidence import DriftInputs, drift_inputs
+from estimators.doctor.gaps import Gap, find_gaps
 from estimators.doctor.impacts import Impact, detect_impacts, impacts_from_readings
 from estimators.doctor.live_watch import Alert, ImpactWatch
 from estimators.doctor.sensor_judgement import rails
@@ -22,11 +24,13 @@ __all__ = [
     "Diagnosis",
     "DoctorConfig",
     "DriftInputs",
+    "Gap",
     "Impact",
     "ImpactWatch",
     "detect_impacts",
     "diagnose",
     "drift_inputs",
+    "find_gaps",
     "impacts_from_readings",
     "rails",
 ]

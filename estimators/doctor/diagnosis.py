@@ -52,13 +52,16 @@ from estimators.doctor.fault_fit import (
     StationBlock,
 )
 from estimators.doctor.faults import (
+    SEVERITY,
     Correction,
     Verdict,
     corrected_calibration,
 )
+from estimators.doctor.gaps import Gap, find_gaps, station_cadence_s, station_slots
 from estimators.doctor.impacts import Impact, detect_impacts, impacts_from_readings
 from estimators.doctor.rotation_conic import Stretch
 from estimators.doctor.sensor_judgement import (
+    SELF_REFERENCE,
     DoctorConfig,
     Episode,
     SensorJudgement,
@@ -81,9 +84,6 @@ __all__ = [
 STATION_CRITERIA = StationCriteria(reject_overflow=False)
 
 
-_SEVERITY = {"ok": 0, "degraded": 1, "failed": 2}
-
-
 @dataclass(frozen=True)
 class Diagnosis:
     impacts: list[Impact]
@@ -101,6 +101,7 @@ class Diagnosis:
     corrections: tuple[Correction, ...]
     compensated: Calibration
     notes: tuple[str, ...] = field(default_factory=tuple)
+    gaps: tuple[Gap, ...] = ()
 
     @property
     def flagged(self) -> list[str]:
@@ -148,6 +149,8 @@ class Diagnosis:
             ]
         if self.notes:
             out["notes"] = list(self.notes)
+        if self.gaps:
+            out["gaps"] = [g.to_mapping() for g in self.gaps]
         return out
 
 
@@ -174,10 +177,12 @@ def _episodes(
 @dataclass(frozen=True)
 class _Motion:
     """What the rotating stretches of the raw samples show: the swing of each channel, and the
-    stretches themselves (magnetometer volts) for the rotation-circle evidence."""
+    stretches themselves (magnetometer volts) for the rotation-circle evidence; and the gaps
+    between the samples, which split the stretches and the station windows' counts."""
 
     swings: list[RotationSwing] = field(default_factory=list)
     stretches: list[Stretch] = field(default_factory=list)
+    gaps: tuple[Gap, ...] = ()
 
 
 def diagnose(
@@ -270,6 +275,7 @@ def diagnose(
         corrections=tuple(found),
         compensated=corrected_calibration(cal, found),
         notes=tuple(notes),
+        gaps=motion.gaps,
     )
 
 
@@ -295,10 +301,16 @@ def _motion(
     G_all = cal.gravity(samples.accel_v, samples.temp_c)
     H_all = cal.field(samples.mag_v, samples.temp_c)
     exclude = [(i.time_s - config.burst_s, i.t_end_s + config.burst_s) for i in impacts]
+    # the stretches with no samples are lost evidence (estimators.doctor.gaps says what they do
+    # to the judgement, and why); a rotating stretch does not run across one: the samples
+    # either side of it, the last before and the first after, end and start a stretch
+    gaps = find_gaps(samples.t_s)
+    exclude += [(g.start_s, g.end_s) for g in gaps]
     stretches = rotating_stretches(samples, H_all, exclude)
     return _Motion(
         rotation_swings(samples, G_all, H_all, stretches),
         [Stretch(samples.t_s[sl], samples.mag_v[sl], samples.temp_c[sl]) for sl in stretches],
+        gaps,
     )
 
 
@@ -333,6 +345,26 @@ def _judge_episodes(
     return episodes
 
 
+@dataclass(frozen=True)
+class _Slots:
+    """The gaps of the recording and its station cadence: the residual fit's windows are
+    counted in station slots, a gap taking those of the stations it hid
+    (:func:`estimators.doctor.gaps.station_slots`)."""
+
+    gaps: Sequence[Gap]
+    cadence_s: float
+
+    def nearest(
+        self, idx: NDArray[np.intp], times_s: FloatArray, origin_s: float, n: int
+    ) -> NDArray[np.intp]:
+        """The stations of ``idx`` (time order) within ``n`` slots of ``origin_s``, whichever
+        side of it they lie, in time order."""
+        before = bool(idx.size) and float(times_s[idx[0]]) < origin_s
+        near_first = idx[::-1] if before else idx
+        keep = station_slots(times_s[near_first], origin_s, self.gaps, self.cadence_s) < n
+        return np.sort(near_first[keep])
+
+
 def _window(
     stations: Sequence[StationReading],
     station_set: StationSet,
@@ -350,7 +382,9 @@ def _window(
     t_start = np.array([s.t_start_s for s in stations])
     t_end = np.array([s.t_end_s for s in stations])
     status = np.array([s.status for s in stations], dtype=np.int64)
-    before_idx = np.flatnonzero((t_end < t0) & (t_start > prev_end))[-config.max_before :]
+    slots = _Slots(motion.gaps, station_cadence_s(t_start, motion.gaps))
+    before_all = np.flatnonzero((t_end < t0) & (t_start > prev_end))
+    before_idx = slots.nearest(before_all, t_end, t0, config.max_before)
     after_idx = np.flatnonzero((t_start > t1) & (t_end < next_start))
     before = np.zeros(len(stations), dtype=bool)
     after = np.zeros(len(stations), dtype=bool)
@@ -370,14 +404,14 @@ def _window(
     # between the last station before and the first station after
     lo = float(t_end[before_idx[-1]]) if before_idx.size else prev_end
     hi = float(t_start[after_idx[0]]) if after_idx.size else next_start
-    used_after = after_idx[: config.max_after]
+    used_after = slots.nearest(after_idx, t_start, t1, config.max_after)
     t_last = float(t_end[used_after[-1]]) if used_after.size else t1
     nearest = config.max_stretches
     rot_before = tuple(r for r in motion.stretches if prev_end < r.t_s[0] and r.t_s[-1] < t0)
     rot_before = rot_before[len(rot_before) - nearest :] if nearest else ()
     rot_after = tuple(r for r in motion.stretches if t1 < r.t_s[0] and r.t_s[-1] < t_last)
     return EpisodeWindow(
-        tuple(members), t0, before_idx, after_idx, verdicts,
+        tuple(members), t0, before_idx, after_idx, used_after, verdicts,
         [b for b in evidence if _joins(b, lo, hi)], (rot_before, rot_after[:nearest]),
     )  # fmt: skip
 
@@ -395,7 +429,9 @@ def _self_reference(
     notes: list[str],
 ) -> Reference:
     """Without a field reference, the magnetometers are judged against their own level before
-    the first impact (total field and dip), which still shows a change at the impact."""
+    the first impact (total field and dip), which still shows a change at the impact; with no
+    station before it, nothing is (:func:`estimators.doctor.episode_judgement.judge_episode`:
+    inconclusive)."""
     if ref.has_field:
         return ref
     t_first = impacts[0].time_s if impacts else np.inf
@@ -409,8 +445,11 @@ def _self_reference(
     notes.append(
         f"no field reference given: total field and dip judged against their own level "
         f"before the impact ({field_nt:.0f} nT, {dip:.2f} deg)"
+        if impacts
+        else "no field reference given and no impact: the station residuals are inconclusive "
+        "(there is no level before an impact to judge them against)"
     )
-    return Reference(ref.gravity_g, field_nt, dip, ref.declination_deg, "self (before impact)")
+    return Reference(ref.gravity_g, field_nt, dip, ref.declination_deg, SELF_REFERENCE)
 
 
 def _accumulate(episodes: Sequence[Episode]) -> dict[str, SensorJudgement]:
@@ -420,7 +459,7 @@ def _accumulate(episodes: Sequence[Episode]) -> dict[str, SensorJudgement]:
         chosen = episodes[-1].sensors[s]
         for ep in episodes:
             j = ep.sensors[s]
-            if _SEVERITY[j.status] > _SEVERITY[chosen.status]:
+            if SEVERITY[j.status] > SEVERITY[chosen.status]:
                 chosen = j
         if (
             chosen.status != "ok"
@@ -446,6 +485,14 @@ def _verdict(
     failed = [s for s, j in sensors.items() if j.status == "failed"]
     degraded_s = [s for s, j in sensors.items() if j.status == "degraded"]
     if not failed and not degraded_s:
+        unjudged = [s for s, j in sensors.items() if j.inconclusive]
+        if unjudged:
+            return "healthy", (
+                "continue: no sensor failed a check that needs no reference (noise, pinned, "
+                f"dead, at the rail); the station residuals of {', '.join(unjudged)} are "
+                "inconclusive: no reference (give --site and --date, or --ref-field and "
+                "--ref-dip)"
+            )
         return "healthy", "continue: every sensor is as it was"
     per_triad = {k: [s for s in failed if triad_of(s) == k] for k in ("accel", "mag")}
     if len(failed) >= 2:

@@ -42,6 +42,7 @@ from estimators.core.sensor_model import ALL_SENSORS, FloatArray
 from estimators.core.stations import StationReading
 from estimators.core.survey import dip_rad, total, wrap_deg
 from estimators.doctor.fault_fit import CoefficientJumps
+from estimators.doctor.gaps import Gap, station_cadence_s, station_slots
 from estimators.doctor.impacts import Impact
 from estimators.drift.model import BIAS_SCALE, SF_SCALE, DriftModel
 from estimators.drift.tracker import DriftTracker, TrackedSurvey, TrackerConfig
@@ -130,12 +131,15 @@ def impact_jumps(
     stations: Sequence[StationReading],
     impacts: Sequence[Impact],
     config: JumpConfig | None = None,
+    gaps: Sequence[Gap] = (),
 ) -> list[CoefficientJumps]:
     """The coefficient jump across each impact (see the module docstring).
 
     ``history``: the running tracker's records (:attr:`DriftTracker.history`); ``stations``:
     every station of the stream, in any order. An impact with no tracked station before it,
-    or no usable station after it, gives no block.
+    or no usable station after it, gives no block. The stations after are counted in slots, a
+    gap taking those of the stations it hid (:mod:`estimators.doctor.gaps`: the jump is the
+    change at the impact, and a gap must not pull in stations farther off).
     """
     config = config or JumpConfig()
     if not ref.has_field:
@@ -145,6 +149,7 @@ def impact_jumps(
     ends = sorted(i.t_end_s for i in impacts)
     q_shock = np.diag(np.asarray(config.shock_sigma, dtype=np.float64) ** 2)
     tracker_config = replace(config.config, shock_limit_g=np.inf)
+    cadence_s = station_cadence_s(np.array([s.t_start_s for s in order]), gaps)
     out: list[CoefficientJumps] = []
     for n, t0 in enumerate(times):
         rec = _before(history, t0)
@@ -152,7 +157,8 @@ def impact_jumps(
             continue
         t_next = times[n + 1] if n + 1 < len(times) else np.inf
         after = [s for s in order if s.t_start_s > ends[n] and s.t_end_s < t_next]
-        after = after[: config.max_after]
+        slots = station_slots(np.array([s.t_start_s for s in after]), ends[n], gaps, cadence_s)
+        after = [s for s, slot in zip(after, slots, strict=True) if slot < config.max_after]
         if not after:
             continue
         base = DriftModel(bench).corrected(rec.x)
@@ -242,13 +248,14 @@ def drift_inputs(
     stations: Sequence[StationReading],
     impacts: Sequence[Impact],
     config: JumpConfig | None = None,
+    gaps: Sequence[Gap] = (),
 ) -> DriftInputs:
     """:func:`impact_jumps`, :func:`tracked_states` and :func:`tracked_baseline` at once
     (``baseline`` in the order of ``stations``); empty without history or field reference."""
     if not history or not ref.has_field:
         return DriftInputs()
     return DriftInputs(
-        tuple(impact_jumps(history, bench, ref, stations, impacts, config)),
+        tuple(impact_jumps(history, bench, ref, stations, impacts, config, gaps)),
         tuple(tracked_states(history, bench, impacts)),
         tracked_baseline(history, bench, ref, stations, impacts),
     )

@@ -35,6 +35,7 @@ from estimators.doctor.impacts import Impact
 from estimators.doctor.rotation_conic import RotationBlock, Stretch
 from estimators.doctor.sensor_judgement import (
     CLASS_WORDS,
+    SELF_REFERENCE,
     SHORT_WORDS,
     DoctorConfig,
     Episode,
@@ -105,8 +106,11 @@ def _accepted(
 class EpisodeWindow:
     """One impact (or several with no station between them) and what is known across it.
 
-    ``before_idx``/``after_idx`` index the :class:`StationSet`; ``verdicts`` are the channel
-    checks; ``evidence`` more evidence blocks (drift filter) measured across this impact;
+    ``before_idx``/``after_idx`` index the :class:`StationSet` (``after_idx``: every station up
+    to the next impact, for the channel checks; ``fit_after_idx``: the first ``max_after``
+    station slots of them, a gap taking the slots of the stations it hid, for the residual fit:
+    :mod:`estimators.doctor.gaps`); ``verdicts`` are the channel checks; ``evidence`` more
+    evidence blocks (drift filter) measured across this impact;
     ``rotation`` the rotating stretches (before, after) nearest it.
     """
 
@@ -114,6 +118,7 @@ class EpisodeWindow:
     t0: float
     before_idx: NDArray[np.intp]
     after_idx: NDArray[np.intp]
+    fit_after_idx: NDArray[np.intp]
     verdicts: dict[str, ChannelVerdict]
     evidence: Sequence[EvidenceBlock] = ()
     rotation: tuple[tuple[Stretch, ...], tuple[Stretch, ...]] = ((), ())
@@ -184,6 +189,18 @@ def judge_episode(
 ) -> Episode:
     """Judge every sensor across one impact at ``window.t0``.
 
+    Without a field reference (``ref`` is the diagnosis' own, :data:`SELF_REFERENCE`) and with
+    no station before the change, the station residuals are not judged: every sensor the
+    channel checks do not fault is ``ok`` with ``inconclusive="no reference"``. The maths: with
+    no station before, a change is the readings' distance from the references (the fit has no
+    common-bias nuisance to compare before with after); the total field and dip would be the
+    median of the very stations judged, which absorbs any change of the magnetometers and
+    leaves only their scatter; and the accelerometers' G_L would be judged against the default
+    1 g (local gravity differs from it by up to 2.7 mg, most of the 3 mg tolerance) with the
+    drift of the whole run in it, which the drift tracker, needing the field reference, did not
+    follow. What the residuals would say is then drift and reference error as much as damage:
+    inconclusive, never degraded or failed.
+
     ``stations`` are every station of the diagnosis (``baseline``: the drift tracker's
     residuals to subtract first, see
     :func:`estimators.doctor.drift_evidence.tracked_baseline`); ``earlier`` the changes found at
@@ -193,12 +210,15 @@ def judge_episode(
     pinned = {s for s, c in window.verdicts.items() if c.fault in ("stuck", "dead", "saturated")}
     # 2. station residuals on the triads that still hold together
     check = _residual_check(window, stations, cal, ref, frozenset(pinned | earlier.failed), cfg)
+    # with no station before the change the residuals are judged against the references
+    # themselves; a reference the diagnosis made of the same stations cannot judge them
+    inconclusive = ref.source == SELF_REFERENCE and check.n_before == 0
     findings = _ResidualFindings()
-    if len(window.after_idx) and check.use.any():
+    if len(window.after_idx) and check.use.any() and not inconclusive:
         findings = _find_changes(window, check, earlier.fixed, cfg)
     # 3. one judgement per sensor
     sensors = {
-        s: _judge_sensor(s, window, stations.channels, check, findings, earlier, cfg)
+        s: _judge_sensor(s, window, stations.channels, check, findings, earlier, cfg, inconclusive)
         for s in ALL_SENSORS
     }
     return Episode(
@@ -217,7 +237,7 @@ def _residual_check(
 ) -> _ResidualCheck:
     usable: dict[TriadKind, bool] = {k: not (set(SENSORS[k]) & broken) for k in ("accel", "mag")}
     use = np.array([usable["accel"], usable["mag"], usable["accel"] and usable["mag"]])
-    idx = np.concatenate([window.before_idx, window.after_idx[: cfg.max_after]])
+    idx = np.concatenate([window.before_idx, window.fit_after_idx])
     return _ResidualCheck(
         cal, ref, stations.select(idx), len(window.before_idx), broken, use, usable,
         np.array(cfg.offset_sigma),
@@ -332,8 +352,10 @@ def _judge_sensor(
     findings: _ResidualFindings,
     earlier: EarlierFindings,
     cfg: DoctorConfig,
+    inconclusive: bool,
 ) -> SensorJudgement:
-    """One sensor's judgement: a channel fault first, then a residual change, else ok."""
+    """One sensor's judgement: a channel fault first, then a residual change, else ok
+    (``inconclusive``: the residuals could not be judged, see :func:`judge_episode`)."""
     cv, t0, ref = window.verdicts[s], window.t0, check.ref
     if s in earlier.failed and cv.fault is None:
         return SensorJudgement(
@@ -365,6 +387,16 @@ def _judge_sensor(
         return SensorJudgement(
             s, "ok", None, min(cv.confidence, 0.8), text, None, t0,
             f"{cv.summary}; residuals not checkable",
+        )  # fmt: skip
+    if inconclusive:
+        text = (
+            f"inconclusive: no reference: with no station before {window.when}, the station "
+            "residuals are judged against the field references only (--site and --date, or "
+            f"--ref-field and --ref-dip); {cv.evidence}"
+        )
+        return SensorJudgement(
+            s, "ok", None, 0.0, text, None, t0, f"no reference; {cv.summary}",
+            inconclusive="no reference",
         )  # fmt: skip
     conf = min(cv.confidence, findings.ok_confidence.get(s, 0.99))
     residual = _ok_residual_text(s, findings.ranking, cfg, ref)

@@ -40,6 +40,8 @@ FAULT_CLASSES: tuple[str, ...] = get_args(FaultClass)
 Status = Literal["ok", "degraded", "failed"]
 STATUSES: tuple[str, ...] = get_args(Status)
 Verdict = Literal["healthy", "degraded", "failed"]
+# how bad a sensor's status or the tool's verdict is: what may only grow while it is provisional
+SEVERITY: dict[str, int] = {"ok": 0, "healthy": 0, "degraded": 1, "failed": 2}
 
 FittableFault = Literal["bias_jump", "scale_change", "misalignment"]
 FITTABLE: tuple[FittableFault, ...] = get_args(FittableFault)

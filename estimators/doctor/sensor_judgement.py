@@ -69,14 +69,25 @@ class SensorJudgement:
     correction: Correction | None = None
     t_s: float | None = None  # the impact after which it was found
     summary: str = ""  # a few words for the table; ``evidence`` tells the whole story
+    # why the judgement could not be made (``"no reference"``), None when it was: the status
+    # is then ``ok`` (cli.md's words: nothing found wrong) and the text shows "inconclusive"
+    inconclusive: str | None = None
+
+    @property
+    def shown_status(self) -> str:
+        """The status as the text shows it: ``inconclusive`` where the judgement was not made."""
+        return "inconclusive" if self.inconclusive else self.status
 
     def to_mapping(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "status": self.status,
             "fault": self.fault,
             "evidence": self.evidence,
             "confidence": round(float(self.confidence), 3),
         }
+        if self.inconclusive:
+            out["inconclusive"] = self.inconclusive
+        return out
 
 
 @dataclass(frozen=True)
@@ -117,6 +128,11 @@ class Episode:
     channels: dict[str, ChannelVerdict]
     ranking: Ranking | None
     found: tuple[Correction, ...]
+
+
+# The source of the reference a diagnosis makes for itself when none was given: the tool's own
+# total field and dip before the first impact (:func:`estimators.doctor.diagnosis.diagnose`).
+SELF_REFERENCE = "self (before impact)"
 
 
 def tolerance(sensor: str, fault: str, cfg: DoctorConfig, ref: Reference) -> float:

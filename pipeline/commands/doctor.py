@@ -161,7 +161,7 @@ def judge(
     config = config or DoctorConfig()
     impacts = find_impacts(stream, cal, config)
     inputs = (
-        drift_inputs(stream.tracker.history, cal, ref, stream.stations, impacts)
+        drift_inputs(stream.tracker.history, cal, ref, stream.stations, impacts, gaps=stream.gaps)
         if drift and stream.tracker is not None
         else DriftInputs()
     )

@@ -33,30 +33,19 @@ def render(d: Diagnosis, recording: str, serial: str | None, verbose: bool = Fal
     tool = f"tool {serial}" if serial else "tool serial unknown"
     n_st = len(d.station_t_s)
     lines.append(f"{recording} ({tool}): {n_st} static station{'s' if n_st != 1 else ''}")
-    if not d.impacts:
-        lines.append("no shock or jar impact found: sensors judged against the references")
-    for n, imp in enumerate(d.impacts, 1):
-        sat = (
-            f", {'/'.join(imp.saturated)} saturated {imp.saturated_s * 1e3:.0f} ms"
-            if imp.saturated
-            else ""
-        )
-        lines.append(
-            f"impact {n}: {imp.kind} at {imp.time_s:.2f} s, peak {imp.peak_g:.0f} g, "
-            f"{imp.duration_s * 1e3:.0f} ms{sat}"
-        )
-    for ep in d.episodes:
-        if ep.impacts:
-            lines.append(
-                f"  judged on {len(ep.before)} station(s) before and {len(ep.after)} after "
-                f"{ep.t_s:.1f} s"
-            )
+    lines += _events(d)
     lines.append("")
-    lines.append(f"{'sensor':<7}{'status':<10}{'fault':<14}{'conf':>5}  summary")
+    shown_status = {
+        s: j.status.upper() if j.status != "ok" else j.shown_status for s, j in d.sensors.items()
+    }
+    width = max(10, *(len(v) + 1 for v in shown_status.values()))
+    lines.append(f"{'sensor':<7}{'status':<{width}}{'fault':<14}{'conf':>5}  summary")
     for s in ALL_SENSORS:
         j = d.sensors[s]
-        status = j.status.upper() if j.status != "ok" else "ok"
-        lines.append(f"{s:<7}{status:<10}{(j.fault or '-'):<14}{j.confidence:>5.2f}  {j.summary}")
+        lines.append(
+            f"{s:<7}{shown_status[s]:<{width}}{(j.fault or '-'):<14}{j.confidence:>5.2f}  "
+            f"{j.summary}"
+        )
     flagged = [s for s in ALL_SENSORS if d.sensors[s].status != "ok"]
     shown = ALL_SENSORS if verbose else flagged
     if shown:
@@ -88,6 +77,39 @@ def render(d: Diagnosis, recording: str, serial: str | None, verbose: bool = Fal
     for note in d.notes:
         lines.append(_wrap(f"note: {note}", ""))
     return "\n".join(lines) + "\n"
+
+
+def _events(d: Diagnosis) -> list[str]:
+    """The gaps, the impacts and the stations each was judged on."""
+    lines = []
+    for gap in d.gaps:
+        lines.append(
+            f"gap: no samples for {gap.text()} (lost: counted as missing evidence, never as a "
+            "change)"
+        )
+    if not d.impacts:
+        judged = not all(j.inconclusive for j in d.sensors.values())
+        lines.append(
+            "no shock or jar impact found: "
+            + ("sensors judged against the references" if judged else "and no reference given")
+        )
+    for n, imp in enumerate(d.impacts, 1):
+        sat = (
+            f", {'/'.join(imp.saturated)} saturated {imp.saturated_s * 1e3:.0f} ms"
+            if imp.saturated
+            else ""
+        )
+        lines.append(
+            f"impact {n}: {imp.kind} at {imp.time_s:.2f} s, peak {imp.peak_g:.0f} g, "
+            f"{imp.duration_s * 1e3:.0f} ms{sat}"
+        )
+    for ep in d.episodes:
+        if ep.impacts:
+            lines.append(
+                f"  judged on {len(ep.before)} station(s) before and {len(ep.after)} after "
+                f"{ep.t_s:.1f} s"
+            )
+    return lines
 
 
 def _f(x: float, nd: int) -> str:

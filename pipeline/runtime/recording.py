@@ -35,6 +35,7 @@ from estimators.core.reference import Reference, Tolerances
 from estimators.core.samples import Samples
 from estimators.core.stations import StationCriteria, StationReading
 from estimators.doctor.diagnosis import STATION_CRITERIA
+from estimators.doctor.gaps import Gap, find_gaps
 from estimators.drift.tracker import DriftTracker
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
@@ -65,7 +66,9 @@ class StreamRecording:
     ``samples`` is None for a stream of station averages only (mud-pulse SURVEY frames);
     ``serials`` every tool serial the stream named (TOOL_ID frames), else what the recording's
     metadata says, with ``serial_from`` saying which; ``tracker`` the runtime's drift tracker of
-    the stream after the whole recording (None without a field reference).
+    the stream after the whole recording (None without a field reference); ``gaps`` the
+    stretches of the recording with no samples (a dropped chunk, a cut log), from the sample
+    times (:func:`estimators.doctor.gaps.find_gaps`), which the doctor judges as lost evidence.
     """
 
     stream: str
@@ -75,6 +78,7 @@ class StreamRecording:
     serial_from: str = ""
     tracker: DriftTracker | None = None
     events: tuple[Event, ...] = ()
+    gaps: tuple[Gap, ...] = ()
 
     @property
     def serial(self) -> str | None:
@@ -88,6 +92,9 @@ class StreamRecording:
         if self.samples is not None and len(self.samples):
             t = self.samples.t_s
             parts.append(f"{len(self.samples)} samples over {t[0]:.0f}-{t[-1]:.0f} s")
+        if self.gaps:
+            lost = sum(g.length_s for g in self.gaps)
+            parts.append(f"{len(self.gaps)} gap{'s' if len(self.gaps) != 1 else ''} ({lost:.0f} s)")
         parts.append(f"{len(self.stations)} station{'s' if len(self.stations) != 1 else ''}")
         return f"{name}{serial}: {', '.join(parts)}"
 
@@ -163,7 +170,10 @@ def load_recording(
 
 
 def _from_runtime(
-    path: Path, source: Transport, ctx: RunContext, stages: list[StageFactory]
+    path: Path,
+    source: Transport,
+    ctx: RunContext,
+    stages: list[StageFactory],
 ) -> Recording:
     # the replay command's own function: the doctor sees exactly what a replay sees
     where = str(path)
@@ -188,13 +198,14 @@ def _from_runtime(
             serial_from,
             state.drift,
             events,
+            find_gaps(samples.t_s),
         )
     if meta_serial is not None and len(streams) == 1:
         only = next(iter(streams.values()))
         if not only.serials:
             streams[only.stream] = StreamRecording(
                 only.stream, only.samples, only.stations, (meta_serial,),
-                "the recording's metadata", only.tracker, only.events,
+                "the recording's metadata", only.tracker, only.events, only.gaps,
             )  # fmt: skip
     line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
     truncated = _truncation(summary, streams, where)
@@ -272,7 +283,7 @@ def _from_samples(
     stations = sorted(batch.stations + last.stations, key=lambda s: s.t_start_s)
     stream = StreamRecording(
         "", samples, stations, (serial,) if serial else (), "samples.npz" if serial else "",
-        state.drift, tuple(batch.events + last.events),
+        state.drift, tuple(batch.events + last.events), find_gaps(samples.t_s),
     )  # fmt: skip
     return Recording(path, "samples.npz", {"": stream}, notes)
 
