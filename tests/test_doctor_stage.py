@@ -4,24 +4,33 @@ steers the stream's drift tracker (hold when a sensor is judged failed or change
 from __future__ import annotations
 
 import dataclasses
+import datetime as dt
+import itertools
 import json
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from estimators.core.reference import Reference
 from estimators.core.stations import StationReading
 from estimators.doctor.live_watch import ImpactWatch
 from estimators.drift.tracker import DriftTracker
 from pipeline.cli import main
+from pipeline.files.calibration_file import load_calibration
+from pipeline.geomag import igrf_field
 from pipeline.runtime import CollectSink, RunContext, RunSummary, StreamState
+from pipeline.runtime.context import AlertSettings
 from pipeline.runtime.replay import replay
 from pipeline.runtime.stages.alerts import ImpactAlerts
 from pipeline.runtime.stages.chains import tracking_stages, with_alerts
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.outputs import write_outputs
 from pipeline.sim.run import SimulatedRun
+from tests.conftest import ROOT, run_cli
 from tests.doctor_cases import short_scenario
 from transports.base import open_transport
 from transports.decode import Event
@@ -157,3 +166,96 @@ def test_the_stage_is_made_like_every_stage() -> None:
     assert stage.tracker is None  # no drift stage in this stream: alerts without steering
     no_mag = RunContext(calibration=dataclasses.replace(run.tool.calibration(), mag=None))
     assert ImpactAlerts(no_mag, StreamState("can0")).disabled
+
+
+# --- what a driller is told: only escalate until final (issue 12, item 5) ----------------------
+SEVERITY = {"healthy": 0, "ok": 0, "degraded": 1, "failed": 2}
+JAR = ROOT / "recordings" / "jar-damaged"
+SITE_REFERENCE = Reference(1.0, *igrf_field(31.32, 48.68, 0.0, dt.date(2026, 12, 1)))
+
+
+def _recorded_alerts(path: Path) -> list[dict[str, Any]]:
+    with path.open("rb") as f:
+        events = [
+            json.loads(m.data)
+            for _, ch, m in make_reader(f).iter_messages(topics=["/events"])
+            if ch.topic == "/events"
+        ]
+    return [e["data"] for e in events if e["kind"] == "alert" and e["data"]["alert"] == "judgement"]
+
+
+def _check_only_escalates(
+    judged: Sequence[Mapping[str, Any]], texts: list[str], n_final: int
+) -> None:
+    """Provisional judgements never tell better than an earlier one; a better final one says
+    what changed."""
+    assert [j["stations_after"] for j in judged] == list(range(1, len(judged) + 1))
+    for j, text in zip(judged, texts, strict=True):
+        k = j["stations_after"]
+        stage = "FINAL" if k == n_final else "PROVISIONAL"
+        assert j["final"] is (k == n_final)
+        assert f"{stage} ({k} of {n_final} stations after the jar)" in text
+        assert f": {j['verdict'].upper()}: " in text
+    for earlier, later in itertools.pairwise(judged):
+        worse_or_same = SEVERITY[later["verdict"]] >= SEVERITY[earlier["verdict"]] and all(
+            SEVERITY[later["sensors"][s]] >= SEVERITY[st] for s, st in earlier["sensors"].items()
+        )
+        assert worse_or_same or later["final"], (earlier, later)
+
+
+def test_the_jar_replay_never_tells_pull_the_tool_then_continue_without_saying_why(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Stations 4, 5, 6 after the jar said "DEGRADED: B failed", "FAILED ... pull the tool",
+    "DEGRADED ... continue" before, with nothing telling them apart."""
+    rec = tmp_path / "replayed.mcap"
+    args = [str(JAR / "run.mcap"), "--cal", str(JAR / "cal_true.json"), *SITE, "--quiet"]
+    assert main(["replay", *args, "--record", str(rec)]) == 0
+    texts = [x for x in capsys.readouterr().err.splitlines() if "ALERT: " in x][1:]
+    judged = _recorded_alerts(rec)
+    _check_only_escalates(judged, texts, 6)
+    told = [(j["verdict"], j["sensors"]["B"]) for j in judged]
+    assert told[3:] == [("degraded", "failed"), ("failed", "failed"), ("degraded", "degraded")]
+    # the final judgement is better than the provisional one at 5 stations, and says why
+    final = texts[-1]
+    assert "Better than the provisional judgement: B failed at 5 stations (bias shift" in final
+    assert "degraded at 6 stations (bias shift" in final
+    assert "FAILED at 5 stations (pull the tool" in final
+    assert judged[-1]["diagnosis"]["sensors"]["B"]["status"] == "degraded"
+
+
+def test_a_provisional_judgement_keeps_the_worse_one_before_it(tmp_path: Path) -> None:
+    """With 7 stations to a final judgement the 6th is provisional: where the fresh diagnosis
+    reads better (DEGRADED, B degraded) than the 5th (FAILED), the alert keeps FAILED."""
+    ctx = RunContext(
+        calibration=load_calibration(JAR / "cal_true.json"),
+        reference=SITE_REFERENCE,
+        alerts=AlertSettings(stations=7),
+    )
+    sink = CollectSink()
+    stages = with_alerts(tracking_stages(True))
+    replay(open_transport(str(JAR / "run.mcap")), ctx, stages=stages, sinks=[sink])
+    judged = [a for a in _alerts(sink) if a.data["alert"] == "judgement"]
+    _check_only_escalates([a.data for a in judged], [a.text for a in judged], 7)
+    sixth = judged[5]
+    assert sixth.data["final"] is False
+    assert (sixth.data["verdict"], sixth.data["sensors"]["B"]) == ("failed", "failed")
+    assert sixth.data["kept_from"] == 5
+    assert sixth.data["diagnosis"]["verdict"] == "degraded"  # what the fresh judgement reads
+    assert "Kept from 5 stations: a provisional judgement only escalates" in sixth.text
+    assert "the latest reads DEGRADED: B degraded" in sixth.text
+
+
+def test_the_monitor_on_the_simulated_jar_only_escalates(tmp_path: Path) -> None:
+    """``pipeline monitor`` on the simulated tool with the jar of ``recordings/jar-damaged``."""
+    out = tmp_path / "run"
+    r = run_cli(
+        "monitor", "--stations", "12", "--impact-after", "5", "--fault", "B:bias_jump:0.005",
+        "--speed", "0", "--out", out, "--rrd", tmp_path / "run.rrd",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    texts = [x for x in r.stderr.splitlines() if "ALERT: " in x and "stations after" in x]
+    judged = _recorded_alerts(out / "run.mcap")
+    _check_only_escalates(judged, texts, 6)
+    assert judged[-1]["verdict"] == "degraded"
+    assert judged[-1]["sensors"]["B"] == "degraded"

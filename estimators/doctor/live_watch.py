@@ -9,6 +9,16 @@ returns alerts:
   the verdict firms up station by station (one station after can already show a dead or stuck
   channel; a bias or scale change needs a few at different toolfaces).
 
+What a judgement alert tells (:class:`Told`) only escalates: the judgements before the
+``max_after``-th station are *provisional* ("PROVISIONAL, 2 of 6 stations after the jar"), and a
+provisional one never tells a better verdict, or a better status of any sensor, than an earlier
+one after the same impact: where the fresh diagnosis reads better, the alert keeps the worse
+judgement and says what the latest reads. Only the *final* judgement (``max_after`` stations
+after) may be better than what was told, and then it says what changed: each sensor whose
+status improved, with what the earlier judgement and the final one found. A driller is never
+told to pull the tool and then, one station later and on a few more readings, to continue
+without the reason.
+
 It keeps the samples of the last ``keep_s`` seconds and every station; nothing is written.
 A drift tracker's records (``drift``: a callable returning
 :attr:`estimators.drift.tracker.DriftTracker.history`) give each judgement what they give
@@ -34,7 +44,10 @@ from estimators.core.stations import StationReading
 from estimators.doctor.diagnosis import Diagnosis, DoctorConfig, diagnose
 from estimators.doctor.drift_evidence import JumpConfig, drift_inputs
 from estimators.doctor.fault_fit import EvidenceBlock
+from estimators.doctor.faults import SEVERITY, Verdict
+from estimators.doctor.gaps import find_gaps
 from estimators.doctor.impacts import Impact, detect_impacts, impacts_from_readings, may_hold_impact
+from estimators.doctor.sensor_judgement import SensorJudgement
 from estimators.drift.tracker import TrackedSurvey
 
 AlertKind = Literal["impact", "judgement"]
@@ -44,13 +57,59 @@ JOIN_BLOCKS = 256  # pushed sample blocks joined into one past this many
 
 
 @dataclass(frozen=True)
+class Told:
+    """What a judgement alert tells: the verdict, each sensor's judgement and the next step, as
+    of ``stations_after`` stations after the impact at ``impact_t_s``."""
+
+    impact_t_s: float
+    stations_after: int
+    verdict: Verdict
+    sensors: dict[str, SensorJudgement]
+    next_step: str
+
+    @classmethod
+    def of(cls, d: Diagnosis, impact: Impact, stations_after: int) -> Told:
+        return cls(impact.time_s, stations_after, d.verdict, dict(d.sensors), d.next_step)
+
+    def at_least(self, other: Told) -> bool:
+        """As bad as ``other`` or worse: its verdict and every sensor's status."""
+        return SEVERITY[self.verdict] >= SEVERITY[other.verdict] and all(
+            SEVERITY[j.status] >= SEVERITY[other.sensors[s].status] for s, j in self.sensors.items()
+        )
+
+    def flagged(self) -> str:
+        found = [
+            f"{s} {j.status} ({j.fault}, {j.confidence:.0%})"
+            for s, j in self.sensors.items()
+            if j.status != "ok"
+        ]
+        return "; ".join(found) if found else "every sensor ok"
+
+    def worst_with(self, fresh: Told) -> Told:
+        """The worse of the two, sensor by sensor, as of ``fresh``'s station."""
+        sensors = {
+            s: j if SEVERITY[j.status] >= SEVERITY[fresh.sensors[s].status] else fresh.sensors[s]
+            for s, j in self.sensors.items()
+        }
+        worse = self if SEVERITY[self.verdict] >= SEVERITY[fresh.verdict] else fresh
+        return Told(self.impact_t_s, fresh.stations_after, worse.verdict, sensors, worse.next_step)
+
+
+@dataclass(frozen=True)
 class Alert:
+    """An impact alert, or a judgement alert: the fresh ``diagnosis``, what the alert tells
+    (``told``: never better than before while provisional), whether it is ``final``, and, when
+    it keeps an earlier worse judgement, the station count of that one (``kept_from``)."""
+
     kind: AlertKind
     t_s: float  # the time of the data that raised it
     impact: Impact
     text: str
     diagnosis: Diagnosis | None = None
     stations_after: int = 0
+    told: Told | None = None
+    final: bool = False
+    kept_from: int | None = None
 
 
 @dataclass
@@ -76,6 +135,7 @@ class ImpactWatch:
     _pending: bool = False  # an event was still going on at the end of the last scan
     _n_tail: int = 0  # blocks pushed since the last join (the last ones of _blocks)
     _latest: Diagnosis | None = None
+    _told: Told | None = None  # what the judgement alerts after the last impact have told
     _seen_samples: bool = False
 
     @property
@@ -202,22 +262,57 @@ class ImpactWatch:
         samples = self._buffer() if self._blocks else None
         extra = list(self.evidence()) if self.evidence is not None else []
         history = list(self.drift()) if self.drift is not None else []
+        gaps = find_gaps(samples.t_s) if samples is not None else ()
         tracked = drift_inputs(
-            history, self.cal, self.ref, self._stations, self._impacts, self.jumps
+            history, self.cal, self.ref, self._stations, self._impacts, self.jumps, gaps
         )
         d = diagnose(
             samples, self._stations, self.cal, self.ref, impacts=self._impacts, evidence=extra,
             config=self.config, drift=tracked,
         )  # fmt: skip
         self._latest = d
-        flagged = [
-            f"{s} {j.status} ({j.fault}, {j.confidence:.0%})"
-            for s, j in d.sensors.items()
-            if j.status != "ok"
-        ]
-        what = "; ".join(flagged) if flagged else "every sensor ok"
+        n = len(after)
+        final = n >= self.max_after
+        fresh = Told.of(d, last, n)
+        prev = self._told if self._told and self._told.impact_t_s == last.time_s else None
+        told, kept_from, why = fresh, None, ""
+        if prev is not None and not fresh.at_least(prev):
+            if final:
+                why = f" Better than the provisional judgement: {_what_changed(prev, fresh)}."
+            else:
+                told = prev.worst_with(fresh)
+                kept_from = prev.stations_after
+                why = (
+                    f" (Kept from {kept_from} station{'s' if kept_from != 1 else ''}: a "
+                    f"provisional judgement only escalates; the latest reads "
+                    f"{fresh.verdict.upper()}: {fresh.flagged()}.)"
+                )
+        self._told = told
+        stage = "FINAL" if final else "PROVISIONAL"
         text = (
-            f"after the {last.kind} at {last.time_s:.1f} s, {len(after)} station"
-            f"{'s' if len(after) != 1 else ''}: {d.verdict.upper()}: {what}. {d.next_step}"
+            f"after the {last.kind} at {last.time_s:.1f} s, {stage} ({n} of {self.max_after} "
+            f"stations after the {last.kind}): {told.verdict.upper()}: {told.flagged()}. "
+            f"{told.next_step}.{why}"
         )
-        return [Alert("judgement", station.t_end_s, last, text, d, len(after))]
+        return [Alert("judgement", station.t_end_s, last, text, d, n, told, final, kept_from)]
+
+
+def _what_changed(prev: Told, final: Told) -> str:
+    """Each sensor whose status improved from ``prev`` to ``final``, with what each found; or
+    the verdict, where only it improved (the degraded survey holds where it did not)."""
+
+    def at(t: Told) -> str:
+        return f"{t.stations_after} station{'s' if t.stations_after != 1 else ''}"
+
+    parts = [
+        f"{s} {prev.sensors[s].status} at {at(prev)} ({prev.sensors[s].summary}), "
+        f"{j.status} at {at(final)} ({j.summary})"
+        for s, j in final.sensors.items()
+        if SEVERITY[j.status] < SEVERITY[prev.sensors[s].status]
+    ]
+    if SEVERITY[final.verdict] < SEVERITY[prev.verdict] or not parts:
+        parts.append(
+            f"{prev.verdict.upper()} at {at(prev)} ({prev.next_step}), "
+            f"{final.verdict.upper()} at {at(final)}"
+        )
+    return "; ".join(parts)

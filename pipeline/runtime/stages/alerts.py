@@ -9,13 +9,27 @@ decoder delivered) and adds ``transports.decode.Event`` objects of kind ``EventK
 - a *judgement* alert at each of the first ``max_after`` stations after it (``ctx.alerts.
   stations``, default 6): the same judgement as ``pipeline doctor`` on everything seen
   so far, firming up station by station; ``data``: ``{"alert": "judgement", "impact": {...},
-  "stations_after": n, "diagnosis": <the pipeline doctor --json object>, "drift": ...}``.
+  "stations_after": n, "final": bool, "verdict": what the alert tells, "sensors": {sensor:
+  status told}, "kept_from": n or null, "diagnosis": <the pipeline doctor --json object of the
+  fresh judgement>, "drift": ...}``.
+
+The rule of what a judgement alert tells (:mod:`estimators.doctor.live_watch`): **only
+escalate**. Every judgement before the ``max_after``-th station is provisional and says so, with
+the stations behind it ("PROVISIONAL (1 of 6 stations after the jar)"); a provisional judgement
+tells a verdict, and a status of each sensor, at least as bad as every earlier one after the same
+impact (where the fresh diagnosis reads better, the alert keeps the worse one and says what the
+latest reads). Only the final judgement, at the ``max_after``-th station, may tell better than
+what was told, and then it says what changed (each sensor whose status improved, with what the
+earlier and the final judgement found). So a driller told to pull the tool is never told to
+continue one station later on the same evidence: at most, once the evidence is complete, with
+the reason.
 
 Drift tracking: the stage finds the stream's tracker where the drift stage publishes it, in the
 per-stream state (``state.drift``, :mod:`pipeline.runtime.stages.drift`), looked up at
 each batch so the order the stages were made in does not matter, and uses its records as
 ``pipeline doctor`` does (residual baseline, coefficient jumps, calibration before the failure).
-After each judgement it steers the tracker, so that a broken sensor does not teach it drift:
+After each judgement it steers the tracker by what the alert tells, so that a broken sensor
+does not teach it drift:
 
 - a sensor judged *failed* (or noisy beyond what station averages beat): ``hold()``; the hold
   stays (the readings of a failed sensor are never drift);
@@ -94,14 +108,14 @@ class ImpactAlerts(Stage):
 
     def _steer(self, alert: Alert) -> str | None:
         """Hold or resume the tracker after a judgement; returns what was done, if anything."""
-        d = alert.diagnosis
+        told = alert.told
         tracker = self.tracker
-        if d is None or tracker is None or self.watch is None:
+        if told is None or tracker is None:
             return None
-        failed = [s for s in ALL_SENSORS if d.sensors[s].status == "failed"]
-        changed = [s for s in ALL_SENSORS if d.sensors[s].status == "degraded"]
-        tracked_change = [s for s in changed if d.sensors[s].fault != "noisy"]
-        final = alert.stations_after >= self.watch.max_after
+        failed = [s for s in ALL_SENSORS if told.sensors[s].status == "failed"]
+        changed = [s for s in ALL_SENSORS if told.sensors[s].status == "degraded"]
+        tracked_change = [s for s in changed if told.sensors[s].fault != "noisy"]
+        final = alert.final
         when = f"the {alert.impact.kind} at {alert.impact.time_s:.1f} s"
         if failed:
             reason = f"the doctor judged {', '.join(failed)} failed after {when}"
@@ -128,6 +142,11 @@ class ImpactAlerts(Stage):
         text = alert.text
         if alert.kind == "judgement":
             data["stations_after"] = alert.stations_after
+            data["final"] = alert.final
+            if alert.told is not None:
+                data["verdict"] = alert.told.verdict
+                data["sensors"] = {s: j.status for s, j in alert.told.sensors.items()}
+            data["kept_from"] = alert.kept_from
             if alert.diagnosis is not None:
                 data["diagnosis"] = alert.diagnosis.to_mapping()
             data["drift"] = steer
