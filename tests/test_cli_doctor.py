@@ -200,3 +200,26 @@ def test_bad_input_through_the_real_command_line(
     assert r.stderr.startswith("pipeline doctor: error: ")
     assert str(truncated) in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_an_output_over_an_input_or_another_output_is_refused(
+    recordings: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--corrected-cal over --cal, or over a figure --plot writes: exit 3, one line naming
+    both, nothing written (pipeline.files.outputs)."""
+    folder = recordings["bias"]
+    cal = tmp_path / "cal.json"
+    cal.write_bytes((folder / "cal_true.json").read_bytes())
+    before = cal.read_bytes()
+    code, out, err = _doctor(capsys, folder, "--cal", cal, "--corrected-cal", cal, *SITE)
+    assert (code, out) == (3, "")
+    [line] = err.splitlines()
+    assert f"--corrected-cal {cal} is the input --cal {cal}" in line
+    assert cal.read_bytes() == before
+    plots = tmp_path / "plots"
+    code, out, err = _doctor(
+        capsys, folder, "--cal", cal, "--plot", plots, "--corrected-cal", plots / "noise.png"
+    )
+    assert (code, out, len(err.splitlines())) == (3, "", 1)
+    assert f"--plot {plots / 'noise.png'} is also the output --corrected-cal" in err
+    assert not plots.exists()

@@ -11,14 +11,17 @@ survey starts from.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+import time
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TextIO
 
 from estimators.core.calibration import Calibration
-from estimators.core.reference import Reference
+from estimators.core.reference import Reference, Tolerances
 from estimators.doctor.diagnosis import STATION_CRITERIA, Diagnosis, DoctorConfig, diagnose
 from estimators.doctor.drift_evidence import DriftInputs, drift_inputs
 from estimators.doctor.impacts import Impact, detect_impacts, impacts_from_readings
@@ -31,6 +34,7 @@ from pipeline.cliargs import (
     tolerances_from_args,
 )
 from pipeline.files.calibration_file import load_calibration, save_calibration
+from pipeline.files.outputs import refuse_overwrite, replacing_path
 from pipeline.messages import info, warn
 from pipeline.reports.doctor_text import render
 from transports.errors import RecordingError
@@ -171,13 +175,11 @@ def judge(
 
 
 def run(args: argparse.Namespace) -> int:
-    # the runtime and the readers of every recording format: for a diagnosis, not the parser
-    from pipeline.runtime.recording import load_recording  # noqa: PLC0415
-
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
     cal.require("mag", str(args.cal))
+    _refuse_overwrite(args)
     if not ref.has_field:
         warn(
             COMMAND,
@@ -185,14 +187,59 @@ def run(args: argparse.Namespace) -> int:
             "and dip judged against their own level before the impact, drift not tracked",
         )
     tolerances = tolerances_from_args(args)
-    rec = load_recording(
-        args.recording,
-        cal,
-        ref,
-        criteria=replace(STATION_CRITERIA, min_duration_s=args.min_station_s),
-        tolerances=tolerances,
-        track=not args.no_drift,
-    )
+    progress = Progress(sys.stderr) if sys.stderr.isatty() else None
+    rec, stream = _read(args, cal, ref, tolerances, progress)
+    config = replace(DoctorConfig(), tolerances=tolerances)
+    with Progress.showing(progress, f"judging the sensors ({stream.describe()})"):
+        d = judge(stream, cal, ref, config, drift=not args.no_drift)
+    where = str(rec.path)
+    label = f"{where} [{stream.stream}]" if len(rec.streams) > 1 else where
+    if args.json:
+        out = d.to_mapping() | {
+            "recording": where,
+            "stream": stream.stream,
+            "tool_serial": stream.serial,
+            "drift_tracked": stream.tracker is not None,
+        }
+        json.dump(out, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+    else:
+        sys.stdout.write(render(d, label, stream.serial, args.verbose))
+    _write_files(args, d, config)
+    return EXIT[d.verdict]
+
+
+def _refuse_overwrite(args: argparse.Namespace) -> None:
+    """No output over an input, or over another output (exit 3, nothing written)."""
+    outputs: list[tuple[str, Path | None]] = [("--corrected-cal", args.corrected_cal)]
+    if args.plot is not None:
+        from pipeline.reports.doctor_plots import PLOT_NAMES  # noqa: PLC0415 - matplotlib
+
+        outputs += [("--plot", args.plot / name) for name in PLOT_NAMES]
+    refuse_overwrite([("RECORDING", args.recording), ("--cal", args.cal)], outputs)
+
+
+def _read(
+    args: argparse.Namespace,
+    cal: Calibration,
+    ref: Reference,
+    tolerances: Tolerances,
+    progress: Progress | None,
+) -> tuple[Recording, StreamRecording]:
+    """The recording through the runtime, its problems said, and the stream to judge."""
+    # the runtime and the readers of every recording format: for a diagnosis, not the parser
+    from pipeline.runtime.recording import load_recording  # noqa: PLC0415
+
+    with Progress.showing(progress, f"reading {args.recording}"):
+        rec = load_recording(
+            args.recording,
+            cal,
+            ref,
+            criteria=replace(STATION_CRITERIA, min_duration_s=args.min_station_s),
+            tolerances=tolerances,
+            track=not args.no_drift,
+            progress=progress.reading if progress is not None else None,
+        )
     where = str(rec.path)
     for note in rec.notes:
         warn(COMMAND, note)
@@ -216,30 +263,66 @@ def run(args: argparse.Namespace) -> int:
             f"{args.min_station_s:g} s) to judge the sensors by",
             where=where,
         )
-    config = replace(DoctorConfig(), tolerances=tolerances)
-    d = judge(stream, cal, ref, config, drift=not args.no_drift)
-    label = f"{where} [{stream.stream}]" if len(rec.streams) > 1 else where
-    if args.json:
-        out = d.to_mapping() | {
-            "recording": where,
-            "stream": stream.stream,
-            "tool_serial": stream.serial,
-            "drift_tracked": stream.tracker is not None,
-        }
-        json.dump(out, sys.stdout, indent=1)
-        sys.stdout.write("\n")
-    else:
-        sys.stdout.write(render(d, label, stream.serial, args.verbose))
+    return rec, stream
+
+
+def _write_files(args: argparse.Namespace, d: Diagnosis, config: DoctorConfig) -> None:
+    """``--plot DIR`` and ``--corrected-cal``, each file whole or not at all."""
     if args.plot is not None:
         # matplotlib costs a second to import: only when plots are asked for
         from pipeline.reports.doctor_plots import write_plots  # noqa: PLC0415
 
-        written = write_plots(d, args.plot, config.tolerances)
+        written = write_plots(d, args.plot, replacing_path, config.tolerances)
         info(COMMAND, "wrote " + ", ".join(str(w) for w in written))
     if args.corrected_cal is not None:
         if d.corrections:
-            save_calibration(d.compensated, args.corrected_cal)
+            with replacing_path(args.corrected_cal) as tmp:
+                save_calibration(d.compensated, tmp)
             info(COMMAND, f"wrote the corrected calibration to {args.corrected_cal}")
         else:
             warn(COMMAND, "no correction fitted: --corrected-cal not written")
-    return EXIT[d.verdict]
+
+
+class Progress:
+    """One line on stderr that updates, for a terminal (the command makes one only when stderr
+    is a terminal: scripts and tests see no change): what is being done, how much of the
+    recording has been read, for how long."""
+
+    REFRESH_S = 0.2
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self._t0 = time.monotonic()
+        self._drawn = float("-inf")
+        self._what = ""
+
+    @staticmethod
+    @contextlib.contextmanager
+    def showing(progress: Progress | None, what: str) -> Iterator[None]:
+        """Show ``what`` while the block runs; the line is cleared when it ends, however."""
+        if progress is None:
+            yield
+            return
+        progress._what = what
+        progress._draw(what)
+        try:
+            yield
+        finally:
+            progress.stream.write("\r\x1b[K")
+            progress.stream.flush()
+
+    def reading(self, t_s: float, n_samples: int, n_stations: int) -> None:
+        """The runtime's progress: the tool's time read so far, samples and stations."""
+        now = time.monotonic()
+        if now - self._drawn < self.REFRESH_S:
+            return
+        self._draw(
+            f"{self._what}: {t_s:.0f} s of the tool's time, {n_samples} samples, "
+            f"{n_stations} station{'s' if n_stations != 1 else ''}"
+        )
+
+    def _draw(self, text: str) -> None:
+        self._drawn = time.monotonic()
+        elapsed = self._drawn - self._t0
+        self.stream.write(f"\r\x1b[Kpipeline {COMMAND}: {text} ({elapsed:.0f} s)")
+        self.stream.flush()

@@ -15,9 +15,10 @@ from pipeline.reports.fit_stats import fit_mapping, outlier_text, summary_lines
 
 if TYPE_CHECKING:  # matplotlib takes a second to import: imported on first use (__getattr__)
     from pipeline.reports.calibration_plots import StandReadings, plot_accel, plot_mag
-    from pipeline.reports.doctor_plots import write_plots
+    from pipeline.reports.doctor_plots import PLOT_NAMES, write_plots
 
 _LAZY = {
+    "PLOT_NAMES": "pipeline.reports.doctor_plots",
     "StandReadings": "pipeline.reports.calibration_plots",
     "plot_accel": "pipeline.reports.calibration_plots",
     "plot_mag": "pipeline.reports.calibration_plots",
@@ -32,6 +33,7 @@ def __getattr__(name: str) -> object:
 
 
 __all__ = [
+    "PLOT_NAMES",
     "StandReadings",
     "fit_mapping",
     "outlier_text",

@@ -5,10 +5,16 @@
 - ``noise.png``: each channel's noise before and after each impact, and its spectrum;
 - ``degraded.png``: the survey without the failed sensor, with its error bars and where it
   holds (only when there is one).
+
+Each figure is written through ``place(path)``, a context manager yielding the path to write
+to: the command's ``pipeline.files.outputs.replacing_path``, so that a figure is whole or not
+there (this room writes no file on its own terms).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from pathlib import Path
 
 import matplotlib
@@ -17,18 +23,30 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 from estimators.core.reference import Tolerances
 from estimators.core.sensor_model import ALL_SENSORS, FloatArray
 from estimators.doctor.diagnosis import Diagnosis
 
+PLOT_NAMES = ("residuals.png", "noise.png", "degraded.png")  # every file --plot may write
+Place = Callable[[Path], AbstractContextManager[Path]]
 
-def write_plots(d: Diagnosis, folder: Path, tol: Tolerances | None = None) -> list[Path]:
+
+def write_plots(
+    d: Diagnosis, folder: Path, place: Place, tol: Tolerances | None = None
+) -> list[Path]:
     tol = tol or Tolerances()
     folder.mkdir(parents=True, exist_ok=True)
-    out = [_residuals(d, folder / "residuals.png", tol), _noise(d, folder / "noise.png")]
+    figures = [("residuals.png", _residuals(d, tol)), ("noise.png", _noise(d))]
     if d.degraded is not None:
-        out.append(_degraded(d, folder / "degraded.png"))
+        figures.append(("degraded.png", _degraded(d)))
+    out = []
+    for name, fig in figures:
+        with place(folder / name) as path:
+            fig.savefig(path, dpi=90, format="png")
+        plt.close(fig)
+        out.append(folder / name)
     return out
 
 
@@ -37,7 +55,7 @@ def _mark_impacts(ax: Axes, d: Diagnosis) -> None:
         ax.axvline(imp.time_s, color="tab:red", lw=1.0, ls="--")
 
 
-def _residuals(d: Diagnosis, path: Path, tol: Tolerances) -> Path:
+def _residuals(d: Diagnosis, tol: Tolerances) -> Figure:
     t = d.station_t_s
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     specs = [
@@ -79,12 +97,10 @@ def _residuals(d: Diagnosis, path: Path, tol: Tolerances) -> Path:
         fontsize=10,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return fig
 
 
-def _noise(d: Diagnosis, path: Path) -> Path:
+def _noise(d: Diagnosis) -> Figure:
     cal = d.compensated
     sf = np.abs(np.concatenate([cal.require("accel").sf[:, 0], cal.require("mag").sf[:, 0]]))
     # physical units: mg for the accelerometers, nT for the magnetometers
@@ -94,9 +110,7 @@ def _noise(d: Diagnosis, path: Path) -> Path:
     _spectra((axes[1], axes[2]), d, to_unit)
     axes[2].set_xlabel("frequency (Hz); dotted: before the last impact")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def _noise_ratios(ax: Axes, d: Diagnosis, to_unit: FloatArray) -> None:
@@ -157,7 +171,7 @@ def _spectra(axes: tuple[Axes, Axes], d: Diagnosis, to_unit: FloatArray) -> None
         ax.grid(alpha=0.3, which="both")
 
 
-def _degraded(d: Diagnosis, path: Path) -> Path:
+def _degraded(d: Diagnosis) -> Figure:
     g = d.degraded
     assert g is not None
     t = d.station_t_s[d.degraded_stations]
@@ -179,6 +193,4 @@ def _degraded(d: Diagnosis, path: Path) -> Path:
     axes[-1].set_xlabel(f"time (s); error bars {g.k_sigma:g} sigma")
     fig.suptitle(f"survey without {g.sensor}: {g.method}", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return fig
