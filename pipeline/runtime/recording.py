@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,10 +36,12 @@ from estimators.core.reference import Reference, Tolerances
 from estimators.core.samples import Samples
 from estimators.core.stations import StationCriteria, StationReading
 from estimators.doctor.diagnosis import STATION_CRITERIA
+from estimators.doctor.gaps import Gap, find_gaps
 from estimators.drift.tracker import DriftTracker
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
 from pipeline.runtime.replay import replay
+from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.memory import CollectSink
 from pipeline.runtime.stages.base import StageFactory
 from pipeline.runtime.stages.chains import doctor_stages
@@ -65,7 +68,9 @@ class StreamRecording:
     ``samples`` is None for a stream of station averages only (mud-pulse SURVEY frames);
     ``serials`` every tool serial the stream named (TOOL_ID frames), else what the recording's
     metadata says, with ``serial_from`` saying which; ``tracker`` the runtime's drift tracker of
-    the stream after the whole recording (None without a field reference).
+    the stream after the whole recording (None without a field reference); ``gaps`` the
+    stretches of the recording with no samples (a dropped chunk, a cut log), from the sample
+    times (:func:`estimators.doctor.gaps.find_gaps`), which the doctor judges as lost evidence.
     """
 
     stream: str
@@ -75,6 +80,7 @@ class StreamRecording:
     serial_from: str = ""
     tracker: DriftTracker | None = None
     events: tuple[Event, ...] = ()
+    gaps: tuple[Gap, ...] = ()
 
     @property
     def serial(self) -> str | None:
@@ -88,6 +94,9 @@ class StreamRecording:
         if self.samples is not None and len(self.samples):
             t = self.samples.t_s
             parts.append(f"{len(self.samples)} samples over {t[0]:.0f}-{t[-1]:.0f} s")
+        if self.gaps:
+            lost = sum(g.length_s for g in self.gaps)
+            parts.append(f"{len(self.gaps)} gap{'s' if len(self.gaps) != 1 else ''} ({lost:.0f} s)")
         parts.append(f"{len(self.stations)} station{'s' if len(self.stations) != 1 else ''}")
         return f"{name}{serial}: {', '.join(parts)}"
 
@@ -138,10 +147,12 @@ def load_recording(
     criteria: StationCriteria = STATION_CRITERIA,
     tolerances: Tolerances | None = None,
     track: bool = True,
+    progress: ReadProgress | None = None,
 ) -> Recording:
     """Open a recording (see the module docstring) and take it through the runtime's stages.
 
-    ``track``: run the drift stage (needs a field reference and both triads calibrated).
+    ``track``: run the drift stage (needs a field reference and both triads calibrated);
+    ``progress``: called as the recording is read (:data:`ReadProgress`).
     """
     p = resolve(path)
     track = track and ref.has_field and cal.accel is not None and cal.mag is not None
@@ -159,16 +170,42 @@ def load_recording(
         source = open_transport(str(p))
     except TransportError:
         raise RecordingError(f"not a recording: the doctor reads {FORMS}", where=str(p)) from None
-    return _from_runtime(p, source, ctx, doctor_stages(track))
+    sinks: list[Sink] = [] if progress is None else [_ProgressSink(progress)]
+    return _from_runtime(p, source, ctx, doctor_stages(track), sinks)
+
+
+# what has been read so far: the tool's time (s), samples and stations of every stream
+ReadProgress = Callable[[float, int, int], None]
+
+
+class _ProgressSink(Sink):
+    """Tells :data:`ReadProgress` how far the replay has read, after every batch."""
+
+    def __init__(self, progress: ReadProgress) -> None:
+        self.progress = progress
+        self.t_s = 0.0
+        self.samples = 0
+        self.stations = 0
+
+    def write(self, batch: StreamBatch) -> None:
+        self.samples += len(batch.samples)
+        self.stations += len(batch.stations)
+        if len(batch.samples):
+            self.t_s = max(self.t_s, float(batch.samples.t_s[-1]))
+        self.progress(self.t_s, self.samples, self.stations)
 
 
 def _from_runtime(
-    path: Path, source: Transport, ctx: RunContext, stages: list[StageFactory]
+    path: Path,
+    source: Transport,
+    ctx: RunContext,
+    stages: list[StageFactory],
+    sinks: list[Sink],
 ) -> Recording:
     # the replay command's own function: the doctor sees exactly what a replay sees
     where = str(path)
     sink = CollectSink()
-    summary = replay(source, ctx, stages=stages, sinks=[sink])
+    summary = replay(source, ctx, stages=stages, sinks=[sink, *sinks])
     form = _form(source, path)
     streams: dict[str, StreamRecording] = {}
     meta_serial = _metadata_serial(source)
@@ -188,13 +225,14 @@ def _from_runtime(
             serial_from,
             state.drift,
             events,
+            find_gaps(samples.t_s),
         )
     if meta_serial is not None and len(streams) == 1:
         only = next(iter(streams.values()))
         if not only.serials:
             streams[only.stream] = StreamRecording(
                 only.stream, only.samples, only.stations, (meta_serial,),
-                "the recording's metadata", only.tracker, only.events,
+                "the recording's metadata", only.tracker, only.events, only.gaps,
             )  # fmt: skip
     line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
     truncated = _truncation(summary, streams, where)
@@ -272,7 +310,7 @@ def _from_samples(
     stations = sorted(batch.stations + last.stations, key=lambda s: s.t_start_s)
     stream = StreamRecording(
         "", samples, stations, (serial,) if serial else (), "samples.npz" if serial else "",
-        state.drift, tuple(batch.events + last.events),
+        state.drift, tuple(batch.events + last.events), find_gaps(samples.t_s),
     )  # fmt: skip
     return Recording(path, "samples.npz", {"": stream}, notes)
 
