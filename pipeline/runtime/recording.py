@@ -203,7 +203,7 @@ def _from_runtime(
         for line in examples(summary, where, line_numbers)
         if not (truncated and line in truncated)
     ]
-    counts = count_text(summary)
+    counts = count_text(summary, told=("truncated",) if truncated else ())
     if counts:
         notes.append(f"{where}: {counts}")
     if not streams:

@@ -40,12 +40,13 @@ def problem_line(where: str, p: FrameProblem, line_numbers: bool) -> str:
     return f"{place}: {p.what.replace('_', ' ')}: {p.detail} (t = {p.t_s:.3f} s)"
 
 
-def count_text(summary: RunSummary) -> str:
-    """``3 garbage lines, 5 unknown ids (0x7FF x3, 0x123 x2), 2 wrong DLC`` (empty if clean)."""
+def count_text(summary: RunSummary, told: tuple[str, ...] = ()) -> str:
+    """``3 garbage lines, 5 unknown ids (0x7FF x3, 0x123 x2), 2 wrong DLC`` (empty if clean);
+    ``told``: kinds of problem already said in a line of their own, left out."""
     totals = summary.totals
     parts = []
     for key in (*BAD_INPUT, "unknown_id", *LOSSY):
-        n = totals.get(key, 0)
+        n = 0 if key in told else totals.get(key, 0)
         if not n:
             continue
         text = f"{n} {_LABELS.get(key, key)}"
