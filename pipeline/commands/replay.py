@@ -204,11 +204,15 @@ def _echo_events(args: argparse.Namespace, summary: Any) -> None:
                 warn(COMMAND, f"{e.stream + ': ' if e.stream else ''}{e.text}")
             elif e.kind is EventKind.ALERT:
                 info(COMMAND, f"ALERT: {e.stream + ': ' if e.stream else ''}{e.text}")
-        if "calibration_serial" in e.data:  # only with --force-serial: else the run stopped
+    if not args.force_serial:
+        return  # another tool's calibration stopped the run
+    serial = load_calibration(args.cal).serial
+    for state in summary.streams.values():
+        if serial is not None and state.tool is not None and str(state.tool.serial) != serial:
             warn(
                 COMMAND,
-                f"--force-serial: surveyed with the calibration of serial "
-                f"{e.data['calibration_serial']} on tool {e.data['tool_serial']}'s data anyway",
+                f"--force-serial: surveyed with the calibration of serial {serial} on tool "
+                f"{state.tool.serial}'s data anyway",
             )
 
 
