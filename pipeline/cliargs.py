@@ -1,5 +1,6 @@
 """The common reference and QC-tolerance flags of cli.md, and turning them into a ``Reference``
-and ``Tolerances``."""
+and ``Tolerances``; the offset wells and error model of a live run (read by
+:func:`pipeline.wells.live_clearance`)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,9 @@ from estimators.core.reference import Reference, Tolerances, normal_gravity_g
 from estimators.core.stations import StationCriteria
 from estimators.errors import ReferenceValueError
 from pipeline.geomag import igrf_field
+
+# --error-model's names for the models of --model (pipeline.wells.MODELS)
+ERROR_MODELS = {"rev4": "iscwsa-mwd-rev4", "rev5": "iscwsa-mwd-rev5", "tool": "tool"}
 
 
 def add_tolerance_args(g: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
@@ -136,7 +140,30 @@ def _gravity(text: str, site: tuple[float, float, float] | None) -> float:
     return gravity
 
 
+def add_offset_args(p: argparse.ArgumentParser) -> None:
+    """``--offsets`` and ``--error-model`` of a live run (monitor, replay)."""
+    p.add_argument(
+        "--offsets",
+        nargs="+",
+        default=[],
+        metavar="WELL.csv",
+        help="offset wells (well files: md_m, inc_deg, azi_deg true, the tie-on n_m, e_m, "
+        "tvd_m on the first row, in the frame whose origin is above this well's first survey): "
+        "the separation factor to each after every survey, alerts below 1.5 and 1.0",
+    )
+    p.add_argument(
+        "--error-model",
+        choices=tuple(ERROR_MODELS),
+        metavar="{rev4,rev5,tool}",
+        help="the position uncertainty after every survey and the separation factors under "
+        "ISCWSA MWD Rev 4, Rev 5 (default with --offsets) or the tool's own (Rev 5 with drift "
+        "tracking's sensor errors)",
+    )
+
+
 __all__ = [
+    "ERROR_MODELS",
+    "add_offset_args",
     "add_reference_args",
     "add_station_args",
     "add_tolerance_args",

@@ -8,6 +8,12 @@ tool's own: the drift tracker's per-station sigmas where the survey CSV has them
 (``b_A_mg_sigma`` ...), else the calibration's coefficient covariance (``--cal``, as
 ``pipeline calibrate`` writes it); it needs the survey CSV's toolface, G_L, H_L and dip.
 
+A live run (``monitor``, ``replay``) takes offset wells and a model too (``--offsets``,
+``--error-model``, :func:`pipeline.cliargs.add_offset_args`): :func:`live_clearance` reads
+every offset file before the run starts (bad input names the file and row) and evaluates it
+under the generic model (Rev 4 where ``--error-model rev4``, else Rev 5: an offset was surveyed
+by another tool).
+
 Grid azimuths (``--azi-ref grid``) give positions and covariance on the grid: the model is
 evaluated in the grid frame with the magnetic azimuth ``AzG + convergence - declination``.
 """
@@ -33,13 +39,14 @@ from estimators.uncertainty import (
     SourceTerms,
     StationAttitudes,
     SurveyReference,
+    UncertainPath,
     WellUncertainty,
     calibration_sources,
     sensor_jacobian,
     tracker_sources,
     well_uncertainty,
 )
-from pipeline.cliargs import add_reference_args
+from pipeline.cliargs import ERROR_MODELS, add_reference_args
 from pipeline.files.calibration_file import load_calibration
 from pipeline.files.well_file import AziRef, WellFile, read_well_file
 
@@ -88,19 +95,49 @@ class Setting:
     calibration: Calibration | None
 
 
-def setting_from_args(args: argparse.Namespace, ref: Reference) -> Setting:
+def survey_reference(ref: Reference, declination_deg: float) -> SurveyReference:
     """The ISCWSA models need the field and dip: the reference flags give them."""
     if ref.field_nt is None or ref.dip_deg is None:
         raise ReferenceValueError(
             "the error models need the field and dip: --ref-field NT --ref-dip DEG, "
             "or --site LAT,LON --date YYYY-MM-DD"
         )
-    offset = ref.declination_deg - (args.convergence if args.azi_ref == "grid" else 0.0)
-    reference = SurveyReference(
-        ref.gravity_g * STANDARD_GRAVITY_MS2, ref.field_nt, ref.dip_deg, offset
+    return SurveyReference(
+        ref.gravity_g * STANDARD_GRAVITY_MS2, ref.field_nt, ref.dip_deg, declination_deg
     )
+
+
+def setting_from_args(args: argparse.Namespace, ref: Reference) -> Setting:
+    offset = ref.declination_deg - (args.convergence if args.azi_ref == "grid" else 0.0)
     cal = load_calibration(args.cal) if args.cal else None
-    return Setting(args.model, args.azi_ref, reference, cal)
+    return Setting(args.model, args.azi_ref, survey_reference(ref, offset), cal)
+
+
+@dataclass(frozen=True)
+class LiveClearance:
+    """What a live run's clearance needs: the model's name (``MODELS``), the references, and
+    each offset well by name (its file's, without the extension), in the order given."""
+
+    model_name: str
+    reference: SurveyReference
+    offsets: dict[str, UncertainPath]
+
+
+def live_clearance(args: argparse.Namespace, ref: Reference) -> LiveClearance | None:
+    """``--offsets`` and ``--error-model`` read and checked (None where neither is given)."""
+    if not args.offsets and args.error_model is None:
+        return None
+    model_name = ERROR_MODELS[args.error_model or "rev5"]
+    reference = survey_reference(ref, ref.declination_deg)
+    generic = model_name if model_name in ISCWSA_MODELS else "iscwsa-mwd-rev5"
+    setting = Setting(generic, "true", reference, None)
+    offsets: dict[str, UncertainPath] = {}
+    for path in args.offsets:
+        wf, well = well_from_file(path, setting, ref.declination_deg)
+        if wf.name in offsets:
+            raise InputError(f"two offset wells named {wf.name!r}: rename one", where=path)
+        offsets[wf.name] = well.path()
+    return LiveClearance(model_name, reference, offsets)
 
 
 def well_from_file(
@@ -205,4 +242,13 @@ def _coefficient_covariances(cal: Calibration) -> list[CoefficientCovariance]:
     return out
 
 
-__all__ = ["MODELS", "Setting", "add_well_args", "setting_from_args", "well_from_file"]
+__all__ = [
+    "MODELS",
+    "LiveClearance",
+    "Setting",
+    "add_well_args",
+    "live_clearance",
+    "setting_from_args",
+    "survey_reference",
+    "well_from_file",
+]

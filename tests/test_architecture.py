@@ -99,6 +99,8 @@ ALLOWED: dict[str, set[str]] = {
         *T_CORE,
         "estimators.drift",
         "estimators.doctor",
+        # the clearance stage: the error models station by station, separation from offsets
+        "estimators.uncertainty",
         "transports.can",
         "transports.mcap",
         "pipeline",

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
+    add_offset_args,
     add_reference_args,
     add_station_args,
     add_tolerance_args,
@@ -60,9 +61,10 @@ DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
 CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
 
 
-def monitor_stages(track: bool) -> list[StageFactory]:
+def monitor_stages(track: bool, clearance: bool = False) -> list[StageFactory]:
     """Each tool's chain: stations, the doctor's impact alerts, bench survey, drift tracking
-    (``track``), QC, live view.
+    (``track``), QC, position uncertainty and clearance (``clearance``: ``--offsets``,
+    ``--error-model``), live view.
 
     The one place the monitor's processing is listed. The alerts go right after station
     detection, so a sensor judged failed holds the drift tracker before it learns from the
@@ -70,10 +72,17 @@ def monitor_stages(track: bool) -> list[StageFactory]:
     ``EventKind.ALERT`` is shown by the rerun sink and the terminal, in the log and as markers.
     """
     from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
-    from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
+    from pipeline.runtime.stages.chains import (  # noqa: PLC0415
+        tracking_stages,
+        with_alerts,
+        with_clearance,
+    )
     from pipeline.runtime.stages.live_attitude import LiveAttitude  # noqa: PLC0415
 
-    return insert_after(with_alerts(tracking_stages(track)), "qc", LiveAttitude)
+    stages = with_alerts(tracking_stages(track))
+    if clearance:
+        stages = with_clearance(stages)
+    return insert_after(stages, "clearance" if clearance else "qc", LiveAttitude)
 
 
 def register(sub: Any) -> argparse.ArgumentParser:
@@ -129,6 +138,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--no-track", action="store_true", help="bench calibration only")
     add_station_args(p)
     add_tolerance_args(p)
+    add_offset_args(p)
     p.add_argument(
         "--md-start",
         type=float,
@@ -270,7 +280,7 @@ def build_pipeline(
     """Everything a monitor runs, in order: the MCAP recorder first as raw tap, then per tool
     the chain of :func:`monitor_stages`, then the sinks (MCAP derived channels, survey CSV,
     rerun, terminal: a ``MonitorTerminal()`` unless given) and, last, the latency probe (so
-    "logged" means after all of them)."""
+    "logged" means after all of them); the clearance stage where ``ctx.clearance`` is set."""
     from pipeline.runtime import McapSink, Runtime, SurveyCsvSink  # noqa: PLC0415
     from pipeline.runtime.sinks.latency import LatencyProbe  # noqa: PLC0415
     from pipeline.runtime.sinks.rerun_log import RerunSink  # noqa: PLC0415
@@ -291,7 +301,8 @@ def build_pipeline(
         sinks.append(SurveyCsvSink(surveys))
     sinks += [s for s in (rerun_sink, terminal, latency) if s is not None]
     taps: list[RawTap] = [mcap, terminal, latency]
-    runtime = Runtime(ctx, stages=[ToolChains(book, monitor_stages(track))], sinks=sinks, taps=taps)
+    chain = monitor_stages(track, ctx.clearance is not None)
+    runtime = Runtime(ctx, stages=[ToolChains(book, chain)], sinks=sinks, taps=taps)
     return MonitorPipeline(runtime, latency, terminal, mcap, rerun_sink)
 
 
@@ -309,12 +320,14 @@ class _Live:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.runtime import LiveViewSettings, RunContext  # noqa: PLC0415
+    from pipeline.runtime import ClearanceSettings, LiveViewSettings, RunContext  # noqa: PLC0415
     from pipeline.runtime.sinks.rerun_log import RerunTarget  # noqa: PLC0415
     from pipeline.runtime.sinks.status import MonitorTerminal  # noqa: PLC0415
+    from pipeline.wells import live_clearance  # noqa: PLC0415
 
     scenario = _scenario(args)
     ref = reference_from_args(args)
+    clearance = live_clearance(args, ref)  # bad offset files stop the run before it starts
     live = _open(args, scenario)
     if not ref.has_field:
         warn(
@@ -342,6 +355,10 @@ def run(args: argparse.Namespace) -> int:
         live_view=LiveViewSettings(dt_s=1.0 / args.view_rate),
         depth=live.depth,
     )
+    if clearance is not None:
+        ctx.clearance = ClearanceSettings(
+            clearance.offsets, clearance.model_name, clearance.reference
+        )
     viewer, url = _viewer(args, out.folder)
     pipe = build_pipeline(
         ctx,

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
+    add_offset_args,
     add_reference_args,
     add_station_args,
     add_tolerance_args,
@@ -91,6 +92,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="replay with a calibration whose tool serial is not the recording's (else exit 2)",
     )
     p.add_argument("--quiet", action="store_true", help="no line per survey")
+    add_offset_args(p)
     add_reference_args(p)
     return p
 
@@ -125,10 +127,15 @@ def check_recording(path: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     # the runtime (scipy, filterpy, the recorder) is imported when a replay runs, not for the
     # parser: `pipeline replay --help` starts in a fraction of a second
-    from pipeline.runtime import DriftSettings, RunContext  # noqa: PLC0415
+    from pipeline.runtime import ClearanceSettings, DriftSettings, RunContext  # noqa: PLC0415
     from pipeline.runtime.replay import replay  # noqa: PLC0415
     from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
-    from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
+    from pipeline.runtime.stages.chains import (  # noqa: PLC0415
+        tracking_stages,
+        with_alerts,
+        with_clearance,
+    )
+    from pipeline.wells import live_clearance  # noqa: PLC0415
     from transports.base import open_transport  # noqa: PLC0415
 
     refuse_overwrite(
@@ -138,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
+    clearance = live_clearance(args, ref)
     check_recording(args.recording)
     try:
         source = open_transport(str(args.recording))
@@ -169,6 +177,11 @@ def run(args: argparse.Namespace) -> int:
         refuse_other_serial=not args.force_serial,
     )
     stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
+    if clearance is not None:
+        ctx.clearance = ClearanceSettings(
+            clearance.offsets, clearance.model_name, clearance.reference
+        )
+        stages = with_clearance(stages)
     sinks: list[Sink] = []
     rerun_sink = None
     if args.rrd is not None:

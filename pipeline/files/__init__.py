@@ -33,7 +33,7 @@ from pipeline.files.outputs import (
     write_text,
 )
 from pipeline.files.raw_series import read_raw_series
-from pipeline.files.well_file import AziRef, WellFile, read_well_file
+from pipeline.files.well_file import VERTICAL_INC_DEG, AziRef, WellFile, read_well_file
 
 __all__ = [
     "ACCEL_COLUMNS",
@@ -41,6 +41,7 @@ __all__ = [
     "ROW_LINES_LIMIT",
     "STDOUT",
     "SURVEY_COLUMNS",
+    "VERTICAL_INC_DEG",
     "AziRef",
     "BenchTable",
     "PendingFile",

@@ -2,11 +2,12 @@
 
 Owns the engine (``engine``), what every stage and sink may read (``context``: the run's context
 and its knobs), what flows through it (``records``: the survey record, batches, the live view's
-rows, each stream's state, the summary), the stages (``stages/``: station
-detection, bench survey, drift tracking, QC, the doctor's alerts, the live view; composed in
-``stages/chains``), the sinks (``sinks/``: survey CSV, terminal, memory, MCAP, rerun, the
-monitor's status, latency), many tools on one source (``tool_chains``), a recording through it
-(``replay``, and ``recording`` for the doctor) and the summary as text (``summary_text``).
+rows, each stream's state, the summary), the stages (``stages/``: station detection, bench
+survey, drift tracking, QC, the doctor's alerts, position uncertainty and clearance, the live
+view; composed in ``stages/chains``), the sinks (``sinks/``: survey CSV, terminal, memory, MCAP,
+rerun, the monitor's status, latency), many tools on one source (``tool_chains``), a recording
+through it (``replay``, and ``recording`` for the doctor) and the summary as text
+(``summary_text``).
 Imports estimators, transports, :mod:`pipeline.files` and the pipeline's top-level modules.
 """
 
@@ -18,6 +19,7 @@ from typing import TYPE_CHECKING
 from pipeline.runtime.context import (
     SHOCK_EVENT_G,
     AlertSettings,
+    ClearanceSettings,
     DriftSettings,
     LiveViewSettings,
     RunContext,
@@ -26,6 +28,7 @@ from pipeline.runtime.context import (
 from pipeline.runtime.engine import Runtime, coalesce
 from pipeline.runtime.recording import Recording, StreamRecording, load_recording
 from pipeline.runtime.records import (
+    CLEARANCE_COLUMNS,
     ROW_COLUMNS,
     LiveRows,
     RunSummary,
@@ -42,7 +45,13 @@ from pipeline.runtime.sinks.status import MonitorTerminal
 from pipeline.runtime.sinks.survey_csv import SurveyCsvSink
 from pipeline.runtime.sinks.terminal import TerminalSink
 from pipeline.runtime.stages.base import Stage, StageFactory, insert_after, insert_before
-from pipeline.runtime.stages.chains import default_stages, tracking_stages, with_alerts
+from pipeline.runtime.stages.chains import (
+    default_stages,
+    tracking_stages,
+    with_alerts,
+    with_clearance,
+)
+from pipeline.runtime.stages.clearance import CRITICAL_SF, WARNING_SF, Clearance
 from pipeline.runtime.stages.live_attitude import LiveAttitude
 from pipeline.runtime.stages.qc import FieldQC
 from pipeline.runtime.stages.stations import StationDetection
@@ -70,11 +79,16 @@ def __getattr__(name: str) -> object:
 
 
 __all__ = [
+    "CLEARANCE_COLUMNS",
+    "CRITICAL_SF",
     "ROW_COLUMNS",
     "SHOCK_EVENT_G",
+    "WARNING_SF",
     "AlertSettings",
     "BenchSurvey",
     "CalibrationBook",
+    "Clearance",
+    "ClearanceSettings",
     "CollectSink",
     "DriftSettings",
     "FieldQC",
@@ -117,4 +131,5 @@ __all__ = [
     "spawn_viewer",
     "tracking_stages",
     "with_alerts",
+    "with_clearance",
 ]

@@ -1,8 +1,10 @@
 """What every stage and sink of a run may read: the run's context, with its knobs grouped by
-what uses them (the live view, the doctor's alerts, drift tracking, the well's depths)."""
+what uses them (the live view, the doctor's alerts, drift tracking, the well's depths, the
+clearance from offset wells)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from estimators.core.calibration import Calibration
@@ -10,6 +12,7 @@ from estimators.core.reference import Reference, Tolerances
 from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationCriteria
 from estimators.drift.tracker import TrackerConfig
+from estimators.uncertainty import ClearanceRule, SurveyReference, UncertainPath
 
 # a shock peak above this (g) is a shock event of the live view: the drift tracker's freeze level
 SHOCK_EVENT_G = SEVERE_SHOCK_G
@@ -58,6 +61,26 @@ class WellDepth:
         return self.md_start_m + self.course_m * station
 
 
+@dataclass(frozen=True)
+class ClearanceSettings:
+    """Position uncertainty and clearance after every survey
+    (:mod:`pipeline.runtime.stages.clearance`, ``--offsets``, ``--error-model``).
+
+    ``model``: the model the separation factors use, ``iscwsa-mwd-rev4``, ``iscwsa-mwd-rev5``
+    or ``tool`` (the tool's own sensor terms from drift tracking over Rev 5's others); the
+    generic one shown beside the tool's is Rev 4 where ``model`` names it, else Rev 5.
+    ``offsets``: each offset well by name, with its covariance at every station.
+    ``reference``: what the weighting functions take of the site. The well is tied on at its
+    first survey, vertically below the origin of the offsets' frame (north 0, east 0, TVD its
+    MD), as the simulated tool drills it.
+    """
+
+    offsets: Mapping[str, UncertainPath] = field(default_factory=dict)
+    model: str = "iscwsa-mwd-rev5"
+    reference: SurveyReference = field(default_factory=SurveyReference)
+    rule: ClearanceRule = field(default_factory=ClearanceRule)
+
+
 @dataclass
 class RunContext:
     """What every stage and sink of a run may read.
@@ -79,6 +102,7 @@ class RunContext:
     alerts: AlertSettings = field(default_factory=AlertSettings)
     drift: DriftSettings = field(default_factory=DriftSettings)
     depth: WellDepth = field(default_factory=WellDepth)
+    clearance: ClearanceSettings | None = None  # --offsets, --error-model
     survey_columns: tuple[str, ...] = ()
     # a calibration whose serial is not the tool's: a warning (live: the rig decides), or bad
     # input that stops the run before anything is written (replay, unless --force-serial)

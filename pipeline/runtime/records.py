@@ -50,6 +50,101 @@ ROW_COLUMNS: tuple[str, ...] = (
 )
 
 
+# the clearance stage's columns (pipeline.runtime.stages.clearance), after the tracker's where it
+# ran: the station's position (north, east, TVD from the run's tie-on), the 1-sigma highside,
+# lateral and along-hole of the generic ISCWSA model and of the tool's own (drift tracking's
+# covariance; empty without a tracker), and the lowest separation factor over the offset wells
+# with the well, its closest point's MD and the centre-to-centre distance there
+CLEARANCE_COLUMNS: tuple[str, ...] = (
+    "n_m",
+    "e_m",
+    "tvd_m",
+    "iscwsa_sigma_h_m",
+    "iscwsa_sigma_l_m",
+    "iscwsa_sigma_a_m",
+    "tool_sigma_h_m",
+    "tool_sigma_l_m",
+    "tool_sigma_a_m",
+    "sf_min",
+    "sf_well",
+    "sf_offset_md_m",
+    "sf_ctc_m",
+)
+
+
+@dataclass(frozen=True)
+class OffsetSeparation:
+    """The separation of one station from one offset well: the ISCWSA separation factor, the
+    closest point's MD on the offset and the centre-to-centre distance there, m."""
+
+    well: str
+    sf: float
+    offset_md_m: float
+    ctc_m: float
+
+
+@dataclass(frozen=True)
+class ClearanceRow:
+    """One survey's position uncertainty and clearance (``--offsets``).
+
+    Attributes
+    ----------
+    md_m : the station's measured depth the well was computed with
+    position_m : (3,) north, east, TVD, m
+    iscwsa_cov_nev, tool_cov_nev : (3, 3) north-east-vertical covariance, m^2, of the generic
+        ISCWSA model and of the tool's own (None without a drift tracker)
+    iscwsa_sigma_hla_m, tool_sigma_hla_m : (3,) their highside, lateral, along-hole 1-sigma
+    model : the model the separation factors use (``--error-model``)
+    offsets : the separation from each offset well, in the order given
+    """
+
+    md_m: float
+    position_m: FloatArray
+    iscwsa_cov_nev: FloatArray
+    iscwsa_sigma_hla_m: FloatArray
+    tool_cov_nev: FloatArray | None
+    tool_sigma_hla_m: FloatArray | None
+    model: str
+    offsets: tuple[OffsetSeparation, ...]
+
+    @property
+    def closest(self) -> OffsetSeparation | None:
+        """The offset with the lowest separation factor (None without offsets)."""
+        return min(self.offsets, key=lambda o: o.sf, default=None)
+
+    def row(self) -> dict[str, Any]:
+        tool = self.tool_sigma_hla_m if self.tool_sigma_hla_m is not None else [None] * 3
+        c = self.closest
+        values = (
+            *self.position_m,
+            *self.iscwsa_sigma_hla_m,
+            *tool,
+            c.sf if c else None,
+            c.well if c else None,
+            c.offset_md_m if c else None,
+            c.ctc_m if c else None,
+        )
+        return dict(zip(CLEARANCE_COLUMNS, values, strict=True))
+
+    def to_json(self) -> dict[str, Any]:
+        """The MCAP clearance channel's part: the covariances and every offset's separation."""
+        return {
+            "md_m": _json(self.md_m),
+            "model": self.model,
+            "iscwsa_cov_nev": _json(self.iscwsa_cov_nev),
+            "tool_cov_nev": None if self.tool_cov_nev is None else _json(self.tool_cov_nev),
+            "offsets": [
+                {
+                    "well": o.well,
+                    "sf": _json(o.sf),
+                    "offset_md_m": _json(o.offset_md_m),
+                    "ctc_m": _json(o.ctc_m),
+                }
+                for o in self.offsets
+            ],
+        }
+
+
 @dataclass(frozen=True)
 class Survey:
     """One surveyed station of one stream: the one survey record, from the stage that makes it
@@ -67,6 +162,8 @@ class Survey:
     drift : the drift tracker's record of the station (its corrected solution is ``best``, and
         the state, NIS, accepted / rejected / frozen), where a drift stage ran
     note : why something is missing (azimuth undefined near vertical ...)
+    clearance : the station's position uncertainty and separation from the offset wells, where
+        a clearance stage ran (``--offsets``)
     revision : > 0 for a later, better estimate of the same station (the RTS smoother at the
         end of a replay): sinks keep the highest revision
 
@@ -85,6 +182,7 @@ class Survey:
     qc_flags: Mapping[str, bool] = field(default_factory=dict)
     drift: TrackedSurvey | None = None
     note: str = ""
+    clearance: ClearanceRow | None = None
     revision: int = 0
 
     @property
@@ -154,7 +252,8 @@ class Survey:
         return None if self.drift is None else self.drift.status
 
     def row(self) -> dict[str, Any]:
-        """The survey CSV row: ``ROW_COLUMNS``, then the tracker's columns where it ran."""
+        """The survey CSV row: ``ROW_COLUMNS``, then the tracker's columns where it ran, then
+        the clearance columns where a clearance stage ran."""
         r = self.reading
         values = (
             self.station,
@@ -182,6 +281,8 @@ class Survey:
         out = dict(zip(ROW_COLUMNS, values, strict=True))
         if self.drift is not None:
             out.update(self.drift.state_row())
+        if self.clearance is not None:
+            out.update(self.clearance.row())
         return out
 
     def to_json(self) -> dict[str, Any]:

@@ -34,7 +34,7 @@ from estimators.drift.tracker import TRACKED_COLUMNS
 from pipeline import __version__
 from pipeline.files.outputs import PendingFile
 from pipeline.runtime.context import RunContext
-from pipeline.runtime.records import RunSummary, StreamBatch
+from pipeline.runtime.records import CLEARANCE_COLUMNS, RunSummary, StreamBatch
 from pipeline.runtime.sinks.base import Sink
 from transports.base import Item
 from transports.errors import RecordingError
@@ -123,6 +123,30 @@ DRIFT_SCHEMA: dict[str, Any] = {
     },
     "additionalProperties": _NUM,
     "required": ["station", "stream", "time_s", "drift"],
+}
+
+CLEARANCE_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mwd.Clearance",
+    "description": "Position uncertainty and clearance at one station (--offsets): north, east, "
+    "TVD (m), the north-east-vertical covariance (m^2, row-major 3x3) of the generic ISCWSA model "
+    "and of the tool's own, and the ISCWSA separation factor to each offset well with its closest "
+    "point; a higher `revision` supersedes.",
+    "type": "object",
+    "properties": {
+        "station": {"type": "integer"},
+        "stream": {"type": "string"},
+        "time_s": {"type": "number"},
+        "revision": {"type": "integer"},
+        "md_m": _NUM,
+        "model": {"type": "string"},
+        "sf_well": {"type": ["string", "null"]},
+        "iscwsa_cov_nev": {"type": "array", "items": _NUM},
+        "tool_cov_nev": {"type": ["array", "null"], "items": _NUM},
+        "offsets": {"type": "array", "items": {"type": "object"}},
+    },
+    "additionalProperties": _NUM,
+    "required": ["station", "stream", "time_s", "md_m", "offsets"],
 }
 
 EVENT_SCHEMA: dict[str, Any] = {
@@ -282,6 +306,14 @@ class McapSink(Sink):
                     DRIFT_SCHEMA,
                     self._abs(s.time_s),
                     {k: doc[k] for k in keys},
+                )
+            if s.clearance is not None:
+                keys = ("station", "stream", "time_s", "revision", *CLEARANCE_COLUMNS)
+                self.recorder.write_json(
+                    _topic("/clearance", s.stream),
+                    CLEARANCE_SCHEMA,
+                    self._abs(s.time_s),
+                    {**{k: doc[k] for k in keys}, **s.clearance.to_json()},
                 )
         for e in batch.events:
             self.recorder.write_json(

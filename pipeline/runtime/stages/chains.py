@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 from pipeline.runtime.stages.alerts import ImpactAlerts
 from pipeline.runtime.stages.base import StageFactory, insert_after, insert_before
+from pipeline.runtime.stages.clearance import Clearance
 from pipeline.runtime.stages.drift import DriftTracking
 from pipeline.runtime.stages.qc import FieldQC
 from pipeline.runtime.stages.stations import StationDetection
@@ -30,6 +31,11 @@ def tracking_stages(track: bool) -> list[StageFactory]:
 def with_alerts(stages: Sequence[StageFactory]) -> list[StageFactory]:
     """``stages`` with :class:`ImpactAlerts` right after station detection."""
     return insert_after(stages, "stations", ImpactAlerts)
+
+
+def with_clearance(stages: Sequence[StageFactory]) -> list[StageFactory]:
+    """``stages`` with :class:`Clearance` right after QC (``--offsets``, ``--error-model``)."""
+    return insert_after(stages, "qc", Clearance)
 
 
 def doctor_stages(track: bool) -> list[StageFactory]:
