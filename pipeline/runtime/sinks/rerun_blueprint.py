@@ -25,6 +25,8 @@ entity tree (the same in every recording, so one blueprint fits all of them):
                                         warnings, alerts (``TextLog``)
 ``/events/marks/<kind>``                the same events as markers on a time axis
 ``/status``                             the last survey and the tool's state (``TextDocument``)
+``/well/uncertainty/{iscwsa,tool}``     with ``--offsets``: every station's ellipsoid, both models
+``/clearance/sf``                       with ``--offsets``: SF to each offset, 1.5 and 1.0 lines
 ======================================  ==========================================================
 
 The well frame is north, east, down (true north; metres) from the first station. Times:
@@ -74,6 +76,9 @@ EVENTS_LOG = "/events/log"
 MARKS = "/events/marks"
 MARK_KINDS = ("station", "qc_fail", "rejected", "shock", "warning", "alert")
 STATUS = "/status"
+UNCERTAINTY = "/well/uncertainty"
+SF = "/clearance/sf"
+MD_TIMELINE = "md"  # whole metres: the separation factors against measured depth
 
 
 def drift_path(group: str, part: str = "value") -> str:
@@ -122,6 +127,11 @@ def blueprint() -> rrb.Blueprint:
         grid_columns=3,
         name="Drift tracking",
     )
+    clearance = rrb.TimeSeriesView(
+        origin=SF,
+        name="Separation factor to each offset (timeline md: against MD), 1.5 and 1.0",
+        plot_legend=rrb.PlotLegend(rrb.Corner2D.RightTop, visible=True),
+    )
     left = rrb.Vertical(
         rrb.Spatial3DView(origin=WELL, name="Attitude and well path (N, E, down)"),
         rrb.TextDocumentView(origin=STATUS, name="Status"),
@@ -139,7 +149,9 @@ def blueprint() -> rrb.Blueprint:
         row_shares=[5, 2, 3],
     )
     return rrb.Blueprint(
-        rrb.Horizontal(left, rrb.Tabs(surveys, drift, active_tab=0), column_shares=[2, 3]),
+        rrb.Horizontal(
+            left, rrb.Tabs(surveys, drift, clearance, active_tab=0), column_shares=[2, 3]
+        ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"),

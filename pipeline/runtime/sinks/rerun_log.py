@@ -46,6 +46,7 @@ from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import LiveRows, RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks import rerun_blueprint as bp
 from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.sinks.rerun_clearance import ClearanceView
 from pipeline.runtime.text import deg_text
 from transports.decode import Event, EventKind
 
@@ -147,6 +148,8 @@ class ToolRecording:
 
     def __post_init__(self) -> None:
         self.gate = float(chi2.ppf(self.ctx.drift.tracker.gate_confidence, 3))
+        cs = self.ctx.clearance
+        self.clearance = ClearanceView(self.rec, self.ctx, cs) if cs is not None else None
 
     # --- time --------------------------------------------------------------------------------
     def _times(self, t_s: FloatArray) -> list[rr.TimeColumn]:
@@ -272,6 +275,8 @@ class ToolRecording:
             styles.append((f"{bp.MARKS}/{kind}", _points(color, name, 5.0, marker)))
         for path, style in styles:
             rec.log(path, style, static=True)
+        if self.clearance is not None:
+            self.clearance.start()
 
     # --- per batch ------------------------------------------------------------------------------
     def write(self, batch: StreamBatch) -> None:
@@ -357,6 +362,8 @@ class ToolRecording:
         if s.drift_status == "rejected":
             c.rejected += 1
             self._mark("rejected")
+        if self.clearance is not None and s.clearance is not None:
+            self.clearance.survey(s.station, s.clearance)
 
     def _drift(self, x: FloatArray, sigma: FloatArray, nis: float) -> None:
         """Every drift state with its 1-sigma band, one plot a group, and the NIS with its gate."""
