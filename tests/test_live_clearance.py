@@ -28,7 +28,7 @@ from tests.conftest import run_cli
 from tests.test_monitor import _latest, _rows
 
 SITE = ("--site", "31.32,48.68", "--date", "2026-12-01")
-N_STATIONS = 12
+N_STATIONS = "12"
 SHIFT_NE_M = (3.0, -3.0)  # the offset: the truth path this far north and east
 # the survey CSV's angles have 5 decimals: the oracle's separation factors agree to this
 SF_TOL = 1e-4
@@ -67,9 +67,8 @@ def oracle_sf(surveys_csv: Path, offset: Path, tmp: Path) -> dict[int, float]:
     with a position), by station; ``md_m`` from the run's depths where the CSV has none."""
     rows = [r for r in _csv(surveys_csv) if r["n_m"]]
     md = WellDepth()
-    for r in rows:
-        r.setdefault("md_m", f"{md.md_m(int(r['station'])):.2f}")
-        r["md_m"] = r["md_m"] or f"{md.md_m(int(r['station'])):.2f}"
+    for row in rows:
+        row["md_m"] = row.get("md_m") or f"{md.md_m(int(row['station'])):.2f}"
     ref = tmp / "reference.csv"
     with ref.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -93,7 +92,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     truth = json.loads((sim / "truth.json").read_text())
     offset = d / "slot2.csv"
     offset_from_truth(truth, offset, WellDepth().md_m(0))
-    out = {"dir": d, "sim": sim, "offset": offset}
+    out: dict[str, Any] = {"dir": d, "sim": sim, "offset": offset}
     cal = ("--cal", sim / "cal_true.json")
     r = run_cli("replay", sim / "run.mcap", *cal, *SITE, "--offsets", offset, "--error-model",
                 "rev5", "--no-smooth", "--surveys", d / "causal.csv", "--record", d / "r.mcap",
@@ -109,7 +108,7 @@ def test_the_separation_factors_are_pipeline_clearance_s_on_the_survey_csv(
 ) -> None:
     rows = {int(r["station"]): r for r in _csv(run["dir"] / "causal.csv")}
     oracle = run["oracle"]
-    assert len(oracle) >= N_STATIONS - 4  # rejected surveys (interference) leave the well
+    assert len(oracle) >= int(N_STATIONS) - 4  # rejected surveys (interference) leave the well
     for k, sf in oracle.items():
         assert float(rows[k]["sf_min"]) == pytest.approx(sf, abs=SF_TOL), k
         assert rows[k]["sf_well"] == "slot2"
@@ -258,5 +257,7 @@ def test_a_bad_offset_file_is_one_line_naming_file_and_row_exit_2_before_anythin
     code = main([*args, "--offsets", str(run["offset"]), str(bad)])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert len(err) == 1 and f"{bad}:{line}" in err[0] and says in err[0], err
+    assert len(err) == 1, err
+    assert f"{bad}:{line}" in err[0]
+    assert says in err[0]
     assert not out.exists()  # nothing ran, nothing written
