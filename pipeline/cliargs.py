@@ -137,6 +137,7 @@ def _gravity(text: str, site: tuple[float, float, float] | None) -> float:
 
 
 __all__ = [
+    "add_depth_args",
     "add_reference_args",
     "add_station_args",
     "add_tolerance_args",
@@ -144,3 +145,43 @@ __all__ = [
     "station_criteria_from_args",
     "tolerances_from_args",
 ]
+
+
+def add_depth_args(p: argparse.ArgumentParser, *, sim: bool = False) -> None:
+    """The rig's depth in and surveys out (cli.md, rig.md): ``--depth``, ``--sensor-offset-m``,
+    how to read the feed, ``--wits-out``."""
+    g = p.add_argument_group("the rig: depth in, surveys out (WITS Level 0)")
+    g.add_argument(
+        "--depth",
+        metavar="SRC",
+        help="the rig's depth feed: a WITS Level 0 recording file, wits:tcp:HOST:PORT (client "
+        "of the rig's WITS server) or wits:serial:DEVICE[:BAUD]"
+        + ("; default for sim: the simulated rig's, over TCP on 127.0.0.1" if sim else "")
+        + "; without one, MDs are the course-length estimate (md_source 'estimated')",
+    )
+    g.add_argument(
+        "--sensor-offset-m",
+        type=float,
+        metavar="M",
+        help="distance from the bit back to the directional sensors: survey MD = bit depth at "
+        "the station's mid-time - M (default 0" + ("; sim: the scenario's" if sim else "") + ")",
+    )
+    g.add_argument(
+        "--wits-utc-offset",
+        type=float,
+        default=0.0,
+        metavar="H",
+        help="the WITS feed's dates and times are local time, UTC+H (default 0: UTC)",
+    )
+    g.add_argument(
+        "--wits-units",
+        choices=("m", "ft"),
+        default="m",
+        help="the WITS feed's depth unit (default m)",
+    )
+    g.add_argument(
+        "--wits-out",
+        metavar="DEST",
+        help="send each accepted survey to the rig as WITS record 07: tcp:HOST:PORT or "
+        "serial:DEVICE[:BAUD]",
+    )

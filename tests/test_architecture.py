@@ -34,6 +34,7 @@ ROOMS = (
     "transports.mudpulse",
     "transports.zenoh",
     "transports.testing",
+    "transports.wits",
     "transports",  # the layer's core: base, decode, unparsed, frame_json, errors
     "pipeline.errors",
     "pipeline.messages",
@@ -64,6 +65,7 @@ ALLOWED: dict[str, set[str]] = {
     "transports.mudpulse": T_CORE,
     "transports.zenoh": T_CORE,
     "transports.testing": T_CORE,
+    "transports.wits": T_CORE,
     "pipeline": set(),
     "pipeline.errors": {"estimators.errors"},
     "pipeline.messages": set(),
@@ -78,6 +80,7 @@ ALLOWED: dict[str, set[str]] = {
         "transports.can",  # the simulated tool writes what its bus carries
         "transports.mcap",
         "transports.mudpulse",
+        "transports.wits",  # the simulated rig writes and serves its depth feed
         "pipeline.files",
         "pipeline.geomag",
         "pipeline.messages",
@@ -88,6 +91,7 @@ ALLOWED: dict[str, set[str]] = {
         "estimators.doctor",
         "transports.can",
         "transports.mcap",
+        "transports.wits",  # surveys out to the rig as WITS record 07 (the --wits-out sink)
         "pipeline",
         "pipeline.errors",
         "pipeline.files",

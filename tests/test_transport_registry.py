@@ -99,7 +99,8 @@ def test_the_table_opens_every_log_format_the_reader_reads() -> None:
 
 
 def test_an_unknown_spec_lists_what_the_table_holds() -> None:
-    """The message as it was when the package imported every transport to fill the table."""
+    """The message as it was when the package imported every transport to fill the table
+    (with the rig's WITS feed, issue 13, among them)."""
     code = (
         "from transports.base import open_transport\n"
         "try:\n    open_transport('nosuch:thing')\nexcept Exception as e:\n    print(e)\n"
@@ -108,8 +109,8 @@ def test_an_unknown_spec_lists_what_the_table_holds() -> None:
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=False
     )
     assert r.stdout.strip() == (
-        "no transport for 'nosuch:thing' (known: can:..., memory:..., zenoh:...; or a recording "
-        "file with suffix .asc, .blf, .csv, .db, .gz, .log, .mcap, .mf4, .trc)"
+        "no transport for 'nosuch:thing' (known: can:..., memory:..., wits:..., zenoh:...; or a "
+        "recording file with suffix .asc, .blf, .csv, .db, .gz, .log, .mcap, .mf4, .trc, .wits)"
     )
 
 

@@ -33,6 +33,7 @@ from transports.base import (
 from transports.decode import (
     Decoded,
     Decoder,
+    DepthReading,
     Event,
     EventKind,
     FrameProblem,
@@ -66,6 +67,7 @@ __all__ = [
     "RAW_FRAME_FORMAT",
     "Decoded",
     "Decoder",
+    "DepthReading",
     "Event",
     "EventKind",
     "FrameBlock",

@@ -75,6 +75,23 @@ class Event:
     data: Mapping[str, Any] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class DepthReading:
+    """One reading of the rig's depth feed (WITS record 01), as the feed gave it.
+
+    ``t_s``: seconds since the run's first message; ``bit_depth``, ``hole_depth``: measured
+    depths in the feed's units (metres unless the run says feet; NaN where not sent);
+    ``index``: its line in the feed; ``clock``: ``record`` (timed by the record's own date and
+    time, read as UTC) or ``arrival`` (it had neither: timed by its arrival).
+    """
+
+    t_s: float
+    bit_depth: float
+    hole_depth: float
+    index: int = -1
+    clock: str = "record"
+
+
 @dataclass
 class Decoded:
     """What one block of frames decoded into, every time in seconds since the run's first message.
@@ -82,7 +99,8 @@ class Decoded:
     ``counters`` are the counts of this block only (the runtime adds them up); ``problems``
     may be capped by the decoder (the counters never are); ``events`` report what changed
     (tool identity, sample rate); ``tool`` is the tool's identity as of the end of the block
-    where the block changed it (else None).
+    where the block changed it (else None). ``depths`` is None from a tool's decoder and a
+    list from the rig's depth feed's (WITS): those readings are the run's, not a tool's.
     """
 
     samples: Samples = field(default_factory=Samples.empty)
@@ -91,6 +109,7 @@ class Decoded:
     counters: dict[str, int] = field(default_factory=dict)
     events: list[Event] = field(default_factory=list)
     tool: ToolIdentity | None = None
+    depths: list[DepthReading] | None = None
 
 
 class Decoder(Protocol):

@@ -26,6 +26,7 @@ PLUGINS: dict[tuple[Kind, str], tuple[str, str]] = {
     ("scheme", "can"): ("transports.can.bus", "CanBusTransport"),
     ("scheme", "memory"): ("transports.testing.memory", "MemoryTransport.named"),
     ("scheme", "zenoh"): ("transports.zenoh.transport", "open_spec"),
+    ("scheme", "wits"): ("transports.wits.transport", "open_spec"),
     ("suffix", ".mcap"): ("transports.mcap.source", "McapTransport"),
     ("suffix", ".log"): _CAN_LOG,
     ("suffix", ".asc"): _CAN_LOG,
@@ -35,9 +36,11 @@ PLUGINS: dict[tuple[Kind, str], tuple[str, str]] = {
     ("suffix", ".db"): _CAN_LOG,
     ("suffix", ".mf4"): _CAN_LOG,
     ("suffix", ".gz"): ("transports.can.logs", "open_gzipped"),
+    ("suffix", ".wits"): ("transports.wits.transport", "WitsFileTransport"),
     ("decoder", "can"): ("transports.can.decoder", "CanDecoder"),
     ("decoder", "mudpulse/"): ("transports.mudpulse.frame_decoder", "MudpulseStage"),
     ("decoder", "unparsed"): ("transports.unparsed", "UnparsedDecoder"),
+    ("decoder", "wits"): ("transports.wits.depth_decoder", "WitsDepthDecoder"),
 }
 _LOADED: dict[tuple[Kind, str], object] = {}
 

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
+    add_depth_args,
     add_reference_args,
     add_station_args,
     add_tolerance_args,
@@ -50,7 +51,7 @@ if TYPE_CHECKING:
     from pipeline.runtime.sinks.status import MonitorTerminal
     from pipeline.runtime.stages.base import StageFactory
     from pipeline.runtime.tool_chains import CalibrationBook
-    from pipeline.sim import Scenario, SimulatedRun
+    from pipeline.sim import RigServer, Scenario, SimulatedRun
     from transports.base import Transport
 
 BAD_INPUT = 2
@@ -156,6 +157,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help=f"X times real time (default {DEFAULT_SPEED:g}; 1 real time, 0 as fast as it goes)",
     )
     add_scenario_args(s)
+    add_depth_args(p, sim=True)
     add_reference_args(p)
     return p
 
@@ -276,20 +278,21 @@ def build_pipeline(
 # --- the command -------------------------------------------------------------------------------
 @dataclass
 class _Live:
-    """What the run reads from: the source, each tool's calibration, the measured depths and,
-    for the simulated tool, what it really did."""
+    """What the run reads from: the source (with the rig's depth feed beside it), each tool's
+    calibration, the measured depths, the surveys out to the rig and, for the simulated tool,
+    what it really did and its rig's WITS server."""
 
     source: Transport
     book: CalibrationBook
     depth: WellDepth
+    rig_sinks: list[Sink]
     scenario: Scenario | None = None
     truth: SimulatedRun | None = None
+    rig: RigServer | None = None
 
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.runtime import LiveViewSettings, RunContext  # noqa: PLC0415
-    from pipeline.runtime.sinks.rerun_log import RerunTarget  # noqa: PLC0415
-    from pipeline.runtime.sinks.status import MonitorTerminal  # noqa: PLC0415
 
     scenario = _scenario(args)
     ref = reference_from_args(args)
@@ -315,11 +318,28 @@ def run(args: argparse.Namespace) -> int:
         live_view=LiveViewSettings(dt_s=1.0 / args.view_rate),
         depth=live.depth,
     )
+    try:
+        return _monitor(args, live, ctx, out, scenario)
+    finally:
+        if live.rig is not None:
+            live.rig.close()
+
+
+def _monitor(
+    args: argparse.Namespace,
+    live: _Live,
+    ctx: RunContext,
+    out: _Outputs,
+    scenario: Scenario | None,
+) -> int:
+    from pipeline.runtime.sinks.rerun_log import RerunTarget  # noqa: PLC0415
+    from pipeline.runtime.sinks.status import MonitorTerminal  # noqa: PLC0415
+
     viewer, url = _viewer(args, out.folder)
     pipe = build_pipeline(
         ctx,
         live.book,
-        ref.has_field and not args.no_track,
+        ctx.reference.has_field and not args.no_track,
         record=out.record,
         surveys=out.surveys,
         rerun=RerunTarget(
@@ -330,6 +350,7 @@ def run(args: argparse.Namespace) -> int:
         wall_clock_stamps=scenario is None,
         terminal=MonitorTerminal(quiet=args.quiet),
     )
+    pipe.runtime.sinks[1:1] = live.rig_sinks  # after the recording, before the views
     summary, stopped = _run_until_stopped(args, pipe.runtime, live, viewer)
     assert pipe.rerun is not None
     _summary(args, summary, pipe.latency, out, pipe.rerun, stopped)
@@ -357,9 +378,9 @@ def _scenario(args: argparse.Namespace) -> Scenario | None:
 
 def _open(args: argparse.Namespace, scenario: Scenario | None) -> _Live:
     """The source and the calibrations (the simulated tool's own unless ``--cal``)."""
-    from pipeline.runtime import WellDepth  # noqa: PLC0415
+    from pipeline.runtime import WellDepth, open_rig  # noqa: PLC0415
     from pipeline.runtime.tool_chains import CalibrationBook  # noqa: PLC0415
-    from pipeline.sim import simulate_run  # noqa: PLC0415
+    from pipeline.sim import RigServer, simulate_run  # noqa: PLC0415
     from pipeline.sim.live import SimulatedSource  # noqa: PLC0415
 
     if scenario is None:
@@ -369,18 +390,35 @@ def _open(args: argparse.Namespace, scenario: Scenario | None) -> _Live:
     book = CalibrationBook.load(args.cal) if args.cal else None
     if scenario is None:
         assert book is not None
-        depth = WellDepth(args.md_start or 0.0, args.course_m or 30.0)
-        return _Live(open_live(args.source), book, depth)
+        depth = WellDepth.from_flags(
+            args, md_start_m=args.md_start or 0.0, course_m=args.course_m or 30.0
+        )
+        source, rig_sinks = open_rig(open_live(args.source), depth, args.wits_out, COMMAND)
+        return _Live(source, book, depth, rig_sinks)
     truth = simulate_run(scenario)
     if book is None:
         book = CalibrationBook(
             [("the simulated tool's true bench calibration", truth.tool.calibration())]
         )
-    depth = WellDepth(
-        scenario.md_start_m if args.md_start is None else args.md_start,
-        scenario.stand_m if args.course_m is None else args.course_m,
+    sim = SimulatedSource(truth, args.speed)
+    # the simulated tool comes with its rig: its WITS depth feed served on 127.0.0.1, the
+    # monitor its client, unless --depth names another feed
+    rig = RigServer(truth, sim) if args.depth is None else None
+    if rig is not None:
+        args.depth = rig.spec
+    depth = WellDepth.from_flags(
+        args,
+        md_start_m=scenario.md_start_m if args.md_start is None else args.md_start,
+        course_m=scenario.stand_m if args.course_m is None else args.course_m,
+        sensor_offset_m=scenario.sensor_offset_m,
     )
-    return _Live(SimulatedSource(truth, args.speed), book, depth, scenario, truth)
+    try:
+        source, rig_sinks = open_rig(sim, depth, args.wits_out, COMMAND, clock=sim.clock_s)
+    except BaseException:
+        if rig is not None:
+            rig.close()
+        raise
+    return _Live(source, book, depth, rig_sinks, scenario, truth, rig)
 
 
 def _save_truth(truth: SimulatedRun, folder: Path) -> None:

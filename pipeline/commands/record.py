@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 from estimators.core.reference import Tolerances
 from estimators.core.stations import StationCriteria
-from pipeline.cliargs import add_reference_args, reference_from_args
+from pipeline.cliargs import add_depth_args, add_reference_args, reference_from_args
 from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import info, warn
 
@@ -41,6 +41,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--flush-s", type=float, default=2.0, metavar="S")
     p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
     p.add_argument("--quiet", action="store_true")
+    add_depth_args(p)
     add_reference_args(p)
     return p
 
@@ -54,6 +55,8 @@ def run(args: argparse.Namespace) -> int:
         Runtime,
         SurveyCsvSink,
         TerminalSink,
+        WellDepth,
+        open_rig,
     )
     from pipeline.runtime.stages.chains import default_stages  # noqa: PLC0415
     from pipeline.runtime.stages.stations import StationDetection  # noqa: PLC0415
@@ -77,11 +80,14 @@ def run(args: argparse.Namespace) -> int:
         source=args.source,
         command="pipeline record",
         live=True,
+        depth=WellDepth.from_flags(args),
     )
+    source, rig_sinks = open_rig(source, ctx.depth, args.wits_out, COMMAND)
     mcap = McapSink(args.out, flush_interval_s=args.flush_s)
     sinks: list[Sink] = [mcap]
     if args.surveys and cal is not None:
         sinks.append(SurveyCsvSink(args.surveys))
+    sinks += rig_sinks
     sinks.append(TerminalSink(prefix=f"pipeline {COMMAND}", quiet=args.quiet))
     stop = threading.Event()
 

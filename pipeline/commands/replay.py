@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
+    add_depth_args,
     add_reference_args,
     add_station_args,
     add_tolerance_args,
@@ -29,7 +30,7 @@ from pipeline.messages import info, warn
 from transports.errors import RecordingError, TransportError
 
 if TYPE_CHECKING:
-    from pipeline.runtime.sinks.base import Sink
+    pass
 
 BAD_INPUT = 2
 COMMAND = "replay"
@@ -85,6 +86,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="no impact alerts (the doctor's live judgement; on by default, as in a live run)",
     )
     p.add_argument("--quiet", action="store_true", help="no line per survey")
+    add_depth_args(p)
     add_reference_args(p)
     return p
 
@@ -119,7 +121,7 @@ def check_recording(path: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     # the runtime (scipy, filterpy, the recorder) is imported when a replay runs, not for the
     # parser: `pipeline replay --help` starts in a fraction of a second
-    from pipeline.runtime import DriftSettings, RunContext  # noqa: PLC0415
+    from pipeline.runtime import DriftSettings, RunContext, WellDepth, open_rig, recorded_depth  # noqa: PLC0415  # noqa: PLC0415
     from pipeline.runtime.replay import replay  # noqa: PLC0415
     from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
     from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
@@ -156,13 +158,14 @@ def run(args: argparse.Namespace) -> int:
         source=str(args.recording),
         command="pipeline replay",
         drift=DriftSettings(smooth=not args.no_smooth),
+        depth=_depth(args, recorded_depth(args.recording), WellDepth),
     )
     if args.record is not None and args.record.resolve() == args.recording.resolve():
         raise InputError(
             "--record would overwrite the recording being replayed", where=str(args.record)
         )
     stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
-    sinks: list[Sink] = []
+    merged, sinks = open_rig(source, ctx.depth, args.wits_out, COMMAND)
     rerun_sink = None
     if args.rrd is not None:
         from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget  # noqa: PLC0415 - rerun
@@ -173,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
         rerun_sink = RerunSink(RerunTarget(rrd=_rrd_for(args.rrd), run_id="replay"))
         sinks.append(rerun_sink)
     summary = replay(
-        source,
+        merged,
         ctx,
         record=args.record,
         surveys=args.surveys,
@@ -184,6 +187,21 @@ def run(args: argparse.Namespace) -> int:
     if rerun_sink is not None:
         info(COMMAND, "rerun: " + ", ".join(str(p) for p in rerun_sink.files.values()))
     return report(args, summary, source)
+
+
+def _depth(args: argparse.Namespace, recorded: tuple[str, dict[str, str]] | None, cls: Any) -> Any:
+    """The run's depths: ``--depth``, else the recording's own feed read as it was recorded
+    (its ``mwd.depth``; the flags override), else the course-length estimate."""
+    if recorded is None or args.depth is not None:
+        return cls.from_flags(args)
+    topic, meta = recorded
+    return cls.from_flags(
+        args,
+        sensor_offset_m=float(meta.get("sensor_offset_m", "0")),
+        utc_offset_h=float(meta.get("utc_offset_h", "0")),
+        units=meta.get("units", "m"),
+        recorded=topic,
+    )
 
 
 def report(args: argparse.Namespace, summary: Any, source: Any) -> int:

@@ -23,6 +23,7 @@ from pipeline.runtime.context import (
     RunContext,
     WellDepth,
 )
+from pipeline.runtime.depth_feed import open_rig, recorded_depth
 from pipeline.runtime.engine import Runtime, coalesce
 from pipeline.runtime.recording import Recording, StreamRecording, load_recording
 from pipeline.runtime.records import (
@@ -112,6 +113,8 @@ __all__ = [
     "insert_after",
     "insert_before",
     "load_recording",
+    "open_rig",
+    "recorded_depth",
     "replay",
     "slug",
     "spawn_viewer",

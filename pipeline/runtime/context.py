@@ -3,6 +3,7 @@ what uses them (the live view, the doctor's alerts, drift tracking, the well's d
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass, field
 
 from estimators.core.calibration import Calibration
@@ -10,6 +11,7 @@ from estimators.core.reference import Reference, Tolerances
 from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationCriteria
 from estimators.drift.tracker import TrackerConfig
+from pipeline.runtime.depth_track import DepthTrack
 
 # a shock peak above this (g) is a shock event of the live view: the drift tracker's freeze level
 SHOCK_EVENT_G = SEVERE_SHOCK_G
@@ -48,14 +50,65 @@ class DriftSettings:
 
 @dataclass(frozen=True)
 class WellDepth:
-    """Measured depths, which the tool does not send: station k is at ``md_start_m + k *
-    course_m`` (one stand a station by default)."""
+    """Measured depths, which the tool does not send.
+
+    Without a depth feed (``feed`` None) station k is at ``md_start_m + k * course_m`` (one
+    stand a station by default), labelled ``estimated``. With one (``--depth``), the rig's bit
+    depth at the station's mid-time less ``sensor_offset_m``, from the run's :class:`DepthTrack`
+    (``feed`` names it, or ``recorded``: the recording being replayed carries one); ``utc_offset_h``
+    and ``feet`` say how to read the feed (rig.md).
+    """
 
     md_start_m: float = 0.0
     course_m: float = 30.0
+    feed: str | None = None
+    sensor_offset_m: float = 0.0
+    utc_offset_h: float = 0.0
+    feet: bool = False
+    recorded: str | None = None
+    track: DepthTrack = field(default_factory=DepthTrack)
 
     def md_m(self, station: int) -> float:
         return self.md_start_m + self.course_m * station
+
+    def feed_settings(self) -> dict[str, str]:
+        """How the feed is read, as the MCAP recording's ``mwd.depth`` metadata keeps it."""
+        return {
+            "feed": self.feed or "",
+            "sensor_offset_m": repr(self.sensor_offset_m),
+            "utc_offset_h": repr(self.utc_offset_h),
+            "units": "ft" if self.feet else "m",
+        }
+
+    @classmethod
+    def from_flags(
+        cls,
+        args: argparse.Namespace,
+        *,
+        md_start_m: float = 0.0,
+        course_m: float = 30.0,
+        sensor_offset_m: float = 0.0,
+        utc_offset_h: float = 0.0,
+        units: str = "m",
+        recorded: str | None = None,
+    ) -> WellDepth:
+        """From the flags of :func:`pipeline.cliargs.add_depth_args` (``--depth``,
+        ``--sensor-offset-m``, ``--wits-utc-offset``, ``--wits-units``); the keywords are the
+        defaults where a flag is not given (a recording's ``mwd.depth``); ``recorded``: the
+        recording's own depth feed (its ``/wits/`` channel), where it has one."""
+
+        def given(flag: float | str | None, default: float | str) -> float | str:
+            return default if flag is None else flag
+
+        return cls(
+            md_start_m,
+            course_m,
+            feed=args.depth,
+            sensor_offset_m=float(given(args.sensor_offset_m, sensor_offset_m)),
+            utc_offset_h=float(given(args.wits_utc_offset, utc_offset_h)),
+            feet=given(args.wits_units, units) == "ft",
+            recorded=recorded,
+        )
 
 
 @dataclass

@@ -183,7 +183,21 @@ class Runtime:
         return chain
 
     def _dispatch(self, stream: str, decoded: Decoded) -> None:
-        """A decoder's output (on the run's time base already) through the stream's stages."""
+        """A decoder's output (on the run's time base already) through the stream's stages.
+
+        The rig's depth feed is not a tool: its readings and problems go to the run's depth
+        track (``ctx.depth.track``), where every tool's depth stage finds them (and reports the
+        problems); it has no stream state, no chain and no batch of its own.
+        """
+        if decoded.depths is not None:
+            depth = self.ctx.depth
+            depth.track.add(
+                decoded.depths,
+                decoded.problems,
+                utc_offset_h=depth.utc_offset_h,
+                feet=depth.feet,
+            )
+            return
         batch = StreamBatch(
             stream,
             decoded.samples,

@@ -6,9 +6,10 @@
 computes itself (toolface for its mud-pulse frames) from ``firmware``: the simulator is the
 oracle the estimators are tested against and calls none of their functions that compute a
 reading. Writers in :mod:`pipeline.sim.outputs` turn a run into files (CAN logs, MCAP, mud-pulse
-pressure), ``live`` plays a run out in time as a source, ``args`` holds its command-line flags
-(``add_scenario_args``, ``scenario_from_args``). Imports estimators (its value types),
-transports (to write what the tool's bus carries) and :mod:`pipeline.files`.
+pressure, and the rig's WITS depth feed, which ``rig`` also serves over TCP), ``live`` plays a
+run out in time as a source, ``args`` holds its command-line flags (``add_scenario_args``,
+``scenario_from_args``). Imports estimators (its value types), transports (to write what the
+tool's bus and its rig's WITS link carry) and :mod:`pipeline.files`.
 """
 
 from pipeline.sim.args import add_scenario_args, floats, scenario_from_args
@@ -16,6 +17,7 @@ from pipeline.sim.can_outputs import send_run
 from pipeline.sim.live import SimulatedSource
 from pipeline.sim.mudpulse import simulate_mudpulse
 from pipeline.sim.outputs import DEFAULT_OUTPUTS, WRITERS, write_outputs
+from pipeline.sim.rig import RigServer, bit_depth_m, depth_records
 from pipeline.sim.run import SimulatedRun, scenario_reference, simulate_run
 from pipeline.sim.scenario import FAULT_KINDS, FaultSpec, ImpactSpec, InterferenceSpec, Scenario
 from pipeline.sim.stand import (
@@ -34,6 +36,7 @@ __all__ = [
     "FaultSpec",
     "ImpactSpec",
     "InterferenceSpec",
+    "RigServer",
     "Scenario",
     "SimulatedRun",
     "SimulatedSource",
@@ -41,6 +44,8 @@ __all__ = [
     "StandPositions",
     "StandRows",
     "add_scenario_args",
+    "bit_depth_m",
+    "depth_records",
     "draw_tool",
     "floats",
     "random_attitudes",

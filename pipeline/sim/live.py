@@ -54,6 +54,20 @@ class SimulatedSource(Transport):
             return None
         return self._wall0 + (t_s - float(self.frames.t_s[0])) / self.speed
 
+    @property
+    def started(self) -> bool:
+        """Whether the first frame has been asked for (the run's wall clock has begun)."""
+        return self._wall0 is not None
+
+    def clock_s(self) -> float:
+        """Now on the rig logger's clock (the frames' clock): what a logger beside the tool
+        would stamp on something that arrives now (the simulated rig's WITS lines)."""
+        if self._wall0 is None or not len(self.frames):
+            return float(self.frames.t_s[0]) if len(self.frames) else 0.0
+        if self.speed <= 0:  # as fast as possible: the last frame handed out
+            return float(self.frames.t_s[max(0, self._next - 1)])
+        return float(self.frames.t_s[0]) + (time.monotonic() - self._wall0) * self.speed
+
     def _due(self, now: float) -> int:
         if self.speed <= 0:
             return len(self.frames)

@@ -119,6 +119,8 @@ class SimulatedRun:
                     "t_end_s": s.t_end_s,
                     "time_s": s.t_mid_s,
                     "md_m": s.md_m,
+                    "sensor_md_m": s.md_m,
+                    "bit_depth_m": s.md_m + self.scenario.sensor_offset_m,
                     "inc_deg": s.inc_deg,
                     "azi_deg": s.azi_deg,
                     "gtf_deg": s.gtf_deg,

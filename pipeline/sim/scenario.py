@@ -62,6 +62,7 @@ class Scenario:
     n_stations: int = 48
     md_start_m: float = 500.0
     stand_m: float = 30.0
+    sensor_offset_m: float = 15.0  # bit to directional sensors: the rig's bit depth is this deeper
     inc_start_deg: float = 2.0
     inc_end_deg: float = 60.0
     azi_start_deg: float = 40.0

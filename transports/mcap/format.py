@@ -73,4 +73,7 @@ RAW_FRAME_SCHEMA: dict[str, Any] = {
 
 
 def raw_topic(channel: str, stream: str) -> str:
+    """``/raw/<channel>[/<stream>]``; the rig's WITS lines on ``/wits/<stream>`` (rig.md)."""
+    if channel == "wits":
+        return f"/wits/{stream or 'rig'}"
     return f"/raw/{channel}" + (f"/{stream}" if stream else "")

@@ -9,6 +9,9 @@ Derived channels (JSON schema, JSON messages; Foxglove plots any numeric field):
 - ``/drift/<stream>``: where drift tracking ran, per survey (and revision): the state (bias
   mG / nT, scale factor ppm per sensor), its 1-sigma, NIS, and accepted / rejected / frozen.
 - ``/events``: tool identity and rate changes, surveys, warnings (one line of text each).
+- ``/wits/<stream>`` (a raw channel, recorded first like the others): the rig's WITS lines
+  exactly as received, where the run had a depth feed; ``mwd.depth`` metadata says how to read
+  them (sensor offset, UTC offset, units).
 - ``/problems/<stream>``: per decoding step that had bad frames, the counts and the first
   few descriptions.
 
@@ -203,6 +206,8 @@ class McapSink(Sink):
             "live": str(ctx.live).lower(),
         }
         self.recorder.add_metadata("mwd.run", meta)
+        if ctx.depth.feed is not None:  # how to read the /wits/ lines again (a replay's defaults)
+            self.recorder.add_metadata("mwd.depth", ctx.depth.feed_settings())
         if ctx.calibration is not None:
             self.recorder.add_metadata(
                 "mwd.calibration",

@@ -1,0 +1,118 @@
+"""The simulated tool's rig: its depth system's WITS feed, on file and served over TCP.
+
+The rig sends WITS record 01 every ``WITS_PERIOD_S`` of the run: date and time (UTC, on the rig
+logger's clock, the same as the tool's CAN frames), bit depth and hole depth (m, two decimals).
+The bit is ``sensor_offset_m`` below the directional sensors, which sit at the trajectory's MD:
+still at station k's depth through its static station, drilled down to station k+1's over the
+stretch between; the hole depth is the deepest the bit has been. ``truth.json`` says, per
+station, the true sensor MD and bit depth (``sensor_md_m``, ``bit_depth_m``).
+
+``pipeline simulate --outputs wits`` writes ``depth.wits`` (the lines as a rig sends them, CR
+LF); :class:`RigServer` serves the same lines on 127.0.0.1 in step with a live
+:class:`~pipeline.sim.live.SimulatedSource` (``pipeline monitor``'s built-in run).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from estimators.core.sensor_model import FloatArray
+from pipeline.files.outputs import replacing
+from pipeline.sim.can_outputs import run_epoch_s
+from pipeline.sim.live import SimulatedSource
+from pipeline.sim.outputs import register
+from pipeline.sim.run import SimulatedRun
+from transports.wits import depth_record
+
+WITS_PERIOD_S = 5.0  # a depth system's usual record 01 rate is 1-10 s
+
+
+def bit_depth_m(run: SimulatedRun, t_s: FloatArray) -> FloatArray:
+    """The bit's measured depth at run times ``t_s`` (s since the run's start)."""
+    t = np.ravel([(s.t_start_s, s.t_end_s) for s in run.stations])
+    md = np.repeat([s.md_m for s in run.stations], 2)
+    return np.asarray(np.interp(t_s, t, md) + run.scenario.sensor_offset_m, dtype=np.float64)
+
+
+def depth_records(run: SimulatedRun) -> list[tuple[float, bytes]]:
+    """Record 01 every ``WITS_PERIOD_S`` over the run: (its time on the logger's clock, bytes)."""
+    t_end = run.stations[-1].t_end_s
+    t = np.arange(0.0, t_end + WITS_PERIOD_S / 2, WITS_PERIOD_S)
+    bit = bit_depth_m(run, t)
+    hole = np.maximum.accumulate(bit)
+    epoch = run_epoch_s(run)
+    return [
+        (epoch + float(tk), depth_record(epoch + float(tk), float(b), float(h)))
+        for tk, b, h in zip(t, bit, hole, strict=True)
+    ]
+
+
+@register("wits")
+def write_wits(run: SimulatedRun, folder: Path) -> list[Path]:
+    """``depth.wits``: the rig's WITS depth feed of the run (record 01, CR LF lines)."""
+    path = folder / "depth.wits"
+    with replacing(path, binary=True) as f:
+        for _, data in depth_records(run):
+            f.write(data)
+    return [path]
+
+
+class RigServer:
+    """The simulated rig's WITS server on 127.0.0.1: each record sent to the client once the
+    live source has played the run up to its time (at once where it plays as fast as it can).
+
+    One client at a time (the monitor's); a client that goes away is waited for again and
+    carries on from the next record. ``port``: where it listens (chosen by the system).
+    """
+
+    def __init__(self, run: SimulatedRun, source: SimulatedSource) -> None:
+        self.records = depth_records(run)
+        self.source = source
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.server.settimeout(0.2)
+        self.port: int = self.server.getsockname()[1]
+        self._stop = threading.Event()
+        self._next = 0
+        self._thread = threading.Thread(target=self._serve, name="sim-rig-wits", daemon=True)
+        self._thread.start()
+
+    @property
+    def spec(self) -> str:
+        return f"wits:tcp:127.0.0.1:{self.port}"
+
+    def _serve(self) -> None:
+        while not self._stop.is_set() and self._next < len(self.records):
+            try:
+                conn, _ = self.server.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            with conn:
+                self._send(conn)
+
+    def _send(self, conn: socket.socket) -> None:
+        while not self._stop.is_set() and self._next < len(self.records):
+            t, data = self.records[self._next]
+            due = self.source.wall_time_of(t)
+            if not self.source.started or (due is not None and due > time.monotonic()):
+                wait = 0.02 if due is None else min(0.05, due - time.monotonic())
+                time.sleep(max(0.0, wait))
+                continue
+            try:
+                conn.sendall(data)
+            except OSError:
+                return
+            self._next += 1
+
+    def close(self) -> None:
+        self._stop.set()
+        with contextlib.suppress(OSError):
+            self.server.close()
+        self._thread.join(timeout=2.0)
