@@ -90,6 +90,11 @@ def test_stuck_sensor_exit_1_with_the_degraded_solution_and_plots(
     assert survey["without"] == "B"
     assert survey["stations"]
     assert all(s["holds"] or s["reason"] for s in survey["stations"])
+    # each station of the table at its MD: without a depth feed, the course-length estimate
+    mds = [s["md_m"] for s in survey["stations"]]
+    assert [s["md_source"] for s in survey["stations"]] == ["estimated"] * len(mds)
+    assert all(m is not None and m % 30.0 == pytest.approx(0.0, abs=1e-9) for m in mds)
+    assert mds == sorted(mds)
     assert "degraded solution" in d["next_step"]
     for name in ("residuals.png", "noise.png", "degraded.png"):
         data = (tmp_path / name).read_bytes()

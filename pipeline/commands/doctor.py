@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -219,8 +220,9 @@ def run(args: argparse.Namespace) -> int:
     config = replace(DoctorConfig(), tolerances=tolerances)
     d = judge(stream, cal, ref, config, drift=not args.no_drift)
     label = f"{where} [{stream.stream}]" if len(rec.streams) > 1 else where
+    md = station_md(stream, d.station_t_s)
     if args.json:
-        out = d.to_mapping() | {
+        out = with_md(d.to_mapping(), d, md) | {
             "recording": where,
             "stream": stream.stream,
             "tool_serial": stream.serial,
@@ -229,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
         json.dump(out, sys.stdout, indent=1)
         sys.stdout.write("\n")
     else:
-        sys.stdout.write(render(d, label, stream.serial, args.verbose))
+        sys.stdout.write(render(d, label, stream.serial, args.verbose, [m for m, _ in md]))
     if args.plot is not None:
         # matplotlib costs a second to import: only when plots are asked for
         from pipeline.reports.doctor_plots import write_plots  # noqa: PLC0415
@@ -243,3 +245,24 @@ def run(args: argparse.Namespace) -> int:
         else:
             warn(COMMAND, "no correction fitted: --corrected-cal not written")
     return EXIT[d.verdict]
+
+
+def station_md(stream: Any, station_t_s: Any) -> list[tuple[float, str]]:
+    """Each diagnosis station's measured depth and its source (cli.md): the runtime's survey
+    whose station holds that time, (NaN, "") where none does."""
+    out = []
+    for t in station_t_s:
+        s = next((s for s in stream.surveys if s.reading.t_start_s <= t <= s.reading.t_end_s), None)
+        out.append((math.nan, "") if s is None else (s.md_m, s.md_source))
+    return out
+
+
+def with_md(out: dict[str, Any], d: Any, md: list[tuple[float, str]]) -> dict[str, Any]:
+    """The JSON object with ``md_m`` (null where not known) and ``md_source`` in each station of
+    the degraded survey's table."""
+    table = out.get("degraded_survey", {}).get("stations", [])
+    for row, k in zip(table, d.degraded_stations, strict=True):
+        md_m, source = md[k]
+        row["md_m"] = round(md_m, 2) if math.isfinite(md_m) else None
+        row["md_source"] = source
+    return out

@@ -6,7 +6,9 @@ confidence, a few words), then the evidence of every flagged sensor and the degr
 
 from __future__ import annotations
 
+import math
 import textwrap
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -25,7 +27,16 @@ def _wrap(text: str, indent: str) -> str:
     return textwrap.fill(text, _WIDTH, initial_indent=indent, subsequent_indent=indent)
 
 
-def render(d: Diagnosis, recording: str, serial: str | None, verbose: bool = False) -> str:
+def render(
+    d: Diagnosis,
+    recording: str,
+    serial: str | None,
+    verbose: bool = False,
+    station_md_m: Sequence[float] | None = None,
+) -> str:
+    """The verdict as text; ``station_md_m``: the measured depth of each of the diagnosis's
+    stations (``d.station_t_s``), NaN where not known, shown in the station table."""
+    md = list(station_md_m) if station_md_m is not None else [math.nan] * len(d.station_t_s)
     lines = []
     lines.append(f"VERDICT: {d.verdict.upper()} - {_STEP[d.verdict]}")
     lines.append(_wrap(d.next_step, "  "))
@@ -70,7 +81,8 @@ def render(d: Diagnosis, recording: str, serial: str | None, verbose: bool = Fal
         lines.append(f"degraded survey without {g.sensor}: {g.method}")
         lines.append(_wrap(f"breaks down: {g.breaks_down}", "  "))
         lines.append(
-            f"  {'time_s':>9} {'inc':>8} {'+-':>6} {'azi':>8} {'+-':>6} {'gtf':>6} {'+-':>5}  holds"
+            f"  {'time_s':>9} {'md_m':>8} {'inc':>8} {'+-':>6} {'azi':>8} {'+-':>6} {'gtf':>6}"
+            f" {'+-':>5}  holds"
         )
         for n, k in enumerate(d.degraded_stations):
             inc_only = " (inclination holds)" if g.inc_holds[n] else ""
@@ -79,7 +91,7 @@ def render(d: Diagnosis, recording: str, serial: str | None, verbose: bool = Fal
                 note += f": {g.reasons[n]}"
             ks = g.k_sigma
             lines.append(
-                f"  {d.station_t_s[k]:9.1f} {_f(g.inc_deg[n], 3):>8}"
+                f"  {d.station_t_s[k]:9.1f} {_f(md[k], 2):>8} {_f(g.inc_deg[n], 3):>8}"
                 f" {_f(ks * g.inc_err_deg[n], 3):>6}"
                 f" {_f(g.azi_deg[n], 2):>8} {_f(ks * g.azi_err_deg[n], 2):>6}"
                 f" {_f(g.gtf_deg[n], 1):>6} {_f(ks * g.gtf_err_deg[n], 1):>5}  {note}"

@@ -37,7 +37,7 @@ from estimators.core.stations import StationCriteria, StationReading
 from estimators.doctor.diagnosis import STATION_CRITERIA
 from estimators.drift.tracker import DriftTracker
 from pipeline.runtime.context import RunContext
-from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
+from pipeline.runtime.records import RunSummary, StreamBatch, StreamState, Survey
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.memory import CollectSink
 from pipeline.runtime.stages.base import StageFactory
@@ -65,7 +65,8 @@ class StreamRecording:
     ``samples`` is None for a stream of station averages only (mud-pulse SURVEY frames);
     ``serials`` every tool serial the stream named (TOOL_ID frames), else what the recording's
     metadata says, with ``serial_from`` saying which; ``tracker`` the runtime's drift tracker of
-    the stream after the whole recording (None without a field reference).
+    the stream after the whole recording (None without a field reference); ``surveys`` the
+    runtime's surveys of the stream (their last revision, by station: MD and its source).
     """
 
     stream: str
@@ -75,6 +76,7 @@ class StreamRecording:
     serial_from: str = ""
     tracker: DriftTracker | None = None
     events: tuple[Event, ...] = ()
+    surveys: tuple[Survey, ...] = ()
 
     @property
     def serial(self) -> str | None:
@@ -188,13 +190,14 @@ def _from_runtime(
             serial_from,
             state.drift,
             events,
+            tuple(s for (stream, _), s in sorted(sink.surveys.items()) if stream == name),
         )
     if meta_serial is not None and len(streams) == 1:
         only = next(iter(streams.values()))
         if not only.serials:
             streams[only.stream] = StreamRecording(
                 only.stream, only.samples, only.stations, (meta_serial,),
-                "the recording's metadata", only.tracker, only.events,
+                "the recording's metadata", only.tracker, only.events, only.surveys,
             )  # fmt: skip
     line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
     truncated = _truncation(summary, streams, where)
@@ -270,9 +273,10 @@ def _from_samples(
     for stage in chain:
         stage.finish(last)
     stations = sorted(batch.stations + last.stations, key=lambda s: s.t_start_s)
+    surveys = {s.station: s for s in batch.surveys + last.surveys}  # the last revision each
     stream = StreamRecording(
         "", samples, stations, (serial,) if serial else (), "samples.npz" if serial else "",
-        state.drift, tuple(batch.events + last.events),
+        state.drift, tuple(batch.events + last.events), tuple(surveys[k] for k in sorted(surveys)),
     )  # fmt: skip
     return Recording(path, "samples.npz", {"": stream}, notes)
 
