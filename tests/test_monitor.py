@@ -10,6 +10,7 @@ same surveys byte for byte. Ctrl-C (SIGINT to the process) stops cleanly, files 
 from __future__ import annotations
 
 import csv
+import json
 import os
 import re
 import shlex
@@ -37,6 +38,7 @@ from tests.conftest import ROOT, run_cli
 from transports.base import FrameBlock, open_transport
 
 SITE = ("--site", "31.32,48.68", "--date", "2026-12-01")
+TOL_MD_M = 0.1  # issue 13: each station's MD within 0.1 m of the truth
 
 
 def readme_main_job() -> list[str]:
@@ -67,6 +69,20 @@ def test_readme_main_job_runs_the_simulated_run_to_its_end(readme_run: dict[str,
     assert (folder / "run.rrd").stat().st_size > 0
     lines = (folder / "surveys.csv").read_text().splitlines()
     assert len(lines) == 1 + Scenario().n_stations
+
+
+def test_readme_main_job_shows_real_mds_from_the_rig_over_tcp(readme_run: dict[str, Any]) -> None:
+    """Every survey at its true sensor MD (the simulator's truth: bit depth - offset), from the
+    simulated rig's WITS feed that the monitor read over a TCP socket on 127.0.0.1."""
+    folder, err = readme_run["folder"], readme_run["stderr"]
+    truth = json.loads((folder / "truth.json").read_text())["stations"]
+    with (folder / "surveys.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["md_source"] for r in rows] == ["wits"] * len(truth)
+    for row, st in zip(rows, truth, strict=True):
+        assert float(row["md_m"]) == pytest.approx(st["sensor_md_m"], abs=TOL_MD_M)
+        assert f"station {row['station']} at " in err
+    assert err.count(" m (wits) inc ") == len(truth)  # each survey's line says its MD
 
 
 def test_rerun_rrd_verify_accepts_the_recording(readme_run: dict[str, Any]) -> None:
@@ -125,6 +141,7 @@ def test_the_mcap_channels(readme_run: dict[str, Any]) -> None:
     n = Scenario().n_stations
     assert set(counts) == {
         "/raw/can/can0",
+        "/wits/rig",  # the simulated rig's depth feed, the lines as they came over TCP
         "/samples/can0",
         "/surveys/can0",
         "/drift/can0",
@@ -135,6 +152,8 @@ def test_the_mcap_channels(readme_run: dict[str, Any]) -> None:
     assert counts["/samples/can0"] == periods
     assert meta["mwd.run"]["command"] == "pipeline monitor"
     assert meta["mwd.run"]["live"] == "true"
+    # how to read the /wits/ lines again: the replay's defaults
+    assert meta["mwd.depth"]["sensor_offset_m"] == repr(Scenario().sensor_offset_m)
     assert "mwd.calibration" in meta
     assert int(meta["mwd.summary"]["frames"]) == len(run_frames(run))
     # every raw frame, in order, exactly as the simulated tool sent it

@@ -4,7 +4,7 @@ The tool's items come first in every batch (the run's clock starts at the tool's
 then the depth feed's lines: for a live feed whatever has arrived; for a recording the lines up
 to the tool batch's last time plus ``LOOKAHEAD_S``, so that a replay brings each station's depth
 with it, as the live run had it. The merged source ends when the tool's does (a recording's
-remaining lines come with the last batch).
+remaining lines come with the last batch, a live feed's until it pauses for ``DRAIN_S``).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import math
 from transports.base import FrameBlock, Item, RawFrame, Transport
 
 LOOKAHEAD_S = 60.0
+DRAIN_S = 0.5  # at the tool's end, a live feed's lines still on their way: waited for this long
 
 
 class WithDepth(Transport):
@@ -23,6 +24,7 @@ class WithDepth(Transport):
         self.main = main
         self.depth = depth
         self._peek: RawFrame | None = None
+        self._drained = False
 
     def open(self) -> None:
         self.main.open()
@@ -42,7 +44,17 @@ class WithDepth(Transport):
             items += self._depth_until(t_hi + LOOKAHEAD_S)
         else:
             items += self._depth_until(math.inf)
+            if self.main.at_end and not self._drained:
+                items += self._drain()
         return items
+
+    def _drain(self) -> list[Item]:
+        """What a live feed still sends after the tool's source ended, until it pauses."""
+        self._drained = True
+        out: list[Item] = []
+        while (frame := self.depth.receive(DRAIN_S)) is not None:
+            out.append(frame)
+        return out
 
     def _depth_until(self, t_s: float) -> list[Item]:
         out: list[Item] = []
