@@ -5,13 +5,22 @@ item numbers (mwdstd's wits-dictionary.ts)."""
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
+import serial
 
 from pipeline.runtime.depth_track import NEAR_S, STAND_M, DepthTrack
 from transports.base import RawFrame
 from transports.decode import DepthReading, decoder_for
-from transports.wits import Level0Parser, SurveyValues, survey_record
+from transports.testing.null_modem import null_modem
+from transports.wits import (
+    Level0Parser,
+    SurveyValues,
+    open_depth,
+    open_destination,
+    survey_record,
+)
 from transports.wits.depth_decoder import record_time_s
 
 T0 = record_time_s("261201", "000000")  # 2026-12-01 00:00:00 UTC
@@ -160,3 +169,32 @@ def test_record_07_is_the_dictionary_s_items_and_parses_back() -> None:
 def test_record_07_leaves_out_what_is_not_known() -> None:
     data = survey_record(SurveyValues(T0, math.nan, 0.02, math.nan, math.nan, math.nan))
     assert data == b"&&\r\n0705261201\r\n0706000000\r\n07130.02\r\n!!\r\n"
+
+
+def test_the_serial_feed_and_the_serial_destination_through_a_null_modem() -> None:
+    """``wits:serial:DEVICE:BAUD`` reads the lines another program writes on the other end of
+    a serial line (pyserial on two pseudo-terminals), and ``--wits-out serial:...`` writes
+    record 07 that arrives whole on the other end."""
+    record = "".join(f"{line}\r\n" for line in _record("000130", "1234.56", "1240.10"))
+    with null_modem() as (a, b):
+        feed = open_depth(f"wits:serial:{a}:19200", clock=lambda: T0 + 90.0)
+        rig = serial.serial_for_url(b, baudrate=19200, timeout=0.2)
+        rig.write(record.encode())
+        frames: list[RawFrame] = []
+        deadline = time.monotonic() + 5.0
+        while len(frames) < 6 and time.monotonic() < deadline:
+            frame = feed.receive(0.1)
+            if frame is not None:
+                frames.append(frame)
+        assert b"".join(f.data for f in frames) == record.encode()
+        assert {f.t_s for f in frames} == {T0 + 90.0}  # stamped on arrival, on the given clock
+        feed.close()
+        out = open_destination(f"serial:{a}:19200")
+        data = survey_record(SurveyValues(T0, 530.0, 12.5, 45.0, 1.0, 2.0))
+        out.send(data)
+        got = b""
+        while len(got) < len(data) and time.monotonic() < deadline + 5.0:
+            got += rig.read(256)
+        out.close()
+        rig.close()
+    assert got == data

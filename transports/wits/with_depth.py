@@ -25,6 +25,7 @@ class WithDepth(Transport):
         self.depth = depth
         self._peek: RawFrame | None = None
         self._drained = False
+        self._pending: list[RawFrame] = []
 
     def open(self) -> None:
         self.main.open()
@@ -35,7 +36,11 @@ class WithDepth(Transport):
         self.depth.close()
 
     def receive(self, timeout_s: float | None = None) -> RawFrame | None:
-        raise NotImplementedError("WithDepth hands out batches (receive_batch)")
+        """One frame at a time, for callers that iterate (the runtime takes batches)."""
+        if not self._pending:
+            for item in self.receive_batch(256, timeout_s):
+                self._pending += item.frames() if isinstance(item, FrameBlock) else [item]
+        return self._pending.pop(0) if self._pending else None
 
     def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
         items = self.main.receive_batch(max_frames, timeout_s)
@@ -70,7 +75,7 @@ class WithDepth(Transport):
 
     @property
     def at_end(self) -> bool:
-        return self.main.at_end
+        return self.main.at_end and not self._pending
 
 
 def _last_time(items: list[Item]) -> float:
