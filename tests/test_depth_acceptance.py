@@ -16,8 +16,13 @@ import threading
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
 
-from pipeline.sim import Scenario, simulate_run, write_outputs
+from pipeline.cli import main
+from pipeline.files.calibration_file import save_calibration
+from pipeline.sim import Scenario, depth_records, simulate_run, write_outputs
+from pipeline.sim.can_outputs import run_frames
+from transports.testing.memory import MemoryTransport
 from transports.wits import Level0Parser, WitsRecord
 
 TOL_MD_M = 0.1  # the issue's tolerance on each station's MD
@@ -228,3 +233,41 @@ def test_the_monitor_shows_real_mds_over_tcp_and_its_recording_replays_them(tmp_
     assert [(row["md_m"], row["md_source"]) for row in _rows(again)] == [
         (row["md_m"], row["md_source"]) for row in live
     ]
+
+
+def test_record_takes_the_rig_s_feed_over_tcp_and_records_its_lines(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``pipeline record SRC --depth wits:tcp:...``: the surveys at the rig's depths, the lines
+    on /wits/rig of the recording."""
+    run = simulate_run(SCENARIO)
+    records = depth_records(run)
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+
+    def serve() -> None:
+        conn, _ = server.accept()
+        with conn:
+            for _, data in records:
+                conn.sendall(data)
+
+    threading.Thread(target=serve, daemon=True).start()
+    bus = MemoryTransport.named("depth-record")
+    for frame in run_frames(run).frames():
+        bus.send(frame)
+    cal = tmp_path / "cal.json"
+    save_calibration(run.tool.calibration(), cal)
+    out, surveys = tmp_path / "rec.mcap", tmp_path / "rec.csv"
+    args = ["record", "memory:depth-record", "-o", str(out), "--cal", str(cal), *REF]
+    args += ["--surveys", str(surveys), "--depth", f"wits:tcp:127.0.0.1:{port}"]
+    args += ["--sensor-offset-m", str(SCENARIO.sensor_offset_m), "--idle-timeout", "2", "--quiet"]
+    assert main(args) == 0, capsys.readouterr().err
+    server.close()
+    truth = [s.md_m for s in run.stations]
+    rows = _rows(surveys)
+    assert [r["md_source"] for r in rows] == ["wits"] * len(truth)
+    for row, md in zip(rows, truth, strict=True):
+        assert float(row["md_m"]) == pytest.approx(md, abs=TOL_MD_M)
+    with out.open("rb") as f:
+        topics = [c.topic for _, c, _ in make_reader(f).iter_messages()]
+    assert topics.count("/wits/rig") == sum(d.count(b"\n") for _, d in records)
