@@ -66,7 +66,7 @@ class WitsDepthDecoder:
         except ValueError as exc:
             self._problem(out, rec.last_line, "wits_value", f"record 01: {exc}: dropped", rec.t_s)
             return
-        t_s = (reading.t_s if reading.clock == "record" else rec.t_s) - self.t0_s
+        t_s = reading.t_s - self.t0_s
         assert out.depths is not None
         out.depths.append(
             DepthReading(t_s, reading.bit_depth, reading.hole_depth, rec.last_line, reading.clock)

@@ -64,10 +64,6 @@ class WitsFileTransport(Transport):
         self._next += 1
         return self.frames[self._next - 1]
 
-    def peek_time_s(self) -> float | None:
-        """The next line's time, or None at the end."""
-        return self.frames[self._next].t_s if self._next < len(self.frames) else None
-
     @property
     def at_end(self) -> bool:
         return self._next >= len(self.frames)
