@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import sys
 import time
 from collections.abc import Iterator
@@ -194,8 +195,9 @@ def run(args: argparse.Namespace) -> int:
         d = judge(stream, cal, ref, config, drift=not args.no_drift)
     where = str(rec.path)
     label = f"{where} [{stream.stream}]" if len(rec.streams) > 1 else where
+    md = station_md(stream, d.station_t_s)
     if args.json:
-        out = d.to_mapping() | {
+        out = with_md(d.to_mapping(), d, md) | {
             "recording": where,
             "stream": stream.stream,
             "tool_serial": stream.serial,
@@ -204,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
         json.dump(out, sys.stdout, indent=1)
         sys.stdout.write("\n")
     else:
-        sys.stdout.write(render(d, label, stream.serial, args.verbose))
+        sys.stdout.write(render(d, label, stream.serial, args.verbose, [m for m, _ in md]))
     _write_files(args, d, config)
     return EXIT[d.verdict]
 
@@ -326,3 +328,24 @@ class Progress:
         elapsed = self._drawn - self._t0
         self.stream.write(f"\r\x1b[Kpipeline {COMMAND}: {text} ({elapsed:.0f} s)")
         self.stream.flush()
+
+
+def station_md(stream: Any, station_t_s: Any) -> list[tuple[float, str]]:
+    """Each diagnosis station's measured depth and its source (cli.md): the runtime's survey
+    whose station holds that time, (NaN, "") where none does."""
+    out = []
+    for t in station_t_s:
+        s = next((s for s in stream.surveys if s.reading.t_start_s <= t <= s.reading.t_end_s), None)
+        out.append((math.nan, "") if s is None else (s.md_m, s.md_source))
+    return out
+
+
+def with_md(out: dict[str, Any], d: Any, md: list[tuple[float, str]]) -> dict[str, Any]:
+    """The JSON object with ``md_m`` (null where not known) and ``md_source`` in each station of
+    the degraded survey's table."""
+    table = out.get("degraded_survey", {}).get("stations", [])
+    for row, k in zip(table, d.degraded_stations, strict=True):
+        md_m, source = md[k]
+        row["md_m"] = round(md_m, 2) if math.isfinite(md_m) else None
+        row["md_source"] = source
+    return out

@@ -13,10 +13,11 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
+    add_depth_args,
     add_offset_args,
     add_reference_args,
     add_station_args,
@@ -29,9 +30,6 @@ from pipeline.files.calibration_file import load_calibration
 from pipeline.files.outputs import refuse_overwrite
 from pipeline.messages import info, warn
 from transports.errors import RecordingError, TransportError
-
-if TYPE_CHECKING:
-    from pipeline.runtime.sinks.base import Sink
 
 BAD_INPUT = 2
 COMMAND = "replay"
@@ -93,6 +91,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no line per survey")
     add_offset_args(p)
+    add_depth_args(p)
     add_reference_args(p)
     return p
 
@@ -127,7 +126,14 @@ def check_recording(path: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     # the runtime (scipy, filterpy, the recorder) is imported when a replay runs, not for the
     # parser: `pipeline replay --help` starts in a fraction of a second
-    from pipeline.runtime import ClearanceSettings, DriftSettings, RunContext  # noqa: PLC0415
+    from pipeline.runtime import (  # noqa: PLC0415
+        ClearanceSettings,
+        DriftSettings,
+        RunContext,
+        WellDepth,
+        open_rig,
+        recorded_depth,
+    )
     from pipeline.runtime.replay import replay  # noqa: PLC0415
     from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
     from pipeline.runtime.stages.chains import (  # noqa: PLC0415
@@ -139,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
     from transports.base import open_transport  # noqa: PLC0415
 
     refuse_overwrite(
-        [("RECORDING", args.recording), ("--cal", args.cal)],
+        [("RECORDING", args.recording), ("--cal", args.cal), ("--depth", args.depth)],
         [("--surveys", args.surveys), ("--record", args.record), ("--rrd", args.rrd)],
     )
     ref = reference_from_args(args)
@@ -175,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
         command="pipeline replay",
         drift=DriftSettings(smooth=not args.no_smooth),
         refuse_other_serial=not args.force_serial,
+        depth=_depth(args, recorded_depth(args.recording), WellDepth),
     )
     stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
     if clearance is not None:
@@ -182,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
             clearance.offsets, clearance.model_name, clearance.reference
         )
         stages = with_clearance(stages)
-    sinks: list[Sink] = []
+    merged, sinks = open_rig(source, ctx.depth, args.wits_out, COMMAND)
     rerun_sink = None
     if args.rrd is not None:
         from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget  # noqa: PLC0415 - rerun
@@ -193,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
         rerun_sink = RerunSink(RerunTarget(rrd=_rrd_for(args.rrd), run_id="replay"))
         sinks.append(rerun_sink)
     summary = replay(
-        source,
+        merged,
         ctx,
         record=args.record,
         surveys=args.surveys,
@@ -204,6 +211,21 @@ def run(args: argparse.Namespace) -> int:
     if rerun_sink is not None:
         info(COMMAND, "rerun: " + ", ".join(str(p) for p in rerun_sink.files.values()))
     return report(args, summary, source)
+
+
+def _depth(args: argparse.Namespace, recorded: tuple[str, dict[str, str]] | None, cls: Any) -> Any:
+    """The run's depths: ``--depth``, else the recording's own feed read as it was recorded
+    (its ``mwd.depth``; the flags override), else the course-length estimate."""
+    if recorded is None or args.depth is not None:
+        return cls.from_flags(args)
+    topic, meta = recorded
+    return cls.from_flags(
+        args,
+        sensor_offset_m=float(meta.get("sensor_offset_m", "0")),
+        utc_offset_h=float(meta.get("utc_offset_h", "0")),
+        units=meta.get("units", "m"),
+        recorded=topic,
+    )
 
 
 def _echo_events(args: argparse.Namespace, summary: Any) -> None:

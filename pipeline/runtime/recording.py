@@ -39,7 +39,7 @@ from estimators.doctor.diagnosis import STATION_CRITERIA
 from estimators.doctor.gaps import Gap, find_gaps
 from estimators.drift.tracker import DriftTracker
 from pipeline.runtime.context import RunContext
-from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
+from pipeline.runtime.records import RunSummary, StreamBatch, StreamState, Survey
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.memory import CollectSink
@@ -70,7 +70,9 @@ class StreamRecording:
     metadata says, with ``serial_from`` saying which; ``tracker`` the runtime's drift tracker of
     the stream after the whole recording (None without a field reference); ``gaps`` the
     stretches of the recording with no samples (a dropped chunk, a cut log), from the sample
-    times (:func:`estimators.doctor.gaps.find_gaps`), which the doctor judges as lost evidence.
+    times (:func:`estimators.doctor.gaps.find_gaps`), which the doctor judges as lost evidence;
+    ``surveys`` the runtime's surveys of the stream (their last revision, by station: MD and its
+    source).
     """
 
     stream: str
@@ -81,6 +83,7 @@ class StreamRecording:
     tracker: DriftTracker | None = None
     events: tuple[Event, ...] = ()
     gaps: tuple[Gap, ...] = ()
+    surveys: tuple[Survey, ...] = ()
 
     @property
     def serial(self) -> str | None:
@@ -226,6 +229,7 @@ def _from_runtime(
             state.drift,
             events,
             find_gaps(samples.t_s),
+            tuple(s for (stream, _), s in sorted(sink.surveys.items()) if stream == name),
         )
     if meta_serial is not None and len(streams) == 1:
         only = next(iter(streams.values()))
@@ -233,6 +237,7 @@ def _from_runtime(
             streams[only.stream] = StreamRecording(
                 only.stream, only.samples, only.stations, (meta_serial,),
                 "the recording's metadata", only.tracker, only.events, only.gaps,
+                only.surveys,
             )  # fmt: skip
     line_numbers = isinstance(source, CanLogTransport) and source.format in (".log", *TEXT_FORMATS)
     truncated = _truncation(summary, streams, where)
@@ -308,9 +313,11 @@ def _from_samples(
     for stage in chain:
         stage.finish(last)
     stations = sorted(batch.stations + last.stations, key=lambda s: s.t_start_s)
+    surveys = {s.station: s for s in batch.surveys + last.surveys}  # the last revision each
     stream = StreamRecording(
         "", samples, stations, (serial,) if serial else (), "samples.npz" if serial else "",
         state.drift, tuple(batch.events + last.events), find_gaps(samples.t_s),
+        tuple(surveys[k] for k in sorted(surveys)),
     )  # fmt: skip
     return Recording(path, "samples.npz", {"": stream}, notes)
 
