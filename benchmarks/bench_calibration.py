@@ -17,7 +17,7 @@ from scipy.optimize import least_squares
 
 from benchmarks.harness import Row, best_of
 from estimators.bench.fit import PreparedFit, fit_triad, prepare_fit
-from estimators.bench.newton import damped_newton
+from estimators.bench.newton import damped_newton, dense
 from estimators.bench.stand import AccelStand, MagStand, Stand
 from estimators.core.sensor_model import FloatArray
 from pipeline.sim import Scenario, draw_tool, simulate_stand, stand_grid
@@ -46,7 +46,7 @@ def _solvers(
     n = prep.n_positions
 
     def ours() -> float:
-        return damped_newton(p.residuals, prep.q0, n, p.param.x, prep.x_floor).E
+        return damped_newton(dense(p.residuals), prep.q0, n, p.param.x, prep.x_floor).E
 
     def fun(q: FloatArray) -> FloatArray:
         return p.residuals(q, False)[0]

@@ -13,7 +13,7 @@ import pytest
 from scipy.optimize import least_squares
 
 from estimators.bench.fit import TriadFit, fit_triad, prepare_fit
-from estimators.bench.newton import damped_newton
+from estimators.bench.newton import damped_newton, dense
 from estimators.bench.outliers import find_outliers
 from estimators.bench.stand import AccelStand, MagStand
 from estimators.core.calibration import Calibration
@@ -160,7 +160,7 @@ def test_same_minimum_as_scipy_least_squares(bench30: Bench, kind: str) -> None:
     assert stand is not None
     prep = prepare_fit(stand, 30)
     p = prep.problem
-    ours = damped_newton(p.residuals, prep.q0, len(stand), p.param.x, prep.x_floor)
+    ours = damped_newton(dense(p.residuals), prep.q0, len(stand), p.param.x, prep.x_floor)
 
     def jac(q: np.ndarray) -> np.ndarray:
         J = p.residuals(q, True)[1]

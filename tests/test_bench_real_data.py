@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from estimators.bench.fit import fit_triad, prepare_fit
-from estimators.bench.newton import damped_newton
+from estimators.bench.newton import damped_newton, dense
 from estimators.bench.stand import AccelStand
 from estimators.bench.static_intervals import init_threshold, interval_means, static_intervals
 from estimators.core.reference import STANDARD_GRAVITY_MS2, Reference
@@ -176,7 +176,7 @@ def test_data_noisier_than_expected_that_still_determine_everything_hold_nothing
     assert fit.held_at_prior == []
     prep = prepare_fit(stand, 12)
     plain = damped_newton(
-        prep.problem.residuals, prep.q0, len(stand), prep.problem.param.x, prep.x_floor
+        dense(prep.problem.residuals), prep.q0, len(stand), prep.problem.param.x, prep.x_floor
     )
     np.testing.assert_array_equal(fit.coefficients.to_vector(), prep.problem.param.x(plain.q))
 

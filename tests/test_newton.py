@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import least_squares
 
 from estimators.bench.fit import fit_triad
-from estimators.bench.newton import NewtonSettings, damped_newton, relative_change
+from estimators.bench.newton import NewtonSettings, damped_newton, dense, relative_change
 from estimators.bench.stand import AccelStand
 from estimators.errors import NotConvergedError
 from pipeline.sim import Scenario, draw_tool, simulate_stand, stand_grid
@@ -26,7 +26,7 @@ def _fun(q: np.ndarray, want: bool) -> tuple[np.ndarray, np.ndarray | None]:
 
 def test_far_start_needs_the_line_search_and_reaches_scipys_minimum() -> None:
     q0 = np.array([1.0, -5.0])  # far too steep a decay: the first full steps overshoot
-    res = damped_newton(_fun, q0, len(T), lambda q: q, np.full(2, 1e-9))
+    res = damped_newton(dense(_fun), q0, len(T), lambda q: q, np.full(2, 1e-9))
     assert res.converged
     assert any(h.alpha < 1.0 for h in res.history)
     assert all(h1.E <= h0.E for h0, h1 in zip(res.history, res.history[1:], strict=False))

@@ -51,6 +51,7 @@ triad's: the fit is refused, with the term (and its standard error), rather than
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -58,7 +59,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from estimators.bench import observability as obs
-from estimators.bench.newton import Iteration, NewtonResult, NewtonSettings, damped_newton
+from estimators.bench.newton import (
+    Iteration,
+    NewtonResult,
+    NewtonSettings,
+    NormalEquations,
+    damped_newton,
+)
 from estimators.bench.problem import (
     TriadProblem,
     core_indices,
@@ -239,9 +246,9 @@ def prepare_fit(
     # 2. weak directions after the gauge is fixed: held at the prior
     param = parametrise(kind, free, scale, x0, gauge_axes)
     labels = param.labels()
-    _, J1 = TriadProblem(stand, param, T_C, noise).residuals(np.zeros(param.size), True)
-    assert J1 is not None
-    weak = obs.weak_directions(J1.T @ J1)
+    F = TriadProblem(stand, param, T_C, noise).data_normal(np.zeros(param.size), True).JtJ
+    assert F is not None
+    weak = obs.weak_directions(F)
     held = weak.involved()
     core = [labels[i] for i in held if set(param.members[i]) & core_indices()]
     if core:
@@ -253,7 +260,7 @@ def prepare_fit(
     return PreparedFit(problem, gauge, held, EQ22_FLOOR * scale)
 
 
-def fit_triad(
+def fit_triad(  # noqa: PLR0913  (the data, the model, the solver's settings, an observer)
     stand: Stand,
     n_params: int = 30,
     T_C: float = 30.0,
@@ -262,8 +269,12 @@ def fit_triad(
     sheet: SensorSheet | None = None,
     newton: NewtonSettings | None = None,
     design: bool = True,
+    progress: ProgressFn | None = None,
 ) -> TriadFit:
     """Fit one triad's 12 or 30 coefficients to stand data (see the module docstring).
+
+    ``progress``, where given, is told of every accepted Newton step and of every block of rows
+    each pass over the stand has done (:class:`FitProgress`): the fit itself prints nothing.
 
     Raises
     ------
@@ -274,16 +285,16 @@ def fit_triad(
         Eq (22) not met within ``newton.max_iter`` iterations.
     """
     prep = prepare_fit(stand, n_params, T_C, noise, x_start, sheet)
-    problem, result, w = _solve_map(prep, newton or NewtonSettings())
+    problem, result, w = _solve_map(prep, newton or NewtonSettings(), progress)
     result, sign = _sheet_sign(problem, result)
     param, held = problem.param, problem.prior_q
     kind, n, noise = stand.kind, len(stand), problem.noise
     labels = param.labels()
 
     # 4. statistics at the solution
-    J, r = result.J, result.r
     chi2_red = _chi2_reduced(problem, result)
-    JtJ_inv = np.linalg.pinv(J.T @ J)
+    assert result.normal.JtJ is not None
+    JtJ_inv = np.linalg.pinv(result.normal.JtJ)
     # expected noise sets the errors; residuals larger than it (model error, a noisier bench)
     # inflate them, smaller ones never shrink them below what the noise allows
     cov_q = max(1.0, chi2_red) * JtJ_inv
@@ -293,13 +304,14 @@ def fit_triad(
     std_errors = np.sqrt(np.clip(np.diag(cov_x), 0.0, None))
     _refuse_unphysical(kind, x_hat, std_errors)
     blocks = problem.blocks(x_hat)
-    weighted, raw = station_residuals(blocks, problem.sigma, n)
+    sigma = problem.sigma
+    weighted, raw = station_residuals(blocks, sigma, n)
     E_terms: dict[str, dict[str, float | str]] = {}
     sigma_summary: dict[str, float] = {}
     units: dict[str, str] = {}
     start = 0
     for b in blocks:
-        sig = problem.sigma[start : start + b.e.size]
+        sig = sigma[start : start + b.e.size]
         start += b.e.size
         E_terms[b.name] = {
             "weighted": float(np.sum((b.e / sig) ** 2) / n),
@@ -308,7 +320,8 @@ def fit_triad(
         }
         sigma_summary[b.name] = float(np.median(sig))
         units[b.name] = b.unit
-    r_data = r[: problem.n_data]
+    R_data = problem.data_factor(result.q)
+    R_prior = problem.prior_weight * np.eye(param.size)[held]
     names = coefficient_names(kind)
     held_names = [labels[i] for i in held]
     undetermined = None
@@ -327,16 +340,16 @@ def fit_triad(
         reason=result.reason,
         history=result.history,
         evaluations=result.evaluations,
-        E=float(r_data @ r_data) / n,
+        E=problem.data_normal(result.q, False).rtr / n,
         E_terms=E_terms,
         sigma=sigma_summary,
         noise=noise,
         n_positions=n,
         references=stand.references,
-        rank=obs.numerical_rank(J[: problem.n_data])[0],
+        rank=obs.numerical_rank(R_data)[0],
         n_fitted=param.size,
         gauge=prep.gauge,
-        condition_number=obs.condition_number(J),
+        condition_number=obs.condition_number(np.vstack([R_data, R_prior])),
         chi2_reduced=chi2_red,
         held_at_prior=held_names,
         undetermined=undetermined,
@@ -348,11 +361,52 @@ def fit_triad(
     )
 
 
+@dataclass(frozen=True)
+class FitProgress:
+    """Where a fit stands, for a progress line."""
+
+    kind: TriadKind
+    iteration: int  # Newton steps accepted in the solve under way
+    E: float  # at the last accepted point (NaN before the first pass is done)
+    rows_done: int  # of the pass over the stand under way
+    rows_total: int
+
+
+ProgressFn = Callable[[FitProgress], None]
+
+
+class _Reporter:
+    """Combines the solver's steps and the problem's blocks of rows into :class:`FitProgress`."""
+
+    def __init__(self, kind: TriadKind, progress: ProgressFn) -> None:
+        self.kind = kind
+        self.progress = progress
+        self.iteration = 0
+        self.E = math.nan
+
+    def rows(self, done: int, total: int) -> None:
+        self.progress(FitProgress(self.kind, self.iteration, self.E, done, total))
+
+    def step(self, iteration: int, E: float) -> None:
+        self.iteration, self.E = iteration, E
+
+
 def _solve(
-    problem: TriadProblem, q0: FloatArray, prep: PreparedFit, settings: NewtonSettings
+    problem: TriadProblem,
+    q0: FloatArray,
+    prep: PreparedFit,
+    settings: NewtonSettings,
+    progress: ProgressFn | None,
 ) -> NewtonResult:
+    reporter = None if progress is None else _Reporter(problem.stand.kind, progress)
+
+    def normal(q: FloatArray, want_jacobian: bool) -> NormalEquations:
+        on_rows = None if reporter is None else reporter.rows
+        return problem.normal_equations(q, want_jacobian, on_rows)
+
+    on_step = None if reporter is None else reporter.step
     result = damped_newton(
-        problem.residuals, q0, prep.n_positions, problem.param.x, prep.x_floor, settings
+        normal, q0, prep.n_positions, problem.param.x, prep.x_floor, settings, on_step
     )
     if not result.converged:
         raise NotConvergedError(f"{problem.stand.kind} fit did not converge: {result.reason}")
@@ -360,22 +414,24 @@ def _solve(
 
 
 def _chi2_reduced(problem: TriadProblem, result: NewtonResult) -> float:
-    r = result.r
-    return float(r @ r) / max(r.size - problem.param.size, 1)
+    normal = result.normal
+    return normal.rtr / max(normal.size - problem.param.size, 1)
 
 
 def _solve_map(
-    prep: PreparedFit, settings: NewtonSettings
+    prep: PreparedFit, settings: NewtonSettings, progress: ProgressFn | None
 ) -> tuple[TriadProblem, NewtonResult, float]:
     """Step 3: the fit, repeated while the data, judged at the noise they show, hold more
     coefficients at their prior (see the module docstring). Returns the last problem, its
     solution and the prior weight ``s`` it used (1 where one fit sufficed)."""
     problem = prep.problem
-    result = _solve(problem, prep.q0, prep, settings)
+    result = _solve(problem, prep.q0, prep, settings, progress)
     w = 1.0
     for _ in range(problem.param.size + 1):  # each round holds one more, or settles s
         s = math.sqrt(max(1.0, _chi2_reduced(problem, result)))
-        weaker = _weak_at_noise(problem, result.J, s)
+        F = problem.data_normal(result.q, True).JtJ
+        assert F is not None
+        weaker = _weak_at_noise(problem, F, s)
         settled = w == 1.0 or abs(s - w) <= NOISE_SCALE_SETTLED * w
         if weaker.size == 0 and settled:
             break
@@ -384,15 +440,15 @@ def _solve_map(
         problem = TriadProblem(problem.stand, problem.param, problem.T_C, problem.noise, held, w)
         q_start = result.q.copy()
         q_start[held] = 0.0  # from where the fit stood, the held ones at their prior
-        result = _solve(problem, q_start, prep, settings)
+        result = _solve(problem, q_start, prep, settings, progress)
     return problem, result, w
 
 
-def _weak_at_noise(problem: TriadProblem, J: FloatArray, s: float) -> IntArray:
+def _weak_at_noise(problem: TriadProblem, F: FloatArray, s: float) -> IntArray:
     """Coefficients (q indices), neither held already nor SF/B, that data ``s`` times noisier
-    than expected determine less well than the sheet: below 1 in ``J^T J / s^2``."""
-    Jd = J[: problem.n_data]
-    weak = obs.weak_directions(Jd.T @ Jd / s**2)
+    than expected determine less well than the sheet: below 1 in ``F / s^2`` (``F = J^T J`` of
+    the data)."""
+    weak = obs.weak_directions(F / s**2)
     core = core_indices()
     return np.array(
         [
@@ -422,14 +478,12 @@ def _sheet_sign(problem: TriadProblem, result: NewtonResult) -> tuple[NewtonResu
     if float(np.max(np.abs(E_m - E) / (E + 1.0))) >= GAUGE_RTOL:
         return result, None  # not a symmetry of these data: a solution to refuse, not to flip
     q_m = np.linalg.lstsq(param.Z, x_m - param.x0, rcond=None)[0]
-    r, J = problem.residuals(q_m, True)
-    assert J is not None
-    E_total = float(r @ r) / len(problem.stand)
+    normal = problem.normal_equations(q_m, True)
     how = (
         "convention SF > 0 (the sheet's sign): tilts of 0, 90 and 180 deg alone cannot tell G "
         "from -G"
     )
-    return replace(result, q=q_m, r=r, J=J, E=E_total), how
+    return replace(result, q=q_m, normal=normal, E=normal.rtr / len(problem.stand)), how
 
 
 def _refuse_unphysical(kind: TriadKind, x: FloatArray, std_errors: FloatArray) -> None:
@@ -485,10 +539,9 @@ def _undetermined(
         labels[i]: (float(param.x0[param.members[i][0]]), float(param.Z[param.members[i][0], i]))
         for i in problem.prior_q
     }
-    _, J = problem.residuals(q_hat, True)
-    assert J is not None
-    Jd = J[: problem.n_data] / noise_scale
-    F = Jd.T @ Jd
+    F_data = problem.data_normal(q_hat, True).JtJ
+    assert F_data is not None
+    F = F_data / noise_scale**2
     weak = obs.weak_directions(F)
     if not design or weak.count == 0:
         return Undetermined(held_names, weak.eigenvalues.tolist(), [], False, prior, noise_scale)

@@ -1,6 +1,8 @@
 """The paper's damped Newton-Raphson (eq 21) with a line search and the eq (22) stopping rule.
 
-For an objective ``E(q) = (1/N) sum_k r_k(q)^2`` with residuals ``r`` and their Jacobian ``J``:
+For an objective ``E(q) = (1/N) sum_k r_k(q)^2`` with residuals ``r`` and their Jacobian ``J``,
+the solver sees only the normal equations (:class:`NormalEquations`: ``J^T J``, ``J^T r`` and
+``r^T r``), which a problem may sum over blocks of its rows so that ``J`` is never whole:
 
 .. math::
 
@@ -50,6 +52,51 @@ ResidualFn = Callable[[FloatArray, bool], tuple[FloatArray, FloatArray | None]]
 
 
 @dataclass(frozen=True)
+class NormalEquations:
+    """``r^T r`` of residuals ``r`` and, where the Jacobian was asked for, ``J^T J`` and ``J^T r``.
+
+    Sums over blocks of rows (``+``) give those of the rows together.
+    """
+
+    rtr: float
+    size: int  # residuals behind the sums
+    JtJ: FloatArray | None = None
+    Jtr: FloatArray | None = None
+
+    def __add__(self, other: NormalEquations) -> NormalEquations:
+        if self.JtJ is None or other.JtJ is None or self.Jtr is None or other.Jtr is None:
+            return NormalEquations(self.rtr + other.rtr, self.size + other.size)
+        return NormalEquations(
+            self.rtr + other.rtr, self.size + other.size, self.JtJ + other.JtJ, self.Jtr + other.Jtr
+        )
+
+
+NormalFn = Callable[[FloatArray, bool], NormalEquations]
+"""``fun(q, want_jacobian) -> NormalEquations`` (``JtJ``, ``Jtr`` None unless wanted)."""
+IterationFn = Callable[[int, float], None]
+"""``on_iteration(iterations_done, E)``, after every accepted step."""
+
+
+def normal_equations(r: FloatArray, J: FloatArray | None) -> NormalEquations:
+    """The normal equations of residuals ``r`` and their Jacobian ``J`` (None: ``r^T r`` alone)."""
+    rtr = float(r @ r)
+    if J is None:
+        return NormalEquations(rtr, r.size)
+    # einsum, not BLAS: products this small gain nothing from BLAS threads, and on a loaded
+    # machine those threads' contention made the solve 10-20x slower
+    return NormalEquations(rtr, r.size, np.einsum("ki,kj->ij", J, J), np.einsum("ki,k->i", J, r))
+
+
+def dense(fun: ResidualFn) -> NormalFn:
+    """A residual function as the solver takes it: its residuals' normal equations."""
+
+    def normal(q: FloatArray, want_jacobian: bool) -> NormalEquations:
+        return normal_equations(*fun(q, want_jacobian))
+
+    return normal
+
+
+@dataclass(frozen=True)
 class NewtonSettings:
     """When the iteration stops and how its line search backs off.
 
@@ -81,8 +128,7 @@ class NewtonResult:
     iterations: int
     converged: bool
     reason: str
-    r: FloatArray
-    J: FloatArray
+    normal: NormalEquations  # at q, with J^T J and J^T r
     history: list[Iteration] = field(default_factory=list)
     evaluations: int = 0
 
@@ -93,60 +139,60 @@ def relative_change(x_new: FloatArray, x_old: FloatArray, x_floor: FloatArray) -
     return float(np.max(np.abs(x_new - x_old) / mean)) if x_new.size else 0.0
 
 
-def _newton_step(J: FloatArray, r: FloatArray, n: int) -> tuple[FloatArray, FloatArray]:
-    # einsum, not BLAS: products this small gain nothing from BLAS threads, and on a loaded
-    # machine those threads' contention made the solve 10-20x slower
-    grad = (2.0 / n) * np.einsum("ki,k->i", J, r)
-    H = (2.0 / n) * np.einsum("ki,kj->ij", J, J)
+def _newton_step(normal: NormalEquations, n: int) -> tuple[FloatArray, FloatArray]:
+    assert normal.JtJ is not None
+    assert normal.Jtr is not None
+    grad = (2.0 / n) * normal.Jtr
+    H = (2.0 / n) * normal.JtJ
     step: FloatArray
     try:
         step = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(H), grad)
     except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
         # singular H: the least-norm Gauss-Newton step instead
-        step = -np.linalg.lstsq(J, r, rcond=None)[0]
+        step = -np.linalg.lstsq(H, grad, rcond=None)[0]
     return step, grad
 
 
 def damped_newton(
-    fun: ResidualFn,
+    fun: NormalFn,
     q0: FloatArray,
     n_terms: int,
     to_x: Callable[[FloatArray], FloatArray],
     x_floor: FloatArray,
     settings: NewtonSettings = NewtonSettings(),
+    on_iteration: IterationFn | None = None,
 ) -> NewtonResult:
     """Minimise ``E = |r|^2 / n_terms`` from ``q0``; see the module docstring for the method.
 
     Parameters
     ----------
-    fun : ``fun(q, want_jacobian) -> (r, J)``
+    fun : ``fun(q, want_jacobian) -> NormalEquations`` (:func:`dense` makes one of ``(r, J)``)
     q0 : starting point in the solver's (scaled) coordinates
     n_terms : N of eqs (18)-(19), the number of stand positions
     to_x : maps ``q`` to the physical parameters the eq (22) rule is measured on
     x_floor : floor of the eq (22) denominators, same shape as ``to_x(q)``
     settings : the stopping rule and the line search's constants
+    on_iteration : told the iterations done and E after each accepted step (progress)
     """
     eps, max_iter = settings.eps, settings.max_iter
     armijo, min_alpha = settings.armijo, settings.min_alpha
     q = np.array(q0, dtype=np.float64)
-    r, J = fun(q, True)
-    assert J is not None
-    E = float(r @ r) / n_terms
+    normal = fun(q, True)
+    E = normal.rtr / n_terms
     history: list[Iteration] = []
     evaluations = 1
     for it in range(1, max_iter + 1):
-        step, grad = _newton_step(J, r, n_terms)
+        step, grad = _newton_step(normal, n_terms)
         x_old = to_x(q)
         slope = float(grad @ step)
         alpha = 1.0
-        J_try: FloatArray | None = None
         change_full = relative_change(to_x(q + step), x_old, x_floor)
         while True:
             q_try = q + alpha * step
             # the full step is nearly always taken: evaluate its Jacobian with it, once
             with np.errstate(all="ignore"):  # a trial step may overflow: E is then not finite
-                r_try, J_try = fun(q_try, alpha == 1.0)
-                E_try = float(r_try @ r_try) / n_terms
+                trial = fun(q_try, alpha == 1.0)
+                E_try = trial.rtr / n_terms
             evaluations += 1
             if np.isfinite(E_try) and E_try <= E + armijo * alpha * slope:
                 break
@@ -156,9 +202,8 @@ def damped_newton(
                 history.append(Iteration(min(E, E_try), 1.0, change_full))
                 reason = f"eq (22) met: max relative change {change_full:.2e} < {eps:g}"
                 if E_try < E:
-                    assert J_try is not None
-                    q, r, J, E = q_try, r_try, J_try, E_try
-                return NewtonResult(q, E, it, True, reason, r, J, history, evaluations)
+                    q, normal, E = q_try, trial, E_try
+                return NewtonResult(q, E, it, True, reason, normal, history, evaluations)
             alpha *= 0.5
             if alpha < min_alpha:
                 break
@@ -171,27 +216,19 @@ def damped_newton(
                 if converged
                 else "line search found no decrease of E along the Newton direction"
             )
-            return NewtonResult(q, E, it - 1, converged, reason, r, J, history, evaluations)
-        q, r, E = q_try, r_try, E_try
-        if J_try is None:
-            r, J_try = fun(q, True)
+            return NewtonResult(q, E, it - 1, converged, reason, normal, history, evaluations)
+        q, E = q_try, E_try
+        if trial.JtJ is None:
+            trial = fun(q, True)
             evaluations += 1
-        assert J_try is not None
-        J = J_try
+        normal = trial
         change = relative_change(to_x(q), x_old, x_floor)
         history.append(Iteration(E, alpha, change))
+        if on_iteration is not None:
+            on_iteration(it, E)
         if change < eps:
-            return NewtonResult(
-                q,
-                E,
-                it,
-                True,
-                f"eq (22) met: max relative change {change:.2e} < {eps:g}",
-                r,
-                J,
-                history,
-                evaluations,
-            )
+            reason = f"eq (22) met: max relative change {change:.2e} < {eps:g}"
+            return NewtonResult(q, E, it, True, reason, normal, history, evaluations)
     return NewtonResult(
         q,
         E,
@@ -201,8 +238,7 @@ def damped_newton(
         f"{history[-1].max_relative_change:.2e})"
         if history
         else "no iterations",
-        r,
-        J,
+        normal,
         history,
         evaluations,
     )

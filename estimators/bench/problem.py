@@ -13,13 +13,14 @@ weights assume the expected noise: see :mod:`estimators.bench.fit`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from estimators.bench import observability as obs
+from estimators.bench.newton import NormalEquations, normal_equations
 from estimators.bench.stand import Block, Noise, Stand
 from estimators.bench.triad_jacobian import vectors, vectors_and_jacobian
 from estimators.core.sensor_model import FloatArray, TriadCoefficients, TriadKind, coefficient_names
@@ -27,6 +28,9 @@ from estimators.core.sheets import SHEETS, SensorSheet
 from estimators.errors import InputError
 
 IntArray = NDArray[np.intp]
+RowsFn = Callable[[int, int], None]
+"""``on_rows(rows_done, rows_total)`` during a pass over the stand."""
+BLOCK_ROWS = 8192  # stand positions per block of the normal equations: ~6 MB of Jacobian
 TEMPCO_SPAN_C = 60.0  # a temperature power's tolerance: what the linear term does over this span
 
 
@@ -106,7 +110,12 @@ def parametrise(
 
 
 class TriadProblem:
-    """Weighted residuals of one triad's stand data, and their Jacobian in ``q``."""
+    """Weighted residuals of one triad's stand data, and their Jacobian in ``q``.
+
+    The solver's normal equations are summed over ``BLOCK_ROWS`` stand positions at a time, so
+    that the Jacobian, ``(rows, 3, 30)`` in the coefficients, never exists for every row at once:
+    memory then stays that of the stand whatever its size.
+    """
 
     def __init__(
         self,
@@ -123,32 +132,100 @@ class TriadProblem:
         self.noise = noise
         self.prior_q = np.zeros(0, dtype=np.intp) if prior_q is None else prior_q
         self.prior_weight = prior_weight
-        blocks = self.blocks(param.x0)
+        n = len(stand)
+        # views of the stand's arrays, no copies
+        self._parts = [stand.select(slice(a, a + BLOCK_ROWS)) for a in range(0, n, BLOCK_ROWS)]
         # weights fixed once, from the start: the objective must not move under the solver
-        self.sigma = np.concatenate([b.sigma for b in blocks])
-        self.n_data = self.sigma.size
+        self._part_sigma = [_sigma(part, param.x0, T_C, noise) for part in self._parts]
+        self.n_data = sum(sig.size for sig in self._part_sigma)
+
+    @property
+    def sigma(self) -> FloatArray:
+        """Every residual's expected noise, in the order of ``blocks`` over the whole stand."""
+        return _sigma(self.stand, self.param.x0, self.T_C, self.noise)
 
     def blocks(self, x: FloatArray) -> list[Block]:
         V = vectors(self.stand.kind, x, self.stand.volts, self.stand.temp_c, self.T_C)
         return self.stand.blocks(V, self.noise)
 
     def residuals(self, q: FloatArray, want_jacobian: bool) -> tuple[FloatArray, FloatArray | None]:
-        x = self.param.x(q)
-        s = self.stand
-        if want_jacobian:
-            V, dV = vectors_and_jacobian(s.kind, x, s.volts, s.temp_c, self.T_C)
-        else:
-            V, dV = vectors(s.kind, x, s.volts, s.temp_c, self.T_C), None
-        blocks = s.blocks(V, self.noise)
-        e = np.concatenate([b.e for b in blocks])
+        """Every residual and (where wanted) the Jacobian at once: for small stands only."""
+        r, J = _weighted(self.stand, self.sigma, self.param, self.T_C, self.noise, q, want_jacobian)
         w = self.prior_weight
-        r = np.concatenate([e / self.sigma, w * q[self.prior_q]])
-        if dV is None:
+        r = np.concatenate([r, w * q[self.prior_q]])
+        if J is None:
             return r, None
-        Jx = np.concatenate([np.einsum("mi,mix->mx", b.de_dv, dV[b.station]) for b in blocks])
-        Jq = np.einsum("mx,xq->mq", Jx, self.param.Z)  # einsum: see estimators.bench.newton
-        J = np.vstack([Jq / self.sigma[:, None], w * np.eye(len(q))[self.prior_q]])
-        return r, J
+        return r, np.vstack([J, w * np.eye(len(q))[self.prior_q]])
+
+    def data_normal(
+        self, q: FloatArray, want_jacobian: bool, on_rows: RowsFn | None = None
+    ) -> NormalEquations:
+        """The data's normal equations at ``q``, a block of rows at a time; ``on_rows(done,
+        total)`` after each block."""
+        nq = q.size
+        total = (
+            NormalEquations(0.0, 0, np.zeros((nq, nq)), np.zeros(nq))
+            if want_jacobian
+            else NormalEquations(0.0, 0)
+        )
+        done = 0
+        for part, sig in zip(self._parts, self._part_sigma, strict=True):
+            r, J = _weighted(part, sig, self.param, self.T_C, self.noise, q, want_jacobian)
+            total = total + normal_equations(r, J)
+            done += len(part)
+            if on_rows is not None:
+                on_rows(done, len(self.stand))
+        return total
+
+    def normal_equations(
+        self, q: FloatArray, want_jacobian: bool, on_rows: RowsFn | None = None
+    ) -> NormalEquations:
+        """What the solver minimises: the data's and the priors' (``w q_j``) normal equations."""
+        w = self.prior_weight
+        J_prior = w * np.eye(len(q))[self.prior_q] if want_jacobian else None
+        return self.data_normal(q, want_jacobian, on_rows) + normal_equations(
+            w * q[self.prior_q], J_prior
+        )
+
+    def data_factor(self, q: FloatArray) -> FloatArray:
+        """``R`` of the data's Jacobian at ``q`` (``J = Q R``), a block of rows at a time: the
+        singular values of ``J`` (its rank, its condition) to the precision of ``J`` itself,
+        which ``J^T J`` would square away."""
+        R = np.zeros((0, q.size))
+        for part, sig in zip(self._parts, self._part_sigma, strict=True):
+            _, J = _weighted(part, sig, self.param, self.T_C, self.noise, q, True)
+            assert J is not None
+            R = np.asarray(np.linalg.qr(np.vstack([R, J]), mode="r"))
+        return R
+
+
+def _sigma(stand: Stand, x0: FloatArray, T_C: float, noise: Noise) -> FloatArray:
+    V = vectors(stand.kind, x0, stand.volts, stand.temp_c, T_C)
+    return np.concatenate([b.sigma for b in stand.blocks(V, noise)])
+
+
+def _weighted(
+    stand: Stand,
+    sigma: FloatArray,
+    param: Parametrisation,
+    T_C: float,
+    noise: Noise,
+    q: FloatArray,
+    want_jacobian: bool,
+) -> tuple[FloatArray, FloatArray | None]:
+    """The data residuals of ``stand`` divided by their ``sigma``, and their Jacobian in ``q``."""
+    x = param.x(q)
+    if want_jacobian:
+        V, dV = vectors_and_jacobian(stand.kind, x, stand.volts, stand.temp_c, T_C)
+    else:
+        V, dV = vectors(stand.kind, x, stand.volts, stand.temp_c, T_C), None
+    blocks = stand.blocks(V, noise)
+    r = np.concatenate([b.e for b in blocks]) / sigma
+    if dV is None:
+        return r, None
+    Jx = np.concatenate([np.einsum("mi,mix->mx", b.de_dv, dV[b.station]) for b in blocks])
+    Jq = np.einsum("mx,xq->mq", Jx, param.Z)  # einsum: see estimators.bench.newton
+    return r, Jq / sigma[:, None]
 
 
 def station_residuals(

@@ -153,7 +153,8 @@ class AccelStand:
             refs.append("toolface")
         return tuple(refs)
 
-    def select(self, keep: NDArray[np.bool_]) -> AccelStand:
+    def select(self, keep: NDArray[np.bool_] | slice) -> AccelStand:
+        """The positions ``keep`` marks (a slice: views of these arrays, no copies)."""
         return AccelStand(
             self.volts[keep],
             self.temp_c[keep],
@@ -244,7 +245,8 @@ class MagStand:
             refs.append("azimuth")
         return tuple(refs)
 
-    def select(self, keep: NDArray[np.bool_]) -> MagStand:
+    def select(self, keep: NDArray[np.bool_] | slice) -> MagStand:
+        """The positions ``keep`` marks (a slice: views of these arrays, no copies)."""
         return replace(
             self,
             volts=self.volts[keep],
