@@ -8,7 +8,7 @@ the stand-free check (``static_intervals``, ``stand_free``) and the roll test (`
 eqs 13-15). Imports :mod:`estimators.core`.
 """
 
-from estimators.bench.fit import TriadFit, fit_triad
+from estimators.bench.fit import FitProgress, TriadFit, fit_triad
 from estimators.bench.newton import EPS_PAPER, NewtonSettings
 from estimators.bench.outliers import Outlier, find_outliers
 from estimators.bench.rolltest import Criterion, RollLimits, RollTest, roll_test
@@ -20,6 +20,7 @@ __all__ = [
     "EPS_PAPER",
     "AccelStand",
     "Criterion",
+    "FitProgress",
     "MagStand",
     "NewtonSettings",
     "Noise",

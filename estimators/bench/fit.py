@@ -383,12 +383,15 @@ class _Reporter:
         self.progress = progress
         self.iteration = 0
         self.E = math.nan
+        self.rows_total = 0
 
     def rows(self, done: int, total: int) -> None:
+        self.rows_total = total
         self.progress(FitProgress(self.kind, self.iteration, self.E, done, total))
 
     def step(self, iteration: int, E: float) -> None:
         self.iteration, self.E = iteration, E
+        self.progress(FitProgress(self.kind, iteration, E, self.rows_total, self.rows_total))
 
 
 def _solve(

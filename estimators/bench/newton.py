@@ -203,6 +203,8 @@ def damped_newton(
                 reason = f"eq (22) met: max relative change {change_full:.2e} < {eps:g}"
                 if E_try < E:
                     q, normal, E = q_try, trial, E_try
+                if on_iteration is not None:
+                    on_iteration(it, E)
                 return NewtonResult(q, E, it, True, reason, normal, history, evaluations)
             alpha *= 0.5
             if alpha < min_alpha:

@@ -12,7 +12,9 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import hashlib
+import math
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,13 +48,15 @@ from pipeline.files.raw_series import read_raw_series
 from pipeline.messages import info, warn
 
 if TYPE_CHECKING:
-    from estimators.bench.fit import TriadFit
+    from estimators.bench.fit import FitProgress, TriadFit
     from estimators.bench.outliers import Outlier
     from estimators.bench.stand import Noise, Stand
 
 # The fits (scipy) and the statistics' report (which imports the doctor's, and so filterpy) are
 # imported by the functions that fit, not for the parser: `pipeline calibrate --help` is quick.
 
+PROGRESS_S = 0.2  # a terminal line rewritten faster than this is flicker, not news
+CLEAR_TO_EOL = "\x1b[K"
 BAD_INPUT = 2
 NOT_FITTED = 1
 CMD = "calibrate"
@@ -161,15 +165,51 @@ class _Result:
     dropped: bool
 
 
+class _ProgressLine:
+    """The fit's progress on one line of stderr: each Newton step, and the rows of a pass at
+    most every ``PROGRESS_S``."""
+
+    def __init__(self) -> None:
+        self.last = -math.inf
+        self.step: tuple[str, int] | None = None
+        self.shown = False
+
+    def __call__(self, p: FitProgress) -> None:
+        now = time.monotonic()
+        step = (p.kind, p.iteration)
+        if step == self.step and now - self.last < PROGRESS_S:
+            return
+        self.last, self.step, self.shown = now, step, True
+        E = "" if math.isnan(p.E) else f", E {p.E:.6g}"
+        sys.stderr.write(
+            f"\rpipeline {CMD}: {p.kind} fit: iteration {p.iteration}{E}, rows "
+            f"{p.rows_done}/{p.rows_total}{CLEAR_TO_EOL}"
+        )
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write(f"\r{CLEAR_TO_EOL}")
+            sys.stderr.flush()
+
+
 def _fit_checked(stand: Stand, n_params: int, T_C: float, noise: Noise, drop: bool) -> _Result:
     from estimators.bench.fit import fit_triad  # noqa: PLC0415
     from estimators.bench.outliers import find_outliers  # noqa: PLC0415
 
-    full = fit_triad(stand, n_params, T_C, noise)
-    outliers, keep, _ = find_outliers(stand, fit=full, n_params=n_params, T_C=T_C, noise=noise)
-    if outliers and drop:  # refit for the positions that would determine what is held
-        return _Result(fit_triad(stand.select(keep), n_params, T_C, noise), outliers, True)
-    return _Result(full, outliers, False)
+    line = _ProgressLine() if sys.stderr.isatty() else None  # never into a file or a pipe
+    try:
+        full = fit_triad(stand, n_params, T_C, noise, progress=line)
+        outliers, keep, _ = find_outliers(
+            stand, fit=full, n_params=n_params, T_C=T_C, noise=noise, progress=line
+        )
+        if outliers and drop:  # refit for the positions that would determine what is held
+            refit = fit_triad(stand.select(keep), n_params, T_C, noise, progress=line)
+            return _Result(refit, outliers, True)
+        return _Result(full, outliers, False)
+    finally:
+        if line is not None:
+            line.close()
 
 
 def _digest(path: Path) -> str:
