@@ -353,9 +353,9 @@ def test_many_bad_rows_and_positions_are_summarised_past_a_limit(
             assert len(table) == POSITIONS_SHOWN
             assert f"... {len(rows) - n_bad - POSITIONS_SHOWN} more positions, not listed" in out
             assert "QC: " in out  # the verdict over every position still follows
-    for command in ("calibrate", "survey", "qc"):
+    for name in ("calibrate", "survey", "qc"):
         with pytest.raises(SystemExit):
-            main([command, "--help"])
+            main([name, "--help"])
         assert f"the first {ROW_LINES_LIMIT}" in " ".join(capsys.readouterr().out.split())
 
 
