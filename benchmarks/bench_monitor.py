@@ -157,7 +157,8 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         pipe, probe = _monitor(folder)
         sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
         with source:
-            summary = pipe.runtime.run(source, idle_timeout_s=2.0, max_frames=65536, poll_s=0.1)
+            # the idle timeout counts from the start: the sender's start-up is inside it
+            summary = pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
         sender.wait(timeout=60)
         sent = np.load(sent_file)
         frames = probe.latencies(sent)

@@ -1,5 +1,5 @@
 """The common reference and QC-tolerance flags of cli.md, and turning them into a ``Reference``
-and ``Tolerances``."""
+and ``Tolerances``; the flags that end a live run (record, monitor)."""
 
 from __future__ import annotations
 
@@ -21,6 +21,25 @@ def add_tolerance_args(g: argparse.ArgumentParser | argparse._ArgumentGroup) -> 
     )
     g.add_argument(
         "--tol-dip", type=float, default=tol.dip_deg, metavar="DEG", help="dip tolerance, deg"
+    )
+
+
+def add_live_stop_args(p: argparse.ArgumentParser) -> None:
+    """``--duration``, ``--idle-timeout`` and ``--warn-idle``: when a live run stops, and how
+    often it says that nothing is coming (``Runtime.run``'s ``quiet_every_s``)."""
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument(
+        "--idle-timeout",
+        type=float,
+        metavar="S",
+        help="stop after S s without frames (counted from the start if none ever comes)",
+    )
+    p.add_argument(
+        "--warn-idle",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="say 'no frames for N s' on stderr every S s without frames (default 10; 0 never)",
     )
 
 
@@ -137,6 +156,7 @@ def _gravity(text: str, site: tuple[float, float, float] | None) -> float:
 
 
 __all__ = [
+    "add_live_stop_args",
     "add_reference_args",
     "add_station_args",
     "add_tolerance_args",

@@ -112,7 +112,7 @@ def test_ten_tools_over_one_router_to_one_monitor(
     monitor = subprocess.Popen(
         [
             *(sys.executable, "-m", "pipeline", "monitor", "--source", f"zenoh:{router}"),
-            *("--cal", str(cals), *SITE, "--out", str(out), "--idle-timeout", "4", "--quiet"),
+            *("--cal", str(cals), *SITE, "--out", str(out), "--idle-timeout", "20", "--quiet"),
         ],
         stderr=subprocess.PIPE,
         text=True,

@@ -227,6 +227,22 @@ def test_a_failing_source_still_leaves_a_readable_recording(tmp_path: Path) -> N
     assert n == len(frames)
 
 
+def test_a_live_source_that_fails_ends_the_run_and_says_why(tmp_path: Path) -> None:
+    run = sim()
+    frames = run_frames(run).frames()
+    path = tmp_path / "r.mcap"
+    sink = McapSink(path)
+    ctx = dataclasses.replace(ctx_for(run), live=True)
+    summary = Runtime(ctx, sinks=[sink], taps=[sink]).run(Breaks(list(frames)))
+    assert summary.source_error == "the cable was pulled"
+    assert not summary.failed
+    assert summary.frames == len(frames)
+    t = McapTransport(path)
+    while not t.at_end:
+        t.receive_batch()
+    assert t.status.complete
+
+
 def test_a_calibration_for_another_tool_is_a_warning() -> None:
     run = sim()
     cal = dataclasses.replace(run.tool.calibration(), extra={"serial": "1111"})

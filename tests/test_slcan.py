@@ -41,7 +41,7 @@ def test_slcan_across_processes_gives_the_in_memory_surveys(
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     record = ["record", f"can:slcan:{pipeline_side}?sleep_after_open=0", "-o"]
     record += [str(tmp_path / "live.mcap"), "--cal", str(cal)]
-    record += ["--surveys", str(tmp_path / "live.csv"), "--idle-timeout", "3", "--quiet", *site]
+    record += ["--surveys", str(tmp_path / "live.csv"), "--idle-timeout", "20", "--quiet", *site]
     receiver = subprocess.Popen(
         [sys.executable, "-m", "pipeline", *record], stderr=subprocess.PIPE, text=True, env=env
     )

@@ -133,7 +133,7 @@ def test_decoder_process_to_pipeline_process_through_the_runtime(folder: Path, r
             "--surveys",
             str(live_csv),
             "--idle-timeout",
-            "5",
+            "20",  # counted from the start: the sender's start-up included
             "--quiet",
             *explicit,
         ],

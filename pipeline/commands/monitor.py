@@ -14,6 +14,7 @@ import argparse
 import datetime as dt
 import json
 import signal
+import sys
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
+    add_live_stop_args,
     add_reference_args,
     add_station_args,
     add_tolerance_args,
@@ -55,6 +57,7 @@ if TYPE_CHECKING:
     from transports.base import Transport
 
 BAD_INPUT = 2
+SOURCE_FAILED = 1  # the source failed while running (an adapter unplugged): the files are whole
 COMMAND = "monitor"
 DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
 CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
@@ -84,7 +87,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "a CAN bus, or every tool on a Zenoh router), stations surveyed with each tool's "
         "calibration, drift tracked, QC'd, shocks and alerts raised; everything recorded to "
         "MCAP and shown in rerun. Without --rrd/--spawn/--serve a .rrd and an .mcap are "
-        "saved in a timestamped folder. Ctrl-C stops cleanly (exit 0).",
+        "saved in a timestamped folder. Ctrl-C stops cleanly (exit 0); a source that fails "
+        "while running (an adapter unplugged) ends the run with the files whole, exit 1.",
     )
     p.add_argument(
         "--source",
@@ -123,8 +127,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--surveys", metavar="OUT.csv", help="survey rows (default DIR/surveys.csv)")
     p.add_argument("--grpc-port", type=int, default=9876, metavar="PORT")
     p.add_argument("--web-port", type=int, default=9090, metavar="PORT")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    p.add_argument("--idle-timeout", type=float, metavar="S", help="stop after S s without frames")
+    add_live_stop_args(p)
     p.add_argument("--quiet", action="store_true", help="no live lines, only the summary")
     p.add_argument("--no-track", action="store_true", help="bench calibration only")
     add_station_args(p)
@@ -361,6 +364,9 @@ def run(args: argparse.Namespace) -> int:
     assert pipe.rerun is not None
     _summary(args, summary, pipe.latency, out, pipe.rerun, stopped)
     _summary_json(args, summary, pipe, out, stopped)
+    if summary.source_error is not None:
+        print(f"pipeline {COMMAND}: error: {summary.source_error}", file=sys.stderr)
+        return SOURCE_FAILED
     return 0
 
 
@@ -456,6 +462,8 @@ def _run_until_stopped(
                 poll_s=0.1,
                 idle_timeout_s=args.idle_timeout,
                 duration_s=args.duration,
+                on_quiet=lambda s: warn(COMMAND, f"no frames for {s:g} s"),
+                quiet_every_s=args.warn_idle,
             )
         if viewer is not None and not stop.is_set():
             info(COMMAND, f"the run has ended; still serving {viewer.web_url} (Ctrl-C to stop)")
@@ -504,6 +512,8 @@ def _summary(
             f"{state.counters.get('samples', 0)} samples; calibration {cal}",
         )
     why = "stopped" if stopped else "end of input"
+    if summary.source_error is not None:
+        why = "source failed"
     lat = latency.text()
     info(
         COMMAND,

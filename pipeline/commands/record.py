@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import threading
 from pathlib import Path
 from types import FrameType
@@ -11,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from estimators.core.reference import Tolerances
 from estimators.core.stations import StationCriteria
-from pipeline.cliargs import add_reference_args, reference_from_args
+from pipeline.cliargs import add_live_stop_args, add_reference_args, reference_from_args
 from pipeline.files.calibration_file import load_calibration
 from pipeline.files.outputs import refuse_overwrite
 from pipeline.messages import info, warn
@@ -21,6 +22,7 @@ if TYPE_CHECKING:
     from pipeline.runtime.stages.base import StageFactory
 
 BAD_INPUT = 2
+SOURCE_FAILED = 1  # the source failed while recording (an adapter unplugged): the file is whole
 COMMAND = "record"
 
 
@@ -31,14 +33,15 @@ def register(sub: Any) -> argparse.ArgumentParser:
         description="Record a live source to MCAP: every raw frame first, as it arrives, then "
         "samples, stations and (with --cal) surveys beside it. The file is flushed every "
         "--flush-s seconds, so a crash loses at most that much. Stops on Ctrl-C, after "
-        "--duration, or after --idle-timeout seconds without frames.",
+        "--duration, or after --idle-timeout seconds without frames. Exit 0; 1 the source "
+        "failed while recording (an adapter unplugged: what came before is recorded, the file "
+        "closed); 2 bad input.",
     )
     p.add_argument("source", metavar="SRC", help="can:INTERFACE:CHANNEL (cli.md), memory:NAME ...")
     p.add_argument("-o", "--out", required=True, type=Path, metavar="OUT.mcap")
     p.add_argument("--cal", type=Path, metavar="CAL.json", help="survey the stations with it")
     p.add_argument("--surveys", metavar="OUT.csv", help="survey rows, as they come (needs --cal)")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    p.add_argument("--idle-timeout", type=float, metavar="S", help="stop after S s without frames")
+    add_live_stop_args(p)
     p.add_argument("--flush-s", type=float, default=2.0, metavar="S")
     p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
     p.add_argument("--quiet", action="store_true")
@@ -96,14 +99,22 @@ def run(args: argparse.Namespace) -> int:
     runtime = Runtime(ctx, stages=stages, sinks=sinks, taps=[mcap])
     with source:
         summary = runtime.run(
-            source, stop, idle_timeout_s=args.idle_timeout, duration_s=args.duration
+            source,
+            stop,
+            idle_timeout_s=args.idle_timeout,
+            duration_s=args.duration,
+            on_quiet=lambda s: warn(COMMAND, f"no frames for {s:g} s"),
+            quiet_every_s=args.warn_idle,
         )
     counts = count_text(summary)
     if counts:
         warn(COMMAND, f"{args.source}: {counts}")
-    info(
-        COMMAND,
+    recorded = (
         f"{summary.frames} frames, {summary.counter('samples')} samples, "
-        f"{len(summary.surveys)} surveys recorded to {args.out}",
+        f"{len(summary.surveys)} surveys recorded to {args.out}"
     )
+    if summary.source_error is not None:
+        print(f"pipeline {COMMAND}: error: {summary.source_error}; {recorded}", file=sys.stderr)
+        return SOURCE_FAILED
+    info(COMMAND, recorded)
     return 0

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
@@ -25,6 +25,7 @@ from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns
 from pipeline.runtime.stages.chains import default_stages
 from transports.base import FrameBlock, Item, RawFrame, Transport, item_time
 from transports.decode import Decoded, Decoder, EventKind, decoder_for, decoder_key
+from transports.errors import TransportError
 from transports.unparsed import CHANNEL as UNPARSED
 
 MAX_PROBLEMS_KEPT = 1000  # per run, in the summary (counters are never capped)
@@ -49,6 +50,32 @@ def coalesce(items: Iterable[Item]) -> list[Item]:
     if run:
         out.append(FrameBlock.from_frames(run))
     return out
+
+
+class _Silence:
+    """How long a live source has been quiet, told every ``every_s`` to ``on_quiet``."""
+
+    def __init__(
+        self, t_s: float, on_quiet: Callable[[float], None] | None, every_s: float
+    ) -> None:
+        self.last_data_s = t_s
+        self.on_quiet = on_quiet
+        self.every_s = every_s
+        self.told = 0
+
+    def data(self, t_s: float) -> None:
+        self.last_data_s = t_s
+        self.told = 0
+
+    def quiet(self, t_s: float) -> float:
+        """Seconds since the last data (or the start), after telling ``on_quiet`` if due."""
+        quiet_s = t_s - self.last_data_s
+        if self.on_quiet is not None and self.every_s > 0:
+            due = int(quiet_s // self.every_s)
+            if due > self.told:
+                self.told = due
+                self.on_quiet(due * self.every_s)
+        return quiet_s
 
 
 class Runtime:
@@ -220,32 +247,42 @@ class Runtime:
         poll_s: float = 0.2,
         idle_timeout_s: float | None = None,
         duration_s: float | None = None,
+        on_quiet: Callable[[float], None] | None = None,
+        quiet_every_s: float = 10.0,
     ) -> RunSummary:
         """Pull from ``source`` until it ends (or stop / Ctrl-C / idle / duration), then finish.
 
-        ``idle_timeout_s`` ends a live run that has been quiet that long after its first frame.
+        ``idle_timeout_s`` ends a live run that has been quiet that long, counted from the start
+        when no frame ever came (an adapter on a dead bus must not record forever).
+        ``on_quiet(s)`` is told every ``quiet_every_s`` of silence how long it has lasted. A
+        live source (``ctx.live``) that fails while running (an adapter unplugged) ends the run
+        like the end of input, with ``summary.source_error`` saying why: what came before is
+        kept.
         Sinks are closed whatever happens, so a recording is always left readable.
         """
         self.start()
         t_start = time.monotonic()
-        last_data = t_start
+        silence = _Silence(t_start, on_quiet, quiet_every_s)
         try:
             while not (stop is not None and stop.is_set()):
-                items = source.receive_batch(max_frames, poll_s)
+                try:
+                    items = source.receive_batch(max_frames, poll_s)
+                except TransportError as exc:
+                    if not self.ctx.live:  # a file that fails is the caller's error to report
+                        raise
+                    self.summary.source_error = str(exc)
+                    break
                 now = time.monotonic()
                 if items:
-                    last_data = now
+                    silence.data(now)
                     self.feed(items)
                 elif source.at_end:
                     break
                 else:
                     for sink in self.sinks:
                         sink.tick()
-                    if (
-                        idle_timeout_s is not None
-                        and self.summary.frames
-                        and now - last_data > idle_timeout_s
-                    ):
+                    quiet_s = silence.quiet(now)
+                    if idle_timeout_s is not None and quiet_s > idle_timeout_s:
                         break
                 if duration_s is not None and now - t_start >= duration_s:
                     break

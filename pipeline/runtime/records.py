@@ -294,6 +294,8 @@ class RunSummary:
     ``t0_s`` and ``t_last_s`` are the first and the last raw item's times, on the source's clock
     (like the frames'); everything else is on the run's time base. ``failed``: the run stopped on
     an error, so a sink that renames its file into place at the end leaves the old one instead.
+    ``source_error``: the live source failed while running (an adapter unplugged); the run
+    ended there, what came before it is whole.
     """
 
     frames: int = 0
@@ -306,6 +308,7 @@ class RunSummary:
     surveys: dict[tuple[str, int], Survey] = field(default_factory=dict)
     events: list[Event] = field(default_factory=list)
     failed: bool = False
+    source_error: str | None = None
 
     def counter(self, key: str) -> int:
         return sum(s.counters.get(key, 0) for s in self.streams.values())

@@ -11,6 +11,7 @@ python-can's own configuration fill them in (``~/can.conf``, ``can.ini``, the ``
 
 from __future__ import annotations
 
+import contextlib
 import time
 from typing import Any
 
@@ -141,4 +142,6 @@ class CanBusTransport(Transport):
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            self.bus.shutdown()
+            # an adapter that went away cannot be told to close its channel: nothing to do
+            with contextlib.suppress(can.CanError, OSError):
+                self.bus.shutdown()
