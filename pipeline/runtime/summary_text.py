@@ -9,7 +9,10 @@ from transports.decode import FrameProblem
 
 # problems that mean the input itself is bad (exit code 2), as opposed to a lossy bus
 BAD_INPUT = ("garbage", "truncated", "damaged", "unreadable", "dlc", "range", "invalid", "crc")
-LOSSY = ("incomplete", "orphan", "seq_gap", "error_frame", "remote", "timing")
+LOSSY = (
+    *("incomplete", "orphan", "seq_gap", "gap", "duplicate"),
+    *("error_frame", "remote", "timing"),
+)
 _LABELS = {
     "garbage": "garbage lines",
     "truncated": "truncation",
@@ -21,6 +24,8 @@ _LABELS = {
     "incomplete": "samples dropped (frames lost or reordered)",
     "orphan": "frames without their sample",
     "seq_gap": "samples never received (SEQ gaps)",
+    "gap": "gaps of more than 1 s (each with its length below)",
+    "duplicate": "duplicated frames (left out: their samples arrived)",
     "error_frame": "error frames",
     "remote": "remote frames",
     "invalid": "invalid frames",

@@ -7,7 +7,10 @@ never assembled from two different samples: a frame left over from an earlier sa
 earlier segment, or carries another SEQ (aliasing would need 16 consecutive AUX frames lost),
 or arrived more than ``guard_s`` before the AUX on a live bus. Frames not used are counted
 (``orphan``), an AUX that finds no partner is counted (``incomplete``), SEQ jumps between AUX
-frames count the samples that never arrived (``seq_gap``). Frames with unknown ids, wrong
+frames count the samples that never arrived (``seq_gap``; the tool clock says how many times
+the 4-bit SEQ went round in a long gap, and a gap of more than ``GAP_REPORT_S`` is reported
+with its length, ``gap``). A frame equal to the one of its kind before it is a repeat of the
+bus or the log (``duplicate``), left out: its sample did arrive. Frames with unknown ids, wrong
 lengths or values outside the DBC ranges are counted and left out; they are already in the raw
 recording.
 
@@ -50,6 +53,7 @@ _AUX_SIGNALS = ("STATUS", "TEMP", "SHOCK", "TICK")
 _TICK_WRAP_MS = 65536
 _SEQ_MOD = 16
 _MAX_CARRY = 48  # pending frames kept across blocks: 16 samples' worth
+GAP_REPORT_S = 1.0  # a silence of the tool clock longer than this is a gap, told with its length
 
 
 @dataclass
@@ -116,6 +120,7 @@ class CanDecoder:
         self._cum_ms = 0  # tool clock of the last AUX, unwrapped
         self._anchor: tuple[float, int] | None = None  # receive time, tool ms
         self._problem_counts: Counter[str] = Counter()
+        self._last_raw: dict[int, NDArray[np.int64]] = {}  # last frame's signals, by kind
 
     # --- public -----------------------------------------------------------------------------
     def decode(self, frames: Sequence[RawFrame]) -> Decoded:
@@ -174,6 +179,7 @@ class CanDecoder:
                 raw = raw[:, ok]
             decoded[k] = (rows, raw)
 
+        self._drop_duplicates(block, index, kind, decoded, out, counters)
         if TOOL in decoded:
             self._tool_frames(block, *decoded[TOOL], out, counters)
         out.samples = self._assemble(block, index, kind, decoded, out, counters)
@@ -263,6 +269,42 @@ class CanDecoder:
                     self._problem(out, float(block.t_s[r]), what, label, int(index[r]))
         return kind
 
+    def _drop_duplicates(
+        self,
+        block: FrameBlock,
+        index: NDArray[np.int64],
+        kind: NDArray[np.int8],
+        decoded: dict[int, tuple[NDArray[np.intp], NDArray[np.int64]]],
+        out: Decoded,
+        counters: dict[str, int],
+    ) -> None:
+        """ACC_RAW, MAG_RAW and AUX frames equal to the one of their kind before them, counted
+        as ``duplicate`` and left out: a tool never sends one twice (SEQ and TICK move on), so
+        it is the bus or the log that repeated it, and the sample it belongs to did arrive."""
+        for k in (ACC, MAG, AUX):
+            if k not in decoded:
+                continue
+            rows, raw = decoded[k]
+            same = np.zeros(rows.size, dtype=bool)
+            same[1:] = np.all(raw[:, 1:] == raw[:, :-1], axis=0)
+            prev = self._last_raw.get(k)
+            if prev is not None:
+                same[0] = bool(np.array_equal(raw[:, 0], prev))
+            self._last_raw[k] = raw[:, -1].copy()
+            if not same.any():
+                continue
+            _add(counters, "duplicate", int(same.sum()))
+            for r in np.flatnonzero(same)[: self.max_problems]:
+                self._problem(
+                    out,
+                    float(block.t_s[rows[r]]),
+                    "duplicate",
+                    f"{_NAMES[k]} repeated (left out)",
+                    int(index[rows[r]]),
+                )
+            kind[rows[same]] = -1
+            decoded[k] = (rows[~same], raw[:, ~same])
+
     def _tool_frames(
         self,
         block: FrameBlock,
@@ -345,7 +387,7 @@ class CanDecoder:
         complete = self._complete(merged, aux, acc, mag, index, out, counters)
         n_done = int(np.count_nonzero(complete))
 
-        cum = self._tool_clock(seqs[aux], aux_vals[3].astype(np.int64), t_aux, counters)
+        cum = self._tool_clock(seqs[aux], aux_vals[3].astype(np.int64), t_aux, counters, out)
         if n_done == 0:
             return Samples.empty()
         done: NDArray[np.intp] | slice = np.flatnonzero(complete) if n_done < n_aux else slice(None)
@@ -479,24 +521,63 @@ class CanDecoder:
         tick: NDArray[np.int64],
         t_aux: NDArray[np.float64],
         counters: dict[str, int],
+        out: Decoded,
     ) -> NDArray[np.int64]:
-        """Unwrapped tool time (ms) of every AUX; SEQ gaps counted."""
+        """Unwrapped tool time (ms) of every AUX; the samples never received counted by SEQ
+        and, where the gap is longer than 16 samples (SEQ wraps), by the tool clock."""
         if self._prev_aux is None:
             prev_seq, prev_tick, prev_t = int(aux_seq[0]) - 1, int(tick[0]), float(t_aux[0])
         else:
             prev_seq, prev_tick, prev_t = self._prev_aux
         gaps = (_diff(aux_seq, prev_seq) - 1) % _SEQ_MOD
-        _add(counters, "seq_gap", int(gaps.sum()))
         step = _diff(tick, prev_tick) % _TICK_WRAP_MS
         dr_ms = _diff(t_aux, prev_t) * 1000.0
         long_gaps = np.flatnonzero(dr_ms > _TICK_WRAP_MS / 2)  # only there can ticks have wrapped
         if long_gaps.size:
             wraps = np.rint((dr_ms[long_gaps] - step[long_gaps]) / _TICK_WRAP_MS)
             step[long_gaps] += np.maximum(0, wraps).astype(np.int64) * _TICK_WRAP_MS
+        long = step > GAP_REPORT_S * 1000.0
+        period_ms = self._period_ms(step, gaps) if long.any() else None
+        if period_ms is not None:
+            # SEQ gives the count modulo 16, the clock how many times 16 went by; only in a
+            # gap, so that a change of rate (10 Hz to a 1 kHz burst) is never taken for one
+            by_time = step[long] / period_ms - 1.0
+            turns = np.maximum(0, np.rint((by_time - gaps[long]) / _SEQ_MOD)).astype(np.int64)
+            gaps[long] += _SEQ_MOD * turns
+        _add(counters, "seq_gap", int(gaps.sum()))
+        self._report_gaps(step, gaps, t_aux, counters, out)
         cum = self._cum_ms + np.cumsum(step)
         self._cum_ms = int(cum[-1])
         self._prev_aux = (int(aux_seq[-1]), int(tick[-1]), float(t_aux[-1]))
         return cum
+
+    def _period_ms(self, step: NDArray[np.int64], gaps: NDArray[np.int64]) -> float | None:
+        """The tool's sample period: its TOOL_ID rate, else the usual step between AUX."""
+        if self.tool is not None and self.tool.rate_hz > 0:
+            return 1000.0 / self.tool.rate_hz
+        steady = step[(gaps == 0) & (step > 0)]
+        return float(np.median(steady)) if steady.size else None
+
+    def _report_gaps(
+        self,
+        step: NDArray[np.int64],
+        gaps: NDArray[np.int64],
+        t_aux: NDArray[np.float64],
+        counters: dict[str, int],
+        out: Decoded,
+    ) -> None:
+        """Every silence of the tool clock longer than ``GAP_REPORT_S``, with its length."""
+        long = np.flatnonzero(step > GAP_REPORT_S * 1000.0)
+        _add(counters, "gap", long.size)
+        for j in long[: self.max_problems]:
+            self._problem(
+                out,
+                float(t_aux[j]),
+                "gap",
+                f"no samples for {step[j] / 1000.0:.1f} s before this one "
+                f"({gaps[j]} samples never received)",
+                -1,
+            )
 
     def _carry(
         self,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import gzip
+import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -115,6 +116,7 @@ class _Lines:
         self.history: list[str] | None = []
         self.name = getattr(f, "name", "")
         self.ended = False
+        self.since: list[tuple[int, str]] = []  # (line number, text) read since the last frame
 
     def __iter__(self) -> _Lines:
         return self
@@ -131,6 +133,7 @@ class _Lines:
         self.last = line
         if self.history is not None:
             self.history.append(line)
+        self.since.append((self.line_no, line))
         return line
 
     def readline(self) -> str:
@@ -192,7 +195,12 @@ def _text_log(path: Path, fmt: str, reader_cls: Any, gather: _Gather) -> Iterato
                     if lines.history is not None:  # the lines before the first frame
                         header = lines.history[:-1]
                         lines.history = None
+                    if fmt == ".asc":
+                        yield from _skipped_garbage(lines.since[:-1], gather)
+                    lines.since = []
                     yield from gather.add(msg, lines.line_no)
+                if fmt == ".asc":
+                    yield from _skipped_garbage(lines.since, gather)
                 return
             except Exception as exc:
                 yield from gather.problem(
@@ -204,6 +212,28 @@ def _text_log(path: Path, fmt: str, reader_cls: Any, gather: _Gather) -> Iterato
                 if lines.ended:
                     return
                 lines = _resume(lines, header)
+
+
+# what python-can's ASC reader skips on purpose: header, comments, events with a time stamp
+_ASC_NOT_A_FRAME = re.compile(
+    r"\s*($|//|(date|base|begin\s+triggerblock|end\s+triggerblock|(no\s+)?internal\s+events)\b"
+    r"|\d+\.\d+\s+(?!\d+\s+\S+\s+(rx|tx)\b))",
+    re.IGNORECASE,
+)
+
+
+def _skipped_garbage(skipped: list[tuple[int, str]], gather: _Gather) -> Iterator[Item]:
+    """The lines python-can's ASC reader passed over without a word that are not what an ASC
+    log holds besides frames (a frame line it cannot read, a torn line, binary junk): garbage,
+    as the candump reader and python-can's other text readers count it."""
+    for line_no, text in skipped:
+        if not _ASC_NOT_A_FRAME.match(text):
+            yield from gather.problem(
+                "garbage",
+                "python-can skips this line: not a frame, an event or a header line",
+                line=line_no,
+                text=text.strip(),
+            )
 
 
 def _first_lines(f: Any, fmt: str, where: str) -> tuple[_Lines, list[str]]:
