@@ -125,7 +125,7 @@ def check_recording(path: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     # the runtime (scipy, filterpy, the recorder) is imported when a replay runs, not for the
     # parser: `pipeline replay --help` starts in a fraction of a second
-    from pipeline.runtime import DriftSettings, RunContext  # noqa: PLC0415
+    from pipeline.runtime import REORDER_WINDOW_S, DriftSettings, RunContext  # noqa: PLC0415
     from pipeline.runtime.replay import replay  # noqa: PLC0415
     from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
     from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
@@ -167,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
         command="pipeline replay",
         drift=DriftSettings(smooth=not args.no_smooth),
         refuse_other_serial=not args.force_serial,
+        reorder_s=REORDER_WINDOW_S,
     )
     stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
     sinks: list[Sink] = []

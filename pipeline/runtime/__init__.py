@@ -33,6 +33,7 @@ from pipeline.runtime.records import (
     StreamState,
     Survey,
 )
+from pipeline.runtime.reorder import REORDER_WINDOW_S
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.base import RawTap, Sink
 from pipeline.runtime.sinks.latency import LatencyProbe
@@ -70,6 +71,7 @@ def __getattr__(name: str) -> object:
 
 
 __all__ = [
+    "REORDER_WINDOW_S",
     "ROW_COLUMNS",
     "SHOCK_EVENT_G",
     "AlertSettings",

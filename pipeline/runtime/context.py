@@ -83,3 +83,6 @@ class RunContext:
     # a calibration whose serial is not the tool's: a warning (live: the rig decides), or bad
     # input that stops the run before anything is written (replay, unless --force-serial)
     refuse_other_serial: bool = False
+    # frames of a stream held this long (source time) and put back in order before decoding
+    # (merged logs; pipeline.runtime.reorder); 0: as they come (a live run: no added delay)
+    reorder_s: float = 0.0

@@ -20,11 +20,19 @@ from collections.abc import Callable, Iterable, Sequence
 
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
+from pipeline.runtime.reorder import ReorderBuffer
 from pipeline.runtime.sinks.base import RawTap, Sink
 from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns
 from pipeline.runtime.stages.chains import default_stages
 from transports.base import FrameBlock, Item, RawFrame, Transport, item_time
-from transports.decode import Decoded, Decoder, EventKind, decoder_for, decoder_key
+from transports.decode import (
+    Decoded,
+    Decoder,
+    EventKind,
+    FrameProblem,
+    decoder_for,
+    decoder_key,
+)
 from transports.errors import TransportError
 from transports.unparsed import CHANNEL as UNPARSED
 
@@ -95,6 +103,7 @@ class Runtime:
         self.summary = RunSummary()
         self._decoders: dict[tuple[str, str], Decoder] = {}
         self._chains: dict[str, list[Stage]] = {}
+        self._reorder: dict[tuple[str, str], ReorderBuffer] = {}
         self._started = False
         self._finished = False
         self._t_wall = 0.0
@@ -115,6 +124,8 @@ class Runtime:
         self.start()
         self._finished = True
         try:
+            for buf in self._reorder.values():
+                self._process(buf.flush())
             for (_, stream), dec in list(self._decoders.items()):
                 self._dispatch(stream, dec.flush())
             for stream, chain in self._chains.items():
@@ -141,6 +152,38 @@ class Runtime:
         for tap in self.taps:
             tap.record(batch)
         self.summary.items += len(batch)
+        if self.ctx.reorder_s > 0:
+            batch = self._reordered(batch)
+        self._process(batch)
+
+    def _reordered(self, batch: list[Item]) -> list[Item]:
+        """CAN blocks through their stream's reorder buffer; other items as they are."""
+        out: list[Item] = []
+        for item in batch:
+            if not isinstance(item, FrameBlock):
+                out.append(item)
+                continue
+            key = (item.channel, item.stream)
+            buf = self._reorder.get(key)
+            if buf is None:
+                buf = self._reorder[key] = ReorderBuffer(self.ctx.reorder_s)
+            late_before = buf.late
+            out += buf.push(item)
+            if buf.late > late_before:
+                self._late(item, buf.late - late_before)
+        return out
+
+    def _late(self, block: FrameBlock, n: int) -> None:
+        self._state(block.stream).counters["late"] += n
+        t0 = self.ctx.t0_s or 0.0
+        text = f"{n} frames more than {self.ctx.reorder_s:g} s out of order (left as they came)"
+        if len(self.summary.problems) < MAX_PROBLEMS_KEPT:
+            self.summary.problems.append(
+                (block.stream, FrameProblem(block.t_first_s - t0, "late", text, -1))
+            )
+
+    def _process(self, batch: Sequence[Item]) -> None:
+        """Counted, then decoded in runs of one decoder and stream."""
         group: list[RawFrame] = []
         group_key: tuple[str, str] | None = None
         for item in batch:

@@ -10,7 +10,7 @@ from transports.decode import FrameProblem
 # problems that mean the input itself is bad (exit code 2), as opposed to a lossy bus
 BAD_INPUT = ("garbage", "truncated", "damaged", "unreadable", "dlc", "range", "invalid", "crc")
 LOSSY = (
-    *("incomplete", "orphan", "seq_gap", "gap", "duplicate"),
+    *("incomplete", "orphan", "seq_gap", "gap", "duplicate", "late"),
     *("error_frame", "remote", "timing"),
 )
 _LABELS = {
@@ -26,6 +26,7 @@ _LABELS = {
     "seq_gap": "samples never received (SEQ gaps)",
     "gap": "gaps of more than 1 s (each with its length below)",
     "duplicate": "duplicated frames (left out: their samples arrived)",
+    "late": "frames out of order by more than the reorder window",
     "error_frame": "error frames",
     "remote": "remote frames",
     "invalid": "invalid frames",
