@@ -127,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
     # the runtime (scipy, filterpy, the recorder) is imported when a replay runs, not for the
     # parser: `pipeline replay --help` starts in a fraction of a second
     from pipeline.runtime import (  # noqa: PLC0415
+        REORDER_WINDOW_S,
         ClearanceSettings,
         DriftSettings,
         RunContext,
@@ -182,6 +183,7 @@ def run(args: argparse.Namespace) -> int:
         drift=DriftSettings(smooth=not args.no_smooth),
         refuse_other_serial=not args.force_serial,
         depth=_depth(args, recorded_depth(args.recording), WellDepth),
+        reorder_s=REORDER_WINDOW_S,
     )
     stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
     if clearance is not None:
