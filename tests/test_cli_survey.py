@@ -147,6 +147,26 @@ def test_survey_without_magnetometers_or_temperature(tmp_path: Path, no_drift_ru
     assert float(out[0]["inc_deg"]) > 0
 
 
+def test_the_rows_own_depth_is_labelled_input(tmp_path: Path, no_drift_run: Path) -> None:
+    """cli.md: md_m and md_source in every survey row; a depth the rows give is ``input``, and
+    rows without a depth column have neither (never a made-up depth)."""
+    rows = _read(no_drift_run / "stations.csv")[:2]
+    volts = [f"{r['v_a']},{r['v_b']},{r['v_c']}" for r in rows]
+    with_md = tmp_path / "md.csv"
+    with_md.write_text(
+        "md_m,v_a,v_b,v_c\n"
+        + "\n".join(f"{md},{v}" for md, v in zip(("1500.5", "1530"), volts, strict=True))
+    )
+    without = tmp_path / "no-md.csv"
+    without.write_text("v_a,v_b,v_c\n" + "\n".join(volts))
+    got = []
+    for p in (with_md, without):
+        r = run_cli("survey", p, "--cal", no_drift_run / "cal_true.json")
+        assert r.returncode == 0, r.stderr
+        got += [(o["md_m"], o["md_source"]) for o in csv.DictReader(r.stdout.splitlines())]
+    assert got == [("1500.50", "input"), ("1530.00", "input"), ("", ""), ("", "")]
+
+
 def test_stand_simulation_writes_a_bench_file(tmp_path: Path) -> None:
     r = run_cli("simulate", "--kind", "stand", "-o", tmp_path, "--rolls", "4", "--temps", "30")
     assert r.returncode == 0, r.stderr

@@ -36,7 +36,7 @@ from pipeline.files.outputs import STDOUT, refuse_overwrite, replacing
 from pipeline.messages import info, warn
 
 BAD_INPUT = 2
-EXTRA_COLUMNS = ("md_m", "azi_true_deg", "mtf_deg", "note")
+EXTRA_COLUMNS = ("md_m", "md_source", "azi_true_deg", "mtf_deg", "note")
 
 
 def register(sub: Any) -> argparse.ArgumentParser:
@@ -139,6 +139,7 @@ def _rows(
 ) -> list[dict[str, Any]]:
     """One survey row per table row, the columns of bench-csv.md."""
     rows = []
+    md_m = table.get("md_m") if table.has("md_m") else np.full(len(table), np.nan)
     for i in range(len(table)):
         note = ""
         if np.isnan(sv.gtf_deg[i]):
@@ -147,7 +148,8 @@ def _rows(
             {
                 "station": table.station[i],
                 "time_s": table.get("time_s")[i] if table.has("time_s") else None,
-                "md_m": table.get("md_m")[i] if table.has("md_m") else None,
+                "md_m": md_m[i] if np.isfinite(md_m[i]) else None,
+                "md_source": "input" if np.isfinite(md_m[i]) else "",  # cli.md: the row's own
                 "inc_deg": sv.inc_deg[i],
                 "azi_deg": sv.azi_deg[i],
                 "gtf_deg": sv.gtf_deg[i],
