@@ -72,8 +72,9 @@ def test_survey_inverts_attitude(
     assert sv.gl_g[0] == pytest.approx(g, rel=1e-12)
     assert sv.hl_nt[0] == pytest.approx(f, rel=1e-12)
     assert sv.dip_deg[0] == pytest.approx(dip, abs=1e-9)
-    if min(inc, 180 - inc) <= 1e-6:
+    if min(inc, 180 - inc) <= 1e-6 - 1e-9:
         # azimuth and gravity toolface do not exist there: NaN, never a number made of noise
+        # (within the 1e-9 deg the inclination is good to, either side of 1e-6 may be said)
         assert np.isnan(sv.azi_deg[0])
         assert np.isnan(sv.gtf_deg[0])
     elif min(inc, 180 - inc) > 1e-3:
