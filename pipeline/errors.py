@@ -9,4 +9,8 @@ class CsvFormatError(InputError):
     """A bench or survey CSV that cannot be read (missing columns, unreadable header)."""
 
 
-__all__ = ["CsvFormatError"]
+class OverwriteError(InputError):
+    """An output that is one of the command's inputs (or another output): nothing is written."""
+
+
+__all__ = ["CsvFormatError", "OverwriteError"]

@@ -2,7 +2,9 @@
 
 Owns the bench and survey CSV of bench-csv.md (``bench_csv``), the calibration file of cli.md
 (``calibration_file``) and the raw time series of the stand-free check (``raw_series``), each
-with messages naming the file and line. Imports estimators and :mod:`pipeline.messages`.
+with messages naming the file and line, and how every command writes its outputs (``outputs``:
+never over an input, through a temporary renamed into place). Imports estimators,
+:mod:`pipeline.errors` and :mod:`pipeline.messages`.
 """
 
 from pipeline.files.bench_csv import (
@@ -16,18 +18,34 @@ from pipeline.files.bench_csv import (
     write_rows,
 )
 from pipeline.files.calibration_file import load_calibration, save_calibration
+from pipeline.files.outputs import (
+    STDOUT,
+    PendingFile,
+    refuse_overwrite,
+    replacing,
+    replacing_path,
+    same_file,
+    write_text,
+)
 from pipeline.files.raw_series import read_raw_series
 
 __all__ = [
     "ACCEL_COLUMNS",
     "MAG_COLUMNS",
+    "STDOUT",
     "SURVEY_COLUMNS",
     "BenchTable",
+    "PendingFile",
     "format_cell",
     "load_calibration",
     "read_bench_csv",
     "read_raw_series",
+    "refuse_overwrite",
+    "replacing",
+    "replacing_path",
+    "same_file",
     "save_calibration",
     "write_columns",
     "write_rows",
+    "write_text",
 ]
