@@ -66,15 +66,13 @@ def refuse_overwrite(inputs: Iterable[Named], outputs: Iterable[Named]) -> None:
             if same_file(out, inp):
                 raise OverwriteError(
                     f"{out_name} {out} is the input {in_name} {inp}: an output never "
-                    "overwrites an input (nothing written; choose another output)",
-                    where=str(out),
+                    "overwrites an input (nothing written; choose another output)"
                 )
         for other_name, other in outs[:k]:
             if same_file(out, other):
                 raise OverwriteError(
                     f"{out_name} {out} is also the output {other_name} {other}: one would "
-                    "overwrite the other (nothing written; give each its own file)",
-                    where=str(out),
+                    "overwrite the other (nothing written; give each its own file)"
                 )
 
 
