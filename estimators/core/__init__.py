@@ -3,13 +3,24 @@
 Owns the sensor model both ways (eqs 1-8, ``sensor_model``), the calibration value
 (``calibration``), attitude to tool-frame vectors (``attitude``) and back (``survey``: G_L, H_L,
 inclination, the corrected eq 12 azimuth, toolfaces, dip), minimum-curvature well paths
-(``wellpath``), reference values and field QC (``reference``), the sensors' data sheets
-(``sheets``), raw samples as arrays (``samples``) and static survey stations (``stations``).
+(``wellpath``) and the well against its plan (``plan_compare``: closest point, high/low and
+left/right, projection to the bit), reference values and field QC (``reference``), the
+sensors' data sheets (``sheets``), raw samples as arrays (``samples``) and static survey stations
+(``stations``).
 Imports only :mod:`estimators.errors`.
 """
 
 from estimators.core.attitude import earth_field_ned, tool_vectors
 from estimators.core.calibration import Calibration
+from estimators.core.plan_compare import (
+    BitProjection,
+    PlanOffsets,
+    Trajectory,
+    closest_on_plan,
+    closure_azimuth_deg,
+    project_to_bit,
+    vertical_section,
+)
 from estimators.core.reference import Reference, Tolerances, normal_gravity_g, qc_flags, qc_text
 from estimators.core.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
 from estimators.core.sensor_model import (
@@ -58,8 +69,10 @@ __all__ = [
     "SEVERE_SHOCK_G",
     "SHEETS",
     "SIGN",
+    "BitProjection",
     "Calibration",
     "FloatArray",
+    "PlanOffsets",
     "Reference",
     "Samples",
     "SensorSheet",
@@ -68,11 +81,14 @@ __all__ = [
     "StationReading",
     "Surveys",
     "Tolerances",
+    "Trajectory",
     "TriadCoefficients",
     "TriadKind",
     "axes_to_vector",
     "axes_to_volts",
     "azimuth_rad",
+    "closest_on_plan",
+    "closure_azimuth_deg",
     "coefficient_names",
     "compute_surveys",
     "dip_rad",
@@ -83,6 +99,7 @@ __all__ = [
     "magnetic_toolface_rad",
     "minimum_curvature",
     "normal_gravity_g",
+    "project_to_bit",
     "qc_flags",
     "qc_text",
     "temperature_powers",
@@ -91,6 +108,7 @@ __all__ = [
     "triad_of",
     "true_azimuth_deg",
     "vector_to_axes",
+    "vertical_section",
     "volts_to_axes",
     "wrap_deg",
 ]

@@ -54,16 +54,7 @@ def minimum_curvature(
     if not (md.shape == inc.shape == azi.shape) or md.ndim != 1:
         raise ValueError("md, inc and azi must be 1-D arrays of one length")
     dmd = np.diff(md)
-    i1, i2, a1, a2 = inc[:-1], inc[1:], azi[:-1], azi[1:]
-    h = np.sin((i2 - i1) / 2) ** 2 + np.sin(i1) * np.sin(i2) * np.sin((a2 - a1) / 2) ** 2
-    beta = 2 * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
-    small = beta < 1e-6
-    safe = np.where(small, 1.0, beta)
-    rf = np.where(small, 1.0 + beta**2 / 12.0, 2.0 / safe * np.tan(safe / 2))
-    half = dmd / 2 * rf
-    dn = half * (np.sin(i1) * np.cos(a1) + np.sin(i2) * np.cos(a2))
-    de = half * (np.sin(i1) * np.sin(a1) + np.sin(i2) * np.sin(a2))
-    dv = half * (np.cos(i1) + np.cos(i2))
+    dn, de, dv, beta = course_steps(dmd, inc[:-1], inc[1:], azi[:-1], azi[1:])
     with np.errstate(divide="ignore", invalid="ignore"):
         dls = np.where(dmd > 0, np.degrees(beta) * DLS_COURSE_M / dmd, 0.0)
     zero = np.zeros(1)
@@ -74,6 +65,23 @@ def minimum_curvature(
         tvd_m=tvd0_m + np.concatenate([zero, np.cumsum(dv)]),
         dls_deg_per_30m=np.concatenate([zero, dls]),
     )
+
+
+def course_steps(
+    dmd: FloatArray, i1: FloatArray, i2: FloatArray, a1: FloatArray, a2: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """North, east and down steps and the dogleg (rad) of courses of length ``dmd`` between
+    inclinations ``i1`` -> ``i2`` and azimuths ``a1`` -> ``a2`` (rad), each course alone."""
+    h = np.sin((i2 - i1) / 2) ** 2 + np.sin(i1) * np.sin(i2) * np.sin((a2 - a1) / 2) ** 2
+    beta = 2 * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
+    small = beta < 1e-6
+    safe = np.where(small, 1.0, beta)
+    rf = np.where(small, 1.0 + beta**2 / 12.0, 2.0 / safe * np.tan(safe / 2))
+    half = dmd / 2 * rf
+    dn = half * (np.sin(i1) * np.cos(a1) + np.sin(i2) * np.cos(a2))
+    de = half * (np.sin(i1) * np.sin(a1) + np.sin(i2) * np.sin(a2))
+    dv = half * (np.cos(i1) + np.cos(i2))
+    return dn, de, dv, beta
 
 
 def _fill_undefined(azi: FloatArray) -> FloatArray:
