@@ -59,9 +59,9 @@ DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
 CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
 
 
-def monitor_stages(track: bool) -> list[StageFactory]:
+def monitor_stages(track: bool, plan: bool = False) -> list[StageFactory]:
     """Each tool's chain: stations, the doctor's impact alerts, bench survey, drift tracking
-    (``track``), QC, live view.
+    (``track``), QC, the well plan (``plan``: ``--plan``), live view.
 
     The one place the monitor's processing is listed. The alerts go right after station
     detection, so a sensor judged failed holds the drift tracker before it learns from the
@@ -69,10 +69,15 @@ def monitor_stages(track: bool) -> list[StageFactory]:
     ``EventKind.ALERT`` is shown by the rerun sink and the terminal, in the log and as markers.
     """
     from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
-    from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
+    from pipeline.runtime.stages.chains import (  # noqa: PLC0415
+        tracking_stages,
+        with_alerts,
+        with_plan,
+    )
     from pipeline.runtime.stages.live_attitude import LiveAttitude  # noqa: PLC0415
 
-    return insert_after(with_alerts(tracking_stages(track)), "qc", LiveAttitude)
+    stages = with_alerts(tracking_stages(track))
+    return insert_after(with_plan(stages) if plan else stages, "qc", LiveAttitude)
 
 
 def register(sub: Any) -> argparse.ArgumentParser:
@@ -120,6 +125,19 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="folder for what no other flag places (default runs/monitor-YYYYMMDD-HHMMSS)",
     )
     p.add_argument("--surveys", metavar="OUT.csv", help="survey rows (default DIR/surveys.csv)")
+    p.add_argument(
+        "--witsml",
+        type=Path,
+        metavar="OUT.xml",
+        help="the run's surveys as a WITSML 2.1 Trajectory (rig.md), written at the end",
+    )
+    p.add_argument(
+        "--plan",
+        type=Path,
+        metavar="FILE",
+        help="the well plan (CSV md_m,inc_deg,azi_deg or a WITSML 2.1 Trajectory): distance "
+        "to it, dogleg severity and the projection to the bit at each survey",
+    )
     p.add_argument("--grpc-port", type=int, default=9876, metavar="PORT")
     p.add_argument("--web-port", type=int, default=9090, metavar="PORT")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
@@ -269,7 +287,8 @@ def build_pipeline(
         sinks.append(SurveyCsvSink(surveys))
     sinks += [s for s in (rerun_sink, terminal, latency) if s is not None]
     taps: list[RawTap] = [mcap, terminal, latency]
-    runtime = Runtime(ctx, stages=[ToolChains(book, monitor_stages(track))], sinks=sinks, taps=taps)
+    chain = monitor_stages(track, plan=ctx.plan.plan is not None)
+    runtime = Runtime(ctx, stages=[ToolChains(book, chain)], sinks=sinks, taps=taps)
     return MonitorPipeline(runtime, latency, terminal, mcap, rerun_sink)
 
 
@@ -287,12 +306,14 @@ class _Live:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.runtime import LiveViewSettings, RunContext  # noqa: PLC0415
+    from pipeline.files.well_plan import read_plan  # noqa: PLC0415
+    from pipeline.runtime import LiveViewSettings, PlanSettings, RunContext  # noqa: PLC0415
     from pipeline.runtime.sinks.rerun_log import RerunTarget  # noqa: PLC0415
     from pipeline.runtime.sinks.status import MonitorTerminal  # noqa: PLC0415
 
     scenario = _scenario(args)
     ref = reference_from_args(args)
+    plan = read_plan(args.plan) if args.plan is not None else None
     live = _open(args, scenario)
     if not ref.has_field:
         warn(
@@ -314,6 +335,7 @@ def run(args: argparse.Namespace) -> int:
         live=True,
         live_view=LiveViewSettings(dt_s=1.0 / args.view_rate),
         depth=live.depth,
+        plan=PlanSettings(plan, str(args.plan or "")),
     )
     viewer, url = _viewer(args, out.folder)
     pipe = build_pipeline(
@@ -330,6 +352,10 @@ def run(args: argparse.Namespace) -> int:
         wall_clock_stamps=scenario is None,
         terminal=MonitorTerminal(quiet=args.quiet),
     )
+    if args.witsml is not None:  # written at the end, before the summary lines
+        from pipeline.runtime.sinks.witsml_out import WitsmlSink  # noqa: PLC0415
+
+        pipe.runtime.sinks.insert(-2, WitsmlSink(args.witsml))
     summary, stopped = _run_until_stopped(args, pipe.runtime, live, viewer)
     assert pipe.rerun is not None
     _summary(args, summary, pipe.latency, out, pipe.rerun, stopped)

@@ -36,6 +36,12 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("-o", "--out", required=True, type=Path, metavar="OUT.mcap")
     p.add_argument("--cal", type=Path, metavar="CAL.json", help="survey the stations with it")
     p.add_argument("--surveys", metavar="OUT.csv", help="survey rows, as they come (needs --cal)")
+    p.add_argument(
+        "--witsml",
+        type=Path,
+        metavar="OUT.xml",
+        help="the surveys as a WITSML 2.1 Trajectory (rig.md), written at the end (needs --cal)",
+    )
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     p.add_argument("--idle-timeout", type=float, metavar="S", help="stop after S s without frames")
     p.add_argument("--flush-s", type=float, default=2.0, metavar="S")
@@ -82,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
     sinks: list[Sink] = [mcap]
     if args.surveys and cal is not None:
         sinks.append(SurveyCsvSink(args.surveys))
+    if args.witsml is not None and cal is not None:
+        from pipeline.runtime.sinks.witsml_out import WitsmlSink  # noqa: PLC0415
+
+        sinks.append(WitsmlSink(args.witsml))
     sinks.append(TerminalSink(prefix=f"pipeline {COMMAND}", quiet=args.quiet))
     stop = threading.Event()
 

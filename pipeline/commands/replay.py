@@ -25,6 +25,7 @@ from pipeline.cliargs import (
     tolerances_from_args,
 )
 from pipeline.files.calibration_file import load_calibration
+from pipeline.files.well_plan import read_plan
 from pipeline.messages import info, warn
 from transports.errors import RecordingError, TransportError
 
@@ -66,6 +67,19 @@ def register(sub: Any) -> argparse.ArgumentParser:
         metavar="OUT.rrd",
         help="rerun recording of the replay, the layout of `pipeline monitor` (one tool; with "
         "several, OUT-<tool>.rrd each)",
+    )
+    p.add_argument(
+        "--witsml",
+        type=Path,
+        metavar="OUT.xml",
+        help="the run's surveys as a WITSML 2.1 Trajectory (rig.md)",
+    )
+    p.add_argument(
+        "--plan",
+        type=Path,
+        metavar="FILE",
+        help="the well plan (CSV md_m,inc_deg,azi_deg or a WITSML 2.1 Trajectory): distance "
+        "to it, dogleg severity and the projection to the bit at each survey",
     )
     add_station_args(p)
     add_tolerance_args(p)
@@ -119,15 +133,20 @@ def check_recording(path: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     # the runtime (scipy, filterpy, the recorder) is imported when a replay runs, not for the
     # parser: `pipeline replay --help` starts in a fraction of a second
-    from pipeline.runtime import DriftSettings, RunContext  # noqa: PLC0415
+    from pipeline.runtime import DriftSettings, PlanSettings, RunContext  # noqa: PLC0415
     from pipeline.runtime.replay import replay  # noqa: PLC0415
     from pipeline.runtime.stages.base import insert_after  # noqa: PLC0415
-    from pipeline.runtime.stages.chains import tracking_stages, with_alerts  # noqa: PLC0415
+    from pipeline.runtime.stages.chains import (  # noqa: PLC0415
+        tracking_stages,
+        with_alerts,
+        with_plan,
+    )
     from transports.base import open_transport  # noqa: PLC0415
 
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
+    plan = read_plan(args.plan) if args.plan is not None else None
     check_recording(args.recording)
     try:
         source = open_transport(str(args.recording))
@@ -156,13 +175,20 @@ def run(args: argparse.Namespace) -> int:
         source=str(args.recording),
         command="pipeline replay",
         drift=DriftSettings(smooth=not args.no_smooth),
+        plan=PlanSettings(plan, str(args.plan or "")),
     )
     if args.record is not None and args.record.resolve() == args.recording.resolve():
         raise InputError(
             "--record would overwrite the recording being replayed", where=str(args.record)
         )
     stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
+    if plan is not None:
+        stages = with_plan(stages)
     sinks: list[Sink] = []
+    if args.witsml is not None:
+        from pipeline.runtime.sinks.witsml_out import WitsmlSink  # noqa: PLC0415
+
+        sinks.append(WitsmlSink(args.witsml))
     rerun_sink = None
     if args.rrd is not None:
         from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget  # noqa: PLC0415 - rerun
@@ -212,6 +238,8 @@ def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
         wrote.append(f"surveys to {args.surveys}")
     if args.record is not None:
         wrote.append(f"recording to {args.record}")
+    if args.witsml is not None:
+        wrote.append(f"WITSML to {args.witsml}")
     info(
         COMMAND,
         f"{summary.frames} frames, {samples} samples, {len(surveys)} surveys "

@@ -3,7 +3,8 @@
 Owns the bench and survey CSV of bench-csv.md (``bench_csv``), the calibration file of cli.md
 (``calibration_file``) and the raw time series of the stand-free check (``raw_series``), each
 with messages naming the file and line, and how every command writes its outputs (``outputs``:
-never over an input, through a temporary renamed into place). Imports estimators,
+never over an input, through a temporary renamed into place), WITSML 2.1 trajectories out and in
+(``witsml``) and the well plan (``well_plan``: CSV or WITSML). Imports estimators,
 :mod:`pipeline.errors` and :mod:`pipeline.messages`.
 """
 
@@ -28,18 +29,25 @@ from pipeline.files.outputs import (
     write_text,
 )
 from pipeline.files.raw_series import read_raw_series
+from pipeline.files.well_plan import PLAN_COLUMNS, read_plan
+from pipeline.files.witsml import RunOut, StationOut, read_trajectory, write_trajectory
 
 __all__ = [
     "ACCEL_COLUMNS",
     "MAG_COLUMNS",
+    "PLAN_COLUMNS",
     "STDOUT",
     "SURVEY_COLUMNS",
     "BenchTable",
     "PendingFile",
+    "RunOut",
+    "StationOut",
     "format_cell",
     "load_calibration",
     "read_bench_csv",
+    "read_plan",
     "read_raw_series",
+    "read_trajectory",
     "refuse_overwrite",
     "replacing",
     "replacing_path",
@@ -48,4 +56,5 @@ __all__ = [
     "write_columns",
     "write_rows",
     "write_text",
+    "write_trajectory",
 ]

@@ -20,6 +20,7 @@ from pipeline.runtime.context import (
     AlertSettings,
     DriftSettings,
     LiveViewSettings,
+    PlanSettings,
     RunContext,
     WellDepth,
 )
@@ -41,9 +42,11 @@ from pipeline.runtime.sinks.memory import CollectSink
 from pipeline.runtime.sinks.status import MonitorTerminal
 from pipeline.runtime.sinks.survey_csv import SurveyCsvSink
 from pipeline.runtime.sinks.terminal import TerminalSink
+from pipeline.runtime.sinks.witsml_out import WitsmlSink
 from pipeline.runtime.stages.base import Stage, StageFactory, insert_after, insert_before
-from pipeline.runtime.stages.chains import default_stages, tracking_stages, with_alerts
+from pipeline.runtime.stages.chains import default_stages, tracking_stages, with_alerts, with_plan
 from pipeline.runtime.stages.live_attitude import LiveAttitude
+from pipeline.runtime.stages.plan import PlanComparison
 from pipeline.runtime.stages.qc import FieldQC
 from pipeline.runtime.stages.stations import StationDetection
 from pipeline.runtime.stages.survey import BenchSurvey
@@ -84,6 +87,8 @@ __all__ = [
     "LiveViewSettings",
     "McapSink",
     "MonitorTerminal",
+    "PlanComparison",
+    "PlanSettings",
     "RawTap",
     "Recording",
     "RerunSink",
@@ -104,6 +109,7 @@ __all__ = [
     "ToolChains",
     "ViewerServer",
     "WellDepth",
+    "WitsmlSink",
     "bad_input",
     "coalesce",
     "count_text",
@@ -117,4 +123,5 @@ __all__ = [
     "spawn_viewer",
     "tracking_stages",
     "with_alerts",
+    "with_plan",
 ]

@@ -1,11 +1,12 @@
 """What every stage and sink of a run may read: the run's context, with its knobs grouped by
-what uses them (the live view, the doctor's alerts, drift tracking, the well's depths)."""
+what uses them (the live view, the doctor's alerts, drift tracking, the well's depths and plan)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 from estimators.core.calibration import Calibration
+from estimators.core.plan_compare import Trajectory
 from estimators.core.reference import Reference, Tolerances
 from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationCriteria
@@ -53,9 +54,19 @@ class WellDepth:
 
     md_start_m: float = 0.0
     course_m: float = 30.0
+    sensor_offset_m: float = 0.0  # bit to the directional sensors: the bit is this far below
 
     def md_m(self, station: int) -> float:
         return self.md_start_m + self.course_m * station
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """The well plan (:mod:`pipeline.runtime.stages.plan`): its stations and path, where the run
+    has one (``--plan``)."""
+
+    plan: Trajectory | None = None
+    source: str = ""
 
 
 @dataclass
@@ -79,4 +90,5 @@ class RunContext:
     alerts: AlertSettings = field(default_factory=AlertSettings)
     drift: DriftSettings = field(default_factory=DriftSettings)
     depth: WellDepth = field(default_factory=WellDepth)
+    plan: PlanSettings = field(default_factory=PlanSettings)
     survey_columns: tuple[str, ...] = ()

@@ -50,6 +50,51 @@ ROW_COLUMNS: tuple[str, ...] = (
 )
 
 
+# the plan stage's columns (pipeline.runtime.stages.plan), after the tracker's where it ran
+PLAN_COLUMNS: tuple[str, ...] = (
+    "plan_md_m",
+    "plan_high_m",
+    "plan_right_m",
+    "plan_dist_m",
+    "dls_deg_30m",
+    "bit_md_m",
+    "bit_inc_deg",
+    "bit_azi_deg",
+)
+
+
+@dataclass(frozen=True)
+class PlanRow:
+    """One survey against the well plan: the closest point on the plan (its MD, the survey's
+    offsets high (+) / low (-) and right (+) / left (-) of it in the plan's frame there, the 3D
+    distance), the dogleg severity from the previous survey (deg/30 m), and the bit projected
+    from this survey over the sensor offset (MD, inclination, true azimuth)."""
+
+    plan_md_m: float
+    plan_high_m: float
+    plan_right_m: float
+    plan_dist_m: float
+    dls_deg_30m: float
+    bit_md_m: float
+    bit_inc_deg: float
+    bit_azi_deg: float
+
+    def row(self) -> dict[str, float]:
+        return dict(zip(PLAN_COLUMNS, self.values(), strict=True))
+
+    def values(self) -> tuple[float, ...]:
+        return (
+            self.plan_md_m,
+            self.plan_high_m,
+            self.plan_right_m,
+            self.plan_dist_m,
+            self.dls_deg_30m,
+            self.bit_md_m,
+            self.bit_inc_deg,
+            self.bit_azi_deg,
+        )
+
+
 @dataclass(frozen=True)
 class Survey:
     """One surveyed station of one stream: the one survey record, from the stage that makes it
@@ -67,6 +112,7 @@ class Survey:
     drift : the drift tracker's record of the station (its corrected solution is ``best``, and
         the state, NIS, accepted / rejected / frozen), where a drift stage ran
     note : why something is missing (azimuth undefined near vertical ...)
+    plan : the survey against the well plan, where a plan stage ran (``--plan``)
     revision : > 0 for a later, better estimate of the same station (the RTS smoother at the
         end of a replay): sinks keep the highest revision
 
@@ -85,6 +131,7 @@ class Survey:
     qc_flags: Mapping[str, bool] = field(default_factory=dict)
     drift: TrackedSurvey | None = None
     note: str = ""
+    plan: PlanRow | None = None
     revision: int = 0
 
     @property
@@ -154,7 +201,8 @@ class Survey:
         return None if self.drift is None else self.drift.status
 
     def row(self) -> dict[str, Any]:
-        """The survey CSV row: ``ROW_COLUMNS``, then the tracker's columns where it ran."""
+        """The survey CSV row: ``ROW_COLUMNS``, then the tracker's columns where it ran, then
+        the plan's where a plan stage ran."""
         r = self.reading
         values = (
             self.station,
@@ -182,6 +230,8 @@ class Survey:
         out = dict(zip(ROW_COLUMNS, values, strict=True))
         if self.drift is not None:
             out.update(self.drift.state_row())
+        if self.plan is not None:
+            out.update(self.plan.row())
         return out
 
     def to_json(self) -> dict[str, Any]:

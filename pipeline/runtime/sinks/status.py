@@ -59,7 +59,7 @@ class ToolStatus:
             survey = "no station yet"
         else:
             survey = (
-                f"st {s.station} inc {s.inc_deg:.2f} azi {deg_text(s.azi_deg, 1)} "
+                f"st {s.station} inc {s.inc_deg:.2f} azi {deg_text(s.azi_true_deg, 1)} true "
                 f"tf {deg_text(s.gtf_deg, 1)} QC {s.qc or '-'}"
             )
             if s.drift is not None:

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from pipeline.runtime.stages.alerts import ImpactAlerts
 from pipeline.runtime.stages.base import StageFactory, insert_after, insert_before
 from pipeline.runtime.stages.drift import DriftTracking
+from pipeline.runtime.stages.plan import PlanComparison
 from pipeline.runtime.stages.qc import FieldQC
 from pipeline.runtime.stages.stations import StationDetection
 from pipeline.runtime.stages.survey import BenchSurvey
@@ -30,6 +31,11 @@ def tracking_stages(track: bool) -> list[StageFactory]:
 def with_alerts(stages: Sequence[StageFactory]) -> list[StageFactory]:
     """``stages`` with :class:`ImpactAlerts` right after station detection."""
     return insert_after(stages, "stations", ImpactAlerts)
+
+
+def with_plan(stages: Sequence[StageFactory]) -> list[StageFactory]:
+    """``stages`` with :class:`PlanComparison` right after QC (``--plan``)."""
+    return insert_after(stages, "qc", PlanComparison)
 
 
 def doctor_stages(track: bool) -> list[StageFactory]:

@@ -42,7 +42,8 @@ def _event(s: Survey) -> Event:
         s.time_s,
         EventKind.SURVEY,
         f"station {s.station}{' rev ' + str(s.revision) if s.revision else ''}"
-        f" at {s.time_s:.1f} s: inc {s.inc_deg:.3f} azi {deg_text(s.azi_deg, 3)}"
+        f" at {s.time_s:.1f} s: inc {s.inc_deg:.3f} azi {deg_text(s.azi_true_deg, 2)} true"
+        f" (mag {deg_text(s.azi_deg, 2)}, decl {s.declination_deg:.2f})"
         f" gtf {deg_text(s.gtf_deg, 3)} G_L {s.gl_g:.5f} g H_L {s.hl_nt:.0f} nT"
         f" dip {s.dip_deg:.3f}  {s.qc}",
         s.stream,
