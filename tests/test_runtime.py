@@ -164,7 +164,13 @@ class Nudge(Stage):
 def test_a_stage_inserted_before_qc_and_its_revisions(tmp_path: Path) -> None:
     run = sim()
     stages = insert_before(default_stages(), "qc", Nudge)
-    assert [getattr(s, "name", "") for s in stages] == ["stations", "survey", "nudge", "qc"]
+    assert [getattr(s, "name", "") for s in stages] == [
+        "stations",
+        "survey",
+        "depth",
+        "nudge",
+        "qc",
+    ]
     out = tmp_path / "s.csv"
     got = CollectSink()
     Runtime(ctx_for(run), stages=stages, sinks=[SurveyCsvSink(out), got]).run(

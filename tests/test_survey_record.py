@@ -29,6 +29,7 @@ from pipeline.runtime import (
     RunContext,
     Runtime,
     Survey,
+    WellDepth,
     tracking_stages,
 )
 from pipeline.runtime.sinks.mcap_record import DRIFT_SCHEMA, SURVEY_SCHEMA
@@ -156,3 +157,28 @@ def test_the_survey_csv_columns_and_the_mcap_schema_are_the_record_s(tmp_path: P
         assert drift_keys <= set(doc)
         assert set(doc) - drift_keys <= set(TRACKED_COLUMNS)
     assert len(docs["/surveys/can0"]) == 2 * N_STATIONS  # every survey and its revision
+
+
+def test_without_a_depth_source_every_survey_has_the_course_length_estimate_labelled() -> None:
+    """md_m = md_start + k * course on every survey and revision, ``estimated``, in the CSV
+    row, the MCAP JSON and the terminal line."""
+    run = _run()
+    got = CollectSink()
+    ctx = RunContext(
+        calibration=run.tool.calibration(),
+        reference=run.reference,
+        drift=DriftSettings(smooth=True),
+        depth=WellDepth(md_start_m=500.0, course_m=28.5),
+    )
+    frames = run_frames(run, "can0").frames()
+    Runtime(ctx, stages=tracking_stages(True), sinks=[got]).run(MemoryTransport(frames))
+    assert len(got.surveys) == N_STATIONS
+    for (_, k), s in got.surveys.items():
+        assert s.revision == 1  # the RTS pass's revision kept the depth
+        assert s.md_m == pytest.approx(500.0 + 28.5 * k, abs=1e-9)
+        assert s.row()["md_source"] == "estimated"
+        assert s.to_json()["md_m"] == pytest.approx(500.0 + 28.5 * k, abs=1e-9)
+    lines = [e.text for e in got.events if e.kind == "survey" and e.data["revision"] == 0]
+    assert [line.split(": ", 1)[1].split(" inc")[0] for line in lines] == [
+        f"md {500.0 + 28.5 * k:.2f} m (estimated)" for k in range(N_STATIONS)
+    ]

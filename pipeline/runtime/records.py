@@ -9,6 +9,7 @@ times (MCAP log times, rerun's wall clock).
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -39,6 +40,8 @@ ROW_COLUMNS: tuple[str, ...] = (
     "azi_bench_deg",
     "qc",
     "stream",
+    "md_m",
+    "md_source",
     "azi_true_deg",
     "mtf_deg",
     "t_start_s",
@@ -115,9 +118,14 @@ class Survey:
     plan : the survey against the well plan, where a plan stage ran (``--plan``)
     revision : > 0 for a later, better estimate of the same station (the RTS smoother at the
         end of a replay): sinks keep the highest revision
+    md_m : the sensor's measured depth at the station, m (NaN where no depth is known: the
+        CSV cell is empty)
+    md_source : where ``md_m`` came from (cli.md): ``wits`` (the rig's depth feed, bit depth
+        at the station's mid-time less the sensor offset), ``input`` (given with the station)
+        or ``estimated`` (the course-length estimate, :class:`pipeline.runtime.context.WellDepth`)
 
-    A field a later issue adds (measured depth, a degraded solution beside the full one,
-    position covariance) goes here, and into ``ROW_COLUMNS`` and :meth:`row` or
+    A field a later issue adds (a degraded solution beside the full one, position
+    covariance) goes here, and into ``ROW_COLUMNS`` and :meth:`row` or
     :meth:`to_json` where a file shows it (the MCAP schema is checked against them by a test).
     """
 
@@ -133,6 +141,8 @@ class Survey:
     note: str = ""
     plan: PlanRow | None = None
     revision: int = 0
+    md_m: float = math.nan
+    md_source: str = ""
 
     @property
     def key(self) -> tuple[str, int]:
@@ -218,6 +228,8 @@ class Survey:
             self.azi_bench_deg,
             self.qc,
             self.stream,
+            self.md_m,
+            self.md_source,
             self.azi_true_deg,
             self.mtf_deg,
             r.t_start_s,

@@ -3,8 +3,20 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pipeline.runtime.records import Survey
 
 
 def deg_text(x: float, digits: int) -> str:
     """An angle with ``digits`` decimals, or ``-`` where it is undefined (NaN)."""
     return f"{x:.{digits}f}" if math.isfinite(x) else "-"
+
+
+def md_text(s: Survey) -> str:
+    """A survey's measured depth as the lines show it: ``md 530.00 m (wits)``, or ``md -`` with
+    where it should have come from when it is not known."""
+    if math.isfinite(s.md_m):
+        return f"md {s.md_m:.2f} m ({s.md_source})"
+    return f"md - ({s.md_source or 'none'})"

@@ -71,6 +71,7 @@ _SURVEY_NUMBERS = (
     "t_start_s",
     "t_end_s",
     "shock_max_g",
+    "md_m",
 )
 
 SURVEY_SCHEMA: dict[str, Any] = {
@@ -93,6 +94,11 @@ SURVEY_SCHEMA: dict[str, Any] = {
         "qc": {"type": "string"},
         "qc_flags": {"type": "object"},
         "source": {"type": "string"},
+        "md_source": {
+            "type": "string",
+            "enum": ["wits", "input", "estimated", ""],
+            "description": "where md_m (the sensor's measured depth, m) came from",
+        },
         "note": {"type": "string"},
         "revision": {"type": "integer"},
     },

@@ -20,7 +20,7 @@ from pipeline.runtime.context import LiveViewSettings, RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.summary_text import BAD_INPUT
-from pipeline.runtime.text import deg_text
+from pipeline.runtime.text import deg_text, md_text
 from transports.base import FrameBlock, Item
 from transports.decode import Event, EventKind
 
@@ -59,7 +59,8 @@ class ToolStatus:
             survey = "no station yet"
         else:
             survey = (
-                f"st {s.station} inc {s.inc_deg:.2f} azi {deg_text(s.azi_true_deg, 1)} true "
+                f"st {s.station} {md_text(s)} inc {s.inc_deg:.2f} "
+                f"azi {deg_text(s.azi_true_deg, 1)} true "
                 f"tf {deg_text(s.gtf_deg, 1)} QC {s.qc or '-'}"
             )
             if s.drift is not None:

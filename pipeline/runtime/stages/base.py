@@ -9,9 +9,10 @@ the stages in order (``process``), and at the end of input one final, empty batc
    decoder, mud-pulse SURVEY frames, are already in the batch and pass through);
 2. ``survey``: the bench calibration applied to every station: a ``Survey`` record each, its
    bench solution also its best estimate;
-3. ``qc``: field QC of the best estimate against the references.
+3. ``depth``: the measured depth of every survey (the rig's depth feed, or the estimate);
+4. ``qc``: field QC of the best estimate against the references.
 
-A drift tracker goes between ``survey`` and ``qc`` (``insert_before(stages, "qc", ...)``):
+A drift tracker goes between ``survey`` and ``depth`` (``insert_before(stages, "depth", ...)``):
 it replaces each survey's best estimate with its corrected solution, and may revise earlier
 surveys in ``finish`` (an RTS pass) by adding them again with a higher ``revision``. Records
 are frozen: a stage that changes one puts a ``dataclasses.replace`` of it in its place in

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 from pipeline.runtime.stages.alerts import ImpactAlerts
 from pipeline.runtime.stages.base import StageFactory, insert_after, insert_before
+from pipeline.runtime.stages.depth import MeasuredDepth
 from pipeline.runtime.stages.drift import DriftTracking
 from pipeline.runtime.stages.plan import PlanComparison
 from pipeline.runtime.stages.qc import FieldQC
@@ -18,14 +19,15 @@ from pipeline.runtime.stages.survey import BenchSurvey
 
 
 def default_stages() -> list[StageFactory]:
-    """The chain a replay runs: station detection, bench survey, field QC."""
-    return [StationDetection, BenchSurvey, FieldQC]
+    """The chain a replay runs: station detection, bench survey, measured depth, field QC."""
+    return [StationDetection, BenchSurvey, MeasuredDepth, FieldQC]
 
 
 def tracking_stages(track: bool) -> list[StageFactory]:
-    """The default chain, with drift tracking between the bench survey and QC if ``track``."""
+    """The default chain, with drift tracking between the bench survey and the depth if
+    ``track`` (the depth stage sees every revision the tracker makes, so each keeps its MD)."""
     stages = default_stages()
-    return insert_before(stages, "qc", DriftTracking) if track else stages
+    return insert_before(stages, "depth", DriftTracking) if track else stages
 
 
 def with_alerts(stages: Sequence[StageFactory]) -> list[StageFactory]:
@@ -39,5 +41,8 @@ def with_plan(stages: Sequence[StageFactory]) -> list[StageFactory]:
 
 
 def doctor_stages(track: bool) -> list[StageFactory]:
-    """The chain the doctor replays with: stations, bench survey and, if ``track``, drift."""
-    return [StationDetection, BenchSurvey, DriftTracking] if track else [StationDetection]
+    """The chain the doctor replays with: stations, bench survey and, if ``track``, drift, then
+    the measured depth."""
+    if not track:
+        return [StationDetection]
+    return [StationDetection, BenchSurvey, DriftTracking, MeasuredDepth]

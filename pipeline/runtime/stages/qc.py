@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from estimators.core.reference import qc_flags, qc_text
 from pipeline.runtime.records import StreamBatch, Survey
 from pipeline.runtime.stages.base import Stage
-from pipeline.runtime.text import deg_text
+from pipeline.runtime.text import deg_text, md_text
 from transports.decode import Event, EventKind
 
 
@@ -42,10 +43,17 @@ def _event(s: Survey) -> Event:
         s.time_s,
         EventKind.SURVEY,
         f"station {s.station}{' rev ' + str(s.revision) if s.revision else ''}"
-        f" at {s.time_s:.1f} s: inc {s.inc_deg:.3f} azi {deg_text(s.azi_true_deg, 2)} true"
+        f" at {s.time_s:.1f} s: {md_text(s)} inc {s.inc_deg:.3f}"
+        f" azi {deg_text(s.azi_true_deg, 2)} true"
         f" (mag {deg_text(s.azi_deg, 2)}, decl {s.declination_deg:.2f})"
         f" gtf {deg_text(s.gtf_deg, 3)} G_L {s.gl_g:.5f} g H_L {s.hl_nt:.0f} nT"
         f" dip {s.dip_deg:.3f}  {s.qc}",
         s.stream,
-        {"station": s.station, "qc": s.qc, "revision": s.revision},
+        {
+            "station": s.station,
+            "qc": s.qc,
+            "revision": s.revision,
+            "md_m": s.md_m if math.isfinite(s.md_m) else None,
+            "md_source": s.md_source,
+        },
     )
