@@ -56,10 +56,12 @@ def test_the_trajectory_is_valid_and_reads_back_with_another_library(run48: Path
         assert st.type_survey_tool.value == "magnetic MWD"
         assert f"{st.incl.value:.3f}" == f"{float(row['inc_deg']):.3f}"
         assert f"{st.azi.value:.2f}" == f"{float(row['azi_true_deg']):.2f}"
+        assert f"{st.md.measured_depth.value:.2f}" == f"{float(row['md_m']):.2f}"
         assert st.raw_data.grav_axial_raw is not None
         assert st.valid.mag_dip_angle_calc is not None
+    assert {row["md_source"] for row in rows} == {"estimated"}  # replay without a depth feed
     md = [st.md.measured_depth.value for st in traj.trajectory_station]
-    np.testing.assert_allclose(md, 30.0 * np.arange(48))  # replay's course-length estimate, for now
+    np.testing.assert_allclose(md, 30.0 * np.arange(48))  # the course-length estimate
 
 
 def test_a_witsml_trajectory_is_a_plan_and_bad_plans_are_one_line(run48: Path) -> None:

@@ -7,6 +7,7 @@ that fails half way leaves the old file as it was. Times are the source's clock 
 
 from __future__ import annotations
 
+import math
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -18,13 +19,13 @@ from pipeline.runtime.records import RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks.base import Sink
 
 
-def station_out(s: Survey, md_m: float, t0_s: float) -> StationOut:
-    """One survey as a WITSML station (``md_m``: its measured depth)."""
+def station_out(s: Survey, t0_s: float) -> StationOut:
+    """One survey as a WITSML station, at its measured depth ``s.md_m``."""
     g_raw, h_raw = np.asarray(s.bench.G[0]), np.asarray(s.bench.H[0])
     return StationOut(
         station=s.station,
         time_utc=datetime.fromtimestamp(t0_s + s.time_s, UTC),
-        md_m=md_m,
+        md_m=s.md_m,
         inc_deg=s.inc_deg,
         azi_true_deg=s.azi_true_deg,
         mtf_deg=s.mtf_deg,
@@ -60,7 +61,8 @@ class WitsmlSink(Sink):
         surveys = sorted(summary.surveys.values(), key=lambda s: (s.stream, s.station))
         t0 = ctx.t0_s or 0.0
         ref = ctx.reference
-        stations = [station_out(s, ctx.depth.md_m(s.station), t0) for s in surveys]
+        # a station is located by its MD (Md is required): one whose depth is unknown has none
+        stations = [station_out(s, t0) for s in surveys if math.isfinite(s.md_m)]
         run = RunOut(
             name=(surveys[0].stream if surveys else "") or "tool",
             declination_deg=ref.declination_deg,

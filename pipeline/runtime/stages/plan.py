@@ -41,8 +41,7 @@ class PlanComparison(Stage):
         if plan is None or not batch.surveys:
             return
         for s in batch.surveys:
-            # the course-length estimate of the MD until the depth record's md_m is here
-            self.history[s.station] = (self.ctx.depth.md_m(s.station), s.inc_deg, s.azi_true_deg)
+            self.history[s.station] = (s.md_m, s.inc_deg, s.azi_true_deg)
         rows = self._rows(plan, self.history)
         for k, s in enumerate(batch.surveys):
             row = rows.get(s.station)
@@ -53,7 +52,7 @@ class PlanComparison(Stage):
     def _rows(
         self, plan: Trajectory, history: dict[int, tuple[float, float, float]]
     ) -> dict[int, PlanRow]:
-        stations = [k for k in sorted(history) if math.isfinite(history[k][2])]
+        stations = [k for k in sorted(history) if all(map(math.isfinite, history[k][::2]))]
         if not stations:
             return {}
         a = np.array([history[k] for k in stations])
