@@ -109,6 +109,62 @@ def test_replay_rrd_gives_the_monitor_view_of_a_recording(
     assert len([r for r in rows[f"{bp.INC}/survey"] if r["time"] is not None]) == n
 
 
+def test_the_directional_view_shows_the_plan_the_well_and_the_bit_against_md(
+    readme_run: dict[str, Any], tmp_path: Path
+) -> None:
+    """replay --rrd --plan: the plan once in plan view and section, the well and the bit at
+    every survey, the distance to the plan and the DLS as the survey CSV has them, every
+    survey at its MD on the md timeline the viewer opens on."""
+    folder = readme_run["folder"]
+    sc = Scenario()
+    k = np.arange(sc.n_stations)
+    frac = k / (sc.n_stations - 1)
+    plan = tmp_path / "plan.csv"  # the simulated well's profile, 1 deg steeper: off plan
+    plan.write_text(
+        "md_m,inc_deg,azi_deg\n"
+        + "".join(
+            f"{30.0 * i},{3.0 + 58.0 * f},{40.0 + 30.0 * f}\n" for i, f in zip(k, frac, strict=True)
+        )
+    )
+    rrd, surveys = tmp_path / "plan.rrd", tmp_path / "s.csv"
+    args = ["replay", str(folder / "run.mcap"), "--cal", str(folder / "cal_true.json"), *SITE]
+    args += ["--no-track", "--plan", str(plan), "--surveys", str(surveys), "--rrd", str(rrd)]
+    assert main([*args, "--quiet"]) == 0
+    rows = _rows(rrd)
+    with surveys.open() as f:
+        table = list(csv.DictReader(f))
+    n = len(table)
+    assert n == sc.n_stations
+    for view in (bp.PLAN_VIEW, bp.SECTION):
+        (plan_row,) = rows[f"{view}/plan"]
+        assert plan_row["time"] is None  # static: logged once
+        (strip,) = plan_row["LineStrips2D:strips"]
+        assert len(strip) > sc.n_stations  # drawn every 10 m of MD
+        well = [r for r in rows[f"{view}/well"] if r["time"] is not None]
+        assert len(well) == n
+        actual, to_bit = _latest(rows[f"{view}/well"], "LineStrips2D:strips")
+        assert len(actual) == n
+        assert len(to_bit) == 2
+        assert len(_latest(rows[f"{view}/stations"], "Points2D:positions")) == n
+    # plan view: x east, y -north; the section along the plan's azimuth with TVD down
+    east_north = np.array(_latest(rows[f"{bp.PLAN_VIEW}/well"], "LineStrips2D:strips")[0])
+    assert east_north[-1, 0] > 0  # the well goes east ...
+    assert east_north[-1, 1] < 0  # ... and north
+    section = np.array(_latest(rows[f"{bp.SECTION}/well"], "LineStrips2D:strips")[0])
+    assert np.all(np.diff(section[:, 1]) > 0)  # deeper at every station
+    # the distance to the plan and the DLS, as the CSV's (float32 in the recording)
+    to_plan = np.array([r["Scalars:scalars"] for r in rows[bp.TO_PLAN] if r["time"] is not None])
+    want = [[float(r[c]) for c in ("plan_high_m", "plan_right_m", "plan_dist_m")] for r in table]
+    np.testing.assert_allclose(to_plan, want, atol=1e-3)
+    assert np.median(to_plan[:, 0]) < -1.0  # the plan is steeper: the well is below it
+    dls = [r["Scalars:scalars"][0] for r in rows[bp.DLS] if r["time"] is not None]
+    np.testing.assert_allclose(dls, [float(r["dls_deg_30m"]) for r in table[1:]], atol=1e-4)
+    # every survey at its MD (whole metres), on the md timeline as well as on time
+    md = [r["md"] for r in rows[f"{bp.INC}/survey"] if r["time"] is not None]
+    assert md == [round(float(r["md_m"])) for r in table]
+    assert all(r["md"] is not None for r in rows[f"{bp.INC}/live"] if r["time"] is not None)
+
+
 def _mcap(path: Path) -> tuple[dict[str, int], dict[str, dict[str, str]]]:
     counts: dict[str, int] = defaultdict(int)
     with path.open("rb") as f:
@@ -149,14 +205,16 @@ def test_the_mcap_channels(readme_run: dict[str, Any]) -> None:
 
 # --- the rerun recording read back ------------------------------------------------------------
 def _rows(path: Path) -> dict[str, list[dict[str, Any]]]:
-    """Every logged row of every entity: its time (``None`` if static) and components."""
+    """Every logged row of every entity: its time and MD (``None`` if static) and
+    components."""
     out: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for chunk in RrdReader(path).stream().to_chunks():
         table = chunk.to_record_batch().to_pydict()
         times = table.get(bp.TIMELINE, [None] * chunk.num_rows)
+        mds = table.get(bp.MD, [None] * chunk.num_rows)
         for k in range(chunk.num_rows):
             row = {name: col[k] for name, col in table.items() if ":" in name}
-            row["time"] = times[k]
+            row["time"], row["md"] = times[k], mds[k]
             out[chunk.entity_path].append(row)
     return out
 

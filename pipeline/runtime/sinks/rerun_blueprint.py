@@ -25,11 +25,24 @@ entity tree (the same in every recording, so one blueprint fits all of them):
                                         warnings, alerts (``TextLog``)
 ``/events/marks/<kind>``                the same events as markers on a time axis
 ``/status``                             the last survey and the tool's state (``TextDocument``)
+``/directional/plan_view/...``          north (up) against east, m: ``plan`` and ``well``
+                                        (``LineStrips2D``: the plan; the actual path and its
+                                        projection to the bit), ``stations`` and ``bit``
+                                        (``Points2D``)
+``/directional/section/...``            the same in the vertical section: TVD (down) against the
+                                        displacement along the plan's azimuth (without a plan,
+                                        the well's closure azimuth), m
+``/directional/to_plan``                high (+) / low, right (+) / left and 3D distance to the
+                                        plan, m (three series)
+``/directional/dls``                    dogleg severity from the previous survey, deg/30 m
 ======================================  ==========================================================
 
-The well frame is north, east, down (true north; metres) from the first station. Times:
-timeline ``time``, seconds since the recording's first message, and ``clock``, the source's
-clock.
+The well frame is north, east, down (true north; metres) from the first station (the 2D views:
+true vertical depth, tied on to the plan at the first survey's MD where there is a plan).
+Timelines: ``md``, the sensor's measured depth in whole metres (every survey at its own; live
+rows at the last survey's: the tool sends no depth between surveys), the one the viewer opens
+on, so the survey plots are against MD; ``time``, seconds since the recording's first message;
+``clock``, the source's clock.
 """
 
 from __future__ import annotations
@@ -38,6 +51,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 APPLICATION_ID = "mwd_monitor"
+MD = "md"
 TIMELINE = "time"
 CLOCK = "clock"
 
@@ -63,17 +77,22 @@ DRIFT_GROUPS = {
     "accel_sf": ("A", "B", "C"),
     "mag_sf": ("X", "Y", "Z"),
 }
-DRIFT_TITLES = {
-    "accel_bias": "Accel bias drift, mG (A red, B green, C blue; +-1 sigma)",
-    "mag_bias": "Mag bias drift, nT (X orange, Y purple, Z cyan; +-1 sigma)",
-    "accel_sf": "Accel scale-factor drift, ppm (A, B, C; +-1 sigma)",
-    "mag_sf": "Mag scale-factor drift, ppm (X, Y, Z; +-1 sigma)",
+DRIFT_TITLES = {  # short enough for a third of the plots' width (bands: +-1 sigma)
+    "accel_bias": "Accel bias, mG: A red, B green, C blue",
+    "mag_bias": "Mag bias, nT: X orange, Y purple, Z cyan",
+    "accel_sf": "Accel SF, ppm: A red, B green, C blue",
+    "mag_sf": "Mag SF, ppm: X orange, Y purple, Z cyan",
 }
 NIS = "/drift/nis"
 EVENTS_LOG = "/events/log"
 MARKS = "/events/marks"
 MARK_KINDS = ("station", "qc_fail", "rejected", "shock", "warning", "alert")
 STATUS = "/status"
+DIRECTIONAL = "/directional"
+PLAN_VIEW = "/directional/plan_view"
+SECTION = "/directional/section"
+TO_PLAN = "/directional/to_plan"
+DLS = "/directional/dls"
 
 
 def drift_path(group: str, part: str = "value") -> str:
@@ -83,10 +102,11 @@ def drift_path(group: str, part: str = "value") -> str:
 
 
 def _whole_run() -> rrb.TimeAxis:
-    """Every plot shows the run from its start to the time cursor (the latest data, live)."""
+    """Every plot shows the run from its start to the time cursor (the latest data, live), on
+    whichever timeline the viewer is on."""
     so_far = rr.encodings.TimeRange(
-        start=rr.encodings.TimeRangeBoundary.absolute(seconds=0.0),
-        end=rr.encodings.TimeRangeBoundary.cursor_relative(seconds=0.0),
+        start=rr.encodings.TimeRangeBoundary.infinite(),
+        end=rr.encodings.TimeRangeBoundary.cursor_relative(),
     )
     return rrb.TimeAxis(view_range=so_far)
 
@@ -100,16 +120,38 @@ def _series(origin: str, name: str, legend: bool = False) -> rrb.TimeSeriesView:
     )
 
 
-def blueprint() -> rrb.Blueprint:
+def section_title(plan_azimuth_deg: float | None) -> str:
+    """The vertical section's title: which azimuth it is along (true north)."""
+    if plan_azimuth_deg is None:
+        return "Section along closure azi (true), m"
+    return f"Section along plan azi {plan_azimuth_deg:.1f} true, m"
+
+
+def directional(plan_azimuth_deg: float | None = None) -> rrb.Grid:
+    """The directional driller's tab: where the well is against the plan, in plan view and in
+    the vertical section, and the distance to the plan and the dogleg severity against MD."""
+    return rrb.Grid(
+        rrb.Spatial2DView(origin=PLAN_VIEW, name="Plan view: N up, E right (true), m"),
+        rrb.Spatial2DView(origin=SECTION, name=section_title(plan_azimuth_deg)),
+        _series(TO_PLAN, "To plan vs MD, m (high, right, 3D)", legend=True),
+        _series(DLS, "Dogleg severity vs MD, deg/30 m"),
+        grid_columns=2,
+        name="Directional",
+    )
+
+
+def blueprint(plan_azimuth_deg: float | None = None) -> rrb.Blueprint:
     """The layout: the well and the tool on the left with the status and the events, the
-    driller's plots on the right, drift tracking on a tab of its own."""
+    driller's plots against MD on the right, the directional view (plan view, section) and
+    drift tracking on tabs of their own. ``plan_azimuth_deg``: the vertical section's
+    direction where there is a plan (the plan's closure azimuth, deg true)."""
     surveys = rrb.Grid(
-        _series(INC, "Inclination, deg"),
-        _series(AZI, "Azimuth (magnetic), deg"),
-        _series(TOOLFACE, "Toolface, deg"),
-        _series(GL, "G_L - g, mG (QC band)"),
-        _series(HL, "H_L - F, nT (QC band)"),
-        _series(DIP, "Dip - reference, deg (QC band)"),
+        _series(INC, "Inclination vs MD, deg", legend=True),
+        _series(AZI, "Azimuth vs MD, deg true", legend=True),
+        _series(TOOLFACE, "Gravity toolface vs MD, deg", legend=True),
+        _series(GL, "G_L - g, mG (QC band)", legend=True),
+        _series(HL, "H_L - F, nT (QC band)", legend=True),
+        _series(DIP, "Dip - reference, deg (QC band)", legend=True),
         _series(TEMP, "Temperature, degC"),
         _series(SHOCK, "Shock peak, g"),
         _series(MARKS, "Events", legend=True),
@@ -139,10 +181,15 @@ def blueprint() -> rrb.Blueprint:
         row_shares=[5, 2, 3],
     )
     return rrb.Blueprint(
-        rrb.Horizontal(left, rrb.Tabs(surveys, drift, active_tab=0), column_shares=[2, 3]),
+        rrb.Horizontal(
+            left,
+            rrb.Tabs(surveys, directional(plan_azimuth_deg), drift, active_tab=0),
+            column_shares=[2, 3],
+        ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"),
+        # on MD, following: the viewer opens at the live edge and stays there
+        rrb.TimePanel(state="collapsed", timeline=MD, play_state="following"),
     )
 
 
@@ -158,4 +205,7 @@ def expected_entities() -> list[str]:
     for g in DRIFT_GROUPS:
         out += [drift_path(g, p) for p in ("value", "band")]
     out += [f"{NIS}/value", f"{NIS}/gate", EVENTS_LOG, f"{MARKS}/station", STATUS]
+    for view in (PLAN_VIEW, SECTION):
+        out += [f"{view}/{p}" for p in ("well", "stations", "bit")]
+    out += [DLS]
     return out

@@ -10,15 +10,18 @@ The entity tree and the layout are :mod:`pipeline.runtime.sinks.rerun_blueprint`
   and a viewer gets a few large chunks rather than many small ones;
 - per survey: the survey and bench values, G_L, H_L and dip against their references with the
   QC bands, every drift state with its 1-sigma band, NIS and its gate, the well path again
-  (minimum curvature through every station so far), the status document: one log call a
-  plot (the values that share a plot are instances of one entity), some 25 in all;
+  (minimum curvature through every station so far) in 3D, in plan view and in the vertical
+  section with the projection to the bit, the distance to the plan and the dogleg severity,
+  the status document: one log call a plot (the values that share a plot are instances of one
+  entity), some 35 in all; the plan itself once, at the start;
 - per event: a line in the events log and, for stations, QC failures, rejected surveys, shocks,
   warnings and alerts (kind ``EventKind.ALERT``, from whichever stage raises them), a marker.
 
-The well path needs measured depths, which the tool does not send: station k is at
-``md_start_m + k * course_m`` (``ctx.depth``; one stand a station by default). Recordings
-go to a file per tool or to a gRPC server (a viewer, or the web viewer's proxy); one tool's
-logging failing disables that tool's recording only.
+Every survey is logged at its measured depth (``Survey.md_m``, timeline ``md``) and its time;
+the live rows between surveys at the last survey's MD. Azimuths are true (the magnetic ones plus
+the declination), as in the plan view and the section. Recordings go to a file per tool or to a
+gRPC server (a viewer, or the web viewer's proxy); one tool's logging failing disables that
+tool's recording only.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -35,15 +39,21 @@ import numpy as np
 import rerun as rr
 from scipy.stats import chi2
 
+from estimators.core.plan_compare import (
+    Trajectory,
+    closure_azimuth_deg,
+    project_to_bit,
+    vertical_section,
+)
 from estimators.core.sensor_model import FloatArray
-from estimators.core.wellpath import minimum_curvature
 from estimators.drift.tracker import STATE_NAMES
 from pipeline.messages import warn
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import LiveRows, RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks import rerun_blueprint as bp
 from pipeline.runtime.sinks.base import Sink
-from pipeline.runtime.text import deg_text
+from pipeline.runtime.stages.plan import plan_text
+from pipeline.runtime.text import deg_text, md_text
 from transports.decode import Event, EventKind
 
 QC_PASS = (70, 190, 110)
@@ -53,6 +63,10 @@ LIVE = (100, 160, 255)
 SURVEY = (255, 200, 60)
 BENCH = (170, 170, 170)
 BAND = (120, 120, 120)
+PLAN = (90, 200, 255)
+WELL_LINE = (255, 160, 40)
+BIT = (255, 70, 200)
+PLAN_STEP_M = 10.0  # the plan drawn at this MD step: its arcs look round
 SENSOR_COLORS = {
     "A": (230, 90, 90),
     "B": (90, 200, 90),
@@ -141,18 +155,25 @@ class ToolRecording:
     flush_s: float = 0.5
     pending: dict[str, list[tuple[Any, ...]]] = field(default_factory=dict)
     last_flush: float = 0.0
+    md_m: float = math.nan  # the last survey's MD: where the live rows sit on the md timeline
 
     def __post_init__(self) -> None:
         self.gate = float(chi2.ppf(self.ctx.drift.tracker.gate_confidence, 3))
+        if not math.isfinite(self.md_m):
+            self.md_m = self.ctx.depth.md_start_m
 
     # --- time --------------------------------------------------------------------------------
-    def _times(self, t_s: FloatArray) -> list[rr.TimeColumn]:
+    def _times(self, t_s: FloatArray, md_m: FloatArray) -> list[rr.TimeColumn]:
         return [
+            rr.TimeColumn(bp.MD, sequence=np.rint(md_m).astype(np.int64)),
             rr.TimeColumn(bp.TIMELINE, duration=t_s),
             rr.TimeColumn(bp.CLOCK, timestamp=self.t0_s + t_s),
         ]
 
-    def _at(self, t_s: float) -> None:
+    def _at(self, t_s: float, md_m: float | None = None) -> None:
+        """The time (and MD: the last survey's unless given) of what is logged next."""
+        md = self.md_m if md_m is None or not math.isfinite(md_m) else md_m
+        self.rec.set_time(bp.MD, sequence=round(md))
         self.rec.set_time(bp.TIMELINE, duration=t_s)
         self.rec.set_time(bp.CLOCK, timestamp=self.t0_s + t_s)
 
@@ -163,19 +184,21 @@ class ToolRecording:
         would draw them as garbage, and a missing point says it better."""
         ok = np.isfinite(values)
         if ok.any():
-            self.pending.setdefault(path, []).append((t_s[ok], values[ok]))
+            md = np.full(int(ok.sum()), self.md_m)
+            self.pending.setdefault(path, []).append((t_s[ok], md, values[ok]))
 
     def flush(self) -> None:
         """Every buffered live series as one ``send_columns`` call each."""
         for path, parts in self.pending.items():
             t = np.concatenate([p[0] for p in parts])
+            md = np.concatenate([p[1] for p in parts])
             if path == bp.TOOL:
-                q = np.concatenate([p[1] for p in parts])
-                xyz = np.concatenate([p[2] for p in parts])
+                q = np.concatenate([p[2] for p in parts])
+                xyz = np.concatenate([p[3] for p in parts])
                 columns = rr.Transform3D.columns(translation=xyz, quaternion=q)
             else:
-                columns = rr.Scalars.columns(scalars=np.concatenate([p[1] for p in parts]))
-            self.rec.send_columns(path, indexes=self._times(t), columns=columns)
+                columns = rr.Scalars.columns(scalars=np.concatenate([p[2] for p in parts]))
+            self.rec.send_columns(path, indexes=self._times(t, md), columns=columns)
         self.pending = {}
         self.last_flush = time.monotonic()
 
@@ -267,8 +290,37 @@ class ToolRecording:
             )
         for kind, (color, marker, name) in MARK_STYLE.items():
             styles.append((f"{bp.MARKS}/{kind}", _points(color, name, 5.0, marker)))
+        styles.append(
+            (
+                bp.TO_PLAN,
+                rr.SeriesPoints(
+                    colors=[(230, 90, 90), (90, 200, 90), SURVEY],
+                    names=["high (+) / low", "right (+) / left", "3D distance"],
+                    marker_sizes=[3.0] * 3,
+                ),
+            )
+        )
+        styles.append((bp.DLS, _points(SURVEY, "DLS")))
         for path, style in styles:
             rec.log(path, style, static=True)
+        self._plan()
+
+    def _section_azimuth(self, xyz: FloatArray) -> float:
+        """The vertical section's direction: the plan's closure azimuth, else the well's."""
+        plan = self.ctx.plan.plan
+        return closure_azimuth_deg(plan.xyz if plan is not None else xyz)
+
+    def _plan(self) -> None:
+        """The plan in plan view and in the section, once (it does not change)."""
+        plan = self.ctx.plan.plan
+        if plan is None:
+            return
+        md = np.append(np.arange(plan.md_m[0], plan.md_m[-1], PLAN_STEP_M), plan.md_m[-1])
+        xyz, _ = plan.at(md)
+        az = self._section_azimuth(xyz)
+        for path, xy in ((bp.PLAN_VIEW, _plan_view(xyz)), (bp.SECTION, _section(xyz, az))):
+            strip = rr.LineStrips2D([xy], colors=[PLAN], radii=[1.0], labels=["plan"])
+            self.rec.log(f"{path}/plan", strip, static=True)
 
     # --- per batch ------------------------------------------------------------------------------
     def write(self, batch: StreamBatch) -> None:
@@ -281,7 +333,7 @@ class ToolRecording:
             self._rows(batch.live)
         for s in batch.surveys:
             self._survey(s)
-            self._path(s.time_s)  # at each station's time: scrubbing back shows the well then
+            self._path(s)  # at each station's time and MD: scrubbing back shows the well then
         for e in batch.events:
             self._event(e)
         counts = {k: v for k, v in batch.counters.items() if _is_problem(k)}
@@ -294,7 +346,7 @@ class ToolRecording:
         t, att = rows.t_s, rows.attitude
         decl = self.ctx.reference.declination_deg
         self._column(f"{bp.INC}/live", t, att.inc_deg)
-        self._column(f"{bp.AZI}/live", t, att.azi_deg)
+        self._column(f"{bp.AZI}/live", t, np.mod(att.azi_deg + decl, 360.0))
         self._column(f"{bp.TOOLFACE}/live", t, att.gtf_deg)
         self._column(f"{bp.TEMP}/live", t, rows.temp_c)
         self._column(f"{bp.SHOCK}/peak", t, rows.shock_max_g)
@@ -311,13 +363,16 @@ class ToolRecording:
         """The tool body at the last station, turned to the attitude ``Rz(azi) Ry(inc) Rz(tf)``."""
         quat = attitude_quaternions(np.radians(inc), np.radians(azi), np.radians(tf))
         xyz = np.tile(self.position, (len(t_s), 1))
-        self.pending.setdefault(bp.TOOL, []).append((np.asarray(t_s, np.float64), quat, xyz))
+        md = np.full(len(t_s), self.md_m)
+        self.pending.setdefault(bp.TOOL, []).append((np.asarray(t_s, np.float64), md, quat, xyz))
 
     def _survey(self, s: Survey) -> None:
         self.surveys[s.station] = s
         if s.revision:
             return  # a later estimate of a station: the path shows it, the series keep the first
         self.last = s
+        if math.isfinite(s.md_m):
+            self.md_m = s.md_m
         c = self.counts
         c.surveys += 1
         t = s.time_s
@@ -325,7 +380,8 @@ class ToolRecording:
         self._at(t)
         # one log call per plot: each is a batch of the rerun SDK, the cost of a survey
         self.rec.log(f"{bp.INC}/survey", rr.Scalars([s.inc_deg, s.inc_bench_deg]))
-        self.rec.log(f"{bp.AZI}/survey", rr.Scalars([s.azi_deg, s.azi_bench_deg]))
+        azi_bench_true = np.mod(s.azi_bench_deg + s.declination_deg, 360.0)
+        self.rec.log(f"{bp.AZI}/survey", rr.Scalars([s.azi_true_deg, azi_bench_true]))
         self._scalar(f"{bp.TOOLFACE}/survey", s.gtf_deg)
         bench = s.bench
         gl_bench, hl_bench, dip_bench = bench.gl_g[0], bench.hl_nt[0], bench.dip_deg[0]
@@ -354,6 +410,9 @@ class ToolRecording:
         if s.drift_status == "rejected":
             c.rejected += 1
             self._mark("rejected")
+        p = s.plan
+        if p is not None:
+            self.rec.log(bp.TO_PLAN, rr.Scalars([p.plan_high_m, p.plan_right_m, p.plan_dist_m]))
 
     def _drift(self, x: FloatArray, sigma: FloatArray, nis: float) -> None:
         """Every drift state with its 1-sigma band, one plot a group, and the NIS with its gate."""
@@ -368,25 +427,35 @@ class ToolRecording:
         """A marker on the events plot, one row per kind of event."""
         self._scalar(f"{bp.MARKS}/{kind}", float(bp.MARK_KINDS.index(kind)))
 
-    def _path(self, t_s: float) -> None:
-        """The well up to ``t_s``, minimum curvature through every station's best estimate."""
-        stations = [self.surveys[k] for k in sorted(self.surveys) if self.surveys[k].time_s <= t_s]
-        md0, course = self.ctx.depth.md_start_m, self.ctx.depth.course_m
-        md = md0 + course * np.array([s.station for s in stations], dtype=np.float64)
-        inc = np.array([s.inc_deg for s in stations])
-        azi = np.array([s.azi_true_deg for s in stations])
+    def _path(self, s: Survey) -> None:
+        """The well up to survey ``s``, minimum curvature through every station's best estimate
+        so far, in 3D, plan view and section, at ``s``'s time and MD."""
+        t_s = s.time_s
+        stations = [
+            self.surveys[k]
+            for k in sorted(self.surveys)
+            if self.surveys[k].time_s <= t_s and math.isfinite(self.surveys[k].md_m)
+        ]
+        if not stations:
+            return
+        md = np.array([st.md_m for st in stations], dtype=np.float64)
+        keep = np.concatenate([[True], np.diff(md) > 0])  # one station per MD, as the plan's
+        stations = [st for st, ok in zip(stations, keep, strict=True) if ok]
+        md = md[keep]
+        inc = np.array([st.inc_deg for st in stations])
+        azi = np.array([st.azi_true_deg for st in stations])
         inc = np.where(np.isfinite(inc), inc, 0.0)
-        wp = minimum_curvature(md, inc, azi, tvd0_m=md0)
-        xyz = np.column_stack([wp.north_m, wp.east_m, wp.tvd_m - md0])  # from the first station
-        colors = [_qc_color(s) for s in stations]
-        self._at(t_s)
+        well = Trajectory.from_stations(md, inc, azi, tvd0_m=md[0])
+        xyz = well.xyz - well.xyz[0]  # from the first station
+        colors = [_qc_color(st) for st in stations]
+        self._at(t_s, s.md_m)
         if len(xyz) > 1:  # one segment a course, as one (n, 2, 3) array: 6x cheaper to log
             strips = np.stack([xyz[:-1], xyz[1:]], axis=1)
             rgb = np.array(colors[1:], dtype=np.uint8)
             self.rec.log(bp.PATH, rr.LineStrips3D(strips, colors=rgb, radii=1.5))
         labels = [
-            f"{s.station}: MD {m:.0f} TVD {v:.0f} inc {s.inc_deg:.1f} azi {s.azi_true_deg:.1f}"
-            for s, m, v in zip(stations, md, wp.tvd_m, strict=True)
+            f"{st.station}: MD {m:.0f} TVD {v:.0f} inc {st.inc_deg:.1f} azi {st.azi_true_deg:.1f}"
+            for st, m, v in zip(stations, md, well.path.tvd_m, strict=True)
         ]
         self.rec.log(
             bp.STATIONS,
@@ -394,6 +463,7 @@ class ToolRecording:
                 xyz, colors=colors, radii=[3.0] * len(xyz), labels=labels, show_labels=False
             ),
         )
+        self._directional(well, colors, latest=stations[-1] is s and not s.revision)
         self.position = xyz[-1]
         last = stations[-1]
         tf = last.gtf_deg if np.isfinite(last.gtf_deg) else 0.0
@@ -404,6 +474,40 @@ class ToolRecording:
             np.array([tf]),
         )
         self._status(t_s)
+
+    def _directional(
+        self, well: Trajectory, colors: list[tuple[int, int, int]], latest: bool
+    ) -> None:
+        """The actual path and its projection to the bit in plan view and in the section (on
+        the plan where there is one: tied on at the first survey), and the dogleg severity of
+        the last course when it is the newest survey."""
+        plan = self.ctx.plan.plan
+        shift = -well.xyz[0] + (plan.at(well.md_m[:1])[0][0] if plan is not None else well.xyz[0])
+        xyz = well.xyz + shift
+        bit = project_to_bit(well, self.ctx.depth.sensor_offset_m).xyz[-1] + shift
+        az = self._section_azimuth(xyz)
+        for path, to_2d in ((bp.PLAN_VIEW, _plan_view), (bp.SECTION, partial(_section, az=az))):
+            xy, bit_xy = to_2d(xyz), to_2d(bit[None, :])
+            self.rec.log(
+                f"{path}/well",
+                rr.LineStrips2D(
+                    [xy, np.vstack([xy[-1:], bit_xy])],
+                    colors=[WELL_LINE, BIT],
+                    radii=[1.0, 1.0],
+                    labels=["actual", "to bit"],
+                ),
+            )
+            self.rec.log(
+                f"{path}/stations",
+                rr.Points2D(xy, colors=colors, radii=[2.5] * len(xy), draw_order=20.0),
+            )
+            self.rec.log(
+                f"{path}/bit",
+                rr.Points2D(bit_xy, colors=[BIT], radii=[3.0], labels=["bit"], draw_order=30.0),
+            )
+        dls = well.path.dls_deg_per_30m
+        if latest and len(dls) > 1:
+            self._scalar(bp.DLS, float(dls[-1]))
 
     def _event(self, e: Event) -> None:
         kind = e.kind
@@ -480,13 +584,15 @@ class ToolRecording:
 
     def _survey_lines(self, s: Survey) -> list[str]:
         """The status document's lines on the last survey."""
-        md = self.ctx.depth.md_m(s.station)
         lines = [
-            f"**Station {s.station}** at {s.time_s:.0f} s, MD {md:.0f} m: "
-            f"inc **{s.inc_deg:.2f}**, azi **{deg_text(s.azi_deg, 2)}** "
-            f"(true {deg_text(s.azi_true_deg, 2)}), toolface {deg_text(s.gtf_deg, 2)}",
+            f"**Station {s.station}** at {s.time_s:.0f} s, {md_text(s)}: "
+            f"inc **{s.inc_deg:.2f}**, azi **{deg_text(s.azi_true_deg, 2)} true** "
+            f"(mag {deg_text(s.azi_deg, 2)}, decl {s.declination_deg:.2f}), "
+            f"toolface {deg_text(s.gtf_deg, 2)}",
             f"QC **{s.qc or '-'}**: G_L {s.gl_g:.5f} g, H_L {s.hl_nt:.0f} nT, dip {s.dip_deg:.3f}",
         ]
+        if s.plan is not None:
+            lines.append(plan_text(s.plan))
         rec = s.drift
         if rec is not None:
             lines.append(
@@ -509,6 +615,16 @@ def attitude_quaternions(
     ci, si = np.cos(inc_rad / 2), np.sin(inc_rad / 2)
     s, d = (azi_rad + tf_rad) / 2, (azi_rad - tf_rad) / 2
     return np.column_stack([-si * np.sin(d), si * np.cos(d), ci * np.sin(s), ci * np.cos(s)])
+
+
+def _plan_view(xyz: FloatArray) -> FloatArray:
+    """North, east, down as a 2D view's x (east, right) and y (2D views point y down: -north)."""
+    return np.column_stack([xyz[:, 1], -xyz[:, 0]])
+
+
+def _section(xyz: FloatArray, az: float) -> FloatArray:
+    """The vertical section along ``az`` (deg true): displacement right, TVD down."""
+    return np.column_stack([vertical_section(xyz, az), xyz[:, 2]])
 
 
 def _points(
@@ -560,7 +676,8 @@ class RerunSink(Sink):
         rec = rr.RecordingStream(
             bp.APPLICATION_ID, recording_id=f"{self.target.run_id}-{slug(stream)}"
         )
-        blueprint = bp.blueprint()
+        plan = self._ctx.plan.plan
+        blueprint = bp.blueprint(closure_azimuth_deg(plan.xyz) if plan is not None else None)
         if self.target.rrd is not None:
             path = self.target.rrd(stream)
             path.parent.mkdir(parents=True, exist_ok=True)
