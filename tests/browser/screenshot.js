@@ -1,11 +1,14 @@
 // The web-viewer test's browser: Debian's chromium, headless, software WebGL, driven by
 // playwright-core. `node screenshot.js URL PREFIX` opens URL, then obeys one command a line
 // on stdin and answers one JSON line on stdout:
-//   shot NAME         -> {"shot": "PREFIX-NAME.png", "canvas": {...}, "errors": [...]}
+//   shot NAME MS      -> {"shot": "PREFIX-NAME.png", "canvas": {...}, "errors": [...], "ms": N}
+//                        or, if the page did not give a screenshot within MS milliseconds
+//                        (a loaded machine), {"late": MS, "errors": [...]}: the caller decides
+//                        whether to ask again
 //   click X Y         -> {"clicked": [X, Y]}
 //   stop              -> closes the browser and exits
 // It prints {"ready": ...} once the page has loaded.
-const { chromium } = require('playwright-core');
+const { chromium, errors: pwErrors } = require('playwright-core');
 const readline = require('readline');
 
 (async () => {
@@ -25,14 +28,23 @@ const readline = require('readline');
     const [cmd, ...args] = line.trim().split(/\s+/);
     if (cmd === 'shot') {
       const path = `${prefix}-${args[0]}.png`;
-      await page.screenshot({ path });
+      const ms = Number(args[1] || 30000);
+      const t0 = Date.now();
+      try {
+        await page.screenshot({ path, timeout: ms });
+      } catch (e) {
+        if (!(e instanceof pwErrors.TimeoutError)) throw e;
+        console.log(JSON.stringify({ late: ms, errors }));
+        continue;
+      }
+      const took = Date.now() - t0;
       const canvas = await page.evaluate(() => {
         const c = document.querySelector('canvas');
         if (!c) return null;
         const r = c.getBoundingClientRect();
         return { width: r.width, height: r.height, pixels: [c.width, c.height] };
       });
-      console.log(JSON.stringify({ shot: path, canvas, errors }));
+      console.log(JSON.stringify({ shot: path, canvas, errors, ms: took }));
     } else if (cmd === 'click') {
       await page.mouse.click(Number(args[0]), Number(args[1]));
       console.log(JSON.stringify({ clicked: [Number(args[0]), Number(args[1])] }));

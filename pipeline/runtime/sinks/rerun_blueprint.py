@@ -77,7 +77,7 @@ DRIFT_GROUPS = {
     "accel_sf": ("A", "B", "C"),
     "mag_sf": ("X", "Y", "Z"),
 }
-DRIFT_TITLES = {  # short enough for a third of the plots' width (bands: +-1 sigma)
+DRIFT_TITLES = {  # short enough for half the plots' width (the bands: +-1 sigma)
     "accel_bias": "Accel bias, mG: A red, B green, C blue",
     "mag_bias": "Mag bias, nT: X orange, Y purple, Z cyan",
     "accel_sf": "Accel SF, ppm: A red, B green, C blue",
@@ -161,7 +161,7 @@ def blueprint(plan_azimuth_deg: float | None = None) -> rrb.Blueprint:
     drift = rrb.Grid(
         *(_series(f"/drift/{g}", DRIFT_TITLES[g]) for g in DRIFT_GROUPS),
         _series(NIS, "NIS per station and gate", legend=True),
-        grid_columns=3,
+        grid_columns=2,
         name="Drift tracking",
     )
     left = rrb.Vertical(
@@ -171,14 +171,19 @@ def blueprint(plan_azimuth_deg: float | None = None) -> rrb.Blueprint:
             origin=EVENTS_LOG,
             name="Events",
             columns=rrb.TextLogColumns(
+                # no timeline column: too narrow for its values; the lines say when and where
+                timeline_columns=[
+                    rrb.encodings.TimelineColumn(name, visible=False)
+                    for name in (MD, TIMELINE, CLOCK)
+                ],
                 text_log_columns=[
                     rrb.encodings.TextLogColumn("EntityPath", visible=False),
                     rrb.encodings.TextLogColumn("LogLevel"),
                     rrb.encodings.TextLogColumn("Body"),
-                ]
+                ],
             ),
         ),
-        row_shares=[5, 2, 3],
+        row_shares=[4, 3, 3],
     )
     return rrb.Blueprint(
         rrb.Horizontal(

@@ -66,6 +66,7 @@ BAND = (120, 120, 120)
 PLAN = (90, 200, 255)
 WELL_LINE = (255, 160, 40)
 BIT = (255, 70, 200)
+TO_PLAN = ((230, 90, 90), (90, 200, 90), SURVEY)  # high / low, right / left, 3D distance
 PLAN_STEP_M = 10.0  # the plan drawn at this MD step: its arcs look round
 SENSOR_COLORS = {
     "A": (230, 90, 90),
@@ -294,7 +295,7 @@ class ToolRecording:
             (
                 bp.TO_PLAN,
                 rr.SeriesPoints(
-                    colors=[(230, 90, 90), (90, 200, 90), SURVEY],
+                    colors=list(TO_PLAN),
                     names=["high (+) / low", "right (+) / left", "3D distance"],
                     marker_sizes=[3.0] * 3,
                 ),
@@ -494,7 +495,7 @@ class ToolRecording:
                     [xy, np.vstack([xy[-1:], bit_xy])],
                     colors=[WELL_LINE, BIT],
                     radii=[1.0, 1.0],
-                    labels=["actual", "to bit"],
+                    labels=["actual", ""],  # the bit is labelled at its point
                 ),
             )
             self.rec.log(
