@@ -498,13 +498,16 @@ class ToolRecording:
                     labels=["actual", ""],  # the bit is labelled at its point
                 ),
             )
+            # the stations and the bit as one batch: one log call less a view and survey
             self.rec.log(
-                f"{path}/stations",
-                rr.Points2D(xy, colors=colors, radii=[2.5] * len(xy), draw_order=20.0),
-            )
-            self.rec.log(
-                f"{path}/bit",
-                rr.Points2D(bit_xy, colors=[BIT], radii=[3.0], labels=["bit"], draw_order=30.0),
+                f"{path}/points",
+                rr.Points2D(
+                    np.vstack([xy, bit_xy]),
+                    colors=[*colors, BIT],
+                    radii=[2.5] * len(xy) + [3.0],
+                    labels=[""] * len(xy) + ["bit"],
+                    draw_order=20.0,
+                ),
             )
         dls = well.path.dls_deg_per_30m
         if latest and len(dls) > 1:
