@@ -145,7 +145,7 @@ def test_the_directional_view_shows_the_plan_the_well_and_the_bit_against_md(
         actual, to_bit = _latest(rows[f"{view}/well"], "LineStrips2D:strips")
         assert len(actual) == n
         assert len(to_bit) == 2
-        points = _latest(rows[f"{view}/points"], "Points2D:positions")
+        points = _latest(rows[f"{view}/well"], "Points2D:positions")
         assert len(points) == n + 1  # the stations, then the bit
         assert points[-1] == pytest.approx(to_bit[-1])  # where the projection ends
     # plan view: x east, y -north; the section along the plan's azimuth with TVD down

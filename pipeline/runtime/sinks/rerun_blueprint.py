@@ -25,10 +25,10 @@ entity tree (the same in every recording, so one blueprint fits all of them):
                                         warnings, alerts (``TextLog``)
 ``/events/marks/<kind>``                the same events as markers on a time axis
 ``/status``                             the last survey and the tool's state (``TextDocument``)
-``/directional/plan_view/...``          north (up) against east, m: ``plan`` and ``well``
-                                        (``LineStrips2D``: the plan; the actual path and its
-                                        projection to the bit), ``points`` (``Points2D``: the
-                                        stations coloured by QC, then the bit, labelled)
+``/directional/plan_view/...``          north (up) against east, m: ``plan`` (``LineStrips2D``)
+                                        and ``well`` (``LineStrips2D``: the actual path and its
+                                        projection to the bit; ``Points2D``: the stations
+                                        coloured by QC, then the bit, labelled)
 ``/directional/section/...``            the same in the vertical section: TVD (down) against the
                                         displacement along the plan's azimuth (without a plan,
                                         the well's closure azimuth), m
@@ -211,6 +211,6 @@ def expected_entities() -> list[str]:
         out += [drift_path(g, p) for p in ("value", "band")]
     out += [f"{NIS}/value", f"{NIS}/gate", EVENTS_LOG, f"{MARKS}/station", STATUS]
     for view in (PLAN_VIEW, SECTION):
-        out += [f"{view}/{p}" for p in ("well", "points")]
+        out.append(f"{view}/well")
     out += [DLS]
     return out

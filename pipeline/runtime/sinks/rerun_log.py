@@ -489,18 +489,16 @@ class ToolRecording:
         az = self._section_azimuth(xyz)
         for path, to_2d in ((bp.PLAN_VIEW, _plan_view), (bp.SECTION, partial(_section, az=az))):
             xy, bit_xy = to_2d(xyz), to_2d(bit[None, :])
+            # one entity, one log call a view: the path and its projection to the bit (strips),
+            # the stations coloured by QC and the bit, labelled (points)
             self.rec.log(
                 f"{path}/well",
                 rr.LineStrips2D(
                     [xy, np.vstack([xy[-1:], bit_xy])],
                     colors=[WELL_LINE, BIT],
                     radii=[1.0, 1.0],
-                    labels=["actual", ""],  # the bit is labelled at its point
+                    labels=["actual", ""],
                 ),
-            )
-            # the stations and the bit as one batch: one log call less a view and survey
-            self.rec.log(
-                f"{path}/points",
                 rr.Points2D(
                     np.vstack([xy, bit_xy]),
                     colors=[*colors, BIT],
