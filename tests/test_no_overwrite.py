@@ -86,6 +86,10 @@ CASES = {
         ["replay", "x.log", "--cal", "c.json", "--rrd", "{in}", "--quiet"],
         "c.json",
     ),
+    "replay --witsml onto the calibration": (
+        ["replay", "x.log", "--cal", "c.json", "--witsml", "{in}", "--quiet"],
+        "c.json",
+    ),
     "recover -o onto its input": (["recover", "x.mcap", "-o", "{in}"], "x.mcap"),
     "record -o onto the calibration": (
         [*RECORD, "-o", "{in}"],

@@ -65,10 +65,10 @@ DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
 CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
 
 
-def monitor_stages(track: bool, clearance: bool = False) -> list[StageFactory]:
+def monitor_stages(track: bool, clearance: bool = False, plan: bool = False) -> list[StageFactory]:
     """Each tool's chain: stations, the doctor's impact alerts, bench survey, drift tracking
-    (``track``), QC, position uncertainty and clearance (``clearance``: ``--offsets``,
-    ``--error-model``), live view.
+    (``track``), QC, the well plan (``plan``: ``--plan``), position uncertainty and clearance
+    (``clearance``: ``--offsets``, ``--error-model``), live view.
 
     The one place the monitor's processing is listed. The alerts go right after station
     detection, so a sensor judged failed holds the drift tracker before it learns from the
@@ -80,13 +80,17 @@ def monitor_stages(track: bool, clearance: bool = False) -> list[StageFactory]:
         tracking_stages,
         with_alerts,
         with_clearance,
+        with_plan,
     )
     from pipeline.runtime.stages.live_attitude import LiveAttitude  # noqa: PLC0415
 
     stages = with_alerts(tracking_stages(track))
+    if plan:
+        stages = with_plan(stages)
     if clearance:
         stages = with_clearance(stages)
-    return insert_after(stages, "clearance" if clearance else "qc", LiveAttitude)
+    last = "plan" if plan else "clearance" if clearance else "qc"  # qc, clearance, plan
+    return insert_after(stages, last, LiveAttitude)
 
 
 def register(sub: Any) -> argparse.ArgumentParser:
@@ -135,6 +139,19 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="folder for what no other flag places (default runs/monitor-YYYYMMDD-HHMMSS)",
     )
     p.add_argument("--surveys", metavar="OUT.csv", help="survey rows (default DIR/surveys.csv)")
+    p.add_argument(
+        "--witsml",
+        type=Path,
+        metavar="OUT.xml",
+        help="the run's surveys as a WITSML 2.1 Trajectory (rig.md), written at the end",
+    )
+    p.add_argument(
+        "--plan",
+        type=Path,
+        metavar="FILE",
+        help="the well plan (CSV md_m,inc_deg,azi_deg or a WITSML 2.1 Trajectory): distance "
+        "to it, dogleg severity and the projection to the bit at each survey",
+    )
     p.add_argument("--grpc-port", type=int, default=9876, metavar="PORT")
     p.add_argument("--web-port", type=int, default=9090, metavar="PORT")
     add_live_stop_args(p)
@@ -306,7 +323,7 @@ def build_pipeline(
         sinks.append(SurveyCsvSink(surveys))
     sinks += [s for s in (rerun_sink, terminal, latency) if s is not None]
     taps: list[RawTap] = [mcap, terminal, latency]
-    chain = monitor_stages(track, ctx.clearance is not None)
+    chain = monitor_stages(track, ctx.clearance is not None, plan=ctx.plan.plan is not None)
     runtime = Runtime(ctx, stages=[ToolChains(book, chain)], sinks=sinks, taps=taps)
     return MonitorPipeline(runtime, latency, terminal, mcap, rerun_sink)
 
@@ -328,12 +345,19 @@ class _Live:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.runtime import ClearanceSettings, LiveViewSettings, RunContext  # noqa: PLC0415
+    from pipeline.files.well_plan import read_plan  # noqa: PLC0415
+    from pipeline.runtime import (  # noqa: PLC0415
+        ClearanceSettings,
+        LiveViewSettings,
+        PlanSettings,
+        RunContext,
+    )
     from pipeline.wells import live_clearance  # noqa: PLC0415
 
     scenario = _scenario(args)
     ref = reference_from_args(args)
     clearance = live_clearance(args, ref)  # bad offset files stop the run before it starts
+    plan = read_plan(args.plan) if args.plan is not None else None
     live = _open(args, scenario)
     if not ref.has_field:
         warn(
@@ -343,8 +367,13 @@ def run(args: argparse.Namespace) -> int:
         )
     out = _Outputs(args, multi_tool=args.source.startswith("zenoh"))
     refuse_overwrite(
-        [("--cal", where) for where, _ in live.book.entries] if args.cal else [],
-        out.named(truth=live.truth is not None),
+        [
+            *(("--cal", where) for where, _ in live.book.entries if args.cal),
+            ("--depth", args.depth),
+            ("--plan", args.plan),
+            *(("--offsets", w) for w in args.offsets or ()),
+        ],
+        [*out.named(truth=live.truth is not None), ("--witsml", args.witsml)],
     )
     out.make_folders()
     if live.truth is not None:
@@ -360,6 +389,7 @@ def run(args: argparse.Namespace) -> int:
         live=True,
         live_view=LiveViewSettings(dt_s=1.0 / args.view_rate),
         depth=live.depth,
+        plan=PlanSettings(plan, str(args.plan or "")),
     )
     if clearance is not None:
         ctx.clearance = ClearanceSettings(
@@ -398,6 +428,10 @@ def _monitor(
         terminal=MonitorTerminal(quiet=args.quiet),
     )
     pipe.runtime.sinks[1:1] = live.rig_sinks  # after the recording, before the views
+    if args.witsml is not None:  # written at the end, before the summary lines
+        from pipeline.runtime.sinks.witsml_out import WitsmlSink  # noqa: PLC0415
+
+        pipe.runtime.sinks.insert(-2, WitsmlSink(args.witsml))
     summary, stopped = _run_until_stopped(args, pipe.runtime, live, viewer)
     assert pipe.rerun is not None
     _summary(args, summary, pipe.latency, out, pipe.rerun, stopped)

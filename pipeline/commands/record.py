@@ -47,6 +47,12 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--cal", type=Path, metavar="CAL.json", help="survey the stations with it")
     p.add_argument("--surveys", metavar="OUT.csv", help="survey rows, as they come (needs --cal)")
     add_live_stop_args(p)
+    p.add_argument(
+        "--witsml",
+        type=Path,
+        metavar="OUT.xml",
+        help="the surveys as a WITSML 2.1 Trajectory (rig.md), written at the end (needs --cal)",
+    )
     p.add_argument("--flush-s", type=float, default=2.0, metavar="S")
     p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
     p.add_argument("--quiet", action="store_true")
@@ -73,7 +79,10 @@ def run(args: argparse.Namespace) -> int:
     from transports.base import open_transport  # noqa: PLC0415
 
     # written in place as it records (flushed every --flush-s), so never over an input
-    refuse_overwrite([("--cal", args.cal)], [("-o", args.out), ("--surveys", args.surveys)])
+    refuse_overwrite(
+        [("--cal", args.cal), ("--depth", args.depth)],
+        [("-o", args.out), ("--surveys", args.surveys), ("--witsml", args.witsml)],
+    )
     ref = reference_from_args(args)
     cal = load_calibration(args.cal) if args.cal else None
     if cal is not None:
@@ -99,6 +108,10 @@ def run(args: argparse.Namespace) -> int:
     if args.surveys and cal is not None:
         sinks.append(SurveyCsvSink(args.surveys))
     sinks += rig_sinks
+    if args.witsml is not None and cal is not None:
+        from pipeline.runtime.sinks.witsml_out import WitsmlSink  # noqa: PLC0415
+
+        sinks.append(WitsmlSink(args.witsml))
     sinks.append(TerminalSink(prefix=f"pipeline {COMMAND}", quiet=args.quiet))
     stop = threading.Event()
 

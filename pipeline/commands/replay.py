@@ -28,6 +28,7 @@ from pipeline.cliargs import (
 )
 from pipeline.files.calibration_file import load_calibration
 from pipeline.files.outputs import refuse_overwrite
+from pipeline.files.well_plan import read_plan
 from pipeline.messages import info, warn
 from transports.errors import RecordingError, TransportError
 
@@ -66,6 +67,19 @@ def register(sub: Any) -> argparse.ArgumentParser:
         metavar="OUT.rrd",
         help="rerun recording of the replay, the layout of `pipeline monitor` (one tool; with "
         "several, OUT-<tool>.rrd each)",
+    )
+    p.add_argument(
+        "--witsml",
+        type=Path,
+        metavar="OUT.xml",
+        help="the run's surveys as a WITSML 2.1 Trajectory (rig.md)",
+    )
+    p.add_argument(
+        "--plan",
+        type=Path,
+        metavar="FILE",
+        help="the well plan (CSV md_m,inc_deg,azi_deg or a WITSML 2.1 Trajectory): distance "
+        "to it, dogleg severity and the projection to the bit at each survey",
     )
     add_station_args(p)
     add_tolerance_args(p)
@@ -130,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
         REORDER_WINDOW_S,
         ClearanceSettings,
         DriftSettings,
+        PlanSettings,
         RunContext,
         WellDepth,
         open_rig,
@@ -141,18 +156,31 @@ def run(args: argparse.Namespace) -> int:
         tracking_stages,
         with_alerts,
         with_clearance,
+        with_plan,
     )
     from pipeline.wells import live_clearance  # noqa: PLC0415
     from transports.base import open_transport  # noqa: PLC0415
 
     refuse_overwrite(
-        [("RECORDING", args.recording), ("--cal", args.cal), ("--depth", args.depth)],
-        [("--surveys", args.surveys), ("--record", args.record), ("--rrd", args.rrd)],
+        [
+            ("RECORDING", args.recording),
+            ("--cal", args.cal),
+            ("--depth", args.depth),
+            ("--plan", args.plan),
+            *(("--offsets", w) for w in args.offsets or ()),
+        ],
+        [
+            ("--surveys", args.surveys),
+            ("--record", args.record),
+            ("--rrd", args.rrd),
+            ("--witsml", args.witsml),
+        ],
     )
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
     cal.require("accel", str(args.cal))
     clearance = live_clearance(args, ref)
+    plan = read_plan(args.plan) if args.plan is not None else None
     check_recording(args.recording)
     try:
         source = open_transport(str(args.recording))
@@ -184,14 +212,21 @@ def run(args: argparse.Namespace) -> int:
         refuse_other_serial=not args.force_serial,
         depth=_depth(args, recorded_depth(args.recording), WellDepth),
         reorder_s=REORDER_WINDOW_S,
+        plan=PlanSettings(plan, str(args.plan or "")),
     )
     stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
+    if plan is not None:
+        stages = with_plan(stages)
     if clearance is not None:
         ctx.clearance = ClearanceSettings(
             clearance.offsets, clearance.model_name, clearance.reference
         )
         stages = with_clearance(stages)
     merged, sinks = open_rig(source, ctx.depth, args.wits_out, COMMAND)
+    if args.witsml is not None:
+        from pipeline.runtime.sinks.witsml_out import WitsmlSink  # noqa: PLC0415
+
+        sinks.append(WitsmlSink(args.witsml))
     rerun_sink = None
     if args.rrd is not None:
         from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget  # noqa: PLC0415 - rerun
@@ -273,6 +308,8 @@ def report(args: argparse.Namespace, summary: Any, source: Any) -> int:
         wrote.append(f"surveys to {args.surveys}")
     if args.record is not None:
         wrote.append(f"recording to {args.record}")
+    if args.witsml is not None:
+        wrote.append(f"WITSML to {args.witsml}")
     info(
         COMMAND,
         f"{summary.frames} frames, {samples} samples, {len(surveys)} surveys "

@@ -1,6 +1,6 @@
 """What every stage and sink of a run may read: the run's context, with its knobs grouped by
-what uses them (the live view, the doctor's alerts, drift tracking, the well's depths, the
-clearance from offset wells)."""
+what uses them (the live view, the doctor's alerts, drift tracking, the well's depths and plan,
+the clearance from offset wells)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from estimators.core.calibration import Calibration
+from estimators.core.plan_compare import Trajectory
 from estimators.core.reference import Reference, Tolerances
 from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationCriteria
@@ -134,6 +135,15 @@ class ClearanceSettings:
     rule: ClearanceRule = field(default_factory=ClearanceRule)
 
 
+@dataclass(frozen=True)
+class PlanSettings:
+    """The well plan (:mod:`pipeline.runtime.stages.plan`): its stations and path, where the run
+    has one (``--plan``)."""
+
+    plan: Trajectory | None = None
+    source: str = ""
+
+
 @dataclass
 class RunContext:
     """What every stage and sink of a run may read.
@@ -156,6 +166,7 @@ class RunContext:
     drift: DriftSettings = field(default_factory=DriftSettings)
     depth: WellDepth = field(default_factory=WellDepth)
     clearance: ClearanceSettings | None = None  # --offsets, --error-model
+    plan: PlanSettings = field(default_factory=PlanSettings)
     survey_columns: tuple[str, ...] = ()
     # a calibration whose serial is not the tool's: a warning (live: the rig decides), or bad
     # input that stops the run before anything is written (replay, unless --force-serial)

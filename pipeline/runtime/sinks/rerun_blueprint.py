@@ -27,11 +27,24 @@ entity tree (the same in every recording, so one blueprint fits all of them):
 ``/status``                             the last survey and the tool's state (``TextDocument``)
 ``/well/uncertainty/{iscwsa,tool}``     with ``--offsets``: every station's ellipsoid, both models
 ``/clearance/sf``                       with ``--offsets``: SF to each offset, 1.5 and 1.0 lines
+``/directional/plan_view/...``          north (up) against east, m: ``plan`` (``LineStrips2D``)
+                                        and ``well`` (``LineStrips2D``: the actual path and its
+                                        projection to the bit; ``Points2D``: the stations
+                                        coloured by QC, then the bit, labelled)
+``/directional/section/...``            the same in the vertical section: TVD (down) against the
+                                        displacement along the plan's azimuth (without a plan,
+                                        the well's closure azimuth), m
+``/directional/to_plan``                high (+) / low, right (+) / left and 3D distance to the
+                                        plan, m (three series)
+``/directional/dls``                    dogleg severity from the previous survey, deg/30 m
 ======================================  ==========================================================
 
-The well frame is north, east, down (true north; metres) from the first station. Times:
-timeline ``time``, seconds since the recording's first message, and ``clock``, the source's
-clock.
+The well frame is north, east, down (true north; metres) from the first station (the 2D views:
+true vertical depth, tied on to the plan at the first survey's MD where there is a plan).
+Timelines: ``md``, the sensor's measured depth in whole metres (every survey at its own; live
+rows at the last survey's: the tool sends no depth between surveys), the one the viewer opens
+on, so the survey plots are against MD; ``time``, seconds since the recording's first message;
+``clock``, the source's clock.
 """
 
 from __future__ import annotations
@@ -40,6 +53,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 APPLICATION_ID = "mwd_monitor"
+MD = "md"
 TIMELINE = "time"
 CLOCK = "clock"
 
@@ -65,11 +79,11 @@ DRIFT_GROUPS = {
     "accel_sf": ("A", "B", "C"),
     "mag_sf": ("X", "Y", "Z"),
 }
-DRIFT_TITLES = {
-    "accel_bias": "Accel bias drift, mG (A red, B green, C blue; +-1 sigma)",
-    "mag_bias": "Mag bias drift, nT (X orange, Y purple, Z cyan; +-1 sigma)",
-    "accel_sf": "Accel scale-factor drift, ppm (A, B, C; +-1 sigma)",
-    "mag_sf": "Mag scale-factor drift, ppm (X, Y, Z; +-1 sigma)",
+DRIFT_TITLES = {  # short enough for half the plots' width (the bands: +-1 sigma)
+    "accel_bias": "Accel bias, mG: A red, B green, C blue",
+    "mag_bias": "Mag bias, nT: X orange, Y purple, Z cyan",
+    "accel_sf": "Accel SF, ppm: A red, B green, C blue",
+    "mag_sf": "Mag SF, ppm: X orange, Y purple, Z cyan",
 }
 NIS = "/drift/nis"
 EVENTS_LOG = "/events/log"
@@ -78,7 +92,11 @@ MARK_KINDS = ("station", "qc_fail", "rejected", "shock", "warning", "alert")
 STATUS = "/status"
 UNCERTAINTY = "/well/uncertainty"
 SF = "/clearance/sf"
-MD_TIMELINE = "md"  # whole metres: the separation factors against measured depth
+DIRECTIONAL = "/directional"
+PLAN_VIEW = "/directional/plan_view"
+SECTION = "/directional/section"
+TO_PLAN = "/directional/to_plan"
+DLS = "/directional/dls"
 
 
 def drift_path(group: str, part: str = "value") -> str:
@@ -88,10 +106,11 @@ def drift_path(group: str, part: str = "value") -> str:
 
 
 def _whole_run() -> rrb.TimeAxis:
-    """Every plot shows the run from its start to the time cursor (the latest data, live)."""
+    """Every plot shows the run from its start to the time cursor (the latest data, live), on
+    whichever timeline the viewer is on."""
     so_far = rr.encodings.TimeRange(
-        start=rr.encodings.TimeRangeBoundary.absolute(seconds=0.0),
-        end=rr.encodings.TimeRangeBoundary.cursor_relative(seconds=0.0),
+        start=rr.encodings.TimeRangeBoundary.infinite(),
+        end=rr.encodings.TimeRangeBoundary.cursor_relative(),
     )
     return rrb.TimeAxis(view_range=so_far)
 
@@ -105,16 +124,38 @@ def _series(origin: str, name: str, legend: bool = False) -> rrb.TimeSeriesView:
     )
 
 
-def blueprint() -> rrb.Blueprint:
+def section_title(plan_azimuth_deg: float | None) -> str:
+    """The vertical section's title: which azimuth it is along (true north)."""
+    if plan_azimuth_deg is None:
+        return "Section along closure azi (true), m"
+    return f"Section along plan azi {plan_azimuth_deg:.1f} true, m"
+
+
+def directional(plan_azimuth_deg: float | None = None) -> rrb.Grid:
+    """The directional driller's tab: where the well is against the plan, in plan view and in
+    the vertical section, and the distance to the plan and the dogleg severity against MD."""
+    return rrb.Grid(
+        rrb.Spatial2DView(origin=PLAN_VIEW, name="Plan view: N up, E right (true), m"),
+        rrb.Spatial2DView(origin=SECTION, name=section_title(plan_azimuth_deg)),
+        _series(TO_PLAN, "To plan vs MD, m (high, right, 3D)", legend=True),
+        _series(DLS, "Dogleg severity vs MD, deg/30 m"),
+        grid_columns=2,
+        name="Directional",
+    )
+
+
+def blueprint(plan_azimuth_deg: float | None = None) -> rrb.Blueprint:
     """The layout: the well and the tool on the left with the status and the events, the
-    driller's plots on the right, drift tracking on a tab of its own."""
+    driller's plots against MD on the right, the directional view (plan view, section) and
+    drift tracking on tabs of their own. ``plan_azimuth_deg``: the vertical section's
+    direction where there is a plan (the plan's closure azimuth, deg true)."""
     surveys = rrb.Grid(
-        _series(INC, "Inclination, deg"),
-        _series(AZI, "Azimuth (magnetic), deg"),
-        _series(TOOLFACE, "Toolface, deg"),
-        _series(GL, "G_L - g, mG (QC band)"),
-        _series(HL, "H_L - F, nT (QC band)"),
-        _series(DIP, "Dip - reference, deg (QC band)"),
+        _series(INC, "Inclination vs MD, deg", legend=True),
+        _series(AZI, "Azimuth vs MD, deg true", legend=True),
+        _series(TOOLFACE, "Gravity toolface vs MD, deg", legend=True),
+        _series(GL, "G_L - g, mG (QC band)", legend=True),
+        _series(HL, "H_L - F, nT (QC band)", legend=True),
+        _series(DIP, "Dip - reference, deg (QC band)", legend=True),
         _series(TEMP, "Temperature, degC"),
         _series(SHOCK, "Shock peak, g"),
         _series(MARKS, "Events", legend=True),
@@ -124,7 +165,7 @@ def blueprint() -> rrb.Blueprint:
     drift = rrb.Grid(
         *(_series(f"/drift/{g}", DRIFT_TITLES[g]) for g in DRIFT_GROUPS),
         _series(NIS, "NIS per station and gate", legend=True),
-        grid_columns=3,
+        grid_columns=2,
         name="Drift tracking",
     )
     clearance = rrb.TimeSeriesView(
@@ -139,22 +180,30 @@ def blueprint() -> rrb.Blueprint:
             origin=EVENTS_LOG,
             name="Events",
             columns=rrb.TextLogColumns(
+                # no timeline column: too narrow for its values; the lines say when and where
+                timeline_columns=[
+                    rrb.encodings.TimelineColumn(name, visible=False)
+                    for name in (MD, TIMELINE, CLOCK)
+                ],
                 text_log_columns=[
                     rrb.encodings.TextLogColumn("EntityPath", visible=False),
                     rrb.encodings.TextLogColumn("LogLevel"),
                     rrb.encodings.TextLogColumn("Body"),
-                ]
+                ],
             ),
         ),
-        row_shares=[5, 2, 3],
+        row_shares=[4, 3, 3],
     )
     return rrb.Blueprint(
         rrb.Horizontal(
-            left, rrb.Tabs(surveys, drift, clearance, active_tab=0), column_shares=[2, 3]
+            left,
+            rrb.Tabs(surveys, directional(plan_azimuth_deg), drift, clearance, active_tab=0),
+            column_shares=[2, 3],
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"),
+        # on MD, following: the viewer opens at the live edge and stays there
+        rrb.TimePanel(state="collapsed", timeline=MD, play_state="following"),
     )
 
 
@@ -170,4 +219,7 @@ def expected_entities() -> list[str]:
     for g in DRIFT_GROUPS:
         out += [drift_path(g, p) for p in ("value", "band")]
     out += [f"{NIS}/value", f"{NIS}/gate", EVENTS_LOG, f"{MARKS}/station", STATUS]
+    for view in (PLAN_VIEW, SECTION):
+        out.append(f"{view}/well")
+    out += [DLS]
     return out

@@ -95,7 +95,7 @@ class ClearanceView:
                 ),
             )
         if row.offsets:
-            self.rec.set_time(bp.MD_TIMELINE, sequence=round(row.md_m))
+            self.rec.set_time(bp.MD, sequence=round(row.md_m))
             sf = [o.sf for o in row.offsets]
             self.rec.log(bp.SF, rr.Scalars([*sf, WARNING_SF, CRITICAL_SF]))
-            self.rec.disable_timeline(bp.MD_TIMELINE)  # the rest of the recording is on time
+            self.rec.disable_timeline(bp.MD)  # the rest of the recording is on time

@@ -59,7 +59,8 @@ class ToolStatus:
             survey = "no station yet"
         else:
             survey = (
-                f"st {s.station} {md_text(s)} inc {s.inc_deg:.2f} azi {deg_text(s.azi_deg, 1)} "
+                f"st {s.station} {md_text(s)} inc {s.inc_deg:.2f} "
+                f"azi {deg_text(s.azi_true_deg, 1)} true "
                 f"tf {deg_text(s.gtf_deg, 1)} QC {s.qc or '-'}"
             )
             if s.drift is not None:

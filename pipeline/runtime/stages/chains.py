@@ -13,6 +13,7 @@ from pipeline.runtime.stages.base import StageFactory, insert_after, insert_befo
 from pipeline.runtime.stages.clearance import Clearance
 from pipeline.runtime.stages.depth import MeasuredDepth
 from pipeline.runtime.stages.drift import DriftTracking
+from pipeline.runtime.stages.plan import PlanComparison
 from pipeline.runtime.stages.qc import FieldQC
 from pipeline.runtime.stages.stations import StationDetection
 from pipeline.runtime.stages.survey import BenchSurvey
@@ -38,6 +39,11 @@ def with_alerts(stages: Sequence[StageFactory]) -> list[StageFactory]:
 def with_clearance(stages: Sequence[StageFactory]) -> list[StageFactory]:
     """``stages`` with :class:`Clearance` right after QC (``--offsets``, ``--error-model``)."""
     return insert_after(stages, "qc", Clearance)
+
+
+def with_plan(stages: Sequence[StageFactory]) -> list[StageFactory]:
+    """``stages`` with :class:`PlanComparison` right after QC (``--plan``)."""
+    return insert_after(stages, "qc", PlanComparison)
 
 
 def doctor_stages(track: bool) -> list[StageFactory]:
