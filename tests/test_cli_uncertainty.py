@@ -176,10 +176,11 @@ def run_files(tmp_path_factory: pytest.TempPathFactory) -> Path:
         assert r.returncode == 0, r.stderr
     rows, md = _rows(d / "replay.csv"), [r["md_m"] for r in _rows(d / "stations.csv")]
     with open(d / "replay_md.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["md_m", *rows[0]])
+        # the log has no depth feed: its estimated md_m replaced by the simulator's stations'
+        w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(["md_m", *rows[0]])))
         w.writeheader()
         for m, row in zip(md, rows, strict=True):
-            w.writerow({"md_m": m, **row})
+            w.writerow({**row, "md_m": m})
     return d
 
 

@@ -36,7 +36,8 @@ def test_every_shared_data_file_is_carried() -> None:
 
 
 def _spec_names() -> list[str]:
-    return sorted(p.name for p in DOCS.iterdir() if p.name != "README.md")
+    # docs/project/ holds what the project writes itself (the WITS items it uses): no copy
+    return sorted(p.name for p in DOCS.iterdir() if p.is_file() and p.name != "README.md")
 
 
 def test_docs_carry_the_cited_documents() -> None:

@@ -3,7 +3,7 @@
 Source: the WITS dictionary as mwdstd's ``mwdstdwits`` carries it (``src/wits-dictionary.ts``,
 https://github.com/mwdstd/mwdstdwits): keys ``RRII`` (record, item), with the description,
 mnemonic and metric / imperial units quoted beside each number here. Only the facts (numbers,
-names, units) are taken, not the code. ``docs/wits.md`` lists the same items for users.
+names, units) are taken, not the code. ``docs/project/wits.md`` lists the same items for users.
 """
 
 from __future__ import annotations
