@@ -3,8 +3,9 @@
 Subpackages: ``files`` (the files it reads and writes), ``reports`` (figures and text),
 ``sim`` (the simulated tool), ``runtime`` (sources through stages into sinks), ``commands``
 (one module per command, imported by ``cli`` by name and by nothing else). Top-level modules
-shared by them: ``messages`` (stderr lines), ``errors``, ``geomag`` (IGRF), ``cliargs`` (the
-common flags of cli.md). The pipeline imports transports and estimators; neither imports it.
+shared by them: ``messages`` (stderr lines), ``progress`` (the progress line of a long command
+on a terminal), ``errors``, ``geomag`` (IGRF), ``cliargs`` (the common flags of cli.md). The
+pipeline imports transports and estimators; neither imports it.
 """
 
 __version__ = "0.1.0"

@@ -39,6 +39,7 @@ ROOMS = (
     "transports",  # the layer's core: base, decode, unparsed, frame_json, errors
     "pipeline.errors",
     "pipeline.messages",
+    "pipeline.progress",
     "pipeline.geomag",
     "pipeline.cliargs",
     "pipeline.wells",
@@ -73,6 +74,8 @@ ALLOWED: dict[str, set[str]] = {
     "pipeline": set(),
     "pipeline.errors": {"estimators.errors"},
     "pipeline.messages": set(),
+    # the progress line of every long command: stderr alone, imports nothing of the project
+    "pipeline.progress": set(),
     "pipeline.geomag": E_CORE,
     "pipeline.cliargs": {*E_CORE, "pipeline.geomag"},
     # what uncertainty and clearance share: a well file under a named model; the drift

@@ -8,11 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import pty
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +18,8 @@ from pipeline.cli import main
 from pipeline.commands.qc import POSITIONS_SHOWN
 from pipeline.files.bench_csv import ROW_LINES_LIMIT
 from pipeline.files.calibration_file import load_calibration
-from tests.conftest import ROOT, run_cli
+from tests.conftest import run_cli
+from tests.terminal import CLEAR, run_on_terminal
 from tests.test_stand_free import ZERO_COUNTS, xsens_volts
 
 SITE = ("--site", "31.32,48.68", "--date", "2026-12-01")  # the simulator's lab
@@ -359,38 +356,21 @@ def test_many_bad_rows_and_positions_are_summarised_past_a_limit(
         assert f"the first {ROW_LINES_LIMIT}" in " ".join(capsys.readouterr().out.split())
 
 
-def _calibrate_with_stderr_on_a_terminal(bench: Path, out: Path) -> tuple[int, str]:
-    """``pipeline calibrate`` with stderr a pseudo-terminal, as a user at a shell sees it."""
-    master, slave = pty.openpty()
-    args = [sys.executable, "-m", "pipeline", "calibrate", str(bench), "--params", "30"]
-    proc = subprocess.Popen(
-        [*args, "--sensors", "accel", "-o", str(out), "--quiet", *SITE],
-        stdout=subprocess.DEVNULL,
-        stderr=slave,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-    )
-    os.close(slave)
-    seen = b""
-    while True:
-        try:
-            chunk = os.read(master, 4096)
-        except OSError:  # EIO: the child closed the terminal
-            break
-        if not chunk:
-            break
-        seen += chunk
-    os.close(master)
-    return proc.wait(timeout=300), seen.decode()
-
-
 def test_progress_on_a_terminal_and_nothing_in_a_file(lab: Path, tmp_path: Path) -> None:
     bench = lab / "stand" / "bench.csv"
     n = len(_rows(bench))
-    code, tty = _calibrate_with_stderr_on_a_terminal(bench, tmp_path / "tty.json")
-    assert code == 0, tty
-    assert f"\rpipeline calibrate: accel fit: iteration 0, rows {n}/{n}" in tty
-    assert re.search(rf"accel fit: iteration [1-9]\d*, E \d\S*, rows {n}/{n}", tty), tty
-    assert tty.endswith("\r\x1b[K")  # the line cleared when the fit is done
+    on_tty = run_on_terminal(
+        "calibrate", bench, "--params", "30", "--sensors", "accel", "-o", tmp_path / "tty.json",
+        "--quiet", *SITE,
+    )  # fmt: skip
+    assert on_tty.code == 0, on_tty.terminal
+    drawn = on_tty.drawn
+    assert drawn[0].startswith(f"pipeline calibrate: accel fit: iteration 0, rows {n}/{n}")
+    assert any(
+        re.search(rf"accel fit: iteration [1-9]\d*, E \d\S*, rows {n}/{n}", d) for d in drawn
+    )
+    assert on_tty.terminal.endswith(CLEAR)  # the line cleared when the fit is done
+    assert on_tty.lines == ""
     r = run_cli(
         "calibrate", bench, "--params", "30", "--sensors", "accel", "-o", tmp_path / "file.json",
         "--quiet", *SITE,

@@ -193,6 +193,12 @@ class Transport(ABC):
         """True once a finite input (a file, a list) has no more frames. Live media never end."""
         return False
 
+    @property
+    def fraction_read(self) -> float | None:
+        """How much of a finite input has been read, 0 to 1 (a file: its bytes read so far of
+        its size), for a progress line; None where that is not known (live media)."""
+        return None
+
     def send(self, frame: RawFrame) -> None:
         raise TransportError(f"the {self.scheme or type(self).__name__} transport cannot send")
 

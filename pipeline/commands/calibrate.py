@@ -14,7 +14,6 @@ import datetime as dt
 import hashlib
 import math
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +46,7 @@ from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.files.outputs import refuse_overwrite
 from pipeline.files.raw_series import read_raw_series
 from pipeline.messages import info, warn
+from pipeline.progress import ProgressLine, progress_line
 
 if TYPE_CHECKING:
     from estimators.bench.fit import FitProgress, TriadFit
@@ -56,8 +56,6 @@ if TYPE_CHECKING:
 # The fits (scipy) and the statistics' report (which imports the doctor's, and so filterpy) are
 # imported by the functions that fit, not for the parser: `pipeline calibrate --help` is quick.
 
-PROGRESS_S = 0.2  # a terminal line rewritten faster than this is flicker, not news
-CLEAR_TO_EOL = "\x1b[K"
 BAD_INPUT = 2
 NOT_FITTED = 1
 CMD = "calibrate"
@@ -167,51 +165,39 @@ class _Result:
     dropped: bool
 
 
-class _ProgressLine:
-    """The fit's progress on one line of stderr: each Newton step, and the rows of a pass at
-    most every ``PROGRESS_S``."""
+class _FitProgress:
+    """The fit on the progress line: each Newton step at once, the rows of a pass at most every
+    :data:`pipeline.progress.REFRESH_S`."""
 
-    def __init__(self) -> None:
-        self.last = -math.inf
+    def __init__(self, line: ProgressLine) -> None:
+        self.line = line
         self.step: tuple[str, int] | None = None
-        self.shown = False
 
     def __call__(self, p: FitProgress) -> None:
-        now = time.monotonic()
         step = (p.kind, p.iteration)
-        if step == self.step and now - self.last < PROGRESS_S:
+        if step == self.step and not self.line.due():
             return
-        self.last, self.step, self.shown = now, step, True
+        self.step = step
         E = "" if math.isnan(p.E) else f", E {p.E:.6g}"
-        sys.stderr.write(
-            f"\rpipeline {CMD}: {p.kind} fit: iteration {p.iteration}{E}, rows "
-            f"{p.rows_done}/{p.rows_total}{CLEAR_TO_EOL}"
+        self.line.show(
+            f"{p.kind} fit: iteration {p.iteration}{E}, rows {p.rows_done}/{p.rows_total}"
         )
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.shown:
-            sys.stderr.write(f"\r{CLEAR_TO_EOL}")
-            sys.stderr.flush()
 
 
 def _fit_checked(stand: Stand, n_params: int, T_C: float, noise: Noise, drop: bool) -> _Result:
     from estimators.bench.fit import fit_triad  # noqa: PLC0415
     from estimators.bench.outliers import find_outliers  # noqa: PLC0415
 
-    line = _ProgressLine() if sys.stderr.isatty() else None  # never into a file or a pipe
-    try:
-        full = fit_triad(stand, n_params, T_C, noise, progress=line)
+    with progress_line(f"pipeline {CMD}") as line:  # never into a file or a pipe
+        told = None if line is None else _FitProgress(line)
+        full = fit_triad(stand, n_params, T_C, noise, progress=told)
         outliers, keep, _ = find_outliers(
-            stand, fit=full, n_params=n_params, T_C=T_C, noise=noise, progress=line
+            stand, fit=full, n_params=n_params, T_C=T_C, noise=noise, progress=told
         )
         if outliers and drop:  # refit for the positions that would determine what is held
-            refit = fit_triad(stand.select(keep), n_params, T_C, noise, progress=line)
+            refit = fit_triad(stand.select(keep), n_params, T_C, noise, progress=told)
             return _Result(refit, outliers, True)
         return _Result(full, outliers, False)
-    finally:
-        if line is not None:
-            line.close()
 
 
 def _digest(path: Path) -> str:

@@ -11,15 +11,12 @@ survey starts from.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import sys
-import time
-from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, Any
 
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference, Tolerances
@@ -37,6 +34,7 @@ from pipeline.cliargs import (
 from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.files.outputs import refuse_overwrite, replacing_path
 from pipeline.messages import info, warn
+from pipeline.progress import ProgressLine, progress_line
 from pipeline.reports.doctor_text import render
 from transports.errors import RecordingError
 
@@ -188,10 +186,11 @@ def run(args: argparse.Namespace) -> int:
             "and dip judged against their own level before the impact, drift not tracked",
         )
     tolerances = tolerances_from_args(args)
-    progress = Progress(sys.stderr) if sys.stderr.isatty() else None
-    rec, stream = _read(args, cal, ref, tolerances, progress)
     config = replace(DoctorConfig(), tolerances=tolerances)
-    with Progress.showing(progress, f"judging the sensors ({stream.describe()})"):
+    with progress_line(f"pipeline {COMMAND}") as line:
+        rec, stream = _read(args, cal, ref, tolerances, line)
+        if line is not None:
+            line.show(f"judging the sensors ({stream.describe()})")
         d = judge(stream, cal, ref, config, drift=not args.no_drift)
     where = str(rec.path)
     label = f"{where} [{stream.stream}]" if len(rec.streams) > 1 else where
@@ -226,22 +225,24 @@ def _read(
     cal: Calibration,
     ref: Reference,
     tolerances: Tolerances,
-    progress: Progress | None,
+    line: ProgressLine | None,
 ) -> tuple[Recording, StreamRecording]:
     """The recording through the runtime, its problems said, and the stream to judge."""
     # the runtime and the readers of every recording format: for a diagnosis, not the parser
     from pipeline.runtime.recording import load_recording  # noqa: PLC0415
 
-    with Progress.showing(progress, f"reading {args.recording}"):
-        rec = load_recording(
-            args.recording,
-            cal,
-            ref,
-            criteria=replace(STATION_CRITERIA, min_duration_s=args.min_station_s),
-            tolerances=tolerances,
-            track=not args.no_drift,
-            progress=progress.reading if progress is not None else None,
-        )
+    what = f"reading {args.recording}"
+    if line is not None:
+        line.show(what)
+    rec = load_recording(
+        args.recording,
+        cal,
+        ref,
+        criteria=replace(STATION_CRITERIA, min_duration_s=args.min_station_s),
+        tolerances=tolerances,
+        track=not args.no_drift,
+        progress=None if line is None else lambda text: line.update(f"{what}: {text}"),
+    )
     where = str(rec.path)
     for note in rec.notes:
         warn(COMMAND, note)
@@ -283,51 +284,6 @@ def _write_files(args: argparse.Namespace, d: Diagnosis, config: DoctorConfig) -
             info(COMMAND, f"wrote the corrected calibration to {args.corrected_cal}")
         else:
             warn(COMMAND, "no correction fitted: --corrected-cal not written")
-
-
-class Progress:
-    """One line on stderr that updates, for a terminal (the command makes one only when stderr
-    is a terminal: scripts and tests see no change): what is being done, how much of the
-    recording has been read, for how long."""
-
-    REFRESH_S = 0.2
-
-    def __init__(self, stream: TextIO) -> None:
-        self.stream = stream
-        self._t0 = time.monotonic()
-        self._drawn = float("-inf")
-        self._what = ""
-
-    @staticmethod
-    @contextlib.contextmanager
-    def showing(progress: Progress | None, what: str) -> Iterator[None]:
-        """Show ``what`` while the block runs; the line is cleared when it ends, however."""
-        if progress is None:
-            yield
-            return
-        progress._what = what
-        progress._draw(what)
-        try:
-            yield
-        finally:
-            progress.stream.write("\r\x1b[K")
-            progress.stream.flush()
-
-    def reading(self, t_s: float, n_samples: int, n_stations: int) -> None:
-        """The runtime's progress: the tool's time read so far, samples and stations."""
-        now = time.monotonic()
-        if now - self._drawn < self.REFRESH_S:
-            return
-        self._draw(
-            f"{self._what}: {t_s:.0f} s of the tool's time, {n_samples} samples, "
-            f"{n_stations} station{'s' if n_stations != 1 else ''}"
-        )
-
-    def _draw(self, text: str) -> None:
-        self._drawn = time.monotonic()
-        elapsed = self._drawn - self._t0
-        self.stream.write(f"\r\x1b[Kpipeline {COMMAND}: {text} ({elapsed:.0f} s)")
-        self.stream.flush()
 
 
 def station_md(stream: Any, station_t_s: Any) -> list[tuple[float, str]]:

@@ -58,7 +58,7 @@ from pipeline.runtime.stages.live_attitude import LiveAttitude
 from pipeline.runtime.stages.qc import FieldQC
 from pipeline.runtime.stages.stations import StationDetection
 from pipeline.runtime.stages.survey import BenchSurvey
-from pipeline.runtime.summary_text import bad_input, count_text, examples
+from pipeline.runtime.summary_text import bad_input, count_text, examples, progress_text
 from pipeline.runtime.tool_chains import CalibrationBook, ToolChains
 
 if TYPE_CHECKING:  # rerun takes a second to import: imported on first use (__getattr__)
@@ -130,6 +130,7 @@ __all__ = [
     "insert_before",
     "load_recording",
     "open_rig",
+    "progress_text",
     "recorded_depth",
     "replay",
     "slug",

@@ -87,7 +87,12 @@ class _Silence:
 
 
 class Runtime:
-    """Wires a source through decoders and per-stream stages into sinks."""
+    """Wires a source through decoders and per-stream stages into sinks.
+
+    ``progress(summary)``, where given, is told how far the run has got after every batch fed
+    and every wait of a live source that brought nothing: once per batch, never per frame, so
+    that a progress line costs nothing a replay would notice.
+    """
 
     def __init__(
         self,
@@ -95,11 +100,13 @@ class Runtime:
         stages: Sequence[StageFactory] | None = None,
         sinks: Sequence[Sink] = (),
         taps: Sequence[RawTap] = (),
+        progress: Callable[[RunSummary], None] | None = None,
     ) -> None:
         self.ctx = ctx
         self.stages = list(default_stages() if stages is None else stages)
         self.sinks = list(sinks)
         self.taps = list(taps)
+        self.progress = progress
         self.summary = RunSummary()
         self._decoders: dict[tuple[str, str], Decoder] = {}
         self._chains: dict[str, list[Stage]] = {}
@@ -149,12 +156,18 @@ class Runtime:
             return
         if self.ctx.t0_s is None:
             self.ctx.t0_s = item_time(batch[0])
+        self.summary.t0_s = self.ctx.t0_s  # as it will end: how far a run has got, meanwhile
         for tap in self.taps:
             tap.record(batch)
         self.summary.items += len(batch)
         if self.ctx.reorder_s > 0:
             batch = self._reordered(batch)
         self._process(batch)
+        self._tell()
+
+    def _tell(self) -> None:
+        if self.progress is not None:
+            self.progress(self.summary)
 
     def _reordered(self, batch: list[Item]) -> list[Item]:
         """CAN blocks through their stream's reorder buffer; other items as they are."""
@@ -338,6 +351,7 @@ class Runtime:
                 else:
                     for sink in self.sinks:
                         sink.tick()
+                    self._tell()
                     quiet_s = silence.quiet(now)
                     if idle_timeout_s is not None and quiet_s > idle_timeout_s:
                         break

@@ -41,11 +41,10 @@ from estimators.drift.tracker import DriftTracker
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, StreamState, Survey
 from pipeline.runtime.replay import replay
-from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.memory import CollectSink
 from pipeline.runtime.stages.base import StageFactory
 from pipeline.runtime.stages.chains import doctor_stages
-from pipeline.runtime.summary_text import count_text, examples
+from pipeline.runtime.summary_text import count_text, examples, progress_text
 from transports.base import Transport, open_transport
 from transports.can.logs import LOG_SUFFIXES, TEXT_FORMATS, CanLogTransport
 from transports.decode import Event, EventKind
@@ -150,12 +149,13 @@ def load_recording(
     criteria: StationCriteria = STATION_CRITERIA,
     tolerances: Tolerances | None = None,
     track: bool = True,
-    progress: ReadProgress | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> Recording:
     """Open a recording (see the module docstring) and take it through the runtime's stages.
 
     ``track``: run the drift stage (needs a field reference and both triads calibrated);
-    ``progress``: called as the recording is read (:data:`ReadProgress`).
+    ``progress``: told how far the reading has got after every batch, as text
+    (:func:`pipeline.runtime.summary_text.progress_text`).
     """
     p = resolve(path)
     track = track and ref.has_field and cal.accel is not None and cal.mag is not None
@@ -173,29 +173,11 @@ def load_recording(
         source = open_transport(str(p))
     except TransportError:
         raise RecordingError(f"not a recording: the doctor reads {FORMS}", where=str(p)) from None
-    sinks: list[Sink] = [] if progress is None else [_ProgressSink(progress)]
-    return _from_runtime(p, source, ctx, doctor_stages(track), sinks)
+    return _from_runtime(p, source, ctx, doctor_stages(track), progress)
 
 
-# what has been read so far: the tool's time (s), samples and stations of every stream
-ReadProgress = Callable[[float, int, int], None]
-
-
-class _ProgressSink(Sink):
-    """Tells :data:`ReadProgress` how far the replay has read, after every batch."""
-
-    def __init__(self, progress: ReadProgress) -> None:
-        self.progress = progress
-        self.t_s = 0.0
-        self.samples = 0
-        self.stations = 0
-
-    def write(self, batch: StreamBatch) -> None:
-        self.samples += len(batch.samples)
-        self.stations += len(batch.stations)
-        if len(batch.samples):
-            self.t_s = max(self.t_s, float(batch.samples.t_s[-1]))
-        self.progress(self.t_s, self.samples, self.stations)
+def _told(progress: Callable[[str], None], source: Transport) -> Callable[[RunSummary], None]:
+    return lambda summary: progress(progress_text(summary, source.fraction_read))
 
 
 def _from_runtime(
@@ -203,12 +185,13 @@ def _from_runtime(
     source: Transport,
     ctx: RunContext,
     stages: list[StageFactory],
-    sinks: list[Sink],
+    progress: Callable[[str], None] | None,
 ) -> Recording:
     # the replay command's own function: the doctor sees exactly what a replay sees
     where = str(path)
     sink = CollectSink()
-    summary = replay(source, ctx, stages=stages, sinks=[sink, *sinks])
+    told = None if progress is None else _told(progress, source)
+    summary = replay(source, ctx, stages=stages, sinks=[sink], progress=told)
     form = _form(source, path)
     streams: dict[str, StreamRecording] = {}
     meta_serial = _metadata_serial(source)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from pipeline.runtime.context import RunContext
@@ -15,7 +16,7 @@ from pipeline.runtime.stages.base import StageFactory
 from transports.base import Transport
 
 
-def replay(
+def replay(  # noqa: PLR0913  (the recording, its context, the outputs, an observer)
     source: Transport,
     ctx: RunContext,
     *,
@@ -25,12 +26,14 @@ def replay(
     prefix: str = "pipeline replay",
     stages: list[StageFactory] | None = None,
     sinks: list[Sink] | None = None,
+    progress: Callable[[RunSummary], None] | None = None,
 ) -> RunSummary:
     """A recording through the runtime (what the command does, for scripts and benchmarks).
 
     ``record``: MCAP re-recording (raw first, derived beside); ``surveys``: CSV path or '-';
     ``stages``: the chain (default: stations, survey, qc); ``sinks``: more sinks; ``prefix``:
-    what the terminal's lines start with.
+    what the terminal's lines start with; ``progress``: told how far the run has got after
+    every batch (:class:`Runtime`).
     """
     out: list[Sink] = []
     taps = []
@@ -43,6 +46,6 @@ def replay(
     out += sinks or []
     if terminal:
         out.append(TerminalSink(prefix=prefix))
-    runtime = Runtime(ctx, stages=stages, sinks=out, taps=taps)
+    runtime = Runtime(ctx, stages=stages, sinks=out, taps=taps, progress=progress)
     with source:
         return runtime.run(source)

@@ -87,3 +87,17 @@ def examples(summary: RunSummary, where: str, line_numbers: bool) -> list[str]:
 def bad_input(summary: RunSummary) -> bool:
     totals = summary.totals
     return any(totals.get(k, 0) for k in BAD_INPUT)
+
+
+def progress_text(summary: RunSummary, fraction: float | None = None) -> str:
+    """How far a run has got, for a progress line: ``42% read, 2010 s of the tool's time,
+    124620 frames, 11 surveys`` (the part of the file read where ``fraction`` is known: a
+    recording's transport says, :attr:`transports.base.Transport.fraction_read`)."""
+    t0_s, t_s = summary.t0_s, summary.t_last_s
+    span_s = 0.0 if t0_s is None or t_s is None else t_s - t0_s
+    n = len(summary.surveys)
+    read = "" if fraction is None else f"{100 * fraction:.0f}% read, "
+    return (
+        f"{read}{span_s:.0f} s of the tool's time, {summary.frames} frames, "
+        f"{n} survey{'' if n == 1 else 's'}"
+    )

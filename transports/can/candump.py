@@ -172,27 +172,36 @@ def _payload(data: str, can_id: int, flags: int) -> tuple[int, bytes, int]:
     return can_id, bytes.fromhex(data), flags
 
 
-def open_text(path: Path) -> IO[str]:
-    """A log as text (``.gz`` decompressed); undecodable bytes become U+FFFD, then garbage."""
+def open_text(path: Path, raw: IO[bytes] | None = None) -> IO[str]:
+    """A log as text (``.gz`` decompressed); undecodable bytes become U+FFFD, then garbage.
+
+    ``raw``: the file already open in binary, whose position says how far reading has got
+    (:attr:`transports.can.logs.CanLogTransport.fraction_read`); else it is opened here.
+    """
     if path.suffix.lower() == ".gz":
-        return io.TextIOWrapper(gzip.open(path, "rb"), encoding="utf-8", errors="replace")
-    return path.open(encoding="utf-8", errors="replace", newline="")
+        gz = gzip.GzipFile(path, "rb", fileobj=raw)
+        return io.TextIOWrapper(gz, encoding="utf-8", errors="replace")
+    f = path.open("rb") if raw is None else raw
+    return io.TextIOWrapper(f, encoding="utf-8", errors="replace", newline="")
 
 
 _BATCH_LINES = 16384  # lines handed to the column-wise parser at once
 
 
-def read_candump(path: str | Path, block_frames: int = 65536) -> Iterator[Item]:
+def read_candump(
+    path: str | Path, block_frames: int = 65536, raw: IO[bytes] | None = None
+) -> Iterator[Item]:
     """Every frame of a candump log in blocks per stream; problems as ``unparsed`` frames.
 
     Lines are read in batches: the regular ones parsed column-wise
     (:mod:`transports.can.candump_columns`), the others one by one (``parse_line``), in file
     order, so that blocks and problems come out exactly as a line-by-line read gives them.
+    ``raw``: the file open in binary, as :func:`open_text` takes it.
     """
     path = Path(path)
     reader = _CandumpReader(str(path), block_frames)
     first = 1
-    with open_text(path) as f:
+    with open_text(path, raw) as f:
         for batch, failure in _batches(f):
             yield from reader.lines(batch, first)
             first += len(batch)

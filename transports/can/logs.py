@@ -16,7 +16,7 @@ import gzip
 import re
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import can
 from can.io.player import MESSAGE_READERS
@@ -49,6 +49,7 @@ from transports.unparsed import problem_frame
 TEXT_FORMATS = (".asc", ".trc", ".csv")
 PYTHON_CAN_FORMATS = (".asc", ".blf", ".trc", ".csv", ".db", ".mf4")
 LOG_SUFFIXES = (".log", *PYTHON_CAN_FORMATS)
+PATH_ONLY = (".db", ".mf4")  # python-can's readers of these open the file themselves
 _PYCAN_CSV_HEADER = "timestamp,arbitration_id,extended,remote,error,dlc,data"
 
 
@@ -173,21 +174,26 @@ class _Gather:
         yield problem_frame(self.last_t, self.where, what, detail, **place)
 
 
-def _python_can_items(path: Path, fmt: str, block_frames: int) -> Iterator[Item]:
+def _python_can_items(
+    path: Path, fmt: str, block_frames: int, raw: IO[bytes] | None
+) -> Iterator[Item]:
+    """``raw``: the file open in binary (None: python-can's reader opens the path itself)."""
     reader_cls = MESSAGE_READERS.get(fmt)
     if reader_cls is None:
         raise RecordingError(f"python-can has no reader for {fmt} files", where=str(path))
     gather = _Gather(str(path), block_frames)
     if fmt in TEXT_FORMATS:
-        yield from _text_log(path, fmt, reader_cls, gather)
+        yield from _text_log(path, fmt, reader_cls, gather, raw)
     else:
-        yield from _binary_log(path, fmt, reader_cls, gather)
+        yield from _binary_log(path, fmt, reader_cls, gather, raw)
     yield from pending_blocks(gather.builders)
 
 
-def _text_log(path: Path, fmt: str, reader_cls: Any, gather: _Gather) -> Iterator[Item]:
+def _text_log(
+    path: Path, fmt: str, reader_cls: Any, gather: _Gather, raw: IO[bytes] | None
+) -> Iterator[Item]:
     """A text log through python-can's reader, started again after each line it cannot read."""
-    with open_text(path) as f:
+    with open_text(path, raw) as f:
         lines, header = _first_lines(f, fmt, gather.where)
         while True:
             try:
@@ -255,14 +261,16 @@ def _first_lines(f: Any, fmt: str, where: str) -> tuple[_Lines, list[str]]:
     return lines, [head]
 
 
-def _binary_log(path: Path, fmt: str, reader_cls: Any, gather: _Gather) -> Iterator[Item]:
+def _binary_log(
+    path: Path, fmt: str, reader_cls: Any, gather: _Gather, raw: IO[bytes] | None
+) -> Iterator[Item]:
     """A binary log (plain or gzipped) through python-can's reader; where it breaks off, the
     rest is reported as truncated."""
     try:
         with contextlib.ExitStack() as stack:
-            source: Any = path
+            source: Any = path if raw is None else raw
             if path.suffix.lower() == ".gz":
-                source = stack.enter_context(gzip.open(path, "rb"))
+                source = stack.enter_context(gzip.GzipFile(path, "rb", fileobj=raw))
             reader = reader_cls(source)
             for msg in reader:
                 yield from gather.add(msg, gather.count + 1)
@@ -317,13 +325,25 @@ class CanLogTransport(Transport):
                 f"not a CAN log format python-can reads ({self.format or 'no suffix'})",
                 where=str(self.path),
             )
-        if self.format == ".log":
-            self._items: Iterator[Item] = read_candump(self.path, block_frames)
-        else:
-            self._items = _python_can_items(self.path, self.format, block_frames)
+        self._size = self.path.stat().st_size
+        self._raw: IO[bytes] | None = None
+        self._items = self._read(block_frames)
         self._frames: list[RawFrame] = []
         self._ended = False
         self._closed = False
+
+    def _read(self, block_frames: int) -> Iterator[Item]:
+        """The log's items, read from the file opened here in binary (where python-can's reader
+        takes a file object), so that its position says how far reading has got."""
+        if self.format in PATH_ONLY:
+            yield from _python_can_items(self.path, self.format, block_frames, None)
+            return
+        with self.path.open("rb") as raw:
+            self._raw = raw
+            if self.format == ".log":
+                yield from read_candump(self.path, block_frames, raw)
+            else:
+                yield from _python_can_items(self.path, self.format, block_frames, raw)
 
     def _next_item(self) -> Item | None:
         if self._ended or self._closed:
@@ -357,6 +377,20 @@ class CanLogTransport(Transport):
     @property
     def at_end(self) -> bool:
         return self._closed or (self._ended and not self._frames)
+
+    @property
+    def fraction_read(self) -> float | None:
+        """Bytes read of the file's size (for a ``.gz`` log, of the compressed file's): the
+        position of the file the reader reads; None for the formats read by path."""
+        if self._ended:
+            return 1.0
+        if self.format in PATH_ONLY:
+            return None
+        if self._raw is None:
+            return 0.0  # not opened yet: nothing read
+        if self._raw.closed:
+            return 1.0  # the reader is done with it
+        return min(1.0, self._raw.tell() / max(1, self._size))
 
     def close(self) -> None:
         self._closed = True

@@ -596,6 +596,15 @@ class McapTransport(Transport):
     def at_end(self) -> bool:
         return self._closed or (self._ended and not self._frames)
 
+    @property
+    def fraction_read(self) -> float | None:
+        """The open file's position against its size (the walk reads front to back)."""
+        if self._ended:
+            return 1.0
+        if self._f.closed:
+            return None
+        return min(1.0, self._f.tell() / max(1, self.status.size))
+
     def close(self) -> None:
         if not self._closed:
             self._closed = True
