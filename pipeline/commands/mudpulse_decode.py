@@ -21,12 +21,14 @@ import numpy as np
 from estimators.errors import InputError
 from pipeline.files.outputs import PendingFile, refuse_overwrite
 from pipeline.messages import info, warn
+from pipeline.progress import ProgressLine, progress_line
 from transports.base import RawFrame
 from transports.mudpulse.frames import frame_json
 from transports.mudpulse.pressurefile import PressureRecord, load_pressure, load_pulse_times
 from transports.mudpulse.timing import decode_pulse_times
 
 if TYPE_CHECKING:
+    from transports.mudpulse.surface_decoder import MudpulseDecoder
     from transports.zenoh.transport import ZenohTransport
 
 NO_VALID_FRAME = 1  # the input was read, but nothing in it decoded with a good CRC
@@ -176,10 +178,25 @@ def run(args: argparse.Namespace) -> int:
         finally:
             out.close(args.linger_s, failed)
         return _summary(args, out, f"{times.size} pulse times")
+    with progress_line(f"pipeline {COMMAND}") as line:
+        if line is not None:
+            line.show("simulating the tool" if args.source == "sim" else f"reading {args.source}")
+        rec = _record(args)
+        out = _Out(args, args.tool or rec.tool or "tool1")
+        dec = _decode(args, rec, out, line)
+    dur = rec.pressure_psi.size / rec.rate_hz
+    return _summary(
+        args, out, f"{dur:.0f} s of pressure at {rec.rate_hz:g} Hz, {dec.n_pulses} pulses"
+    )
+
+
+def _decode(
+    args: argparse.Namespace, rec: PressureRecord, out: _Out, line: ProgressLine | None
+) -> MudpulseDecoder:
+    """The pressure through the decoder block by block (paced by ``--speed``), each block's
+    frames out as they come; the progress line told once a block."""
     from transports.mudpulse.surface_decoder import MudpulseDecoder  # noqa: PLC0415
 
-    rec = _record(args)
-    out = _Out(args, args.tool or rec.tool or "tool1")
     dec = MudpulseDecoder(rec.rate_hz, rec.t_start_s)
     n = max(1, round(args.block_s * rec.rate_hz))
     wall0 = time.monotonic()
@@ -194,16 +211,23 @@ def run(args: argparse.Namespace) -> int:
             if not args.no_pressure:
                 out.pressure(t0, rec.rate_hz, block)
             out.frames(dec.push(block))
+            if line is not None and line.due():
+                line.show(_decoding_text(i0 + block.size, rec, out.counts))
         out.frames(dec.flush())
         failed = False
     except KeyboardInterrupt:
         failed = False  # a clean stop: the frames decoded so far are the file
     finally:
         out.close(args.linger_s, failed)
-    dur = rec.pressure_psi.size / rec.rate_hz
-    return _summary(
-        args, out, f"{dur:.0f} s of pressure at {rec.rate_hz:g} Hz, {dec.n_pulses} pulses"
-    )
+    return dec
+
+
+def _decoding_text(done: int, rec: PressureRecord, counts: Counter[str]) -> str:
+    """``42% of 3600 s of pressure decoded, 17 frames (16 valid)``."""
+    pct = 100 * done / max(1, rec.pressure_psi.size)
+    total_s = rec.pressure_psi.size / rec.rate_hz
+    frames = f"{sum(counts.values())} frames ({counts['valid']} valid)"
+    return f"{pct:.0f}% of {total_s:.0f} s of pressure decoded, {frames}"
 
 
 def _summary(args: argparse.Namespace, out: _Out, what: str) -> int:

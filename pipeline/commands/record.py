@@ -6,6 +6,7 @@ import argparse
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
@@ -21,8 +22,10 @@ from pipeline.cliargs import (
 from pipeline.files.calibration_file import load_calibration
 from pipeline.files.outputs import refuse_overwrite
 from pipeline.messages import info, warn
+from pipeline.progress import ProgressLine, progress_line
 
 if TYPE_CHECKING:
+    from pipeline.runtime import RunSummary
     from pipeline.runtime.sinks.base import Sink
     from pipeline.runtime.stages.base import StageFactory
 
@@ -107,8 +110,14 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, on_term)
     info(COMMAND, f"listening on {args.source}, recording to {args.out}")
-    runtime = Runtime(ctx, stages=stages, sinks=sinks, taps=[mcap])
-    with source:
+    with progress_line(f"pipeline {COMMAND}") as line, source:
+        runtime = Runtime(
+            ctx,
+            stages=stages,
+            sinks=sinks,
+            taps=[mcap],
+            progress=None if line is None else _recording(line, args.out),
+        )
         summary = runtime.run(
             source,
             stop,
@@ -129,3 +138,15 @@ def run(args: argparse.Namespace) -> int:
         return SOURCE_FAILED
     info(COMMAND, recorded)
     return 0
+
+
+def _recording(line: ProgressLine, out: Path) -> Callable[[RunSummary], None]:
+    """The time recorded (the tool's), the frames and the surveys so far, at most every
+    ``REFRESH_S``; the time since the start goes on while the source is quiet."""
+    from pipeline.runtime import progress_text  # noqa: PLC0415 - the runtime, as in run
+
+    def tell(summary: RunSummary) -> None:
+        if line.due():
+            line.show(f"recording to {out}: {progress_text(summary)}")
+
+    return tell

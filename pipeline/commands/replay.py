@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
@@ -29,7 +29,12 @@ from pipeline.cliargs import (
 from pipeline.files.calibration_file import load_calibration
 from pipeline.files.outputs import refuse_overwrite
 from pipeline.messages import info, warn
+from pipeline.progress import ProgressLine, progress_line
 from transports.errors import RecordingError, TransportError
+
+if TYPE_CHECKING:
+    from pipeline.runtime import RunSummary
+    from transports.base import Transport
 
 BAD_INPUT = 2
 COMMAND = "replay"
@@ -201,18 +206,36 @@ def run(args: argparse.Namespace) -> int:
         stages = insert_after(stages, "qc", LiveAttitude)
         rerun_sink = RerunSink(RerunTarget(rrd=_rrd_for(args.rrd), run_id="replay"))
         sinks.append(rerun_sink)
-    summary = replay(
-        merged,
-        ctx,
-        record=args.record,
-        surveys=args.surveys,
-        terminal=not args.quiet,
-        stages=stages,
-        sinks=sinks,
-    )
+    with progress_line(f"pipeline {COMMAND}") as line:
+        summary = replay(
+            merged,
+            ctx,
+            record=args.record,
+            surveys=args.surveys,
+            terminal=not args.quiet,
+            stages=stages,
+            sinks=sinks,
+            progress=None if line is None else _reading(line, source, str(args.recording)),
+        )
     if rerun_sink is not None:
         info(COMMAND, "rerun: " + ", ".join(str(p) for p in rerun_sink.files.values()))
     return report(args, summary, source)
+
+
+def _reading(line: ProgressLine, source: Transport, where: str) -> Callable[[RunSummary], None]:
+    """The part of the recording read (the transport's ``fraction_read``), the surveys so far,
+    the time taken: drawn at most every ``REFRESH_S``, and once more when the whole file is
+    read (while the run finishes: the drift's smoothing over the whole run)."""
+    from pipeline.runtime import progress_text  # noqa: PLC0415 - the runtime, as in run
+
+    line.show(f"reading {where}")
+
+    def tell(summary: RunSummary) -> None:
+        fraction = source.fraction_read
+        if fraction == 1.0 or line.due():
+            line.show(f"{where}: {progress_text(summary, fraction)}")
+
+    return tell
 
 
 def _depth(args: argparse.Namespace, recorded: tuple[str, dict[str, str]] | None, cls: Any) -> Any:
