@@ -8,6 +8,9 @@ table (the ``goal`` column), never enforced in unit tests. A goal of the form ``
 the ratio when it has no unit (or ``x``), against our value when its unit is the row's (``ms`` and
 ``us`` for rows in seconds); the ``met`` column says ``yes`` or ``MISSED``, and is empty for goals
 in other words (a goal with a remark, ``<= 1 (to 1e-12)``, is read by a person).
+
+Each module's name goes to stderr as it starts (``# benchmarks.bench_drift``); on a terminal a
+progress line says which is running instead, and a line as each ends how long it took.
 """
 
 from __future__ import annotations
@@ -18,10 +21,14 @@ import operator
 import pkgutil
 import re
 import sys
+import time
 from collections.abc import Callable, Iterable
 
 import benchmarks
 from benchmarks.harness import Row
+from pipeline.progress import ProgressLine, progress_line
+
+PROG = "python -m benchmarks.run"
 
 
 def _modules(only: str | None) -> Iterable[str]:
@@ -90,16 +97,34 @@ def print_table(rows: list[Row]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.run")
+    p = argparse.ArgumentParser(prog=PROG)
     p.add_argument("--only", help="run the modules whose name contains this")
     args = p.parse_args(argv)
     rows: list[Row] = []
-    for name in _modules(args.only):
-        mod = importlib.import_module(name)
-        print(f"# {name}", file=sys.stderr)
-        rows.extend(mod.rows())
+    names = list(_modules(args.only))
+    with progress_line(PROG) as line:
+        for k, name in enumerate(names, 1):
+            rows.extend(_run(name, f"{k} of {len(names)}", line))
     print_table(rows)
     return 0
+
+
+def _run(name: str, place: str, line: ProgressLine | None) -> list[Row]:
+    """One module's rows. On a terminal the progress line says which is running and how many
+    rows it has given, and a line when it ends says how long it took; elsewhere its name, as
+    it starts."""
+    if line is None:
+        print(f"# {name}", file=sys.stderr)
+        return list(importlib.import_module(name).rows())
+    t0_s = time.perf_counter()
+    line.show(f"{name} ({place})")
+    rows = []
+    for row in importlib.import_module(name).rows():
+        rows.append(row)
+        line.show(f"{name} ({place}): {len(rows)} row{'s' if len(rows) != 1 else ''}")
+    took_s = time.perf_counter() - t0_s
+    print(f"# {name}: {len(rows)} rows in {took_s:.1f} s", file=sys.stderr)
+    return rows
 
 
 if __name__ == "__main__":

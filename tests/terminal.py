@@ -39,23 +39,33 @@ class OnTerminal:
         return [t for t in _DRAWING.findall(self.terminal) if t]
 
     @property
+    def after_last_drawing(self) -> str:
+        """What the terminal received after the progress line was last drawn."""
+        ends = [m.end() for m in _DRAWING.finditer(self.terminal) if m.group(1)]
+        return self.terminal[ends[-1] :] if ends else self.terminal
+
+    @property
     def lines(self) -> str:
         """What the terminal keeps once the progress line is gone: the lines written above it."""
         return _DRAWING.sub("", self.terminal)
 
 
 def run_on_terminal(
-    *args: str | os.PathLike[str], columns: int = 200, cwd: Path | None = None
+    *args: str | os.PathLike[str],
+    columns: int = 200,
+    cwd: Path | None = None,
+    module: str = "pipeline",
 ) -> OnTerminal:
-    """``pipeline ARGS`` with stderr on a pseudo-terminal ``columns`` wide (raw: a newline stays
-    a newline) and stdout a file (a pipe nobody read while the terminal is read could fill)."""
+    """``python -m MODULE ARGS`` (``pipeline ARGS``) with stderr on a pseudo-terminal
+    ``columns`` wide (raw: a newline stays a newline) and stdout a file (a pipe nobody read
+    while the terminal is read could fill)."""
     leader, follower = pty.openpty()
     tty.setraw(follower)
     fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 24, columns, 0, 0))
     with (
         tempfile.TemporaryFile() as stdout,
         subprocess.Popen(
-            [sys.executable, "-m", "pipeline", *map(str, args)],
+            [sys.executable, "-m", module, *map(str, args)],
             stdout=stdout,
             stderr=follower,
             cwd=cwd,
