@@ -10,7 +10,9 @@ frames) is written as a candump log; replaying it with ``--record`` gives the MC
   (import of python-can included), each the median of several fresh processes;
 - full replay of the MCAP file (the same, re-recorded) vs a bare ``mcap`` ``iter_messages``
   pass over it; and without ``--record``;
-- samples per second replayed from MCAP (goal: at least a million), against the bare pass's.
+- samples per second replayed from MCAP (goal: at least a million), against the bare pass's;
+- the replay command (in-process, ``--quiet``) with stderr a terminal, so that its progress line
+  is drawn, against the same with stderr not a terminal (goal: no slower, to noise).
 
 A bare ``iter_messages`` pass over block-packed raw channels does nothing but decompress: the
 1.5x goal is measured against that floor. For scale, the last row times the same bare pass over
@@ -20,6 +22,8 @@ to read, before decoding any of it).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import sys
 import tempfile
@@ -30,8 +34,9 @@ import can
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from benchmarks.harness import Row, best_of
+from benchmarks.harness import Row, best_of, best_of_pair
 from benchmarks.processes import median_wall_s, pipeline_command
+from pipeline.cli import main
 from pipeline.runtime import RunContext
 from pipeline.runtime.replay import replay
 from pipeline.sim import ImpactSpec, Scenario, simulate_run
@@ -44,6 +49,19 @@ def _replay(path: Path, cal: object, record: Path | None) -> int:
     ctx = RunContext(calibration=cal, source=str(path))  # type: ignore[arg-type]
     summary = replay(open_transport(str(path)), ctx, record=record)
     return summary.counter("samples")
+
+
+class _Terminal(io.StringIO):
+    """stderr as a terminal: the progress line is drawn (into memory, as fast as it can go)."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+def _replay_command(path: Path, cal_file: str, stderr: io.StringIO) -> None:
+    with contextlib.redirect_stderr(stderr):
+        code = main(["replay", str(path), "--cal", cal_file, "--quiet"])
+    assert code == 0, stderr.getvalue()[-500:]
 
 
 def _bare_log(path: Path) -> int:
@@ -81,6 +99,18 @@ def rows() -> Iterable[Row]:
             goal="<= 1.5",
         )
         cal_file = str(folder / "cal_true.json")
+        with_line, without = best_of_pair(
+            lambda: _replay_command(log, cal_file, _Terminal()),
+            lambda: _replay_command(log, cal_file, io.StringIO()),
+            repeat=4,
+        )
+        yield Row(
+            "replay CAN log (the command, in-process), with its progress line on a terminal",
+            with_line,
+            "the same, stderr not a terminal",
+            without,
+            goal="<= 1.05",
+        )
         yield Row(
             f"`pipeline replay run.log --cal cal_true.json --quiet`, whole process ({label})",
             median_wall_s(

@@ -36,3 +36,17 @@ def best_of(fn: Callable[[], object], repeat: int = 5, number: int = 1) -> float
             fn()
         best = min(best, (time.perf_counter() - t0) / number)
     return best
+
+
+def best_of_pair(
+    a: Callable[[], object], b: Callable[[], object], repeat: int = 5
+) -> tuple[float, float]:
+    """Best wall times of ``a`` and ``b``, run in turns (a b, b a, ...): where the two differ by
+    little, load from elsewhere on the machine falls on both alike."""
+    best = {a: float("inf"), b: float("inf")}
+    for k in range(repeat):
+        for fn in (a, b) if k % 2 == 0 else (b, a):
+            t0 = time.perf_counter()
+            fn()
+            best[fn] = min(best[fn], time.perf_counter() - t0)
+    return best[a], best[b]
