@@ -165,9 +165,10 @@ def add_offset_args(p: argparse.ArgumentParser) -> None:
         "--offsets",
         nargs="+",
         default=[],
-        metavar="WELL.csv",
+        metavar="WELL.csv|WELL.xml",
         help="offset wells (well files: md_m, inc_deg, azi_deg true, the tie-on n_m, e_m, "
-        "tvd_m on the first row, in the frame whose origin is above this well's first survey): "
+        "tvd_m on the first row, in the frame whose origin is above this well's first survey; "
+        "or WITSML 2.1 Trajectories, true north, tied on at that origin): "
         "the separation factor to each after every survey, alerts below 1.5 and 1.0",
     )
     p.add_argument(

@@ -25,7 +25,9 @@ from typing import Literal
 import numpy as np
 
 from estimators.core.sensor_model import FloatArray
+from estimators.errors import InputError
 from pipeline.errors import CsvFormatError
+from pipeline.files.witsml import read_trajectory
 
 REQUIRED = ("md_m", "inc_deg", "azi_deg")
 TIE_ON = ("n_m", "e_m", "tvd_m")
@@ -137,9 +139,12 @@ def _numeric_columns(names: list[str], rows: list[tuple[int, list[str]]]) -> lis
 
 
 def read_well_file(path: str | Path) -> WellFile:
-    """Read and check a well file; raise :class:`CsvFormatError` naming the file and line."""
+    """Read and check a well file (CSV, or a WITSML 2.1 Trajectory); raise an
+    :class:`InputError` naming the file and line (or station)."""
     where = str(path)
     try:
+        if Path(path).read_bytes()[:256].lstrip().startswith(b"<"):
+            return _from_witsml(where)
         text = Path(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise CsvFormatError(f"not a text CSV file ({exc.reason})", where=where) from None
@@ -194,3 +199,25 @@ def read_well_file(path: str | Path) -> WellFile:
         {n: np.asarray(v) for n, v in columns.items()},
         lines,
     )
+
+
+def _from_witsml(where: str) -> WellFile:
+    """A WITSML 2.1 Trajectory as a well file: its stations, tied on at the origin (true north:
+    a trajectory in another reference is refused, as the plan's reader refuses it)."""
+    tr = read_trajectory(where)
+    if tr.azi_ref.strip().lower() != "true north":
+        raise InputError(f"azimuths referenced to {tr.azi_ref!r}: give true north", where=where)
+    for k in range(len(tr.md_m)):
+        at = f"{where}: station {k + 1}"
+        if not 0.0 <= tr.inc_deg[k] <= 180.0:
+            raise InputError(f"Incl {tr.inc_deg[k]:g} deg is outside 0-180", where=at)
+        if k and tr.md_m[k] <= tr.md_m[k - 1]:
+            raise InputError(
+                f"Md {tr.md_m[k]:g} m does not increase (the station before has "
+                f"{tr.md_m[k - 1]:g})",
+                where=at,
+            )
+    if len(tr.md_m) < 2:
+        raise InputError(f"{len(tr.md_m)} station: a well needs two", where=where)
+    stations = list(range(1, len(tr.md_m) + 1))
+    return WellFile(where, tr.md_m, tr.inc_deg, tr.azi_deg, (0.0, 0.0, 0.0), {}, stations)

@@ -83,9 +83,12 @@ class _Well:
         self.gravity_g = ctx.reference.gravity_g
         self.last: tuple[float, float, float, FloatArray] | None = None  # md, inc, azi, NEV
 
-    def add(self, s: Survey, md_m: float) -> ClearanceRow | None:
-        """The station of ``s`` at ``md_m`` joined to the well; None if it cannot join."""
-        inc, azi = s.inc_deg, s.azi_true_deg
+    def add(self, s: Survey) -> ClearanceRow | None:
+        """The station of ``s`` at its MD joined to the well; None if it cannot join (no MD
+        known, no direction, rejected by drift tracking, or not deeper than the last)."""
+        md_m, inc, azi = s.md_m, s.inc_deg, s.azi_true_deg
+        if not math.isfinite(md_m):
+            return None
         if math.isfinite(inc) and not math.isfinite(azi) and inc < VERTICAL_INC_DEG:
             azi = 0.0  # undefined at vertical, where it changes nothing (well_file's rule)
         if not (math.isfinite(inc) and math.isfinite(azi)) or s.drift_status == "rejected":
@@ -174,7 +177,7 @@ class Clearance(Stage):
             self.latest[s.station] = s
             if s.revision:
                 continue
-            row = self.well.add(s, self.ctx.depth.md_m(s.station))
+            row = self.well.add(s)
             if row is None:
                 continue
             rows[(s.station, 0)] = row
@@ -190,7 +193,7 @@ class Clearance(Stage):
         well = _Well(self.ctx, self.settings)
         rows = {}
         for k in sorted(self.latest):
-            row = well.add(self.latest[k], self.ctx.depth.md_m(k))
+            row = well.add(self.latest[k])
             if row is not None:
                 rows[k] = row
         for k, s in enumerate(batch.surveys):
