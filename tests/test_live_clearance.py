@@ -211,18 +211,25 @@ def test_the_rts_revision_recomputes_the_well(run: dict[str, Any]) -> None:
 def test_the_monitor_gives_the_same_separation_factors_as_replay_of_its_recording(
     run: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    # the monitor's simulated rig gives the real depths (WITS): the offset in that frame, its
+    # first station at the sensor's true MD
+    truth = json.loads((run["sim"] / "truth.json").read_text())
+    offset = tmp_path / "slot2.csv"
+    offset_from_truth(truth, offset, truth["stations"][0]["sensor_md_m"])
     out = tmp_path / "mon"
-    r = run_cli("monitor", "--stations", N_STATIONS, "--speed", "0", "--md-start", "0",
-                "--offsets", run["offset"], "--out", out, "--quiet")  # fmt: skip
+    r = run_cli("monitor", "--stations", N_STATIONS, "--speed", "0", "--offsets", offset,
+                "--out", out, "--quiet")  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "CRITICAL: separation factor" in r.stderr
     replayed = tmp_path / "replayed.csv"
     args = ["replay", str(out / "run.mcap"), "--cal", str(out / "cal_true.json"), *SITE]
-    assert main([*args, "--offsets", str(run["offset"]), "--no-smooth", "--quiet",
+    assert main([*args, "--offsets", str(offset), "--no-smooth", "--quiet",
                  "--surveys", str(replayed)]) == 0  # fmt: skip
     capsys.readouterr()
     live = _csv(out / "surveys.csv")
     again = _csv(replayed)
+    assert {x["md_source"] for x in live} == {"wits"}
+    assert [x["md_m"] for x in live] == [x["md_m"] for x in again]  # the recorded feed replayed
     assert [x["sf_min"] for x in live] == [x["sf_min"] for x in again]
     assert sum(bool(x["sf_min"]) for x in live) == len(run["oracle"])
 
