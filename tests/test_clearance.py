@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 import pytest
 from welleng.clearance import IscwsaClearance
-from welleng.survey import Survey, SurveyHeader
+from welleng.survey import Survey
 
 from estimators.core.sensor_model import FloatArray
 from estimators.uncertainty import (
@@ -28,6 +28,7 @@ from estimators.uncertainty import (
     separation,
     well_uncertainty,
 )
+from tests.welleng_oracle import welleng_header
 
 REFERENCE = SurveyReference(9.80665, 48000.0, 60.0, 3.0)
 RULE = ClearanceRule()  # k 3.5, margin 0.3 m, projection ahead 0.5 m
@@ -118,19 +119,6 @@ def test_the_closest_point_of_an_arc_is_found_between_stations() -> None:
     np.testing.assert_allclose(cp.distance_m, [100.0, 100.0, 100.0], atol=1e-9)
 
 
-def _header() -> SurveyHeader:
-    return SurveyHeader(
-        latitude=50.0,
-        longitude=2.0,
-        b_total=REFERENCE.field_nt,
-        dip=REFERENCE.dip_deg,
-        declination=REFERENCE.declination_deg,
-        G=REFERENCE.gravity_ms2,
-        azi_reference="true",
-        deg=True,
-    )
-
-
 # Rev 4: the same covariances to rounding, so the same factors. Rev 5: welleng 0.30 (ISCWSA
 # definition 5.13) gives the tie-on's DRFR a variance, which its linear interpolation carries
 # into the offset's first interval (and rounds the XCL tortuosity): within 1e-3.
@@ -146,12 +134,19 @@ def test_against_wellengs_iscwsa_clearance(model: ErrorModel, name: str, rtol: f
     tie = (40.0, -25.0, 0.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = Survey(md=md, inc=inc_r, azi=azi_r, header=_header(), error_model=name, radius=0.0)
+        r = Survey(
+            md=md,
+            inc=inc_r,
+            azi=azi_r,
+            header=welleng_header(REFERENCE),
+            error_model=name,
+            radius=0.0,
+        )
         o = Survey(
             md=md,
             inc=inc_o,
             azi=azi_o,
-            header=_header(),
+            header=welleng_header(REFERENCE),
             error_model=name,
             start_nev=list(tie),
             radius=0.0,

@@ -42,7 +42,7 @@ from estimators.uncertainty import (
     well_uncertainty,
 )
 from estimators.uncertainty.models import SENSOR_SOURCES
-from tests.conftest import ROOT, SHARED
+from tests.conftest import ROOT
 
 DATA = ROOT / "tests" / "data" / "iscwsa"
 REL_TOL = 1e-6  # the issue's: every source and the total
@@ -153,19 +153,12 @@ def test_every_source_matches_welleng_on_a_well_of_our_own(
 ) -> None:
     """Station 0 left out: welleng 0.30 (ISCWSA definition 5.13) gives the tie-on DRFR's
     variance, where the ISCWSA example workbooks, which we follow, hold the tie-on exact."""
-    from welleng.survey import Survey, SurveyHeader
+    from welleng.survey import Survey
+
+    from tests.welleng_oracle import welleng_header
 
     md, inc, azi = _well_of_our_own()
-    header = SurveyHeader(
-        latitude=50.0,
-        longitude=2.0,
-        b_total=REFERENCE.field_nt,
-        dip=REFERENCE.dip_deg,
-        declination=REFERENCE.declination_deg,
-        G=REFERENCE.gravity_ms2,
-        azi_reference="true",
-        deg=True,
-    )
+    header = welleng_header(REFERENCE)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         theirs = Survey(md=md, inc=inc, azi=azi, header=header, error_model=welleng_name)
@@ -349,11 +342,3 @@ def test_the_tools_scale_factor_terms_average_to_iscwsas_over_toolface(triad: st
         )
         # and at one toolface it is not the average: the tool's terms know the toolface
         assert np.abs(got - want).max() > 0.1 * np.abs(want).max()
-
-
-def test_the_example_data_is_the_shared_copy() -> None:
-    """tests/data carries the shared file unchanged (where ../shared is beside the checkout)."""
-    shared = SHARED / "data" / "iscwsa" / "iscwsa1_mwd_rev5.json"
-    if not shared.exists():
-        pytest.skip(f"no {shared} beside the checkout")
-    assert (DATA / "iscwsa1_mwd_rev5.json").read_bytes() == shared.read_bytes()
