@@ -193,6 +193,16 @@ def test_the_rrd_holds_the_ellipsoids_and_the_sf_series(run: dict[str, Any]) -> 
         assert list(got[1:]) == [WARNING_SF, CRITICAL_SF]
 
 
+def test_the_events_log_gives_each_alert_its_own_level(run: dict[str, Any]) -> None:
+    """In rerun's events log a warning (SF below 1.5) is WARN and a critical one CRITICAL."""
+    rows = _rows(run["dir"] / "r.rrd")[bp.EVENTS_LOG]
+    texts = [t for r in rows for t in (r.get("TextLog:text") or [])]
+    levels = [lv for r in rows for lv in (r.get("TextLog:level") or [])]
+    alerts = {t.split(":")[1].strip(): lv for t, lv in zip(texts, levels, strict=True)
+              if "separation factor" in t}  # fmt: skip
+    assert alerts == {"WARNING": "WARN", "CRITICAL": "CRITICAL"}
+
+
 def test_the_rts_revision_recomputes_the_well(run: dict[str, Any]) -> None:
     d = run["dir"]
     cal = ("--cal", run["sim"] / "cal_true.json")

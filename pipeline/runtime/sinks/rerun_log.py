@@ -90,6 +90,8 @@ MARK_STYLE: dict[str, tuple[tuple[int, int, int], Marker, str]] = {  # by bp.MAR
     "alert": ((255, 40, 40), Marker.Asterisk, "alert"),
 }
 LEVELS = {EventKind.ALERT: "CRITICAL", EventKind.WARNING: "WARN", EventKind.SHOCK: "WARN"}
+# an alert's level by the verdict it tells (the doctor's judgement) or its own (clearance)
+ALERT_LEVELS = {"healthy": "INFO", "degraded": "WARN", "warning": "WARN"}
 # the drift states of each plot of the drift tab, as indices into STATE_NAMES
 _STATE_INDEX = {
     g: [
@@ -536,6 +538,9 @@ class ToolRecording:
         level = LEVELS.get(kind, "INFO")
         if kind is EventKind.SURVEY and e.data.get("qc") not in (None, "", "pass"):
             level = "WARN"
+        if kind is EventKind.ALERT:  # as bad as what it tells: a HEALTHY judgement is no alarm
+            told = str(e.data.get("verdict") or e.data.get("level") or "")
+            level = ALERT_LEVELS.get(told, level)
         self.rec.log(bp.EVENTS_LOG, rr.TextLog(f"{kind}: {e.text}", level=level))
         if kind is EventKind.ALERT:
             self._status(e.t_s)
