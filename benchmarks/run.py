@@ -36,9 +36,15 @@ PROG = "python -m benchmarks.run"
 
 
 def _modules(only: str | None) -> Iterable[str]:
-    for info in sorted(pkgutil.iter_modules(benchmarks.__path__), key=lambda m: m.name):
-        if info.name.startswith("bench_") and (only is None or only in info.name):
-            yield f"benchmarks.{info.name}"
+    """The benchmark modules ``--only`` picks: the one named ``bench_ONLY`` if there is one
+    (``--only scaling`` is ``bench_scaling``, not ``bench_calibration_scaling`` too), else every
+    one whose name contains it."""
+    names = sorted(m.name for m in pkgutil.iter_modules(benchmarks.__path__))
+    names = [n for n in names if n.startswith("bench_")]
+    if only is not None:
+        exact = f"bench_{only}"
+        names = [exact] if exact in names else [n for n in names if only in n]
+    yield from (f"benchmarks.{n}" for n in names)
 
 
 _GOAL = re.compile(
@@ -114,7 +120,11 @@ def print_table(rows: list[Row]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog=PROG)
-    p.add_argument("--only", help="run the modules whose name contains this")
+    p.add_argument(
+        "--only",
+        metavar="NAME",
+        help="run bench_NAME, or if there is none every module whose name contains NAME",
+    )
     args = p.parse_args(argv)
     rows: list[Row] = []
     names = list(_modules(args.only))

@@ -47,15 +47,18 @@ def add_live_stop_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+MIN_INC_HELP = "below this inclination, deg, azimuth and gravity toolface are undefined"
+
+
 def add_station_args(p: argparse.ArgumentParser) -> None:
     """``--min-inc`` and ``--min-station-s``: what the runtime surveys (monitor and replay)."""
-    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
+    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG", help=MIN_INC_HELP)
     p.add_argument(
         "--min-station-s",
         type=float,
         default=StationCriteria.min_duration_s,
         metavar="S",
-        help="shortest static window surveyed as a station",
+        help="shortest static window surveyed as a station, s",
     )
 
 

@@ -105,12 +105,12 @@ class _Above(io.TextIOBase):
 
 
 @contextlib.contextmanager
-def progress_line(prefix: str) -> Iterator[ProgressLine | None]:
+def progress_line(prefix: str, quiet: bool = False) -> Iterator[ProgressLine | None]:
     """A :class:`ProgressLine` while the block runs when stderr is a terminal (else None), with
     ``sys.stderr`` (and a terminal's ``sys.stdout``) writing above it meanwhile; cleared when
-    the block ends, however it ends."""
+    the block ends, however it ends. ``quiet`` (a command's ``--quiet``): None, as on a pipe."""
     real = sys.stderr
-    if not real.isatty():
+    if quiet or not real.isatty():
         yield None
         return
     line = ProgressLine(prefix, real)

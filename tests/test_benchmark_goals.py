@@ -80,3 +80,13 @@ def test_the_table_is_printed_once_on_stdout(
     out = capsys.readouterr().out.splitlines()
     # one header, then the rows of both modules: a table per module would repeat the header
     assert [line.split()[0] for line in out] == ["benchmark", "-" * len("benchmark"), *"abab"]
+
+
+def test_only_picks_the_module_of_that_name_before_every_one_containing_it() -> None:
+    def picked(only: str) -> list[str]:
+        return [m.removeprefix("benchmarks.") for m in benchmarks.run._modules(only)]
+
+    assert picked("scaling") == ["bench_scaling"]  # not bench_calibration_scaling too
+    assert picked("calibration") == ["bench_calibration"]
+    assert picked("calib") == ["bench_calibration", "bench_calibration_scaling"]
+    assert picked("no-such-benchmark") == []

@@ -361,7 +361,7 @@ def test_progress_on_a_terminal_and_nothing_in_a_file(lab: Path, tmp_path: Path)
     n = len(_rows(bench))
     on_tty = run_on_terminal(
         "calibrate", bench, "--params", "30", "--sensors", "accel", "-o", tmp_path / "tty.json",
-        "--quiet", *SITE,
+        *SITE,
     )  # fmt: skip
     assert on_tty.code == 0, on_tty.terminal
     drawn = on_tty.drawn
@@ -369,15 +369,22 @@ def test_progress_on_a_terminal_and_nothing_in_a_file(lab: Path, tmp_path: Path)
     assert any(
         re.search(rf"accel fit: iteration [1-9]\d*, E \d\S*, rows {n}/{n}", d) for d in drawn
     )
-    assert on_tty.terminal.endswith(CLEAR)  # the line cleared when the fit is done
-    assert on_tty.lines == ""
+    assert CLEAR in on_tty.terminal  # the line cleared when the fit is done
     r = run_cli(
         "calibrate", bench, "--params", "30", "--sensors", "accel", "-o", tmp_path / "file.json",
-        "--quiet", *SITE,
+        *SITE,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "iteration" not in r.stderr
     assert "\r" not in r.stderr
+    assert on_tty.lines == r.stderr.replace("file.json", "tty.json")  # only the line differs
+    quiet = run_on_terminal(
+        "calibrate", bench, "--params", "30", "--sensors", "accel", "-o", tmp_path / "quiet.json",
+        "--quiet", *SITE,
+    )  # fmt: skip
+    assert quiet.code == 0, quiet.terminal
+    assert quiet.drawn == []  # --quiet: no progress line either
+    assert quiet.lines == ""
     tty_cal, file_cal = (load_calibration(tmp_path / f) for f in ("tty.json", "file.json"))
     assert tty_cal.accel is not None
     assert file_cal.accel is not None

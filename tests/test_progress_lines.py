@@ -158,6 +158,18 @@ def test_replay_of_a_can_log_on_a_terminal(candump_log: Path, tmp_path: Path) ->
     _replay_on_a_terminal(candump_log, tmp_path)
 
 
+def test_quiet_draws_no_progress_line_on_a_terminal(tmp_path: Path) -> None:
+    """``--quiet`` means quiet on a terminal too: no line per survey, no progress line."""
+    args = ("replay", HEALTHY / "run.mcap", "--cal", HEALTHY / "cal_true.json", *REF, "--quiet",
+            "--surveys", tmp_path / "surveys.csv")  # fmt: skip
+    tty = run_on_terminal(*args)
+    assert tty.code == 0
+    assert tty.drawn == []
+    assert "\r" not in tty.lines
+    assert "\x1b" not in tty.lines
+    assert len((tmp_path / "surveys.csv").read_text().splitlines()) > 1  # it did the work
+
+
 @pytest.fixture(scope="module")
 def pressure(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("mp")

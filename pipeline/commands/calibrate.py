@@ -70,15 +70,23 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "statistics. Exit 0 fitted; 1 not converged or not enough data; 2 bad input. Of the "
         f"rows left out, the first {ROW_LINES_LIMIT} are named by line, the rest in one line.",
     )
-    p.add_argument("bench", type=Path, metavar="BENCH.csv")
-    p.add_argument("--params", type=int, choices=(12, 30), required=True)
+    p.add_argument("bench", type=Path, metavar="BENCH.csv", help="the stand's rows (bench-csv.md)")
+    p.add_argument(
+        "--params",
+        type=int,
+        choices=(12, 30),
+        required=True,
+        help="coefficients per triad: 12 at one temperature, 30 with the temperature cubics",
+    )
     p.add_argument(
         "--sensors",
         choices=("accel", "mag", "both"),
         help="default: both when the file has magnetometer columns and a field reference is "
         "given, else accel",
     )
-    p.add_argument("-o", "--out", required=True, type=Path, metavar="CAL.json")
+    p.add_argument(
+        "-o", "--out", required=True, type=Path, metavar="CAL.json", help="the calibration file"
+    )
     p.add_argument(
         "--tc",
         type=float,
@@ -91,7 +99,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         type=float,
         default=JA5M36.noise,
         metavar="G",
-        help=f"accelerometer noise per axis of one reading, the weights' basis (default "
+        help=f"accelerometer noise per axis of one reading, g; the weights' basis (default "
         f"{JA5M36.noise:g}, the {JA5M36.name} sheet)",
     )
     p.add_argument(
@@ -99,7 +107,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         type=float,
         default=FLUXGATE.noise,
         metavar="NT",
-        help=f"magnetometer noise per axis of one reading (default {FLUXGATE.noise:g})",
+        help=f"magnetometer noise per axis of one reading, nT (default {FLUXGATE.noise:g})",
     )
     p.add_argument(
         "--exclude",
@@ -122,7 +130,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="with --sensors mag: take G from this calibration's accelerometers "
         "(default: fit them from the same rows)",
     )
-    p.add_argument("--quiet", action="store_true", help="no summary on stdout")
+    p.add_argument("--quiet", action="store_true", help="no summary on stdout, no progress line")
     ns = p.add_argument_group("stand-free check")
     ns.add_argument(
         "--no-stand",
@@ -135,7 +143,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         type=float,
         default=30.0,
         metavar="S",
-        help="the tool is still for this long at the start (threshold basis; default 30)",
+        help="the tool is still for this long at the start, s (threshold basis; default 30)",
     )
     ns.add_argument("--window", type=int, default=101, metavar="N", help="variance window, samples")
     ns.add_argument(
@@ -184,11 +192,13 @@ class _FitProgress:
         )
 
 
-def _fit_checked(stand: Stand, n_params: int, T_C: float, noise: Noise, drop: bool) -> _Result:
+def _fit_checked(
+    stand: Stand, n_params: int, T_C: float, noise: Noise, drop: bool, quiet: bool
+) -> _Result:
     from estimators.bench.fit import fit_triad  # noqa: PLC0415
     from estimators.bench.outliers import find_outliers  # noqa: PLC0415
 
-    with progress_line(f"pipeline {CMD}") as line:  # never into a file or a pipe
+    with progress_line(f"pipeline {CMD}", quiet=quiet) as line:  # never into a file or a pipe
         told = None if line is None else _FitProgress(line)
         full = fit_triad(stand, n_params, T_C, noise, progress=told)
         outliers, keep, _ = find_outliers(
@@ -354,7 +364,7 @@ def _fit_triads(
             table.stack(ACCEL_COLUMNS), temp, rows.g_ref, rows.tilt_deg, rows.toolface_deg
         )
         results["accel"] = _fit_checked(
-            stand, args.params, T_C, Noise(args.noise_g), args.drop_outliers
+            stand, args.params, T_C, Noise(args.noise_g), args.drop_outliers, args.quiet
         )
         G = results["accel"].fit.coefficients.to_vector_frame(stand.volts, temp, T_C)
         gravity_from = "the accelerometer fit of the same rows"
@@ -369,7 +379,12 @@ def _fit_triads(
             rows.tilt_deg,
         )  # fmt: skip
         results["mag"] = _fit_checked(
-            mstand, args.params, T_C, Noise(args.noise_nt, args.noise_g), args.drop_outliers
+            mstand,
+            args.params,
+            T_C,
+            Noise(args.noise_nt, args.noise_g),
+            args.drop_outliers,
+            args.quiet,
         )
     return _Fits(results, G, gravity_from)
 

@@ -28,8 +28,8 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "every reference station and the closest point of the offset. Exit 0 when every SF >= "
         "--min-sf, 1 when some SF is below it, 2 on bad input.",
     )
-    p.add_argument("reference", metavar="REFERENCE.csv")
-    p.add_argument("offsets", nargs="+", metavar="OFFSET.csv")
+    p.add_argument("reference", metavar="REFERENCE.csv", help="the well being drilled")
+    p.add_argument("offsets", nargs="+", metavar="OFFSET.csv", help="the wells to keep clear of")
     p.add_argument("-o", "--out", default="-", metavar="OUT.csv", help="default: stdout")
     p.add_argument("--k", type=float, default=K_ISCWSA, help="the ISCWSA scaling factor")
     p.add_argument(
@@ -49,9 +49,15 @@ def register(sub: Any) -> argparse.ArgumentParser:
         type=float,
         default=None,
         metavar="M",
-        help="reference stations above this MD are not judged",
+        help="reference stations above this MD, m, are not judged",
     )
-    p.add_argument("--min-sf", type=float, default=1.0, metavar="S", help="exit 1 below this SF")
+    p.add_argument(
+        "--min-sf",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="exit 1 below this separation factor (no unit)",
+    )
     add_well_args(p)
     return p
 

@@ -71,7 +71,13 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "inside an otherwise whole file are counted and named on stderr, and the rest judged.",
     )
     p.add_argument("recording", type=Path, metavar="RECORDING", help="MCAP, CAN log or samples.npz")
-    p.add_argument("--cal", required=True, type=Path, metavar="CAL.json")
+    p.add_argument(
+        "--cal",
+        required=True,
+        type=Path,
+        metavar="CAL.json",
+        help="the calibration file written by pipeline calibrate",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout (cli.md)")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write PNG evidence into DIR")
     p.add_argument("--verbose", action="store_true", help="evidence for every sensor")
@@ -102,7 +108,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         type=float,
         default=STATION_CRITERIA.min_duration_s,
         metavar="S",
-        help="shortest static window taken as a station",
+        help="shortest static window taken as a station, s",
     )
     add_tolerance_args(p)
     add_reference_args(p)

@@ -159,8 +159,12 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="the well plan (CSV md_m,inc_deg,azi_deg or a WITSML 2.1 Trajectory): distance "
         "to it, dogleg severity and the projection to the bit at each survey",
     )
-    p.add_argument("--grpc-port", type=int, default=9876, metavar="PORT")
-    p.add_argument("--web-port", type=int, default=9090, metavar="PORT")
+    p.add_argument(
+        "--grpc-port", type=int, default=9876, metavar="PORT", help="--serve: rerun's gRPC port"
+    )
+    p.add_argument(
+        "--web-port", type=int, default=9090, metavar="PORT", help="--serve: the web viewer's port"
+    )
     add_live_stop_args(p)
     p.add_argument("--quiet", action="store_true", help="no live lines, only the summary")
     p.add_argument("--no-track", action="store_true", help="bench calibration only")
@@ -171,20 +175,20 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "--md-start",
         type=float,
         metavar="M",
-        help="measured depth of the first station (default 0; sim: the scenario's)",
+        help="measured depth of the first station, m (default 0; sim: the scenario's)",
     )
     p.add_argument(
         "--course-m",
         type=float,
         metavar="M",
-        help="measured depth between stations, one stand (default 30; sim: the scenario's)",
+        help="measured depth between stations, m: one stand (default 30; sim: the scenario's)",
     )
     p.add_argument(
         "--view-rate",
         type=float,
         default=2.0,
         metavar="HZ",
-        help="live values shown per second of tool time (raw samples reduced to it)",
+        help="live values shown per second of tool time, Hz (raw samples reduced to it)",
     )
     s = p.add_argument_group("the simulated tool (--source sim)")
     s.add_argument(

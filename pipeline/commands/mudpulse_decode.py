@@ -71,8 +71,13 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="where a peer or router listens (repeatable; default: 127.0.0.1 only, "
         "tcp/127.0.0.1:7447 for a router)",
     )
-    z.add_argument("--mode", choices=("client", "peer", "router"), default="client")
-    z.add_argument("--rig", default="rig1")
+    z.add_argument(
+        "--mode",
+        choices=("client", "peer", "router"),
+        default="client",
+        help="the Zenoh session's mode (client: through a router)",
+    )
+    z.add_argument("--rig", default="rig1", help="rig name in the keys (mwd/RIG/TOOL/...)")
     z.add_argument("--tool", help="tool name in the keys (default: the record's, else tool1)")
     z.add_argument("--no-pressure", action="store_true", help="do not publish raw pressure")
     z.add_argument(
@@ -91,7 +96,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     )
     o.add_argument("--frames", type=Path, metavar="OUT.jsonl", help="write the frames here")
     o.add_argument("--json", action="store_true", help="print the frames on stdout")
-    o.add_argument("--quiet", action="store_true")
+    o.add_argument("--quiet", action="store_true", help="no summary line, no progress line")
     add_scenario_args(p.add_argument_group("sim source (the simulated tool's flags)"))
     p.set_defaults(stations=SIM_STATIONS)
     return p
@@ -178,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
         finally:
             out.close(args.linger_s, failed)
         return _summary(args, out, f"{times.size} pulse times")
-    with progress_line(f"pipeline {COMMAND}") as line:
+    with progress_line(f"pipeline {COMMAND}", quiet=args.quiet) as line:
         if line is not None:
             line.show("simulating the tool" if args.source == "sim" else f"reading {args.source}")
         rec = _record(args)

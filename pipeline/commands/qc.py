@@ -55,14 +55,37 @@ def register(sub: Any) -> argparse.ArgumentParser:
         f"{POSITIONS_SHOWN} positions and the first {ROW_LINES_LIMIT} rows left out, then a "
         "summary of the rest (--json lists every one).",
     )
-    p.add_argument("csv", metavar="ROLLTEST.csv")
-    p.add_argument("--cal", required=True, metavar="CAL.json")
+    p.add_argument("csv", metavar="ROLLTEST.csv", help="the roll test's rows (bench-csv.md)")
+    p.add_argument(
+        "--cal",
+        required=True,
+        metavar="CAL.json",
+        help="the calibration file written by pipeline calibrate",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     lim = RollLimits()
     g = p.add_argument_group("limits")
-    g.add_argument("--max-inc-spread", type=float, default=lim.inc_deg, metavar="DEG")
-    g.add_argument("--max-azi-spread", type=float, default=lim.azi_deg, metavar="DEG")
-    g.add_argument("--max-gl-spread", type=float, default=lim.gl_g, metavar="G")
+    g.add_argument(
+        "--max-inc-spread",
+        type=float,
+        default=lim.inc_deg,
+        metavar="DEG",
+        help="pass if the inclination spread over the roll is within DEG, eq (13)",
+    )
+    g.add_argument(
+        "--max-azi-spread",
+        type=float,
+        default=lim.azi_deg,
+        metavar="DEG",
+        help="pass if the azimuth spread over the roll is within DEG, eq (14)",
+    )
+    g.add_argument(
+        "--max-gl-spread",
+        type=float,
+        default=lim.gl_g,
+        metavar="G",
+        help="pass if the total gravity's spread over the roll is within G, g, eq (15)",
+    )
     add_tolerance_args(g)
     add_reference_args(p)
     return p

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 from estimators.core.reference import Tolerances
 from estimators.core.stations import StationCriteria
 from pipeline.cliargs import (
+    MIN_INC_HELP,
     add_depth_args,
     add_live_stop_args,
     add_reference_args,
@@ -46,7 +47,9 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "closed); 2 bad input.",
     )
     p.add_argument("source", metavar="SRC", help="can:INTERFACE:CHANNEL (cli.md), memory:NAME ...")
-    p.add_argument("-o", "--out", required=True, type=Path, metavar="OUT.mcap")
+    p.add_argument(
+        "-o", "--out", required=True, type=Path, metavar="OUT.mcap", help="the recording"
+    )
     p.add_argument("--cal", type=Path, metavar="CAL.json", help="survey the stations with it")
     p.add_argument("--surveys", metavar="OUT.csv", help="survey rows, as they come (needs --cal)")
     add_live_stop_args(p)
@@ -56,9 +59,15 @@ def register(sub: Any) -> argparse.ArgumentParser:
         metavar="OUT.xml",
         help="the surveys as a WITSML 2.1 Trajectory (rig.md), written at the end (needs --cal)",
     )
-    p.add_argument("--flush-s", type=float, default=2.0, metavar="S")
-    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument(
+        "--flush-s",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="write the file out every S s of wall time: a crash loses at most that (default 2)",
+    )
+    p.add_argument("--min-inc", type=float, default=0.05, metavar="DEG", help=MIN_INC_HELP)
+    p.add_argument("--quiet", action="store_true", help="no line per survey, no progress line")
     add_depth_args(p)
     add_reference_args(p)
     return p
@@ -123,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, on_term)
     info(COMMAND, f"listening on {args.source}, recording to {args.out}")
-    with progress_line(f"pipeline {COMMAND}") as line, source:
+    with progress_line(f"pipeline {COMMAND}", quiet=args.quiet) as line, source:
         runtime = Runtime(
             ctx,
             stages=stages,

@@ -25,9 +25,11 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "whole file is stepped over with its index and named with the time span it held. Exit "
         "0 saved, 1 nothing to save (OUT not written), 2 bad input.",
     )
-    p.add_argument("recording", type=Path, metavar="IN.mcap")
-    p.add_argument("-o", "--out", required=True, type=Path, metavar="OUT.mcap")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("recording", type=Path, metavar="IN.mcap", help="a damaged MCAP recording")
+    p.add_argument(
+        "-o", "--out", required=True, type=Path, metavar="OUT.mcap", help="what could be saved"
+    )
+    p.add_argument("--quiet", action="store_true", help="no summary line on stderr")
     return p
 
 

@@ -16,7 +16,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "reference", help="print gravity, field, dip and declination for the given flags"
     )
     add_reference_args(p)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     return p
 
 

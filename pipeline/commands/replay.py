@@ -55,8 +55,16 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "wrong DLC, a cut file) is counted and reported; the good part is replayed and the "
         "exit code is 2.",
     )
-    p.add_argument("recording", type=Path, metavar="RECORDING")
-    p.add_argument("--cal", required=True, type=Path, metavar="CAL.json")
+    p.add_argument(
+        "recording", type=Path, metavar="RECORDING", help="MCAP, or a CAN log python-can reads"
+    )
+    p.add_argument(
+        "--cal",
+        required=True,
+        type=Path,
+        metavar="CAL.json",
+        help="the calibration file written by pipeline calibrate",
+    )
     p.add_argument(
         "--surveys", metavar="OUT.csv", help="survey rows (bench-csv.md columns); '-' for stdout"
     )
@@ -108,7 +116,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="replay with a calibration whose tool serial is not the recording's (else exit 2)",
     )
-    p.add_argument("--quiet", action="store_true", help="no line per survey")
+    p.add_argument("--quiet", action="store_true", help="no line per survey, no progress line")
     add_offset_args(p)
     add_depth_args(p)
     add_reference_args(p)
@@ -241,7 +249,7 @@ def run(args: argparse.Namespace) -> int:
         stages = insert_after(stages, "qc", LiveAttitude)
         rerun_sink = RerunSink(RerunTarget(rrd=_rrd_for(args.rrd), run_id="replay"))
         sinks.append(rerun_sink)
-    with progress_line(f"pipeline {COMMAND}") as line:
+    with progress_line(f"pipeline {COMMAND}", quiet=args.quiet) as line:
         summary = replay(
             merged,
             ctx,

@@ -30,8 +30,13 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "(bench CSV), truth.json and the true and nominal calibrations.",
     )
     p.add_argument("-o", "--out", required=True, type=Path, metavar="DIR", help="output folder")
-    p.add_argument("--kind", choices=("run", "stand"), default="run")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument(
+        "--kind",
+        choices=("run", "stand"),
+        default="run",
+        help="a run in a well (telemetry) or a calibration stand session (bench CSV)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no summary lines on stderr")
     add_scenario_args(p.add_argument_group("the simulated tool (the stand: --seed, --serial)"))
     r = p.add_argument_group("run")
     r.add_argument(
@@ -87,7 +92,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     s.add_argument(
         "--noise-seed",
         type=int,
-        metavar="S",
+        metavar="N",
         help="seed of the stand's reading noise (default --seed): give a validation set its own",
     )
     s.add_argument(

@@ -14,6 +14,7 @@ from estimators.core.reference import Reference, qc_flags, qc_text
 from estimators.core.sensor_model import FloatArray
 from estimators.core.survey import Surveys, compute_surveys, true_azimuth_deg
 from pipeline.cliargs import (
+    MIN_INC_HELP,
     add_reference_args,
     add_tolerance_args,
     reference_from_args,
@@ -48,15 +49,21 @@ def register(sub: Any) -> argparse.ArgumentParser:
         f"of the rows left out, the first {ROW_LINES_LIMIT} are named by line on stderr, the "
         "rest in one summary line.",
     )
-    p.add_argument("csv", type=Path, metavar="RAW.csv")
-    p.add_argument("--cal", required=True, type=Path, metavar="CAL.json")
+    p.add_argument("csv", type=Path, metavar="RAW.csv", help="bench-style rows (bench-csv.md)")
+    p.add_argument(
+        "--cal",
+        required=True,
+        type=Path,
+        metavar="CAL.json",
+        help="the calibration file written by pipeline calibrate",
+    )
     p.add_argument("-o", "--out", default="-", metavar="OUT.csv", help="default: stdout")
     p.add_argument(
         "--min-inc",
         type=float,
         default=0.05,
         metavar="DEG",
-        help="below this inclination azimuth and gravity toolface are undefined",
+        help=MIN_INC_HELP,
     )
     add_tolerance_args(p)
     add_reference_args(p)

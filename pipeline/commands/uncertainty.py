@@ -34,7 +34,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "WELL.csv is a survey CSV of ours or any CSV with md_m, inc_deg, azi_deg (n_m, e_m, "
         "tvd_m on the first row: the tie-on).",
     )
-    p.add_argument("well", metavar="WELL.csv")
+    p.add_argument("well", metavar="WELL.csv", help="md_m, inc_deg, azi_deg rows (see above)")
     p.add_argument("-o", "--out", default="-", metavar="OUT.csv", help="default: stdout")
     add_well_args(p)
     return p
