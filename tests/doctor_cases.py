@@ -37,13 +37,19 @@ TOLERANCE = {
 MULTIPLES = (1.3, 3.0, 10.0, 30.0)  # just above the tolerance ... gross
 
 
-def short_scenario(
+def short_run(
     seed: int,
+    *,
+    n: int,
+    drill_s: float,
+    impact_after: int | None,
     fault: FaultSpec | None = None,
-    impact: bool = True,
     azimuth_deg: float | None = None,
 ) -> Scenario:
-    n, station_s, drill_s = 10, 30.0, 60.0
+    """``n`` stations of 30 s, ``drill_s`` of drilling between, a 1000 g jar after station
+    ``impact_after`` (none if None), a build from 15 to 60 deg on an azimuth drawn from the seed
+    (or ``azimuth_deg``) turning 20 deg, the default run's rate of drift (its totals scaled by the
+    square root of the duration, as a random walk's are)."""
     azi = (
         float(np.random.default_rng([seed, 77]).uniform(0, 360))
         if azimuth_deg is None
@@ -53,15 +59,28 @@ def short_scenario(
         DEFAULT,
         seed=seed,
         n_stations=n,
-        station_s=station_s,
+        station_s=30.0,
         drill_s=drill_s,
         inc_start_deg=15.0,
         inc_end_deg=60.0,
         azi_start_deg=azi,
         azi_end_deg=azi + 20.0,
-        impacts=(ImpactSpec(3),) if impact else (),
+        impacts=() if impact_after is None else (ImpactSpec(impact_after),),
         fault=fault,
     ).at_default_drift_rate()  # the sheets' rate, whatever the run's length
+
+
+def short_scenario(
+    seed: int,
+    fault: FaultSpec | None = None,
+    impact: bool = True,
+    azimuth_deg: float | None = None,
+) -> Scenario:
+    """The doctor's short run: 10 stations, 60 s drilling between, the jar after station 3."""
+    return short_run(
+        seed, n=10, drill_s=60.0, impact_after=3 if impact else None, fault=fault,
+        azimuth_deg=azimuth_deg,
+    )  # fmt: skip
 
 
 def run_doctor(run: SimulatedRun, cal: Calibration | None = None) -> Diagnosis:

@@ -4,7 +4,6 @@ before and after the impact, live and smoothed, relative to the bench calibratio
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from dataclasses import dataclass
 
@@ -16,33 +15,18 @@ from pipeline.runtime import RunContext, StreamState
 from pipeline.runtime.context import DriftSettings
 from pipeline.runtime.records import StreamBatch, Survey
 from pipeline.runtime.stages.chains import tracking_stages, with_alerts
-from pipeline.sim import FaultSpec, ImpactSpec, Scenario, simulate_run
+from pipeline.sim import FaultSpec, Scenario, simulate_run
 from pipeline.sim.run import SimulatedRun
+from tests.doctor_cases import short_run
 from tests.drift_helpers import rms
 
-DEFAULT = Scenario()
 BLOCK_S = 10.0  # the samples reach the chain in blocks of this much tool time, as from a bus
 
 
 def fault_scenario(seed: int, fault: FaultSpec | None, n: int = 20, after: int = 9) -> Scenario:
-    """``n`` stations of 30 s, 120 s drilling between, a 1000 g jar after station ``after``
-    (10 stations either side by default), a build from 15 to 60 deg, the default run's rate of
-    drift (its totals scaled by the square root of the duration, as a random walk's are)."""
-    station_s, drill_s = 30.0, 120.0
-    azi = float(np.random.default_rng([seed, 77]).uniform(0, 360))
-    return dataclasses.replace(
-        DEFAULT,
-        seed=seed,
-        n_stations=n,
-        station_s=station_s,
-        drill_s=drill_s,
-        inc_start_deg=15.0,
-        inc_end_deg=60.0,
-        azi_start_deg=azi,
-        azi_end_deg=azi + 20.0,
-        impacts=(ImpactSpec(after),),
-        fault=fault,
-    ).at_default_drift_rate()  # the sheets' rate, whatever the run's length
+    """``n`` stations, 120 s drilling between, the jar after station ``after`` (10 stations
+    either side by default): :func:`tests.doctor_cases.short_run`."""
+    return short_run(seed, n=n, drill_s=120.0, impact_after=after, fault=fault)
 
 
 @dataclass(frozen=True)
