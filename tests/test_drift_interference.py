@@ -12,13 +12,27 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+import scipy.linalg
+from scipy.interpolate import CubicSpline
 from scipy.stats import chi2
 
-from estimators.core.sensor_model import FloatArray
+from estimators.core.calibration import Calibration
+from estimators.core.samples import FLOW, Samples
+from estimators.core.sensor_model import SIGN, FloatArray
 from estimators.core.survey import compute_surveys, wrap_deg
-from estimators.drift.model import N_STATES, SF_SCALE, DriftModel
+from estimators.drift.model import (
+    BIAS_SCALE,
+    GL_SCALE,
+    N_STATES,
+    SF_SCALE,
+    DriftModel,
+    StationTerms,
+    axis_noise,
+    measurement_R,
+    reference_vector,
+)
 from estimators.drift.msa import msa_runs
-from estimators.drift.rotation_circle import rotation_reading
+from estimators.drift.rotation_circle import RotationReading, rotation_reading
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.tracker import (
     REFERENCE_OFFSET_SIGMA,
@@ -90,17 +104,19 @@ def _scores(runs: list[Tracked]) -> Scores:
 
     (bi, ba), (fi, fa), (si, sa) = (errors(w) for w in ("bench", "filtered", "smoothed"))
 
-    def ratio(est: list[FloatArray], bench: list[FloatArray]) -> tuple[float, float]:
-        pooled = rms(np.concatenate(est)) / rms(np.concatenate(bench))
-        return pooled, max(rms(e) / rms(b) for e, b in zip(est, bench, strict=True))
-
     def after(est: list[FloatArray]) -> tuple[float, float]:
         late = [e[SETTLE_STATIONS:] for e in est]
         return rms(np.concatenate(late)), max(rms(e) for e in late)
 
     return Scores(
-        ratio(fi, bi), ratio(fa, ba), ratio(si, bi), ratio(sa, ba), (after(fa), after(sa))
+        _ratio(fi, bi), _ratio(fa, ba), _ratio(si, bi), _ratio(sa, ba), (after(fa), after(sa))
     )
+
+
+def _ratio(est: list[FloatArray], bench: list[FloatArray]) -> tuple[float, float]:
+    """RMS error against the bench-only error's: pooled over the runs, and the worst run's."""
+    pooled = rms(np.concatenate(est)) / rms(np.concatenate(bench))
+    return pooled, max(rms(e) / rms(b) for e, b in zip(est, bench, strict=True))
 
 
 def _table(name: str, runs: list[Tracked], report: Report) -> Scores:
@@ -151,10 +167,14 @@ def test_accuracy_against_bench_only_healthy_and_with_a_steel_bha(
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not met: healthy runs reach about 0.4x live and 0.3x smoothed in azimuth, the worst "
-    "steel-BHA run 0.35x and 0.23x; the accelerometer biases' drift, seen only through G_L and "
-    "dip, is most of what is left (on seeds 1-4, with them at their truth the live azimuth "
-    "error RMS falls from 0.116 to 0.048 deg)",
+    reason="not met, and on healthy runs beyond what the readings hold: the tracker reaches "
+    "0.40x live (worst run 0.60x) and 0.28x smoothed (0.66x) on healthy runs, 0.17x (0.35x) "
+    "and 0.12x (0.23x) with a steel BHA, what the best estimator knowing what it knows reaches; "
+    "one told the simulator's drift process, the exact start and the exact noise still leaves "
+    "the worst healthy run at 0.47x live: the lateral accelerometer bias walks 0.32 mG between "
+    "stations, its right-side part is not seen at a station, and near vertical it moves the "
+    "azimuth by cot(inc) (1.6 deg per mG at 2 deg): test_the_healthy_azimuth_goals_are_beyond_"
+    "what_the_readings_hold",
 )
 @pytest.mark.parametrize("case", ["healthy", "steel BHA"])
 def test_azimuth_goals_not_met(tracked: dict[str, list[Tracked]], case: str) -> None:
@@ -163,6 +183,309 @@ def test_azimuth_goals_not_met(tracked: dict[str, list[Tracked]], case: str) -> 
     s = _scores(tracked[case])
     assert max(s.live_azi) <= LIVE_AZI
     assert max(s.smooth_azi) <= SMOOTH_AZI
+
+
+@dataclasses.dataclass(frozen=True)
+class Oracle:
+    """What the bound's estimator is told beyond what the tracker is (each False: as the tracker).
+
+    Attributes
+    ----------
+    drift_process : the simulator's own drift process (a cubic spline through random-walk knots
+        ``drift_knot_s`` apart, its end-of-run figures) instead of the sheets' random walk
+    exact_start : the sensors' deviation at the first station (zero: the bench is the tool's truth
+        at the start) instead of the ISCWSA prior; a BHA's hard and soft iron stay unknown
+    exact_noise : each reading's own scatter without the sheets' floor, and references without
+        the station-to-station variation the simulator does not have
+    accel_circles : the lateral accelerometers' centre over each rotating stretch as one more
+        measurement, with its noise (drilling vibration)
+    """
+
+    drift_process: bool = False
+    exact_start: bool = False
+    exact_noise: bool = False
+    accel_circles: bool = False
+
+
+TELLS_ALL = Oracle(True, True, True, True)
+# the batch estimator told what the tracker knows is the tracker (but for its linearisation,
+# gating and consider states): their pooled azimuth ratios agree to this fraction
+BOUND_REPRODUCES_TRACKER_RTOL = 0.05
+PRIOR_KNOWN_FRACTION = 1e-3  # exact_start: the prior's 1-sigma shrunk by this
+
+
+def _drift_covariance(
+    run: SimulatedRun, t_s: FloatArray, walk: FloatArray, oracle: Oracle
+) -> FloatArray:
+    """``Cov(x_i(t_a), x_i(t_b))`` of the drift of each core state, ``(N_STATES, T, T)``, less
+    the deviation at the start: the sheets' random walk from the first time (the tracker's
+    model), or the simulator's spline through random-walk knots from t = 0."""
+    if not oracle.drift_process:
+        dt_h = (t_s - t_s.min()) / 3600.0
+        return np.asarray(walk[:, None, None] ** 2 * np.minimum.outer(dt_h, dt_h))
+    sc = run.scenario
+    knots = np.arange(0.0, sc.duration_s + sc.drift_knot_s, sc.drift_knot_s)
+    k = np.arange(knots.size)
+    walk_cov = np.minimum.outer(k, k) * (sc.drift_knot_s / knots[-1])  # unit end-of-run sigma
+    basis = CubicSpline(knots, np.eye(knots.size), axis=0)(t_s)  # the spline is linear in knots
+    end = np.array(
+        [sc.drift_accel_bias_g / BIAS_SCALE[0]] * 3
+        + [sc.drift_mag_bias_nt] * 3
+        + [sc.drift_accel_sf / SF_SCALE] * 3
+        + [sc.drift_mag_sf / SF_SCALE] * 3
+    )
+    return np.asarray(end[:, None, None] ** 2 * (basis @ walk_cov @ basis.T)[None])
+
+
+def _accel_circle(samples: Samples, bench: Calibration) -> tuple[FloatArray, FloatArray]:
+    """The lateral accelerometers' centre over a rotating stretch, mG, and its covariance: a
+    least-squares fit of ``c + a cos(tf) + b sin(tf)`` to each lateral axis, the toolface from
+    the magnetometers, the noise from the residual (drilling vibration)."""
+    keep = (samples.status & FLOW) != 0
+    G = GL_SCALE * bench.gravity(samples.v[keep, :3], samples.temp_c[keep])
+    H = bench.field(samples.v[keep, 3:], samples.temp_c[keep])
+    tf = np.arctan2(-H[:, 1], H[:, 0])
+    A = np.column_stack([np.ones(tf.size), np.cos(tf), np.sin(tf)])
+    fit, *_ = np.linalg.lstsq(A, G[:, :2], rcond=None)
+    resid = G[:, :2] - A @ fit
+    var = resid.var(axis=0, ddof=3) * np.linalg.inv(A.T @ A)[0, 0]
+    return np.asarray(fit[0]), np.diag(var)
+
+
+# one measurement of the bound: its time, its rows over the whole (state, time) vector, y, R
+_Row = tuple[float, FloatArray, FloatArray, FloatArray]
+
+
+def _prior(t: Tracked, times: FloatArray, oracle: Oracle) -> FloatArray:
+    """The prior covariance of every state at every time, state-major ``(n T, n T)``: the start
+    (the tracker's prior, or known) plus the drift; the soft iron constant."""
+    cfg, n, T = t.tracker.config, t.tracker.model.n_states, times.size
+    p0 = cfg.prior() ** 2
+    if oracle.exact_start:
+        p0[:N_STATES] = (PRIOR_KNOWN_FRACTION * cfg.prior()[:N_STATES]) ** 2
+    drift = _drift_covariance(t.run, times, cfg.walk()[:N_STATES], oracle)
+    Sigma = np.zeros((n * T, n * T))
+    for i in range(n):
+        block = slice(i * T, (i + 1) * T)
+        Sigma[block, block] = p0[i] + (drift[i] if i < N_STATES else 0.0)
+    return Sigma
+
+
+def _station_rows(
+    t: Tracked, times: FloatArray, truth: FloatArray, terms: StationTerms, oracle: Oracle
+) -> list[_Row]:
+    """G_L, H_L and dip of every station, linearised at the truth, with the tracker's ``R`` (or
+    the reading's own scatter and exact references)."""
+    model, cfg, n, T = t.tracker.model, t.tracker.config, t.tracker.model.n_states, times.size
+    h, Hx, J_u = model.linearise(terms, truth)
+    z_ref = reference_vector(t.run.reference)
+    R_ref = np.zeros((3, 3)) if oracle.exact_noise else cfg.reference_sigma.R()
+    rows: list[_Row] = []
+    for k, rec in enumerate(t.filtered):
+        s = rec.station
+        if oracle.exact_noise:
+            sigma_u = np.asarray(s.v_std) / np.abs(terms.sf_star[k]) / np.sqrt(s.n_samples)
+        else:
+            sigma_u = axis_noise(terms, np.asarray(s.v_std)[None, :], s.n_samples)[k]
+        A = np.zeros((3, n * T))
+        A[:, k + T * np.arange(n)] = Hx[k]
+        y = z_ref - h[k] + Hx[k] @ truth[k]
+        rows.append((times[k], A, y, measurement_R(J_u[k], sigma_u, R_ref)))
+    return rows
+
+
+def _circle_rows(
+    t: Tracked, times: FloatArray, rots: list[RotationReading], oracle: Oracle
+) -> list[_Row]:
+    """The magnetometer circle of every rotating stretch, and with ``accel_circles`` the
+    accelerometers' centre over the same stretch."""
+    n, T, K = t.tracker.model.n_states, times.size, len(t.filtered)
+    M_a = SIGN["accel"][:, None] * (np.eye(3) - t.bench.require("accel").m)
+    H_a = np.zeros((2, n))
+    H_a[:, :3] = -M_a[:2]  # a bias deviation moves the bench's G by -D (I - m) b
+    stretches = drilling_samples(t.run)
+    rows: list[_Row] = []
+    for j, rot in enumerate(rots):
+        k = K + j
+        measured = [(rot.jacobian(t.tracker.model.mag.m, n), rot.centre_nt, rot.centre_cov)]
+        if oracle.accel_circles:
+            stretch = next(s for s in stretches if s.t_s[0] <= rot.t_mid_s <= s.t_s[-1])
+            measured.append((H_a, *_accel_circle(stretch, t.bench)))
+        for H, y, R in measured:
+            A = np.zeros((2, n * T))
+            A[:, k + T * np.arange(n)] = H
+            rows.append((times[k], A, y, R))
+    return rows
+
+
+def _bound(t: Tracked, oracle: Oracle) -> tuple[FloatArray, FloatArray]:
+    """Azimuth errors (deg) per station of the best linear estimator of the drift from every
+    reading of the run, causal (each station from the readings up to it) and over the whole
+    run: the Gaussian posterior mean of all states at all measurement times at once,
+    linearised at the truth, its prior the start and the drift process (``_prior``), its
+    measurements the stations' G_L, H_L and dip and the circles."""
+    model, run = t.tracker.model, t.run
+    n, K = model.n_states, len(t.filtered)
+    truth = truth_states(run, t.bench)
+    if run.scenario.bha:
+        truth = _bha_truth(run, truth)
+    truth = np.pad(truth, ((0, 0), (0, n - truth.shape[1])))
+    rots = [r.reading for r in t.rotations if r.status == "accepted"]
+    times = np.array([r.time_s for r in t.filtered] + [r.t_mid_s for r in rots])
+    stations = [r.station for r in t.filtered]
+    terms = model.terms(np.array([s.v for s in stations]), np.array([s.temp_c for s in stations]))
+    rows = _station_rows(t, times, truth, terms, oracle) + _circle_rows(t, times, rots, oracle)
+    rows.sort(key=lambda r: r[0])
+    t_row = np.concatenate([np.full(r[2].size, r[0]) for r in rows])
+    A = np.concatenate([r[1] for r in rows])
+    y = np.concatenate([r[2] for r in rows])
+    SA = _prior(t, times, oracle) @ A.T
+    S = A @ SA + scipy.linalg.block_diag(*[r[3] for r in rows])
+    # in time order the Cholesky factor of the first m rows is the first m rows of the whole
+    # one's: x_k = SA_k S_m^-1 y_m = (L^-1 SA_k^T)[:m]^T (L^-1 y)[:m] for every prefix m at once
+    L = np.linalg.cholesky(S)
+    w = scipy.linalg.solve_triangular(L, y, lower=True)
+    at = np.array([k + times.size * np.arange(n) for k in range(K)])  # each station's states
+    Z = scipy.linalg.solve_triangular(L, SA[at.ravel()].T, lower=True).reshape(-1, K, n)
+    used = np.searchsorted(t_row, times[:K], side="right")  # the rows up to each station
+    X_live = np.array([Z[: used[k], k].T @ w[: used[k]] for k in range(K)])
+    X_smoothed = np.einsum("mkn,m->kn", Z, w)
+    azi_t = np.array([st.azi_deg for st in run.stations])
+    errors = [wrap_deg(model.surveys(terms, X).azi_deg - azi_t) for X in (X_live, X_smoothed)]
+    return errors[0], errors[1]
+
+
+BoundRatios = tuple[tuple[float, float], tuple[float, float]]
+BOUND_ORACLES: dict[str, Oracle] = {
+    "told what the tracker knows": Oracle(),
+    "+ the simulator's drift process": Oracle(drift_process=True),
+    "+ the exact start": Oracle(drift_process=True, exact_start=True),
+    "+ the exact noise": Oracle(drift_process=True, exact_start=True, exact_noise=True),
+    "+ accelerometer circles": TELLS_ALL,
+}
+ACCEL_CIRCLES_RTOL = 0.02  # what the accelerometers' circles may change the bound by
+EARLY_STATIONS = 5  # the first stations, 2 to 7 deg inclination
+
+
+BoundErrors = list[tuple[FloatArray, FloatArray]]
+
+
+@pytest.fixture(scope="module")
+def bounds(tracked: dict[str, list[Tracked]]) -> Callable[[str, Oracle], BoundErrors]:
+    """``bounds(case, oracle)``: the bound's live and smoothed azimuth errors on each tracked
+    run, each computed once."""
+    done: dict[tuple[str, Oracle], BoundErrors] = {}
+
+    def get(case: str, oracle: Oracle) -> BoundErrors:
+        if (case, oracle) not in done:
+            done[case, oracle] = [_bound(t, oracle) for t in tracked[case]]
+        return done[case, oracle]
+
+    return get
+
+
+def _bound_ratios(runs: list[Tracked], errors: BoundErrors) -> BoundRatios:
+    """The bound's azimuth ratios to the bench-only error (pooled, worst run): live, smoothed."""
+    bench = [t.errors("bench")[1] for t in runs]
+    return _ratio([e[0] for e in errors], bench), _ratio([e[1] for e in errors], bench)
+
+
+def test_the_oracles_drift_process_is_the_simulators() -> None:
+    """The bound's ``drift_process`` covariance holds the simulator's true drift: each state's
+    path over the stations lies in its span (the spline's knots), and whitened by it the path is
+    chi-square distributed with as many degrees of freedom as the span has dimensions."""
+    q, dof, off_span = 0.0, 0, 0.0
+    for seed in range(1, 5):
+        run = simulate_run(scenario(seed))
+        x = truth_states(run, run.tool.calibration())
+        t_s = np.array([st.t_mid_s for st in run.stations])
+        cov = _drift_covariance(run, t_s, SOFT.walk()[:N_STATES], Oracle(drift_process=True))
+        for i in range(N_STATES):
+            w, V = np.linalg.eigh(cov[i])
+            span = w > 1e-9 * w.max()
+            q += float(np.sum((V[:, span].T @ x[:, i]) ** 2 / w[span]))
+            dof += int(span.sum())
+            off_span = max(off_span, float(np.linalg.norm(V[:, ~span].T @ x[:, i])))
+    lo, hi = np.asarray(chi2.ppf([0.025, 0.975], dof))
+    assert lo <= q <= hi
+    assert off_span <= 1e-9 * dof
+
+
+@pytest.mark.parametrize("case", ["healthy", "steel BHA"])
+def test_the_bound_told_what_the_tracker_knows_is_the_tracker(
+    tracked: dict[str, list[Tracked]],
+    bounds: Callable[[str, Oracle], BoundErrors],
+    case: str,
+    report: Report,
+) -> None:
+    """The batch estimator with the tracker's own model (the sheets' walk, the ISCWSA start,
+    its R) reaches the tracker's azimuth ratios: the tracker loses nothing to its being a
+    filter, and the bound's machinery is right."""
+    s = _scores(tracked[case])
+    live, smoothed = _bound_ratios(tracked[case], bounds(case, Oracle()))
+    report(
+        f"{case}: the bound told what the tracker knows, azimuth x{live[0]:.3f} ({live[1]:.3f}) "
+        f"live, x{smoothed[0]:.3f} ({smoothed[1]:.3f}) smoothed; the tracker x"
+        f"{s.live_azi[0]:.3f} ({s.live_azi[1]:.3f}), x{s.smooth_azi[0]:.3f} ({s.smooth_azi[1]:.3f})"
+    )
+    for ours, best in ((s.live_azi, live), (s.smooth_azi, smoothed)):
+        np.testing.assert_allclose(ours, best, rtol=BOUND_REPRODUCES_TRACKER_RTOL)
+
+
+def test_the_healthy_azimuth_goals_are_beyond_what_the_readings_hold(
+    tracked: dict[str, list[Tracked]],
+    bounds: Callable[[str, Oracle], BoundErrors],
+    report: Report,
+) -> None:
+    """Issue 16's azimuth goals against the best linear estimator told more and more: on
+    healthy runs even one told the simulator's drift process, the exact start and the exact
+    noise, with the accelerometers' circles besides, misses the worst run's live goal.
+
+    Why: the first stations are near vertical, where a lateral accelerometer bias moves the
+    azimuth by about cot(inc) mrad per mG. The bias walks 0.32 mG between stations (the
+    sheets' 1 mG/sqrt(h) over six minutes); at a station G_L sees its high-side part and dip
+    the part toward magnetic north, beside the magnetometers' errors, never its right-side
+    part, which only a station at another toolface shows; and the circles of the
+    accelerometers are drowned in drilling vibration (5.5 mG a stretch against that walk).
+    """
+    runs = tracked["healthy"]
+    rows = {
+        name: _bound_ratios(runs, bounds("healthy", oracle))
+        for name, oracle in BOUND_ORACLES.items()
+    }
+    report("healthy runs, the best linear estimator's azimuth x bench-only, pooled (worst run):")
+    for name, (live, smoothed) in rows.items():
+        report(
+            f"  {name:34s} live x{live[0]:.3f} ({live[1]:.3f}), smoothed x{smoothed[0]:.3f} "
+            f"({smoothed[1]:.3f})"
+        )
+    model = runs[0].tracker.model
+    first = runs[0].filtered[0].station
+    terms = model.terms(first.v[None, :], np.array([first.temp_c]))
+    per_mg = np.hypot(
+        *(
+            model.surveys(terms, np.eye(model.n_states)[i]).azi_deg[0]
+            - model.surveys(terms, np.zeros(model.n_states)).azi_deg[0]
+            for i in (0, 1)
+        )
+    )
+    early = [live for live, _ in bounds("healthy", TELLS_ALL)]
+    share = sum(float(np.sum(e[:EARLY_STATIONS] ** 2)) for e in early) / sum(
+        float(np.sum(e**2)) for e in early
+    )
+    walk_mg = SOFT.walk()[0] * np.sqrt(
+        (runs[0].filtered[1].time_s - runs[0].filtered[0].time_s) / 3600.0
+    )
+    report(
+        f"  at the first station ({runs[0].run.stations[0].inc_deg:.0f} deg) a lateral "
+        f"accelerometer bias moves the azimuth {per_mg:.2f} deg per mG, one station's walk "
+        f"({walk_mg:.2f} mG) {per_mg * walk_mg:.2f} deg; the first {EARLY_STATIONS} stations "
+        f"hold {100 * share:.0f} % of the told-all estimator's live squared azimuth error"
+    )
+    told_all_live = rows["+ accelerometer circles"][0]
+    assert told_all_live[1] > LIVE_AZI
+    without, with_circles = rows["+ the exact noise"], rows["+ accelerometer circles"]
+    np.testing.assert_allclose(with_circles, without, rtol=ACCEL_CIRCLES_RTOL)
 
 
 def test_without_soft_iron_states_a_steel_bha_is_gated_and_worse(

@@ -17,8 +17,11 @@ change along the stretch as the hole builds and turns), which is unbiased howeve
 unevenly the tool turns (stick-slip) and whatever the number of turns, unlike a plain mean. Its
 covariance is that of the fit, from the geometric residuals.
 
-The accelerometers get no such measurement: drilling vibration (tenths of a g) leaves a mean of
-a few minutes at the mG level, no better than the drift itself.
+The accelerometers get no such measurement: drilling vibration (0.3 g lateral in the simulator)
+leaves the centre of a five-minute stretch known to 5.5 mG, against a bias that walks 0.32 mG
+between stations (the sheets' 1 mG/sqrt(h)); given to the best linear estimator of the whole run
+it changes the azimuth by under 1 % (``tests/test_drift_interference.py``, the bound's
+``accel_circles``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import numpy as np
 from estimators.core.calibration import Calibration
 from estimators.core.samples import FLOW, OVERFLOW_BITS, Samples
 from estimators.core.sensor_model import FloatArray
+from estimators.drift.model import SF_SCALE
 
 _SECTORS = 12
 # unmodelled wobble of the centre (whirl, a field that changes along the stretch): floor, nT
@@ -68,6 +72,15 @@ class RotationReading:
     @property
     def t_mid_s(self) -> float:
         return 0.5 * (self.t_start_s + self.t_end_s)
+
+    def jacobian(self, mag_m: FloatArray, n_states: int) -> FloatArray:
+        """``d centre / d x``, ``(2, n_states)``: the first-order relation of the module
+        docstring over the drift state (magnetometer biases 3:6, their SFs 9:12)."""
+        M = np.eye(3) - mag_m
+        H = np.zeros((2, n_states))
+        H[:, 3:6] = M[:2]
+        H[:, 9:12] = M[:2] * self.lever_nt * SF_SCALE
+        return H
 
 
 def rotation_reading(

@@ -66,7 +66,6 @@ from estimators.drift.model import (
     N_REFERENCE_OFFSETS,
     N_SOFT_IRON,
     N_STATES,
-    SF_SCALE,
     STATE_NAMES,
     DriftModel,
     StationTerms,
@@ -554,10 +553,7 @@ class DriftTracker:
         if reading.shock_max_g > self.config.shock_limit_g:
             self._freeze_left = max(self.config.freeze_stations_after_shock, 1)
             self._freeze_reason = f"shock of {reading.shock_max_g:.0f} g while rotating"
-        M = np.eye(3) - self.model.mag.m
-        Hj = np.zeros((2, self.model.n_states))
-        Hj[:, 3:6] = M[:2]
-        Hj[:, 9:12] = M[:2] * reading.lever_nt * SF_SCALE
+        Hj = reading.jacobian(self.model.mag.m, self.model.n_states)
         y = reading.centre_nt - Hj @ self.x
         inn = innovation(self.P, Hj, reading.centre_cov, y)
         status, reason, inn = self._guard(inn, Hj, reading.centre_cov, "rotation")
