@@ -3,6 +3,10 @@
 Every run is the simulator's raw samples made into station readings (and rotating-stretch
 circles) as the runtime makes them, scored against the simulator's truth; ratios are against
 the bench calibration alone on the same readings, as in ``tests/test_drift_tracker.py``.
+
+The azimuth goals the tracker misses are set against a bound (``_bound``): the best linear
+estimator of the drift over the whole run, told what the tracker knows and then more
+(``Oracle``), which says how much of what is missing the readings hold at all.
 """
 
 from __future__ import annotations
