@@ -394,14 +394,14 @@ def _bound_ratios(runs: list[Tracked], errors: BoundErrors) -> BoundRatios:
     return _ratio([e[0] for e in errors], bench), _ratio([e[1] for e in errors], bench)
 
 
-def test_the_oracles_drift_process_is_the_simulators() -> None:
+def test_the_oracles_drift_process_is_the_simulators(tracked: dict[str, list[Tracked]]) -> None:
     """The bound's ``drift_process`` covariance holds the simulator's true drift: each state's
     path over the stations lies in its span (the spline's knots), and whitened by it the path is
     chi-square distributed with as many degrees of freedom as the span has dimensions."""
     q, dof, off_span = 0.0, 0, 0.0
-    for seed in range(1, 5):
-        run = simulate_run(scenario(seed))
-        x = truth_states(run, run.tool.calibration())
+    for t in tracked["healthy"]:
+        run = t.run
+        x = truth_states(run, t.bench)
         t_s = np.array([st.t_mid_s for st in run.stations])
         cov = _drift_covariance(run, t_s, SOFT.walk()[:N_STATES], Oracle(drift_process=True))
         for i in range(N_STATES):
