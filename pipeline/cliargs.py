@@ -1,14 +1,18 @@
 """The common reference and QC-tolerance flags of cli.md, and turning them into a ``Reference``
 and ``Tolerances``; the offset wells and error model of a live run (read by
-:func:`pipeline.wells.live_clearance`); the flags that end a live run (record, monitor)."""
+:func:`pipeline.wells.live_clearance`); the flags that end a live run (record, monitor); the
+drift tracker's optional states and BHA changes (replay, monitor)."""
 
 from __future__ import annotations
 
 import argparse
 import datetime as dt
+import math
+from collections.abc import Callable
 
 from estimators.core.reference import Reference, Tolerances, normal_gravity_g
 from estimators.core.stations import StationCriteria
+from estimators.drift.tracker import REFERENCE_OFFSET_SIGMA, STEEL_BHA_SOFT_IRON_PPM, TrackerConfig
 from estimators.errors import ReferenceValueError
 from pipeline.geomag import igrf_field
 
@@ -233,3 +237,90 @@ def add_depth_args(p: argparse.ArgumentParser, *, sim: bool = False) -> None:
         help="send each accepted survey to the rig as WITS record 07: tcp:HOST:PORT or "
         "serial:DEVICE[:BAUD]",
     )
+
+
+def _floats(n: int, what: str) -> Callable[[str], tuple[float, ...]]:
+    """An argparse ``type``: ``n`` comma-separated numbers, each > 0."""
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            values = ()
+        if len(values) != n or not all(v > 0 for v in values):
+            raise argparse.ArgumentTypeError(f"{what}: {n} positive numbers, not {text!r}")
+        return values
+
+    return parse
+
+
+def parse_bha_change(text: str) -> tuple[float, str]:
+    """``--bha-change``'s value: ``5400s`` (tool time, s) or ``720m`` (measured depth, m)."""
+    unit = text[-1:]
+    try:
+        at = float(text[:-1])
+    except ValueError:
+        at = math.nan
+    if unit not in ("s", "m") or not math.isfinite(at):
+        raise argparse.ArgumentTypeError(
+            f"a tool time in s (5400s) or a measured depth in m (720m), not {text!r}"
+        )
+    return at, unit
+
+
+def add_drift_args(p: argparse.ArgumentParser) -> None:
+    """The drift tracker's optional states and the BHA changes a run is told of (replay,
+    monitor): ``--soft-iron[-ppm]``, ``--reference-offsets``/``--reference-offset-sigma``,
+    ``--bha-change``."""
+    soft, ref = STEEL_BHA_SOFT_IRON_PPM, REFERENCE_OFFSET_SIGMA
+    g = p.add_argument_group("drift tracking: drillstring interference, references, BHA changes")
+    g.add_argument(
+        "--soft-iron",
+        action="store_true",
+        help="track the drillstring's soft iron (two more states, si_axial_ppm and "
+        "si_cross_ppm: the induced field along and across the tool axis, ppm of the earth's "
+        "field, constant while a BHA is in the hole) with a typical steel BHA's prior "
+        f"({soft[0]:g} and {soft[1]:g} ppm 1 sigma), and the BHA's hard iron (ISCWSA's AMIL, "
+        "220 nT axial) in the magnetometer biases' prior",
+    )
+    g.add_argument(
+        "--soft-iron-ppm",
+        type=_floats(2, "--soft-iron-ppm"),
+        metavar="AXIAL,CROSS",
+        help="--soft-iron with this 1-sigma prior, ppm of the earth's field (e.g. 2000,400 for "
+        "a string with more non-magnetic collar)",
+    )
+    g.add_argument(
+        "--reference-offsets",
+        action="store_true",
+        help="track constant offsets of the references over the run (three more states, "
+        "ref_g_mg, ref_field_nt, ref_dip_deg: a geomagnetic model's error at the site), 1 sigma "
+        f"{ref[0]:g} mG, {ref[1]:g} nT, {ref[2]:g} deg (half the field QC bands)",
+    )
+    g.add_argument(
+        "--reference-offset-sigma",
+        type=_floats(3, "--reference-offset-sigma"),
+        metavar="G_MG,F_NT,DIP_DEG",
+        help="--reference-offsets with this 1 sigma: gravity mG, total field nT, dip deg",
+    )
+    g.add_argument(
+        "--bha-change",
+        action="append",
+        default=[],
+        type=parse_bha_change,
+        metavar="Ts|MDm",
+        help="a BHA change (a trip for a new BHA) at tool time T s (since the run's first "
+        "message, as the survey CSV's time_s: 5400s) or measured depth MD m (720m): the first "
+        "station after it is the new BHA's; the tracker resets the soft iron to its prior and "
+        "opens the magnetometer biases by a BHA's hard iron there, and leaves out the rotating "
+        "stretch that holds the trip; repeatable",
+    )
+
+
+def tracker_config_from_args(args: argparse.Namespace) -> TrackerConfig:
+    """The drift tracker's knobs of :func:`add_drift_args` (none given: the default 12 states)."""
+    soft = args.soft_iron_ppm or (STEEL_BHA_SOFT_IRON_PPM if args.soft_iron else None)
+    ref = args.reference_offset_sigma or (
+        REFERENCE_OFFSET_SIGMA if args.reference_offsets else None
+    )
+    return TrackerConfig(soft_iron_prior_ppm=soft, reference_offset_sigma=ref)

@@ -9,21 +9,34 @@ analysis (``msa``) and the short-collar correction (``short_collar``). Imports
 :mod:`estimators.core`.
 """
 
-from estimators.drift.model import BIAS_SCALE, SF_SCALE, SOFT_IRON_NAMES, DriftModel
+from estimators.drift.model import (
+    BIAS_SCALE,
+    N_STATES,
+    REFERENCE_OFFSET_NAMES,
+    SF_SCALE,
+    SOFT_IRON_NAMES,
+    DriftModel,
+    state_names,
+)
 from estimators.drift.msa import MsaSolution, msa_runs
 from estimators.drift.rotation_circle import rotation_reading
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.tracker import (
+    REFERENCE_OFFSET_SIGMA,
     STATE_NAMES,
     STEEL_BHA_SOFT_IRON_PPM,
     TRACKED_COLUMNS,
     DriftTracker,
     TrackedSurvey,
     TrackerConfig,
+    tracked_columns,
 )
 
 __all__ = [
     "BIAS_SCALE",
+    "N_STATES",
+    "REFERENCE_OFFSET_NAMES",
+    "REFERENCE_OFFSET_SIGMA",
     "SF_SCALE",
     "SOFT_IRON_NAMES",
     "STATE_NAMES",
@@ -37,4 +50,6 @@ __all__ = [
     "msa_runs",
     "rotation_reading",
     "short_collar_surveys",
+    "state_names",
+    "tracked_columns",
 ]

@@ -257,12 +257,13 @@ class TrackedSurvey:
         return row
 
 
-TRACKED_COLUMNS: tuple[str, ...] = (
-    "drift",
-    "drift_reason",
-    "nis",
-    *[c for n in STATE_NAMES for c in (n, f"{n}_sigma")],
-)
+def tracked_columns(n_states: int = N_STATES) -> tuple[str, ...]:
+    """The tracker's survey-CSV columns for a state of ``n_states`` (:meth:`state_row`'s keys)."""
+    names = state_names(n_states)
+    return ("drift", "drift_reason", "nis", *[c for n in names for c in (n, f"{n}_sigma")])
+
+
+TRACKED_COLUMNS: tuple[str, ...] = tracked_columns()
 
 
 @dataclass(frozen=True)
@@ -293,6 +294,7 @@ class _Step:
     terms: StationTerms | None
     t_s: float = -math.inf
     rotation: TrackedRotation | None = None  # the rotating stretch's record
+    bha_change: str | None = None  # a BHA change came before it (taken again by a restart)
 
 
 @dataclass(frozen=True)
@@ -454,6 +456,10 @@ class DriftTracker:
         )
         # the shock's freeze is taken again from the readings; a gate streak starts afresh
         self._freeze_left, self._gate_streak = 0, {}
+        # each BHA change goes in again before its own measurement; one told since the last
+        # measurement stays for the next new one
+        pending, t_again = self._bha_change, self._t_last
+        self.bha_changes = [c for c in self.bha_changes if t_again is not None and c[0] <= t_again]
         out = []
         for k in range(first, first + len(again) + 1):
             for r in self._restarts.values():
@@ -463,10 +469,12 @@ class DriftTracker:
             if k == first + len(again):
                 break
             step = again[k - first]
+            self._bha_change = step.bha_change
             if step.rotation is not None:
                 self._rotation(step.rotation.reading, step.rotation.index)
             elif step.record is not None:
                 out.append(self._station(step.record.station, step.record.index))
+        self._bha_change = pending
         return out
 
     @staticmethod
@@ -500,6 +508,7 @@ class DriftTracker:
             return rec
 
         self._stream = station.stream
+        bha = self._bha_change
         Q = self._predict(t)
         x, P = self.x, self.P
         h_all, H_all, J_u_all = self.model.linearise(terms, x)
@@ -526,7 +535,9 @@ class DriftTracker:
 
         rec = self._record(index, station, terms, status, reason, inn, inhibited)
         self._keep(self._history, index, rec)
-        self._steps.append(_Step(Q, self.kf.F.copy(), self.x.copy(), self.P.copy(), rec, terms, t))
+        self._steps.append(
+            _Step(Q, self.kf.F.copy(), self.x.copy(), self.P.copy(), rec, terms, t, None, bha)
+        )
         return rec
 
     def update_rotation(self, reading: RotationReading) -> TrackedRotation:
@@ -550,6 +561,7 @@ class DriftTracker:
             rot = self._rotation_record(index, reading, "rejected", problem, None)
             self._keep(self._rotations, index, rot)
             return rot
+        bha = self._bha_change
         Q = self._predict(t)
         if reading.shock_max_g > self.config.shock_limit_g:
             self._freeze_left = max(self.config.freeze_stations_after_shock, 1)
@@ -568,7 +580,7 @@ class DriftTracker:
         rot = self._rotation_record(index, reading, status, reason, inn)
         self._keep(self._rotations, index, rot)
         self._steps.append(
-            _Step(Q, self.kf.F.copy(), self.x.copy(), self.P.copy(), None, None, t, rot)
+            _Step(Q, self.kf.F.copy(), self.x.copy(), self.P.copy(), None, None, t, rot, bha)
         )
         return rot
 
@@ -823,6 +835,7 @@ __all__ = [
     "TrackedSurvey",
     "TrackerConfig",
     "observed_mask",
+    "tracked_columns",
 ]
 
 

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 from estimators.errors import InputError
 from pipeline.cliargs import (
     add_depth_args,
+    add_drift_args,
     add_live_stop_args,
     add_offset_args,
     add_reference_args,
@@ -32,6 +33,7 @@ from pipeline.cliargs import (
     reference_from_args,
     station_criteria_from_args,
     tolerances_from_args,
+    tracker_config_from_args,
 )
 from pipeline.files.calibration_file import save_calibration
 from pipeline.files.outputs import STDOUT, refuse_overwrite, write_text
@@ -41,6 +43,7 @@ from pipeline.sim.args import add_scenario_args
 # The runtime (scipy, filterpy), rerun and the transports are imported by the functions that run
 # the monitor, not for its parser: `pipeline monitor --help` starts in a fraction of a second.
 if TYPE_CHECKING:
+    from estimators.drift.tracker import TrackerConfig
     from pipeline.runtime import (
         McapSink,
         RunContext,
@@ -65,10 +68,16 @@ DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
 CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
 
 
-def monitor_stages(track: bool, clearance: bool = False, plan: bool = False) -> list[StageFactory]:
+def monitor_stages(
+    track: bool,
+    clearance: bool = False,
+    plan: bool = False,
+    tracker: TrackerConfig | None = None,
+) -> list[StageFactory]:
     """Each tool's chain: stations, the doctor's impact alerts, bench survey, drift tracking
-    (``track``), QC, the well plan (``plan``: ``--plan``), position uncertainty and clearance
-    (``clearance``: ``--offsets``, ``--error-model``), live view.
+    (``track``; ``tracker``: the run's ``ctx.drift.tracker`` where it has optional states), QC,
+    the well plan (``plan``: ``--plan``), position uncertainty and clearance (``clearance``:
+    ``--offsets``, ``--error-model``), live view.
 
     The one place the monitor's processing is listed. The alerts go right after station
     detection, so a sensor judged failed holds the drift tracker before it learns from the
@@ -84,7 +93,7 @@ def monitor_stages(track: bool, clearance: bool = False, plan: bool = False) -> 
     )
     from pipeline.runtime.stages.live_attitude import LiveAttitude  # noqa: PLC0415
 
-    stages = with_alerts(tracking_stages(track))
+    stages = with_alerts(tracking_stages(track, tracker))
     if plan:
         stages = with_plan(stages)
     if clearance:
@@ -166,6 +175,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--no-track", action="store_true", help="bench calibration only")
     add_station_args(p)
     add_tolerance_args(p)
+    add_drift_args(p)
     add_offset_args(p)
     p.add_argument(
         "--md-start",
@@ -339,7 +349,9 @@ def build_pipeline(
         sinks.append(SurveyCsvSink(surveys))
     sinks += [s for s in (rerun_sink, terminal, latency) if s is not None]
     taps: list[RawTap] = [mcap, terminal, latency]
-    chain = monitor_stages(track, ctx.clearance is not None, plan=ctx.plan.plan is not None)
+    chain = monitor_stages(
+        track, ctx.clearance is not None, ctx.plan.plan is not None, ctx.drift.tracker
+    )
     runtime = Runtime(ctx, stages=[ToolChains(book, chain)], sinks=sinks, taps=taps)
     return MonitorPipeline(runtime, latency, terminal, mcap, rerun_sink)
 
@@ -363,7 +375,9 @@ class _Live:
 def run(args: argparse.Namespace) -> int:
     from pipeline.files.well_plan import read_plan  # noqa: PLC0415
     from pipeline.runtime import (  # noqa: PLC0415
+        BhaChange,
         ClearanceSettings,
+        DriftSettings,
         LiveViewSettings,
         PlanSettings,
         RunContext,
@@ -404,6 +418,10 @@ def run(args: argparse.Namespace) -> int:
         command="pipeline monitor",
         live=True,
         live_view=LiveViewSettings(dt_s=1.0 / args.view_rate),
+        drift=DriftSettings(
+            tracker_config_from_args(args),
+            bha_changes=tuple(BhaChange(at, unit) for at, unit in args.bha_change),
+        ),
         depth=live.depth,
         plan=PlanSettings(plan, str(args.plan or "")),
     )

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 from estimators.errors import InputError
 from pipeline.cliargs import (
     add_depth_args,
+    add_drift_args,
     add_offset_args,
     add_reference_args,
     add_station_args,
@@ -25,6 +26,7 @@ from pipeline.cliargs import (
     reference_from_args,
     station_criteria_from_args,
     tolerances_from_args,
+    tracker_config_from_args,
 )
 from pipeline.files.calibration_file import load_calibration
 from pipeline.files.outputs import refuse_overwrite
@@ -109,6 +111,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         help="replay with a calibration whose tool serial is not the recording's (else exit 2)",
     )
     p.add_argument("--quiet", action="store_true", help="no line per survey")
+    add_drift_args(p)
     add_offset_args(p)
     add_depth_args(p)
     add_reference_args(p)
@@ -147,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
     # parser: `pipeline replay --help` starts in a fraction of a second
     from pipeline.runtime import (  # noqa: PLC0415
         REORDER_WINDOW_S,
+        BhaChange,
         ClearanceSettings,
         DriftSettings,
         PlanSettings,
@@ -213,13 +217,18 @@ def run(args: argparse.Namespace) -> int:
         station_criteria=station_criteria_from_args(args),
         source=str(args.recording),
         command="pipeline replay",
-        drift=DriftSettings(smooth=not args.no_smooth),
+        drift=DriftSettings(
+            tracker_config_from_args(args),
+            smooth=not args.no_smooth,
+            bha_changes=tuple(BhaChange(at, unit) for at, unit in args.bha_change),
+        ),
         refuse_other_serial=not args.force_serial,
         depth=_depth(args, recorded_depth(args.recording), WellDepth),
         reorder_s=REORDER_WINDOW_S,
         plan=PlanSettings(plan, str(args.plan or "")),
     )
-    stages = with_alerts(tracking_stages(track)) if alerts else tracking_stages(track)
+    stages = tracking_stages(track, ctx.drift.tracker)
+    stages = with_alerts(stages) if alerts else stages
     if plan is not None:
         stages = with_plan(stages)
     if clearance is not None:

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 from pipeline.runtime.context import (
     SHOCK_EVENT_G,
     AlertSettings,
+    BhaChange,
     ClearanceSettings,
     DriftSettings,
     LiveViewSettings,
@@ -93,6 +94,7 @@ __all__ = [
     "WARNING_SF",
     "AlertSettings",
     "BenchSurvey",
+    "BhaChange",
     "CalibrationBook",
     "Clearance",
     "ClearanceSettings",

@@ -5,8 +5,10 @@ the clearance from offset wells)."""
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Literal
 
 from estimators.core.calibration import Calibration
 from estimators.core.plan_compare import Trajectory
@@ -44,12 +46,33 @@ class AlertSettings:
 
 
 @dataclass(frozen=True)
+class BhaChange:
+    """A BHA change (a trip for a new bottom-hole assembly) the run is told of (``--bha-change``).
+
+    ``at`` is the tool time (``unit`` ``s``: seconds since the run's first message, the survey
+    CSV's ``time_s``) or the measured depth (``m``) at which the new BHA went in: the first
+    station after that time, or the first whose MD is at or below that depth, is the new BHA's
+    first.
+    """
+
+    at: float
+    unit: Literal["s", "m"]
+
+    @property
+    def text(self) -> str:
+        return f"BHA change at {self.at:g} {self.unit}"
+
+
+@dataclass(frozen=True)
 class DriftSettings:
-    """Drift tracking (:mod:`pipeline.runtime.stages.drift`): the tracker's knobs, and whether an
-    RTS pass over the whole run revises every survey at the end of input (a replay)."""
+    """Drift tracking (:mod:`pipeline.runtime.stages.drift`): the tracker's knobs (its optional
+    soft-iron and reference-offset states among them), whether an RTS pass over the whole run
+    revises every survey at the end of input (a replay), and the BHA changes the run is told
+    of, in the order given."""
 
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     smooth: bool = False
+    bha_changes: tuple[BhaChange, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -74,6 +97,20 @@ class WellDepth:
 
     def md_m(self, station: int) -> float:
         return self.md_start_m + self.course_m * station
+
+    @property
+    def fed(self) -> bool:
+        """Whether depths come from the rig's feed (``--depth``, the recording's, or one seen)."""
+        return self.feed is not None or self.recorded is not None or self.track.seen
+
+    def station_md_m(self, station: int, t_s: float) -> float:
+        """Station ``station``'s MD as far as the run knows it now: from the feed (the bit depth
+        at ``t_s`` less the sensor offset; NaN where the feed has none near it yet), else the
+        course-length estimate."""
+        if not self.fed:
+            return self.md_m(station)
+        bit_m = self.track.bit_depth_at(t_s)
+        return math.nan if bit_m is None else bit_m - self.sensor_offset_m
 
     def feed_settings(self) -> dict[str, str]:
         """How the feed is read, as the MCAP recording's ``mwd.depth`` metadata keeps it."""

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from estimators.core.samples import FLOW, Samples
-from estimators.drift.tracker import TRACKED_COLUMNS
+from estimators.drift.tracker import tracked_columns
 from pipeline import __version__
 from pipeline.files.outputs import PendingFile
 from pipeline.runtime.context import RunContext
@@ -124,7 +124,9 @@ DRIFT_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "mwd.DriftState",
     "description": "The drift tracker after one station: deviations from the bench calibration "
-    "(b_* in mG or nT, sf_*_ppm), their 1-sigma (*_sigma), NIS; revision 1 is RTS-smoothed.",
+    "(b_* in mG or nT, sf_*_ppm), with --soft-iron the BHA's soft iron (si_axial_ppm, "
+    "si_cross_ppm), with --reference-offsets the references' offsets (ref_g_mg, ref_field_nt, "
+    "ref_dip_deg), their 1-sigma (*_sigma), NIS; revision 1 is RTS-smoothed.",
     "type": "object",
     "properties": {
         "station": {"type": "integer"},
@@ -316,7 +318,8 @@ class McapSink(Sink):
                 _topic("/surveys", s.stream), SURVEY_SCHEMA, self._abs(s.time_s), doc
             )
             if s.drift is not None:
-                keys = ("station", "stream", "time_s", "revision", *TRACKED_COLUMNS)
+                states = tracked_columns(s.drift.x.size)
+                keys = ("station", "stream", "time_s", "revision", *states)
                 self.recorder.write_json(
                     _topic("/drift", s.stream),
                     DRIFT_SCHEMA,

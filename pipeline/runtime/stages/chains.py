@@ -8,11 +8,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from estimators.drift.tracker import TrackerConfig
 from pipeline.runtime.stages.alerts import ImpactAlerts
 from pipeline.runtime.stages.base import StageFactory, insert_after, insert_before
 from pipeline.runtime.stages.clearance import Clearance
 from pipeline.runtime.stages.depth import MeasuredDepth
-from pipeline.runtime.stages.drift import DriftTracking
+from pipeline.runtime.stages.drift import DriftTracking, drift_stage
 from pipeline.runtime.stages.plan import PlanComparison
 from pipeline.runtime.stages.qc import FieldQC
 from pipeline.runtime.stages.stations import StationDetection
@@ -24,11 +25,15 @@ def default_stages() -> list[StageFactory]:
     return [StationDetection, BenchSurvey, MeasuredDepth, FieldQC]
 
 
-def tracking_stages(track: bool) -> list[StageFactory]:
+def tracking_stages(track: bool, tracker: TrackerConfig | None = None) -> list[StageFactory]:
     """The default chain, with drift tracking between the bench survey and the depth if
-    ``track`` (the depth stage sees every revision the tracker makes, so each keeps its MD)."""
+    ``track`` (the depth stage sees every revision the tracker makes, so each keeps its MD);
+    ``tracker``: the run's ``ctx.drift.tracker`` where it has optional states (their columns)."""
     stages = default_stages()
-    return insert_before(stages, "depth", DriftTracking) if track else stages
+    if not track:
+        return stages
+    stage = DriftTracking if tracker is None else drift_stage(tracker)
+    return insert_before(stages, "depth", stage)
 
 
 def with_alerts(stages: Sequence[StageFactory]) -> list[StageFactory]:

@@ -18,6 +18,15 @@ failed, the survey is the solution without it, from the tracked calibration. Whe
 verdict after an impact changes, the surveys since it are made again by the new one and added
 as ``revision`` 1.
 
+With ``ctx.drift.tracker`` giving the tracker its optional states (``--soft-iron``,
+``--reference-offsets``), the survey rows carry them after the core 12, each with its sigma
+(:func:`estimators.drift.tracker.tracked_columns`): the chain takes :class:`DriftStage` for
+such a tracker, whose columns are its states'. Each BHA change the run is told of
+(``ctx.drift.bha_changes``, ``--bha-change``) calls ``new_bha()`` before the first station
+after it (by time, or by MD as the run knows it at that station: the feed's bit depth, else
+the course estimate); the rotating stretch between that station and the one before holds the
+trip, so it is not taken.
+
 The stream's tracker is published in the per-stream state as ``state.drift``, so that later work
 can read it and other stages can steer it: the doctor's alert stage
 (:mod:`pipeline.runtime.stages.alerts`) reads its history for evidence and calls ``hold`` /
@@ -28,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
@@ -36,8 +46,14 @@ from estimators.core.samples import Samples
 from estimators.core.stations import COMPACT_PARTS
 from estimators.doctor import SolutionPlan, restart_step
 from estimators.drift.rotation_circle import rotation_reading
-from estimators.drift.tracker import TRACKED_COLUMNS, DriftTracker, TrackedSurvey
-from pipeline.runtime.context import RunContext
+from estimators.drift.tracker import (
+    TRACKED_COLUMNS,
+    DriftTracker,
+    TrackedSurvey,
+    TrackerConfig,
+    tracked_columns,
+)
+from pipeline.runtime.context import BhaChange, RunContext
 from pipeline.runtime.records import StreamBatch, StreamState, Survey
 from pipeline.runtime.stages.base import Stage
 from pipeline.runtime.stages.survey import with_solution
@@ -64,6 +80,7 @@ class DriftTracking(Stage):
         self._t_last_end = -np.inf
         self._use_rotation = ctx.calibration.mag is not None
         self._followed: dict[float, SolutionPlan] = {}
+        self._bha_due: list[BhaChange] = list(ctx.drift.bha_changes)
 
     def process(self, batch: StreamBatch) -> None:
         batch.surveys += self._follow_verdicts()
@@ -74,7 +91,11 @@ class DriftTracking(Stage):
         for k, survey in enumerate(batch.surveys):
             if survey.revision:
                 continue
-            self._rotation_before(survey)
+            bha = self._bha_change(survey)
+            self._rotation_before(survey, take=bha is None)
+            if bha is not None:
+                self.tracker.new_bha(bha)
+                batch.events.append(self._bha_event(survey, bha))
             rec = self.tracker.update(survey.reading)
             self._surveys.append(_tracked(survey, rec))
             tracked = self._solved(survey, rec)
@@ -126,6 +147,29 @@ class DriftTracking(Stage):
         cal = self.tracker.model.corrected(rec.x)
         return with_solution(tracked, plans, cal, self.ctx, fold_corrections=False)
 
+    # --- BHA changes --------------------------------------------------------------------------
+    def _bha_change(self, survey: Survey) -> str | None:
+        """The BHA changes this station is the first after, as ``new_bha``'s reason (None:
+        none); each is taken once."""
+        md_m = math.nan
+        if any(c.unit == "m" for c in self._bha_due):
+            md_m = self.ctx.depth.station_md_m(survey.station, survey.time_s)
+        due = [c for c in self._bha_due if (survey.time_s if c.unit == "s" else md_m) >= c.at]
+        if not due:
+            return None
+        self._bha_due = [c for c in self._bha_due if c not in due]
+        return "; ".join(c.text for c in due)
+
+    def _bha_event(self, survey: Survey, reason: str) -> Event:
+        return Event(
+            survey.time_s,
+            EventKind.DRIFT,
+            f"station {survey.station}: {reason}: the drift tracker takes a new BHA (soft iron "
+            "back to its prior, magnetometer biases opened by its hard iron)",
+            self.state.stream,
+            {"station": survey.station, "bha_change": reason},
+        )
+
     # --- helpers ------------------------------------------------------------------------------
     def _event(self, survey: Survey) -> Event | None:
         """A line for a station the tracker did not learn from (rejected: a warning)."""
@@ -144,8 +188,9 @@ class DriftTracking(Stage):
             },
         )
 
-    def _rotation_before(self, survey: Survey) -> None:
-        """The rotating stretch between the previous station and this one, if the tool turned."""
+    def _rotation_before(self, survey: Survey, take: bool = True) -> None:
+        """The rotating stretch between the previous station and this one, if the tool turned
+        (``take`` False: passed over)."""
         if not self._stretch:
             return
         samples = Samples.concatenate(self._stretch)
@@ -154,6 +199,8 @@ class DriftTracking(Stage):
         stretch = samples.select((t > self._t_last_end) & (t < start))
         self._stretch = [samples.select(t > survey.reading.t_end_s)]
         self._t_last_end = survey.reading.t_end_s
+        if not take:
+            return
         if len(stretch) > MAX_STRETCH_SAMPLES:
             stretch = stretch.select(slice(len(stretch) - MAX_STRETCH_SAMPLES, None))
         cal = self.ctx.calibration
@@ -161,6 +208,31 @@ class DriftTracking(Stage):
         circle = rotation_reading(stretch, cal, stream=self.state.stream)
         if circle is not None:
             self.tracker.update_rotation(circle)
+
+
+@dataclass(frozen=True)
+class DriftStage:
+    """The drift stage of a chain whose tracker is ``config`` (the run's ``ctx.drift.tracker``):
+    its survey columns are that tracker's states (:func:`drift_stage`)."""
+
+    config: TrackerConfig
+    name: ClassVar[str] = DriftTracking.name
+
+    @property
+    def extra_columns(self) -> tuple[str, ...]:
+        return tracked_columns(self.config.n_states)
+
+    def __call__(self, ctx: RunContext, state: StreamState) -> DriftTracking:
+        if ctx.drift.tracker != self.config:
+            raise ValueError("the drift stage's columns were made for another tracker")
+        return DriftTracking(ctx, state)
+
+
+def drift_stage(config: TrackerConfig) -> type[DriftTracking] | DriftStage:
+    """The drift stage for a tracker: :class:`DriftTracking` itself for the 12 states."""
+    return (
+        DriftTracking if tracked_columns(config.n_states) == TRACKED_COLUMNS else DriftStage(config)
+    )
 
 
 def _tracked(survey: Survey, rec: TrackedSurvey) -> Survey:
