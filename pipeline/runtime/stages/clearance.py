@@ -5,10 +5,11 @@ the first survey, :class:`~pipeline.runtime.context.ClearanceSettings`) and its 
 station by station (:class:`estimators.uncertainty.IncrementalCovariance`), under the generic
 ISCWSA model and, where drift tracking runs, under the tool's own (Rev 5 with the sensor terms
 of the tracker's posterior covariance at the station, :func:`estimators.uncertainty.
-tracker_sources`). Against each offset well, the ISCWSA separation factor at the new station and
-the offset's closest point (:func:`estimators.uncertainty.separation`) under the model
-``--error-model`` names. The survey gets a :class:`~pipeline.runtime.records.ClearanceRow` and
-its terminal line the lowest SF.
+tracker_sources`; with the tracker's soft-iron states, their uncertainty joins that of the
+magnetometers' scale factors, :func:`sensor_covariance`). Against each offset well, the ISCWSA
+separation factor at the new station and the offset's closest point
+(:func:`estimators.uncertainty.separation`) under the model ``--error-model`` names. The survey
+gets a :class:`~pipeline.runtime.records.ClearanceRow` and its terminal line the lowest SF.
 
 Alerts (``EventKind.ALERT``, ``data["alert"] == "clearance"``): a ``warning`` at the first
 station whose SF to a well is below ``WARNING_SF``, a ``critical`` one at the first below
@@ -29,7 +30,7 @@ import numpy as np
 
 from estimators.core.sensor_model import FloatArray
 from estimators.core.wellpath import minimum_curvature
-from estimators.drift import BIAS_SCALE, SF_SCALE
+from estimators.drift import BIAS_SCALE, SF_SCALE, STATE_NAMES, state_names
 from estimators.uncertainty import (
     ISCWSA_MODELS,
     STANDARD_GRAVITY_MS2,
@@ -60,6 +61,29 @@ CRITICAL_SF = 1.0  # the ellipses of uncertainty touch: stop and plan
 GENERIC_TOOL_BASE = "iscwsa-mwd-rev5"  # the model TOOL_BASE is Rev 5 without the sensor terms
 # the tracker's states in mG, nT and ppm; tracker_sources takes g, nT and relative
 _STATE_SCALE = np.concatenate([BIAS_SCALE, np.full(6, SF_SCALE)])
+# the scale factors a soft-iron state acts like on a survey (estimators/drift/model.py: along
+# the axis the stations see their sum)
+_SOFT_AS_SF = {"si_axial_ppm": ("sf_Z_ppm",), "si_cross_ppm": ("sf_X_ppm", "sf_Y_ppm")}
+
+
+def sensor_covariance(P: FloatArray) -> FloatArray:
+    """The tracker's covariance ``(n, n)`` as the 12 sensor terms' ``(12, 12)`` that
+    :func:`estimators.uncertainty.tracker_sources` takes (g, nT, relative).
+
+    ``T P T^T`` with ``T`` the states' action on the survey: a soft-iron term scales the
+    earth's field on its axes, which moves inclination and azimuth as the scale factors of
+    those magnetometers do, to within the hard iron and bias over the field (a part in a
+    hundred), so it joins their rows; reference offsets act on the references, not on the
+    survey, and are marginalised out (their uncertainty stays in the sensor terms' through
+    the correlations the stations made).
+    """
+    names = state_names(P.shape[0])
+    T = np.zeros((len(STATE_NAMES), len(names)))
+    for j, name in enumerate(names):
+        for row in _SOFT_AS_SF.get(name, (name,) if name in STATE_NAMES else ()):
+            k = STATE_NAMES.index(row)
+            T[k, j] = _STATE_SCALE[k]
+    return np.asarray(T @ P @ T.T, dtype=np.float64)
 
 
 def _level(sf: float) -> int:
@@ -151,8 +175,7 @@ class _Well:
             temp_c=[s.temp_c],
         )
         jac = sensor_jacobian(att, self.cal, ref.gravity_ms2 / STANDARD_GRAVITY_MS2)
-        P = _STATE_SCALE[:, None] * s.drift.P * _STATE_SCALE[None, :]
-        return tracker_sources(jac, P[None])
+        return tracker_sources(jac, sensor_covariance(s.drift.P)[None])
 
 
 class Clearance(Stage):
