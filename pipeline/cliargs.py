@@ -188,14 +188,17 @@ def add_offset_args(p: argparse.ArgumentParser) -> None:
 __all__ = [
     "ERROR_MODELS",
     "add_depth_args",
+    "add_drift_args",
     "add_live_stop_args",
     "add_offset_args",
     "add_reference_args",
     "add_station_args",
     "add_tolerance_args",
+    "parse_bha_change",
     "reference_from_args",
     "station_criteria_from_args",
     "tolerances_from_args",
+    "tracker_config_from_args",
 ]
 
 

@@ -77,7 +77,9 @@ ALLOWED: dict[str, set[str]] = {
     # the progress line of every long command: stderr alone, imports nothing of the project
     "pipeline.progress": set(),
     "pipeline.geomag": E_CORE,
-    "pipeline.cliargs": {*E_CORE, "pipeline.geomag"},
+    # the drift tracker's optional states and their priors, named in --soft-iron's and
+    # --reference-offsets' help and turned into its TrackerConfig (replay, monitor)
+    "pipeline.cliargs": {*E_CORE, "estimators.drift", "pipeline.geomag"},
     # what uncertainty and clearance share: a well file under a named model; the drift
     # tracker's names and units for its sigma columns (the tool's own model)
     "pipeline.wells": {

@@ -27,6 +27,14 @@ doctor's residual fit looks at.
 
 Units of the jumps: ``B_*`` in g (accelerometers) or nT, ``SF_*`` relative, as
 ``CoefficientJumps`` and :class:`estimators.doctor.faults.Correction` take them.
+
+A tracker with optional states (the BHA's soft iron, the references' offsets: ``--soft-iron``,
+``--reference-offsets``) gives the same evidence, its states told by the size of the records'
+``x``: the tracked calibration folds the soft iron in (:meth:`DriftModel.corrected`), the
+residuals are taken against the references as tracked (offsets added), and the tracker started
+at an impact carries the optional states too, around the values tracked before (a shock moves
+neither the BHA's magnetisation nor the site's field: its ``Q_shock`` leaves them alone). The
+jumps are of the 12 sensor states.
 """
 
 from __future__ import annotations
@@ -44,8 +52,22 @@ from estimators.core.survey import dip_rad, total, wrap_deg
 from estimators.doctor.fault_fit import CoefficientJumps
 from estimators.doctor.gaps import Gap, station_cadence_s, station_slots
 from estimators.doctor.impacts import Impact
-from estimators.drift.model import BIAS_SCALE, SF_SCALE, DriftModel
-from estimators.drift.tracker import DriftTracker, TrackedSurvey, TrackerConfig
+from estimators.drift.model import (
+    BIAS_SCALE,
+    N_STATES,
+    REFERENCE_OFFSET_NAMES,
+    SF_SCALE,
+    SOFT_IRON_NAMES,
+    DriftModel,
+    state_names,
+)
+from estimators.drift.tracker import (
+    REFERENCE_OFFSET_SIGMA,
+    STEEL_BHA_SOFT_IRON_PPM,
+    DriftTracker,
+    TrackedSurvey,
+    TrackerConfig,
+)
 
 JUMP_NAMES: tuple[str, ...] = tuple(
     [f"B_{s}" for s in ALL_SENSORS] + [f"SF_{s}" for s in ALL_SENSORS]
@@ -93,6 +115,45 @@ class JumpConfig:
     config: TrackerConfig = field(default_factory=TrackerConfig)
 
 
+def _model(bench: Calibration, n_states: int) -> DriftModel:
+    """The tracker's model of a state of ``n_states`` entries (its optional states by name)."""
+    names = state_names(n_states)
+    return DriftModel(
+        bench,
+        soft_iron=SOFT_IRON_NAMES[0] in names,
+        reference_offsets=REFERENCE_OFFSET_NAMES[0] in names,
+    )
+
+
+def tracked_reference(ref: Reference, x: FloatArray) -> Reference:
+    """The references as a tracker of state ``x`` has them: with its reference offsets added
+    (``ref`` itself without them)."""
+    names = state_names(x.size)
+    if REFERENCE_OFFSET_NAMES[0] not in names or ref.field_nt is None or ref.dip_deg is None:
+        return ref
+    d_g, d_f, d_dip = (float(x[names.index(n)]) for n in REFERENCE_OFFSET_NAMES)
+    return replace(
+        ref,
+        gravity_g=ref.gravity_g + BIAS_SCALE[0] * d_g,
+        field_nt=ref.field_nt + d_f,
+        dip_deg=ref.dip_deg + d_dip,
+    )
+
+
+def _fresh_config(config: TrackerConfig, n_states: int) -> TrackerConfig:
+    """The jump tracker's knobs for a running tracker of ``n_states``: its optional states on
+    (their prior comes with ``P0``: the values here only say which), no shock freeze."""
+    names = state_names(n_states)
+    soft = config.soft_iron_prior_ppm or STEEL_BHA_SOFT_IRON_PPM
+    ref = config.reference_offset_sigma or REFERENCE_OFFSET_SIGMA
+    return replace(
+        config,
+        shock_limit_g=np.inf,
+        soft_iron_prior_ppm=soft if SOFT_IRON_NAMES[0] in names else None,
+        reference_offset_sigma=ref if REFERENCE_OFFSET_NAMES[0] in names else None,
+    )
+
+
 def _before(history: Sequence[TrackedSurvey], t_s: float) -> TrackedSurvey | None:
     """The tracker's record at the last station that ended before ``t_s`` and entered the
     filter (rejected unreadable stations carry no state worth having)."""
@@ -110,10 +171,9 @@ def tracked_before(
     rec = _before(history, t_s)
     if rec is None:
         return None
-    sigma = rec.sigma * _TO_JUMP
-    return TrackedState(
-        float(rec.station.t_end_s), DriftModel(bench).corrected(rec.x), sigma[:6], sigma[6:]
-    )
+    sigma = rec.sigma[:N_STATES] * _TO_JUMP
+    cal = _model(bench, rec.x.size).corrected(rec.x)
+    return TrackedState(float(rec.station.t_end_s), cal, sigma[:6], sigma[6:])
 
 
 def tracked_states(
@@ -147,8 +207,7 @@ def impact_jumps(
     order = sorted(stations, key=lambda s: s.t_start_s)
     times = sorted(i.time_s for i in impacts)
     ends = sorted(i.t_end_s for i in impacts)
-    q_shock = np.diag(np.asarray(config.shock_sigma, dtype=np.float64) ** 2)
-    tracker_config = replace(config.config, shock_limit_g=np.inf)
+    shock_var = np.asarray(config.shock_sigma, dtype=np.float64) ** 2
     cadence_s = station_cadence_s(np.array([s.t_start_s for s in order]), gaps)
     out: list[CoefficientJumps] = []
     for n, t0 in enumerate(times):
@@ -161,20 +220,30 @@ def impact_jumps(
         after = [s for s, slot in zip(after, slots, strict=True) if slot < config.max_after]
         if not after:
             continue
-        base = DriftModel(bench).corrected(rec.x)
-        fresh = DriftTracker(base, ref, tracker_config, P0=rec.P + q_shock)
+        n = rec.x.size
+        model = _model(bench, n)
+        # around the state before: its sensor and soft-iron terms folded into the calibration,
+        # its reference offsets into the references
+        base = model.corrected(rec.x)
+        q_shock = np.diag(np.concatenate([shock_var, np.zeros(n - N_STATES)]))
+        fresh = DriftTracker(
+            base,
+            tracked_reference(ref, rec.x),
+            _fresh_config(config.config, n),
+            P0=rec.P + q_shock,
+        )
         used = [fresh.update(s) for s in after]
         if not any(u.accepted for u in used):
             continue
         # the state at the first station after the impact, smoothed (RTS) with the later
         # ones: the change at the impact, the drift since told apart by the random walk
         first = next(r for r in fresh.smooth() if r.accepted or r.status == "frozen")
-        P = first.P
+        var = np.diag(first.P)[:N_STATES]
         out.append(
             CoefficientJumps(
                 JUMP_NAMES,
-                first.x * _TO_JUMP,
-                np.sqrt(np.diag(P) / config.information_share) * _TO_JUMP,
+                first.x[:N_STATES] * _TO_JUMP,
+                np.sqrt(var / config.information_share) * _TO_JUMP,
                 t_s=float(t0),
             )
         )
@@ -203,7 +272,8 @@ def tracked_baseline(
     """``(K, 3)`` per station (in the order given): bench residuals minus tracked residuals.
 
     With ``r(cal)`` the residuals of a station under a calibration, the baseline is
-    ``r(bench) - r(bench + x_j)``, where ``x_j`` is the tracker's state after station ``k``
+    ``r(bench) - r(bench + x_j)`` (the latter against the references as tracked, where the
+    tracker has their offsets), where ``x_j`` is the tracker's state after station ``k``
     itself when ``k`` is before the first impact, else after the last station before the
     first impact (a prediction: the random walk's mean stays put). Subtracted from the bench
     residuals it leaves ``r(bench + x_j)``. Zero where the tracker has no state to offer.
@@ -214,7 +284,7 @@ def tracked_baseline(
     first = min((i.time_s for i in impacts), default=np.inf)
     by_start = {round(r.station.t_start_s, 6): r for r in history if np.isfinite(r.nis)}
     last_before = _before(history, first)
-    model = DriftModel(bench)
+    model = _model(bench, history[0].x.size)
     v = np.array([s.v for s in stations])
     temp = np.array([s.temp_c for s in stations])
     r_bench = _residuals(bench, ref, v, temp)
@@ -227,7 +297,8 @@ def tracked_baseline(
     for rec, ks in groups.values():
         idx = np.array(ks)
         cal = model.corrected(rec.x)
-        out[idx] = r_bench[idx] - _residuals(cal, ref, v[idx], temp[idx])
+        tracked = _residuals(cal, tracked_reference(ref, rec.x), v[idx], temp[idx])
+        out[idx] = r_bench[idx] - tracked
     return np.nan_to_num(out)
 
 

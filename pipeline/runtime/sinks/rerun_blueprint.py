@@ -20,6 +20,9 @@ entity tree (the same in every recording, so one blueprint fits all of them):
 ``/drift/<group>/{value,band}``         each tracked state (the group's three sensors, three
                                         series) and its 1-sigma band (``band``: +1 sigma of each,
                                         then -1 sigma of each)
+``/drift/{soft_iron,ref_offset}/...``   the same for the tracker's optional states, where it
+                                        has them (``--soft-iron``: axial and cross-axial, ppm;
+                                        ``--reference-offsets``: gravity mG, field nT, dip deg)
 ``/drift/nis/{value,gate}``             NIS per station and the gate
 ``/events/log``                         stations, surveys, rejections, QC failures, shocks,
                                         warnings, alerts (``TextLog``)
@@ -48,6 +51,8 @@ on, so the survey plots are against MD; ``time``, seconds since the recording's 
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import rerun as rr
 import rerun.blueprint as rrb
@@ -84,6 +89,15 @@ DRIFT_TITLES = {  # short enough for half the plots' width (the bands: +-1 sigma
     "mag_bias": "Mag bias, nT: X orange, Y purple, Z cyan",
     "accel_sf": "Accel SF, ppm: A red, B green, C blue",
     "mag_sf": "Mag SF, ppm: X orange, Y purple, Z cyan",
+}
+# the tracker's optional states, a plot a group where the run has them: the series' names
+OPTIONAL_DRIFT_GROUPS = {
+    "soft_iron": ("axial", "cross"),
+    "ref_offset": ("gravity, mG", "total field, nT", "dip, deg"),
+}
+OPTIONAL_DRIFT_TITLES = {
+    "soft_iron": "Soft iron, ppm of the earth's field: axial, cross",
+    "ref_offset": "Reference offsets: gravity mG, field nT, dip deg",
 }
 NIS = "/drift/nis"
 EVENTS_LOG = "/events/log"
@@ -144,11 +158,14 @@ def directional(plan_azimuth_deg: float | None = None) -> rrb.Grid:
     )
 
 
-def blueprint(plan_azimuth_deg: float | None = None) -> rrb.Blueprint:
+def blueprint(
+    plan_azimuth_deg: float | None = None, drift_groups: Sequence[str] = ()
+) -> rrb.Blueprint:
     """The layout: the well and the tool on the left with the status and the events, the
     driller's plots against MD on the right, the directional view (plan view, section) and
     drift tracking on tabs of their own. ``plan_azimuth_deg``: the vertical section's
-    direction where there is a plan (the plan's closure azimuth, deg true)."""
+    direction where there is a plan (the plan's closure azimuth, deg true); ``drift_groups``:
+    the tracker's optional states it has (``OPTIONAL_DRIFT_GROUPS``), a plot each."""
     surveys = rrb.Grid(
         _series(INC, "Inclination vs MD, deg", legend=True),
         _series(AZI, "Azimuth vs MD, deg true", legend=True),
@@ -164,6 +181,7 @@ def blueprint(plan_azimuth_deg: float | None = None) -> rrb.Blueprint:
     )
     drift = rrb.Grid(
         *(_series(f"/drift/{g}", DRIFT_TITLES[g]) for g in DRIFT_GROUPS),
+        *(_series(f"/drift/{g}", OPTIONAL_DRIFT_TITLES[g], legend=True) for g in drift_groups),
         _series(NIS, "NIS per station and gate", legend=True),
         grid_columns=2,
         name="Drift tracking",

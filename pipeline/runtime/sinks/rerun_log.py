@@ -50,7 +50,13 @@ from estimators.core.plan_compare import (
     vertical_section,
 )
 from estimators.core.sensor_model import FloatArray
-from estimators.drift.tracker import STATE_NAMES
+from estimators.drift import (
+    REFERENCE_OFFSET_NAMES,
+    SOFT_IRON_NAMES,
+    STATE_NAMES,
+    TrackerConfig,
+    state_names,
+)
 from pipeline.files.outputs import PendingFile
 from pipeline.messages import warn
 from pipeline.runtime.context import RunContext
@@ -105,8 +111,17 @@ _STATE_INDEX = {
     ]
     for g, sensors in bp.DRIFT_GROUPS.items()
 }
+# the tracker's optional states of each optional plot (bp.OPTIONAL_DRIFT_GROUPS), in its order
+_OPTIONAL_STATES = {"soft_iron": SOFT_IRON_NAMES, "ref_offset": REFERENCE_OFFSET_NAMES}
+OPTIONAL_COLORS = [(230, 150, 60), (60, 200, 200), (180, 100, 220)]
 TOOL_LENGTH_M = 60.0  # drawn far larger than life: a 10 m tool would vanish on a 2 km path
 TOOL_RADIUS_M = 4.0
+
+
+def drift_groups(config: TrackerConfig) -> tuple[str, ...]:
+    """The optional drift plots a run's tracker has states for."""
+    names = state_names(config.n_states)
+    return tuple(g for g, states in _OPTIONAL_STATES.items() if states[0] in names)
 
 
 def slug(stream: str) -> str:
@@ -300,6 +315,26 @@ class ToolRecording:
                     rr.SeriesLines(colors=light * 2, names=names, widths=[0.7] * 6),
                 )
             )
+        for g in drift_groups(self.ctx.drift.tracker):
+            series = bp.OPTIONAL_DRIFT_GROUPS[g]
+            colors = OPTIONAL_COLORS[: len(series)]
+            light = [tuple(int(0.5 * v + 60) for v in c) for c in colors]
+            styles.append(
+                (
+                    bp.drift_path(g),
+                    rr.SeriesLines(colors=colors, names=list(series), widths=[2.0] * len(series)),
+                )
+            )
+            styles.append(
+                (
+                    bp.drift_path(g, "band"),
+                    rr.SeriesLines(
+                        colors=light * 2,
+                        names=[f"{s} {sign}1 sigma" for sign in "+-" for s in series],
+                        widths=[0.7] * (2 * len(series)),
+                    ),
+                )
+            )
         for kind, (color, marker, name) in MARK_STYLE.items():
             styles.append((f"{bp.MARKS}/{kind}", _points(color, name, 5.0, marker)))
         styles.append(
@@ -432,7 +467,13 @@ class ToolRecording:
 
     def _drift(self, x: FloatArray, sigma: FloatArray, nis: float) -> None:
         """Every drift state with its 1-sigma band, one plot a group, and the NIS with its gate."""
-        for g, index in _STATE_INDEX.items():
+        names = state_names(x.size)
+        optional = {
+            g: [names.index(n) for n in states]
+            for g, states in _OPTIONAL_STATES.items()
+            if states[0] in names
+        }
+        for g, index in {**_STATE_INDEX, **optional}.items():
             xg, sd = x[index], sigma[index]
             self.rec.log(bp.drift_path(g), rr.Scalars(xg))
             self.rec.log(bp.drift_path(g, "band"), rr.Scalars(np.concatenate([xg + sd, xg - sd])))
@@ -700,7 +741,10 @@ class RerunSink(Sink):
             bp.APPLICATION_ID, recording_id=f"{self.target.run_id}-{slug(stream)}"
         )
         plan = self._ctx.plan.plan
-        blueprint = bp.blueprint(closure_azimuth_deg(plan.xyz) if plan is not None else None)
+        blueprint = bp.blueprint(
+            closure_azimuth_deg(plan.xyz) if plan is not None else None,
+            drift_groups(self._ctx.drift.tracker),
+        )
         if self.target.rrd is not None:
             path = self.target.rrd(stream)
             path.parent.mkdir(parents=True, exist_ok=True)
