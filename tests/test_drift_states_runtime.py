@@ -73,7 +73,7 @@ def _truth(folder: Path) -> list[dict[str, Any]]:
 
 def _change_time_s(truth: list[dict[str, Any]]) -> float:
     """A time in the trip: between the last station of the first BHA and the first of the next."""
-    return 0.5 * (truth[CHANGE_AT - 1]["t_end_s"] + truth[CHANGE_AT]["t_start_s"])
+    return 0.5 * float(truth[CHANGE_AT - 1]["t_end_s"] + truth[CHANGE_AT]["t_start_s"])
 
 
 def _replay(folder: Path, out: Path, *flags: str) -> list[dict[str, str]]:
@@ -101,11 +101,9 @@ def test_replay_told_of_the_bha_change_follows_the_new_bha(
         for smooth in ((), ("--no-smooth",)):
             untold = _replay(folder, tmp_path / "untold.csv", "--soft-iron", *smooth)
             told = _replay(folder, tmp_path / "s.csv", "--soft-iron", "--bha-change", at_s, *smooth)
-            by_md = _replay(
-                folder, tmp_path / "m.csv", "--soft-iron", "--bha-change", at_m, *smooth
-            )
+            _replay(folder, tmp_path / "m.csv", "--soft-iron", "--bha-change", at_m, *smooth)
             assert (tmp_path / "s.csv").read_bytes() == (tmp_path / "m.csv").read_bytes()
-            assert told != untold and by_md == told
+            assert told != untold
             r_told, r_untold = _azi_rms(told, truth, CHANGE_AT), _azi_rms(untold, truth, CHANGE_AT)
             settled = _azi_rms(told, truth, CHANGE_AT + SETTLE)
             kind = "live" if smooth else "smoothed"
