@@ -185,3 +185,18 @@ def test_the_monitor_told_of_the_change_live_as_its_replay(
     assert len(soft) == len(truth)
     assert all(len(row["Scalars:scalars"]) == N_SOFT_IRON for row in soft)
     assert bp.drift_path("ref_offset") not in rows  # not asked for: no plot
+
+
+def test_a_bha_change_no_station_comes_after_is_said_and_a_bad_one_refused(
+    runs: dict[int, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = runs[SEEDS[0]]
+    plain = _replay(folder, tmp_path / "plain.csv", "--soft-iron")
+    late = _replay(folder, tmp_path / "late.csv", "--soft-iron", "--bha-change", "1e9s")
+    assert late == plain
+    assert "BHA change at 1e+09 s: no station after it" in capsys.readouterr().err
+    for bad in ("12h", "m", "s", "nanm", "5400"):
+        with pytest.raises(SystemExit) as stop:
+            _replay(folder, tmp_path / "bad.csv", "--bha-change", bad)
+        assert stop.value.code == 2
+        assert "a tool time in s (5400s) or a measured depth in m (720m)" in capsys.readouterr().err

@@ -45,6 +45,7 @@ import numpy as np
 from estimators.core.samples import Samples
 from estimators.core.stations import COMPACT_PARTS
 from estimators.doctor import SolutionPlan, restart_step
+from estimators.drift.model import N_STATES
 from estimators.drift.rotation_circle import rotation_reading
 from estimators.drift.tracker import (
     TRACKED_COLUMNS,
@@ -106,6 +107,16 @@ class DriftTracking(Stage):
 
     def finish(self, batch: StreamBatch) -> None:
         self.process(batch)
+        for change in self._bha_due:  # told, but no station came after it
+            batch.events.append(
+                Event(
+                    self._surveys[-1].time_s if self._surveys else 0.0,
+                    EventKind.WARNING,
+                    f"{change.text}: no station after it, the drift tracker never took it",
+                    self.state.stream,
+                    {"bha_change": change.text},
+                )
+            )
         if not self.ctx.drift.smooth or not self._surveys:
             return
         for survey, rec in zip(self._surveys, self.tracker.smooth(), strict=True):
@@ -230,9 +241,7 @@ class DriftStage:
 
 def drift_stage(config: TrackerConfig) -> type[DriftTracking] | DriftStage:
     """The drift stage for a tracker: :class:`DriftTracking` itself for the 12 states."""
-    return (
-        DriftTracking if tracked_columns(config.n_states) == TRACKED_COLUMNS else DriftStage(config)
-    )
+    return DriftTracking if config.n_states == N_STATES else DriftStage(config)
 
 
 def _tracked(survey: Survey, rec: TrackedSurvey) -> Survey:
