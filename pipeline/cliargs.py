@@ -316,7 +316,8 @@ def add_drift_args(p: argparse.ArgumentParser) -> None:
         "message, as the survey CSV's time_s: 5400s) or measured depth MD m (720m): the first "
         "station after it is the new BHA's; the tracker resets the soft iron to its prior and "
         "opens the magnetometer biases by a BHA's hard iron there, and leaves out the rotating "
-        "stretch that holds the trip; repeatable",
+        "stretch that holds the trip; repeatable (replay: default, the changes the recorded "
+        "run was told of)",
     )
 
 

@@ -159,7 +159,8 @@ def test_the_monitor_told_of_the_change_live_as_its_replay(
 ) -> None:
     """The monitor on the simulated tool with the same BHAs (its rig's WITS depths), told of
     the change by MD: live surveys byte-identical to the replay of its recording with the same
-    flags, better than untold by TOLD_MAX_RATIO, and the soft iron on the rerun drift tab."""
+    flags, and without ``--bha-change`` (the recording keeps it), better than untold by
+    TOLD_MAX_RATIO, and the soft iron on the rerun drift tab."""
     truth = _truth(runs[1])  # the monitor's simulated tool is seed 1's run
     md_m = 0.5 * (truth[CHANGE_AT - 1]["sensor_md_m"] + truth[CHANGE_AT]["sensor_md_m"])
     out = tmp_path / "mon"
@@ -171,7 +172,12 @@ def test_the_monitor_told_of_the_change_live_as_its_replay(
     assert [row["md_source"] for row in live] == ["wits"] * len(truth)
     again = _replay(out, tmp_path / "again.csv", *flags, "--no-smooth")
     assert (tmp_path / "again.csv").read_bytes() == (out / "surveys.csv").read_bytes()
-    untold = _replay(out, tmp_path / "untold.csv", "--soft-iron", "--no-smooth")
+    # the recording keeps the change it was told of: a replay takes it again unasked
+    _replay(out, tmp_path / "recorded.csv", "--soft-iron", "--no-smooth")
+    assert f"the recorded run's BHA change at {md_m:g} m" in capsys.readouterr().err
+    assert (tmp_path / "recorded.csv").read_bytes() == (out / "surveys.csv").read_bytes()
+    # not told: the same tool's run recorded without the change (and without the rig's depths)
+    untold = _replay(runs[1], tmp_path / "untold.csv", "--soft-iron", "--no-smooth")
     capsys.readouterr()
     r_live, r_untold = _azi_rms(live, truth, CHANGE_AT), _azi_rms(untold, truth, CHANGE_AT)
     report(

@@ -220,7 +220,7 @@ def run(args: argparse.Namespace) -> int:
         drift=DriftSettings(
             tracker_config_from_args(args),
             smooth=not args.no_smooth,
-            bha_changes=tuple(BhaChange(at, unit) for at, unit in args.bha_change),
+            bha_changes=_bha_changes(args, BhaChange),
         ),
         refuse_other_serial=not args.force_serial,
         depth=_depth(args, recorded_depth(args.recording), WellDepth),
@@ -280,6 +280,20 @@ def _reading(line: ProgressLine, source: Transport, where: str) -> Callable[[Run
             line.show(f"{where}: {progress_text(summary, fraction)}")
 
     return tell
+
+
+def _bha_changes(args: argparse.Namespace, cls: Any) -> tuple[Any, ...]:
+    """The BHA changes: ``--bha-change``, else those the recorded run was told of (its
+    ``mwd.bha``), said on stderr."""
+    if args.bha_change:
+        return tuple(cls(at, unit) for at, unit in args.bha_change)
+    from pipeline.runtime.sinks.mcap_record import recorded_bha_changes  # noqa: PLC0415
+
+    recorded = recorded_bha_changes(args.recording)
+    if recorded:
+        told = ", ".join(c.text for c in recorded)
+        info(COMMAND, f"{args.recording}: the recorded run's {told} (--bha-change overrides)")
+    return recorded
 
 
 def _depth(args: argparse.Namespace, recorded: tuple[str, dict[str, str]] | None, cls: Any) -> Any:

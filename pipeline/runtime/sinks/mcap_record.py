@@ -15,8 +15,9 @@ Derived channels (JSON schema, JSON messages; Foxglove plots any numeric field):
 - ``/problems/<stream>``: per decoding step that had bad frames, the counts and the first
   few descriptions.
 
-The file's metadata records the command, the source and the calibration; its summary carries
-the run's totals (``mwd.summary`` metadata at the end).
+The file's metadata records the command, the source and the calibration, and the BHA changes
+the run was told of (``mwd.bha``: a replay takes them again, :func:`recorded_bha_changes`); its
+summary carries the run's totals (``mwd.summary`` metadata at the end).
 
 A live run's file (``live``: monitor, record) is written in place while the run goes on,
 flushed every ``flush_interval_s`` (a kill -9 loses at most that much, and ``pipeline recover``
@@ -36,7 +37,7 @@ from estimators.core.samples import FLOW, Samples
 from estimators.drift.tracker import tracked_columns
 from pipeline import __version__
 from pipeline.files.outputs import PendingFile
-from pipeline.runtime.context import RunContext
+from pipeline.runtime.context import BhaChange, RunContext
 from pipeline.runtime.records import CLEARANCE_COLUMNS, RunSummary, StreamBatch
 from pipeline.runtime.sinks.base import Sink
 from transports.base import Item
@@ -217,6 +218,34 @@ def _topic(base: str, stream: str) -> str:
     return f"{base}/{stream}" if stream else base
 
 
+BHA_METADATA = "mwd.bha"
+
+
+def _bha_mapping(changes: tuple[BhaChange, ...]) -> dict[str, str]:
+    """``mwd.bha``: each change as ``--bha-change`` takes it (``at`` exactly, then its unit)."""
+    return {"changes": " ".join(f"{c.at!r}{c.unit}" for c in changes)}
+
+
+def recorded_bha_changes(path: Path) -> tuple[BhaChange, ...]:
+    """The BHA changes an MCAP recording's run was told of (its ``mwd.bha``); none for another
+    file, or one that cannot be read (the replay says what is wrong with it)."""
+    if path.suffix.lower() != ".mcap":
+        return ()
+    from mcap.exceptions import McapError  # noqa: PLC0415
+    from mcap.reader import make_reader  # noqa: PLC0415
+
+    try:
+        with path.open("rb") as f:
+            meta = next(
+                (m.metadata for m in make_reader(f).iter_metadata() if m.name == BHA_METADATA),
+                {},
+            )
+    except (McapError, OSError, ValueError):
+        return ()
+    words = meta.get("changes", "").split()
+    return tuple(BhaChange(float(w[:-1]), "s" if w.endswith("s") else "m") for w in words)
+
+
 class McapSink(Sink):
     """Records a run: ``record`` (raw tap) first, then the derived channels as batches pass."""
 
@@ -258,6 +287,8 @@ class McapSink(Sink):
         self.recorder.add_metadata("mwd.run", meta)
         if ctx.depth.feed is not None:  # how to read the /wits/ lines again (a replay's defaults)
             self.recorder.add_metadata("mwd.depth", ctx.depth.feed_settings())
+        if ctx.drift.bha_changes:  # facts of the run, as its depths: a replay takes them again
+            self.recorder.add_metadata(BHA_METADATA, _bha_mapping(ctx.drift.bha_changes))
         if ctx.calibration is not None:
             self.recorder.add_metadata(
                 "mwd.calibration",
