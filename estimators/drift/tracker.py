@@ -56,7 +56,7 @@ from numpy.typing import ArrayLike, NDArray
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference
 from estimators.core.samples import OVERFLOW_BITS
-from estimators.core.sensor_model import ALL_SENSORS, FloatArray
+from estimators.core.sensor_model import ALL_SENSORS, FloatArray, TriadKind, triad_of
 from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationReading
 from estimators.core.survey import Surveys
@@ -102,6 +102,13 @@ BHA_HARD_IRON_SIGMA_NT: tuple[float, float, float] = (0.0, 0.0, 220.0)
 # the industry's field QC bands (300 nT, 0.3 deg: conventions.md), a geomagnetic model's error
 # at a site taken as their 2 sigma; gravity 0.1 mG, the project's assumption
 REFERENCE_OFFSET_SIGMA: tuple[float, float, float] = (0.1, 150.0, 0.15)
+# a triad judged failed: the measurement its sensors do not enter (G_L has no magnetometer in
+# it, H_L no accelerometer), and the core states of that triad (biases, then scale factors)
+_KEPT_MEASUREMENT: dict[TriadKind, int] = {"mag": 0, "accel": 1}
+_TRIAD_STATES: dict[TriadKind, tuple[int, ...]] = {
+    "accel": (0, 1, 2, 6, 7, 8),
+    "mag": (3, 4, 5, 9, 10, 11),
+}
 
 
 @dataclass(frozen=True)
@@ -370,9 +377,10 @@ class DriftTracker:
         self._freeze_left = 0
         self._freeze_reason = ""
         self._hold_reason: str | None = None
+        self._hold_triad: TriadKind | None = None
         self._gate_streak: dict[str, int] = {}
         self._gates = {
-            dof: float(chi2.ppf(self.config.gate_confidence, dof)) for dof in (2, N_MEASUREMENTS)
+            dof: float(chi2.ppf(self.config.gate_confidence, dof)) for dof in (1, 2, N_MEASUREMENTS)
         }
         self._stream: str | None = None
         self._held = np.zeros(n, dtype=bool)
@@ -400,12 +408,23 @@ class DriftTracker:
         """The bench calibration with the current drift estimate folded in."""
         return self.model.corrected(self.x)
 
-    def hold(self, reason: str) -> None:
-        """Freeze learning from the next station on until :meth:`resume` (e.g. by the doctor)."""
+    def hold(self, reason: str, failed: tuple[str, ...] = ()) -> None:
+        """Freeze learning from the next station on until :meth:`resume` (e.g. by the doctor).
+
+        ``failed``: the sensors judged failed. Where they are of one triad, the stations go on
+        teaching the other triad's states through the one measurement the failed sensors do
+        not enter (G_L without the magnetometers, H_L without the accelerometers), gated with
+        one degree of freedom, the failed triad's states (and the soft iron, with the
+        magnetometers) held as consider states: the drift of the good triad is still followed.
+        Rotating stretches stay frozen.
+        """
         self._hold_reason = reason
+        triads = {triad_of(s) for s in failed}
+        self._hold_triad = triads.pop() if len(triads) == 1 else None
 
     def resume(self) -> None:
         self._hold_reason = None
+        self._hold_triad = None
 
     @property
     def restarts(self) -> list[Restart]:
@@ -527,9 +546,13 @@ class DriftTracker:
             self._freeze_left = max(self.config.freeze_stations_after_shock, 1)
             number = station.seq if station.seq >= 0 else index
             self._freeze_reason = f"shock of {station.shock_max_g:.0f} g before station {number}"
-        if status == "accepted":
-            status, reason, inn = self._guard(inn, Hj, R, "station")
-        inhibited = self._apply(inn, Hj, R) if status == "accepted" else ()
+        triad = self._hold_triad if self._hold_reason is not None else None
+        if status == "accepted" and triad is not None and self._freeze_left == 0:
+            status, reason, inn, inhibited = self._learn_without(triad, inn, Hj, R)
+        else:
+            if status == "accepted":
+                status, reason, inn = self._guard(inn, Hj, R, "station")
+            inhibited = self._apply(inn, Hj, R) if status == "accepted" else ()
         if status == "frozen" and self._freeze_left > 0:
             self._freeze_left -= 1
 
@@ -619,6 +642,29 @@ class DriftTracker:
         F[soft, soft] = 0.0
         Q[soft, soft] += self.config.prior()[soft] ** 2
         return F, Q
+
+    def _learn_without(
+        self, triad: TriadKind, inn: Innovation, Hj: FloatArray, R: FloatArray
+    ) -> tuple[Status, str, Innovation, tuple[str, ...]]:
+        """A station under a hold of one failed triad (:meth:`hold`): the update by the one
+        measurement it does not enter. Returns the status, its reason, the innovation as
+        recorded (all three measurements, the NIS of the one used) and the consider states."""
+        k = [_KEPT_MEASUREMENT[triad]]
+        H1, R1 = Hj[k], R[np.ix_(k, k)]
+        used = innovation(self.P, H1, R1, inn.y[k])
+        recorded = replace(inn, nis=used.nis)
+        name = MEASUREMENT_NAMES[k[0]]
+        gate = self._gates[1]
+        if used.nis > gate:
+            why = f"{name} alone (NIS {used.nis:.1f} > {gate:.2f}): {self._hold_reason}"
+            return "rejected", why, recorded, ()
+        held = np.zeros(self.model.n_states, dtype=bool)
+        held[list(_TRIAD_STATES[triad])] = True
+        if triad == "mag":
+            held[N_STATES : N_STATES + len(self.config.soft_iron_prior_ppm or ())] = True
+        consider = held | (used.excitation < self.config.consider_fraction)
+        inhibited = self._apply(used, H1, R1, consider=consider)
+        return "accepted", f"{name} alone: {self._hold_reason}", recorded, inhibited
 
     def _guard(
         self, inn: Innovation, Hj: FloatArray, R: FloatArray, kind: str

@@ -32,7 +32,10 @@ After each judgement it steers the tracker by what the alert tells, so that a br
 does not teach it drift:
 
 - a sensor judged *failed* (or noisy beyond what station averages beat): ``hold()``; the hold
-  stays (the readings of a failed sensor are never drift);
+  stays (the readings of a failed sensor are never drift), though with the failed sensors in
+  one triad (and no other change still being judged) the tracker goes on learning the other
+  triad's drift from the measurement they do not enter (``hold(reason, failed)``: G_L after a
+  dead magnetometer);
 - a change judged *degraded* (a bias, scale or tilt the tracker can follow once it is known):
   ``hold()`` while the judgement firms up, ``resume()`` at the last judged station, so the
   tracker then follows the changed sensor (cli.md: "a bias step the drift tracker can follow");
@@ -88,6 +91,7 @@ class ImpactAlerts(Stage):
                 max_after=ctx.alerts.stations,
             )
         self.held: str | None = None
+        self._held_failed: tuple[str, ...] = ()  # the sensors the hold learns around
         self._warned = False
 
     @property
@@ -147,22 +151,23 @@ class ImpactAlerts(Stage):
         when = f"the {alert.impact.kind} at {alert.impact.time_s:.1f} s"
         if failed:
             reason = f"the doctor judged {', '.join(failed)} failed after {when}"
-            return self._hold(tracker, reason)
+            # the other triad's drift is followed on, unless a change is still being judged
+            return self._hold(tracker, reason, () if tracked_change and not final else failed)
         if tracked_change and not final:
             reason = f"the doctor judged {', '.join(tracked_change)} changed after {when}"
             return self._hold(tracker, reason)
         if self.held is not None:
             tracker.resume()
-            was, self.held = self.held, None
+            was, self.held, self._held_failed = self.held, None, ()
             why = "the change is known" if tracked_change else "every sensor ok"
             return f"resumed ({why}; had been held: {was})"
         return None
 
-    def _hold(self, tracker: DriftTracker, reason: str) -> str | None:
-        if self.held == reason:
+    def _hold(self, tracker: DriftTracker, reason: str, failed: Sequence[str] = ()) -> str | None:
+        if self.held == reason and self._held_failed == tuple(failed):
             return None
-        tracker.hold(reason)
-        self.held = reason
+        tracker.hold(reason, tuple(failed))
+        self.held, self._held_failed = reason, tuple(failed)
         return f"held: {reason}"
 
     def _event(self, alert: Alert, steer: str | None) -> Event:
