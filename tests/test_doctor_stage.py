@@ -79,14 +79,18 @@ def test_a_dead_sensor_raises_the_impact_then_judgements_and_holds_the_tracker(
         json.dumps(a.data, allow_nan=False)  # JSON-able, as the MCAP events channel needs
     assert "held: the doctor judged Y failed" in judged[0].data["drift"]
     assert all(a.data["drift"] is None for a in judged[1:])  # held once, and it stays
-    # the tracker learnt nothing from the first station after the impact on
+    # from the first station after the impact on the tracker learnt nothing through the
+    # magnetometers: after its own shock freeze, G_L alone taught the accelerometer states
     tracker = _tracker(summary)
     after = [r for r in tracker.history if r.station.t_start_s > truth]
     assert len(after) == 6
-    assert all(r.status == "frozen" for r in after)
+    assert after[0].status == "frozen"
     assert "shock of" in after[0].reason  # the tracker's own freeze comes first
-    assert all("the doctor judged Y failed" in r.reason for r in after[1:])
-    np.testing.assert_array_equal(after[-1].x, after[0].x)
+    assert all(r.status == "accepted" for r in after[1:])
+    assert all(r.reason.startswith("gl_mg alone: the doctor judged Y failed") for r in after[1:])
+    mag = [3, 4, 5, 9, 10, 11]  # b_X_nt .. b_Z_nt, sf_X_ppm .. sf_Z_ppm
+    np.testing.assert_array_equal(after[-1].x[mag], after[0].x[mag])
+    assert not np.array_equal(after[-1].x[:3], after[0].x[:3])
 
 
 def test_a_compensable_change_holds_the_tracker_until_it_is_known(tmp_path: Path) -> None:
