@@ -26,7 +26,8 @@ from estimators.drift.tracker import DriftTracker, TrackedSurvey
 from transports.decode import Event, FrameProblem, ToolIdentity
 
 # the survey CSV's columns, in order (bench-csv.md's first, then the record's own); the tracker's
-# columns follow where a drift stage ran (TRACKED_COLUMNS)
+# columns follow where a drift stage ran (TRACKED_COLUMNS; with its optional states, soft iron and
+# reference offsets, tracked_columns of its state: estimators.drift.tracker)
 ROW_COLUMNS: tuple[str, ...] = (
     "station",
     "time_s",
@@ -216,7 +217,9 @@ class Survey:
     declination_deg : east-positive, from the run's reference (``azi_true_deg``)
     qc, qc_flags : field QC of ``best`` ("pass" or the failed checks joined by ";"), by check
     drift : the drift tracker's record of the station (its corrected solution is ``best``, and
-        the state, NIS, accepted / rejected / frozen), where a drift stage ran
+        the state, NIS, accepted / rejected / frozen), where a drift stage ran; the state is the
+        12 core terms, then any soft iron and reference offsets (``--soft-iron``,
+        ``--reference-offsets``), every one a CSV column with its sigma
     note : why something is missing (azimuth undefined near vertical ...)
     clearance : the station's position uncertainty and separation from the offset wells, where
         a clearance stage ran (``--offsets``)
