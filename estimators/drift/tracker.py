@@ -22,7 +22,8 @@ At each station, in this order:
    - an overflow bit in the station's status: the average is of clipped readings. *Rejected.*
    - a shock above ``shock_limit_g`` since the previous station (a jar impact): the sensors may
      have shifted, learning is *frozen* for this station and ``freeze_stations_after_shock - 1``
-     more, the survey carried on the pre-shock state; so is any :meth:`DriftTracker.hold`.
+     more, the survey carried on the pre-shock state; so is any :meth:`DriftTracker.hold`
+     (but one around a failed triad, which learns on from the measurement it does not enter).
    - ``NIS = y^T S^-1 y`` above the chi-square quantile of 3 degrees of freedom at
      ``gate_confidence`` (11.34 at 99 %): interference, a bad reading. *Rejected.* After
      ``reopen_after_rejections`` in a row the next failing station is taken with ``P`` scaled
