@@ -287,7 +287,7 @@ def _bha_changes(args: argparse.Namespace, cls: Any) -> tuple[Any, ...]:
     ``mwd.bha``), said on stderr."""
     if args.bha_change:
         return tuple(cls(at, unit) for at, unit in args.bha_change)
-    from pipeline.runtime.sinks.mcap_record import recorded_bha_changes  # noqa: PLC0415
+    from pipeline.runtime import recorded_bha_changes  # noqa: PLC0415 - the runtime, as in run
 
     recorded = recorded_bha_changes(args.recording)
     if recorded:

@@ -43,7 +43,7 @@ from pipeline.runtime.reorder import REORDER_WINDOW_S
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.base import RawTap, Sink
 from pipeline.runtime.sinks.latency import LatencyProbe
-from pipeline.runtime.sinks.mcap_record import McapSink
+from pipeline.runtime.sinks.mcap_record import McapSink, recorded_bha_changes
 from pipeline.runtime.sinks.memory import CollectSink
 from pipeline.runtime.sinks.status import MonitorTerminal
 from pipeline.runtime.sinks.survey_csv import SurveyCsvSink
@@ -140,6 +140,7 @@ __all__ = [
     "load_recording",
     "open_rig",
     "progress_text",
+    "recorded_bha_changes",
     "recorded_depth",
     "replay",
     "slug",
