@@ -110,6 +110,10 @@ def axis_readings(vectors: ArrayLike, coeffs: TriadCoefficients) -> FloatArray:
     ``vectors`` is G (g) or H (nT) in the tool frame, ``(N, 3)``; ``u`` is in the same unit.
     """
     rhs = np.asarray(vectors, dtype=np.float64) * MOUNTING_SIGN[coeffs.kind]
+    if rhs.shape[0] == 1:
+        # LAPACK solves one right-hand side by another path, which rounds differently: as two
+        # columns a sample reads the same alone as among others (the run made in chunks)
+        return np.linalg.solve(np.eye(3) - coeffs.m, np.repeat(rhs.T, 2, axis=1)).T[:1]
     return np.linalg.solve(np.eye(3) - coeffs.m, rhs.T).T
 
 

@@ -4,11 +4,19 @@ The run alternates static survey stations (pumps off, tool still) with drilling 
 (pumps on, rotating or sliding, vibration). Temperature follows the formation with a thermal
 lag and cools while circulating; every bias and scale factor random-walks; jar impacts are
 sampled at the burst rate, saturate the accelerometers and may damage one sensor.
+
+A run is planned first (:func:`plan_run`: the segments, the drift's random walk, the thermal
+history, where each random sequence starts, the truth), small whatever its length; its samples
+then come a stretch of time at a time (:meth:`RunPlan.chunks`), every value computed per
+sample, so that a run made in chunks is the whole run's, byte for byte, and a live player
+holds one chunk at a time. :func:`simulate_run` is the plan's samples in one chunk.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,6 +34,7 @@ from estimators.core.sensor_model import (
 from estimators.core.sheets import SHEETS
 from estimators.errors import InputError
 from pipeline.geomag import reference_for_site
+from pipeline.sim.draws import Draws, DrawStarts, draw_starts
 from pipeline.sim.forward_model import (
     axis_readings,
     earth_field_ned_nt,
@@ -37,11 +46,23 @@ from pipeline.sim.forward_model import (
 )
 from pipeline.sim.interference import drillstring_truth, with_drillstring
 from pipeline.sim.scenario import FaultKind, ImpactSpec, Scenario
+from pipeline.sim.timeline import (
+    ROTARY,
+    SLIDE,
+    STATIC,
+    DriftCurve,
+    SampleClock,
+    Segments,
+    ThermalHistory,
+    Timeline,
+    impact_times_s,
+    segments,
+    timeline_at,
+)
 from pipeline.sim.tool import SimulatedTool, draw_tool
 from pipeline.sim.trajectory import Trajectory, build_trajectory
 
-STATIC, ROTARY, SLIDE = 0, 1, 2
-_THERMAL_STEP_S = 1.0
+_COUNT_CHUNK_S = 3600.0  # the plan counts the run's samples an hour of tool time at a time
 
 
 @dataclass(frozen=True)
@@ -74,30 +95,16 @@ class ImpactTruth:
 
 
 @dataclass
-class SimulatedRun:
+class RunTruth:
+    """What the tool really did over a run, without its samples (``truth.json``)."""
+
     scenario: Scenario
     tool: SimulatedTool
     reference: Reference
     trajectory: Trajectory
-    samples: Samples
     stations: list[StationTruth]
     impacts: list[ImpactTruth]
     fault_time_s: float | None
-
-    def station_mask(self, k: int) -> NDArray[np.bool_]:
-        st = self.stations[k]
-        t = self.samples.t_s
-        return np.asarray((t >= st.t_start_s) & (t < st.t_end_s))
-
-    def station_means(self) -> tuple[FloatArray, FloatArray]:
-        """Mean voltages ``(K, 6)`` and mean measured temperature ``(K,)`` of every station."""
-        v = np.array(
-            [self.samples.v[self.station_mask(k)].mean(axis=0) for k in range(len(self.stations))]
-        )
-        temp = np.array(
-            [self.samples.temp_c[self.station_mask(k)].mean() for k in range(len(self.stations))]
-        )
-        return v, temp
 
     def truth_mapping(self) -> dict[str, Any]:
         names = [f"accel.{n}" for n in coefficient_names("accel")] + [
@@ -148,6 +155,28 @@ class SimulatedRun:
         return {"drillstring": drillstring_truth(self.scenario.bha, H, k)}
 
 
+@dataclass
+class SimulatedRun(RunTruth):
+    """A whole run: its truth and every raw sample."""
+
+    samples: Samples
+
+    def station_mask(self, k: int) -> NDArray[np.bool_]:
+        st = self.stations[k]
+        t = self.samples.t_s
+        return np.asarray((t >= st.t_start_s) & (t < st.t_end_s))
+
+    def station_means(self) -> tuple[FloatArray, FloatArray]:
+        """Mean voltages ``(K, 6)`` and mean measured temperature ``(K,)`` of every station."""
+        v = np.array(
+            [self.samples.v[self.station_mask(k)].mean(axis=0) for k in range(len(self.stations))]
+        )
+        temp = np.array(
+            [self.samples.temp_c[self.station_mask(k)].mean() for k in range(len(self.stations))]
+        )
+        return v, temp
+
+
 def scenario_reference(sc: Scenario) -> Reference:
     ref = reference_for_site(
         sc.site_lat_deg,
@@ -165,148 +194,7 @@ def scenario_reference(sc: Scenario) -> Reference:
     )
 
 
-@dataclass(frozen=True)
-class _Segments:
-    kind: NDArray[np.int_]
-    t0: FloatArray
-    t1: FloatArray
-    md0: FloatArray
-    md1: FloatArray
-    tf0: FloatArray
-    station: NDArray[np.int_]  # station index of a static segment, else the one before
-
-
-def _segments(sc: Scenario, traj: Trajectory, rng: np.random.Generator) -> _Segments:
-    impact_stretches = {i.after_station for i in sc.impacts}
-    kind, t0, t1, md0, md1, tf0, st = [], [], [], [], [], [], []
-    t = 0.0
-    for k in range(sc.n_stations):
-        kind.append(STATIC)
-        t0.append(t)
-        t1.append(t + sc.station_s)
-        md0.append(traj.md_m[k])
-        md1.append(traj.md_m[k])
-        tf0.append(rng.uniform(0, 360))
-        st.append(k)
-        t += sc.station_s
-        if k < sc.n_stations - 1:
-            slide = k in impact_stretches or rng.uniform() < sc.slide_fraction
-            kind.append(SLIDE if slide else ROTARY)
-            t0.append(t)
-            t1.append(t + sc.drill_s)
-            md0.append(traj.md_m[k])
-            md1.append(traj.md_m[k + 1])
-            tf0.append(rng.uniform(0, 360))
-            st.append(k)
-            t += sc.drill_s
-    return _Segments(
-        np.array(kind),
-        np.array(t0),
-        np.array(t1),
-        np.array(md0),
-        np.array(md1),
-        np.array(tf0),
-        np.array(st),
-    )
-
-
-def _sample_times(sc: Scenario, t_end: float, impact_times: list[float]) -> FloatArray:
-    base = np.arange(0.0, t_end, 1.0 / sc.rate_hz)
-    keep = np.ones(base.size, dtype=bool)
-    bursts = []
-    for ti in impact_times:
-        lo, hi = ti - sc.burst_window_s, ti + sc.burst_window_s
-        keep &= (base < lo) | (base >= hi)
-        bursts.append(np.arange(lo, hi, 1.0 / sc.burst_rate_hz))
-    return np.sort(np.concatenate([base[keep], *bursts]))
-
-
-def _random_walks(
-    sc: Scenario, t_end: float, t: FloatArray, rng: np.random.Generator
-) -> tuple[FloatArray, FloatArray]:
-    """Bias (g | nT) and relative SF deviations per sample, ``(N, 6)`` each.
-
-    A random walk at knots ``sc.drift_knot_s`` apart, joined by a cubic spline: drift that
-    wanders over hours but is smooth over a station, as temperature history and ageing are.
-    """
-    knot_s = sc.drift_knot_s
-    knots = np.arange(0.0, t_end + knot_s, knot_s)
-    totals = np.array(
-        [
-            [sc.drift_accel_bias_g] * 3 + [sc.drift_mag_bias_nt] * 3,
-            [sc.drift_accel_sf] * 3 + [sc.drift_mag_sf] * 3,
-        ]
-    )
-    steps = rng.standard_normal((2, knots.size - 1, 6)) * np.sqrt(knot_s / knots[-1])
-    walk = np.concatenate([np.zeros((2, 1, 6)), np.cumsum(steps, axis=1)], axis=1)
-    walk *= totals[:, None, :]
-    if knots.size < 3:
-        curve = np.stack(
-            [np.column_stack([np.interp(t, knots, w[:, j]) for j in range(6)]) for w in walk]
-        )
-    else:
-        from scipy.interpolate import CubicSpline  # noqa: PLC0415 - 0.6 s of import for every CLI call
-
-        curve = CubicSpline(knots, walk, axis=1)(t)
-    return curve[0], curve[1]
-
-
-def _temperature(
-    sc: Scenario, t_end: float, segs: _Segments, traj: Trajectory, t: FloatArray
-) -> FloatArray:
-    grid = np.arange(0.0, t_end + _THERMAL_STEP_S, _THERMAL_STEP_S)
-    seg = np.clip(np.searchsorted(segs.t0, grid, side="right") - 1, 0, len(segs.t0) - 1)
-    frac = np.clip((grid - segs.t0[seg]) / (segs.t1[seg] - segs.t0[seg]), 0, 1)
-    md = segs.md0[seg] + frac * (segs.md1[seg] - segs.md0[seg])
-    formation = sc.surface_temp_c + sc.gradient_c_per_m * np.interp(md, traj.md_m, traj.tvd_m)
-    target = formation - sc.circulation_cooling_c * (segs.kind[seg] != STATIC)
-    a = np.exp(-_THERMAL_STEP_S / sc.thermal_tau_s)
-    start = target[0]
-    from scipy.signal import lfilter  # noqa: PLC0415 - 0.6 s of import for every CLI call
-
-    lagged = lfilter([1 - a], [1, -a], target - start) + start
-    return np.interp(t, grid, np.asarray(lagged, dtype=np.float64))
-
-
-@dataclass(frozen=True)
-class _Timeline:
-    """Every sample's time and where it falls: its segment, the segment's kind, depth."""
-
-    segs: _Segments
-    impact_times: list[float]
-    t: FloatArray
-    seg: NDArray[np.int_]  # the segment each sample falls in
-    kind: NDArray[np.int_]
-    tau_s: FloatArray  # time since the segment began
-    md_m: FloatArray
-
-    @property
-    def t_end_s(self) -> float:
-        return float(self.segs.t1[-1])
-
-    @property
-    def moving(self) -> NDArray[np.bool_]:
-        return np.asarray(self.kind != STATIC)
-
-    def at_station(self, k: int) -> NDArray[np.bool_]:
-        return np.asarray((self.kind == STATIC) & (self.segs.station[self.seg] == k))
-
-
-def _timeline(sc: Scenario, traj: Trajectory, rng: np.random.Generator) -> _Timeline:
-    segs = _segments(sc, traj, rng)
-    drill_index = {int(segs.station[i]): i for i in range(len(segs.kind)) if segs.kind[i] != STATIC}
-    impact_times = [
-        float(segs.t0[drill_index[i.after_station]] + i.fraction * sc.drill_s) for i in sc.impacts
-    ]
-    t = _sample_times(sc, float(segs.t1[-1]), impact_times)
-    seg = np.clip(np.searchsorted(segs.t0, t, side="right") - 1, 0, len(segs.t0) - 1)
-    tau = t - segs.t0[seg]
-    frac = tau / (segs.t1[seg] - segs.t0[seg])
-    md = segs.md0[seg] + frac * (segs.md1[seg] - segs.md0[seg])
-    return _Timeline(segs, impact_times, t, seg, segs.kind[seg], tau, md)
-
-
-def _toolface_deg(sc: Scenario, tl: _Timeline) -> FloatArray:
+def _toolface_deg(sc: Scenario, tl: Timeline) -> FloatArray:
     """Fixed when static; a slow wander when sliding; turning with stick-slip when rotary."""
     tf_deg = tl.segs.tf0[tl.seg].copy()
     tau = tl.tau_s
@@ -327,7 +215,7 @@ class _Surroundings:
     interfered: NDArray[np.bool_]
 
 
-def _surroundings(sc: Scenario, ref: Reference, traj: Trajectory, tl: _Timeline) -> _Surroundings:
+def _surroundings(sc: Scenario, ref: Reference, traj: Trajectory, tl: Timeline) -> _Surroundings:
     assert ref.field_nt is not None
     assert ref.dip_deg is not None
     n = tl.t.size
@@ -339,7 +227,7 @@ def _surroundings(sc: Scenario, ref: Reference, traj: Trajectory, tl: _Timeline)
         dg, dF, ddip = ref_rng.standard_normal((3, sc.n_stations)) * np.array(
             [[sc.ref_noise_gravity_g], [sc.ref_noise_field_nt], [sc.ref_noise_dip_deg]]
         )
-        for k in range(sc.n_stations):
+        for k in tl.stations_here():
             mask = tl.at_station(k)
             field_ned[mask] = earth_field_ned_nt(ref.field_nt + dF[k], ref.dip_deg + ddip[k])
             gravity_scale[mask] = 1.0 + dg[k] / sc.gravity_g
@@ -358,18 +246,16 @@ def _surroundings(sc: Scenario, ref: Reference, traj: Trajectory, tl: _Timeline)
 
 
 def _impact_burst(
-    spec: ImpactSpec, ti: float, t: FloatArray, rng: np.random.Generator
+    spec: ImpactSpec, ti: float, t: FloatArray, t_prev: FloatArray, direction: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """One jar impact: its ringing acceleration ``(N, 3)`` (g) and, per sample, its envelope at
-    the start of the interval the sample closes (the peak the shock sensor reports)."""
+    """One jar impact: its ringing acceleration ``(N, 3)`` (g) along ``direction`` and, per
+    sample, its envelope at the start of the interval the sample closes (the peak the shock
+    sensor reports; ``t_prev``: each sample's previous sample time)."""
     decay = spec.duration_s / 3
     after = t >= ti
     dtime = np.where(after, t - ti, 0.0)
     env = np.where(after, spec.peak_g * np.exp(-dtime / decay), 0.0)
-    direction = np.array([0.3, -0.2, 1.0]) + rng.normal(0, 0.1, 3)
-    direction /= np.linalg.norm(direction)
     accel = (env * np.sin(2 * np.pi * 310.0 * dtime + 0.4))[:, None] * direction
-    t_prev = np.concatenate([[t[0]], t[:-1]])
     env_prev = np.where(
         t_prev >= ti,
         spec.peak_g * np.exp(-(t_prev - ti).clip(0) / decay),
@@ -378,48 +264,54 @@ def _impact_burst(
     return accel, env_prev
 
 
+def _impact_direction(drawn: FloatArray) -> FloatArray:
+    return drawn / np.linalg.norm(drawn)
+
+
 def _dynamics(
-    sc: Scenario, tl: _Timeline, rng: np.random.Generator
-) -> tuple[FloatArray, FloatArray, list[ImpactTruth]]:
-    """Vibration while drilling with the impact bursts on top (g, ``(N, 3)``), the shock
-    sensor's readings (g, ``(N,)``) and the impacts."""
+    sc: Scenario, tl: Timeline, t_before: float, directions: list[FloatArray], draws: Draws
+) -> tuple[FloatArray, FloatArray]:
+    """Vibration while drilling with the impact bursts on top (g, ``(N, 3)``) and the shock
+    sensor's readings (g, ``(N,)``); ``t_before`` is the time of the sample before these (the
+    first's own at the run's start)."""
     n, moving = tl.t.size, tl.moving
     accel_dyn = np.zeros((n, 3))
-    accel_dyn[moving] = rng.standard_normal((int(moving.sum()), 3)) * np.array(
+    accel_dyn[moving] = draws["vibration"].standard_normal((int(moving.sum()), 3)) * np.array(
         [sc.vib_lateral_g, sc.vib_lateral_g, sc.vib_axial_g]
     )
     # the shock sensor reports the peak since the previous sample: vibration peaks run ~1.4x
     # their sampled value, an impact's peak is its envelope at the start of the interval
     vibration_peak = np.linalg.norm(accel_dyn, axis=1) * 1.4
     envelope_prev = np.zeros(n)
-    impacts = []
-    for spec, ti in zip(sc.impacts, tl.impact_times, strict=True):
-        accel, env_prev = _impact_burst(spec, ti, tl.t, rng)
+    t_prev = np.concatenate([[t_before], tl.t[:-1]])
+    for spec, ti, drawn in zip(sc.impacts, tl.impact_times, directions, strict=True):
+        accel, env_prev = _impact_burst(spec, ti, tl.t, t_prev, _impact_direction(drawn))
         accel_dyn += accel
         envelope_prev = np.maximum(envelope_prev, env_prev)
-        impacts.append(ImpactTruth(ti, spec.peak_g, spec.duration_s))
     shock = np.maximum(vibration_peak, envelope_prev)
-    shock += np.abs(rng.normal(0, 0.05, n))
-    return accel_dyn, shock, impacts
+    shock += np.abs(draws["shock"].normal(0, 0.05, n))
+    return accel_dyn, shock
 
 
 @dataclass(frozen=True)
 class _Damage:
-    """The scenario's fault as it acts on the samples: which channel, from which sample on."""
+    """The scenario's fault as it acts on the samples: which channel, from what time on."""
 
     kind: FaultKind
     size: float
     channel: int  # index into ALL_SENSORS
-    after: NDArray[np.bool_]
     time_s: float
 
+    def after(self, t: FloatArray) -> NDArray[np.bool_]:
+        return np.asarray(t >= self.time_s)
 
-def _damage(sc: Scenario, tl: _Timeline) -> _Damage | None:
+
+def _damage(sc: Scenario, impact_times: list[float]) -> _Damage | None:
     if sc.fault is None:
         return None
-    time_s = tl.impact_times[sc.fault.impact]
+    time_s = impact_times[sc.fault.impact]
     channel = ALL_SENSORS.index(sc.fault.sensor)
-    return _Damage(sc.fault.kind, sc.fault.size, channel, np.asarray(tl.t >= time_s), time_s)
+    return _Damage(sc.fault.kind, sc.fault.size, channel, time_s)
 
 
 @dataclass(frozen=True)
@@ -431,12 +323,12 @@ class _Drift:
     sf: FloatArray
 
 
-def _drift(sc: Scenario, tl: _Timeline, damage: _Damage | None, rng: np.random.Generator) -> _Drift:
-    db, dsf = _random_walks(sc, tl.t_end_s, tl.t, rng)
+def _drift(curve: DriftCurve, t: FloatArray, damage: _Damage | None) -> _Drift:
+    db, dsf = curve.at(t)
     if damage is not None and damage.kind == "bias_jump":
-        db[damage.after, damage.channel] += damage.size
+        db[damage.after(t), damage.channel] += damage.size
     if damage is not None and damage.kind == "scale_change":
-        j, after = damage.channel, damage.after
+        j, after = damage.channel, damage.after(t)
         dsf[after, j] = (1 + dsf[after, j]) * (1 + damage.size) - 1
     return _Drift(db, dsf)
 
@@ -447,22 +339,26 @@ def _sensor_outputs(
     vectors: tuple[FloatArray, FloatArray],
     temp_c: FloatArray,
     drift: _Drift,
-    damage: _Damage | None,
-    rng: np.random.Generator,
+    noisy_after: NDArray[np.bool_] | None,
+    draws: Draws,
 ) -> tuple[FloatArray, NDArray[np.uint16]]:
     """Volts ``(N, 6)`` of the six sensors sitting in ``vectors`` (G with its dynamics, H), with
-    white noise on each axis, clipped at full scale, and the overflow bits of the clipped."""
+    white noise on each axis, clipped at full scale, and the overflow bits of the clipped;
+    ``noisy_after``: the samples a noisy fault acts on."""
     n = temp_c.size
     volts = np.zeros((n, 6))
     overflow = np.zeros(n, dtype=np.uint16)
     triads = (
-        (0, tool.accel, vectors[0], sc.noise_accel_g),
-        (3, tool.mag, vectors[1], sc.noise_mag_nt),
+        (0, tool.accel, vectors[0], sc.noise_accel_g, draws["accel"]),
+        (3, tool.mag, vectors[1], sc.noise_mag_nt, draws["mag"]),
     )
-    for j0, coeffs, vec, noise in triads:
+    fault = sc.fault
+    for j0, coeffs, vec, noise, rng in triads:
         sigma = np.full((n, 3), noise)
-        if damage is not None and damage.kind == "noisy" and j0 <= damage.channel < j0 + 3:
-            sigma[damage.after, damage.channel - j0] *= damage.size
+        if noisy_after is not None and fault is not None:
+            j = ALL_SENSORS.index(fault.sensor)
+            if j0 <= j < j0 + 3:
+                sigma[noisy_after, j - j0] *= fault.size
         u = axis_readings(vec, coeffs) + rng.standard_normal((n, 3)) * sigma
         sf_star = full_scale_factor(coeffs, temp_c, tool.T_C) * (1 + drift.sf[:, j0 : j0 + 3])
         b_star = full_bias(coeffs, temp_c, tool.T_C) + drift.bias[:, j0 : j0 + 3]
@@ -471,75 +367,171 @@ def _sensor_outputs(
         volts[:, j0 : j0 + 3] = np.clip(raw, -limit, limit)
         for c, s in enumerate(coeffs.sensors):
             overflow[np.abs(raw[:, c]) >= limit[:, c]] |= OVERFLOW_BITS[s]
-    if damage is not None and damage.kind in ("stuck", "dead"):
-        first = int(np.argmax(damage.after))
-        j = damage.channel
-        volts[damage.after, j] = volts[max(first - 1, 0), j] if damage.kind == "stuck" else 0.0
     return volts, overflow
 
 
-def simulate_run(sc: Scenario) -> SimulatedRun:
-    """Simulate a whole run. Deterministic for a given scenario (seed included)."""
+def _hold(volts: FloatArray, t: FloatArray, damage: _Damage, held_v: float | None) -> float | None:
+    """A stuck channel keeps the last value it had before the fault (the first sample's own if
+    the run starts damaged), a dead one reads 0, in place. ``held_v``: the channel's last value
+    before these samples; returns it as the next samples will need it."""
+    j, after = damage.channel, damage.after(t)
+    if not after.any():
+        return float(volts[-1, j]) if len(volts) else held_v
+    first = int(np.argmax(after))
+    if first > 0:
+        held_v = float(volts[first - 1, j])
+    elif held_v is None:
+        held_v = float(volts[0, j])
+    volts[after, j] = held_v if damage.kind == "stuck" else 0.0
+    return held_v
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """A run before its samples: its truth and what every chunk of samples is computed from.
+
+    Small whatever the run's length (per segment, per knot, per second of thermal history).
+    """
+
+    truth: RunTruth
+    segs: Segments
+    impact_times: list[float]
+    clock: SampleClock
+    thermal: ThermalHistory
+    drift: DriftCurve
+    damage: _Damage | None
+    starts: DrawStarts
+
+    @property
+    def t_end_s(self) -> float:
+        return self.segs.t_end_s
+
+    def chunks(self, chunk_s: float = math.inf) -> Iterator[Samples]:
+        """The run's samples ``chunk_s`` of tool time at a time (from t = 0; the last chunk
+        takes what is left), each chunk's values those of the whole run."""
+        if not chunk_s > 0:
+            raise InputError(f"a chunk of {chunk_s} s: must be positive")
+        draws = Draws(self.starts)
+        held_v: float | None = None
+        t_before: float | None = None
+        t_a = -math.inf
+        while t_a < self.t_end_s:
+            t_b = chunk_s * (math.floor(max(t_a, 0.0) / chunk_s) + 1)
+            t_b = math.inf if t_b >= self.t_end_s else t_b
+            t = self.clock.between(t_a, t_b)
+            t_a = t_b
+            if not t.size:
+                continue
+            samples, held_v = self._samples(t, t[0] if t_before is None else t_before, draws, held_v)
+            t_before = float(t[-1])
+            yield samples
+
+    def _samples(
+        self, t: FloatArray, t_before: float, draws: Draws, held_v: float | None
+    ) -> tuple[Samples, float | None]:
+        truth, sc, damage = self.truth, self.truth.scenario, self.damage
+        tl = timeline_at(self.segs, self.impact_times, t)
+        env = _surroundings(sc, truth.reference, truth.trajectory, tl)
+        accel_dyn, shock = _dynamics(sc, tl, t_before, self.starts.directions, draws)
+        temp_true = self.thermal.at(t)
+        drift = _drift(self.drift, t, damage)
+        H_tool = with_drillstring(env.H, tl.segs.station[tl.seg], sc.bha)
+        noisy = damage.after(t) if damage is not None and damage.kind == "noisy" else None
+        volts, overflow = _sensor_outputs(
+            sc, truth.tool, (env.G + accel_dyn, H_tool), temp_true, drift, noisy, draws
+        )
+        if damage is not None and damage.kind in ("stuck", "dead"):
+            held_v = _hold(volts, t, damage, held_v)
+        status = np.full(t.size, POWER_GOOD, dtype=np.uint16) | overflow
+        status[tl.moving] |= FLOW
+        temp_measured = temp_true + draws["temp"].normal(0, sc.noise_temp_c, t.size)
+        return Samples(t, volts, temp_measured, shock, status), held_v
+
+
+def plan_run(sc: Scenario) -> RunPlan:
+    """Plan a run (see the module docstring). Deterministic for a given scenario (seed
+    included)."""
     rng = np.random.default_rng([sc.seed, 0x5EED])
     tool = draw_tool(sc.seed, sc.serial, sc.nominal_tool)
     ref = scenario_reference(sc)
     if ref.field_nt is None or ref.dip_deg is None:
         raise InputError("a simulated run needs a field reference")
     traj = build_trajectory(sc)
-    tl = _timeline(sc, traj, rng)
-    env = _surroundings(sc, ref, traj, tl)
-    accel_dyn, shock, impacts = _dynamics(sc, tl, rng)
-    temp_true = _temperature(sc, tl.t_end_s, tl.segs, traj, tl.t)
-    damage = _damage(sc, tl)
-    drift = _drift(sc, tl, damage, rng)
-    H_tool = with_drillstring(env.H, tl.segs.station[tl.seg], sc.bha)
-    volts, overflow = _sensor_outputs(
-        sc, tool, (env.G + accel_dyn, H_tool), temp_true, drift, damage, rng
-    )
-    status = np.full(tl.t.size, POWER_GOOD, dtype=np.uint16) | overflow
-    status[tl.moving] |= FLOW
-    temp_measured = temp_true + rng.normal(0, sc.noise_temp_c, tl.t.size)
-    samples = Samples(tl.t, volts, temp_measured, shock, status)
-    stations = _station_truth(tool, traj, tl, env, temp_true, drift)
+    segs = segments(sc, traj, rng)
+    impact_times = impact_times_s(sc, segs)
+    clock = SampleClock.of(sc, segs.t_end_s, impact_times)
+    n, n_moving = _count_samples(clock, segs, impact_times)
+    knots = DriftCurve.knots(sc, segs.t_end_s)
+    scale = DriftCurve.step_scale(sc, knots)
+
+    def walk_scale(z: FloatArray) -> FloatArray:
+        return z * scale
+
+    starts = draw_starts(rng, n, n_moving, len(sc.impacts), (2, knots.size - 1, 6), walk_scale)
+    drift = DriftCurve.of(sc, knots, starts.walk_steps)
+    thermal = ThermalHistory.of(sc, segs, traj)
+    damage = _damage(sc, impact_times)
+    impacts = [
+        ImpactTruth(ti, spec.peak_g, spec.duration_s)
+        for spec, ti in zip(sc.impacts, impact_times, strict=True)
+    ]
+    truth = RunTruth(sc, tool, ref, traj, [], impacts, None if damage is None else damage.time_s)
+    plan = RunPlan(truth, segs, impact_times, clock, thermal, drift, damage, starts)
+    truth.stations.extend(_station_truth(plan, i) for i in np.flatnonzero(segs.kind == STATIC))
+    return plan
+
+
+def _count_samples(
+    clock: SampleClock, segs: Segments, impact_times: list[float]
+) -> tuple[int, int]:
+    """The run's samples, and those while drilling, counted an hour at a time."""
+    n = n_moving = 0
+    for t_a in np.arange(0.0, segs.t_end_s, _COUNT_CHUNK_S):
+        t_b = t_a + _COUNT_CHUNK_S
+        t = clock.between(-math.inf if t_a == 0 else t_a, math.inf if t_b >= segs.t_end_s else t_b)
+        n += t.size
+        n_moving += int(timeline_at(segs, impact_times, t).moving.sum())
+    return n, n_moving
+
+
+def simulate_run(sc: Scenario) -> SimulatedRun:
+    """Simulate a whole run. Deterministic for a given scenario (seed included)."""
+    plan = plan_run(sc)
+    t = plan.truth
+    (samples,) = plan.chunks()
     return SimulatedRun(
-        sc, tool, ref, traj, samples, stations, impacts, None if damage is None else damage.time_s
+        t.scenario, t.tool, t.reference, t.trajectory, t.stations, t.impacts, t.fault_time_s, samples
     )
 
 
-def _station_truth(
-    tool: SimulatedTool,
-    traj: Trajectory,
-    tl: _Timeline,
-    env: _Surroundings,
-    temp: FloatArray,
-    drift: _Drift,
-) -> list[StationTruth]:
-    out = []
-    segs, t = tl.segs, tl.t
-    for i in np.flatnonzero(segs.kind == STATIC):
-        k = int(segs.station[i])
-        mask = (t >= segs.t0[i]) & (t < segs.t1[i])
-        mid = int(np.flatnonzero(mask)[mask.sum() // 2])
-        coeffs = []
-        for j0, c in ((0, tool.accel), (3, tool.mag)):
-            sf = c.sf * (1 + drift.sf[mid, j0 : j0 + 3])[:, None]
-            bias = c.bias.copy()
-            bias[:, 0] += drift.bias[mid, j0 : j0 + 3]
-            coeffs.append(TriadCoefficients(c.kind, sf, bias, c.m).to_vector())
-        out.append(
-            StationTruth(
-                station=k,
-                t_start_s=float(segs.t0[i]),
-                t_end_s=float(segs.t1[i]),
-                md_m=float(traj.md_m[k]),
-                inc_deg=float(traj.inc_deg[k]),
-                azi_deg=float(traj.azi_deg[k]),
-                gtf_deg=float(np.mod(segs.tf0[i], 360.0)),
-                temp_c=float(temp[mask].mean()),
-                G=env.G[mid],
-                H=env.H[mid],
-                coefficients=np.concatenate(coeffs),
-                interference=bool(env.interfered[k]),
-            )
-        )
-    return out
+def _station_truth(plan: RunPlan, i: int) -> StationTruth:
+    """Static segment ``i``'s truth, from its own samples' times (no random draw enters it)."""
+    truth, segs = plan.truth, plan.segs
+    sc, tool, traj = truth.scenario, truth.tool, truth.trajectory
+    k = int(segs.station[i])
+    t = plan.clock.between(float(segs.t0[i]), float(segs.t1[i]))
+    tl = timeline_at(segs, plan.impact_times, t)
+    env = _surroundings(sc, truth.reference, traj, tl)
+    temp = plan.thermal.at(t)
+    drift = _drift(plan.drift, t, plan.damage)
+    mid = t.size // 2
+    coeffs = []
+    for j0, c in ((0, tool.accel), (3, tool.mag)):
+        sf = c.sf * (1 + drift.sf[mid, j0 : j0 + 3])[:, None]
+        bias = c.bias.copy()
+        bias[:, 0] += drift.bias[mid, j0 : j0 + 3]
+        coeffs.append(TriadCoefficients(c.kind, sf, bias, c.m).to_vector())
+    return StationTruth(
+        station=k,
+        t_start_s=float(segs.t0[i]),
+        t_end_s=float(segs.t1[i]),
+        md_m=float(traj.md_m[k]),
+        inc_deg=float(traj.inc_deg[k]),
+        azi_deg=float(traj.azi_deg[k]),
+        gtf_deg=float(np.mod(segs.tf0[i], 360.0)),
+        temp_c=float(temp.mean()),
+        G=env.G[mid],
+        H=env.H[mid],
+        coefficients=np.concatenate(coeffs),
+        interference=bool(env.interfered[k]),
+    )
