@@ -55,7 +55,7 @@ if TYPE_CHECKING:
     from pipeline.runtime.sinks.status import MonitorTerminal
     from pipeline.runtime.stages.base import StageFactory
     from pipeline.runtime.tool_chains import CalibrationBook
-    from pipeline.sim import RigServer, Scenario, SimulatedRun
+    from pipeline.sim import RigServer, RunTruth, Scenario
     from transports.base import Transport
 
 BAD_INPUT = 2
@@ -356,7 +356,7 @@ class _Live:
     depth: WellDepth
     rig_sinks: list[Sink]
     scenario: Scenario | None = None
-    truth: SimulatedRun | None = None
+    truth: RunTruth | None = None
     rig: RigServer | None = None
 
 
@@ -480,7 +480,7 @@ def _open(args: argparse.Namespace, scenario: Scenario | None) -> _Live:
     """The source and the calibrations (the simulated tool's own unless ``--cal``)."""
     from pipeline.runtime import WellDepth, open_rig  # noqa: PLC0415
     from pipeline.runtime.tool_chains import CalibrationBook  # noqa: PLC0415
-    from pipeline.sim import RigServer, simulate_run  # noqa: PLC0415
+    from pipeline.sim import RigServer, plan_run  # noqa: PLC0415
     from pipeline.sim.live import SimulatedSource  # noqa: PLC0415
 
     spec = _keyed(args)
@@ -496,12 +496,13 @@ def _open(args: argparse.Namespace, scenario: Scenario | None) -> _Live:
         )
         source, rig_sinks = open_rig(open_live(spec), depth, args.wits_out, COMMAND)
         return _Live(source, book, depth, rig_sinks)
-    truth = simulate_run(scenario)
+    plan = plan_run(scenario)  # its frames made as it plays: memory flat in the run's length
+    truth = plan.truth
     if book is None:
         book = CalibrationBook(
             [("the simulated tool's true bench calibration", truth.tool.calibration())]
         )
-    sim = SimulatedSource(truth, args.speed)
+    sim = SimulatedSource(plan, args.speed)
     # the simulated tool comes with its rig: its WITS depth feed served on 127.0.0.1, the
     # monitor its client, unless --depth names another feed
     rig = RigServer(truth, sim) if args.depth is None else None
@@ -522,7 +523,7 @@ def _open(args: argparse.Namespace, scenario: Scenario | None) -> _Live:
     return _Live(source, book, depth, rig_sinks, scenario, truth, rig)
 
 
-def _save_truth(truth: SimulatedRun, folder: Path) -> None:
+def _save_truth(truth: RunTruth, folder: Path) -> None:
     """The simulated tool's true calibration and what it really did, to score the run against."""
     save_calibration(truth.tool.calibration(), folder / "cal_true.json")
     write_text(folder / "truth.json", json.dumps(truth.truth_mapping(), indent=1) + "\n")

@@ -1,6 +1,8 @@
 """The built-in simulated MWD tool: seeded scenarios with known truth.
 
-``simulate_run(Scenario(...))`` gives a downhole run (raw samples plus truth);
+``simulate_run(Scenario(...))`` gives a downhole run (raw samples plus truth), ``plan_run`` the
+same run planned, its samples made a chunk of tool time at a time (``RunPlan.chunks``, what the
+live source plays);
 ``simulate_stand(...)`` gives calibration-stand rows. Its volts come from its own physics,
 ``forward_model`` (scipy's Rotation and the paper's eqs 1-8 written out), and what the tool
 computes itself (toolface for its mud-pulse frames) from ``firmware``: the simulator is the
@@ -21,7 +23,14 @@ from pipeline.sim.live import SimulatedSource
 from pipeline.sim.mudpulse import simulate_mudpulse
 from pipeline.sim.outputs import DEFAULT_OUTPUTS, WRITERS, write_outputs
 from pipeline.sim.rig import RigServer, bit_depth_m, depth_records
-from pipeline.sim.run import SimulatedRun, scenario_reference, simulate_run
+from pipeline.sim.run import (
+    RunPlan,
+    RunTruth,
+    SimulatedRun,
+    plan_run,
+    scenario_reference,
+    simulate_run,
+)
 from pipeline.sim.scenario import FAULT_KINDS, FaultSpec, ImpactSpec, InterferenceSpec, Scenario
 from pipeline.sim.stand import (
     StandPositions,
@@ -42,6 +51,8 @@ __all__ = [
     "ImpactSpec",
     "InterferenceSpec",
     "RigServer",
+    "RunPlan",
+    "RunTruth",
     "Scenario",
     "SimulatedRun",
     "SimulatedSource",
@@ -53,6 +64,7 @@ __all__ = [
     "depth_records",
     "draw_tool",
     "floats",
+    "plan_run",
     "random_attitudes",
     "scenario_from_args",
     "scenario_reference",

@@ -13,13 +13,16 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import math
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
+from estimators.core.samples import Samples
 from estimators.errors import InputError
 from pipeline.files.outputs import replacing_path
 from pipeline.sim.outputs import register
-from pipeline.sim.run import SimulatedRun
+from pipeline.sim.run import RunPlan, RunTruth, SimulatedRun
 from transports.base import FrameBlock, open_transport
 from transports.can.encoder import encode_samples
 from transports.can.logs import write_log
@@ -27,23 +30,43 @@ from transports.mcap.recorder import McapRecorder
 
 STREAM = "can0"
 FW_VERSION = 1
+PLAY_CHUNK_S = 300.0  # tool time made at once when a run is played: 12,000 frames at 10 Hz
 
 
-def run_epoch_s(run: SimulatedRun) -> float:
+def run_epoch_s(run: RunTruth) -> float:
     """Midnight UTC of the scenario's date, as Unix seconds: the logger's clock at t = 0."""
     day = dt.date.fromisoformat(run.scenario.date)
     return dt.datetime(day.year, day.month, day.day, tzinfo=dt.UTC).timestamp()
 
 
-def run_frames(run: SimulatedRun, stream: str = STREAM) -> FrameBlock:
-    """Every frame the tool sends during the run, in bus order."""
+def _frames(run: RunTruth, samples: Samples, stream: str, seq0: int = 0) -> FrameBlock:
     return encode_samples(
-        run.samples,
+        samples,
         serial=run.tool.serial,
         fw_version=FW_VERSION,
         t0_s=run_epoch_s(run),
         stream=stream,
+        seq0=seq0,
     )
+
+
+def run_frames(run: SimulatedRun, stream: str = STREAM) -> FrameBlock:
+    """Every frame the tool sends during the run, in bus order."""
+    return _frames(run, run.samples, stream)
+
+
+def chunk_frames(
+    plan: RunPlan, chunk_s: float = PLAY_CHUNK_S, stream: str = STREAM
+) -> Iterator[FrameBlock]:
+    """The frames of :func:`run_frames` made ``chunk_s`` of tool time at a time, a whole number
+    of seconds (the firmware sends TOOL_ID after the first sample of each second): the same
+    frames, byte for byte, with one chunk's samples in memory at a time."""
+    if chunk_s != math.floor(chunk_s) or not chunk_s >= 1:
+        raise InputError(f"a chunk of {chunk_s} s: must be a whole number of seconds")
+    n = 0
+    for samples in plan.chunks(chunk_s):
+        yield _frames(plan.truth, samples, stream, seq0=n % 16)
+        n += len(samples)
 
 
 def _log_writer(suffix: str) -> None:

@@ -32,7 +32,7 @@ class DrawStarts:
     """The generator's state where each per-sample sequence begins, and what the short draws
     between them gave (the impacts' directions, the drift's random-walk steps)."""
 
-    states: dict[str, dict[str, Any]]
+    states: dict[str, Any]  # numpy's bit generator state, as ``PCG64.state`` gives it
     directions: list[FloatArray]
     walk_steps: FloatArray
 
@@ -71,14 +71,16 @@ def draw_starts(
     ``walk_scale`` turns the standard normal steps into the random walk's steps, as the drift
     model draws them (``rng.standard_normal(walk_shape) * scale``).
     """
-    states: dict[str, dict[str, Any]] = {}
+    states: dict[str, Any] = {}
 
     def begin(name: str, n: int) -> None:
         states[name] = rng.bit_generator.state
         _skip(rng, n)
 
     begin("vibration", 3 * n_moving)
-    directions = [np.array([0.3, -0.2, 1.0]) + rng.normal(0, 0.1, 3) for _ in range(n_impacts)]
+    directions: list[FloatArray] = [
+        np.array([0.3, -0.2, 1.0]) + rng.normal(0, 0.1, 3) for _ in range(n_impacts)
+    ]
     begin("shock", n_samples)
     walk_steps = walk_scale(rng.standard_normal(walk_shape))
     begin("accel", 3 * n_samples)

@@ -1,8 +1,9 @@
 """The built-in simulated tool as a live source: its CAN frames played out in time (``sim``).
 
-The run's samples become the frames the tool's firmware sends (``can_outputs.run_frames``, on
-the rig logger's clock: midnight UTC of the scenario's date at t = 0), and the source hands them
-out as a bus would: a frame is released once ``speed`` times the wall time since the first one
+The run's samples become the frames the tool's firmware sends (``can_outputs.chunk_frames``, on
+the rig logger's clock: midnight UTC of the scenario's date at t = 0), made a chunk of tool time
+at a time as the run plays (one chunk in memory, whatever the run's length), and the source hands
+them out as a bus would: a frame is released once ``speed`` times the wall time since the first one
 has passed its tool time (``speed`` 1 is real time, 300 plays a five-hour run in a minute, 0 as
 fast as the pipeline takes them). Blocks come out column-wise (``FrameBlock``), so the runtime
 sees exactly what a recording of the same bus would give it.
@@ -15,34 +16,74 @@ Source spec ``sim[:KEY=VALUE&...]`` with keys ``stations``, ``seed``, ``serial``
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
 from estimators.errors import InputError
-from pipeline.sim.can_outputs import STREAM, run_frames
-from pipeline.sim.run import SimulatedRun, simulate_run
+from pipeline.sim.can_outputs import PLAY_CHUNK_S, STREAM, chunk_frames, run_frames
+from pipeline.sim.run import RunPlan, SimulatedRun, plan_run
 from pipeline.sim.scenario import ImpactSpec, Scenario
 from transports.base import FrameBlock, Item, RawFrame, Transport, register
 from transports.errors import TransportError
 
+_EMPTY = FrameBlock.from_frames([])
+
 
 class SimulatedSource(Transport):
-    """The frames of one simulated run, released at ``speed`` times real time."""
+    """The frames of one simulated run, released at ``speed`` times real time.
+
+    ``run``: a :class:`RunPlan`, whose frames are made ``chunk_s`` of tool time at a time as
+    they are played (memory flat in the run's length), or a whole :class:`SimulatedRun`.
+    """
 
     scheme = "sim"
 
-    def __init__(self, run: SimulatedRun, speed: float = 0.0, stream: str = STREAM) -> None:
+    def __init__(
+        self,
+        run: RunPlan | SimulatedRun,
+        speed: float = 0.0,
+        stream: str = STREAM,
+        chunk_s: float = PLAY_CHUNK_S,
+    ) -> None:
         if not speed >= 0:
             raise InputError(f"--speed {speed} must be 0 (as fast as possible) or positive")
         self.run = run
         self.speed = float(speed)
         self.stream = stream
-        self.frames = run_frames(run, stream)
-        self._next = 0
+        self._chunks: Iterator[FrameBlock] = (
+            iter([run_frames(run, stream)])
+            if isinstance(run, SimulatedRun)
+            else chunk_frames(run, chunk_s, stream)
+        )
+        self._block = _EMPTY
+        self._next = 0  # into the current chunk's block
+        self._more = True  # chunks not yet made
+        self._t_first: float | None = None
+        self._t_out: float | None = None  # the last frame handed out
         self._wall0: float | None = None
         self._closed = False
         self._pending: list[RawFrame] = []
+        self._load()
+
+    def _load(self) -> None:
+        """The next chunk's frames once the current chunk's are all out."""
+        while self._more and self._next >= len(self._block):
+            block = next(self._chunks, None)
+            if block is None:
+                self._more = False
+                return
+            self._block, self._next = block, 0
+            if self._t_first is None and len(block):
+                self._t_first = float(block.t_s[0])
+
+    @property
+    def frames(self) -> FrameBlock:
+        """Every frame of the run as one block (a plan's are all made again: for checks)."""
+        if isinstance(self.run, SimulatedRun):
+            return run_frames(self.run, self.stream)
+        return FrameBlock.concatenate(list(chunk_frames(self.run, stream=self.stream)))
 
     @property
     def n_frames(self) -> int:
@@ -50,9 +91,9 @@ class SimulatedSource(Transport):
 
     def wall_time_of(self, t_s: float) -> float | None:
         """When (``time.monotonic``) the frame of tool time ``t_s`` is due, once started."""
-        if self._wall0 is None or self.speed <= 0 or not len(self.frames):
+        if self._wall0 is None or self.speed <= 0 or self._t_first is None:
             return None
-        return self._wall0 + (t_s - float(self.frames.t_s[0])) / self.speed
+        return self._wall0 + (t_s - self._t_first) / self.speed
 
     @property
     def started(self) -> bool:
@@ -62,22 +103,27 @@ class SimulatedSource(Transport):
     def clock_s(self) -> float:
         """Now on the rig logger's clock (the frames' clock): what a logger beside the tool
         would stamp on something that arrives now (the simulated rig's WITS lines)."""
-        if self._wall0 is None or not len(self.frames):
-            return float(self.frames.t_s[0]) if len(self.frames) else 0.0
+        if self._t_first is None:
+            return 0.0
+        if self._wall0 is None:
+            return self._t_first
         if self.speed <= 0:  # as fast as possible: the last frame handed out
-            return float(self.frames.t_s[max(0, self._next - 1)])
-        return float(self.frames.t_s[0]) + (time.monotonic() - self._wall0) * self.speed
+            return self._t_first if self._t_out is None else self._t_out
+        return self._t_first + (time.monotonic() - self._wall0) * self.speed
 
     def _due(self, now: float) -> int:
+        """How far into the current chunk the frames are due."""
         if self.speed <= 0:
-            return len(self.frames)
+            return len(self._block)
         assert self._wall0 is not None
-        t_due = float(self.frames.t_s[0]) + (now - self._wall0) * self.speed
-        return int(np.searchsorted(self.frames.t_s, t_due, side="right"))
+        assert self._t_first is not None
+        t_due = self._t_first + (now - self._wall0) * self.speed
+        return int(np.searchsorted(self._block.t_s, t_due, side="right"))
 
     def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
         """The frames due now (at most ``max_frames``), waiting up to ``timeout_s`` for one."""
-        if self._closed or self._next >= len(self.frames):
+        self._load()
+        if self._closed or self._next >= len(self._block):
             return []
         now = time.monotonic()
         if self._wall0 is None:
@@ -86,10 +132,12 @@ class SimulatedSource(Transport):
         while True:
             end = min(self._due(now), self._next + max(1, max_frames))
             if end > self._next:
-                block = self.frames.select(slice(self._next, end))
+                block = self._block.select(slice(self._next, end))
                 self._next = end
+                self._t_out = float(block.t_s[-1])
+                self._load()
                 return [block]
-            due = self.wall_time_of(float(self.frames.t_s[self._next]))
+            due = self.wall_time_of(float(self._block.t_s[self._next]))
             assert due is not None
             if due > deadline:
                 time.sleep(max(0.0, deadline - now))
@@ -108,7 +156,8 @@ class SimulatedSource(Transport):
 
     @property
     def at_end(self) -> bool:
-        return self._closed or (self._next >= len(self.frames) and not self._pending)
+        done = not self._more and self._next >= len(self._block)
+        return self._closed or (done and not self._pending)
 
     def close(self) -> None:
         self._closed = True
@@ -150,4 +199,4 @@ def parse_sim_spec(rest: str) -> tuple[Scenario, float]:
 @register("sim")
 def _open(rest: str) -> SimulatedSource:
     scenario, speed = parse_sim_spec(rest)
-    return SimulatedSource(simulate_run(scenario), speed)
+    return SimulatedSource(plan_run(scenario), speed)

@@ -27,20 +27,20 @@ from pipeline.files.outputs import replacing
 from pipeline.sim.can_outputs import run_epoch_s
 from pipeline.sim.live import SimulatedSource
 from pipeline.sim.outputs import register
-from pipeline.sim.run import SimulatedRun
+from pipeline.sim.run import RunTruth, SimulatedRun
 from transports.wits import depth_record
 
 WITS_PERIOD_S = 5.0  # a depth system's usual record 01 rate is 1-10 s
 
 
-def bit_depth_m(run: SimulatedRun, t_s: FloatArray) -> FloatArray:
+def bit_depth_m(run: RunTruth, t_s: FloatArray) -> FloatArray:
     """The bit's measured depth at run times ``t_s`` (s since the run's start)."""
     t = np.ravel([(s.t_start_s, s.t_end_s) for s in run.stations])
     md = np.repeat([s.md_m for s in run.stations], 2)
     return np.asarray(np.interp(t_s, t, md) + run.scenario.sensor_offset_m, dtype=np.float64)
 
 
-def depth_records(run: SimulatedRun) -> list[tuple[float, bytes]]:
+def depth_records(run: RunTruth) -> list[tuple[float, bytes]]:
     """Record 01 every ``WITS_PERIOD_S`` over the run: (its time on the logger's clock, bytes)."""
     t_end = run.stations[-1].t_end_s
     t = np.arange(0.0, t_end + WITS_PERIOD_S / 2, WITS_PERIOD_S)
@@ -71,7 +71,7 @@ class RigServer:
     carries on from the next record. ``port``: where it listens (chosen by the system).
     """
 
-    def __init__(self, run: SimulatedRun, source: SimulatedSource) -> None:
+    def __init__(self, run: RunTruth, source: SimulatedSource) -> None:
         self.records = depth_records(run)
         self.source = source
         self.server = socket.create_server(("127.0.0.1", 0))

@@ -422,7 +422,9 @@ class RunPlan:
             t_a = t_b
             if not t.size:
                 continue
-            samples, held_v = self._samples(t, t[0] if t_before is None else t_before, draws, held_v)
+            samples, held_v = self._samples(
+                t, t[0] if t_before is None else t_before, draws, held_v
+            )
             t_before = float(t[-1])
             yield samples
 
@@ -477,7 +479,7 @@ def plan_run(sc: Scenario) -> RunPlan:
     ]
     truth = RunTruth(sc, tool, ref, traj, [], impacts, None if damage is None else damage.time_s)
     plan = RunPlan(truth, segs, impact_times, clock, thermal, drift, damage, starts)
-    truth.stations.extend(_station_truth(plan, i) for i in np.flatnonzero(segs.kind == STATIC))
+    truth.stations.extend(_station_truth(plan, int(i)) for i in np.flatnonzero(segs.kind == STATIC))
     return plan
 
 
@@ -500,7 +502,14 @@ def simulate_run(sc: Scenario) -> SimulatedRun:
     t = plan.truth
     (samples,) = plan.chunks()
     return SimulatedRun(
-        t.scenario, t.tool, t.reference, t.trajectory, t.stations, t.impacts, t.fault_time_s, samples
+        t.scenario,
+        t.tool,
+        t.reference,
+        t.trajectory,
+        t.stations,
+        t.impacts,
+        t.fault_time_s,
+        samples,
     )
 
 
