@@ -519,16 +519,14 @@ def _station_truth(plan: RunPlan, i: int) -> StationTruth:
     sc, tool, traj = truth.scenario, truth.tool, truth.trajectory
     k = int(segs.station[i])
     t = plan.clock.between(float(segs.t0[i]), float(segs.t1[i]))
-    tl = timeline_at(segs, plan.impact_times, t)
-    env = _surroundings(sc, truth.reference, traj, tl)
-    temp = plan.thermal.at(t)
-    drift = _drift(plan.drift, t, plan.damage)
-    mid = t.size // 2
+    mid = t[t.size // 2 :][:1]  # the middle sample: every value per sample, so alone as in the run
+    env = _surroundings(sc, truth.reference, traj, timeline_at(segs, plan.impact_times, mid))
+    drift = _drift(plan.drift, mid, plan.damage)
     coeffs = []
     for j0, c in ((0, tool.accel), (3, tool.mag)):
-        sf = c.sf * (1 + drift.sf[mid, j0 : j0 + 3])[:, None]
+        sf = c.sf * (1 + drift.sf[0, j0 : j0 + 3])[:, None]
         bias = c.bias.copy()
-        bias[:, 0] += drift.bias[mid, j0 : j0 + 3]
+        bias[:, 0] += drift.bias[0, j0 : j0 + 3]
         coeffs.append(TriadCoefficients(c.kind, sf, bias, c.m).to_vector())
     return StationTruth(
         station=k,
@@ -538,9 +536,9 @@ def _station_truth(plan: RunPlan, i: int) -> StationTruth:
         inc_deg=float(traj.inc_deg[k]),
         azi_deg=float(traj.azi_deg[k]),
         gtf_deg=float(np.mod(segs.tf0[i], 360.0)),
-        temp_c=float(temp.mean()),
-        G=env.G[mid],
-        H=env.H[mid],
+        temp_c=float(plan.thermal.at(t).mean()),
+        G=env.G[0],
+        H=env.H[0],
         coefficients=np.concatenate(coeffs),
         interference=bool(env.interfered[k]),
     )

@@ -11,7 +11,9 @@ the run on their own coarse grids, then read at any sample time.
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -205,9 +207,17 @@ class DriftCurve:
         walk *= totals[:, None, :]
         return cls(knots_s, walk)
 
+    @functools.cached_property
+    def _spline(self) -> Callable[[FloatArray], FloatArray] | None:
+        if self.knots_s.size < 3:
+            return None
+        from scipy.interpolate import CubicSpline  # noqa: PLC0415 - 0.6 s of import for every CLI call
+
+        return CubicSpline(self.knots_s, self.walk, axis=1)
+
     def at(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Bias and SF deviations at ``t``, ``(N, 6)`` each."""
-        if self.knots_s.size < 3:
+        if self._spline is None:
             curve = np.stack(
                 [
                     np.column_stack([np.interp(t, self.knots_s, w[:, j]) for j in range(6)])
@@ -215,7 +225,5 @@ class DriftCurve:
                 ]
             )
         else:
-            from scipy.interpolate import CubicSpline  # noqa: PLC0415 - 0.6 s of import for every CLI call
-
-            curve = CubicSpline(self.knots_s, self.walk, axis=1)(t)
+            curve = self._spline(t)
         return curve[0], curve[1]
