@@ -62,7 +62,7 @@ from pipeline.sim.timeline import (
 from pipeline.sim.tool import SimulatedTool, draw_tool
 from pipeline.sim.trajectory import Trajectory, build_trajectory
 
-_COUNT_CHUNK_S = 3600.0  # the plan counts the run's samples an hour of tool time at a time
+_COUNT_CHUNK_S = 600.0  # the plan counts the run's samples 10 min of tool time at a time
 
 
 @dataclass(frozen=True)
@@ -486,7 +486,7 @@ def plan_run(sc: Scenario) -> RunPlan:
 def _count_samples(
     clock: SampleClock, segs: Segments, impact_times: list[float]
 ) -> tuple[int, int]:
-    """The run's samples, and those while drilling, counted an hour at a time."""
+    """The run's samples, and those while drilling, counted ``_COUNT_CHUNK_S`` at a time."""
     n = n_moving = 0
     for t_a in np.arange(0.0, segs.t_end_s, _COUNT_CHUNK_S):
         t_b = t_a + _COUNT_CHUNK_S
