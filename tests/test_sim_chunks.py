@@ -109,7 +109,9 @@ def test_the_simulated_source_plays_a_plan_as_the_whole_run(chunk_s: float) -> N
     while not src.at_end:
         got += [i for i in src.receive_batch(5000, 0.1) if isinstance(i, FrameBlock)]
     _same(FrameBlock.concatenate(got), run_frames(simulate_run(sc)))
-    assert max(len(b) for b in got) <= 5000
+    # batches as the whole run's frames give them: across chunks, as many as asked for
+    assert [len(b) for b in got[:-1]] == [5000] * (len(got) - 1)
+    assert 0 < len(got[-1]) <= 5000
 
 
 def _peak_mb(make: Callable[[], object]) -> float:

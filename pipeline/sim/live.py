@@ -130,12 +130,9 @@ class SimulatedSource(Transport):
             self._wall0 = now
         deadline = now + (timeout_s or 0.0)
         while True:
-            end = min(self._due(now), self._next + max(1, max_frames))
-            if end > self._next:
-                block = self._block.select(slice(self._next, end))
-                self._next = end
+            if self._due(now) > self._next:
+                block = self._take_due(now, max(1, max_frames))
                 self._t_out = float(block.t_s[-1])
-                self._load()
                 return [block]
             due = self.wall_time_of(float(self._block.t_s[self._next]))
             assert due is not None
@@ -144,6 +141,21 @@ class SimulatedSource(Transport):
                 return []
             time.sleep(max(0.0, due - now))
             now = time.monotonic()
+
+    def _take_due(self, now: float, max_frames: int) -> FrameBlock:
+        """The frames due at ``now``, at most ``max_frames``, as one block across chunks (the
+        batches a whole run's frames would give)."""
+        parts: list[FrameBlock] = []
+        left = max_frames
+        while left and self._next < len(self._block):
+            end = min(self._due(now), self._next + left)
+            if end <= self._next:
+                break
+            parts.append(self._block.select(slice(self._next, end)))
+            left -= end - self._next
+            self._next = end
+            self._load()
+        return parts[0] if len(parts) == 1 else FrameBlock.concatenate(parts)
 
     def receive(self, timeout_s: float | None = None) -> RawFrame | None:
         if not self._pending:

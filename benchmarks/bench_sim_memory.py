@@ -1,0 +1,79 @@
+"""The monitor's simulated tool generates as it plays (issue 15): memory flat in run length.
+
+Rows:
+
+- peak memory (RSS) of the whole process a user runs, ``pipeline monitor`` on the built-in
+  simulated tool (``--stations N --station-s 20 --drill-s 40 --speed 0 --quiet``: short
+  stations and stretches, played as fast as it goes, so that 400 stations take half a minute),
+  400 stations (240,000 samples) against 48 (goal: within 1.2x);
+- the time to the run's first CAN frame, 400 stations at the scenario's own timings
+  (1.4 M samples): planned and its first chunk made (``plan_run``, ``chunk_frames``), against
+  what the monitor did before, the whole run made and encoded first (``simulate_run``,
+  ``run_frames``) (goal: it falls).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+from benchmarks.harness import Row
+from benchmarks.processes import pipeline_command
+from pipeline.sim import ImpactSpec, Scenario, plan_run, simulate_run
+from pipeline.sim.can_outputs import chunk_frames, run_frames
+
+SHORT, LONG = 48, 400
+PLAY = ("--station-s", "20", "--drill-s", "40", "--speed", "0", "--quiet")
+
+# the child's peak RSS (KiB on Linux), as its parent sees it once it has ended
+_PEAK_RSS = (
+    "import resource, subprocess, sys; "
+    "subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL, "
+    "stderr=subprocess.DEVNULL); "
+    "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+)
+
+
+def _monitor_peak_rss_mb(n_stations: int, folder: Path) -> float:
+    argv = [*pipeline_command(), "monitor", "--stations", str(n_stations), *PLAY]
+    out = subprocess.run(
+        [sys.executable, "-c", _PEAK_RSS, *argv, "--out", str(folder / f"m{n_stations}")],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return int(out.stdout.strip()) / 1024.0
+
+
+def _first_frame_s(sc: Scenario, chunked: bool) -> float:
+    t0 = time.perf_counter()
+    if chunked:
+        next(chunk_frames(plan_run(sc)))
+    else:
+        run_frames(simulate_run(sc))
+    return time.perf_counter() - t0
+
+
+def rows() -> Iterable[Row]:
+    with tempfile.TemporaryDirectory() as tmp:
+        yield Row(
+            f"`pipeline monitor` (simulated tool) peak RSS, {LONG} stations",
+            _monitor_peak_rss_mb(LONG, Path(tmp)),
+            f"the same, {SHORT} stations",
+            _monitor_peak_rss_mb(SHORT, Path(tmp)),
+            unit="MB",
+            goal="<= 1.2",
+        )
+    sc = Scenario(n_stations=LONG, impacts=(ImpactSpec(20),))
+    _first_frame_s(Scenario(n_stations=4), chunked=True)  # imports, not the run's time
+    yield Row(
+        f"simulated tool: time to the first CAN frame, {LONG} stations, made as it plays",
+        min(_first_frame_s(sc, chunked=True) for _ in range(3)),
+        "the whole run made and encoded first",
+        _first_frame_s(sc, chunked=False),
+        goal="< 1 (falls)",
+    )
