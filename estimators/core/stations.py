@@ -37,6 +37,9 @@ class StationReading:
     seq : the tool's sequence number for the station where it has one, else -1
     quantum_v : (6,) step to which ``v`` was rounded, volts, where it was (a telemetered
         reading: the frame's resolution, mudpulse.md); None for a mean of the samples
+    run_offset_s : what puts ``t_start_s`` and ``t_end_s`` on the run's clock (seconds since the
+        run's first message, the source's clock, where the rig's depth feed is): 0 but for a
+        mud-pulse station, whose times are its decoder's from its stream's first frame
     """
 
     stream: str
@@ -51,6 +54,7 @@ class StationReading:
     source: str = "can"
     seq: int = -1
     quantum_v: FloatArray | None = None
+    run_offset_s: float = 0.0
 
     @property
     def t_mid_s(self) -> float:

@@ -23,7 +23,10 @@ the tool's own spacing of stations is kept exactly, its times are never negative
 and its surveys are the same, byte for byte, live over Zenoh among a hundred tools, alone from
 memory, from a recording, or after a monitor restarted and took the history again (the
 simulated tool's record starts at 0 with its first station: the origin is 0). Problems are
-timed on arrival (the source's clock less the run's ``t0_s``), as every decoder's.
+timed on arrival (the source's clock less the run's ``t0_s``), as every decoder's. Where the
+rig's depth is read for a station, its time is put on the run's clock, as the depth feed's are:
+each station carries ``run_offset_s``, the stream's origin on the source's clock (its first
+pressure block's end, or first valid frame's time, as stamped) less the run's ``t0_s``.
 
 Noise: a SURVEY frame's values are quantised to its fields' steps (mudpulse.md: 0.4 mV for the
 accelerometers, 0.16 mV for the magnetometers), which the station carries as ``quantum_v`` for
@@ -77,6 +80,9 @@ class MudpulseStage:
         self._index = -1
         self._shock_max_g = 0.0
         self.origin_s: float | None = None  # the stream's zero, decoder clock
+        # source clock less decoder clock, from what came first: a pressure block (published
+        # once complete) or a valid frame; only the rig's depth is read through it
+        self.clock_offset_s: float | None = None
 
     def decode(self, frames: Sequence[RawFrame]) -> Decoded:
         out = Decoded()
@@ -103,6 +109,9 @@ class MudpulseStage:
                     "json", f"{raw.channel}: pressure block without rate_hz/pressure_psi"
                 )
             _count(out, "pressure_samples", len(p))
+            t_start, rate = _number(doc, "t_start_s"), _number(doc, "rate_hz")
+            if self.clock_offset_s is None and t_start is not None and rate:
+                self.clock_offset_s = raw.t_s - (t_start + len(p) / rate)
             return
         kind = raw.channel.removeprefix("mudpulse/")
         _count(out, "mudpulse_frames")
@@ -125,6 +134,8 @@ class MudpulseStage:
         if self.origin_s is None:  # the first valid frame fixes the stream's zero
             first = _number(doc, "t_first_s")
             self.origin_s = min(t, window[0] if window else t, t if first is None else first)
+        if self.clock_offset_s is None:
+            self.clock_offset_s = raw.t_s - t
         _count(out, f"mudpulse_{kind}")
         if kind == "survey":
             out.stations.append(self._station(doc, window or (t, t), where))
@@ -159,6 +170,7 @@ class MudpulseStage:
         if not isinstance(seq, int) or isinstance(seq, bool):
             raise _BadFrameError("json", f"{where}: seq {seq!r} is not an integer")
         assert self.origin_s is not None
+        assert self.clock_offset_s is not None
         shock, self._shock_max_g = self._shock_max_g, 0.0
         return StationReading(
             stream=self.stream,
@@ -172,6 +184,7 @@ class MudpulseStage:
             source="mudpulse",
             seq=seq,
             quantum_v=SURVEY_QUANTUM_V,
+            run_offset_s=self.origin_s + self.clock_offset_s - self.t0_s,
         )
 
 

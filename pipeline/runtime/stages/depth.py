@@ -23,6 +23,12 @@ from pipeline.runtime.stages.base import Stage
 from transports.decode import Event, EventKind
 
 
+def _on_run_clock(s: Survey) -> float:
+    """The station's mid-time where the depth feed's times are (a mud-pulse stream's own
+    times count from its first frame)."""
+    return s.time_s + s.reading.run_offset_s
+
+
 class MeasuredDepth(Stage):
     """Every survey's measured depth: from the rig's depth feed where the run has one
     (``wits``), else station k at ``md_start_m + k * course_m`` (``estimated``)."""
@@ -50,14 +56,14 @@ class MeasuredDepth(Stage):
         track = depth.track
         while self._held and (
             batch.final
-            or track.last_t_s >= self._held[0].time_s
-            or (self._t_tool_s > self._held[0].time_s + NEAR_S and track.silent)
+            or track.last_t_s >= _on_run_clock(self._held[0])
+            or (self._t_tool_s > _on_run_clock(self._held[0]) + NEAR_S and track.silent)
         ):
             batch.surveys.append(self._with_depth(self._held.pop(0), batch))
 
     def _with_depth(self, s: Survey, batch: StreamBatch) -> Survey:
         depth = self.ctx.depth
-        bit_m = depth.track.bit_depth_at(s.time_s)
+        bit_m = depth.track.bit_depth_at(_on_run_clock(s))
         if bit_m is None:
             if s.revision == 0:
                 batch.events.append(
