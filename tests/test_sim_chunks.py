@@ -22,20 +22,26 @@ from transports.can.logs import write_log
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = ("t_s", "can_id", "dlc", "data", "flags")
-SHORT = {"station_s": 40.0, "drill_s": 60.0}
+SHORT_S = 40.0, 60.0  # a station, a drilling stretch
 
 # jar impacts (their stretches slide; the others rotate or slide by the seed), and a damaged
 # sensor of each way the fault acts (a channel held, a bias jump, more noise) across chunk edges
 CASES = [
     Scenario(
-        seed=1, n_stations=4, impacts=(ImpactSpec(1),), fault=FaultSpec("Y", "stuck"), **SHORT
+        seed=1,
+        n_stations=4,
+        impacts=(ImpactSpec(1),),
+        fault=FaultSpec("Y", "stuck"),
+        station_s=SHORT_S[0],
+        drill_s=SHORT_S[1],
     ),
     Scenario(
         seed=2,
         n_stations=5,
         impacts=(ImpactSpec(1, fraction=0.3), ImpactSpec(3, fraction=0.8)),
         fault=FaultSpec("B", "bias_jump", 0.005),
-        **SHORT,
+        station_s=SHORT_S[0],
+        drill_s=SHORT_S[1],
     ),
     Scenario(seed=3, n_stations=4, impacts=(ImpactSpec(2),), fault=FaultSpec("Z", "noisy", 4.0)),
 ]
@@ -91,7 +97,7 @@ def test_chunk_edges_cut_a_station_a_rotation_and_a_shock_burst() -> None:
 def test_the_chunked_run_is_the_shipped_recording_and_its_truth(tmp_path: Path) -> None:
     """Against files the whole-run simulator made (recordings/README.md): the frames of
     ``short-dump/run.log`` (through the same writer) and ``jar-damaged/truth.json``."""
-    sc = Scenario(n_stations=3, station_s=40.0, drill_s=60.0)
+    sc = Scenario(n_stations=3, station_s=SHORT_S[0], drill_s=SHORT_S[1])
     write_log(tmp_path / "run.log", FrameBlock.concatenate(list(chunk_frames(plan_run(sc), 7.0))))
     assert (tmp_path / "run.log").read_bytes() == (
         ROOT / "recordings/short-dump/run.log"
