@@ -267,7 +267,10 @@ class StationDetector:
     station is known once the pumps come back on, as the tool itself knows it); ``flush``
     closes the open run at the end of input. Samples of an open run are held until it ends, so
     where the blocks are cut never changes a station. ``shock_max_g`` of a station is the
-    largest shock peak since the previous station's run ended.
+    largest shock peak since the previous station's run ended. ``known_at`` holds, for each
+    station the last ``feed`` returned, the index in its block of the sample that closed the
+    station's run (a sample that is no candidate, or the first after a gap): where a live
+    tool, fed sample by sample, would have known it.
     """
 
     def __init__(self, criteria: StationCriteria | None = None, stream: str = "") -> None:
@@ -276,6 +279,7 @@ class StationDetector:
         self._run: list[Samples] = []
         self._last_t: float | None = None
         self._shock = 0.0
+        self.known_at: list[int] = []
 
     @property
     def pending_s(self) -> float:
@@ -296,6 +300,7 @@ class StationDetector:
 
     def feed(self, samples: Samples) -> list[StationReading]:
         n = len(samples)
+        self.known_at = []
         if n == 0:
             return []
         out: list[StationReading] = []
@@ -312,6 +317,7 @@ class StationDetector:
             piece_shock = float(samples.shock_g[a:b].max())
             if gap[a]:
                 out += self._close()
+            self.known_at += [a] * (len(out) - len(self.known_at))
             if ok[a]:
                 self._run.append(samples.select(slice(a, b)))
                 if len(self._run) > COMPACT_PARTS:  # a live bus gives blocks of a sample or two
@@ -319,6 +325,7 @@ class StationDetector:
                 self._shock = max(self._shock, piece_shock)
             else:
                 out += self._close()
+                self.known_at += [a] * (len(out) - len(self.known_at))
                 self._shock = max(self._shock, piece_shock)
         return out
 

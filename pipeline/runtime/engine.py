@@ -10,6 +10,13 @@ does) and their sinks. ``Runtime.feed`` is the push form (tests, embedding); ``R
 pulls from a transport until it ends, a stop event is set, Ctrl-C, an idle timeout or a
 duration. Every stream (tool) gets its own decoders and its own chain of stages; sinks see all
 streams.
+
+One station at a time: a stage may cut the batch it has processed (``Stage.split``); station
+detection does, one piece per station (with the samples up to the one that made it known) and
+the samples after the last station in a piece of their own, which goes on at once (a live view
+must not wait for the next station). Each piece goes through the rest of the chain and into the
+sinks before the next one, so a batch of an hour of frames is processed as a live run processes
+it frame by frame, and what comes out never depends on how the source batched its frames.
 """
 
 from __future__ import annotations
@@ -136,10 +143,7 @@ class Runtime:
             for (_, stream), dec in list(self._decoders.items()):
                 self._dispatch(stream, dec.flush())
             for stream, chain in self._chains.items():
-                batch = StreamBatch(stream, final=True)
-                for stage in chain:
-                    stage.finish(batch)
-                self._deliver(batch)
+                self._through(chain, StreamBatch(stream, final=True))
         finally:
             self.summary.wall_s = time.perf_counter() - self._t_wall
             self.summary.t0_s = self.ctx.t0_s
@@ -293,8 +297,21 @@ class Runtime:
         state.counters.update(decoded.counters)
         if decoded.tool is not None:
             state.tool = decoded.tool
-        for stage in self._chain(stream):
-            stage.process(batch)
+        self._through(self._chain(stream), batch)
+
+    def _through(self, chain: Sequence[Stage], batch: StreamBatch) -> None:
+        """``batch`` through ``chain`` into the sinks; where a stage cuts it (``split``), each
+        piece through the rest of the chain and into the sinks before the next."""
+        for k, stage in enumerate(chain):
+            if batch.final:
+                stage.finish(batch)
+            else:
+                stage.process(batch)
+            pieces = stage.split(batch)
+            if len(pieces) != 1 or pieces[0] is not batch:
+                for piece in pieces:
+                    self._through(chain[k + 1 :], piece)
+                return
         self._deliver(batch)
 
     def _deliver(self, batch: StreamBatch) -> None:

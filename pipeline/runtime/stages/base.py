@@ -12,6 +12,13 @@ the stages in order (``process``), and at the end of input one final, empty batc
 3. ``depth``: the measured depth of every survey (the rig's depth feed, or the estimate);
 4. ``qc``: field QC of the best estimate against the references.
 
+After ``stations`` the runtime hands the later stages a batch one station at a time: station
+detection cuts it (``Stage.split``, :func:`cut_at_stations`) so that each station comes with the
+samples up to where it became known, and every later stage has done with it before the next one
+comes (the doctor's judgement of a station sees what the drift tracker learnt from the one
+before). So how the frames were batched never changes what a stage sees: a replay in blocks of
+an hour goes through the stages as a live run does, sample by sample.
+
 A drift tracker goes between ``survey`` and ``depth`` (``insert_before(stages, "depth", ...)``):
 it replaces each survey's best estimate with its corrected solution, and may revise earlier
 surveys in ``finish`` (an RTS pass) by adding them again with a higher ``revision``. Records
@@ -24,6 +31,8 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from typing import ClassVar
+
+import numpy as np
 
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import StreamBatch, StreamState
@@ -50,6 +59,11 @@ class Stage(ABC):
         a stage that overrides ``finish`` processes the batch too.
         """
         self.process(batch)
+
+    def split(self, batch: StreamBatch) -> list[StreamBatch]:
+        """``batch`` as the later stages are to see it, once this stage has processed it: whole
+        by default; station detection cuts it one station at a time (:func:`cut_at_stations`)."""
+        return [batch]
 
 
 StageFactory = Callable[[RunContext, StreamState], Stage]
@@ -84,3 +98,45 @@ def insert_after(
     names = [stage_name(s) for s in out]
     out.insert(names.index(name) + 1 if name in names else len(out), factory)
     return out
+
+
+def cut_at_stations(batch: StreamBatch, cuts: Sequence[int]) -> list[StreamBatch]:
+    """``batch`` in pieces at its stations and its events, in the order a live run sees them.
+
+    Station ``k`` of ``batch.stations`` (in that order) ends a piece, after the samples up to
+    ``cuts[k]`` (exclusive; the cuts do not decrease): where it became known. An event already
+    in the batch (a decoder's: a rate change, a tool's identity) starts a piece, before the
+    samples from its time on, as it came before them from the source; at one sample a station
+    known there comes before an event. The samples after the last mark go on in a last piece,
+    left out when it would be empty and the batch is not the final one (the final piece carries
+    ``final``). Problems, surveys and counters already in the batch go with the first piece.
+    """
+    samples = batch.samples
+    t = samples.t_s
+    marks = [(c, 0, k) for k, c in enumerate(cuts)]
+    marks += [(int(np.searchsorted(t, e.t_s)), 1, k) for k, e in enumerate(batch.events)]
+    marks.sort()
+    pieces: list[StreamBatch] = []
+    piece = StreamBatch(batch.stream)
+    start = 0
+    for cut, is_event, k in marks:
+        if cut > start:
+            piece.samples = samples.select(slice(start, cut))
+            start = cut
+            if is_event:
+                pieces.append(piece)
+                piece = StreamBatch(batch.stream)
+        if is_event:
+            piece.events.append(batch.events[k])
+        else:
+            piece.stations = [batch.stations[k]]
+            pieces.append(piece)
+            piece = StreamBatch(batch.stream)
+    if start < len(samples):
+        piece.samples = samples.select(slice(start, None))
+    piece.final = batch.final
+    if batch.final or not piece.empty or not pieces:
+        pieces.append(piece)
+    first = pieces[0]
+    first.problems, first.surveys, first.counters = batch.problems, batch.surveys, batch.counters
+    return pieces
