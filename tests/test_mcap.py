@@ -24,7 +24,7 @@ from transports.can.encoder import encode_samples
 from transports.errors import RecordingError
 from transports.frame_json import decode_can_block, decode_can_blocks, encode_can_block
 from transports.mcap.recorder import MAX_MESSAGE_S, McapRecorder, by_time
-from transports.mcap.source import BLOCK_S, McapTransport, recover
+from transports.mcap.source import McapTransport, recover
 
 
 @functools.cache
@@ -87,7 +87,12 @@ def test_round_trip_is_exact_and_in_order(tmp_path: Path) -> None:
     messages = [count for b in blocks for count, _ in b.encoded]
     assert messages == [len(p) for ps in parts for p in ps]  # 2 s a message in the file
     assert len(blocks) < len(messages) / 5  # read back several messages a block
-    assert max(float(b.t_s.max() - b.t_s[0]) for b in blocks) <= BLOCK_S + MAX_MESSAGE_S
+    capped = McapTransport(path, block_s=15.0)  # a cap on a block's span, where one is asked
+    spans = []
+    while not capped.at_end:
+        got = capped.receive_batch()
+        spans += [float(b.t_s.max() - b.t_s[0]) for b in got if isinstance(b, FrameBlock)]
+    assert max(spans) <= 15.0 + MAX_MESSAGE_S < max(float(b.t_s[-1] - b.t_s[0]) for b in blocks)
 
 
 def test_opens_with_the_indexed_reader_every_channel_with_a_schema(tmp_path: Path) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import math
 import struct
 import zlib
 from collections.abc import Container, Generator, Iterator
@@ -45,12 +46,14 @@ _MAX_RECORD = 1 << 31  # a length beyond this is a damaged file, not a record
 # hex characters of a classic frame in a raw CAN block (time 16, id 8, dlc 2, flags 2, data
 # 16): a message's length over it is about its frames, enough to size a batch
 _HEX_BYTES_PER_FRAME = 44
-# frames of consecutive raw CAN messages joined into one block, at most (s of receive time): the
-# shortest station (StationCriteria.min_duration_s), so that a block completes one station at
-# most and the stages see stations one at a time, as they do message by message (the doctor's
-# alerts judge a station before the drift tracker learns from it, and hold it: two stations in
-# one batch would be judged before it learnt from the first)
-BLOCK_S = 15.0
+# frames of consecutive raw CAN messages joined into one block, at most (s of receive time): no
+# limit but the frames the caller asks for, the fastest (the runtime takes each batch one station
+# at a time, whatever it holds: how the frames are batched changes nothing it gives)
+BLOCK_S = math.inf
+# raw channels read ahead of the frames, in a walk of their own: the rig's depth feed, whose lines
+# a loaded live run records late (after the frames of the stations they date), so that every
+# station finds the depth at its time whatever the lines' place in the file
+AHEAD = ("wits",)
 
 
 @dataclass(frozen=True)
@@ -466,6 +469,22 @@ def _top_level(
         yield rec
 
 
+def _summary_channels(records: list[tuple[int, bytes]]) -> Iterator[Channel]:
+    """The channels a file's summary lists (those it cannot read left out)."""
+    for op, body in records:
+        if op == OP_CHANNEL:
+            with contextlib.suppress(_TruncatedError):
+                rec = _parse(op, memoryview(body))
+                if isinstance(rec, Channel):
+                    yield rec
+
+
+def _ahead(channel: Channel) -> bool:
+    """Whether ``channel`` is a raw channel read ahead of the frames (``AHEAD``)."""
+    meta = channel.metadata
+    return meta.get("mwd.kind") == RAW_KIND and meta.get("mwd.channel") in AHEAD
+
+
 def status_text(status: ScanStatus, where: str) -> str:
     """One line for a warning about a recording that did not end properly."""
     salvaged = f", {status.salvaged} messages saved from the cut chunk" if status.salvaged else ""
@@ -478,7 +497,13 @@ def status_text(status: ScanStatus, where: str) -> str:
 
 class McapTransport(Transport):
     """Replays the raw channels of an MCAP recording in file order; derived channels are not
-    read (the replay computes them afresh). A cut file ends with a ``truncated`` problem."""
+    read (the replay computes them afresh). A cut file ends with a ``truncated`` problem.
+
+    The channels of ``AHEAD`` (the rig's depth feed) are the exception: read first, in a walk of
+    their own, and handed out right after the recording's first message (which starts the run's
+    clock, as the tool's first frame started the live run's), before anything a station could
+    come from.
+    """
 
     scheme = "mcap"
 
@@ -499,6 +524,8 @@ class McapTransport(Transport):
             self._f.close()
             raise RecordingError(exc.message, where=str(self.path)) from None
         self._pushback = [first] if first is not None else []
+        self._ahead_ids: set[int] = set()  # the channels read ahead, skipped in file order
+        self._ahead = self._read_ahead(validate_crc)
         self.channels: dict[int, Channel] = {}
         self.schemas: dict[int, Schema] = {}
         self.metadata: list[Metadata] = []
@@ -507,6 +534,30 @@ class McapTransport(Transport):
         self._ended = False
         self._closed = False
         self._frames: list[RawFrame] = []
+
+    def _read_ahead(self, validate_crc: bool) -> list[Item]:
+        """Every message of the ``AHEAD`` channels, in file order, from a walk of its own (none
+        where the summary names no such channel); their ids go to ``_ahead_ids``."""
+        frames: list[Item] = []
+        with self.path.open("rb") as f, contextlib.suppress(RecordingError):
+            index = read_chunk_index(f, self.status.size)
+            if index is not None and not any(
+                _ahead(c) for c in _summary_channels(index.summary_records)
+            ):
+                return frames
+            f.seek(0)
+            wanted = self._ahead_ids
+            for rec in scan(f, ScanStatus(size=self.status.size), validate_crc, wanted):
+                if isinstance(rec, Channel) and _ahead(rec):
+                    wanted.add(rec.id)
+                elif isinstance(rec, Message) and rec.channel_id in wanted:
+                    try:
+                        frames.append(decode_raw_frame(rec.data))
+                    except RecordingError as exc:
+                        t_s = rec.log_time / 1e9
+                        text = f"{exc.message} (a depth feed's message)"
+                        frames.append(problem_frame(t_s, str(self.path), "garbage", text))
+        return frames
 
     def _next_record(self) -> Record | None:
         if self._pushback:
@@ -540,7 +591,7 @@ class McapTransport(Transport):
                 )
         if isinstance(rec, Channel):
             self.channels[rec.id] = rec
-            if rec.metadata.get("mwd.kind") == RAW_KIND:
+            if rec.metadata.get("mwd.kind") == RAW_KIND and rec.id not in self._ahead_ids:
                 is_block = rec.metadata.get("mwd.format", "").startswith("mwd-raw-can-block")
                 self._raw[rec.id] = (
                     rec.metadata.get("mwd.channel", ""),
@@ -569,7 +620,7 @@ class McapTransport(Transport):
                     offset=self.status.stopped_at,
                 )
             )
-        if not self._raw:
+        if not self._raw and not self._ahead_ids:
             out.append(
                 problem_frame(
                     self._last_t,
@@ -591,15 +642,22 @@ class McapTransport(Transport):
         while n < max_frames and not self._ended and not self._closed:
             rec = self._next_record()
             if rec is None:
+                out += self._ahead  # a file of nothing else
+                self._ahead = []
                 out.extend(self._end_items())
                 break
             if isinstance(rec, Message) and self._raw.get(rec.channel_id, ("", "", False))[2]:
-                items = self._blocks(rec, max_frames - n)
+                # the first message alone when the lines read ahead follow it
+                items = self._blocks(rec, 0 if self._ahead else max_frames - n)
             else:
                 item = self._item(rec)
                 items = [] if item is None else [item]
             out += items
             n += sum(1 if isinstance(item, RawFrame) else len(item) for item in items)
+            if items and self._ahead:
+                out += self._ahead
+                n += len(self._ahead)
+                self._ahead = []
         return out
 
     def _blocks(self, first: Message, max_frames: int) -> list[Item]:
@@ -608,7 +666,9 @@ class McapTransport(Transport):
         writes them (damaged), each on its own, as ``_item`` reads it."""
         run = [first]
         frames = 0
-        until_ns = first.log_time + round(self.block_s * 1e9)
+        until_ns = (
+            first.log_time + round(self.block_s * 1e9) if self.block_s < math.inf else math.inf
+        )
         while frames < max_frames:
             rec = self._next_record()
             if rec is None:
