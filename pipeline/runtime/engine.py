@@ -29,7 +29,7 @@ from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
 from pipeline.runtime.reorder import ReorderBuffer
 from pipeline.runtime.sinks.base import RawTap, Sink
-from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns
+from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns, through
 from pipeline.runtime.stages.chains import default_stages
 from transports.base import FrameBlock, Item, RawFrame, Transport, item_time
 from transports.decode import (
@@ -143,7 +143,7 @@ class Runtime:
             for (_, stream), dec in list(self._decoders.items()):
                 self._dispatch(stream, dec.flush())
             for stream, chain in self._chains.items():
-                self._through(chain, StreamBatch(stream, final=True))
+                through(chain, StreamBatch(stream, final=True), self._deliver)
         finally:
             self.summary.wall_s = time.perf_counter() - self._t_wall
             self.summary.t0_s = self.ctx.t0_s
@@ -297,22 +297,7 @@ class Runtime:
         state.counters.update(decoded.counters)
         if decoded.tool is not None:
             state.tool = decoded.tool
-        self._through(self._chain(stream), batch)
-
-    def _through(self, chain: Sequence[Stage], batch: StreamBatch) -> None:
-        """``batch`` through ``chain`` into the sinks; where a stage cuts it (``split``), each
-        piece through the rest of the chain and into the sinks before the next."""
-        for k, stage in enumerate(chain):
-            if batch.final:
-                stage.finish(batch)
-            else:
-                stage.process(batch)
-            pieces = stage.split(batch)
-            if len(pieces) != 1 or pieces[0] is not batch:
-                for piece in pieces:
-                    self._through(chain[k + 1 :], piece)
-                return
-        self._deliver(batch)
+        through(self._chain(stream), batch, self._deliver)
 
     def _deliver(self, batch: StreamBatch) -> None:
         room = MAX_PROBLEMS_KEPT - len(self.summary.problems)

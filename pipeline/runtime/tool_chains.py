@@ -30,7 +30,7 @@ from pipeline.files.calibration_file import load_calibration
 from pipeline.messages import warn
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import StreamBatch, StreamState
-from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns
+from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns, through
 from pipeline.runtime.stages.stations import StationDetection
 from transports.decode import Event, EventKind
 
@@ -130,6 +130,7 @@ class ToolChain(Stage):
         self._held_samples: list[Samples] = []
         self._held_stations: list[StationReading] = []
         self._t_first: float | None = None
+        self._pieces: list[StreamBatch] = []  # what the tool's chain made of the last batch
 
     # --- resolution ----------------------------------------------------------------------------
     def _resolve(self, batch: StreamBatch) -> bool:
@@ -194,12 +195,9 @@ class ToolChain(Stage):
 
     # --- the stage -----------------------------------------------------------------------------
     def process(self, batch: StreamBatch) -> None:
-        self._run(batch, final=False)
-
-    def finish(self, batch: StreamBatch) -> None:
-        self._run(batch, final=True)
-
-    def _run(self, batch: StreamBatch, final: bool) -> None:
+        """The batch through the tool's chain (``finish`` for the final one, by the base's
+        ``finish``), which may cut it: the pieces are ``split``'s."""
+        self._pieces = []
         if self.failed is not None:
             return
         if self.inner is None and not self._resolve(batch):
@@ -208,15 +206,18 @@ class ToolChain(Stage):
         self._release(batch)
         assert self.inner is not None
         try:
-            for stage in self.inner:
-                if final:
-                    stage.finish(batch)
-                else:
-                    stage.process(batch)
+            pieces: list[StreamBatch] = []
+            through(self.inner, batch, pieces.append)
+            self._pieces = pieces
         except InputError:  # bad input (another tool's calibration) stops the run
             raise
         except Exception as exc:  # one tool's failure must not stop the others
             self._fail(batch, exc)
+
+    def split(self, batch: StreamBatch) -> list[StreamBatch]:
+        """The pieces the tool's own chain cut the batch into (one station at a time)."""
+        pieces, self._pieces = self._pieces, []
+        return pieces or [batch]
 
     def _fail(self, batch: StreamBatch, exc: Exception) -> None:
         stream = self.state.stream or "the bus"

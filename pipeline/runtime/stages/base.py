@@ -100,6 +100,23 @@ def insert_after(
     return out
 
 
+def through(chain: Sequence[Stage], batch: StreamBatch, out: Callable[[StreamBatch], None]) -> None:
+    """``batch`` through ``chain`` (``finish`` for the final batch, else ``process``), then to
+    ``out``; where a stage cuts it (``split``), each piece through the rest of the chain and to
+    ``out`` before the next."""
+    for k, stage in enumerate(chain):
+        if batch.final:
+            stage.finish(batch)
+        else:
+            stage.process(batch)
+        pieces = stage.split(batch)
+        if len(pieces) != 1 or pieces[0] is not batch:
+            for piece in pieces:
+                through(chain[k + 1 :], piece, out)
+            return
+    out(batch)
+
+
 def cut_at_stations(batch: StreamBatch, cuts: Sequence[int]) -> list[StreamBatch]:
     """``batch`` in pieces at its stations and its events, in the order a live run sees them.
 
@@ -138,5 +155,6 @@ def cut_at_stations(batch: StreamBatch, cuts: Sequence[int]) -> list[StreamBatch
     if batch.final or not piece.empty or not pieces:
         pieces.append(piece)
     first = pieces[0]
-    first.problems, first.surveys, first.counters = batch.problems, batch.surveys, batch.counters
+    first.problems, first.surveys = list(batch.problems), list(batch.surveys)
+    first.counters = dict(batch.counters)
     return pieces
