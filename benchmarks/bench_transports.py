@@ -18,6 +18,18 @@ frames) is written as a candump log; replaying it with ``--record`` gives the MC
 A bare ``iter_messages`` pass over block-packed raw channels does nothing but decompress: the
 goals are measured against that floor, on the same file. (A row that timed the bare pass over
 another file, the same frames one message a frame, compared two files; it is gone.)
+
+MCAP replay reads blocks as large as the runtime asks (65,536 frames: no 15 s cap since the
+runtime takes every batch one station at a time). Where its time goes (cProfile of the replay
+without ``--record``, 1.29 s profiled on a machine at load 6, the bare pass 0.30 s unprofiled):
+reading the file 0.79 s, of which the walk over its records 0.47 (the message records' parse
+0.20, zstd 0.07) and the hex columns to arrays (``frame_json.decode_can_blocks``) 0.32; CAN
+decoding 0.27 (``_assemble`` 0.19, ``_merge`` 0.12); station detection 0.14 (``still_mask``
+0.08); bench survey, depth and QC 0.05; the engine and its cuts under 0.05. Unprofiled, the walk
+alone takes 0.15 s against the bare pass's 0.30: what is left over the bare pass is decoding and
+station detection. ``--record`` adds about 0.4 s: the ``mcap`` writer's ``add_message`` (about
+30 us a message, Python; 10,158 messages: the 8,380 raw ones re-written as read, 2 s of frames
+each, and the 10 s sample means) and zstd.
 """
 
 from __future__ import annotations

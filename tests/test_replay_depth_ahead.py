@@ -41,7 +41,7 @@ def late(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The run's MCAP with every WITS line recorded ``LATE_S`` after its time."""
     folder = tmp_path_factory.mktemp("late")
     run = simulate_run(SCENARIO)
-    write_outputs(run, folder, ("truth", "cal"))
+    write_outputs(run, folder, ("truth", "cal", "can-log", "wits"))
     frames = run_frames(run)
     lines = [RawFrame(t + LATE_S, "wits", data, stream="rig") for t, data in depth_records(run)]
     items: list[Item] = [*by_time(frames, 2.0), *lines]
@@ -52,16 +52,34 @@ def late(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
-def _replay(folder: Path, monkeypatch: pytest.MonkeyPatch | None = None) -> tuple[int, str]:
+def _replay(
+    folder: Path, monkeypatch: pytest.MonkeyPatch | None = None, *source: str
+) -> tuple[int, str]:
+    """``pipeline replay`` of the MCAP (or ``source``: a recording and its flags) in-process."""
     if monkeypatch is not None:
         monkeypatch.setattr(depth_track, "SILENT_S", 0.0)
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
         code = main(
-            ["replay", str(folder / "run.mcap"), "--cal", str(folder / "cal_true.json"), *REF,
-             "--surveys", str(folder / "s.csv"), "--no-smooth"]
+            ["replay", *(source or [str(folder / "run.mcap")]), "--cal",
+             str(folder / "cal_true.json"), *REF, "--surveys", str(folder / "s.csv"),
+             "--no-smooth"]
         )  # fmt: skip
     return code, err.getvalue()
+
+
+def _station_order(err: str) -> list[int]:
+    """The station each survey line and each judgement is about, in the terminal's order."""
+    stations = []
+    judged = 0
+    for line in err.splitlines():
+        if "] station " in line and " at " in line:
+            stations.append(int(line.split("] station ")[1].split()[0]))
+        elif "stations after the jar)" in line:
+            judged += 1
+            stations.append(SCENARIO.impacts[0].after_station + judged)
+    assert judged == 6
+    return stations
 
 
 def test_every_station_gets_its_wits_depth_whatever_the_lines_place(
@@ -84,13 +102,18 @@ def test_the_terminal_lines_come_in_station_order(late: Path) -> None:
     """With the feed never counted silent: nothing waits for a depth in a replay."""
     code, err = _replay(late)
     assert code == 0, err
-    stations = []  # the station each survey line and each judgement is about, in line order
-    judged = 0
-    for line in err.splitlines():
-        if "] station " in line and " at " in line:
-            stations.append(int(line.split("] station ")[1].split()[0]))
-        elif "stations after the jar)" in line:
-            judged += 1
-            stations.append(SCENARIO.impacts[0].after_station + judged)
-    assert judged == 6
+    stations = _station_order(err)
     assert stations == sorted(stations)
+
+
+def test_a_can_log_with_its_feed_beside_it_keeps_station_order(late: Path) -> None:
+    """The run's candump log with ``--depth depth.wits``: the feed's lines of a batch come after
+    its frames (the whole log is one batch of 65,536 frames); they are taken first."""
+    log, wits = str(late / "run.log"), str(late / "depth.wits")
+    code, err = _replay(
+        late, None, log, "--depth", wits, "--sensor-offset-m", str(SCENARIO.sensor_offset_m)
+    )
+    assert code == 0, err
+    stations = _station_order(err)
+    assert stations == sorted(stations)
+    assert err.count("(wits)") == SCENARIO.n_stations

@@ -42,6 +42,7 @@ from transports.decode import (
 )
 from transports.errors import TransportError
 from transports.unparsed import CHANNEL as UNPARSED
+from transports.wits import CHANNEL as DEPTH_CHANNEL
 
 MAX_PROBLEMS_KEPT = 1000  # per run, in the summary (counters are never capped)
 
@@ -65,6 +66,16 @@ def coalesce(items: Iterable[Item]) -> list[Item]:
     if run:
         out.append(FrameBlock.from_frames(run))
     return out
+
+
+def _depth_first(batch: list[Item]) -> list[Item]:
+    """The rig's depth feed's lines of a batch ahead of the tool's frames, each in its order: a
+    station found in the batch finds the depth at its time wherever the lines came (a feed beside
+    a log brings a batch's lines after its frames, a loaded monitor records them late)."""
+    depth = [item for item in batch if item.channel == DEPTH_CHANNEL]
+    if not depth:
+        return batch
+    return depth + [item for item in batch if item.channel != DEPTH_CHANNEL]
 
 
 class _Silence:
@@ -166,7 +177,7 @@ class Runtime:
         self.summary.items += len(batch)
         if self.ctx.reorder_s > 0:
             batch = self._reordered(batch)
-        self._process(batch)
+        self._process(_depth_first(batch))
         self._tell()
 
     def _tell(self) -> None:

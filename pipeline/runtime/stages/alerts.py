@@ -51,7 +51,9 @@ pass's revision of every survey.
 
 Place it right after station detection (``insert_after(stages, "stations", ImpactAlerts)``):
 then it judges a station before the drift stage learns from it, and a hold applies to that
-very station. ``with_alerts(stages)`` does that.
+very station; the runtime hands the stages one station at a time (station detection cuts the
+batch), so each judgement sees what the tracker learnt from every station before, however the
+frames were batched. ``with_alerts(stages)`` does that.
 """
 
 from __future__ import annotations
