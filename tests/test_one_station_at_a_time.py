@@ -19,13 +19,18 @@ import io
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import transports.base
+from estimators.core.stations import StationReading
 from pipeline.cli import main
 from pipeline.runtime import recording
+from pipeline.runtime.records import StreamBatch
+from pipeline.runtime.stages.base import cut_at_stations
 from tests.conftest import ROOT, run_cli
 from transports.base import FrameBlock, Item, RawFrame, Transport
+from transports.decode import Event, EventKind
 
 REF = ("--site", "31.32,48.68", "--date", "2026-12-01")
 JAR = ROOT / "recordings" / "jar-damaged"
@@ -200,3 +205,18 @@ def test_the_candump_log_of_the_run_replays_as_its_mcap(tmp_path: Path) -> None:
         got[out] = (csv.read_bytes(), _lines(r.stderr))
     assert got["log"][0] == (GOLDEN / "replay-jar-damaged.csv").read_bytes()
     assert got["log"] == got["mcap"]
+
+
+def test_ready_made_stations_and_events_are_cut_in_time_order() -> None:
+    """A stream of stations that came ready-made (mud-pulse SURVEY frames, no samples) and
+    events between them (TOOLFACE frames): each station ends a piece, each event goes where
+    its time puts it, the last ones in a piece of their own."""
+    stations = [
+        StationReading("t", t0, t0 + 10.0, np.zeros(6), 25.0, source="mudpulse")
+        for t0 in (10.0, 50.0)
+    ]
+    events = [Event(t, EventKind.WARNING, f"at {t}", "t") for t in (5.0, 30.0, 40.0, 70.0)]
+    batch = StreamBatch("t", stations=list(stations), events=list(events))
+    pieces = cut_at_stations(batch, [0, 0])
+    got = [([s.t_start_s for s in p.stations], [e.t_s for e in p.events]) for p in pieces]
+    assert got == [([10.0], [5.0]), ([50.0], [30.0, 40.0]), ([], [70.0])]

@@ -123,20 +123,21 @@ def cut_at_stations(batch: StreamBatch, cuts: Sequence[int]) -> list[StreamBatch
     Station ``k`` of ``batch.stations`` (in that order) ends a piece, after the samples up to
     ``cuts[k]`` (exclusive; the cuts do not decrease): where it became known. An event already
     in the batch (a decoder's: a rate change, a tool's identity) starts a piece, before the
-    samples from its time on, as it came before them from the source; at one sample a station
-    known there comes before an event. The samples after the last mark go on in a last piece,
+    samples from its time on, as it came before them from the source. Between the same samples
+    they go by time (a station by its end: a stream of ready-made stations, mud-pulse, has no
+    samples to place them by). The samples after the last mark go on in a last piece,
     left out when it would be empty and the batch is not the final one (the final piece carries
     ``final``). Problems, surveys and counters already in the batch go with the first piece.
     """
     samples = batch.samples
     t = samples.t_s
-    marks = [(c, 0, k) for k, c in enumerate(cuts)]
-    marks += [(int(np.searchsorted(t, e.t_s)), 1, k) for k, e in enumerate(batch.events)]
+    marks = [(c, batch.stations[k].t_end_s, 0, k) for k, c in enumerate(cuts)]
+    marks += [(int(np.searchsorted(t, e.t_s)), e.t_s, 1, k) for k, e in enumerate(batch.events)]
     marks.sort()
     pieces: list[StreamBatch] = []
     piece = StreamBatch(batch.stream)
     start = 0
-    for cut, is_event, k in marks:
+    for cut, _, is_event, k in marks:
         if cut > start:
             piece.samples = samples.select(slice(start, cut))
             start = cut
