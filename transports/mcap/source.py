@@ -19,7 +19,7 @@ import zlib
 from collections.abc import Container, Generator, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, NamedTuple
 
 import zstandard
 from mcap.writer import CompressionType, Writer
@@ -73,8 +73,7 @@ class Channel:
     metadata: dict[str, str]
 
 
-@dataclass(frozen=True)
-class Message:
+class Message(NamedTuple):  # a tuple: a replay makes one per raw message, and it is made fast
     channel_id: int
     sequence: int
     log_time: int
