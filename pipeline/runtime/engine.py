@@ -10,6 +10,13 @@ does) and their sinks. ``Runtime.feed`` is the push form (tests, embedding); ``R
 pulls from a transport until it ends, a stop event is set, Ctrl-C, an idle timeout or a
 duration. Every stream (tool) gets its own decoders and its own chain of stages; sinks see all
 streams.
+
+One station at a time: a stage may cut the batch it has processed (``Stage.split``); station
+detection does, one piece per station (with the samples up to the one that made it known) and
+the samples after the last station in a piece of their own, which goes on at once (a live view
+must not wait for the next station). Each piece goes through the rest of the chain and into the
+sinks before the next one, so a batch of an hour of frames is processed as a live run processes
+it frame by frame, and what comes out never depends on how the source batched its frames.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
 from pipeline.runtime.reorder import ReorderBuffer
 from pipeline.runtime.sinks.base import RawTap, Sink
-from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns
+from pipeline.runtime.stages.base import Stage, StageFactory, stage_columns, through
 from pipeline.runtime.stages.chains import default_stages
 from transports.base import FrameBlock, Item, RawFrame, Transport, item_time
 from transports.decode import (
@@ -35,6 +42,7 @@ from transports.decode import (
 )
 from transports.errors import TransportError
 from transports.unparsed import CHANNEL as UNPARSED
+from transports.wits import CHANNEL as DEPTH_CHANNEL
 
 MAX_PROBLEMS_KEPT = 1000  # per run, in the summary (counters are never capped)
 
@@ -58,6 +66,16 @@ def coalesce(items: Iterable[Item]) -> list[Item]:
     if run:
         out.append(FrameBlock.from_frames(run))
     return out
+
+
+def _depth_first(batch: list[Item]) -> list[Item]:
+    """The rig's depth feed's lines of a batch ahead of the tool's frames, each in its order: a
+    station found in the batch finds the depth at its time wherever the lines came (a feed beside
+    a log brings a batch's lines after its frames, a loaded monitor records them late)."""
+    depth = [item for item in batch if item.channel == DEPTH_CHANNEL]
+    if not depth:
+        return batch
+    return depth + [item for item in batch if item.channel != DEPTH_CHANNEL]
 
 
 class _Silence:
@@ -136,10 +154,7 @@ class Runtime:
             for (_, stream), dec in list(self._decoders.items()):
                 self._dispatch(stream, dec.flush())
             for stream, chain in self._chains.items():
-                batch = StreamBatch(stream, final=True)
-                for stage in chain:
-                    stage.finish(batch)
-                self._deliver(batch)
+                through(chain, StreamBatch(stream, final=True), self._deliver)
         finally:
             self.summary.wall_s = time.perf_counter() - self._t_wall
             self.summary.t0_s = self.ctx.t0_s
@@ -162,7 +177,7 @@ class Runtime:
         self.summary.items += len(batch)
         if self.ctx.reorder_s > 0:
             batch = self._reordered(batch)
-        self._process(batch)
+        self._process(_depth_first(batch))
         self._tell()
 
     def _tell(self) -> None:
@@ -293,9 +308,7 @@ class Runtime:
         state.counters.update(decoded.counters)
         if decoded.tool is not None:
             state.tool = decoded.tool
-        for stage in self._chain(stream):
-            stage.process(batch)
-        self._deliver(batch)
+        through(self._chain(stream), batch, self._deliver)
 
     def _deliver(self, batch: StreamBatch) -> None:
         room = MAX_PROBLEMS_KEPT - len(self.summary.problems)
