@@ -190,6 +190,7 @@ def add_offset_args(p: argparse.ArgumentParser) -> None:
 
 __all__ = [
     "ERROR_MODELS",
+    "MIN_INC_HELP",
     "add_depth_args",
     "add_drift_args",
     "add_live_stop_args",
