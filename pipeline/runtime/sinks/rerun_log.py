@@ -17,6 +17,13 @@ The entity tree and the layout are :mod:`pipeline.runtime.sinks.rerun_blueprint`
 - per event: a line in the events log and, for stations, QC failures, rejected surveys, shocks,
   warnings and alerts (kind ``EventKind.ALERT``, from whichever stage raises them), a marker.
 
+Batches are queued and logged together every ``flush_s`` of wall time (at the first batch after
+it that completes no survey, when the source is quiet, and at the end), in the order they came:
+the recording is the same as if each were logged as it came (every row carries its times), a
+viewer sees a survey up to ``flush_s`` later, as it sees the live rows, and the frame that
+completes a station, the one a driller waits for, never carries rerun's cost (some 90 us an
+entity in rerun 0.41, whatever the call: 30 entities a survey).
+
 Every survey is logged at its measured depth (``Survey.md_m``, timeline ``md``) and its time;
 the live rows between surveys at the last survey's MD. Azimuths are true (the magnetic ones plus
 the declination), as in the plan view and the section. Recordings go to a file per tool or to a
@@ -164,6 +171,7 @@ class ToolRecording:
     counts: _Counts = field(default_factory=_Counts)
     flush_s: float = 0.5
     pending: dict[str, list[tuple[Any, ...]]] = field(default_factory=dict)
+    queue: list[StreamBatch] = field(default_factory=list)  # batches not yet logged
     last_flush: float = 0.0
     md_m: float = math.nan  # the last survey's MD: where the live rows sit on the md timeline
 
@@ -200,7 +208,12 @@ class ToolRecording:
             self.pending.setdefault(path, []).append((t_s[ok], md, values[ok]))
 
     def flush(self) -> None:
-        """Every buffered live series as one ``send_columns`` call each."""
+        """Every queued batch logged, in order, then every buffered live series as one
+        ``send_columns`` call each. Logging a batch later than it came changes nothing in the
+        recording: every row carries its own times, and the batches are taken in order."""
+        queue, self.queue = self.queue, []
+        for batch in queue:
+            self._write(batch)
         for path, parts in self.pending.items():
             t = np.concatenate([p[0] for p in parts])
             md = np.concatenate([p[1] for p in parts])
@@ -338,9 +351,12 @@ class ToolRecording:
 
     # --- per batch ------------------------------------------------------------------------------
     def write(self, batch: StreamBatch) -> None:
-        self._write(batch)
-        if self.pending and time.monotonic() - self.last_flush >= self.flush_s:
-            self.flush()
+        """The batch queued; everything queued logged once ``flush_s`` has passed, except by a
+        batch that completes a survey (see the module docstring)."""
+        self.queue.append(batch)
+        if batch.surveys or time.monotonic() - self.last_flush < self.flush_s:
+            return
+        self.flush()
 
     def _write(self, batch: StreamBatch) -> None:
         if batch.live is not None and len(batch.live):
@@ -678,10 +694,11 @@ def _is_problem(key: str) -> bool:
 class RerunSink(Sink):
     """One recording per tool, made when its first batch arrives (see the module docstring)."""
 
-    def __init__(self, target: RerunTarget) -> None:
+    def __init__(self, target: RerunTarget, flush_s: float = 0.5) -> None:
         if (target.rrd is None) == (target.url is None):
             raise ValueError("a rerun target is a file per tool or a server URL, one of them")
         self.target = target
+        self.flush_s = flush_s
         self.tools: dict[str, ToolRecording] = {}
         self.broken: dict[str, str] = {}
         self.files: dict[str, Path] = {}
@@ -713,7 +730,7 @@ class RerunSink(Sink):
             self.files[stream] = path
         else:
             rec.connect_grpc(self.target.url, default_blueprint=blueprint)
-        view = ToolRecording(stream, rec, self._ctx, self._ctx.t0_s or 0.0)
+        view = ToolRecording(stream, rec, self._ctx, self._ctx.t0_s or 0.0, flush_s=self.flush_s)
         view.start()
         self.tools[stream] = view
         return view
@@ -721,23 +738,33 @@ class RerunSink(Sink):
     def write(self, batch: StreamBatch) -> None:
         if batch.empty:
             return
-        try:
-            view = self._tool(batch.stream)
+        stream = batch.stream
+
+        def write() -> None:
+            view = self._tool(stream)
             if view is not None:
                 view.write(batch)
+
+        self._guarded(stream, write)
+
+    def _guarded(self, stream: str, step: Callable[[], None]) -> None:
+        """``step`` of one tool's logging: its failing stops that tool's only."""
+        try:
+            step()
         except Exception as exc:  # one tool's view failing must not stop the others
-            self.broken[batch.stream] = f"{type(exc).__name__}: {exc}"
-            warn("monitor", f"{batch.stream or 'tool'}: rerun logging stopped: {exc}")
+            self.broken[stream] = f"{type(exc).__name__}: {exc}"
+            warn("monitor", f"{stream or 'tool'}: rerun logging stopped: {exc}")
 
     def tick(self) -> None:
         for stream, view in self.tools.items():
-            if view.pending and stream not in self.broken:
-                view.flush()
+            if (view.pending or view.queue) and stream not in self.broken:
+                self._guarded(stream, view.flush)
 
     def close(self, summary: RunSummary) -> None:
         for stream, view in self.tools.items():
+            if stream not in self.broken:
+                self._guarded(stream, view.flush)
             try:
-                view.flush()
                 view.rec.flush(timeout_sec=30.0)
                 view.rec.disconnect()
             except Exception as exc:  # close every other tool's recording regardless
