@@ -260,6 +260,55 @@ def stations_in_run(
 COMPACT_PARTS = 256  # held blocks joined past this many: the station's close stays cheap
 
 
+class SampleBuffer:
+    """Samples held block by block in arrays that grow by doubling: appending a block costs
+    its own length (amortised), reading every held sample back (``samples``) is a view, never
+    a join of the blocks. What a live stage holds between stations (a bus gives blocks of a
+    sample or two)."""
+
+    def __init__(self) -> None:
+        self._n = 0
+        self._held = Samples.empty()  # capacity rows, the first _n of them in use
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, block: Samples) -> None:
+        k = len(block)
+        if self._n + k > len(self._held):
+            grown = Samples.concatenate([self.samples(), block])
+            cap = max(2 * len(grown), 64)
+            self._held = Samples.concatenate([grown, _zeros(cap - len(grown))])
+            self._n = len(grown)
+            return
+        h, a, b = self._held, self._n, self._n + k
+        h.t_s[a:b] = block.t_s
+        h.v[a:b] = block.v
+        h.temp_c[a:b] = block.temp_c
+        h.shock_g[a:b] = block.shock_g
+        h.status[a:b] = block.status
+        self._n = b
+
+    def samples(self) -> Samples:
+        """Every held sample, as views (valid until the next ``append`` or ``keep``)."""
+        return self._held.select(slice(0, self._n))
+
+    def keep(self, index: slice | NDArray[np.bool_]) -> None:
+        """Hold only the samples ``index`` picks (of ``samples()``)."""
+        kept = self.samples().select(index)
+        self._n = 0
+        self.append(kept)
+
+    def clear(self) -> None:
+        self._n = 0
+
+
+def _zeros(n: int) -> Samples:
+    return Samples(
+        np.zeros(n), np.zeros((n, 6)), np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.uint16)
+    )
+
+
 class StationDetector:
     """Station detection over a stream of sample blocks (live) or one array (batch).
 

@@ -2,7 +2,8 @@
 
 It sits between the bench survey and field QC. Per station it feeds the stream's
 ``DriftTracker`` (between stations, when the string rotated, the lateral magnetometer circle of
-the stretch too), and makes the survey's best estimate the tracker's corrected solution (its
+the stretch first: fitted when the drilling ends, the pumps going off, so that the frame
+completing the next station does not carry the fit), and makes the survey's best estimate the tracker's corrected solution (its
 vectors and survey, computed once, by the tracker); the bench solution stays as it was. The
 tracker's record of the station (state, 1-sigma, NIS, accepted / rejected / frozen with the
 reason) goes into the survey as ``drift``. At the end of input, where ``ctx.drift.smooth`` is
@@ -32,10 +33,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from estimators.core.samples import Samples
-from estimators.core.stations import COMPACT_PARTS
+from estimators.core.samples import FLOW, Samples
+from estimators.core.stations import SampleBuffer
 from estimators.doctor import SolutionPlan, restart_step
-from estimators.drift.rotation_circle import rotation_reading
+from estimators.drift.rotation_circle import RotationReading, rotation_reading
 from estimators.drift.tracker import TRACKED_COLUMNS, DriftTracker, TrackedSurvey
 from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import StreamBatch, StreamState, Survey
@@ -43,7 +44,8 @@ from pipeline.runtime.stages.base import Stage
 from pipeline.runtime.stages.survey import with_solution
 from transports.decode import Event, EventKind
 
-# a drilling stretch longer than this (samples) is cut to its last part: enough for a circle
+# a drilling stretch longer than this (samples, to its last with the pumps on) is cut to its
+# last part: enough for a circle
 MAX_STRETCH_SAMPLES = 200_000
 
 
@@ -60,17 +62,22 @@ class DriftTracking(Stage):
         self.tracker = DriftTracker(ctx.calibration, ctx.reference, ctx.drift.tracker)
         state.drift = self.tracker
         self._surveys: list[Survey] = []  # in the order the tracker saw them
-        self._stretch: list[Samples] = []
+        self._stretch = SampleBuffer()  # the samples since the last station's end
         self._t_last_end = -np.inf
+        self._t_flow_s = -np.inf  # the last sample with the pumps on
+        # the circle fitted when the drilling stretch ended: (its window, the reading)
+        self._circle: _Circle | None = None
         self._use_rotation = ctx.calibration.mag is not None
         self._followed: dict[float, SolutionPlan] = {}
 
     def process(self, batch: StreamBatch) -> None:
         batch.surveys += self._follow_verdicts()
-        if len(batch.samples) and self._use_rotation:
-            self._stretch.append(batch.samples)
-            if len(self._stretch) > COMPACT_PARTS:  # a live bus gives blocks of a sample or two
-                self._stretch = [Samples.concatenate(self._stretch)]
+        new = batch.samples
+        if len(new) and self._use_rotation:
+            self._stretch.append(new)
+            flow = (new.status & FLOW) != 0
+            if flow.any():
+                self._t_flow_s = float(new.t_s[flow][-1])
         for k, survey in enumerate(batch.surveys):
             if survey.revision:
                 continue
@@ -82,6 +89,8 @@ class DriftTracking(Stage):
             event = self._event(tracked)
             if event is not None:
                 batch.events.append(event)
+        if len(new) and self._use_rotation and (int(new.status[-1]) & FLOW) == 0:
+            self._fit_at_drilling_end()
 
     def finish(self, batch: StreamBatch) -> None:
         self.process(batch)
@@ -145,22 +154,59 @@ class DriftTracking(Stage):
         )
 
     def _rotation_before(self, survey: Survey) -> None:
-        """The rotating stretch between the previous station and this one, if the tool turned."""
-        if not self._stretch:
+        """The rotating stretch between the previous station and this one, if the tool turned:
+        its circle as fitted when the drilling ended (``_fit_at_drilling_end``), or fitted now
+        where it was not (several stations in one batch: a replay), with its largest shock
+        over every sample of the stretch up to the station's start."""
+        if not len(self._stretch):
             return
-        samples = Samples.concatenate(self._stretch)
+        samples = self._stretch.samples()
         t = samples.t_s
-        start = survey.reading.t_start_s
-        stretch = samples.select((t > self._t_last_end) & (t < start))
-        self._stretch = [samples.select(t > survey.reading.t_end_s)]
+        window = (t > self._t_last_end) & (t < survey.reading.t_start_s)
+        flow_t = t[window & ((samples.status & FLOW) != 0)]
+        key = (self._t_last_end, float(flow_t[-1]) if flow_t.size else -np.inf)
+        fitted = self._circle if self._circle is not None and self._circle.key == key else None
+        circle = fitted if fitted is not None or not flow_t.size else self._fit(samples, *key)
+        self._circle = None
+        if circle is not None and circle.reading is not None:
+            shock = samples.shock_g[window & (t >= circle.t_from_s)]
+            reading = dataclasses.replace(circle.reading, shock_max_g=float(shock.max()))
+            self.tracker.update_rotation(reading)
+        self._stretch.keep(t > survey.reading.t_end_s)
         self._t_last_end = survey.reading.t_end_s
+
+    def _fit_at_drilling_end(self) -> None:
+        """The circle of the drilling stretch that has just ended (the pumps went off), fitted
+        now rather than on the frame that completes the next station, the one a driller waits
+        for; the station takes it if no pumping came between (else it is fitted again)."""
+        key = (self._t_last_end, self._t_flow_s)
+        if key[1] > key[0] and (self._circle is None or self._circle.key != key):
+            self._circle = self._fit(self._stretch.samples(), *key)
+
+    def _fit(self, samples: Samples, t_after_s: float, t_flow_s: float) -> _Circle:
+        """The circle of the samples after ``t_after_s`` up to the last with the pumps on
+        (``t_flow_s``), the last ``MAX_STRETCH_SAMPLES`` of them where there are more."""
+        t = samples.t_s
+        stretch = samples.select((t > t_after_s) & (t <= t_flow_s))
+        t_from_s = -np.inf
         if len(stretch) > MAX_STRETCH_SAMPLES:
             stretch = stretch.select(slice(len(stretch) - MAX_STRETCH_SAMPLES, None))
+            t_from_s = float(stretch.t_s[0])
         cal = self.ctx.calibration
         assert cal is not None
-        circle = rotation_reading(stretch, cal, stream=self.state.stream)
-        if circle is not None:
-            self.tracker.update_rotation(circle)
+        reading = rotation_reading(stretch, cal, stream=self.state.stream)
+        return _Circle((t_after_s, t_flow_s), t_from_s, reading)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Circle:
+    """A drilling stretch's circle: the stretch (after the previous station's end, to its last
+    sample with the pumps on), where a long one was cut (-inf: not cut), the reading (None:
+    the tool did not rotate)."""
+
+    key: tuple[float, float]
+    t_from_s: float
+    reading: RotationReading | None
 
 
 def _tracked(survey: Survey, rec: TrackedSurvey) -> Survey:
