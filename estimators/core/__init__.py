@@ -41,7 +41,13 @@ from estimators.core.sensor_model import (
     volts_to_axes,
 )
 from estimators.core.sheets import FLUXGATE, JA5M36, SEVERE_SHOCK_G, SHEETS, SensorSheet
-from estimators.core.stations import COMPACT_PARTS, StationCriteria, StationDetector, StationReading
+from estimators.core.stations import (
+    COMPACT_PARTS,
+    SampleBuffer,
+    StationCriteria,
+    StationDetector,
+    StationReading,
+)
 from estimators.core.survey import (
     Surveys,
     azimuth_rad,
@@ -74,6 +80,7 @@ __all__ = [
     "FloatArray",
     "PlanOffsets",
     "Reference",
+    "SampleBuffer",
     "Samples",
     "SensorSheet",
     "StationCriteria",

@@ -11,7 +11,7 @@ analysis (``msa``) and the short-collar correction (``short_collar``). Imports
 
 from estimators.drift.model import BIAS_SCALE, SF_SCALE, SOFT_IRON_NAMES, DriftModel
 from estimators.drift.msa import MsaSolution, msa_runs
-from estimators.drift.rotation_circle import rotation_reading
+from estimators.drift.rotation_circle import RotationReading, rotation_reading
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.tracker import (
     STATE_NAMES,
@@ -32,6 +32,7 @@ __all__ = [
     "DriftModel",
     "DriftTracker",
     "MsaSolution",
+    "RotationReading",
     "TrackedSurvey",
     "TrackerConfig",
     "msa_runs",
