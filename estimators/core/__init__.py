@@ -42,7 +42,6 @@ from estimators.core.sensor_model import (
 )
 from estimators.core.sheets import FLUXGATE, JA5M36, SEVERE_SHOCK_G, SHEETS, SensorSheet
 from estimators.core.stations import (
-    COMPACT_PARTS,
     SampleBuffer,
     StationCriteria,
     StationDetector,
@@ -64,7 +63,6 @@ from estimators.core.wellpath import minimum_curvature
 
 __all__ = [
     "ALL_SENSORS",
-    "COMPACT_PARTS",
     "DEFAULT_T_C",
     "FLOW",
     "FLUXGATE",

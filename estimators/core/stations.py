@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -126,33 +127,84 @@ def candidates(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
     return np.asarray(ok)
 
 
-def _window_std(
-    t: FloatArray, x: FloatArray, lo: NDArray[np.intp], hi: NDArray[np.intp]
-) -> FloatArray:
-    """Standard deviation of each column of ``x`` over the windows ``[lo, hi)`` (cumsums)."""
-    x = x - x.mean(axis=0)  # centred: keeps the cumulative sums well conditioned
-    s1 = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
-    s2 = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x * x, axis=0)])
+class _Sums:
+    """Prefix sums over a run's samples, rows ``base`` .. ``n`` (row ``k``: the sum over the
+    samples before ``k``): of the volts centred on the run's first sample and of their
+    squares, of the squared successive differences (row ``k``: those of samples ``1 .. k-1``),
+    of the sensor pairs as complex numbers (``X + iY``, ``A + iB``) and of the times.
+    Extended by carrying the last row into the new samples' cumulative sum, which is the
+    same sequential sum as one over the whole run, to the bit."""
+
+    def __init__(self) -> None:
+        self.base = 0
+        self.n = 0
+        self.s1 = np.zeros((1, 6))
+        self.s2 = np.zeros((1, 6))
+        self.d2 = np.zeros((1, 6))
+        self.zm = np.zeros(1, dtype=np.complex128)
+        self.za = np.zeros(1, dtype=np.complex128)
+        self.t = np.zeros(1)
+
+    def extend(self, run: Samples) -> None:
+        """Rows up to ``len(run)`` (``run``: the whole run so far, from its first sample)."""
+        a, n = self.n, len(run)
+        if n <= a:
+            return
+        v = run.v
+        x = v[a:n] - v[0]  # centred: keeps the cumulative sums well conditioned
+        d2 = np.zeros((n - a, 6))
+        lo = max(a, 1)  # the first sample has no difference: its rows stay 0
+        d2[lo - a :] = np.diff(v[lo - 1 : n], axis=0) ** 2
+        self.s1 = _carried(self.s1, x)
+        self.s2 = _carried(self.s2, x * x)
+        self.d2 = _carried(self.d2, d2)
+        self.zm = _carried(self.zm, v[a:n, 3] + 1j * v[a:n, 4])
+        self.za = _carried(self.za, v[a:n, 0] + 1j * v[a:n, 1])
+        self.t = _carried(self.t, run.t_s[a:n])
+        self.n = n
+
+    def drop_before(self, row: int) -> None:
+        """Keep rows ``row`` .. ``n`` only."""
+        k = row - self.base
+        if k > 0:
+            for name in ("s1", "s2", "d2", "zm", "za", "t"):
+                setattr(self, name, getattr(self, name)[k:])
+            self.base = row
+
+
+def _carried(rows: NDArray[Any], new: NDArray[Any]) -> NDArray[Any]:
+    """``rows`` followed by the running sum of ``new`` carried on from its last row."""
+    out = np.empty((len(rows) + len(new), *rows.shape[1:]), dtype=rows.dtype)
+    out[: len(rows)] = rows
+    part = out[len(rows) :]
+    part[...] = new
+    part[0] += rows[-1]
+    np.cumsum(part, axis=0, out=part)
+    return out
+
+
+def _window_std(s: _Sums, lo: NDArray[np.intp], hi: NDArray[np.intp]) -> FloatArray:
+    """Standard deviation of each channel over the windows ``[lo, hi)``."""
+    b = s.base
     n = (hi - lo)[:, None].astype(np.float64)
-    mean = (s1[hi] - s1[lo]) / n
-    var = (s2[hi] - s2[lo]) / n - mean * mean
+    mean = (s.s1[hi - b] - s.s1[lo - b]) / n
+    var = (s.s2[hi - b] - s.s2[lo - b]) / n - mean * mean
     return np.asarray(np.sqrt(np.maximum(var, 0.0)), dtype=np.float64)
 
 
-def _window_noise(x: FloatArray, lo: NDArray[np.intp], hi: NDArray[np.intp]) -> FloatArray:
-    """Per-sample noise of each column over the windows ``[lo, hi)``, from successive
+def _window_noise(s: _Sums, lo: NDArray[np.intp], hi: NDArray[np.intp]) -> FloatArray:
+    """Per-sample noise of each channel over the windows ``[lo, hi)``, from successive
     differences: ``sigma^2 = mean(d^2) / 2`` (a slow trend adds little to ``d``)."""
-    d2 = np.diff(x, axis=0) ** 2
-    s = np.concatenate([np.zeros((2, x.shape[1])), np.cumsum(d2, axis=0)])
+    b = s.base
     # d[k - 1] = x[k] - x[k - 1]: the window's differences are those of k in (lo, hi)
     n = np.maximum(hi - lo - 1, 1)[:, None].astype(np.float64)
-    total = s[np.maximum(hi, 1)] - s[lo + 1]
+    total = s.d2[np.maximum(hi, 1) - b] - s.d2[lo + 1 - b]
     return np.asarray(np.sqrt(np.maximum(total, 0.0) / (2.0 * n)), dtype=np.float64)
 
 
 def _rotation_ok(
-    t: FloatArray,
-    xy: FloatArray,
+    s: _Sums,
+    cz: NDArray[np.complex128],
     noise_v: FloatArray,
     lo: NDArray[np.intp],
     hi: NDArray[np.intp],
@@ -160,7 +212,8 @@ def _rotation_ok(
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Turn rate about the tool axis from the angle of a sensor pair, where it is measurable.
 
-    With ``z = x + i y``, the angle turned over a window is ``arg(z_2 conj(z_1))`` between the
+    With ``z = x + i y`` (``cz``: its prefix sums, rows from ``s.base``), the angle turned over
+    a window is ``arg(z_2 conj(z_1))`` between the
     means ``z_1``, ``z_2`` of its two halves (no unwrapping), over the time between their mean
     times. Means, not the end samples: one sample's angle carries the sensor noise ``sigma``
     over the amplitude, 0.3 deg for a magnetometer pair across a 3600 nT lateral field, as
@@ -173,16 +226,14 @@ def _rotation_ok(
     differences so that the turn itself does not count as noise; a pair too noisy to tell does
     not vote). Returns (rate within the limit, measurable).
     """
-    z = xy[:, 0] + 1j * xy[:, 1]
-    cz = np.concatenate([[0.0], np.cumsum(z)])
-    ct = np.concatenate([[0.0], np.cumsum(t)])
+    b, ct = s.base, s.t
     mid = (lo + hi) // 2
     n1 = (mid - lo).astype(np.float64)
     n2 = (hi - mid).astype(np.float64)
     ok_n = (n1 >= 1) & (n2 >= 1)
     n1, n2 = np.maximum(n1, 1.0), np.maximum(n2, 1.0)
-    z1, z2 = (cz[mid] - cz[lo]) / n1, (cz[hi] - cz[mid]) / n2
-    dt = (ct[hi] - ct[mid]) / n2 - (ct[mid] - ct[lo]) / n1
+    z1, z2 = (cz[mid - b] - cz[lo - b]) / n1, (cz[hi - b] - cz[mid - b]) / n2
+    dt = (ct[hi - b] - ct[mid - b]) / n2 - (ct[mid - b] - ct[lo - b]) / n1
     dt = np.where(ok_n & (dt > 0), dt, np.inf)
     rate = np.degrees(np.abs(np.angle(z2 * np.conj(z1)))) / dt
     amp = np.minimum(np.abs(z1), np.abs(z2))
@@ -196,27 +247,77 @@ def _rotation_ok(
     return np.asarray(rate <= c.max_rotation_deg_s), np.asarray(measurable)
 
 
-def still_mask(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
-    """Where, within one run of candidate samples, the tool is still (see StationCriteria)."""
-    t = samples.t_s
-    lo = np.searchsorted(t, t - 0.5 * c.window_s, side="left")
-    hi = np.searchsorted(t, t + 0.5 * c.window_s, side="right")
-    std = _window_std(t, samples.v, lo, hi)
+STILL_CHUNK = 256  # samples a run grows by before their verdicts are worked out
+
+
+class StillMask:
+    """``still_mask`` of one run of candidate samples, worked out as the run grows.
+
+    A sample's verdict needs the samples of its window, half a ``window_s`` either side, so it
+    is known once a later sample lies beyond its window (or the run has ended). ``update`` works
+    out every verdict so known whenever the run has grown by ``STILL_CHUNK`` samples since the
+    last time (``final``: all of them), keeping of the prefix sums (:class:`_Sums`) only the
+    rows the remaining windows reach; the verdicts are those of the whole run at once, to the
+    bit, however it was cut, and a station's close costs at most a chunk and a window.
+    """
+
+    def __init__(self, criteria: StationCriteria) -> None:
+        self.c = criteria
+        self._sums = _Sums()
+        self._verdicts: list[NDArray[np.bool_]] = []
+        self._done = 0
+
+    def update(self, run: Samples, final: bool = False) -> None:
+        """``run``: every sample of the run so far, from its first."""
+        n = len(run)
+        if not final and n - self._sums.n < STILL_CHUNK:
+            return
+        self._sums.extend(run)
+        t = run.t_s
+        half = 0.5 * self.c.window_s
+        ti = t[self._done :]
+        hi = np.searchsorted(t, ti + half, side="right")
+        m = len(ti) if final else int(np.count_nonzero(hi < n))  # hi grows with i
+        if m == 0:
+            return
+        lo = np.searchsorted(t, ti[:m] - half, side="left")
+        self._verdicts.append(_still(self._sums, lo, hi[:m], self.c))
+        self._done += m
+        if self._done < n:
+            self._sums.drop_before(int(np.searchsorted(t, t[self._done] - half, side="left")))
+
+    def mask(self) -> NDArray[np.bool_]:
+        """The verdicts worked out so far, in sample order."""
+        return np.concatenate(self._verdicts) if self._verdicts else np.zeros(0, dtype=bool)
+
+
+def _still(
+    s: _Sums, lo: NDArray[np.intp], hi: NDArray[np.intp], c: StationCriteria
+) -> NDArray[np.bool_]:
+    """The verdicts of the samples whose windows are ``[lo, hi)``."""
+    std = _window_std(s, lo, hi)
     limit = np.array([c.accel_std_max_v] * 3 + [c.mag_std_max_v] * 3)
     quiet = std <= limit
     if c.one_noisy_channel:  # per triad, at most one channel over its limit
         ok = (quiet[:, :3].sum(axis=1) >= 2) & (quiet[:, 3:].sum(axis=1) >= 2)
     else:
         ok = quiet.all(axis=1)
-    noise = _window_noise(samples.v, lo, hi)
-    mag_rate, mag_meas = _rotation_ok(t, samples.v[:, 3:5], noise[:, 3:5], lo, hi, c)
-    acc_rate, acc_meas = _rotation_ok(t, samples.v[:, 0:2], noise[:, 0:2], lo, hi, c)
+    noise = _window_noise(s, lo, hi)
+    mag_rate, mag_meas = _rotation_ok(s, s.zm, noise[:, 3:5], lo, hi, c)
+    acc_rate, acc_meas = _rotation_ok(s, s.za, noise[:, 0:2], lo, hi, c)
     # a pair with a channel over its limit does not vote either (a noisy channel's noise need
     # not be white: its successive differences can understate it)
     mag_meas &= quiet[:, 3] & quiet[:, 4]
     acc_meas &= quiet[:, 0] & quiet[:, 1]
     ok &= (~mag_meas | mag_rate) & (~acc_meas | acc_rate)
     return np.asarray(ok)
+
+
+def still_mask(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
+    """Where, within one run of candidate samples, the tool is still (see StationCriteria)."""
+    m = StillMask(c)
+    m.update(samples, final=True)
+    return m.mask()
 
 
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -226,13 +327,18 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
 
 
 def stations_in_run(
-    run: Samples, c: StationCriteria, stream: str = "", shock_max_g: float = 0.0
+    run: Samples,
+    c: StationCriteria,
+    stream: str = "",
+    shock_max_g: float = 0.0,
+    still: NDArray[np.bool_] | None = None,
 ) -> list[StationReading]:
-    """The stations of one complete run of candidate samples: its still spans, trimmed."""
+    """The stations of one complete run of candidate samples: its still spans, trimmed
+    (``still``: its ``still_mask`` where already worked out)."""
     out: list[StationReading] = []
     if len(run) < c.min_samples:
         return out
-    for a, b in _runs(still_mask(run, c)):
+    for a, b in _runs(still_mask(run, c) if still is None else still):
         t = run.t_s[a:b]
         keep = (t >= t[0] + c.trim_s) & (t <= t[-1] - c.trim_s)
         if keep.sum() < c.min_samples:
@@ -255,9 +361,6 @@ def stations_in_run(
             )
         )
     return out
-
-
-COMPACT_PARTS = 256  # held blocks joined past this many: the station's close stays cheap
 
 
 class SampleBuffer:
@@ -322,23 +425,28 @@ class StationDetector:
     def __init__(self, criteria: StationCriteria | None = None, stream: str = "") -> None:
         self.criteria = criteria or StationCriteria()
         self.stream = stream
-        self._run: list[Samples] = []
+        self._run = SampleBuffer()
+        self._still = StillMask(self.criteria)
         self._last_t: float | None = None
         self._shock = 0.0
 
     @property
     def pending_s(self) -> float:
         """How long the open run of quiet samples has lasted (0 when none is open)."""
-        if not self._run:
+        if not len(self._run):
             return 0.0
-        return float(self._run[-1].t_s[-1] - self._run[0].t_s[0])
+        t = self._run.samples().t_s
+        return float(t[-1] - t[0])
 
     def _close(self) -> list[StationReading]:
-        if not self._run:
+        if not len(self._run):
             return []
-        run = Samples.concatenate(self._run)
-        self._run = []
-        found = stations_in_run(run, self.criteria, self.stream, self._shock)
+        run = self._run.samples()
+        self._still.update(run, final=True)
+        still = self._still.mask()
+        found = stations_in_run(run, self.criteria, self.stream, self._shock, still)
+        self._run.clear()
+        self._still = StillMask(self.criteria)
         if found:
             self._shock = 0.0
         return found
@@ -363,8 +471,7 @@ class StationDetector:
                 out += self._close()
             if ok[a]:
                 self._run.append(samples.select(slice(a, b)))
-                if len(self._run) > COMPACT_PARTS:  # a live bus gives blocks of a sample or two
-                    self._run = [Samples.concatenate(self._run)]
+                self._still.update(self._run.samples())
                 self._shock = max(self._shock, piece_shock)
             else:
                 out += self._close()
