@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from estimators.errors import InputError
 
+_ScaleOffset = tuple[NDArray[np.float64], NDArray[np.float64]]
 _RANGE_EPS = 1e-6  # in raw counts: DBC ranges are printed decimals of raw * scale
 
 
@@ -101,24 +102,44 @@ class MessageLayout:
 
     def row(self, name: str) -> int:
         """Row of a signal in the matrices of ``raw_matrix``."""
-        return [s.name for s in self.signals].index(name)
+        return self._rows[name]
 
     @cached_property
-    def _columns(self) -> tuple[NDArray[Any], ...]:
+    def _rows(self) -> dict[str, int]:
+        return {s.name: k for k, s in enumerate(self.signals)}
+
+    @cached_property
+    def _columns(self) -> tuple[Any, ...]:
         sig = self.signals
-        narrow = any((s.raw_min, s.raw_max) != _type_bounds(s) for s in sig)
+        little = np.array([s.little_endian for s in sig], dtype=bool)[:, None]
         return (
             np.array([s.shift for s in sig], dtype=np.uint64)[:, None],
             np.array([(1 << s.length) - 1 for s in sig], dtype=np.uint64)[:, None],
-            np.array([s.little_endian for s in sig], dtype=bool)[:, None],
+            little,
             # sign extension as (raw ^ half) - half, half = 2^(n-1) for signed signals, else 0
             np.array([1 << (s.length - 1) if s.signed else 0 for s in sig], dtype=np.int64)[
                 :, None
             ],
-            np.array([narrow]),
+            any((s.raw_min, s.raw_max) != _type_bounds(s) for s in sig),
             np.array([s.raw_min for s in sig], dtype=np.int64)[:, None],
             np.array([s.raw_max for s in sig], dtype=np.int64)[:, None],
+            bool(little.all()),
         )
+
+    def _scale_offset(self, columns: tuple[int, ...]) -> _ScaleOffset:
+        """Scales and offsets of the signals ``columns`` (made once per set of columns)."""
+        cache = self._scales
+        got = cache.get(columns)
+        if got is None:
+            got = cache[columns] = (
+                np.array([self.signals[c].scale for c in columns]),
+                np.array([self.signals[c].offset for c in columns]),
+            )
+        return got
+
+    @cached_property
+    def _scales(self) -> dict[tuple[int, ...], _ScaleOffset]:
+        return {}
 
     def raw_matrix(
         self, word_le: NDArray[np.uint64], word_be: NDArray[np.uint64] | None = None
@@ -127,38 +148,38 @@ class MessageLayout:
 
         ``word_be`` (the big-endian words) is only needed, and only made, for Motorola signals.
         """
-        shift, mask, little, half, narrow, lo, hi = self._columns
-        if bool(little.all()):
+        shift, mask, little, half, narrow, lo, hi, all_little = self._columns
+        if all_little:
             w = word_le[None, :]
         else:
             w = np.where(little, word_le, word_le.byteswap() if word_be is None else word_be)
         raw = ((w >> shift) & mask).astype(np.int64)
         raw ^= half
         raw -= half
-        if bool(narrow[0]):
+        if narrow:
             ok = raw >= lo
             ok &= raw <= hi
         else:
             ok = np.ones(raw.shape, dtype=bool)
         return raw, ok
 
-    def physical_rows(self, raw_t: NDArray[np.int64], columns: list[int]) -> NDArray[np.float64]:
+    def physical_rows(
+        self, raw_t: NDArray[np.int64], columns: tuple[int, ...]
+    ) -> NDArray[np.float64]:
         """Physical values of ``raw_t`` ``(N, k)``: counts of the signals ``columns``, per frame."""
-        scale = np.array([self.signals[c].scale for c in columns])
-        offset = np.array([self.signals[c].offset for c in columns])
+        scale, offset = self._scale_offset(columns)
         out = raw_t * scale
         if offset.any():
             out += offset
         return np.asarray(out, dtype=np.float64)
 
     def physical_matrix(
-        self, raw: NDArray[np.int64], rows: list[int] | None = None
+        self, raw: NDArray[np.int64], rows: tuple[int, ...] | None = None
     ) -> NDArray[np.float64]:
         """Physical values of ``raw`` (the signals' rows, or the ``rows`` picked from them)."""
-        sig = self.signals if rows is None else [self.signals[r] for r in rows]
-        scale = np.array([s.scale for s in sig])[:, None]
-        offset = np.array([s.offset for s in sig])[:, None]
-        return np.asarray(raw * scale + offset, dtype=np.float64)
+        every = tuple(range(len(self.signals)))
+        scale, offset = self._scale_offset(every if rows is None else rows)
+        return np.asarray(raw * scale[:, None] + offset[:, None], dtype=np.float64)
 
     def encode(self, values: Mapping[str, ArrayLike], clip: bool = False) -> NDArray[np.uint8]:
         """Frames ``(N, length)`` from physical values per signal (missing signals are 0)."""

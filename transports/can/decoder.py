@@ -113,6 +113,12 @@ class CanDecoder:
             else:
                 self._std_lut[m.frame_id] = k
         self._lengths = np.array([m.length for m in self.layouts])
+        # per kind: the SEQ row and the rows of its values (volts; AUX's signals), looked up once
+        self._seq_row = tuple(m.row("SEQ") if k != TOOL else -1 for k, m in enumerate(self.layouts))
+        self._value_rows = tuple(
+            tuple(m.row(name) for name in (_VOLTS[k] if k != AUX else _AUX_SIGNALS))
+            for k, m in enumerate(self.layouts[:TOOL])
+        )
         self.tool: ToolIdentity | None = None
         self._pending = _Pending()
         self._frames_seen = 0
@@ -289,7 +295,7 @@ class CanDecoder:
             same[1:] = np.all(raw[:, 1:] == raw[:, :-1], axis=0)
             prev = self._last_raw.get(k)
             if prev is not None:
-                same[0] = bool(np.array_equal(raw[:, 0], prev))
+                same[0] = bool((raw[:, 0] == prev).all())
             self._last_raw[k] = raw[:, -1].copy()
             if not same.any():
                 continue
@@ -434,13 +440,13 @@ class CanDecoder:
             r, raw = decoded[k]
             p = pos[r]
             layout = self.layouts[k]
-            seqs[p] = raw[layout.row("SEQ")]
-            sel = [layout.row(name) for name in (_VOLTS[k] if k != AUX else _AUX_SIGNALS)]
+            seqs[p] = raw[self._seq_row[k]]
+            sel = self._value_rows[k]
             if k == AUX:
-                aux_vals = layout.physical_matrix(raw[sel], sel)
+                aux_vals = layout.physical_matrix(raw[list(sel)], sel)
                 aux_vals[3] = raw[sel[3]]  # TICK stays in counts
             else:
-                volts[p] = layout.physical_rows(raw[sel].T, sel)
+                volts[p] = layout.physical_rows(raw[list(sel)].T, sel)
         return _Merged(rows, n_pend, kinds, seqs, t, volts, aux_vals)
 
     def _complete(
