@@ -4,19 +4,20 @@ when every line goes through ``parse_line``."""
 
 from __future__ import annotations
 
+import io
 import json
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from transports.base import FrameBlock, Item
 from transports.can import candump
 from transports.can.candump import parse_line, read_candump
-from transports.can.candump_columns import RegularLines, regular_lines
+from transports.can.candump_columns import RegularLines, regular_lines, regular_lines_of
 
 HEX = "0123456789abcdefABCDEF"
 
@@ -72,8 +73,8 @@ def test_other_lines_are_left_to_parse_line() -> None:
     assert not regular_lines(OTHER_LINES).ok.any()
 
 
-def _no_regular_lines(lines: list[str]) -> RegularLines:
-    everything = regular_lines(lines)
+def _no_regular_lines(text: np.ndarray, starts: np.ndarray, lengths: np.ndarray) -> RegularLines:
+    everything = regular_lines_of(text, starts, lengths)
     everything.ok[:] = False
     return everything
 
@@ -100,7 +101,7 @@ def test_a_log_reads_as_it_does_line_by_line(lines: list[str], block_frames: int
         path.write_text("".join(lines) + cut, encoding="utf-8", newline="")
         fast = list(read_candump(path, block_frames))
         with pytest.MonkeyPatch.context() as mp:
-            mp.setattr(candump, "regular_lines", _no_regular_lines)
+            mp.setattr(candump, "regular_lines_of", _no_regular_lines)
             slow = list(read_candump(path, block_frames))
     assert len(fast) == len(slow)
     assert all(_same(a, b) for a, b in zip(fast, slow, strict=True))
@@ -110,7 +111,7 @@ def test_a_log_reads_as_it_does_line_by_line(lines: list[str], block_frames: int
 
 def test_batches_join_up(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """A block that spans batches holds its frames in file order, with their line numbers."""
-    monkeypatch.setattr(candump, "_BATCH_LINES", 7)
+    monkeypatch.setattr(candump, "_BATCH_BYTES", 100)  # about 5 lines a batch
     lines = [f"({k}.5) can{k % 2} 110#{k:02x} R\n" for k in range(100)]
     path = tmp_path / "run.log"
     path.write_text("".join(lines))
@@ -124,3 +125,26 @@ def test_batches_join_up(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Non
     assert blocks[0].index is not None
     assert blocks[0].index.tolist() == list(range(1, 60, 2))
     assert blocks[0].data[:, 0].tolist() == list(range(0, 60, 2))
+
+
+@settings(max_examples=200)
+@given(
+    st.lists(
+        st.sampled_from(
+            [b"(1.5) can0 110#00 R", b"\n", b"\r", b"\r\n", b"x", b"\xff\xfe", b"\xc3"]
+        ),
+        max_size=60,
+    ),
+    st.integers(1, 40),
+)
+def test_lines_are_split_and_decoded_as_a_text_file_reads_them(
+    parts: list[bytes], batch_bytes: int
+) -> None:
+    """The byte batches hold the lines ``io.TextIOWrapper(newline="")`` gives, each decoded
+    as it decodes them (U+FFFD for bytes that are not UTF-8), in any batch size."""
+    data = b"".join(parts)
+    text = list(io.TextIOWrapper(io.BytesIO(data), encoding="utf-8", errors="replace", newline=""))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(candump, "_BATCH_BYTES", batch_bytes)
+        got = [b.text(k) for b, _ in candump._batches(io.BytesIO(data)) for k in range(len(b))]
+    assert got == text

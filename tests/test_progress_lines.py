@@ -6,6 +6,7 @@ here against the time of the frames read (the recordings are uniform in time).""
 
 from __future__ import annotations
 
+import gzip
 import io
 import re
 import sys
@@ -22,7 +23,7 @@ from pipeline.progress import REFRESH_S, ProgressLine, progress_line
 from tests.conftest import ROOT, run_cli
 from tests.terminal import CLEAR, OnTerminal, run_on_terminal
 from transports.base import FrameBlock, Transport
-from transports.can.candump import _BATCH_LINES
+from transports.can.candump import _BATCH_BYTES
 from transports.can.logs import CanLogTransport, write_log
 from transports.mcap.source import McapTransport
 from transports.testing.memory import MemoryTransport
@@ -88,6 +89,12 @@ def test_an_mcap_file_is_read_as_far_as_its_frames_go(healthy_frames: FrameBlock
     assert max(abs(a) for a in ahead) <= MCAP_AHEAD
 
 
+def _text_bytes(path: Path) -> int:
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rb") as f:
+        return len(f.read())
+
+
 @pytest.mark.parametrize("suffix", [".log", ".log.gz"])
 def test_a_candump_log_is_read_as_far_as_its_frames_go(
     healthy_frames: FrameBlock, tmp_path: Path, suffix: str
@@ -95,11 +102,12 @@ def test_a_candump_log_is_read_as_far_as_its_frames_go(
     path = tmp_path / f"run{suffix}"
     write_log(path, healthy_frames, "can0")
     ahead = _ahead(CanLogTransport(path, block_frames=2048), 2048)
-    # the candump reader parses lines in batches of _BATCH_LINES: that far ahead, never behind
+    # the candump reader reads _BATCH_BYTES of text at once: that far ahead, never behind
     # (a gzipped log: its compressed bytes, as even as the text they hold, within 1 %)
+    batch = min(1.0, _BATCH_BYTES / _text_bytes(path))
     assert min(ahead) >= -0.01
-    assert max(ahead) <= _BATCH_LINES / len(healthy_frames) + 0.01
-    assert max(ahead) > 0.5 * _BATCH_LINES / len(healthy_frames)  # it is the file's position
+    assert max(ahead) <= batch + 0.01
+    assert max(ahead) > 0.5 * batch  # it is the file's position
 
 
 @pytest.mark.parametrize(

@@ -32,7 +32,7 @@ from transports.base import (
     FrameBlock,
     Item,
 )
-from transports.can.candump_columns import RegularLines, regular_lines
+from transports.can.candump_columns import RegularLines, regular_lines_of
 from transports.unparsed import problem_frame
 
 _CAN_ERR_BUSERROR = 0x00000080
@@ -185,7 +185,41 @@ def open_text(path: Path, raw: IO[bytes] | None = None) -> IO[str]:
     return io.TextIOWrapper(f, encoding="utf-8", errors="replace", newline="")
 
 
-_BATCH_LINES = 16384  # lines handed to the column-wise parser at once
+_BATCH_BYTES = 1 << 20  # read at once, and parsed up to the last line end in it
+
+
+def open_binary(path: Path, raw: IO[bytes] | None = None) -> IO[bytes] | gzip.GzipFile:
+    """A log's bytes (``.gz`` decompressed); ``raw`` as :func:`open_text` takes it."""
+    if path.suffix.lower() == ".gz":
+        return gzip.GzipFile(path, "rb", fileobj=raw)
+    return path.open("rb") if raw is None else raw
+
+
+class LineBatch:
+    """Consecutive whole lines of a log as bytes: line ``k`` is ``buf[starts[k]:ends[k]]``,
+    its line end included."""
+
+    def __init__(self, buf: NDArray[np.uint8], ends: NDArray[np.intp]) -> None:
+        self.buf = buf
+        self.ends = ends
+        self.starts = np.concatenate([[0], ends[:-1]]).astype(np.intp)[: len(ends)]
+
+    def __len__(self) -> int:
+        return len(self.ends)
+
+    def text(self, k: int) -> str:
+        """Line ``k`` as text: undecodable bytes become U+FFFD (then it is garbage)."""
+        return self.buf[self.starts[k] : self.ends[k]].tobytes().decode("utf-8", "replace")
+
+
+def line_ends(buf: NDArray[np.uint8]) -> NDArray[np.intp]:
+    """Where every line of ``buf`` ends (just after it): at ``\n``, ``\r\n`` or a ``\r``
+    alone, as a text file with ``newline=""`` splits them (a ``\r`` at the end of ``buf`` is
+    a line end)."""
+    nl = buf == ord("\n")
+    end = nl | (buf == ord("\r"))
+    end[:-1] &= ~(end[:-1] & ~nl[:-1] & nl[1:])  # the \r of \r\n is not an end of its own
+    return np.flatnonzero(end).astype(np.intp) + 1
 
 
 def read_candump(
@@ -193,15 +227,16 @@ def read_candump(
 ) -> Iterator[Item]:
     """Every frame of a candump log in blocks per stream; problems as ``unparsed`` frames.
 
-    Lines are read in batches: the regular ones parsed column-wise
-    (:mod:`transports.can.candump_columns`), the others one by one (``parse_line``), in file
-    order, so that blocks and problems come out exactly as a line-by-line read gives them.
-    ``raw``: the file open in binary, as :func:`open_text` takes it.
+    The file is read in batches of ``_BATCH_BYTES``, as bytes: the regular lines parsed
+    column-wise (:mod:`transports.can.candump_columns`), the others decoded and parsed one by
+    one (``parse_line``), in file order, so that blocks and problems come out exactly as a
+    line-by-line read of the text gives them. ``raw``: the file open in binary, as
+    :func:`open_text` takes it.
     """
     path = Path(path)
     reader = _CandumpReader(str(path), block_frames)
     first = 1
-    with open_text(path, raw) as f:
+    with open_binary(path, raw) as f:
         for batch, failure in _batches(f):
             yield from reader.lines(batch, first)
             first += len(batch)
@@ -219,19 +254,34 @@ def read_candump(
     yield from pending_blocks(reader.builders)
 
 
-def _batches(f: IO[str]) -> Iterator[tuple[list[str], BaseException | None]]:
-    """The file's lines in batches; a read that fails ends with what it read and why."""
-    batch: list[str] = []
-    try:
-        for line in f:
-            batch.append(line)
-            if len(batch) == _BATCH_LINES:
-                yield batch, None
-                batch = []
-    except (EOFError, OSError, gzip.BadGzipFile) as exc:
-        yield batch, exc
-        return
-    yield batch, None
+def _batches(f: IO[bytes] | gzip.GzipFile) -> Iterator[tuple[LineBatch, BaseException | None]]:
+    """The file's lines in batches (the last may end without its line end); a read that
+    fails ends with the whole lines read before it and why."""
+    rest = b""
+    while True:
+        try:
+            chunk = f.read(_BATCH_BYTES)
+        except (EOFError, OSError, gzip.BadGzipFile) as exc:
+            buf = np.frombuffer(rest, dtype=np.uint8)
+            # whole lines only: a \r at the very end may be the first half of a \r\n
+            yield LineBatch(buf, line_ends(buf[:-1] if rest.endswith(b"\r") else buf)), exc
+            return
+        data = rest + chunk
+        if not chunk:  # the end: what is left, a last line without its end included
+            buf = np.frombuffer(data, dtype=np.uint8)
+            ends = line_ends(buf)
+            if not ends.size or ends[-1] < len(buf):
+                ends = np.append(ends, len(buf)).astype(np.intp)
+            if len(buf):
+                yield LineBatch(buf, ends), None
+            return
+        cut = data.rfind(b"\n") + 1  # a \r just before the cut may still be a \r\n
+        if cut == 0:
+            rest = data
+            continue
+        buf = np.frombuffer(data, dtype=np.uint8, count=cut)
+        rest = data[cut:]
+        yield LineBatch(buf, line_ends(buf)), None
 
 
 class _CandumpReader:
@@ -250,18 +300,18 @@ class _CandumpReader:
             b = self.builders[stream] = BlockBuilder(stream)
         return b
 
-    def lines(self, batch: list[str], first_line: int) -> Iterator[Item]:
+    def lines(self, batch: LineBatch, first_line: int) -> Iterator[Item]:
         """The frames and problems of consecutive lines, the first of them line ``first_line``."""
-        if not batch:
+        if not len(batch):
             return
-        regular = regular_lines(batch)
+        regular = regular_lines_of(batch.buf, batch.starts, batch.ends - batch.starts)
         edges = [0, *(np.flatnonzero(np.diff(regular.ok)) + 1).tolist(), len(batch)]
         for a, b in itertools.pairwise(edges):
             if regular.ok[a]:
                 yield from self._regular(regular, a, b, first_line)
                 continue
             for k in range(a, b):
-                yield from self._line(batch[k], first_line + k)
+                yield from self._line(batch.text(k), first_line + k)
                 if self.cut:
                     return
 

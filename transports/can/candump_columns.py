@@ -29,6 +29,8 @@ _CHANNEL[0x21:0x7F] = True
 _CHANNEL[ord("?")] = False
 _OPEN, _CLOSE, _HASH, _SPACE, _DOT, _NL = b"()# .\n"
 _SHORTEST = len("(0.0) c 000# R\n")
+_LONGEST = 128  # longer lines go to parse_line (the same result): the windows stay narrow
+_EXACT_INT = 2**53  # integers below it are exact in a float64
 
 
 @dataclass
@@ -47,7 +49,17 @@ class RegularLines:
 
 def regular_lines(lines: list[str]) -> RegularLines:
     """Parse the regular lines of ``lines`` (each with its line end, as a text file gives them)."""
-    n = len(lines)
+    lengths = np.fromiter(map(len, lines), dtype=np.intp, count=len(lines))
+    text = np.frombuffer("".join(lines).encode("ascii", "replace"), dtype=np.uint8)
+    return regular_lines_of(text, np.cumsum(lengths) - lengths, lengths)
+
+
+def regular_lines_of(
+    text: NDArray[np.uint8], starts: NDArray[np.intp], lengths: NDArray[np.intp]
+) -> RegularLines:
+    """Parse the regular lines among the bytes ``text``, line ``k`` being ``lengths[k]`` bytes
+    from ``starts[k]`` (no byte of a regular line is outside ASCII: others make it irregular)."""
+    n = len(lengths)
     out = RegularLines(
         np.zeros(n, dtype=bool),
         np.zeros(n),
@@ -58,12 +70,16 @@ def regular_lines(lines: list[str]) -> RegularLines:
         np.zeros((n, 8), dtype=np.uint8),
         np.zeros(n, dtype=np.uint8),
     )
-    lengths = np.fromiter(map(len, lines), dtype=np.intp, count=n)
-    text = np.frombuffer("".join(lines).encode("ascii", "replace"), dtype=np.uint8)
-    starts = np.cumsum(lengths) - lengths
-    for length in np.unique(lengths[lengths >= _SHORTEST]).tolist():
+    taken = lengths[(lengths >= _SHORTEST) & (lengths <= _LONGEST)]
+    if not taken.size:
+        return out
+    # every line as a row of a fixed width: a window of the text at its start (one copy)
+    width = int(taken.max())
+    padded = np.concatenate([text, np.zeros(width, dtype=np.uint8)])
+    windows = np.lib.stride_tricks.sliding_window_view(padded, width)
+    for length in np.unique(taken).tolist():
         rows = np.flatnonzero(lengths == length)
-        chars = text[starts[rows, None] + np.arange(length)]
+        chars = windows[starts[rows], :length]
         close = np.argmax(chars == _CLOSE, axis=1)
         hash_ = np.argmax(chars == _HASH, axis=1)
         layouts, which = np.unique(close * length + hash_, return_inverse=True)
@@ -99,7 +115,7 @@ def _read_layout(
         a[ok] for a in (rows, chars, stamp, nibbles, data, direction)
     )
     out.ok[rows] = True
-    out.t_s[rows] = np.ascontiguousarray(stamp).view(f"S{close - 1}")[:, 0].astype(np.float64)
+    out.t_s[rows] = _stamps(stamp)
     names, index = np.unique(
         np.ascontiguousarray(chars[:, close + 2 : ident - 1]).view(f"S{ident - close - 3}")[:, 0],
         return_inverse=True,
@@ -117,3 +133,32 @@ def _channel_code(channels: list[str], name: str) -> int:
     if name not in channels:
         channels.append(name)
     return channels.index(name)
+
+
+def _stamps(stamp: NDArray[np.uint8]) -> NDArray[np.float64]:
+    """Timestamps (rows of digits with one ``.``) as ``float`` reads them.
+
+    Where the digits, read as one integer ``N``, are below 2^53, ``N / 10^k`` (``k`` the digits
+    after the point): both are exact in a float64, so the division's one rounding is the
+    correctly rounded value of the decimal, which is what ``float`` gives. Longer ones go
+    through numpy's text-to-float conversion, which rounds the same way, at several times the
+    cost.
+    """
+    n = stamp.shape[1]
+    out = np.empty(len(stamp))
+    slow = np.ones(len(stamp), dtype=bool)
+    if n - 1 <= 18:  # the integer fits an int64
+        dot = np.argmax(stamp == _DOT, axis=1)
+        digits = stamp.astype(np.int64) - ord("0")
+        for p in np.unique(dot).tolist():
+            mine = np.flatnonzero(dot == p)
+            d = digits[mine]
+            value = np.zeros(len(mine), dtype=np.int64)
+            for c in (*range(p), *range(p + 1, n)):
+                value = value * 10 + d[:, c]
+            exact = value < _EXACT_INT
+            out[mine[exact]] = value[exact] / 10.0 ** (n - 1 - p)
+            slow[mine[exact]] = False
+    if slow.any():
+        out[slow] = np.ascontiguousarray(stamp[slow]).view(f"S{n}")[:, 0].astype(np.float64)
+    return out
