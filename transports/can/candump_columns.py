@@ -12,6 +12,7 @@ remote, CAN FD, error frames, ``\\r\\n``, garbage, the cut end of a file) is lef
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,35 +99,75 @@ def _read_layout(
     n_data = data_end - hash_ - 1
     if close < 2 or ident - close < 4 or n_data < 0 or n_data % 2 or n_data > 16:
         return
-    ok = (chars[:, 0] == _OPEN) & (chars[:, close + 1] == _SPACE) & (chars[:, ident - 1] == _SPACE)
-    ok &= _CHANNEL[chars[:, close + 2 : ident - 1]].all(axis=1)
+    # every column's bytes against what the layout allows there, in one lookup
+    ok = ((_CLASS[chars] & _allowed(length, close, hash_)) != 0).all(axis=1)
     stamp = chars[:, 1:close]
-    ok &= ((stamp == _DOT).sum(axis=1) == 1) & _DIGIT[stamp[:, 0]] & _DIGIT[stamp[:, -1]]
-    ok &= (_DIGIT[stamp] | (stamp == _DOT)).all(axis=1)
-    nibbles = _HEX[chars[:, ident:hash_]]
-    data = _HEX[chars[:, hash_ + 1 : data_end]]
-    ok &= (nibbles < 16).all(axis=1) & (data < 16).all(axis=1)
-    direction = chars[:, data_end + 1]
-    ok &= (chars[:, data_end] == _SPACE) & np.isin(direction, np.frombuffer(b"RTrt", np.uint8))
-    ok &= chars[:, -1] == _NL
+    ok &= ((stamp == _DOT).sum(axis=1) == 1) & (stamp[:, 0] != _DOT) & (stamp[:, -1] != _DOT)
     if not ok.any():
         return
-    rows, chars, stamp, nibbles, data, direction = (
-        a[ok] for a in (rows, chars, stamp, nibbles, data, direction)
-    )
+    if not ok.all():
+        rows, chars, stamp = rows[ok], chars[ok], stamp[ok]
+    nibbles = _HEX[chars[:, ident:hash_]]
+    data = _HEX[chars[:, hash_ + 1 : data_end]]
+    direction = chars[:, data_end + 1]
     out.ok[rows] = True
     out.t_s[rows] = _stamps(stamp)
-    names, index = np.unique(
-        np.ascontiguousarray(chars[:, close + 2 : ident - 1]).view(f"S{ident - close - 3}")[:, 0],
-        return_inverse=True,
-    )
-    codes = [_channel_code(out.channels, name.decode("ascii")) for name in names.tolist()]
-    out.channel[rows] = np.array(codes, dtype=np.intp)[index]
+    channel = chars[:, close + 2 : ident - 1]
+    if (channel == channel[0]).all():  # the usual case: one bus
+        out.channel[rows] = _channel_code(out.channels, channel[0].tobytes().decode("ascii"))
+    else:
+        names, index = np.unique(
+            np.ascontiguousarray(channel).view(f"S{ident - close - 3}")[:, 0], return_inverse=True
+        )
+        codes = [_channel_code(out.channels, name.decode("ascii")) for name in names.tolist()]
+        out.channel[rows] = np.array(codes, dtype=np.intp)[index]
     nib = nibbles.astype(np.uint32)
     out.can_id[rows] = (nib[:, 0] << 8) | (nib[:, 1] << 4) | nib[:, 2]
     out.dlc[rows] = n_data // 2
     out.data[rows, : n_data // 2] = (data[:, 0::2] << 4) | data[:, 1::2]
     out.flags[rows] = np.where((direction == ord("T")) | (direction == ord("t")), FLAG_TX, 0)
+
+
+# classes of bytes, one bit each: what a column of a regular line may hold is a set of them
+_IS_DIGIT, _IS_DOT, _IS_HEX, _IS_CHANNEL, _IS_SPACE = 1, 2, 4, 8, 16
+_IS_OPEN, _IS_CLOSE, _IS_HASH, _IS_DIRECTION, _IS_NL = 32, 64, 128, 256, 512
+_CLASS = np.zeros(256, dtype=np.uint16)
+for _bit, _where in (
+    (_IS_DIGIT, _DIGIT),
+    (_IS_HEX, _HEX < 16),
+    (_IS_CHANNEL, _CHANNEL),
+):
+    _CLASS[_where] |= _bit
+for _bit, _chars in (
+    (_IS_DOT, b"."),
+    (_IS_SPACE, b" "),
+    (_IS_OPEN, b"("),
+    (_IS_CLOSE, b")"),
+    (_IS_HASH, b"#"),
+    (_IS_DIRECTION, b"RTrt"),
+    (_IS_NL, b"\n"),
+):
+    _CLASS[np.frombuffer(_chars, dtype=np.uint8)] |= _bit
+
+
+@functools.cache
+def _allowed(length: int, close: int, hash_: int) -> NDArray[np.uint16]:
+    """The classes of byte a regular line of this layout may hold, column by column."""
+    ident, data_end = hash_ - 3, length - 3
+    need = np.zeros(length, dtype=np.uint16)
+    need[0] = _IS_OPEN
+    need[1:close] = _IS_DIGIT | _IS_DOT  # one dot, not at an end: checked apart
+    need[close] = _IS_CLOSE
+    need[close + 1] = _IS_SPACE
+    need[close + 2 : ident - 1] = _IS_CHANNEL
+    need[ident - 1] = _IS_SPACE
+    need[ident:hash_] = _IS_HEX
+    need[hash_] = _IS_HASH
+    need[hash_ + 1 : data_end] = _IS_HEX
+    need[data_end] = _IS_SPACE
+    need[data_end + 1] = _IS_DIRECTION
+    need[length - 1] = _IS_NL
+    return need
 
 
 def _channel_code(channels: list[str], name: str) -> int:
@@ -149,13 +190,11 @@ def _stamps(stamp: NDArray[np.uint8]) -> NDArray[np.float64]:
     slow = np.ones(len(stamp), dtype=bool)
     if n - 1 <= 18:  # the integer fits an int64
         dot = np.argmax(stamp == _DOT, axis=1)
-        digits = stamp.astype(np.int64) - ord("0")
+        powers = 10 ** np.arange(n - 2, -1, -1, dtype=np.int64)
         for p in np.unique(dot).tolist():
             mine = np.flatnonzero(dot == p)
-            d = digits[mine]
-            value = np.zeros(len(mine), dtype=np.int64)
-            for c in (*range(p), *range(p + 1, n)):
-                value = value * 10 + d[:, c]
+            digits = np.delete(stamp[mine], p, axis=1).astype(np.int64) - ord("0")
+            value = digits @ powers
             exact = value < _EXACT_INT
             out[mine[exact]] = value[exact] / 10.0 ** (n - 1 - p)
             slow[mine[exact]] = False
