@@ -114,3 +114,22 @@ def test_live_virtual_bus_gives_the_surveys_of_the_in_memory_path() -> None:
     assert not worker.is_alive()
     assert len(memory.survey_list()) == 3
     assert _surveys(live) == _surveys(memory)
+
+
+def test_a_gather_ends_when_the_bus_goes_quiet() -> None:
+    """``gap_s``: frames sent together come as one block, and the gather does not wait out
+    ``batch_s`` after them; a pause longer than the gap starts the next block."""
+    with (
+        open_transport("can:virtual:t-gap?batch_s=5&gap_s=0.05") as rx,
+        open_transport("can:virtual:t-gap") as tx,
+    ):
+        for i in range(3):
+            tx.send(RawFrame(float(i), "can", bytes(8), 0x110 + i))
+        t0 = time.monotonic()
+        first = rx.receive_batch(timeout_s=1.0)
+        waited_s = time.monotonic() - t0
+        tx.send(RawFrame(3.0, "can", bytes(8), 0x113))
+        second = rx.receive_batch(timeout_s=1.0)
+    assert [len(b) for b in first if isinstance(b, FrameBlock)] == [3]
+    assert waited_s < 1.0  # not the 5 s of batch_s
+    assert [len(b) for b in second if isinstance(b, FrameBlock)] == [1]

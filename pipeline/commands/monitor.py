@@ -63,6 +63,7 @@ SOURCE_FAILED = 1  # the source failed while running (an adapter unplugged): the
 COMMAND = "monitor"
 DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
 CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
+CAN_GAP_S = 0.0005  # and no longer than this after the last: the sample is whole
 
 
 def monitor_stages(track: bool, clearance: bool = False, plan: bool = False) -> list[StageFactory]:
@@ -224,11 +225,14 @@ def _keyed(args: argparse.Namespace) -> str:
 
 
 def open_live(spec: str) -> Transport:
-    """A live source as the monitor opens it (CAN frames gathered for 2 ms at most)."""
+    """A live source as the monitor opens it (CAN frames gathered for 2 ms at most, 0.5 ms
+    after the last)."""
     from transports.base import open_transport  # noqa: PLC0415
 
     if spec.startswith("can:") and "batch_s=" not in spec:
         spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
+    if spec.startswith("can:") and "gap_s=" not in spec:
+        spec += f"&gap_s={CAN_GAP_S}"
     return open_transport(spec)
 
 

@@ -7,6 +7,8 @@ python-can's own configuration fill them in (``~/can.conf``, ``can.ini``, the ``
 / ``CAN_CHANNEL`` / ``CAN_CONFIG`` environment variables): ``can:`` takes everything from there,
 ``can:socketcan`` only the channel; ``?context=NAME`` picks a section of the config file.
 ``?stream=NAME`` names the tool on this bus (default: the channel python-can reports, if any).
+``?batch_s=S`` gathers frames for up to S seconds after the first (default 0.2), ``?gap_s=G``
+stops gathering sooner, once the bus has been quiet G seconds (default: never).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from transports.can.candump import BlockBuilder, stream_name
 from transports.can.logs import message_fields, to_message
 from transports.errors import TransportError
 
-_OUR_KEYS = ("stream", "context", "batch_s")
+_OUR_KEYS = ("stream", "context", "batch_s", "gap_s")
 
 
 def _value(text: str) -> Any:
@@ -63,6 +65,7 @@ class CanBusTransport(Transport):
         ours = {k: kwargs.pop(k) for k in _OUR_KEYS if k in kwargs}
         self.stream_override: str | None = ours.get("stream")
         self.batch_s = float(ours.get("batch_s", 0.2))
+        self.gap_s = float(ours.get("gap_s", self.batch_s))
         try:
             self.bus = can.Bus(
                 channel=channel,
@@ -97,10 +100,12 @@ class CanBusTransport(Transport):
         return RawFrame(t_s, "can", payload, can_id, self._stream(msg))
 
     def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
-        """Frames for up to ``batch_s`` after the first one: blocks, one per stream.
+        """Frames for up to ``batch_s`` after the first one, or until the bus has been quiet
+        ``gap_s``: blocks, one per stream.
 
         Gathering a fraction of a second keeps blocks (and recorded messages) a useful size on
-        a slow bus without adding latency a driller would notice.
+        a slow bus without adding latency a driller would notice; a gap ends the gather at the
+        end of what the tool sent together (a sample's frames), not later.
         """
         first = self._recv(timeout_s)
         if first is None:
@@ -122,7 +127,7 @@ class CanBusTransport(Transport):
             remaining = deadline - time.monotonic()
             if n >= max_frames or remaining <= 0:
                 break
-            msg = self._recv(remaining)
+            msg = self._recv(min(remaining, self.gap_s))
         out: list[Item] = []
         for s in order:
             block = builders[s].build()
