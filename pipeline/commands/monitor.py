@@ -101,7 +101,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         description="Monitor a live run: telemetry in (the built-in simulated tool by default, "
         "a CAN bus, or every tool on a Zenoh router), stations surveyed with each tool's "
         "calibration, drift tracked, QC'd, shocks and alerts raised; everything recorded to "
-        "MCAP and shown in rerun. Without --rrd/--spawn/--serve a .rrd and an .mcap are "
+        "MCAP and shown in rerun. Without --rrd/--spawn a .rrd and an .mcap are "
         "saved in a timestamped folder. Ctrl-C stops cleanly (exit 0); a source that fails "
         "while running (an adapter unplugged) ends the run with the files whole, exit 1.",
     )
@@ -138,7 +138,10 @@ def register(sub: Any) -> argparse.ArgumentParser:
     )
     view.add_argument("--spawn", action="store_true", help="show it in the native rerun viewer")
     view.add_argument(
-        "--serve", action="store_true", help="serve the web viewer on 127.0.0.1 (URL printed)"
+        "--serve",
+        action="store_true",
+        help="serve the web viewer on 127.0.0.1 (URL printed); the run is kept in DIR/run.rrd "
+        "as well, compacted at the end",
     )
     p.add_argument(
         "--out",
@@ -254,7 +257,7 @@ class _Outputs:
         self.surveys = args.surveys or str(self.folder / "surveys.csv")
         self.summary = self.folder / "summary.json"
         self.rrd: Path | None = None
-        if not (args.spawn or args.serve):
+        if not args.spawn:  # a served run is kept too, compacted at the end
             self.rrd = args.rrd or self.folder / "run.rrd"
 
     def named(self, truth: bool) -> list[tuple[str, Path | str | None]]:

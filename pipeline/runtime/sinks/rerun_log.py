@@ -32,7 +32,10 @@ tool's recording only. A replay's files are written to a temporary beside each a
 place when closed (:mod:`pipeline.files.outputs`); a live run's as it goes (a viewer can open
 them meanwhile), and compacted when closed (``rerun rrd optimize``, renamed into place): a
 chunk or two per entity instead of thousands of small ones, which a viewer opening the
-finished run would ingest one by one.
+finished run would ingest one by one. A served run is written to its file as well, and that
+file is compacted; the server's copy cannot be: rerun's gRPC server is a message proxy that
+keeps what the SDK sent, as sent, and plays it to each viewer that connects, with no call to
+replace or merge it.
 """
 
 from __future__ import annotations
@@ -123,7 +126,8 @@ def slug(stream: str) -> str:
 
 @dataclass(frozen=True)
 class RerunTarget:
-    """Where the recordings go: a file per tool (``rrd(stream)``), or a gRPC server ``url``."""
+    """Where the recordings go: a file per tool (``rrd(stream)``), a gRPC server ``url``, or
+    both (a served run kept on disk as well)."""
 
     rrd: Callable[[str], Path] | None = None
     url: str | None = None
@@ -695,8 +699,8 @@ class RerunSink(Sink):
     """One recording per tool, made when its first batch arrives (see the module docstring)."""
 
     def __init__(self, target: RerunTarget, flush_s: float = 0.5) -> None:
-        if (target.rrd is None) == (target.url is None):
-            raise ValueError("a rerun target is a file per tool or a server URL, one of them")
+        if target.rrd is None and target.url is None:
+            raise ValueError("a rerun target is a file per tool, a server URL, or both")
         self.target = target
         self.flush_s = flush_s
         self.tools: dict[str, ToolRecording] = {}
@@ -723,11 +727,13 @@ class RerunSink(Sink):
             path.parent.mkdir(parents=True, exist_ok=True)
             if not self._ctx.live:
                 self._pending[stream] = PendingFile(path, open_file=False)
-            rec.save(
-                self._pending[stream].temp if stream in self._pending else path,
-                default_blueprint=blueprint,
-            )
+            file = self._pending[stream].temp if stream in self._pending else path
             self.files[stream] = path
+            if self.target.url is None:
+                rec.save(file, default_blueprint=blueprint)
+            else:  # served and kept: the file is compacted at the end, the server's copy not
+                sinks = (rr.GrpcSink(self.target.url), rr.FileSink(file))
+                rec.set_sinks(*sinks, default_blueprint=blueprint)
         else:
             rec.connect_grpc(self.target.url, default_blueprint=blueprint)
         view = ToolRecording(stream, rec, self._ctx, self._ctx.t0_s or 0.0, flush_s=self.flush_s)

@@ -3,12 +3,12 @@
 It sits between the bench survey and field QC. Per station it feeds the stream's
 ``DriftTracker`` (between stations, when the string rotated, the lateral magnetometer circle of
 the stretch first: fitted when the drilling ends, the pumps going off, so that the frame
-completing the next station does not carry the fit), and makes the survey's best estimate the tracker's corrected solution (its
-vectors and survey, computed once, by the tracker); the bench solution stays as it was. The
-tracker's record of the station (state, 1-sigma, NIS, accepted / rejected / frozen with the
-reason) goes into the survey as ``drift``. At the end of input, where ``ctx.drift.smooth`` is
-set (replay), a Rauch-Tung-Striebel pass over the whole run revises every survey (``revision``
-1).
+completing the next station does not carry the fit), and makes the survey's best estimate the
+tracker's corrected solution (its vectors and survey, computed once, by the tracker); the bench
+solution stays as it was. The tracker's record of the station (state, 1-sigma, NIS, accepted /
+rejected / frozen with the reason) goes into the survey as ``drift``. At the end of input,
+where ``ctx.drift.smooth`` is set (replay), a Rauch-Tung-Striebel pass over the whole run
+revises every survey (``revision`` 1).
 
 After an impact, each survey is made by the doctor's verdict (``state.solutions``, which the
 alert stage keeps: :mod:`estimators.doctor.solution`). A bias or scale change the doctor fitted
