@@ -17,13 +17,19 @@ Rows:
   of a drilling stretch) with BLAS pinned to one thread (threadpoolctl) against its default
   thread count, in turns (the live loop does not pin: on this machine the two are within noise).
 
-Where a frame's time goes (cProfile of the latency run fed one sample a time, issue 15): the
-CAN decoder's ``decode_block`` about half of an ordinary frame; the frame completing a station
-spends it in the rerun sink (the path and directional views, the survey's ~35 entities at
-some 35 us a chunk in rerun 0.41, the live flush), station detection's close (``still_mask``
-over the station's samples), the drift stage (the rotation circle and the tracker's update)
-and the MCAP write; the p99 of ordinary frames is set by periodic work (the rerun live flush
-every 0.5 s, the MCAP flush every 2 s, the doctor's scan) and by the machine's load.
+Where a frame's time goes (the latency run fed one sample a time in-process, CPU time per
+stage, issue 15). Before: a frame that completed a station cost 37 to 54 ms, the rerun sink 12
+to 33 (the survey's ~30 entities at some 90 us each in rerun 0.41, the path views), station
+detection's close 12 (``still_mask`` over the station's samples, the run re-joined), the drift
+stage 9 (the rotation circle fitted over the drilling stretch, the tracker's update), MCAP 6.
+Now the rerun sink logs its queue every 0.5 s, never on the frame that completes a survey
+(:mod:`pipeline.runtime.sinks.rerun_log`); the circle is fitted when the drilling ends; the
+still mask is worked out as the run grows (:class:`estimators.core.stations.StillMask`); such
+a frame costs some 5 ms of CPU: the drift tracker's update 1.5, station detection's close 1,
+MCAP 0.6, the bench survey 0.4, decoding 0.45. An ordinary frame costs some 0.9 ms, half of it
+the CAN decoder's fixed cost per block; the p99 of ordinary frames is set by periodic work (the
+rerun flush every 0.5 s, the MCAP flush every 2 s, the doctor's scan) and by the machine's
+load: on a shared machine the bare medium's own p99 is several ms.
 """
 
 from __future__ import annotations
@@ -57,7 +63,6 @@ from pipeline.sim.live import SimulatedSource
 from pipeline.sim.run import scenario_reference
 from transports.base import FrameBlock, Item
 from transports.can.bus import CanBusTransport
-from transports.testing.null_modem import null_modem
 from transports.zenoh.transport import ZenohTransport, open_session
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,7 +167,7 @@ def _monitor(folder: Path) -> tuple[MonitorPipeline, SentProbe]:
 def _latency(kind: str, folder: Path) -> dict[str, float]:
     """Monitor and bare medium, frame sent to done, over one medium."""
     sent_file, bare_file = folder / f"{kind}-sent.npy", folder / f"{kind}-bare.npy"
-    with null_modem() if kind == "can" else _router() as (tool_side, pipeline_side):
+    with _null_modem_process() if kind == "can" else _router() as (tool_side, pipeline_side):
         # the monitor
         spec = (
             f"can:slcan:{pipeline_side}?sleep_after_open=0"
@@ -194,6 +199,34 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
 
 def _tool_spec(kind: str, tool_side: str) -> str:
     return f"slcan:{tool_side}?sleep_after_open=0" if kind == "can" else tool_side
+
+
+@contextmanager
+def _null_modem_process() -> Iterator[tuple[str, str]]:
+    """The null modem relaying in a process of its own, as a USB adapter's serial line is
+    outside the monitor (a relay thread in the monitor's process would wait for its GIL, up
+    to the 5 ms switch interval a hop)."""
+    code = (
+        "import sys\nfrom transports.testing.null_modem import null_modem\n"
+        "with null_modem() as ends:\n    print(*ends, flush=True)\n    sys.stdin.read()\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    assert proc.stdin is not None
+    assert proc.stdout is not None
+    tool_side, pipeline_side = proc.stdout.readline().split()
+    try:
+        yield tool_side, pipeline_side
+    finally:
+        proc.stdin.close()
+        proc.wait(timeout=10)
+        proc.stdout.close()
 
 
 @contextmanager

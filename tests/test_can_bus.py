@@ -13,6 +13,7 @@ from pipeline.runtime import CollectSink, RunContext, Runtime
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames, send_run
 from transports.base import FrameBlock, RawFrame, open_transport
+from transports.can import bus as bus_module
 from transports.can.bus import CanBusTransport, parse_can_spec
 from transports.errors import TransportError
 from transports.testing.memory import MemoryTransport
@@ -133,3 +134,46 @@ def test_a_gather_ends_when_the_bus_goes_quiet() -> None:
     assert [len(b) for b in first if isinstance(b, FrameBlock)] == [3]
     assert waited_s < 1.0  # not the 5 s of batch_s
     assert [len(b) for b in second if isinstance(b, FrameBlock)] == [1]
+
+
+class _Port:
+    """A serial port that has received ``data`` in pieces (``arrivals``), a piece a read."""
+
+    def __init__(self, arrivals: list[bytes]) -> None:
+        self.arrivals = arrivals
+        self.waiting = bytearray()
+        self.reads = 0
+        self.timeout = 0.001
+
+    def _arrive(self) -> None:
+        if self.arrivals:
+            self.waiting += self.arrivals.pop(0)
+
+    @property
+    def in_waiting(self) -> int:
+        self._arrive()
+        return len(self.waiting)
+
+    def read(self, size: int = 1) -> bytes:
+        self.reads += 1
+        self._arrive()
+        out = bytes(self.waiting[:size])
+        del self.waiting[:size]
+        return out
+
+
+def test_an_slcan_port_is_read_ahead_with_the_same_bytes() -> None:
+    """python-can's slcan reads a byte at a time: through the read-ahead the same bytes come
+    out in the same order, an empty read stays empty (the port's timeout), in a few reads."""
+    data = [b"t1108001122334455667", b"7\rt2108", b"", b"0011223344556677\r"]
+    direct, port = _Port(list(data)), _Port(list(data))
+    ahead = bus_module._ReadAhead(port)
+    n = len(b"".join(data))
+    got_direct = b"".join(direct.read(1) for _ in range(n))
+    got = b"".join(ahead.read(1) for _ in range(n))
+    assert got == got_direct == b"".join(data)
+    assert port.reads <= len(data)  # a read a piece that arrived, not a read a byte
+    assert direct.reads == n
+    assert ahead.read(1) == b""
+    ahead.timeout = 0.5  # everything else is the port's
+    assert port.timeout == 0.5

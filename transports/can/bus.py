@@ -54,6 +54,42 @@ def parse_can_spec(rest: str) -> tuple[str | None, str | None, dict[str, Any]]:
     return (interface or None if interface != "default" else None), (channel or None), kwargs
 
 
+class _ReadAhead:
+    """A serial port whose ``read`` takes every byte waiting in one call and hands them out
+    from a buffer. python-can's slcan bus reads its port a byte at a time (``read(1)``, some
+    30 system calls a frame, about a millisecond a sample at 100 Hz); through this the bytes,
+    their order and the port's timeouts are the same. Everything else is the port's own."""
+
+    def __init__(self, port: Any) -> None:
+        self._port = port
+        self._buffer = bytearray()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._port, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in ("_port", "_buffer"):
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self._port, name, value)
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self._buffer) + int(self._port.in_waiting)
+
+    def read(self, size: int = 1) -> bytes:
+        if len(self._buffer) < size:
+            waiting = int(self._port.in_waiting)
+            self._buffer += self._port.read(max(size - len(self._buffer), waiting))
+        out = bytes(self._buffer[:size])
+        del self._buffer[:size]
+        return out
+
+    def reset_input_buffer(self) -> None:
+        self._buffer.clear()
+        self._port.reset_input_buffer()
+
+
 class CanBusTransport(Transport):
     """Frames from (and to) a python-can bus. Receive times are the bus's timestamps."""
 
@@ -77,6 +113,9 @@ class CanBusTransport(Transport):
             # named without its options: the bus is the interface and channel the user gave
             where = "can:" + rest.partition("?")[0]
             raise TransportError(f"{where}: cannot open the bus: {exc}") from None
+        port = getattr(self.bus, "serialPortOrig", None)  # an slcan adapter's serial port
+        if port is not None:
+            setattr(self.bus, "serialPortOrig", _ReadAhead(port))  # noqa: B010 - not in BusABC
         self._closed = False
 
     def _stream(self, msg: can.Message) -> str:
