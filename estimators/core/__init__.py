@@ -41,7 +41,12 @@ from estimators.core.sensor_model import (
     volts_to_axes,
 )
 from estimators.core.sheets import FLUXGATE, JA5M36, SEVERE_SHOCK_G, SHEETS, SensorSheet
-from estimators.core.stations import COMPACT_PARTS, StationCriteria, StationDetector, StationReading
+from estimators.core.stations import (
+    SampleBuffer,
+    StationCriteria,
+    StationDetector,
+    StationReading,
+)
 from estimators.core.survey import (
     Surveys,
     azimuth_rad,
@@ -58,7 +63,6 @@ from estimators.core.wellpath import minimum_curvature
 
 __all__ = [
     "ALL_SENSORS",
-    "COMPACT_PARTS",
     "DEFAULT_T_C",
     "FLOW",
     "FLUXGATE",
@@ -74,6 +78,7 @@ __all__ = [
     "FloatArray",
     "PlanOffsets",
     "Reference",
+    "SampleBuffer",
     "Samples",
     "SensorSheet",
     "StationCriteria",

@@ -19,7 +19,7 @@ from estimators.drift.model import (
     state_names,
 )
 from estimators.drift.msa import MsaSolution, msa_runs
-from estimators.drift.rotation_circle import rotation_reading
+from estimators.drift.rotation_circle import RotationReading, rotation_reading
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.tracker import (
     REFERENCE_OFFSET_SIGMA,
@@ -45,6 +45,7 @@ __all__ = [
     "DriftModel",
     "DriftTracker",
     "MsaSolution",
+    "RotationReading",
     "TrackedSurvey",
     "TrackerConfig",
     "msa_runs",

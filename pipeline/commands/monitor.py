@@ -66,6 +66,7 @@ SOURCE_FAILED = 1  # the source failed while running (an adapter unplugged): the
 COMMAND = "monitor"
 DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
 CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
+CAN_GAP_S = 0.0005  # and no longer than this after the last: the sample is whole
 
 
 def monitor_stages(
@@ -109,7 +110,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         description="Monitor a live run: telemetry in (the built-in simulated tool by default, "
         "a CAN bus, or every tool on a Zenoh router), stations surveyed with each tool's "
         "calibration, drift tracked, QC'd, shocks and alerts raised; everything recorded to "
-        "MCAP and shown in rerun. Without --rrd/--spawn/--serve a .rrd and an .mcap are "
+        "MCAP and shown in rerun. Without --rrd/--spawn a .rrd and an .mcap are "
         "saved in a timestamped folder. Ctrl-C stops cleanly (exit 0); a source that fails "
         "while running (an adapter unplugged) ends the run with the files whole, exit 1.",
     )
@@ -146,7 +147,10 @@ def register(sub: Any) -> argparse.ArgumentParser:
     )
     view.add_argument("--spawn", action="store_true", help="show it in the native rerun viewer")
     view.add_argument(
-        "--serve", action="store_true", help="serve the web viewer on 127.0.0.1 (URL printed)"
+        "--serve",
+        action="store_true",
+        help="serve the web viewer on 127.0.0.1 (URL printed); the run is kept in DIR/run.rrd "
+        "as well, compacted at the end",
     )
     p.add_argument(
         "--out",
@@ -238,11 +242,14 @@ def _keyed(args: argparse.Namespace) -> str:
 
 
 def open_live(spec: str) -> Transport:
-    """A live source as the monitor opens it (CAN frames gathered for 2 ms at most)."""
+    """A live source as the monitor opens it (CAN frames gathered for 2 ms at most, 0.5 ms
+    after the last)."""
     from transports.base import open_transport  # noqa: PLC0415
 
     if spec.startswith("can:") and "batch_s=" not in spec:
         spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
+    if spec.startswith("can:") and "gap_s=" not in spec:
+        spec += f"&gap_s={CAN_GAP_S}"
     return open_transport(spec)
 
 
@@ -264,7 +271,7 @@ class _Outputs:
         self.surveys = args.surveys or str(self.folder / "surveys.csv")
         self.summary = self.folder / "summary.json"
         self.rrd: Path | None = None
-        if not (args.spawn or args.serve):
+        if not args.spawn:  # a served run is kept too, compacted at the end
             self.rrd = args.rrd or self.folder / "run.rrd"
 
     def named(self, truth: bool) -> list[tuple[str, Path | str | None]]:

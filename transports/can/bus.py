@@ -7,6 +7,8 @@ python-can's own configuration fill them in (``~/can.conf``, ``can.ini``, the ``
 / ``CAN_CHANNEL`` / ``CAN_CONFIG`` environment variables): ``can:`` takes everything from there,
 ``can:socketcan`` only the channel; ``?context=NAME`` picks a section of the config file.
 ``?stream=NAME`` names the tool on this bus (default: the channel python-can reports, if any).
+``?batch_s=S`` gathers frames for up to S seconds after the first (default 0.2), ``?gap_s=G``
+stops gathering sooner, once the bus has been quiet G seconds (default: never).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from transports.can.candump import BlockBuilder, stream_name
 from transports.can.logs import message_fields, to_message
 from transports.errors import TransportError
 
-_OUR_KEYS = ("stream", "context", "batch_s")
+_OUR_KEYS = ("stream", "context", "batch_s", "gap_s")
 
 
 def _value(text: str) -> Any:
@@ -52,6 +54,42 @@ def parse_can_spec(rest: str) -> tuple[str | None, str | None, dict[str, Any]]:
     return (interface or None if interface != "default" else None), (channel or None), kwargs
 
 
+class _ReadAhead:
+    """A serial port whose ``read`` takes every byte waiting in one call and hands them out
+    from a buffer. python-can's slcan bus reads its port a byte at a time (``read(1)``, some
+    30 system calls a frame, about a millisecond a sample at 100 Hz); through this the bytes,
+    their order and the port's timeouts are the same. Everything else is the port's own."""
+
+    def __init__(self, port: Any) -> None:
+        self._port = port
+        self._buffer = bytearray()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._port, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in ("_port", "_buffer"):
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self._port, name, value)
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self._buffer) + int(self._port.in_waiting)
+
+    def read(self, size: int = 1) -> bytes:
+        if len(self._buffer) < size:
+            waiting = int(self._port.in_waiting)
+            self._buffer += self._port.read(max(size - len(self._buffer), waiting))
+        out = bytes(self._buffer[:size])
+        del self._buffer[:size]
+        return out
+
+    def reset_input_buffer(self) -> None:
+        self._buffer.clear()
+        self._port.reset_input_buffer()
+
+
 class CanBusTransport(Transport):
     """Frames from (and to) a python-can bus. Receive times are the bus's timestamps."""
 
@@ -63,6 +101,7 @@ class CanBusTransport(Transport):
         ours = {k: kwargs.pop(k) for k in _OUR_KEYS if k in kwargs}
         self.stream_override: str | None = ours.get("stream")
         self.batch_s = float(ours.get("batch_s", 0.2))
+        self.gap_s = float(ours.get("gap_s", self.batch_s))
         try:
             self.bus = can.Bus(
                 channel=channel,
@@ -74,6 +113,9 @@ class CanBusTransport(Transport):
             # named without its options: the bus is the interface and channel the user gave
             where = "can:" + rest.partition("?")[0]
             raise TransportError(f"{where}: cannot open the bus: {exc}") from None
+        port = getattr(self.bus, "serialPortOrig", None)  # an slcan adapter's serial port
+        if port is not None:
+            setattr(self.bus, "serialPortOrig", _ReadAhead(port))  # noqa: B010 - not in BusABC
         self._closed = False
 
     def _stream(self, msg: can.Message) -> str:
@@ -97,10 +139,12 @@ class CanBusTransport(Transport):
         return RawFrame(t_s, "can", payload, can_id, self._stream(msg))
 
     def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
-        """Frames for up to ``batch_s`` after the first one: blocks, one per stream.
+        """Frames for up to ``batch_s`` after the first one, or until the bus has been quiet
+        ``gap_s``: blocks, one per stream.
 
         Gathering a fraction of a second keeps blocks (and recorded messages) a useful size on
-        a slow bus without adding latency a driller would notice.
+        a slow bus without adding latency a driller would notice; a gap ends the gather at the
+        end of what the tool sent together (a sample's frames), not later.
         """
         first = self._recv(timeout_s)
         if first is None:
@@ -122,7 +166,7 @@ class CanBusTransport(Transport):
             remaining = deadline - time.monotonic()
             if n >= max_frames or remaining <= 0:
                 break
-            msg = self._recv(remaining)
+            msg = self._recv(min(remaining, self.gap_s))
         out: list[Item] = []
         for s in order:
             block = builders[s].build()
