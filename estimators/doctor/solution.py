@@ -5,14 +5,17 @@ The doctor's judgement of each sensor (:class:`estimators.doctor.sensor_judgemen
 SensorJudgement`) says how to survey on (cli.md): with one sensor *failed*, without it (the
 missing component rebuilt from the magnitude and dip constraints,
 :mod:`estimators.doctor.degraded_survey`); with a bias or scale change judged *degraded*, with
-the fitted change corrected. :class:`SolutionPlan` is that, from the impact on; :func:`solve`
+the fitted change corrected; with an axis tilt judged *degraded*, with the tilt corrected.
+:class:`SolutionPlan` is that, from the impact on; :func:`solve`
 surveys one station under it; :func:`restart_step` is the change in the drift tracker's state
 units, for a tracker restarted around it (:meth:`estimators.drift.tracker.DriftTracker.restart`)
 instead of learning the step as drift.
 
 Two failed sensors leave nothing to rebuild from (the verdict is to pull the tool): the plan is
-then the full solution, as is a change the tracker's states cannot carry (an axis tilt) or noise
-that station averaging beats.
+then the full solution, as is noise that station averaging beats. The drift tracker's states
+cannot carry a tilt: :func:`solve` folds it into the tracker's calibration too, and the tracker
+holds the tilted sensor's triad (:mod:`pipeline.runtime.stages.alerts`) rather than learn the
+tilt as bias and scale drift.
 """
 
 from __future__ import annotations
@@ -39,10 +42,15 @@ from estimators.drift.model import BIAS_SCALE, SF_SCALE, STATE_NAMES
 FULL = "full"
 # the changes a restart of the drift tracker carries (its states are biases and scale factors)
 RESTARTABLE = ("bias_jump", "scale_change")
+# the changes a plan corrects: the restartable ones and a tilt, folded in whatever the tracker
+CORRECTABLE = (*RESTARTABLE, "misalignment")
 
 
 def correction_text(c: Correction) -> str:
-    """``B +4.1 mg``, ``X -250 nT``, ``A +3.00 %``: a fitted change as the solution names it."""
+    """``B +4.1 mg``, ``X -250 nT``, ``A +3.00 %``, ``A tilt +0.30/-0.02 deg`` (the two new
+    terms of the sensor's row of ``m``): a fitted change as the solution names it."""
+    if c.fault == "misalignment":
+        return f"{c.sensor} tilt " + "/".join(f"{np.degrees(d):+.2f}" for d in c.params) + " deg"
     p = c.params[0]
     if c.fault == "scale_change":
         return f"{c.sensor} {100 * p:+.2f} %"
@@ -55,7 +63,7 @@ def correction_text(c: Correction) -> str:
 class SolutionPlan:
     """How the stations after the impact at ``t_s`` are surveyed: without the one failed sensor
     (``without``) and with the fitted changes of the degraded ones corrected (``corrections``,
-    bias and scale changes)."""
+    bias and scale changes and tilts)."""
 
     t_s: float
     without: str | None = None
@@ -81,7 +89,7 @@ def plan_of(sensors: Mapping[str, SensorJudgement], t_s: float) -> SolutionPlan:
         for s in ALL_SENSORS
         if (j := sensors[s]).status == "degraded"
         and j.correction is not None
-        and j.correction.fault in RESTARTABLE
+        and j.correction.fault in CORRECTABLE
     )
     return SolutionPlan(t_s, failed[0] if len(failed) == 1 else None, corrections)
 
@@ -118,9 +126,12 @@ def solve(
     with calibration ``cal``; None where the plan leaves the caller's solution as it is.
 
     ``fold_corrections``: apply the plan's corrections to ``cal`` (the bench calibration);
-    False where ``cal`` already carries them (a drift tracker restarted around them).
+    False where ``cal`` already carries the bias and scale changes (a drift tracker restarted
+    around them): a tilt is folded in all the same, the tracker having no state for it.
     """
-    corrections = plan.corrections if fold_corrections else ()
+    corrections = tuple(
+        c for c in plan.corrections if fold_corrections or c.fault not in RESTARTABLE
+    )
     if plan.without is None:
         if not corrections:
             return None
@@ -173,11 +184,13 @@ def restart_step(plan: SolutionPlan, x: FloatArray) -> tuple[FloatArray, FloatAr
     A bias jump ``b`` (g or nT) moves ``b_<sensor>`` by ``b`` in state units; a scale change
     ``k`` (relative) multiplies ``1 + 1e-6 s`` by ``1 + k``, so ``s`` moves by
     ``k (1e6 + s)``. The variance is the fit's sigma carried the same way (the size itself
-    where the fit gave none).
+    where the fit gave none). A tilt is no step of these states: it is left out.
     """
     dx = np.zeros_like(x)
     var = np.zeros_like(x)
     for c in plan.corrections:
+        if c.fault not in RESTARTABLE:
+            continue
         j = ALL_SENSORS.index(c.sensor)
         if c.fault == "bias_jump":
             n = next(k for k, name in enumerate(STATE_NAMES) if name.startswith(f"b_{c.sensor}_"))

@@ -68,7 +68,8 @@ def add_scenario_args(group: argparse.ArgumentParser | argparse._ArgumentGroup) 
         "--fault",
         metavar="SENSOR:KIND[:SIZE]",
         help=f"damage from the first impact on: KIND one of {', '.join(FAULT_KINDS)}; "
-        "SIZE in g or nT (bias_jump), relative (scale_change), x noise (noisy)",
+        "SIZE in g or nT (bias_jump), relative (scale_change), x noise (noisy), "
+        "deg (misalignment)",
     )
     group.add_argument(
         "--no-drift", action="store_true", help="hold every coefficient constant (no drift)"

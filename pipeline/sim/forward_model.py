@@ -117,6 +117,15 @@ def axis_readings(vectors: ArrayLike, coeffs: TriadCoefficients) -> FloatArray:
     return np.linalg.solve(np.eye(3) - coeffs.m, rhs.T).T
 
 
+def tilted(coeffs: TriadCoefficients, axis: int, tilt_rad: float) -> TriadCoefficients:
+    """The triad with sensor ``axis`` tilted by ``tilt_rad`` towards the next sensor of the
+    triad (A towards B, B towards C, C towards A): ``m[axis, (axis + 1) % 3]`` gains the tilt,
+    eqs (3)-(8) with ``m + dm``."""
+    m = coeffs.m.copy()
+    m[axis, (axis + 1) % 3] += tilt_rad
+    return TriadCoefficients(coeffs.kind, coeffs.sf, coeffs.bias, m)
+
+
 def sensor_volts(u: ArrayLike, sf_star: FloatArray, bias_star: FloatArray) -> FloatArray:
     """Each sensor's output ``V_i = SF_i^* (u_i + B_i^*)``, the definition of ``u_i`` in eqs
     (3)-(8) turned round."""

@@ -42,6 +42,7 @@ from pipeline.sim.forward_model import (
     full_bias,
     full_scale_factor,
     sensor_volts,
+    tilted,
     tool_to_ned,
 )
 from pipeline.sim.interference import drillstring_truth, with_drillstring
@@ -341,10 +342,11 @@ def _sensor_outputs(
     drift: _Drift,
     noisy_after: NDArray[np.bool_] | None,
     draws: Draws,
+    tilted_after: NDArray[np.bool_] | None = None,
 ) -> tuple[FloatArray, NDArray[np.uint16]]:
     """Volts ``(N, 6)`` of the six sensors sitting in ``vectors`` (G with its dynamics, H), with
     white noise on each axis, clipped at full scale, and the overflow bits of the clipped;
-    ``noisy_after``: the samples a noisy fault acts on."""
+    ``noisy_after``, ``tilted_after``: the samples a noisy or misalignment fault acts on."""
     n = temp_c.size
     volts = np.zeros((n, 6))
     overflow = np.zeros(n, dtype=np.uint16)
@@ -359,7 +361,13 @@ def _sensor_outputs(
             j = ALL_SENSORS.index(fault.sensor)
             if j0 <= j < j0 + 3:
                 sigma[noisy_after, j - j0] *= fault.size
-        u = axis_readings(vec, coeffs) + rng.standard_normal((n, 3)) * sigma
+        u = axis_readings(vec, coeffs)
+        if tilted_after is not None and fault is not None and tilted_after.any():
+            j = ALL_SENSORS.index(fault.sensor)
+            if j0 <= j < j0 + 3:
+                tilt = tilted(coeffs, j - j0, math.radians(fault.size))
+                u[tilted_after] = axis_readings(vec[tilted_after], tilt)
+        u += rng.standard_normal((n, 3)) * sigma
         sf_star = full_scale_factor(coeffs, temp_c, tool.T_C) * (1 + drift.sf[:, j0 : j0 + 3])
         b_star = full_bias(coeffs, temp_c, tool.T_C) + drift.bias[:, j0 : j0 + 3]
         limit = np.abs(sf_star * SHEETS[coeffs.kind].range)
@@ -439,8 +447,9 @@ class RunPlan:
         drift = _drift(self.drift, t, damage)
         H_tool = with_drillstring(env.H, tl.segs.station[tl.seg], sc.bha)
         noisy = damage.after(t) if damage is not None and damage.kind == "noisy" else None
+        tilt = damage.after(t) if damage is not None and damage.kind == "misalignment" else None
         volts, overflow = _sensor_outputs(
-            sc, truth.tool, (env.G + accel_dyn, H_tool), temp_true, drift, noisy, draws
+            sc, truth.tool, (env.G + accel_dyn, H_tool), temp_true, drift, noisy, draws, tilt
         )
         if damage is not None and damage.kind in ("stuck", "dead"):
             held_v = _hold(volts, t, damage, held_v)
@@ -522,8 +531,12 @@ def _station_truth(plan: RunPlan, i: int) -> StationTruth:
     mid = t[t.size // 2 :][:1]  # the middle sample: every value per sample, so alone as in the run
     env = _surroundings(sc, truth.reference, traj, timeline_at(segs, plan.impact_times, mid))
     drift = _drift(plan.drift, mid, plan.damage)
+    d = plan.damage
+    tilted_now = d is not None and d.kind == "misalignment" and bool(d.after(mid).all())
     coeffs = []
     for j0, c in ((0, tool.accel), (3, tool.mag)):
+        if d is not None and tilted_now and j0 <= d.channel < j0 + 3:
+            c = tilted(c, d.channel - j0, math.radians(d.size))
         sf = c.sf * (1 + drift.sf[0, j0 : j0 + 3])[:, None]
         bias = c.bias.copy()
         bias[:, 0] += drift.bias[0, j0 : j0 + 3]

@@ -12,7 +12,7 @@ from estimators.core.sensor_model import ALL_SENSORS
 from estimators.errors import InputError
 from pipeline.sim.interference import BhaSpec, check_bhas
 
-FaultKind = Literal["bias_jump", "scale_change", "stuck", "dead", "noisy"]
+FaultKind = Literal["bias_jump", "scale_change", "stuck", "dead", "noisy", "misalignment"]
 FAULT_KINDS: tuple[str, ...] = get_args(FaultKind)
 
 
@@ -31,7 +31,9 @@ class FaultSpec:
     """Damage to one sensor from an impact onward.
 
     ``size``: bias_jump in g (accelerometers) or nT (magnetometers); scale_change relative
-    (0.01 is +1 %); noisy as a multiple of the sensor's noise; unused for stuck and dead.
+    (0.01 is +1 %); noisy as a multiple of the sensor's noise; misalignment in deg, the sensor
+    tilted towards the next one of its triad (:func:`pipeline.sim.forward_model.tilted`);
+    unused for stuck and dead.
     """
 
     sensor: str

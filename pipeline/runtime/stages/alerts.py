@@ -39,6 +39,11 @@ does not teach it drift:
 - a change judged *degraded* (a bias, scale or tilt the tracker can follow once it is known):
   ``hold()`` while the judgement firms up, ``resume()`` at the last judged station, so the
   tracker then follows the changed sensor (cli.md: "a bias step the drift tracker can follow");
+- an axis tilt judged *degraded*: at the last judged station the hold narrows to the tilted
+  sensor's triad (``hold(reason, (sensor,))``, as for a failed sensor): the tracker has no
+  state for a tilt, and learning from that triad it would take the tilt for bias and scale
+  drift; the survey folds the tilt in (:func:`estimators.doctor.solution.solve`), and the
+  other triad's drift is followed on;
 - every sensor *ok* (an earlier judgement withdrawn): ``resume()`` if held.
 
 The verdict drives the survey stream: after each judgement the stage puts what it tells in
@@ -158,6 +163,10 @@ class ImpactAlerts(Stage):
         if tracked_change and not final:
             reason = f"the doctor judged {', '.join(tracked_change)} changed after {when}"
             return self._hold(tracker, reason)
+        tilted = [s for s in changed if told.sensors[s].fault == "misalignment"]
+        if tilted:
+            reason = f"the doctor judged {', '.join(tilted)} tilted after {when}"
+            return self._hold(tracker, reason, tilted)
         if self.held is not None:
             tracker.resume()
             was, self.held, self._held_failed = self.held, None, ()
