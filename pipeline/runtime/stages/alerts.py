@@ -36,7 +36,7 @@ does not teach it drift:
   one triad (and no other change still being judged) the tracker goes on learning the other
   triad's drift from the measurement they do not enter (``hold(reason, failed)``: G_L after a
   dead magnetometer);
-- a change judged *degraded* (a bias, scale or tilt the tracker can follow once it is known):
+- a change judged *degraded* (a bias or scale change the tracker can follow once it is known):
   ``hold()`` while the judgement firms up, ``resume()`` at the last judged station, so the
   tracker then follows the changed sensor (cli.md: "a bias step the drift tracker can follow");
 - an axis tilt judged *degraded*: at the last judged station the hold narrows to the tilted
@@ -49,7 +49,7 @@ does not teach it drift:
 The verdict drives the survey stream: after each judgement the stage puts what it tells in
 force for the stations after the impact (``state.solutions[impact time]``, a
 :class:`estimators.doctor.solution.SolutionPlan`: without the one failed sensor, with the fitted
-bias or scale changes of the degraded ones corrected, or full), which the survey and drift
+bias, scale or tilt changes of the degraded ones corrected, or full), which the survey and drift
 stages survey by (the drift stage restarting its tracker around a fitted change); the alert's
 ``data["solution"]`` names it.
 
