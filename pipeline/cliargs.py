@@ -9,6 +9,7 @@ import argparse
 import datetime as dt
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 from estimators.core.reference import Reference, Tolerances, normal_gravity_g
 from estimators.core.stations import StationCriteria
@@ -48,6 +49,17 @@ def add_live_stop_args(p: argparse.ArgumentParser) -> None:
         default=10.0,
         metavar="S",
         help="say 'no frames for N s' on stderr every S s without frames (default 10; 0 never)",
+    )
+
+
+def add_cal_arg(p: argparse.ArgumentParser) -> None:
+    """``--cal CAL.json``, required: the calibration a command surveys or judges with."""
+    p.add_argument(
+        "--cal",
+        required=True,
+        type=Path,
+        metavar="CAL.json",
+        help="the calibration file written by pipeline calibrate",
     )
 
 
@@ -191,6 +203,7 @@ def add_offset_args(p: argparse.ArgumentParser) -> None:
 __all__ = [
     "ERROR_MODELS",
     "MIN_INC_HELP",
+    "add_cal_arg",
     "add_depth_args",
     "add_drift_args",
     "add_live_stop_args",

@@ -26,6 +26,7 @@ from estimators.doctor.impacts import Impact, detect_impacts, impacts_from_readi
 from estimators.doctor.sensor_judgement import rails
 from estimators.errors import InputError, InsufficientDataError
 from pipeline.cliargs import (
+    add_cal_arg,
     add_reference_args,
     add_tolerance_args,
     reference_from_args,
@@ -71,13 +72,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "inside an otherwise whole file are counted and named on stderr, and the rest judged.",
     )
     p.add_argument("recording", type=Path, metavar="RECORDING", help="MCAP, CAN log or samples.npz")
-    p.add_argument(
-        "--cal",
-        required=True,
-        type=Path,
-        metavar="CAL.json",
-        help="the calibration file written by pipeline calibrate",
-    )
+    add_cal_arg(p)
     p.add_argument("--json", action="store_true", help="one JSON object on stdout (cli.md)")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write PNG evidence into DIR")
     p.add_argument("--verbose", action="store_true", help="evidence for every sensor")

@@ -17,6 +17,7 @@ from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference
 from estimators.core.sensor_model import FloatArray
 from pipeline.cliargs import (
+    add_cal_arg,
     add_reference_args,
     add_tolerance_args,
     reference_from_args,
@@ -56,12 +57,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "summary of the rest (--json lists every one).",
     )
     p.add_argument("csv", metavar="ROLLTEST.csv", help="the roll test's rows (bench-csv.md)")
-    p.add_argument(
-        "--cal",
-        required=True,
-        metavar="CAL.json",
-        help="the calibration file written by pipeline calibrate",
-    )
+    add_cal_arg(p)
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     lim = RollLimits()
     g = p.add_argument_group("limits")
@@ -94,7 +90,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     ref = reference_from_args(args)
     cal = load_calibration(args.cal)
-    cal.require("accel", args.cal)
+    cal.require("accel", str(args.cal))
     table = _roll_table(args.csv)
     n = len(table)
     if table.has("temp_c"):
@@ -119,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         tolerances_from_args(args),
     )
     if args.json:
-        print(json.dumps(_mapping(rt, table, temp, ref, args.cal), indent=1))
+        print(json.dumps(_mapping(rt, table, temp, ref, str(args.cal)), indent=1))
     else:
         print(_text(rt, table, temp, args.cal))
     if table.problems:

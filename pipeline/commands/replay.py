@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from estimators.errors import InputError
 from pipeline.cliargs import (
+    add_cal_arg,
     add_depth_args,
     add_drift_args,
     add_offset_args,
@@ -60,13 +61,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "recording", type=Path, metavar="RECORDING", help="MCAP, or a CAN log python-can reads"
     )
-    p.add_argument(
-        "--cal",
-        required=True,
-        type=Path,
-        metavar="CAL.json",
-        help="the calibration file written by pipeline calibrate",
-    )
+    add_cal_arg(p)
     p.add_argument(
         "--surveys", metavar="OUT.csv", help="survey rows (bench-csv.md columns); '-' for stdout"
     )

@@ -15,6 +15,7 @@ from estimators.core.sensor_model import FloatArray
 from estimators.core.survey import Surveys, compute_surveys, true_azimuth_deg
 from pipeline.cliargs import (
     MIN_INC_HELP,
+    add_cal_arg,
     add_reference_args,
     add_tolerance_args,
     reference_from_args,
@@ -50,13 +51,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
         "rest in one summary line.",
     )
     p.add_argument("csv", type=Path, metavar="RAW.csv", help="bench-style rows (bench-csv.md)")
-    p.add_argument(
-        "--cal",
-        required=True,
-        type=Path,
-        metavar="CAL.json",
-        help="the calibration file written by pipeline calibrate",
-    )
+    add_cal_arg(p)
     p.add_argument("-o", "--out", default="-", metavar="OUT.csv", help="default: stdout")
     p.add_argument(
         "--min-inc",
