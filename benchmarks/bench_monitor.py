@@ -101,7 +101,8 @@ class SentProbe(Sink):
     def __init__(self) -> None:
         self.count = 0
         self.feeds: list[tuple[int, int, float]] = []  # first frame, end, time all sinks done
-        self.surveys: list[tuple[int, float]] = []  # the newest frame so far, when logged
+        # per survey: its station, the newest frame so far, when logged
+        self.surveys: list[tuple[int, int, float]] = []
         self._open: tuple[int, int] | None = None
         self._done = 0.0
 
@@ -113,9 +114,9 @@ class SentProbe(Sink):
 
     def write(self, batch: StreamBatch) -> None:
         self._done = time.time()
-        # the last station's survey waits for the end of input (the idle timeout), not for us
-        if not batch.final and any(s.revision == 0 for s in batch.surveys):
-            self.surveys.append((self.count - 1, self._done))
+        self.surveys += [
+            (s.station, self.count - 1, self._done) for s in batch.surveys if s.revision == 0
+        ]
 
     def _close(self) -> None:
         if self._open is not None:
@@ -183,7 +184,10 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         sender.wait(timeout=60)
         sent = np.load(sent_file)
         frames = probe.latencies(sent)
-        surveys = np.array([done - sent[i] for i, done in probe.surveys])
+        # the run's last station has no frame that completes it: the end of input does (the
+        # idle timeout), in a piece of the final batch, so its survey is not a frame's latency
+        last = max((st for st, _, _ in probe.surveys), default=-1)
+        surveys = np.array([done - sent[i] for st, i, done in probe.surveys if st != last])
         assert summary.frames == len(sent), (summary.frames, len(sent))
         # the bare medium, 15 s of the same telemetry
         bare = _bare(kind, pipeline_side, tool_side, bare_file, sent_file)
