@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.stats import chi2
 
 from estimators.core.calibration import Calibration
 from estimators.core.sensor_model import FloatArray, TriadCoefficients
@@ -13,7 +15,13 @@ from estimators.core.sheets import SHEETS
 from estimators.core.survey import compute_surveys, wrap_deg
 from estimators.drift.model import BIAS_SCALE, SF_SCALE, walk_sigma_per_sqrt_h
 from estimators.drift.rotation_circle import rotation_reading
-from estimators.drift.tracker import DriftTracker, TrackedRotation, TrackedSurvey, TrackerConfig
+from estimators.drift.tracker import (
+    DriftTracker,
+    TrackedRotation,
+    TrackedSurvey,
+    TrackerConfig,
+    observed_mask,
+)
 from pipeline.sim.readings import drilling_samples, station_readings
 from pipeline.sim.run import SimulatedRun
 from pipeline.sim.scenario import Scenario
@@ -153,3 +161,24 @@ def rms(a: FloatArray) -> float:
     a = np.asarray(a, dtype=np.float64)
     a = a[np.isfinite(a)]
     return float(np.sqrt(np.mean(a**2)))
+
+
+def nees_in_band(rec: TrackedSurvey, x_true: FloatArray) -> bool | None:
+    """Whether the NEES of the record's observed states lies in its 95 % chi-square band (None
+    where no state is observed yet)."""
+    mask = observed_mask(rec)
+    dof = int(mask.sum())
+    if not dof:
+        return None
+    err = (rec.x - x_true)[mask]
+    q = float(err @ np.linalg.solve(rec.P[np.ix_(mask, mask)], err))
+    lo, hi = np.asarray(chi2.ppf([0.025, 0.975], dof))
+    return bool(lo <= q <= hi)
+
+
+def nis_band(nis: Sequence[float]) -> tuple[float, float, float]:
+    """The mean NIS of ``len(nis)`` three-component measurements and its 95 % band:
+    ``(mean, lo, hi)``."""
+    n = len(nis)
+    lo, hi = np.asarray(chi2.ppf([0.025, 0.975], 3 * n)) / n
+    return float(np.mean(nis)), float(lo), float(hi)

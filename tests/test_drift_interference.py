@@ -43,7 +43,6 @@ from estimators.drift.tracker import (
     STEEL_BHA_SOFT_IRON_PPM,
     DriftTracker,
     TrackerConfig,
-    observed_mask,
 )
 from pipeline.sim.interference import TYPICAL_STEEL_BHA, BhaSpec
 from pipeline.sim.readings import drilling_samples, station_readings
@@ -55,6 +54,8 @@ from tests.drift_helpers import (
     FIELD_NT,
     Tracked,
     matched_scenario,
+    nees_in_band,
+    nis_band,
     perturbed,
     prior_draw,
     rms,
@@ -541,15 +542,11 @@ def test_soft_iron_states_are_consistent(report: Report) -> None:
         truth = _bha_truth(run, truth_states(run, bench))
         for rec, x_true in zip(t.filtered, truth, strict=True):
             nis.append(rec.nis)
-            err, mask = rec.x - x_true, observed_mask(rec)
-            dof = int(mask.sum())
-            if dof:
-                q = float(err[mask] @ np.linalg.solve(rec.P[np.ix_(mask, mask)], err[mask]))
-                lo, hi = np.asarray(chi2.ppf([0.025, 0.975], dof))
-                in_band.append(bool(lo <= q <= hi))
+            if (ok := nees_in_band(rec, x_true)) is not None:
+                in_band.append(ok)
     n = len(nis)
-    nis_lo, nis_hi = np.asarray(chi2.ppf([0.025, 0.975], 3 * n)) / n
-    frac, mean_nis = float(np.mean(in_band)), float(np.mean(nis))
+    mean_nis, nis_lo, nis_hi = nis_band(nis)
+    frac = float(np.mean(in_band))
     report(
         f"soft-iron consistency over {CONSISTENCY_RUNS} runs, {n} stations: NEES of the "
         f"observed states in its 95 % band {100 * frac:.1f} % of stations; mean NIS "

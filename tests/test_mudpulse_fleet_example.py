@@ -38,6 +38,11 @@ N_DRAWS = 20_000
 SPREAD_RTOL = 0.03
 
 
+def _tool(k: int) -> tuple[str, ...]:
+    """The README's simulated tool ``k``: its seed and serial, four stations, the sheets' drift."""
+    return ("--seed", str(k), "--serial", f"510{k}", "--stations", "4", "--sheet-drift")
+
+
 def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "pipeline", *args]
 
@@ -57,13 +62,7 @@ def test_healthy_tools_over_mudpulse_pass_qc_and_tracking(
                 "simulate",
                 "-o",
                 str(out),
-                "--seed",
-                str(k),
-                "--serial",
-                f"510{k}",
-                "--stations",
-                "4",
-                "--sheet-drift",
+                *_tool(k),
                 "--outputs",
                 "cal",
                 "--quiet",
@@ -97,13 +96,7 @@ def test_healthy_tools_over_mudpulse_pass_qc_and_tracking(
             _cli(
                 "mudpulse-decode",
                 "sim",
-                "--seed",
-                str(k),
-                "--serial",
-                f"510{k}",
-                "--stations",
-                "4",
-                "--sheet-drift",
+                *_tool(k),
                 "--tool",
                 f"510{k}",
                 "--connect",

@@ -20,18 +20,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from scipy.stats import chi2
 
 from estimators.doctor.degraded_survey import degraded_surveys
 from estimators.doctor.faults import Correction, corrected_calibration, vectors_without_axis
 from estimators.doctor.solution import SolutionPlan, plan_at, restart_step, solve
 from estimators.drift.smoothing import rts_smooth, rts_smooth_segments
-from estimators.drift.tracker import STATE_NAMES, DriftTracker, observed_mask
+from estimators.drift.tracker import STATE_NAMES, DriftTracker
 from pipeline.sim import FaultSpec, ImpactSpec, simulate_run
 from pipeline.sim.outputs import write_outputs
 from pipeline.sim.readings import station_readings
 from tests.conftest import run_cli
-from tests.drift_helpers import matched_scenario, rms, truth_states
+from tests.drift_helpers import matched_scenario, nees_in_band, nis_band, rms, truth_states
 from tests.verdict_runs import Streamed, fault_scenario, stream, streamed
 
 Report = Callable[[str], None]
@@ -261,14 +260,10 @@ def test_consistency_after_a_restart(report: Report) -> None:
             if rec.time_s < first or rec.status != "accepted":
                 continue
             nis.append(rec.nis)
-            mask = observed_mask(rec)
-            err = (rec.x - x_true)[mask]
-            q = float(err @ np.linalg.solve(rec.P[np.ix_(mask, mask)], err))
-            lo, hi = np.asarray(chi2.ppf([0.025, 0.975], int(mask.sum())))
-            in_band.append(bool(lo <= q <= hi))
+            in_band.append(nees_in_band(rec, x_true) is True)  # none observed: out of band
     n = len(nis)
-    nis_lo, nis_hi = np.asarray(chi2.ppf([0.025, 0.975], 3 * n)) / n
-    frac, mean_nis = float(np.mean(in_band)), float(np.mean(nis))
+    mean_nis, nis_lo, nis_hi = nis_band(nis)
+    frac = float(np.mean(in_band))
     report(
         f"after the restart, {len(CONSISTENCY_SEEDS)} runs, {n} accepted stations: NEES of the "
         f"observed states in its 95 % band {100 * frac:.1f} %; mean NIS {mean_nis:.3f} in "
