@@ -84,24 +84,51 @@ def test_the_shipped_recordings_give_their_verdicts(capsys: pytest.CaptureFixtur
     assert 0.5 * truth["fault"]["size"] < corr["params"][0] < 1.5 * truth["fault"]["size"]
 
 
-def test_without_the_drift_evidence_the_shipped_verdicts_are_wrong(
-    capsys: pytest.CaptureFixture[str],
+@pytest.fixture(scope="module")
+def stressed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The shipped runs remade with the old default's drift (``--run-end-drift``: a 12-station
+    run ending with the five-hour run's drift, about twice the sheets' rate)."""
+    out = tmp_path_factory.mktemp("stressed")
+    for name, flags in (
+        ("healthy", ()),
+        ("jar-damaged", ("--impact-after", "5", "--fault", "B:bias_jump:0.005")),
+    ):
+        r = run_cli(
+            "simulate", "-o", out / name, "--stations", "12", *flags, "--run-end-drift",
+            "--outputs", "mcap,cal", "--quiet",
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_without_the_drift_evidence_the_verdicts_are_wrong(
+    stressed: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """What the drift tracker adds on these recordings (they drift at twice the sheets' rate):
-    without its baseline the healthy run's drift reads as a bias shift of A, and the 5 mg
-    shift of B after the jar is lost in the drift."""
-    healthy = SHIPPED / "healthy"
+    """What the drift tracker adds. On runs drifting at twice the sheets' rate, without its
+    baseline the healthy run's drift reads as a bias shift of A, and the 5 mg shift of B after
+    the jar is lost in the drift. On the shipped jar-damaged run (the sheets' rate), without it
+    the 5 mg shift of B reads as a failure, not as the correctable change it is."""
+    for folder, want_code in ((stressed / "healthy", 0), (stressed / "jar-damaged", 1)):
+        code, out, err = _doctor(capsys, folder, "--cal", folder / "cal_true.json", "--json", *SITE)
+        assert code == want_code, err
+    healthy = stressed / "healthy"
     code, out, _ = _doctor(
         capsys, healthy, "--cal", healthy / "cal_true.json", "--json", "--no-drift", *SITE
     )
     assert code == 1
     assert json.loads(out)["sensors"]["A"]["fault"] == "bias_jump"
-    damaged = SHIPPED / "jar-damaged"
+    damaged = stressed / "jar-damaged"
     code, out, _ = _doctor(
         capsys, damaged, "--cal", damaged / "cal_true.json", "--json", "--no-drift", *SITE
     )
     assert code == 0
     assert json.loads(out)["sensors"]["B"]["status"] == "ok"
+    shipped = SHIPPED / "jar-damaged"
+    code, out, _ = _doctor(
+        capsys, shipped, "--cal", shipped / "cal_true.json", "--json", "--no-drift", *SITE
+    )
+    assert code == 1
+    assert json.loads(out)["sensors"]["B"]["status"] == "failed"
 
 
 def test_every_can_log_format_gives_the_verdict_of_the_mcap(

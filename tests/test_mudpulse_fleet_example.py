@@ -40,7 +40,7 @@ SPREAD_RTOL = 0.03
 
 def _tool(k: int) -> tuple[str, ...]:
     """The README's simulated tool ``k``: its seed and serial, four stations, the sheets' drift."""
-    return ("--seed", str(k), "--serial", f"510{k}", "--stations", "4", "--sheet-drift")
+    return ("--seed", str(k), "--serial", f"510{k}", "--stations", "4")
 
 
 def _cli(*args: str) -> list[str]:
@@ -169,5 +169,9 @@ def test_sheet_drift_gives_a_short_run_the_default_runs_rate() -> None:
         assert getattr(scaled, name) == pytest.approx(k * getattr(default, name), rel=1e-12)
     parser = argparse.ArgumentParser()
     add_scenario_args(parser)
-    assert scenario_from_args(parser.parse_args(["--stations", "4", "--sheet-drift"])) == scaled
-    assert scenario_from_args(parser.parse_args(["--stations", "4"])) == short
+    # the sheets' rate is the default; --sheet-drift still says so, --run-end-drift is the stress
+    for flags in ((), ("--sheet-drift",)):
+        assert scenario_from_args(parser.parse_args(["--stations", "4", *flags])) == scaled
+    assert scenario_from_args(parser.parse_args(["--stations", "4", "--run-end-drift"])) == short
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--sheet-drift", "--run-end-drift"])

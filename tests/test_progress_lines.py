@@ -202,7 +202,9 @@ def test_mudpulse_decode_on_a_terminal(pressure: Path, tmp_path: Path) -> None:
     assert any(0 < p < 100 for p in done), drawn  # it updated on the way
     valid = [int(m.group(1)) for d in drawn if (m := re.search(r"\((\d+) valid\)", d))]
     assert valid == sorted(valid)
-    assert 0 < valid[-1] <= 18
+    total = re.search(r"(\d+) frames, (\d+) valid", plain.stderr)
+    assert total is not None, plain.stderr
+    assert 0 < valid[-1] <= int(total.group(2))  # the line counts up to the final summary's
     assert tty.after_last_drawing.startswith(CLEAR)
 
 

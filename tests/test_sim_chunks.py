@@ -97,7 +97,7 @@ def test_chunk_edges_cut_a_station_a_rotation_and_a_shock_burst() -> None:
 def test_the_chunked_run_is_the_shipped_recording_and_its_truth(tmp_path: Path) -> None:
     """Against files the whole-run simulator made (recordings/README.md): the frames of
     ``short-dump/run.log`` (through the same writer) and ``jar-damaged/truth.json``."""
-    sc = Scenario(n_stations=3, station_s=SHORT_S[0], drill_s=SHORT_S[1])
+    sc = Scenario(n_stations=3, station_s=SHORT_S[0], drill_s=SHORT_S[1]).at_default_drift_rate()
     write_log(tmp_path / "run.log", FrameBlock.concatenate(list(chunk_frames(plan_run(sc), 7.0))))
     assert (tmp_path / "run.log").read_bytes() == (
         ROOT / "recordings/short-dump/run.log"

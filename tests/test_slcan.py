@@ -20,7 +20,7 @@ from tests.conftest import ROOT
 from transports.testing.memory import MemoryTransport
 from transports.testing.null_modem import null_modem
 
-SC = Scenario(n_stations=3, station_s=30.0, drill_s=30.0)
+SC = Scenario(n_stations=3, station_s=30.0, drill_s=30.0).at_default_drift_rate()  # as the CLI
 SIM_ARGS = ("--stations", "3", "--station-s", "30", "--drill-s", "30")
 
 

@@ -87,11 +87,24 @@ def add_scenario_args(group: argparse.ArgumentParser | argparse._ArgumentGroup) 
         f"steel BHA ({TYPICAL_STEEL_BHA.hard_nt[2]:g} nT, {TYPICAL_STEEL_BHA.soft_axial:g}, "
         f"{TYPICAL_STEEL_BHA.soft_cross:g})",
     )
-    group.add_argument(
+    # One choice, two spellings: scripts written when the sheets' rate was an option keep
+    # their --sheet-drift.
+    rate = group.add_mutually_exclusive_group()
+    rate.add_argument(
         "--sheet-drift",
+        dest="run_end_drift",
+        action="store_false",
+        default=False,
+        help="drift at the sensor sheets' rate, the default run's, whatever the run's length "
+        "(the default)",
+    )
+    rate.add_argument(
+        "--run-end-drift",
+        dest="run_end_drift",
         action="store_true",
-        help="drift at the sensor sheets' rate (the default run's) whatever the run's length; "
-        "without it every run ends with the default run's drift, so a short one drifts fast",
+        default=False,
+        help="every run ends with the default run's drift whatever its length, so a short run "
+        "drifts fast: a stress test for the drift tracker",
     )
 
 
@@ -151,4 +164,4 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     )
     if args.no_drift:
         return sc.without_drift()
-    return sc.at_default_drift_rate() if args.sheet_drift else sc
+    return sc if args.run_end_drift else sc.at_default_drift_rate()
