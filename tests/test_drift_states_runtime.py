@@ -152,6 +152,22 @@ def test_the_optional_states_reach_the_csv_and_the_mcap(
     assert last[CHANGE_AT - 1]["si_axial_ppm"] > 0 > last[len(last) - 1]["si_axial_ppm"]
     changes = [e for e in docs["/events"] if "BHA change at" in e["text"]]
     assert [e["data"]["station"] for e in changes] == [CHANGE_AT]
+    assert [e["kind"] for e in changes] == ["tool"]
+
+
+def test_the_terminal_says_when_the_tracker_takes_the_new_bha(
+    runs: dict[int, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A driller told of a BHA change sees, in the run's log, the station it took effect at."""
+    folder = runs[SEEDS[0]]
+    at_s = f"{_change_time_s(_truth(folder)):.1f}s"
+    recording, cal = str(folder / "run.mcap"), str(folder / "cal_true.json")
+    args = ["replay", recording, "--cal", cal, *SITE, "--surveys", str(tmp_path / "s.csv")]
+    assert main([*args, "--soft-iron", "--bha-change", at_s]) == 0
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "takes a new BHA" in line]
+    assert len(lines) == 1, err[-2000:]
+    assert f"station {CHANGE_AT}: BHA change at " in lines[0]
 
 
 def test_the_monitor_told_of_the_change_live_as_its_replay(

@@ -29,7 +29,7 @@ from transports.base import RawFrame
 class EventKind(StrEnum):
     """What an :class:`Event` reports; a ``StrEnum``, so text and JSON show the value."""
 
-    TOOL = "tool"  # the tool's identity seen or changed (or a calibration chosen for it)
+    TOOL = "tool"  # the tool's identity seen or changed, its BHA changed, a calibration chosen
     RATE = "rate"  # its sample rate changed
     SURVEY = "survey"  # a station surveyed
     WARNING = "warning"  # something a person should know (a serial mismatch, a rejected survey)

@@ -173,7 +173,7 @@ class DriftTracking(Stage):
         none); each is taken once."""
         md_m = math.nan
         if any(c.unit == "m" for c in self._bha_due):
-            md_m = self.ctx.depth.station_md_m(survey.station, survey.time_s)
+            md_m = self.ctx.depth.station_md_m(survey.station, survey.run_clock_s)
         due = [c for c in self._bha_due if (survey.time_s if c.unit == "s" else md_m) >= c.at]
         if not due:
             return None
@@ -183,7 +183,7 @@ class DriftTracking(Stage):
     def _bha_event(self, survey: Survey, reason: str) -> Event:
         return Event(
             survey.time_s,
-            EventKind.DRIFT,
+            EventKind.TOOL,  # the tool string changed: a line in the terminal, not only the log
             f"station {survey.station}: {reason}: the drift tracker takes a new BHA (soft iron "
             "back to its prior, magnetometer biases opened by its hard iron)",
             self.state.stream,
