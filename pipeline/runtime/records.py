@@ -264,6 +264,12 @@ class Survey:
         return self.reading.t_mid_s
 
     @property
+    def run_clock_s(self) -> float:
+        """The station's mid-time on the run's clock, where a depth feed's times are (a
+        mud-pulse stream's own times count from its first frame)."""
+        return self.reading.t_mid_s + self.reading.run_offset_s
+
+    @property
     def temp_c(self) -> float:
         return self.reading.temp_c
 

@@ -23,12 +23,6 @@ from pipeline.runtime.stages.base import Stage
 from transports.decode import Event, EventKind
 
 
-def _on_run_clock(s: Survey) -> float:
-    """The station's mid-time where the depth feed's times are (a mud-pulse stream's own
-    times count from its first frame)."""
-    return s.time_s + s.reading.run_offset_s
-
-
 class MeasuredDepth(Stage):
     """Every survey's measured depth: from the rig's depth feed where the run has one
     (``wits``), else station k at ``md_start_m + k * course_m`` (``estimated``)."""
@@ -42,7 +36,7 @@ class MeasuredDepth(Stage):
 
     def process(self, batch: StreamBatch) -> None:
         depth = self.ctx.depth
-        if depth.feed is None and depth.recorded is None and not depth.track.seen:
+        if not depth.fed:
             batch.surveys[:] = [
                 dataclasses.replace(s, md_m=depth.md_m(s.station), md_source="estimated")
                 for s in batch.surveys
@@ -56,28 +50,25 @@ class MeasuredDepth(Stage):
         track = depth.track
         while self._held and (
             batch.final
-            or track.last_t_s >= _on_run_clock(self._held[0])
-            or (self._t_tool_s > _on_run_clock(self._held[0]) + NEAR_S and track.silent)
+            or track.last_t_s >= self._held[0].run_clock_s
+            or (self._t_tool_s > self._held[0].run_clock_s + NEAR_S and track.silent)
         ):
             batch.surveys.append(self._with_depth(self._held.pop(0), batch))
 
     def _with_depth(self, s: Survey, batch: StreamBatch) -> Survey:
-        depth = self.ctx.depth
-        bit_m = depth.track.bit_depth_at(_on_run_clock(s))
-        if bit_m is None:
-            if s.revision == 0:
-                batch.events.append(
-                    Event(
-                        s.time_s,
-                        EventKind.WARNING,
-                        f"station {s.station}: no depth from {self._feed} within {NEAR_S:g} s "
-                        f"of {s.time_s:.1f} s: md_m left empty",
-                        s.stream,
-                        {"station": s.station, "feed": self._feed},
-                    )
+        md_m = self.ctx.depth.station_md_m(s.station, s.run_clock_s)
+        if math.isnan(md_m) and s.revision == 0:
+            batch.events.append(
+                Event(
+                    s.time_s,
+                    EventKind.WARNING,
+                    f"station {s.station}: no depth from {self._feed} within {NEAR_S:g} s "
+                    f"of {s.time_s:.1f} s: md_m left empty",
+                    s.stream,
+                    {"station": s.station, "feed": self._feed},
                 )
-            return dataclasses.replace(s, md_m=math.nan, md_source="wits")
-        return dataclasses.replace(s, md_m=bit_m - depth.sensor_offset_m, md_source="wits")
+            )
+        return dataclasses.replace(s, md_m=md_m, md_source="wits")
 
     @property
     def _feed(self) -> str:
