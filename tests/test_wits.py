@@ -10,7 +10,7 @@ import time
 import pytest
 import serial
 
-from pipeline.runtime.depth_track import NEAR_S, STAND_M, DepthTrack
+from pipeline.runtime.depth_track import LEVEL_RECORDS, NEAR_S, STAND_M, DepthTrack
 from transports.base import RawFrame
 from transports.decode import DepthReading, decoder_for
 from transports.testing.null_modem import null_modem
@@ -198,3 +198,33 @@ def test_the_serial_feed_and_the_serial_destination_through_a_null_modem() -> No
         out.close()
         rig.close()
     assert got == data
+
+
+def test_a_bad_first_record_is_taken_out_once_the_feed_agrees_with_itself() -> None:
+    """A garbled first depth would make every later record a jump: the records after it that
+    agree with each other win, and the first is reported by its line, never a depth."""
+    lines = [*_record("000100", "9999.00")]
+    lines += [line for k in range(LEVEL_RECORDS + 1) for line in _record(f"0001{k + 1}5", "800.00")]
+    track, problems = _decode(lines)
+    assert track.t_s == [75.0, 85.0, 95.0, 105.0][: LEVEL_RECORDS + 1]
+    assert track.bit_depth_m == pytest.approx([800.0] * (LEVEL_RECORDS + 1), abs=ABS_M)
+    kinds = [p.split(" ")[0] for p in problems]
+    assert kinds == ["wits_depth_jump"] * LEVEL_RECORDS + ["wits_depth_first", "wits_depth_level"]
+    assert "line 5: the feed's first bit depth 9999.00 m" in problems[LEVEL_RECORDS]
+    assert track.line == [p.index for p in track.problems[:LEVEL_RECORDS]] + [25]
+
+
+def test_a_jump_the_feed_holds_becomes_its_depth_and_a_lone_one_does_not() -> None:
+    """A re-zeroed depth system moves the bit depth once and stays: after LEVEL_RECORDS
+    records that agree, the new depth is the feed's; a lone jump in between stays refused."""
+    lines = [*_record("000100", "800.00"), *_record("000105", "800.10")]
+    lines += _record("000110", "1500.00")  # a lone jump: refused, and the feed goes on at 800
+    lines += _record("000115", "800.20")
+    lines += [line for k in range(LEVEL_RECORDS) for line in _record(f"0001{k + 2}0", "650.00")]
+    track, problems = _decode(lines)
+    assert track.bit_depth_m == pytest.approx(
+        [800.0, 800.1, 800.2] + [650.0] * LEVEL_RECORDS, abs=ABS_M
+    )
+    kinds = [p.split(" ")[0] for p in problems]
+    assert kinds == ["wits_depth_jump"] * (1 + LEVEL_RECORDS) + ["wits_depth_level"]
+    assert "after the jump from 800.20 m: taken as depths after all" in problems[-1]
