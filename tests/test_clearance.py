@@ -17,6 +17,7 @@ from welleng.clearance import IscwsaClearance
 from welleng.survey import Survey
 
 from estimators.core.sensor_model import FloatArray
+from estimators.core.wellpath import minimum_curvature
 from estimators.uncertainty import (
     ISCWSA_MWD_REV4,
     ISCWSA_MWD_REV5,
@@ -28,6 +29,7 @@ from estimators.uncertainty import (
     separation,
     well_uncertainty,
 )
+from estimators.uncertainty.closest_approach import _arcs
 from tests.welleng_oracle import welleng_header
 
 REFERENCE = SurveyReference(9.80665, 48000.0, 60.0, 3.0)
@@ -117,6 +119,31 @@ def test_the_closest_point_of_an_arc_is_found_between_stations() -> None:
     want_md = 100.0 * np.array([0.3, 0.9])
     np.testing.assert_allclose(cp.md_m[:2], want_md, atol=1e-9)
     np.testing.assert_allclose(cp.distance_m, [100.0, 100.0, 100.0], atol=1e-9)
+
+
+def test_the_pruned_search_finds_what_trying_every_interval_finds() -> None:
+    """Oracle: the closest point over every interval of a wandering well (uneven course
+    lengths, doglegs to 12 deg, a long tangent) for points near it, far from it and beyond its
+    ends; the interval, MD and distance must be the same."""
+    rng = np.random.default_rng(7)
+    dmd = rng.uniform(5.0, 60.0, 300)
+    dmd[120] = 900.0  # one long tangent widens the candidate ball, never loses the answer
+    md = np.concatenate([[0.0], np.cumsum(dmd)])
+    inc = np.clip(np.cumsum(rng.normal(0.0, 4.0, md.size)) + 30.0, 0.0, 120.0)
+    azi = np.mod(np.cumsum(rng.normal(0.0, 6.0, md.size)), 360.0)
+    p = minimum_curvature(md, inc, azi)
+    pos = np.stack([p.north_m, p.east_m, p.tvd_m], axis=1)
+    path = PathGeometry.of(md, pos, np.radians(inc), np.radians(azi))
+    near = pos[rng.integers(0, md.size, 150)] + rng.normal(0.0, 20.0, (150, 3))
+    far = rng.uniform(-5000.0, 5000.0, (100, 3))
+    points = np.vstack([near, far, pos[0] - [0, 0, 300.0], pos[-1] + 300.0 * path.tangent[-1]])
+    got = closest_points(path, points)
+    x, d2 = _arcs(path, points, np.arange(md.size - 1))
+    best = np.argmin(d2, axis=1)
+    np.testing.assert_allclose(got.distance_m, np.sqrt(d2[np.arange(len(points)), best]), atol=1e-6)
+    same = got.interval == best  # a tie between intervals may pick either: same distance
+    np.testing.assert_allclose(got.md_m[same], md[best[same]] + x[same, best[same]], atol=1e-6)
+    assert same.mean() > 0.95
 
 
 # Rev 4: the same covariances to rounding, so the same factors. Rev 5: welleng 0.30 (ISCWSA
