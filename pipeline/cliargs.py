@@ -290,7 +290,7 @@ def parse_bha_change(text: str) -> tuple[float, str]:
 
 def add_drift_args(p: argparse.ArgumentParser) -> None:
     """The drift tracker's optional states and the BHA changes a run is told of (replay,
-    monitor): ``--soft-iron[-ppm]``, ``--reference-offsets``/``--reference-offset-sigma``,
+    monitor, doctor): ``--soft-iron[-ppm]``, ``--reference-offsets``/``--reference-offset-sigma``,
     ``--bha-change``."""
     soft, ref = STEEL_BHA_SOFT_IRON_PPM, REFERENCE_OFFSET_SIGMA
     g = p.add_argument_group("drift tracking: drillstring interference, references, BHA changes")
@@ -333,8 +333,8 @@ def add_drift_args(p: argparse.ArgumentParser) -> None:
         "message, as the survey CSV's time_s: 5400s) or measured depth MD m (720m): the first "
         "station after it is the new BHA's; the tracker resets the soft iron to its prior and "
         "opens the magnetometer biases by a BHA's hard iron there, and leaves out the rotating "
-        "stretch that holds the trip; repeatable (replay: default, the changes the recorded "
-        "run was told of)",
+        "stretch that holds the trip; repeatable (replay and doctor: default, the changes the "
+        "recorded run was told of)",
     )
 
 

@@ -152,7 +152,7 @@ def test_the_optional_states_reach_the_csv_and_the_mcap(
     assert last[CHANGE_AT - 1]["si_axial_ppm"] > 0 > last[len(last) - 1]["si_axial_ppm"]
     changes = [e for e in docs["/events"] if "BHA change at" in e["text"]]
     assert [e["data"]["station"] for e in changes] == [CHANGE_AT]
-    assert [e["kind"] for e in changes] == ["tool"]
+    assert [e["kind"] for e in changes] == ["bha"]
 
 
 def test_the_terminal_says_when_the_tracker_takes_the_new_bha(
@@ -192,6 +192,10 @@ def test_the_monitor_told_of_the_change_live_as_its_replay(
     _replay(out, tmp_path / "recorded.csv", "--soft-iron", "--no-smooth")
     assert f"the recorded run's BHA change at {md_m:g} m" in capsys.readouterr().err
     assert (tmp_path / "recorded.csv").read_bytes() == (out / "surveys.csv").read_bytes()
+    # and so does the doctor's tracker, whose states across an impact are its evidence
+    doctor = ["doctor", str(out / "run.mcap"), "--cal", str(out / "cal_true.json"), *SITE]
+    assert main([*doctor, "--soft-iron", "--json"]) == 0
+    assert f"the recorded run's BHA change at {md_m:g} m" in capsys.readouterr().err
     # not told: the same tool's run recorded without the change (and without the rig's depths)
     untold = _replay(runs[1], tmp_path / "untold.csv", "--soft-iron", "--no-smooth")
     capsys.readouterr()

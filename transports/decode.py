@@ -29,11 +29,12 @@ from transports.base import RawFrame
 class EventKind(StrEnum):
     """What an :class:`Event` reports; a ``StrEnum``, so text and JSON show the value."""
 
-    TOOL = "tool"  # the tool's identity seen or changed, its BHA changed, a calibration chosen
+    TOOL = "tool"  # the tool's identity seen or changed (or a calibration chosen for it)
     RATE = "rate"  # its sample rate changed
     SURVEY = "survey"  # a station surveyed
     WARNING = "warning"  # something a person should know (a serial mismatch, a rejected survey)
     DRIFT = "drift"  # drift tracking did not learn from a station (frozen)
+    BHA = "bha"  # the drift tracker took a new BHA the run was told of (--bha-change)
     SHOCK = "shock"  # a shock episode in the samples, or a mud-pulse SHOCK frame
     ALERT = "alert"  # the doctor's impact and judgement alerts
     TOOLFACE = "toolface"  # a mud-pulse TOOLFACE frame

@@ -27,10 +27,12 @@ from estimators.doctor.sensor_judgement import rails
 from estimators.errors import InputError, InsufficientDataError
 from pipeline.cliargs import (
     add_cal_arg,
+    add_drift_args,
     add_reference_args,
     add_tolerance_args,
     reference_from_args,
     tolerances_from_args,
+    tracker_config_from_args,
 )
 from pipeline.files.calibration_file import load_calibration, save_calibration
 from pipeline.files.outputs import refuse_overwrite, replacing_path
@@ -107,6 +109,7 @@ def register(sub: Any) -> argparse.ArgumentParser:
     )
     add_tolerance_args(p)
     add_reference_args(p)
+    add_drift_args(p)
     return p
 
 
@@ -230,7 +233,16 @@ def _read(
 ) -> tuple[Recording, StreamRecording]:
     """The recording through the runtime, its problems said, and the stream to judge."""
     # the runtime and the readers of every recording format: for a diagnosis, not the parser
+    from pipeline.runtime import (  # noqa: PLC0415
+        DriftSettings,
+        recording_path,
+        told_bha_changes,
+    )
     from pipeline.runtime.recording import load_recording  # noqa: PLC0415
+
+    bha_changes, note = told_bha_changes(args.bha_change, recording_path(args.recording))
+    if note:
+        info(COMMAND, note)
 
     what = f"reading {args.recording}"
     if line is not None:
@@ -242,6 +254,7 @@ def _read(
         criteria=replace(STATION_CRITERIA, min_duration_s=args.min_station_s),
         tolerances=tolerances,
         track=not args.no_drift,
+        drift=DriftSettings(tracker_config_from_args(args), bha_changes=bha_changes),
         progress=None if line is None else lambda text: line.update(f"{what}: {text}"),
     )
     where = str(rec.path)

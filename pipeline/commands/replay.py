@@ -153,7 +153,6 @@ def run(args: argparse.Namespace) -> int:
     # parser: `pipeline replay --help` starts in a fraction of a second
     from pipeline.runtime import (  # noqa: PLC0415
         REORDER_WINDOW_S,
-        BhaChange,
         ClearanceSettings,
         DriftSettings,
         PlanSettings,
@@ -223,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
         drift=DriftSettings(
             tracker_config_from_args(args),
             smooth=not args.no_smooth,
-            bha_changes=_bha_changes(args, BhaChange),
+            bha_changes=_told_bha_changes(args),
         ),
         refuse_other_serial=not args.force_serial,
         depth=_depth(args, recorded_depth(args.recording), WellDepth),
@@ -285,18 +284,13 @@ def _reading(line: ProgressLine, source: Transport, where: str) -> Callable[[Run
     return tell
 
 
-def _bha_changes(args: argparse.Namespace, cls: Any) -> tuple[Any, ...]:
-    """The BHA changes: ``--bha-change``, else those the recorded run was told of (its
-    ``mwd.bha``), said on stderr."""
-    if args.bha_change:
-        return tuple(cls(at, unit) for at, unit in args.bha_change)
-    from pipeline.runtime import recorded_bha_changes  # noqa: PLC0415 - the runtime, as in run
+def _told_bha_changes(args: argparse.Namespace) -> tuple[Any, ...]:
+    from pipeline.runtime import told_bha_changes  # noqa: PLC0415 - the runtime, as in run
 
-    recorded = recorded_bha_changes(args.recording)
-    if recorded:
-        told = ", ".join(c.text for c in recorded)
-        info(COMMAND, f"{args.recording}: the recorded run's {told} (--bha-change overrides)")
-    return recorded
+    changes, note = told_bha_changes(args.bha_change, args.recording)
+    if note:
+        info(COMMAND, note)
+    return changes
 
 
 def _depth(args: argparse.Namespace, recorded: tuple[str, dict[str, str]] | None, cls: Any) -> Any:

@@ -29,7 +29,7 @@ from pipeline.runtime.context import (
 )
 from pipeline.runtime.depth_feed import open_rig, recorded_depth
 from pipeline.runtime.engine import Runtime, coalesce
-from pipeline.runtime.recording import Recording, StreamRecording, load_recording
+from pipeline.runtime.recording import Recording, StreamRecording, load_recording, recording_path
 from pipeline.runtime.records import (
     CLEARANCE_COLUMNS,
     ROW_COLUMNS,
@@ -43,7 +43,7 @@ from pipeline.runtime.reorder import REORDER_WINDOW_S
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.base import RawTap, Sink
 from pipeline.runtime.sinks.latency import LatencyProbe
-from pipeline.runtime.sinks.mcap_record import McapSink, recorded_bha_changes
+from pipeline.runtime.sinks.mcap_record import McapSink, recorded_bha_changes, told_bha_changes
 from pipeline.runtime.sinks.memory import CollectSink
 from pipeline.runtime.sinks.status import MonitorTerminal
 from pipeline.runtime.sinks.survey_csv import SurveyCsvSink
@@ -142,9 +142,11 @@ __all__ = [
     "progress_text",
     "recorded_bha_changes",
     "recorded_depth",
+    "recording_path",
     "replay",
     "slug",
     "spawn_viewer",
+    "told_bha_changes",
     "tracking_stages",
     "with_alerts",
     "with_clearance",

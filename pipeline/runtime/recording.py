@@ -38,7 +38,7 @@ from estimators.core.stations import StationCriteria, StationReading
 from estimators.doctor.diagnosis import STATION_CRITERIA
 from estimators.doctor.gaps import Gap, find_gaps
 from estimators.drift.tracker import DriftTracker
-from pipeline.runtime.context import RunContext
+from pipeline.runtime.context import DriftSettings, RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, StreamState, Survey
 from pipeline.runtime.replay import replay
 from pipeline.runtime.sinks.memory import CollectSink
@@ -124,7 +124,7 @@ class Recording:
         return next(iter(self.streams.values())).serial if len(self.streams) == 1 else None
 
 
-def resolve(path: str | Path) -> Path:
+def recording_path(path: str | Path) -> Path:
     """The recording a path names: the file itself, or the known file inside a folder."""
     p = Path(path)
     if p.is_dir():
@@ -149,15 +149,17 @@ def load_recording(
     criteria: StationCriteria = STATION_CRITERIA,
     tolerances: Tolerances | None = None,
     track: bool = True,
+    drift: DriftSettings | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Recording:
     """Open a recording (see the module docstring) and take it through the runtime's stages.
 
-    ``track``: run the drift stage (needs a field reference and both triads calibrated);
+    ``track``: run the drift stage (needs a field reference and both triads calibrated),
+    ``drift`` its settings (the tracker's optional states, the BHA changes told of);
     ``progress``: told how far the reading has got after every batch, as text
     (:func:`pipeline.runtime.summary_text.progress_text`).
     """
-    p = resolve(path)
+    p = recording_path(path)
     track = track and ref.has_field and cal.accel is not None and cal.mag is not None
     ctx = RunContext(
         calibration=cal,
@@ -166,6 +168,7 @@ def load_recording(
         station_criteria=criteria,
         source=str(p),
         command="pipeline doctor",
+        drift=drift or DriftSettings(),
     )
     if p.suffix.lower() == ".npz":
         return _from_samples(p, read_samples_npz(p), ctx, doctor_stages(track))

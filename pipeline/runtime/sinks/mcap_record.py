@@ -246,6 +246,20 @@ def recorded_bha_changes(path: Path) -> tuple[BhaChange, ...]:
     return tuple(BhaChange(float(w[:-1]), "s" if w.endswith("s") else "m") for w in words)
 
 
+def told_bha_changes(
+    given: list[tuple[float, str]], recording: Path
+) -> tuple[tuple[BhaChange, ...], str | None]:
+    """The BHA changes a replayed run is told of: those given (``--bha-change``), else those the
+    recorded run was told of; and, for the latter, a line saying so (None: nothing to say)."""
+    if given:
+        return tuple(BhaChange(at, "s" if unit == "s" else "m") for at, unit in given), None
+    recorded = recorded_bha_changes(recording)
+    if not recorded:
+        return (), None
+    told = ", ".join(c.text for c in recorded)
+    return recorded, f"{recording}: the recorded run's {told} (--bha-change overrides)"
+
+
 class McapSink(Sink):
     """Records a run: ``record`` (raw tap) first, then the derived channels as batches pass."""
 

@@ -33,6 +33,7 @@ SHOWN = (
     EventKind.ALERT,
     EventKind.TOOL,
     EventKind.RATE,
+    EventKind.BHA,
     EventKind.SHOCK,
 )
 TAGS = {EventKind.WARNING: "warning: ", EventKind.ALERT: "ALERT: "}

@@ -9,7 +9,14 @@ from pipeline.runtime.records import StreamBatch
 from pipeline.runtime.sinks.base import Sink
 from transports.decode import EventKind
 
-SHOWN = (EventKind.SURVEY, EventKind.TOOL, EventKind.RATE, EventKind.WARNING, EventKind.ALERT)
+SHOWN = (
+    EventKind.SURVEY,
+    EventKind.TOOL,
+    EventKind.RATE,
+    EventKind.BHA,
+    EventKind.WARNING,
+    EventKind.ALERT,
+)
 TAGS = {EventKind.WARNING: "warning: ", EventKind.ALERT: "ALERT: "}
 
 

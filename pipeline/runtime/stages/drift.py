@@ -183,7 +183,7 @@ class DriftTracking(Stage):
     def _bha_event(self, survey: Survey, reason: str) -> Event:
         return Event(
             survey.time_s,
-            EventKind.TOOL,  # the tool string changed: a line in the terminal, not only the log
+            EventKind.BHA,
             f"station {survey.station}: {reason}: the drift tracker takes a new BHA (soft iron "
             "back to its prior, magnetometer biases opened by its hard iron)",
             self.state.stream,
