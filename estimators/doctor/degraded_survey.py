@@ -15,7 +15,10 @@ The magnitude gives ``|V_i|`` and is ill-conditioned where ``V_i`` is near 0 (it
 ``sigma / |V_i|``); the dip gives ``V_i`` with its sign and is ill-conditioned where ``W_i`` is
 near 0. Both are linearised with the error budget and fused by inverse variance; the sign of
 the magnitude solution is the dip solution's, or, for the axial accelerometer C when the dip
-cannot tell, that of a tool pointing downhole (inclination below 90 deg).
+cannot tell, that of a tool pointing downhole (inclination below 90 deg). Where the caller
+knows what the failed axis still reads (``sign_hint``: a sensor whose change the doctor fitted
+but will not trust, a tilt or a gross scale change, still reads the right sign), that reading
+picks the root the dip cannot, if it lies clearly nearer one root than the other.
 
 For a failed magnetometer this is the short-collar idea: the dip route for Z fails near
 horizontal (``G_C = cos I``) and the magnitude route where the tool axis is across the field,
@@ -161,12 +164,15 @@ def _reconstruct(
     root: FloatArray | None,
     downhole_default: bool,
     ambiguity_k: float,
+    hint: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_]]:
     """The failed axis' (``i``) reading ``x`` in ``V = V0 + x c``: value, variance, root used
     (+1 or -1), ambiguous, constraints disagree.
 
     Magnitude: ``|V0 + x c|^2 = R^2``, roots ``x = (-V0.c +- sqrt(d)) / c.c`` with
     ``d = (V0.c)^2 - c.c (|V0|^2 - R^2)``; dip: ``x = (g F sin dip - V0.W) / (c.W)``.
+    ``hint``: the failed axis' own reading, which picks the root where the dip does not
+    resolve it and the reading is nearer one root than the other by over half their distance.
     """
     V0, c, W, R = p.V0, p.c, p.W, p.R
     sig_V, sig_W, sig_R, sig_dot = sig.V, sig.W, sig.R, sig.dot
@@ -179,6 +185,7 @@ def _reconstruct(
     cW = np.einsum("ij,ij->i", c, W)
     cW = np.where(np.abs(cW) > _TINY, cW, _TINY)
     x_lin = (dot - np.einsum("ij,ij->i", V0, W)) / cW
+    root_given = root
     if root is None:
         x_plus = (-b + np.sqrt(disc)) / a
         x_minus = (-b - np.sqrt(disc)) / a
@@ -199,6 +206,17 @@ def _reconstruct(
         down = np.where(g_c >= 0, 1.0, -1.0)
         root = np.where(resolved, root, down)
         x_mag = (-b + root * np.sqrt(disc)) / a
+    if hint is not None and root_given is None:
+        x_plus = (-b + np.sqrt(disc)) / a
+        x_minus = (-b - np.sqrt(disc)) / a
+        to_plus, to_minus = np.abs(x_plus - hint), np.abs(x_minus - hint)
+        # nearer one root by over half their distance (2 * half): not a reading that tells
+        # nothing (a dead axis near the roots' midpoint)
+        tells = np.abs(to_plus - to_minus) > half
+        hinted = ~resolved & tells
+        root = np.where(hinted, np.where(to_plus <= to_minus, 1.0, -1.0), root)
+        x_mag = (-b + root * np.sqrt(disc)) / a
+        resolved = resolved | hinted
     matters = half > ambiguity_k * np.sqrt(var_mag)
     ambiguous = matters & ~resolved & (not downhole_default)
     w_mag, w_lin = 1.0 / var_mag, 1.0 / var_lin
@@ -208,7 +226,7 @@ def _reconstruct(
     return x, var, root, np.asarray(ambiguous), np.asarray(disagree & ~ambiguous)
 
 
-def degraded_surveys(
+def degraded_surveys(  # noqa: PLR0913  (the vectors and reference, the errors, the failed axis)
     G: FloatArray,
     H: FloatArray,
     failed: str,
@@ -217,6 +235,7 @@ def degraded_surveys(
     limits: DegradedLimits = DegradedLimits(),
     column: FloatArray | None = None,
     geometry_budget: ErrorBudget = ErrorBudget(),
+    sign_hint: FloatArray | None = None,
 ) -> DegradedSurveys:
     """Inclination, azimuth and toolface without sensor ``failed``, at each station.
 
@@ -231,12 +250,15 @@ def degraded_surveys(
     drift); whether the method's *geometry* holds is judged with ``geometry_budget`` (a
     freshly calibrated tool), so drift the tracker follows is not mistaken for a geometry
     that breaks down; ``within_limits`` says whether the actual errors meet the limits too.
-    Needs the field reference (total field and dip).
+    ``sign_hint``, ``(K,)``: what the failed axis still reads (the unit of ``x`` in
+    ``V = V0 + x c``, or of the component without ``column``), where it can be trusted for
+    the sign of the rebuilt component alone: it resolves the stations the dip leaves
+    ambiguous. Needs the field reference (total field and dip).
     """
     angles, comp, var, ambiguous, disagree, err = _propagate(
-        G, H, failed, ref, budget, limits, column
+        G, H, failed, ref, budget, limits, column, sign_hint
     )
-    err_geo = _propagate(G, H, failed, ref, geometry_budget, limits, column)[5]
+    err_geo = _propagate(G, H, failed, ref, geometry_budget, limits, column, sign_hint)[5]
     k = limits.k_sigma
     defined = ~np.isnan(angles[:, 1]) & np.isfinite(comp)
 
@@ -286,6 +308,7 @@ def _propagate(
     budget: ErrorBudget,
     limits: DegradedLimits,
     column: FloatArray | None,
+    sign_hint: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_], FloatArray]:
     """Angles (K, 3), component, its variance, ambiguous, disagree, angle errors (K, 3)."""
     if failed not in ALL_SENSORS:
@@ -342,7 +365,7 @@ def _propagate(
         )
         x, var, used, amb, dis = _reconstruct(
             _Problem(V0, c, W, R, g, F, dip), i, _Sigmas(sig_V, sig_W, sig_R, sig_dot), root,
-            downhole_default=failed == "C", ambiguity_k=limits.ambiguity_k,
+            downhole_default=failed == "C", ambiguity_k=limits.ambiguity_k, hint=sign_hint,
         )  # fmt: skip
         V = V0 + x[:, None] * c
         Gs, Hs = (V, W) if kind == "accel" else (W, V)

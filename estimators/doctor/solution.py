@@ -68,6 +68,10 @@ class SolutionPlan:
     t_s: float
     without: str | None = None
     corrections: tuple[Correction, ...] = ()
+    # the failed sensor's fitted change, where its readings follow one the doctor will not
+    # correct by (too large or too uncertain): so corrected, its reading still tells the sign
+    # of the rebuilt component where the dip constraint cannot
+    without_fit: Correction | None = None
 
     @property
     def label(self) -> str:
@@ -91,7 +95,11 @@ def plan_of(sensors: Mapping[str, SensorJudgement], t_s: float) -> SolutionPlan:
         and j.correction is not None
         and j.correction.fault in CORRECTABLE
     )
-    return SolutionPlan(t_s, failed[0] if len(failed) == 1 else None, corrections)
+    if len(failed) != 1:
+        return SolutionPlan(t_s, None, corrections)
+    j = sensors[failed[0]]
+    fit = j.correction if j.fault in CORRECTABLE else None
+    return SolutionPlan(t_s, failed[0], corrections, fit)
 
 
 def plan_at(plans: Mapping[float, SolutionPlan], t_s: float) -> SolutionPlan | None:
@@ -145,7 +153,7 @@ def solve(
         H = corrected_vectors(cal, "mag", v[None, 3:], np.array([temp_c]), np.array([t_s]))
         why = f"no field reference to survey without {plan.without}: the full solution"
         return Solved(FULL, compute_surveys(G, H, min_inc_deg), why)
-    G, H, reason = _without(plan.without, cal, v, temp_c, t_s, corrections, ref)
+    G, H, reason = _without(plan.without, cal, v, temp_c, t_s, corrections, ref, plan.without_fit)
     return Solved(plan.label, compute_surveys(G, H, min_inc_deg), reason)
 
 
@@ -157,10 +165,16 @@ def _without(
     t_s: float,
     corrections: tuple[Correction, ...],
     ref: Reference,
+    fit: Correction | None,
 ) -> tuple[FloatArray, FloatArray, str]:
     """G and H, ``(1, 3)``, with the failed sensor's axis reading rebuilt
     (:func:`estimators.doctor.degraded_survey.degraded_surveys`: ``V = V0 + u c``), and why the
-    rebuilt solution does not hold at this station ("" where it does)."""
+    rebuilt solution does not hold at this station ("" where it does).
+
+    With the failed sensor's ``fit``, the full solution with it corrected gives that axis'
+    reading (``V`` projected on ``c``), the sign hint where the dip cannot tell the root: a
+    coin's toss there had put a toolface reflected (251x the bench-only azimuth error, a 0.2
+    deg tilt of A judged failed on seed 2)."""
     kind = triad_of(sensor)
     other: TriadKind = "mag" if kind == "accel" else "accel"
     axis = SENSORS[kind].index(sensor)
@@ -169,7 +183,11 @@ def _without(
     V0, c = vectors_without_axis(cal, kind, v[None, cols], temp, t, corrections, axis)
     W = corrected_vectors(cal, other, v[None, other_cols], temp, t, corrections)
     G0, H0 = (V0, W) if kind == "accel" else (W, V0)
-    d = degraded_surveys(G0, H0, sensor, ref, column=c)
+    hint = None
+    if fit is not None:
+        V_fit = corrected_vectors(cal, kind, v[None, cols], temp, t, (*corrections, fit))
+        hint = np.einsum("ij,ij->i", V_fit - V0, c) / np.einsum("ij,ij->i", c, c)
+    d = degraded_surveys(G0, H0, sensor, ref, column=c, sign_hint=hint)
     u = (d.component - V0[:, axis]) / c[:, axis]
     V = V0 + u[:, None] * c
     G, H = (V, W) if kind == "accel" else (W, V)
