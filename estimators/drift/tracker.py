@@ -109,6 +109,8 @@ _TRIAD_STATES: dict[TriadKind, tuple[int, ...]] = {
     "accel": (0, 1, 2, 6, 7, 8),
     "mag": (3, 4, 5, 9, 10, 11),
 }
+# what a rotating stretch's lateral circle measures: the X and Y biases and scale factors
+_LATERAL_STATES = tuple(STATE_NAMES.index(n) for n in ("b_X_nt", "b_Y_nt", "sf_X_ppm", "sf_Y_ppm"))
 
 
 @dataclass(frozen=True)
@@ -378,6 +380,7 @@ class DriftTracker:
         self._freeze_reason = ""
         self._hold_reason: str | None = None
         self._hold_triad: TriadKind | None = None
+        self._hold_circles = False  # the circles are learnt around the hold (:meth:`hold`)
         self._gate_streak: dict[str, int] = {}
         self._gates = {
             dof: float(chi2.ppf(self.config.gate_confidence, dof)) for dof in (1, 2, N_MEASUREMENTS)
@@ -408,7 +411,9 @@ class DriftTracker:
         """The bench calibration with the current drift estimate folded in."""
         return self.model.corrected(self.x)
 
-    def hold(self, reason: str, failed: tuple[str, ...] = ()) -> None:
+    def hold(
+        self, reason: str, failed: tuple[str, ...] = (), *, circles: bool = False
+    ) -> None:
         """Freeze learning from the next station on until :meth:`resume` (e.g. by the doctor).
 
         ``failed``: the sensors judged failed. Where they are of one triad, the stations go on
@@ -416,15 +421,23 @@ class DriftTracker:
         not enter (G_L without the magnetometers, H_L without the accelerometers), gated with
         one degree of freedom, the failed triad's states (and the soft iron, with the
         magnetometers) held as consider states: the drift of the good triad is still followed.
-        Rotating stretches stay frozen.
+        So do the rotating stretches' lateral magnetometer circles where no held sensor enters
+        them: around failed accelerometers, or around magnetometers the caller vouches for
+        (``circles``: a tilt of Z, whose row of ``m`` the lateral components do not carry; a
+        failed Z's reading does enter them, through the bench's cross-axis terms), the held
+        triad's states as consider states. Every other hold freezes the circles too.
         """
         self._hold_reason = reason
         triads = {triad_of(s) for s in failed}
         self._hold_triad = triads.pop() if len(triads) == 1 else None
+        self._hold_circles = self._hold_triad == "accel" or (
+            circles and self._hold_triad == "mag" and set(failed) <= {"Z"}
+        )
 
     def resume(self) -> None:
         self._hold_reason = None
         self._hold_triad = None
+        self._hold_circles = False
 
     @property
     def restarts(self) -> list[Restart]:
@@ -592,11 +605,19 @@ class DriftTracker:
         Hj = reading.jacobian(self.model.mag.m, self.model.n_states)
         y = reading.centre_nt - Hj @ self.x
         inn = innovation(self.P, Hj, reading.centre_cov, y)
-        status, reason, inn = self._guard(inn, Hj, reading.centre_cov, "rotation")
+        around = self._hold_reason is not None and self._hold_circles
+        status, reason, inn = self._guard(inn, Hj, reading.centre_cov, "rotation", around)
         if status == "accepted":
             # the circle sees only X and Y, but the other states may learn through their
             # correlations, except those the last station's geometry held: they stay held
-            self._apply(inn, Hj, reading.centre_cov, consider=self._held)
+            consider = self._held.copy()
+            if around:
+                assert self._hold_triad is not None
+                consider[list(_TRIAD_STATES[self._hold_triad])] = True
+                if self._hold_triad == "mag":  # a tilted Z: X and Y are what the circle sees
+                    consider[list(_LATERAL_STATES)] = False
+                reason = f"circle learnt around the hold: {self._hold_reason}"
+            self._apply(inn, Hj, reading.centre_cov, consider=consider)
         rot = self._rotation_record(index, reading, status, reason, inn)
         self._keep(self._rotations, index, rot)
         self._steps.append(
@@ -664,17 +685,18 @@ class DriftTracker:
         return "accepted", f"{name} alone: {self._hold_reason}", recorded, inhibited
 
     def _guard(
-        self, inn: Innovation, Hj: FloatArray, R: FloatArray, kind: str
+        self, inn: Innovation, Hj: FloatArray, R: FloatArray, kind: str, around: bool = False
     ) -> tuple[Status, str, Innovation]:
         """Freeze, then the NIS gate (a frozen reading is not gated), then lock-out recovery.
 
         Returns the status, its reason and the innovation to update with (recomputed with the
         scaled ``P`` when the gate reopens). Rejections are counted per kind of measurement:
-        circles that pass say nothing about stations that do not.
+        circles that pass say nothing about stations that do not. ``around``: the measurement
+        is learnt around a hold (:meth:`hold`), not frozen by it.
         """
         if self._freeze_left > 0:
             return "frozen", f"learning frozen: {self._freeze_reason}", inn
-        if self._hold_reason is not None:
+        if self._hold_reason is not None and not around:
             return "frozen", f"learning held: {self._hold_reason}", inn
         dof = inn.y.size
         gate = self._gates[dof]

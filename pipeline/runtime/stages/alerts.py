@@ -35,7 +35,8 @@ does not teach it drift:
   stays (the readings of a failed sensor are never drift), though with the failed sensors in
   one triad (and no other change still being judged) the tracker goes on learning the other
   triad's drift from the measurement they do not enter (``hold(reason, failed)``: G_L after a
-  dead magnetometer);
+  dead magnetometer), and, around failed accelerometers, the magnetometer biases from the
+  rotating stretches' circles;
 - a change judged *degraded* (a bias or scale change the tracker can follow once it is known):
   ``hold()`` while the judgement firms up, ``resume()`` at the last judged station, so the
   tracker then follows the changed sensor (cli.md: "a bias step the drift tracker can follow");
@@ -43,7 +44,8 @@ does not teach it drift:
   sensor's triad (``hold(reason, (sensor,))``, as for a failed sensor): the tracker has no
   state for a tilt, and learning from that triad it would take the tilt for bias and scale
   drift; the survey folds the tilt in (:func:`estimators.doctor.solution.solve`), and the
-  other triad's drift is followed on;
+  other triad's drift is followed on, as are X and Y from the rotating stretches' circles
+  after a tilted Z (``circles``: its reading, unlike a failed one, is still right);
 - every sensor *ok* (an earlier judgement withdrawn): ``resume()`` if held.
 
 The verdict drives the survey stream: after each judgement the stage puts what it tells in
@@ -166,7 +168,9 @@ class ImpactAlerts(Stage):
         tilted = [s for s in changed if told.sensors[s].fault == "misalignment"]
         if tilted:
             reason = f"the doctor judged {', '.join(tilted)} tilted after {when}"
-            return self._hold(tracker, reason, tilted)
+            # a tilt leaves the sensor's reading, only its row of m changed: a tilted Z's does
+            # not enter the lateral circles, which go on teaching X and Y
+            return self._hold(tracker, reason, tilted, circles=True)
         if self.held is not None:
             tracker.resume()
             was, self.held, self._held_failed = self.held, None, ()
@@ -174,10 +178,17 @@ class ImpactAlerts(Stage):
             return f"resumed ({why}; had been held: {was})"
         return None
 
-    def _hold(self, tracker: DriftTracker, reason: str, failed: Sequence[str] = ()) -> str | None:
+    def _hold(
+        self,
+        tracker: DriftTracker,
+        reason: str,
+        failed: Sequence[str] = (),
+        *,
+        circles: bool = False,
+    ) -> str | None:
         if self.held == reason and self._held_failed == tuple(failed):
             return None
-        tracker.hold(reason, tuple(failed))
+        tracker.hold(reason, tuple(failed), circles=circles)
         self.held, self._held_failed = reason, tuple(failed)
         return f"held: {reason}"
 
