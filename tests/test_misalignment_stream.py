@@ -89,19 +89,28 @@ def test_a_judged_tilt_is_corrected_and_no_worse_than_the_bench_calibration_alon
 def test_the_tracker_holds_the_tilted_triad_after_the_final_judgement(
     runs: dict[tuple[str, int], Streamed],
 ) -> None:
-    """From the last judged station on, the magnetometer states no longer move (the tilt is
-    not learnt as drift) while the accelerometers' go on being learnt, and each survey is no
-    longer the tracker's full solution."""
+    """From the last judged station on, the tilted Z's states no longer move (the tilt is not
+    learnt as drift) while the accelerometers' go on being learnt from G_L and X's and Y's
+    from the rotating stretches' circles (a tilt of Z is no part of the lateral components),
+    and each survey is no longer the tracker's full solution."""
     s = runs[("corrected", 1)]
     t_s = s.run.impacts[0].time_s
     names = s.tracker.model.names
-    mag = [k for k, n in enumerate(names) if any(f"_{a}_" in n for a in "XYZ")]
+    z = [names.index("b_Z_nt"), names.index("sf_Z_ppm")]
+    lateral = [names.index(n) for n in ("b_X_nt", "b_Y_nt")]
     accel = [k for k, n in enumerate(names) if any(f"_{a}_" in n for a in "ABC")]
     held = [r for r in s.tracker.history if r.time_s > t_s][6:]
     assert len(held) >= 3
     for a, b in itertools.pairwise(held):
-        np.testing.assert_array_equal(a.x[mag], b.x[mag])
+        np.testing.assert_array_equal(a.x[z], b.x[z])
     assert any(not np.array_equal(a.x[accel], b.x[accel]) for a, b in itertools.pairwise(held))
+    assert any(not np.array_equal(a.x[lateral], b.x[lateral]) for a, b in itertools.pairwise(held))
+    circles = [r for r in s.tracker.rotations if r.time_s > held[0].time_s]
+    assert circles
+    assert all(
+        r.status == "accepted" and r.reason.startswith("circle learnt around the hold: ")
+        for r in circles
+    )
     for v, after in zip(s.live, s.after, strict=True):
         if after and v.drift is not None:
             assert abs(v.azi_deg - float(v.drift.corrected.azi_deg[0])) > EXACT
