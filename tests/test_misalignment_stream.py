@@ -164,3 +164,31 @@ def test_solve_folds_a_tilt_even_where_the_tracker_carries_the_bias_and_scale() 
     dx_bias, _ = restart_step(SolutionPlan(0.0, None, (bias,)), x)
     np.testing.assert_array_equal(dx, dx_bias)
     assert not restart_step(SolutionPlan(0.0, None, (tilt,)), x)[0].any()
+
+
+# last round's edges (issue 16's closing note): each judged as named, and no worse than the
+# bench calibration alone after the jar, live and smoothed, inclination and azimuth
+EDGES: tuple[tuple[FaultSpec, int, str], ...] = (
+    (FaultSpec("Z", "misalignment", 0.3), 1, "corrected Z tilt"),  # 1.02x live azimuth before
+    (FaultSpec("X", "misalignment", 0.3), 1, "without X"),  # judged failed: the rebuild
+    (FaultSpec("Y", "misalignment", 0.3), 1, "full"),  # too small to judge: the tracker
+)  # and A 0.2 deg on seed 2, judged failed (251x azimuth before): tests/test_without_sign.py
+
+
+@pytest.mark.parametrize(("fault", "seed", "solution"), EDGES)
+def test_the_misalignment_edges_are_no_worse_than_the_bench_calibration_alone(
+    fault: FaultSpec, seed: int, solution: str, report: Report
+) -> None:
+    s = streamed(seed, fault)
+    after = {v.solution for v, a in zip(s.smoothed, s.after, strict=True) if a}
+    assert len(after) == 1
+    assert next(iter(after)).startswith(solution)
+    ratios = [s.ratios(w, True) for w in ("live", "smoothed")]
+    report(
+        f"{fault.sensor} tilt {fault.size} deg seed {seed} {next(iter(after))}: after the jar "
+        + ", ".join(
+            f"{w} {i:.2f} {z:.2f}" for w, (i, z) in zip(("live", "smoothed"), ratios, strict=True)
+        )
+        + " (inc, azi x bench-only RMS)"
+    )
+    assert max(max(r) for r in ratios) <= MAX_RATIO
