@@ -21,7 +21,7 @@ tilt as bias and scale drift.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -70,8 +70,9 @@ class SolutionPlan:
     corrections: tuple[Correction, ...] = ()
     # the failed sensor's fitted change, where its readings follow one the doctor will not
     # correct by (too large or too uncertain): so corrected, its reading still tells the sign
-    # of the rebuilt component where the dip constraint cannot
-    without_fit: Correction | None = None
+    # of the rebuilt component where the dip constraint cannot. Not compared: a fit refined
+    # from one judgement to the next is the same plan, the stations since not surveyed again
+    without_fit: Correction | None = field(default=None, compare=False)
 
     @property
     def label(self) -> str:
