@@ -411,9 +411,7 @@ class DriftTracker:
         """The bench calibration with the current drift estimate folded in."""
         return self.model.corrected(self.x)
 
-    def hold(
-        self, reason: str, failed: tuple[str, ...] = (), *, circles: bool = False
-    ) -> None:
+    def hold(self, reason: str, failed: tuple[str, ...] = (), *, circles: bool = False) -> None:
         """Freeze learning from the next station on until :meth:`resume` (e.g. by the doctor).
 
         ``failed``: the sensors judged failed. Where they are of one triad, the stations go on
