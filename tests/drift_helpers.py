@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from estimators.core.calibration import Calibration
@@ -64,26 +66,25 @@ def truth_states(run: SimulatedRun, bench: Calibration) -> FloatArray:
     return np.array(out)
 
 
-def matched_scenario(seed: int, station_s: float = 20.0, drill_s: float = 30.0) -> Scenario:
+def matched_scenario(
+    seed: int, station_s: float = 20.0, drill_s: float = 30.0, **knobs: Any
+) -> Scenario:
     """A short run whose truth is what the filter assumes, for consistency statistics.
 
     Drift a random walk at the sheets' rates (knots 10 s apart, finer than the stations),
     averaged-reading noise as the sheets say, the references varying from station to station
-    by the tracker's default ``ReferenceSigma``.
+    by the tracker's default ``ReferenceSigma``; ``knobs`` as :func:`scenario`'s (the drift
+    scaled to the run they make, second shots and all).
     """
     ref = TrackerConfig().reference_sigma
-    n = 48
     knot_s = 10.0
-    t_end = n * station_s + (n - 1) * drill_s
-    last_knot = np.arange(0.0, t_end + knot_s, knot_s)[-1]
+    sc = scenario(seed, station_s=station_s, drill_s=drill_s, drift_knot_s=knot_s, **knobs)
+    last_knot = np.arange(0.0, sc.duration_s + knot_s, knot_s)[-1]
     hours = np.sqrt(last_knot / 3600.0)
     walk = walk_sigma_per_sqrt_h()
     per_station = np.sqrt(station_s * 10.0)  # samples averaged at 10 Hz
-    return scenario(
-        seed,
-        station_s=station_s,
-        drill_s=drill_s,
-        drift_knot_s=knot_s,
+    return dataclasses.replace(
+        sc,
         drift_accel_bias_g=walk[0] * BIAS_SCALE[0] * hours,
         drift_mag_bias_nt=walk[3] * hours,
         drift_accel_sf=walk[6] * SF_SCALE * hours,
@@ -105,9 +106,18 @@ class Tracked:
     smoothed: list[TrackedSurvey]
     rotations: list[TrackedRotation]
 
+    @property
+    def last_shots(self) -> NDArray[np.intp]:
+        """The index of each depth's last shot among the readings: every reading but a first
+        shot that a second one follows (``Scenario.second_shot_below_deg``)."""
+        k = np.array([s.station for s in self.run.stations])
+        return np.flatnonzero(np.append(k[1:] != k[:-1], True))
+
     def errors(self, which: str) -> tuple[FloatArray, FloatArray]:
-        """Inclination and azimuth errors (deg) per station: 'bench', 'filtered', 'smoothed'."""
+        """Inclination and azimuth errors (deg) per station: 'bench', 'filtered', 'smoothed';
+        at a depth shot twice, the second shot's (the survey of that depth once both are in)."""
         recs = self.smoothed if which == "smoothed" else self.filtered
+        recs = [recs[k] for k in self.last_shots]
         if which == "bench":  # the bench calibration alone on the same readings
             v = np.array([r.station.v for r in recs])
             temp = np.array([r.station.temp_c for r in recs])
@@ -118,8 +128,9 @@ class Tracked:
         else:
             inc = np.array([r.corrected.inc_deg[0] for r in recs])
             azi = np.array([r.corrected.azi_deg[0] for r in recs])
-        inc_t = np.array([s.inc_deg for s in self.run.stations])
-        azi_t = np.array([s.azi_deg for s in self.run.stations])
+        truth = [self.run.stations[k] for k in self.last_shots]
+        inc_t = np.array([s.inc_deg for s in truth])
+        azi_t = np.array([s.azi_deg for s in truth])
         return inc - inc_t, wrap_deg(azi - azi_t)
 
 
@@ -130,14 +141,20 @@ def track(
     rotation: bool = True,
     circle_floor_nt: float | None = None,
     smooth: bool = True,
+    second_shot: bool = True,
 ) -> Tracked:
-    """The tracker over a simulated run as the runtime will drive it: station, stretch, ..."""
+    """The tracker over a simulated run as the runtime will drive it: station, stretch, ...;
+    a second shot at a depth taken as one (``second_shot``) or as a station like any."""
     bench = bench or run.tool.calibration()
     tracker = DriftTracker(bench, run.reference, config)
     stretches = drilling_samples(run)
     filtered, rotations = [], []
+    depth = [s.station for s in run.stations]
     for k, reading in enumerate(station_readings(run)):
-        filtered.append(tracker.update(reading))
+        if second_shot and k and depth[k] == depth[k - 1]:
+            filtered.append(tracker.update_second_shot(reading))
+        else:
+            filtered.append(tracker.update(reading))
         if rotation and k < len(stretches):
             rot = (
                 rotation_reading(stretches[k], bench)

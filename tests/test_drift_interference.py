@@ -37,6 +37,7 @@ from estimators.drift.model import (
 )
 from estimators.drift.msa import msa_runs
 from estimators.drift.rotation_circle import RotationReading, rotation_reading
+from estimators.drift.second_shot import reading_R, shot_difference, shot_jacobian
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.tracker import (
     REFERENCE_OFFSET_SIGMA,
@@ -286,16 +287,49 @@ def _station_rows(
     z_ref = reference_vector(t.run.reference)
     R_ref = np.zeros((3, 3)) if oracle.exact_noise else cfg.reference_sigma.R()
     rows: list[_Row] = []
-    for k, rec in enumerate(t.filtered):
-        s = rec.station
-        if oracle.exact_noise:
-            sigma_u = np.asarray(s.v_std) / np.abs(terms.sf_star[k]) / np.sqrt(s.n_samples)
-        else:
-            sigma_u = axis_noise(terms, np.asarray(s.v_std)[None, :], s.n_samples)[k]
+    for k in range(len(t.filtered)):
         A = np.zeros((3, n * T))
         A[:, k + T * np.arange(n)] = Hx[k]
         y = z_ref - h[k] + Hx[k] @ truth[k]
-        rows.append((times[k], A, y, measurement_R(J_u[k], sigma_u, R_ref)))
+        R = measurement_R(J_u[k], _sigma_u(t, terms, k, oracle), R_ref)
+        rows.append((times[k], A, y, R))
+    return rows
+
+
+def _sigma_u(t: Tracked, terms: StationTerms, k: int, oracle: Oracle) -> FloatArray:
+    """Station ``k``'s axis noise: the tracker's, or with ``exact_noise`` its own scatter."""
+    s = t.filtered[k].station
+    if oracle.exact_noise:
+        return np.asarray(np.asarray(s.v_std) / np.abs(terms.sf_star[k]) / np.sqrt(s.n_samples))
+    return np.asarray(axis_noise(terms, np.asarray(s.v_std)[None, :], s.n_samples)[k])
+
+
+def _pair_rows(
+    t: Tracked, times: FloatArray, truth: FloatArray, terms: StationTerms, oracle: Oracle
+) -> list[_Row]:
+    """Each second shot's agreement with the first (``estimators.drift.second_shot``), each
+    shot's states at its own time (no drift between them to allow for), linearised at the
+    truth."""
+    model, n, T = t.tracker.model, t.tracker.model.n_states, times.size
+    rows: list[_Row] = []
+    for k1 in np.setdiff1d(np.arange(len(t.filtered)), t.last_shots):
+        k2 = k1 + 1
+        (f1, J1), (f2, J2) = (
+            shot_jacobian(
+                model,
+                StationTerms(terms.v[[k]], terms.sf_star[[k]], terms.bias_star[[k]]),
+                truth[k],
+            )
+            for k in (k1, k2)
+        )
+        A = np.zeros((2, n * T))
+        A[:, k2 + T * np.arange(n)] = J2
+        A[:, k1 + T * np.arange(n)] = -J1
+        y = -shot_difference(f1, f2) + J2 @ truth[k2] - J1 @ truth[k1]
+        R = reading_R(J1, _sigma_u(t, terms, k1, oracle)) + reading_R(
+            J2, _sigma_u(t, terms, k2, oracle)
+        )
+        rows.append((times[k2], A, y, R))
     return rows
 
 
@@ -340,6 +374,7 @@ def _bound(t: Tracked, oracle: Oracle) -> tuple[FloatArray, FloatArray]:
     stations = [r.station for r in t.filtered]
     terms = model.terms(np.array([s.v for s in stations]), np.array([s.temp_c for s in stations]))
     rows = _station_rows(t, times, truth, terms, oracle) + _circle_rows(t, times, rots, oracle)
+    rows += _pair_rows(t, times, truth, terms, oracle)
     rows.sort(key=lambda r: r[0])
     t_row = np.concatenate([np.full(r[2].size, r[0]) for r in rows])
     A = np.concatenate([r[1] for r in rows])
@@ -357,7 +392,7 @@ def _bound(t: Tracked, oracle: Oracle) -> tuple[FloatArray, FloatArray]:
     X_smoothed = np.einsum("mkn,m->kn", Z, w)
     azi_t = np.array([st.azi_deg for st in run.stations])
     errors = [wrap_deg(model.surveys(terms, X).azi_deg - azi_t) for X in (X_live, X_smoothed)]
-    return errors[0], errors[1]
+    return errors[0][t.last_shots], errors[1][t.last_shots]
 
 
 BoundRatios = tuple[tuple[float, float], tuple[float, float]]

@@ -3,10 +3,10 @@
 Owns the state and measurement model (``model``: with the drillstring's soft iron as an option),
 the guarded Kalman update with Schmidt consider states (``update``), the tracker itself
 (``tracker``: one per tool, per station and per rotating stretch, a BHA change), the
-lateral-magnetometer circle of a rotating stretch (``rotation_circle``), the RTS smoother
-(``smoothing``), and the corrections it is measured against: the classic batch multi-station
-analysis (``msa``) and the short-collar correction (``short_collar``). Imports
-:mod:`estimators.core`.
+lateral-magnetometer circle of a rotating stretch (``rotation_circle``), the agreement of two
+shots at one depth and two toolfaces (``second_shot``), the RTS smoother (``smoothing``), and
+the corrections it is measured against: the classic batch multi-station analysis (``msa``) and
+the short-collar correction (``short_collar``). Imports :mod:`estimators.core`.
 """
 
 from estimators.drift.model import (
@@ -20,6 +20,7 @@ from estimators.drift.model import (
 )
 from estimators.drift.msa import MsaSolution, msa_runs
 from estimators.drift.rotation_circle import RotationReading, rotation_reading
+from estimators.drift.second_shot import MAX_SHOT_GAP_S
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.tracker import (
     REFERENCE_OFFSET_SIGMA,
@@ -27,6 +28,7 @@ from estimators.drift.tracker import (
     STEEL_BHA_SOFT_IRON_PPM,
     TRACKED_COLUMNS,
     DriftTracker,
+    TrackedSecondShot,
     TrackedSurvey,
     TrackerConfig,
     tracked_columns,
@@ -34,6 +36,7 @@ from estimators.drift.tracker import (
 
 __all__ = [
     "BIAS_SCALE",
+    "MAX_SHOT_GAP_S",
     "N_STATES",
     "REFERENCE_OFFSET_NAMES",
     "REFERENCE_OFFSET_SIGMA",
@@ -46,6 +49,7 @@ __all__ = [
     "DriftTracker",
     "MsaSolution",
     "RotationReading",
+    "TrackedSecondShot",
     "TrackedSurvey",
     "TrackerConfig",
     "msa_runs",

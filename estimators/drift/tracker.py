@@ -78,6 +78,7 @@ from estimators.drift.model import (
     walk_sigma_per_sqrt_h,
 )
 from estimators.drift.rotation_circle import RotationReading
+from estimators.drift.second_shot import StationUpdate, first_shot_now, shot_pair
 from estimators.drift.smoothing import rts_smooth_segments
 from estimators.drift.update import (
     Innovation,
@@ -289,6 +290,26 @@ class TrackedRotation:
     sigma: FloatArray
 
 
+@dataclass(frozen=True)
+class TrackedSecondShot:
+    """Two shots at one depth as the drift tracker saw them (``update_second_shot``):
+    ``first`` and ``second`` the shots' station indices; ``y`` (2,) the inclination and
+    azimuth of the first shot less the second's, deg (:mod:`estimators.drift.second_shot`);
+    the state after it."""
+
+    index: int
+    first: int
+    second: int
+    time_s: float
+    status: Status
+    reason: str
+    nis: float
+    y: FloatArray
+    y_sigma: FloatArray
+    x: FloatArray
+    sigma: FloatArray
+
+
 @dataclass
 class _Step:
     """One measurement time of the filter: what the smoother needs."""
@@ -302,6 +323,7 @@ class _Step:
     t_s: float = -math.inf
     rotation: TrackedRotation | None = None  # the rotating stretch's record
     bha_change: str | None = None  # a BHA change came before it (taken again by a restart)
+    second_shot: TrackedSecondShot | None = None  # the two shots' agreement, after the second
 
 
 @dataclass(frozen=True)
@@ -387,6 +409,8 @@ class DriftTracker:
         self._history: list[TrackedSurvey] = []
         self._steps: list[_Step] = []
         self._rotations: list[TrackedRotation] = []
+        self._second_shots: list[TrackedSecondShot] = []
+        self._gain: StationUpdate | None = None
         self._restarts: dict[float, Restart] = {}
         self.repairs = 0
 
@@ -493,6 +517,10 @@ class DriftTracker:
                 self._rotation(step.rotation.reading, step.rotation.index)
             elif step.record is not None:
                 out.append(self._station(step.record.station, step.record.index))
+            elif step.second_shot is not None:
+                pair = step.second_shot
+                rec = self._pair(self._history[pair.first], self._history[pair.second], pair.index)
+                out = [r for r in out if r.index != rec.index] + [rec]
         self._bha_change = pending
         return out
 
@@ -604,6 +632,81 @@ class DriftTracker:
         )
         return rot
 
+    def update_second_shot(self, station: StationReading) -> TrackedSurvey:
+        """Take a second shot: ``station`` at the depth of the station taken last, the tool
+        turned on bottom between them (the caller knows: no pumping between, the same MD).
+
+        The station is taken as any (:meth:`update`); then the two shots' agreement on the
+        attitude (:mod:`estimators.drift.second_shot`), gated with 2 degrees of freedom,
+        frozen like a station, the states the station's geometry held kept held. Returns the
+        second shot's record with the state after both (:attr:`history` holds it); the first
+        shot's stays as it was streamed.
+        """
+        first = self._history[-1] if self._history else None
+        rec = self.update(station)
+        if first is None or "rejected" in (first.status, rec.status):
+            return rec
+        return self._pair(first, rec, len(self._second_shots))
+
+    def _pair(self, first: TrackedSurvey, second: TrackedSurvey, index: int) -> TrackedSurvey:
+        """:meth:`update_second_shot`'s measurement after the second shot's station, the
+        record kept as pair ``index``; returns the second shot's record again."""
+        t = second.time_s
+        shot1, shot2 = self._steps[-2] if len(self._steps) > 1 else None, self._steps[-1]
+        bha = self._bha_change
+        Q = self._predict(t)
+        terms, noise = [], []
+        for r in (first, second):
+            s = r.station
+            terms.append(self.model.terms(s.v[None, :], np.array([s.temp_c])))
+            v_std = np.full(6, np.nan) if s.v_std is None else s.v_std
+            noise.append(axis_noise(terms[-1], v_std[None, :], s.n_samples, s.quantum_v)[0])
+        inn: Innovation | None = None
+        status: Status
+        if shot1 is None or shot1.record is None or shot1.record.index != first.index:
+            status, reason = "rejected", "a measurement came between the two shots"
+        elif shot2.bha_change is not None:
+            status, reason = "rejected", "a BHA change came between the two shots"
+        else:
+            update = self._gain if second.status == "accepted" else None
+            m1, P1, C21 = first_shot_now(shot1.x, shot1.P, shot2.Q, update)
+            pair = shot_pair(self.model, terms[0], terms[1], (m1, self.x), (noise[0], noise[1]))
+            Hj, R = pair.of_second(P1, self.P, C21)
+            inn = innovation(self.P, Hj, R, -pair.h)
+            status, reason, inn = self._guard(inn, Hj, R, "second shot")
+            if status == "accepted":
+                self._apply(inn, Hj, R, consider=self._held)
+        record = TrackedSecondShot(
+            index,
+            first.index,
+            second.index,
+            t,
+            status,
+            reason,
+            math.nan if inn is None else inn.nis,
+            np.full(2, np.nan) if inn is None else inn.y.copy(),
+            np.full(2, np.nan) if inn is None else np.sqrt(np.diag(inn.S)),
+            self.x.copy(),
+            np.sqrt(np.diag(self.P)),
+        )
+        self._keep(self._second_shots, index, record)
+        rec = replace(
+            self._resurvey(second, terms[1], self.x, self.P, smoothed=False),
+            observed=self._observed(self.P),
+        )
+        self._keep(self._history, second.index, rec)
+        self._steps.append(
+            _Step(
+                Q, self.kf.F.copy(), self.x.copy(), self.P.copy(), None, None, t, None, bha, record
+            )
+        )
+        return rec
+
+    @property
+    def second_shots(self) -> list[TrackedSecondShot]:
+        """Every pair of shots so far, as :meth:`update_second_shot` took them."""
+        return list(self._second_shots)
+
     @property
     def rotations(self) -> list[TrackedRotation]:
         """Every rotating stretch so far, as returned by :meth:`update_rotation`."""
@@ -694,6 +797,8 @@ class DriftTracker:
             )
         self._gate_streak[kind] = streak + 1
         units = ("mG", "nT", "deg") if dof == N_MEASUREMENTS else ("nT", "nT")
+        if kind == "second shot":
+            units = ("deg", "deg")
         off = ", ".join(f"{v:+.3g} {u}" for v, u in zip(inn.y, units, strict=True))
         return (
             "rejected",
@@ -718,6 +823,7 @@ class DriftTracker:
             consider = np.asarray(inn.excitation < self.config.consider_fraction)
             self._held = consider
         x_post, P_post, K = schmidt_joseph_update(self.x, self.P, Hj, R, inn.y, consider)
+        self._gain = StationUpdate(Hj, R, K, inn.y, inn.S)  # what a second shot's pair needs
         P_post, repaired = ensure_positive_definite(P_post)
         self.repairs += int(repaired)
         kf = self.kf
@@ -875,6 +981,7 @@ __all__ = [
     "ReferenceSigma",
     "Restart",
     "TrackedRotation",
+    "TrackedSecondShot",
     "TrackedSurvey",
     "TrackerConfig",
     "observed_mask",

@@ -67,12 +67,14 @@ class BhaChange:
 class DriftSettings:
     """Drift tracking (:mod:`pipeline.runtime.stages.drift`): the tracker's knobs (its optional
     soft-iron and reference-offset states among them), whether an RTS pass over the whole run
-    revises every survey at the end of input (a replay), and the BHA changes the run is told
-    of, in the order given."""
+    revises every survey at the end of input (a replay), the BHA changes the run is told
+    of, in the order given, and whether a station that follows the last with no pumping
+    between is a second shot at its depth (``second_shots``: the simulator's ``--second-shot``)."""
 
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     smooth: bool = False
     bha_changes: tuple[BhaChange, ...] = ()
+    second_shots: bool = False
 
 
 @dataclass(frozen=True)

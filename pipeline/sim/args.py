@@ -88,6 +88,21 @@ def add_scenario_args(group: argparse.ArgumentParser | argparse._ArgumentGroup) 
         f"{TYPICAL_STEEL_BHA.soft_cross:g})",
     )
     group.add_argument(
+        "--second-shot",
+        type=float,
+        metavar="DEG",
+        help="a second survey at each station below DEG inclination (deg): the tool turned on "
+        f"bottom, pumps off, by about {Scenario.second_shot_turn_deg:g} deg over "
+        f"{Scenario.turn_s:g} s and surveyed again at the same depth (default: none)",
+    )
+    group.add_argument(
+        "--second-shot-turn",
+        type=float,
+        default=Scenario.second_shot_turn_deg,
+        metavar="DEG",
+        help="the turn between the two shots, deg (default %(default)g)",
+    )
+    group.add_argument(
         "--sheet-drift",
         action="store_true",
         help="drift at the sensor sheets' rate (the default run's) whatever the run's length; "
@@ -148,6 +163,8 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         impacts=tuple(ImpactSpec(k, peak_g=args.impact_peak) for k in args.impact_after),
         fault=parse_fault(args.fault) if args.fault else None,
         bha=tuple(sorted((parse_bha(b) for b in args.bha), key=lambda b: b.from_station)),
+        second_shot_below_deg=args.second_shot,
+        second_shot_turn_deg=args.second_shot_turn,
     )
     if args.no_drift:
         return sc.without_drift()

@@ -51,6 +51,7 @@ from pipeline.sim.timeline import (
     ROTARY,
     SLIDE,
     STATIC,
+    TURN,
     DriftCurve,
     SampleClock,
     Segments,
@@ -196,9 +197,15 @@ def scenario_reference(sc: Scenario) -> Reference:
 
 
 def _toolface_deg(sc: Scenario, tl: Timeline) -> FloatArray:
-    """Fixed when static; a slow wander when sliding; turning with stick-slip when rotary."""
+    """Fixed when static; a slow wander when sliding; turning with stick-slip when rotary;
+    from one shot's toolface to the next one's, smoothly, in a turn on bottom."""
     tf_deg = tl.segs.tf0[tl.seg].copy()
     tau = tl.tau_s
+    turn = tl.kind == TURN
+    if turn.any():
+        seg = tl.seg[turn]
+        ramp = 0.5 * (1.0 - np.cos(np.pi * tau[turn] / sc.turn_s))
+        tf_deg[turn] += (tl.segs.tf0[seg + 1] - tl.segs.tf0[seg]) * ramp
     rot = tl.kind == ROTARY
     tf_deg[rot] += 360.0 * (sc.rpm / 60.0 * tau[rot] + 0.25 * np.sin(2 * np.pi * 0.2 * tau[rot]))
     sl = tl.kind == SLIDE

@@ -8,7 +8,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args
 
-from estimators.core.sensor_model import ALL_SENSORS
+import numpy as np
+
+from estimators.core.sensor_model import ALL_SENSORS, FloatArray
 from estimators.errors import InputError
 from pipeline.sim.interference import BhaSpec, check_bhas
 
@@ -79,6 +81,12 @@ class Scenario:
     drill_s: float = 300.0
     rpm: float = 100.0
     slide_fraction: float = 0.3
+    # a second shot at another toolface, the same depth: at stations below this inclination
+    # (deg; None: never) the tool is turned on bottom, pumps off, by about
+    # ``second_shot_turn_deg`` over ``turn_s`` and surveyed again for ``station_s``
+    second_shot_below_deg: float | None = None
+    second_shot_turn_deg: float = 180.0
+    turn_s: float = 30.0
     # dynamics and noise
     vib_lateral_g: float = 0.3
     vib_axial_g: float = 0.1
@@ -131,14 +139,32 @@ class Scenario:
                 )
         if self.fault is not None and not 0 <= self.fault.impact < len(self.impacts):
             raise InputError("a fault needs the impact that causes it (add --impact-after)")
+        if self.second_shot_below_deg is not None and not self.turn_s > 0:
+            raise InputError(f"a turn between shots of {self.turn_s} s: must be positive")
         bha_problem = check_bhas(self.bha, self.n_stations)
         if bha_problem is not None:
             raise InputError(bha_problem)
 
     @property
+    def station_inc_deg(self) -> FloatArray:
+        """The planned inclination of each station, deg: a steady build from start to end."""
+        frac = np.arange(self.n_stations) / (self.n_stations - 1)
+        return np.asarray(self.inc_start_deg + (self.inc_end_deg - self.inc_start_deg) * frac)
+
+    @property
+    def second_shots(self) -> tuple[int, ...]:
+        """The stations surveyed twice (``second_shot_below_deg``)."""
+        if self.second_shot_below_deg is None:
+            return ()
+        below = self.station_inc_deg < self.second_shot_below_deg
+        return tuple(int(k) for k in np.flatnonzero(below))
+
+    @property
     def duration_s(self) -> float:
         """From the first station's start to the last one's end, s."""
-        return self.n_stations * self.station_s + (self.n_stations - 1) * self.drill_s
+        shots = self.n_stations + len(self.second_shots)
+        turns = len(self.second_shots) * self.turn_s
+        return shots * self.station_s + turns + (self.n_stations - 1) * self.drill_s
 
     def at_default_drift_rate(self) -> Scenario:
         """The same run drifting at the default run's rate, the sensor sheets' (``SHEETS``).
@@ -170,6 +196,9 @@ class Scenario:
         out = dataclasses.asdict(self)
         if not self.bha:  # a run without drillstring interference writes what it always did
             del out["bha"]
+        if self.second_shot_below_deg is None:  # and one without second shots too
+            for name in ("second_shot_below_deg", "second_shot_turn_deg", "turn_s"):
+                del out[name]
         return out
 
     @classmethod

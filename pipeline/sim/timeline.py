@@ -23,8 +23,10 @@ from estimators.core.sensor_model import FloatArray
 from pipeline.sim.scenario import Scenario
 from pipeline.sim.trajectory import Trajectory
 
-STATIC, ROTARY, SLIDE = 0, 1, 2
+STATIC, ROTARY, SLIDE, TURN = 0, 1, 2, 3
+DRILLING = (ROTARY, SLIDE)  # pumps on; a turn between two shots is on bottom, pumps off
 _THERMAL_STEP_S = 1.0
+_TURN_SCATTER_DEG = 10.0  # how far a turn on bottom falls from the one asked for, 1 sigma
 
 
 @dataclass(frozen=True)
@@ -43,18 +45,37 @@ class Segments:
 
 
 def segments(sc: Scenario, traj: Trajectory, rng: np.random.Generator) -> Segments:
+    """The run's segments. A second shot (``Scenario.second_shots``) is a turn then another
+    static segment of the same station, its toolface drawn from a generator of its own so that
+    every other draw is the one a run without second shots makes."""
     impact_stretches = {i.after_station for i in sc.impacts}
+    second_shots = set(sc.second_shots)
+    turn_rng = np.random.default_rng([sc.seed, 0x2507])
     kind, t0, t1, md0, md1, tf0, st = [], [], [], [], [], [], []
     t = 0.0
     for k in range(sc.n_stations):
-        kind.append(STATIC)
-        t0.append(t)
-        t1.append(t + sc.station_s)
-        md0.append(traj.md_m[k])
-        md1.append(traj.md_m[k])
-        tf0.append(rng.uniform(0, 360))
-        st.append(k)
-        t += sc.station_s
+        shots = [rng.uniform(0, 360)]
+        if k in second_shots:
+            turn = sc.second_shot_turn_deg + turn_rng.normal(0.0, _TURN_SCATTER_DEG)
+            shots.append(shots[0] + turn)
+        for j, tf in enumerate(shots):
+            if j:  # the turn on bottom, from the last shot's toolface to this one's
+                kind.append(TURN)
+                t0.append(t)
+                t1.append(t + sc.turn_s)
+                md0.append(traj.md_m[k])
+                md1.append(traj.md_m[k])
+                tf0.append(shots[j - 1])
+                st.append(k)
+                t += sc.turn_s
+            kind.append(STATIC)
+            t0.append(t)
+            t1.append(t + sc.station_s)
+            md0.append(traj.md_m[k])
+            md1.append(traj.md_m[k])
+            tf0.append(tf)
+            st.append(k)
+            t += sc.station_s
         if k < sc.n_stations - 1:
             slide = k in impact_stretches or rng.uniform() < sc.slide_fraction
             kind.append(SLIDE if slide else ROTARY)
@@ -78,7 +99,7 @@ def segments(sc: Scenario, traj: Trajectory, rng: np.random.Generator) -> Segmen
 
 def impact_times_s(sc: Scenario, segs: Segments) -> list[float]:
     """Each jar impact's time: its fraction of the drilling stretch after its station."""
-    drill_index = {int(segs.station[i]): i for i in range(len(segs.kind)) if segs.kind[i] != STATIC}
+    drill_index = {int(segs.station[i]): i for i in np.flatnonzero(np.isin(segs.kind, DRILLING))}
     return [
         float(segs.t0[drill_index[i.after_station]] + i.fraction * sc.drill_s) for i in sc.impacts
     ]
@@ -131,7 +152,8 @@ class Timeline:
 
     @property
     def moving(self) -> NDArray[np.bool_]:
-        return np.asarray(self.kind != STATIC)
+        """Drilling: pumps on, vibrating (not a turn on bottom between two shots)."""
+        return np.asarray(np.isin(self.kind, DRILLING))
 
     def at_station(self, k: int) -> NDArray[np.bool_]:
         return np.asarray((self.kind == STATIC) & (self.segs.station[self.seg] == k))
@@ -164,7 +186,7 @@ class ThermalHistory:
         frac = np.clip((grid - segs.t0[seg]) / (segs.t1[seg] - segs.t0[seg]), 0, 1)
         md = segs.md0[seg] + frac * (segs.md1[seg] - segs.md0[seg])
         formation = sc.surface_temp_c + sc.gradient_c_per_m * np.interp(md, traj.md_m, traj.tvd_m)
-        target = formation - sc.circulation_cooling_c * (segs.kind[seg] != STATIC)
+        target = formation - sc.circulation_cooling_c * np.isin(segs.kind[seg], DRILLING)
         a = np.exp(-_THERMAL_STEP_S / sc.thermal_tau_s)
         start = target[0]
         from scipy.signal import lfilter  # noqa: PLC0415 - 0.6 s of import for every CLI call

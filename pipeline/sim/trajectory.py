@@ -31,7 +31,7 @@ def build_trajectory(sc: Scenario) -> Trajectory:
     k = np.arange(sc.n_stations)
     md = sc.md_start_m + sc.stand_m * k
     frac = k / (sc.n_stations - 1)
-    inc = sc.inc_start_deg + (sc.inc_end_deg - sc.inc_start_deg) * frac
+    inc = sc.station_inc_deg
     azi = np.mod(sc.azi_start_deg + (sc.azi_end_deg - sc.azi_start_deg) * frac, 360.0)
     # vertical down to the first station, then minimum curvature through the stations
     path = minimum_curvature(md, inc, azi, tvd0_m=sc.md_start_m)

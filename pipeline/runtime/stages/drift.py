@@ -48,6 +48,7 @@ from estimators.core.stations import SampleBuffer
 from estimators.doctor import SolutionPlan, restart_step
 from estimators.drift.model import N_STATES
 from estimators.drift.rotation_circle import RotationReading, rotation_reading
+from estimators.drift.second_shot import MAX_SHOT_GAP_S
 from estimators.drift.tracker import (
     TRACKED_COLUMNS,
     DriftTracker,
@@ -99,12 +100,16 @@ class DriftTracking(Stage):
         for k, survey in enumerate(batch.surveys):
             if survey.revision:
                 continue
+            second_shot = self._is_second_shot(survey)
             bha = self._bha_change(survey)
             self._rotation_before(survey, take=bha is None)
             if bha is not None:
                 self.tracker.new_bha(bha)
                 batch.events.append(self._bha_event(survey, bha))
-            rec = self.tracker.update(survey.reading)
+            if second_shot:
+                rec = self.tracker.update_second_shot(survey.reading)
+            else:
+                rec = self.tracker.update(survey.reading)
             self._surveys.append(_tracked(survey, rec))
             tracked = self._solved(survey, rec)
             batch.surveys[k] = tracked
@@ -166,6 +171,22 @@ class DriftTracking(Stage):
             return tracked
         cal = self.tracker.model.corrected(rec.x)
         return with_solution(tracked, plans, cal, self.ctx, fold_corrections=False)
+
+    def _is_second_shot(self, survey: Survey) -> bool:
+        """With ``ctx.drift.second_shots``: whether the station follows the last one within
+        ``MAX_SHOT_GAP_S`` and with no pumping between (no drilling: the same depth, the tool
+        turned on bottom). Called before ``_rotation_before`` drops the samples between."""
+        if not self.ctx.drift.second_shots or not self._surveys:
+            return False
+        last = self._surveys[-1].reading
+        if survey.reading.t_start_s - last.t_end_s > MAX_SHOT_GAP_S:
+            return False
+        if not len(self._stretch):
+            return True
+        samples = self._stretch.samples()
+        t = samples.t_s
+        between = (t > last.t_end_s) & (t < survey.reading.t_start_s)
+        return not bool(np.any(between & ((samples.status & FLOW) != 0)))
 
     # --- BHA changes --------------------------------------------------------------------------
     def _bha_change(self, survey: Survey) -> str | None:
