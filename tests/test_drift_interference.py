@@ -6,13 +6,16 @@ the bench calibration alone on the same readings, as in ``tests/test_drift_track
 
 The azimuth goals the tracker misses are set against a bound (``_bound``): the best linear
 estimator of the drift over the whole run, told what the tracker knows and then more
-(``Oracle``), which says how much of what is missing the readings hold at all.
+(``Oracle``), which says how much of what is missing the readings hold at all. A second shot
+at another toolface near vertical (``SECOND_SHOT_BELOW_DEG``) gives the readings what they
+lacked: with it the healthy runs meet the azimuth goals, and the bound takes the pairs too.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -77,18 +80,28 @@ CONSISTENCY_RUNS = 30
 NEES_IN_BAND_MIN = 0.90
 JACOBIAN_RTOL = 1e-5  # central differences of a smooth map, steps of 1 state unit
 FOLD_ATOL_DEG = 1e-9  # the corrected calibration against the model: the same maths
+# a second shot at another toolface at the stations below this inclination (the first 11 of 48)
+SECOND_SHOT_BELOW_DEG = 15.0
 # a second BHA from station 24: reversed soft iron, opposite hard iron (a trip, a new string)
 BHA_CHANGE_AT = 24
 SECOND_BHA = BhaSpec(BHA_CHANGE_AT, (0.0, 0.0, -300.0), -3e-3, 5e-4)
 
 
+SECOND_SHOT = "healthy, second shot"
+
+
 @pytest.fixture(scope="module")
 def tracked() -> dict[str, list[Tracked]]:
-    """Healthy runs and runs with a typical steel BHA, tracked with soft-iron states."""
-    cases = {"healthy": (), "steel BHA": (TYPICAL_STEEL_BHA,)}
+    """Healthy runs and runs with a typical steel BHA, tracked with soft-iron states; healthy
+    runs with a second shot near vertical (``SECOND_SHOT_BELOW_DEG``)."""
+    cases: dict[str, dict[str, Any]] = {
+        "healthy": {},
+        "steel BHA": {"bha": (TYPICAL_STEEL_BHA,)},
+        SECOND_SHOT: {"second_shot_below_deg": SECOND_SHOT_BELOW_DEG},
+    }
     return {
-        name: [track(simulate_run(scenario(seed, bha=bha)), config=SOFT) for seed in SEEDS]
-        for name, bha in cases.items()
+        name: [track(simulate_run(scenario(seed, **knobs)), config=SOFT) for seed in SEEDS]
+        for name, knobs in cases.items()
     }
 
 
@@ -158,7 +171,7 @@ def test_accuracy_against_bench_only_healthy_and_with_a_steel_bha(
     RMS after ten stations, pooled and on the worst run. Not met: the azimuth ratios of the
     healthy runs and of the worst steel-BHA run (``test_azimuth_goals_not_met``).
     """
-    scores = {name: _table(name, runs, report) for name, runs in tracked.items()}
+    scores = {name: _table(name, tracked[name], report) for name in ("healthy", "steel BHA")}
     for s in scores.values():
         assert max(s.live_inc) <= LIVE_INC
         assert max(s.smooth_inc) <= SMOOTH_INC
@@ -167,8 +180,8 @@ def test_accuracy_against_bench_only_healthy_and_with_a_steel_bha(
     assert steel.smooth_azi[0] <= SMOOTH_AZI
     for pooled, worst in steel.azi_after_deg:
         assert max(pooled, worst) <= STEEL_AZI_AFTER_DEG
-    for runs in tracked.values():
-        assert all(r.accepted for t in runs for r in t.filtered)
+    for name in scores:
+        assert all(r.accepted for t in tracked[name] for r in t.filtered)
 
 
 @pytest.mark.xfail(
@@ -180,7 +193,8 @@ def test_accuracy_against_bench_only_healthy_and_with_a_steel_bha(
     "the worst healthy run at 0.47x live: the lateral accelerometer bias walks 0.32 mG between "
     "stations, its right-side part is not seen at a station, and near vertical it moves the "
     "azimuth by cot(inc) (1.6 deg per mG at 2 deg): test_the_healthy_azimuth_goals_are_beyond_"
-    "what_the_readings_hold",
+    "what_the_readings_hold; a second shot at another toolface near vertical meets them: "
+    "test_the_azimuth_goals_are_met_with_a_second_shot_near_vertical",
 )
 @pytest.mark.parametrize("case", ["healthy", "steel BHA"])
 def test_azimuth_goals_not_met(tracked: dict[str, list[Tracked]], case: str) -> None:
@@ -451,7 +465,7 @@ def test_the_oracles_drift_process_is_the_simulators(tracked: dict[str, list[Tra
     assert off_span <= 1e-9 * dof
 
 
-@pytest.mark.parametrize("case", ["healthy", "steel BHA"])
+@pytest.mark.parametrize("case", ["healthy", "steel BHA", SECOND_SHOT])
 def test_the_bound_told_what_the_tracker_knows_is_the_tracker(
     tracked: dict[str, list[Tracked]],
     bounds: Callable[[str, Oracle], BoundErrors],
@@ -772,3 +786,35 @@ def test_reference_offsets_are_what_took_the_inclination(report: Report) -> None
     assert fixed_s.live_inc[0] < 0.6 * off_s.live_inc[0]
     assert fixed_s.smooth_inc[0] <= 1.1 * exact_s.smooth_inc[0]
     assert np.all(np.abs(z) <= 3.0)
+
+
+def test_the_azimuth_goals_are_met_with_a_second_shot_near_vertical(
+    tracked: dict[str, list[Tracked]],
+    bounds: Callable[[str, Oracle], BoundErrors],
+    report: Report,
+) -> None:
+    """Issue 16's azimuth goals on healthy runs with a second shot at another toolface below
+    ``SECOND_SHOT_BELOW_DEG`` (the tool turned on bottom about 180 deg): live <= 0.3x and
+    smoothed <= 0.2x the bench-only error, pooled and on the worst run, each depth scored by
+    its second shot; the inclination goals pooled. Beside them, the bound with the pairs, told
+    more and more (the one told what the tracker knows is the tracker:
+    ``test_the_bound_told_what_the_tracker_knows_is_the_tracker``)."""
+    runs = tracked[SECOND_SHOT]
+    s = _table(f"{SECOND_SHOT} below {SECOND_SHOT_BELOW_DEG:g} deg", runs, report)
+    pairs = [p for t in runs for p in t.tracker.second_shots]
+    report(
+        f"  {len(pairs)} pairs, {sum(p.status == 'accepted' for p in pairs)} accepted, mean "
+        f"NIS {np.mean([p.nis for p in pairs]):.2f} (2 degrees of freedom)"
+    )
+    report("  the best linear estimator with the pairs, azimuth x bench-only, pooled (worst run):")
+    for name, oracle in BOUND_ORACLES.items():
+        live, smoothed = _bound_ratios(runs, bounds(SECOND_SHOT, oracle))
+        report(
+            f"    {name:34s} live x{live[0]:.3f} ({live[1]:.3f}), smoothed x{smoothed[0]:.3f} "
+            f"({smoothed[1]:.3f})"
+        )
+    assert all(p.status == "accepted" for p in pairs)
+    assert max(s.live_azi) <= LIVE_AZI
+    assert max(s.smooth_azi) <= SMOOTH_AZI
+    assert s.live_inc[0] <= LIVE_INC
+    assert s.smooth_inc[0] <= SMOOTH_INC

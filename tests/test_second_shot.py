@@ -55,6 +55,7 @@ RERUN_ATOL = 1e-9  # a restart that changes nothing takes every step again to ro
 # the monitor's second shots against its first shots at the same depths (streamed before the
 # pair): azimuth RMS at most this share
 MONITOR_SECOND_SHOT_RATIO = 0.5
+MONITOR_STATIONS, MONITOR_BELOW_DEG = 16, 15.0  # four depths shot twice
 
 
 def test_the_simulator_turns_the_tool_on_bottom_and_surveys_again() -> None:
@@ -185,13 +186,15 @@ def test_the_monitor_takes_its_second_shots(tmp_path: Path, report: Report) -> N
     was streamed before it."""
     out = tmp_path / "mon"
     r = run_cli(
-        "monitor", "--speed", "0", "--stations", "10", "--second-shot", f"{BELOW_DEG:g}",
-        "--quiet", "--out", out, timeout=600,
+        "monitor", "--speed", "0", "--stations", str(MONITOR_STATIONS), "--sheet-drift",
+        "--second-shot", f"{MONITOR_BELOW_DEG:g}", "--quiet", "--out", out, timeout=600,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     rows = _rows_of(out / "surveys.csv")
-    shallow = [k for k in range(10) if Scenario(n_stations=10).station_inc_deg[k] < BELOW_DEG]
-    assert len(rows) == 10 + len(shallow)
+    shallow = Scenario(
+        n_stations=MONITOR_STATIONS, second_shot_below_deg=MONITOR_BELOW_DEG
+    ).second_shots
+    assert len(rows) == MONITOR_STATIONS + len(shallow)
     truth = json.loads((out / "truth.json").read_text())["stations"]
     err = [
         wrap_deg(float(row["azi_deg"]) - t["azi_deg"]) for row, t in zip(rows, truth, strict=True)
@@ -202,9 +205,9 @@ def test_the_monitor_takes_its_second_shots(tmp_path: Path, report: Report) -> N
     for k in range(1, len(rows)):
         if depth[k] == depth[k - 1]:
             assert rows[k]["md_m"] == rows[k - 1]["md_m"]
+    rms_first, rms_second = rms(np.array(first)), rms(np.array(second))
     report(
-        f"monitor --second-shot {BELOW_DEG:g}: {len(second)} depths shot twice, live azimuth "
-        f"RMS {rms(np.array(first)):.3f} deg on the first shots, {rms(np.array(second)):.3f} "
-        "deg on the second"
+        f"monitor --second-shot {MONITOR_BELOW_DEG:g}: {len(second)} depths shot twice, live "
+        f"azimuth RMS {rms_first:.3f} deg on the first shots, {rms_second:.3f} deg on the second"
     )
-    assert rms(np.array(second)) <= MONITOR_SECOND_SHOT_RATIO * rms(np.array(first))
+    assert rms_second <= MONITOR_SECOND_SHOT_RATIO * rms_first

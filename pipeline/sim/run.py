@@ -1,9 +1,11 @@
 """A simulated downhole run: raw samples of the whole run and the truth beside them.
 
 The run alternates static survey stations (pumps off, tool still) with drilling stretches
-(pumps on, rotating or sliding, vibration). Temperature follows the formation with a thermal
-lag and cools while circulating; every bias and scale factor random-walks; jar impacts are
-sampled at the burst rate, saturate the accelerometers and may damage one sensor.
+(pumps on, rotating or sliding, vibration); near vertical a station may be shot twice, the tool
+turned on bottom between (``Scenario.second_shot_below_deg``). Temperature follows the
+formation with a thermal lag and cools while circulating; every bias and scale factor
+random-walks; jar impacts are sampled at the burst rate, saturate the accelerometers and may
+damage one sensor.
 
 A run is planned first (:func:`plan_run`: the segments, the drift's random walk, the thermal
 history, where each random sequence starts, the truth), small whatever its length; its samples

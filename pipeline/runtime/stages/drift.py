@@ -28,6 +28,12 @@ after it (by time, or by MD as the run knows it at that station: the feed's bit 
 the course estimate); the rotating stretch between that station and the one before holds the
 trip, so it is not taken.
 
+With ``ctx.drift.second_shots`` (the monitor's simulated ``--second-shot``), a station that
+follows the last one within ``MAX_SHOT_GAP_S`` with no pumping between is a second shot at the
+same depth, the tool turned on bottom: the tracker takes it with the two shots' agreement
+(:meth:`estimators.drift.tracker.DriftTracker.update_second_shot`), and its survey is the
+better for it; the first shot's survey was streamed before it and stays as it was.
+
 The stream's tracker is published in the per-stream state as ``state.drift``, so that later work
 can read it and other stages can steer it: the doctor's alert stage
 (:mod:`pipeline.runtime.stages.alerts`) reads its history for evidence and calls ``hold`` /
