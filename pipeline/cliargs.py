@@ -13,6 +13,7 @@ from pathlib import Path
 
 from estimators.core.reference import Reference, Tolerances, normal_gravity_g
 from estimators.core.stations import StationCriteria
+from estimators.drift.second_shot import MAX_SHOT_GAP_S
 from estimators.drift.tracker import REFERENCE_OFFSET_SIGMA, STEEL_BHA_SOFT_IRON_PPM, TrackerConfig
 from estimators.errors import ReferenceValueError
 from pipeline.geomag import igrf_field
@@ -291,7 +292,7 @@ def parse_bha_change(text: str) -> tuple[float, str]:
 def add_drift_args(p: argparse.ArgumentParser) -> None:
     """The drift tracker's optional states and the BHA changes a run is told of (replay,
     monitor): ``--soft-iron[-ppm]``, ``--reference-offsets``/``--reference-offset-sigma``,
-    ``--bha-change``."""
+    ``--bha-change``, ``--second-shots``."""
     soft, ref = STEEL_BHA_SOFT_IRON_PPM, REFERENCE_OFFSET_SIGMA
     g = p.add_argument_group("drift tracking: drillstring interference, references, BHA changes")
     g.add_argument(
@@ -335,6 +336,14 @@ def add_drift_args(p: argparse.ArgumentParser) -> None:
         "opens the magnetometer biases by a BHA's hard iron there, and leaves out the rotating "
         "stretch that holds the trip; repeatable (replay: default, the changes the recorded "
         "run was told of)",
+    )
+    g.add_argument(
+        "--second-shots",
+        action="store_true",
+        help=f"take a station that follows the last one within {MAX_SHOT_GAP_S:g} s with no "
+        "pumping between as a second shot at its depth (the tool turned on bottom): the tracker "
+        "learns the cross-axial biases from the two shots' agreement on the attitude (monitor: "
+        "implied by the simulated tool's --second-shot)",
     )
 
 

@@ -39,7 +39,7 @@ from tests.drift_helpers import (
     track,
     truth_states,
 )
-from tests.test_drift_states_runtime import _rows_of
+from tests.test_drift_states_runtime import _replay, _rows_of
 
 Report = Callable[[str], None]
 
@@ -183,7 +183,8 @@ def test_a_restart_takes_the_pairs_again() -> None:
 def test_the_monitor_takes_its_second_shots(tmp_path: Path, report: Report) -> None:
     """``monitor --second-shot``: two surveys at each depth below the inclination, at one MD
     from the rig's depths; the second, taken with the pair, is better than the first, which
-    was streamed before it."""
+    was streamed before it; a replay of its recording with ``--second-shots`` gives the same
+    surveys, one without it others."""
     out = tmp_path / "mon"
     r = run_cli(
         "monitor", "--speed", "0", "--stations", str(MONITOR_STATIONS), "--sheet-drift",
@@ -211,3 +212,9 @@ def test_the_monitor_takes_its_second_shots(tmp_path: Path, report: Report) -> N
         f"azimuth RMS {rms_first:.3f} deg on the first shots, {rms_second:.3f} deg on the second"
     )
     assert rms_second <= MONITOR_SECOND_SHOT_RATIO * rms_first
+    # its recording replayed with --second-shots: the same surveys, byte for byte
+    again = _replay(out, tmp_path / "again.csv", "--second-shots", "--no-smooth")
+    assert (tmp_path / "again.csv").read_bytes() == (out / "surveys.csv").read_bytes()
+    assert again == rows
+    plain = _replay(out, tmp_path / "plain.csv", "--no-smooth")
+    assert plain[: len(shallow) * 2] != rows[: len(shallow) * 2]

@@ -433,7 +433,7 @@ def run(args: argparse.Namespace) -> int:
             tracker_config_from_args(args),
             bha_changes=tuple(BhaChange(at, unit) for at, unit in args.bha_change),
             # the simulated tool's second shots are taken as such by the tracker
-            second_shots=args.second_shot is not None,
+            second_shots=args.second_shots or args.second_shot is not None,
         ),
         depth=live.depth,
         plan=PlanSettings(plan, str(args.plan or "")),

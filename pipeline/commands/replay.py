@@ -224,6 +224,7 @@ def run(args: argparse.Namespace) -> int:
             tracker_config_from_args(args),
             smooth=not args.no_smooth,
             bha_changes=_bha_changes(args, BhaChange),
+            second_shots=args.second_shots,
         ),
         refuse_other_serial=not args.force_serial,
         depth=_depth(args, recorded_depth(args.recording), WellDepth),
