@@ -655,22 +655,29 @@ class DriftTracker:
         shot1, shot2 = self._steps[-2] if len(self._steps) > 1 else None, self._steps[-1]
         bha = self._bha_change
         Q = self._predict(t)
-        terms, noise = [], []
-        for r in (first, second):
-            s = r.station
-            terms.append(self.model.terms(s.v[None, :], np.array([s.temp_c])))
-            v_std = np.full(6, np.nan) if s.v_std is None else s.v_std
-            noise.append(axis_noise(terms[-1], v_std[None, :], s.n_samples, s.quantum_v)[0])
         inn: Innovation | None = None
         status: Status
-        if shot1 is None or shot1.record is None or shot1.record.index != first.index:
+        if (
+            shot1 is None
+            or shot1.record is None
+            or shot1.terms is None
+            or shot2.terms is None
+            or shot1.record.index != first.index
+        ):
             status, reason = "rejected", "a measurement came between the two shots"
         elif shot2.bha_change is not None:
             status, reason = "rejected", "a BHA change came between the two shots"
         else:
             update = self._gain if second.status == "accepted" else None
             m1, P1, C21 = first_shot_now(shot1.x, shot1.P, shot2.Q, update)
-            pair = shot_pair(self.model, terms[0], terms[1], (m1, self.x), (noise[0], noise[1]))
+            terms = (shot1.terms, shot2.terms)
+            noise = [
+                axis_noise(
+                    tm, _v_std(r.station)[None, :], r.station.n_samples, r.station.quantum_v
+                )[0]
+                for tm, r in zip(terms, (first, second), strict=True)
+            ]
+            pair = shot_pair(self.model, *terms, (m1, self.x), (noise[0], noise[1]))
             Hj, R = pair.of_second(P1, self.P, C21)
             inn = innovation(self.P, Hj, R, -pair.h)
             status, reason, inn = self._guard(inn, Hj, R, "second shot")
@@ -690,10 +697,12 @@ class DriftTracker:
             np.sqrt(np.diag(self.P)),
         )
         self._keep(self._second_shots, index, record)
-        rec = replace(
-            self._resurvey(second, terms[1], self.x, self.P, smoothed=False),
-            observed=self._observed(self.P),
-        )
+        rec = second
+        if inn is not None and shot2.terms is not None:
+            rec = replace(
+                self._resurvey(second, shot2.terms, self.x, self.P, smoothed=False),
+                observed=self._observed(self.P),
+            )
         self._keep(self._history, second.index, rec)
         self._steps.append(
             _Step(
@@ -953,6 +962,10 @@ def _covariance_scale(
     while excess(hi) > 0.0 and hi < 60.0:
         hi *= 2.0
     return math.exp(brentq(excess, 0.0, hi)) if excess(hi) <= 0.0 else math.exp(hi)
+
+
+def _v_std(station: StationReading) -> FloatArray:
+    return np.full(6, np.nan) if station.v_std is None else station.v_std
 
 
 def _reading_problem(station: StationReading) -> str | None:
