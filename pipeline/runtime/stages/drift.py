@@ -181,18 +181,19 @@ class DriftTracking(Stage):
     def _is_second_shot(self, survey: Survey) -> bool:
         """With ``ctx.drift.second_shots``: whether the station follows the last one within
         ``MAX_SHOT_GAP_S`` and with no pumping between (no drilling: the same depth, the tool
-        turned on bottom). Called before ``_rotation_before`` drops the samples between."""
+        turned on bottom), as the samples between say (none: not a second shot). Called before
+        ``_rotation_before`` drops the samples between."""
         if not self.ctx.drift.second_shots or not self._surveys:
             return False
         last = self._surveys[-1].reading
         if survey.reading.t_start_s - last.t_end_s > MAX_SHOT_GAP_S:
             return False
-        if not len(self._stretch):
-            return True
+        if not len(self._stretch):  # no samples (a mud-pulse tool's stations): nothing to tell by
+            return False
         samples = self._stretch.samples()
         t = samples.t_s
         between = (t > last.t_end_s) & (t < survey.reading.t_start_s)
-        return not bool(np.any(between & ((samples.status & FLOW) != 0)))
+        return bool(between.any()) and not bool(np.any(between & ((samples.status & FLOW) != 0)))
 
     # --- BHA changes --------------------------------------------------------------------------
     def _bha_change(self, survey: Survey) -> str | None:
