@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
 
 from transports.base import FrameBlock, Item, RawFrame
 from transports.errors import RecordingError
@@ -32,6 +31,7 @@ from transports.frame_json import (
     encode_raw_frame,
 )
 from transports.mcap.format import RAW_CAN_BLOCK_SCHEMA, RAW_FRAME_SCHEMA, RAW_KIND, raw_topic
+from transports.mcap.writer import ChunkedWriter
 
 PROFILE = "mwd-pipeline"
 # the writer's name in every file's header: kept as it was when the module had this name, so that
@@ -89,7 +89,7 @@ class McapRecorder:
             raise RecordingError(
                 f"cannot write the recording: {exc.strerror}", where=str(path)
             ) from None
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer = ChunkedWriter(self._file, chunk_size)
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -197,7 +197,11 @@ class McapRecorder:
         """The open chunk closed first if a message of frames from ``t_first_s`` (its first)
         to ``t_max_s`` (its latest) would take it past ``max_chunk_s``."""
         if self._chunk_t0 is not None and t_max_s - self._chunk_t0 > self.max_chunk_s:
-            self.flush()
+            if self.flush_interval_s is None:  # a replay's: compressed while the replay goes on
+                self._writer.close_chunk()
+                self._chunk_t0 = None
+            else:  # a live file's chunk goes to the file at once, as a flush
+                self.flush()
         if self._chunk_t0 is None:
             self._chunk_t0 = t_first_s
 
@@ -235,13 +239,13 @@ class McapRecorder:
     def flush(self) -> None:
         """Close the open chunk and push everything to the file."""
         if not self.closed:
-            self._writer.flush()  # type: ignore[no-untyped-call]
+            self._writer.flush()
             self._last_flush = time.monotonic()
             self._chunk_t0 = None
 
     def close(self) -> None:
         if not self.closed:
-            self._writer.finish()  # type: ignore[no-untyped-call]
+            self._writer.finish()
             self._file.close()
             self.closed = True
 
