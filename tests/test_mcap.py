@@ -271,7 +271,10 @@ def test_consecutive_block_messages_decode_together_as_one_by_one() -> None:
     theirs = json.dumps(dict(reversed(list(json.loads(messages[3]).items())))).encode()
     damaged = messages[3].replace(b'"data":"', b'"data":"zz')
     other_stream = messages[3].replace(b'"can0"', b'"can1"')
-    for odd in (theirs, damaged, other_stream):
+    cut = messages[3][:-40]
+    renamed = messages[3].replace(b'"flags":"', b'"flagz":"')
+    not_hex = messages[3].replace(b'"dlc":"0', b'"dlc":"g')
+    for odd in (theirs, damaged, other_stream, cut, renamed, not_hex):
         assert decode_can_blocks([*messages[:3], odd, *messages[4:]]) is None
 
 

@@ -127,46 +127,51 @@ _SEPARATORS = (b'","can_id":"', b'","dlc":"', b'","flags":"', b'","data":"', b'"
 
 
 def decode_can_blocks(messages: Sequence[bytes]) -> FrameBlock | None:
-    """Consecutive ``mwd.RawCanBlock`` messages of one stream as one block, each column
-    unpacked once for all of them: what a replay reads, at a few microseconds a message.
+    """Consecutive ``mwd.RawCanBlock`` messages of one stream as one block: what a replay
+    reads, at a few microseconds a message.
+
+    Each column of each message is unpacked where it lies (``binascii`` reads the hex through a
+    view of the message, never a copy of it) and the binary columns joined: the hex of a
+    replay is 25 MB, whose every extra copy costs more than its unpacking.
 
     Only messages exactly as :func:`encode_can_block` writes them, of one stream, channel and
     width, are taken; for anything else (another writer, a damaged message) the answer is
     None, and the caller reads them one by one with :func:`decode_can_block`, which says what is
     wrong with which. The block keeps the messages (``encoded``).
     """
-    cols: tuple[list[memoryview], ...] = ([], [], [], [], [])
+    cols: tuple[list[bytes], ...] = ([], [], [], [], [])
     first: re.Match[bytes] | None = None
     counts = []
-    for raw in messages:
-        head = _BLOCK_HEAD.match(raw)
-        if head is None:
-            return None
-        if first is None:
-            first = head
-        elif head.group(1, 2, 4) != first.group(1, 2, 4):
-            return None
-        n, width = int(head[3]), int(head[4])
-        view, pos = memoryview(raw), head.end()
-        for col, size, sep in zip(cols, (16, 8, 2, 2, 2 * width), _SEPARATORS, strict=True):
-            end = pos + size * n
-            if raw[end : end + len(sep)] != sep:
-                return None
-            col.append(view[pos:end])
-            pos = end + len(sep)
-        if pos != len(raw):
-            return None
-        counts.append(n)
-    if first is None:
-        return None
-    width = int(first[4])
+    unhex = binascii.unhexlify
     try:
-        t_s, can_id, dlc, flags, data = (binascii.unhexlify(b"".join(c)) for c in cols)
+        for raw in messages:
+            head = _BLOCK_HEAD.match(raw)
+            if head is None:
+                return None
+            if first is None:
+                first = head
+            elif head.group(1, 2, 4) != first.group(1, 2, 4):
+                return None
+            n, width = int(head[3]), int(head[4])
+            view, pos = memoryview(raw), head.end()
+            for col, size, sep in zip(cols, (16, 8, 2, 2, 2 * width), _SEPARATORS, strict=True):
+                end = pos + size * n
+                if not raw.startswith(sep, end):
+                    return None
+                col.append(unhex(view[pos:end]))
+                pos = end + len(sep)
+            if pos != len(raw):
+                return None
+            counts.append(n)
+        if first is None:
+            return None
         stream, channel = json.loads(first[1]), json.loads(first[2])
     except (binascii.Error, ValueError):
         return None
+    width = int(first[4])
     if width < 8:
         return None
+    t_s, can_id, dlc, flags, data = (b"".join(c) for c in cols)
     return FrameBlock(
         np.frombuffer(t_s, dtype="<f8").astype(np.float64),
         np.frombuffer(can_id, dtype="<u4").astype(np.uint32),
