@@ -422,8 +422,7 @@ class CanDecoder:
         """The carried frames, then this block's ACC_RAW, MAG_RAW and AUX frames."""
         pend = self._pending
         n_pend = len(pend)
-        rows = np.flatnonzero(kind <= AUX)
-        rows = rows[kind[rows] >= ACC]
+        rows = np.flatnonzero(kind.view(np.uint8) <= AUX)  # -1 (not usable) reads as 255
         kinds = np.concatenate([pend.kind, kind[rows]])
         seqs = np.empty(kinds.size, dtype=np.int64)
         seqs[:n_pend] = pend.seq

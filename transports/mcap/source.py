@@ -197,35 +197,43 @@ def _inner(
     Messages of channels not ``wanted`` are counted but not parsed (None: every channel).
     """
     buf = memoryview(data)
-    pos, end = 0, len(buf)
-    while pos + 9 <= end:
+    pos, size = 0, len(buf)
+    while pos + 9 <= size:
         op = buf[pos]
         (n,) = _U64.unpack_from(buf, pos + 1)
-        if pos + 9 + n > end:
+        end = pos + 9 + n
+        if end > size:
             if not partial:
                 status.problems.append(f"chunk record at {pos} runs past the chunk's end")
             return
-        if op == OP_MESSAGE and status.t0_ns is None and n >= _MSG_HEAD.size:
-            status.t0_ns = int(_U64.unpack_from(buf, pos + 9 + 6)[0])
-        if op == OP_MESSAGE and wanted is not None and n >= 2:
-            (cid,) = _U16.unpack_from(buf, pos + 9)
-            if cid not in wanted:
-                status.messages += 1
-                status.salvaged += partial
-                pos += 9 + n
-                continue
+        if op == OP_MESSAGE and n >= _MSG_HEAD.size:  # most records: parsed here, at once
+            cid, seq, log_time, pub = _MSG_HEAD.unpack_from(buf, pos + 9)
+            if status.t0_ns is None:
+                status.t0_ns = log_time
+            status.messages += 1
+            status.salvaged += partial
+            if wanted is None or cid in wanted:
+                yield Message(cid, seq, log_time, pub, bytes(buf[pos + 9 + _MSG_HEAD.size : end]))
+            pos = end
+            continue
+        if (  # a message too short to parse, of a channel not wanted: counted, left unread
+            op == OP_MESSAGE
+            and n >= 2
+            and wanted is not None
+            and _U16.unpack_from(buf, pos + 9)[0] not in wanted
+        ):
+            status.messages += 1
+            status.salvaged += partial
+            pos = end
+            continue
         try:
-            rec = _parse(op, buf[pos + 9 : pos + 9 + n])
+            rec = _parse(op, buf[pos + 9 : end])
         except _TruncatedError:
             status.problems.append(f"damaged record (opcode {op}) inside a chunk")
             return
-        if rec is not None:
-            if isinstance(rec, Message):
-                status.messages += 1
-                if partial:
-                    status.salvaged += 1
+        if rec is not None:  # a schema, a channel (a message too short raised above)
             yield rec
-        pos += 9 + n
+        pos = end
 
 
 def _decompress(compression: str, data: bytes, size: int | None) -> bytes:
