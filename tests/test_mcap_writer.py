@@ -95,9 +95,9 @@ def test_a_failed_compression_is_raised_not_lost(monkeypatch: pytest.MonkeyPatch
         raise MemoryError("no room")
 
     monkeypatch.setattr("transports.mcap.writer._pack", broken)
-    writer = ChunkedWriter(io.BytesIO(), 10)
+    writer = ChunkedWriter(io.BytesIO(), 1000)
     writer.start("p", "l")
     cid = writer.register_channel("/t", "json", 0, {})
-    writer.add_message(cid, 1, b"x" * 20, 1, 1)  # over the chunk size: closed, handed over
-    with pytest.raises(MemoryError, match="no room"):
+    writer.add_message(cid, 1, b"x" * 20, 1, 1)
+    with pytest.raises(MemoryError, match="no room"):  # the chunk closed, compressed, written
         writer.flush()

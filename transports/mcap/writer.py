@@ -6,9 +6,10 @@ dataclass per message, about 19 us a message: a replay that re-records 8,000 raw
 header and the payload appended to the open chunk's parts, and a full chunk is compressed
 (zstd, the same call as ``mcap``'s, so the same bytes) and checked (CRC-32) on a worker thread
 while the next chunk fills: both release the interpreter lock, so on a second core the
-compression costs the run nothing. Whatever is written next to the file (a chunk, metadata,
-an attachment, the summary) waits for the chunk being compressed to be written first, so the
-records land in the order, and at the offsets, that ``mcap``'s writer gives them.
+compression costs the run nothing. Closed chunks queue (up to ``MAX_QUEUED``) and go to the
+file in order as each is compressed; whatever else is written (metadata, an attachment, the
+summary, a flush) waits for the queue to be written first, so the records land in the order,
+and at the offsets, that ``mcap``'s writer gives them.
 
 What it writes is ``Writer(stream, chunk_size=..., compression=CompressionType.ZSTD)`` with
 its defaults (every index, schemas and channels repeated in the summary, statistics, summary
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections import deque
 from collections.abc import Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -35,6 +37,9 @@ OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length; channel, sequence, log, publish time
 _MESSAGE_FIXED = 22  # the message body's fields before its data
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+# chunks closed and not yet written, at most: a replay closes a batch's chunks in a burst (65,536
+# frames: 6 chunks), compressed while the batch is decoded; 16 MB of records held at most
+MAX_QUEUED = 32
 
 
 def _record(op: int, body: bytes) -> bytes:
@@ -92,7 +97,7 @@ class ChunkedWriter:
         self._offset = 0
         self._chunk_size = chunk_size
         self._chunk = _Chunk()
-        self._closed: _Closed | None = None
+        self._queued: deque[_Closed] = deque()  # closed, in file order, not yet written
         self._worker = ThreadPoolExecutor(1, "mcap-chunks") if background else None
         self._schemas: list[bytes] = []  # records, for the summary
         self._channels: list[bytes] = []
@@ -178,7 +183,6 @@ class ChunkedWriter:
         chunk = self._chunk
         if chunk.messages == 0:
             return
-        self._drain()
         self._chunks += 1
         data = b"".join(chunk.parts)
         packed: Future[tuple[bytes, int]]
@@ -187,14 +191,20 @@ class ChunkedWriter:
         else:
             packed = Future()
             packed.set_result(_pack(data))
-        self._closed = _Closed(chunk.t_start_ns, chunk.t_end_ns, len(data), chunk.index, packed)
+        self._queued.append(
+            _Closed(chunk.t_start_ns, chunk.t_end_ns, len(data), chunk.index, packed)
+        )
         self._chunk = _Chunk()
+        while self._queued and (self._queued[0].packed.done() or len(self._queued) > MAX_QUEUED):
+            self._write_chunk(self._queued.popleft())
 
     def _drain(self) -> None:
-        """The chunk being compressed written to the file, with its message indexes."""
-        closed, self._closed = self._closed, None
-        if closed is None:
-            return
+        """Every chunk closed written to the file, in order (waiting for their compression)."""
+        while self._queued:
+            self._write_chunk(self._queued.popleft())
+
+    def _write_chunk(self, closed: _Closed) -> None:
+        """A closed chunk's record and its message indexes, once it is compressed."""
         compressed, crc = closed.packed.result()
         start = self._offset
         body = (
