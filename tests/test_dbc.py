@@ -63,6 +63,41 @@ def test_vectorised_decode_equals_cantools_on_every_message() -> None:
     _check_against_cantools(SPEC_DBC)
 
 
+def test_counts_and_values_are_cantools_to_the_bit() -> None:
+    """Every signal of every message of the spec's DBC, on random payloads: the counts are
+    cantools' unscaled ones exactly, and the values both ways the decoder makes them (every
+    signal at once, ``physical_matrix``; a few per frame, ``physical_rows``, the volts) are
+    cantools' scaled ones to the bit, sign of zero included: no tolerance."""
+    ours = CanDatabase.load(SPEC_DBC)
+    theirs: Any = cantools.database.load_file(str(SPEC_DBC))
+    rng = np.random.default_rng(11)
+    for name, m in ours.messages.items():
+        ref_msg = theirs.get_message_by_name(name)
+        data = rng.integers(0, 256, (500, 8), dtype=np.uint8)
+        data[:5] = 0  # zero counts: +0.0, never -0.0
+        data[:, m.length :] = 0
+        raw, _ = m.raw_matrix(*words(data))
+        every = tuple(range(len(m.signals)))
+        by_signal = m.physical_matrix(raw)
+        by_frame = m.physical_rows(np.ascontiguousarray(raw.T), every).T
+        counts = np.array(
+            [list(ref_msg.decode(bytes(d[: m.length]), scaling=False).values()) for d in data]
+        ).T
+        values = np.array(
+            [
+                [
+                    float(v)
+                    for v in ref_msg.decode(bytes(d[: m.length]), decode_choices=False).values()
+                ]
+                for d in data
+            ]
+        ).T
+        assert [s.name for s in ref_msg.signals] == [s.name for s in m.signals]
+        np.testing.assert_array_equal(raw, counts, strict=True)
+        for got in (by_signal, by_frame):
+            assert got.tobytes() == values.tobytes(), name
+
+
 MOTOROLA_DBC = """VERSION ""
 NS_ :
 BS_:
