@@ -20,16 +20,23 @@ goals are measured against that floor, on the same file. (A row that timed the b
 another file, the same frames one message a frame, compared two files; it is gone.)
 
 MCAP replay reads blocks as large as the runtime asks (65,536 frames: no 15 s cap since the
-runtime takes every batch one station at a time). Where its time goes (cProfile of the replay
-without ``--record``, 1.29 s profiled on a machine at load 6, the bare pass 0.30 s unprofiled):
-reading the file 0.79 s, of which the walk over its records 0.47 (the message records' parse
-0.20, zstd 0.07) and the hex columns to arrays (``frame_json.decode_can_blocks``) 0.32; CAN
-decoding 0.27 (``_assemble`` 0.19, ``_merge`` 0.12); station detection 0.14 (``still_mask``
-0.08); bench survey, depth and QC 0.05; the engine and its cuts under 0.05. Unprofiled, the walk
-alone takes 0.15 s against the bare pass's 0.30: what is left over the bare pass is decoding and
-station detection. ``--record`` adds about 0.4 s: the ``mcap`` writer's ``add_message`` (about
-30 us a message, Python; 10,158 messages: the 8,380 raw ones re-written as read, 2 s of frames
-each, and the 10 s sample means) and zstd.
+runtime takes every batch one station at a time). Where its time goes (issue 15): CPU seconds of
+the replay without ``--record`` on a machine at load 6 to 12 (wall times there swing twofold
+from run to run, CPU times by a fifth; a profiler's figures, as this note gave before, inflate
+the Python parts), each part timed in one process, best of several: 0.31 to 0.34 s in all, the
+bare pass 0.13 to 0.15. Reading the file 0.14: the walk over its records 0.06 (zstd, CRC-32,
+the records) and the hex columns to arrays (``frame_json.decode_can_blocks``) 0.07, of which
+``binascii`` itself is 0.011: the rest is a few calls per column of each of the 8,361 messages;
+CAN decoding 0.11 (``_merge`` 0.05, the DBC's bit fields ``raw_matrix`` 0.03, classifying
+0.01); station detection 0.055 to 0.06 (the still mask 0.044: turn rate 0.016, window
+statistics 0.01, prefix sums 0.01; the stations' means 0.009), numpy's own work on 28,800
+samples, not its calls: both sensor pairs in one call measured no faster; bench survey 0.017;
+depth, QC and the engine 0.015. ``--record`` adds 0.24 s of CPU, most of it zstd at level 3 over
+the 25 MB of chunk records (0.2 s; on the writer's worker thread, ``transports.mcap.writer``, so
+in parallel where a core is free), the derived channels 0.03, the 8,361 raw messages re-written
+as read 0.01 (a ``struct.pack`` each; ``mcap``'s writer built each field through a ``BytesIO``).
+Against the code before (b166079), run in turns with this one (CPU, best of 4 x 4 at load 10
+to 12): 0.365 -> 0.324 s without ``--record``, 0.573 -> 0.567 s with it.
 """
 
 from __future__ import annotations
