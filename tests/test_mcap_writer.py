@@ -91,7 +91,7 @@ def test_a_long_file_reads_back_with_every_message() -> None:
 
 
 def test_a_failed_compression_is_raised_not_lost(monkeypatch: pytest.MonkeyPatch) -> None:
-    def broken(data: bytes) -> tuple[bytes, int]:
+    def broken(zstd: object, data: bytes) -> tuple[bytes, int]:
         raise MemoryError("no room")
 
     monkeypatch.setattr("transports.mcap.writer._pack", broken)

@@ -83,8 +83,11 @@ class _Closed:
     packed: Future[tuple[bytes, int]]  # compressed data, CRC-32 of the uncompressed
 
 
-def _pack(data: bytes) -> tuple[bytes, int]:
-    return zstandard.compress(data), zlib.crc32(data)
+def _pack(zstd: zstandard.ZstdCompressor, data: bytes) -> tuple[bytes, int]:
+    """A chunk's records compressed as ``zstandard.compress`` does (level 3: ``mcap``'s call)
+    by a compressor made once, and their CRC-32. A compressor of its own lets the worker run
+    with the interpreter lock released: ``zstandard.compress`` makes one each call, holding it."""
+    return zstd.compress(data), zlib.crc32(data)
 
 
 class ChunkedWriter:
@@ -99,6 +102,7 @@ class ChunkedWriter:
         self._chunk = _Chunk()
         self._queued: deque[_Closed] = deque()  # closed, in file order, not yet written
         self._worker = ThreadPoolExecutor(1, "mcap-chunks") if background else None
+        self._zstd = zstandard.ZstdCompressor(level=3)  # used by one thread: the worker, or this
         self._schemas: list[bytes] = []  # records, for the summary
         self._channels: list[bytes] = []
         self._chunk_indexes: list[bytes] = []
@@ -187,10 +191,10 @@ class ChunkedWriter:
         data = b"".join(chunk.parts)
         packed: Future[tuple[bytes, int]]
         if self._worker is not None:
-            packed = self._worker.submit(_pack, data)
+            packed = self._worker.submit(_pack, self._zstd, data)
         else:
             packed = Future()
-            packed.set_result(_pack(data))
+            packed.set_result(_pack(self._zstd, data))
         self._queued.append(
             _Closed(chunk.t_start_ns, chunk.t_end_ns, len(data), chunk.index, packed)
         )
