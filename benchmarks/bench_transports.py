@@ -35,8 +35,9 @@ depth, QC and the engine 0.015. ``--record`` adds 0.24 s of CPU, most of it zstd
 the 25 MB of chunk records (0.2 s; on the writer's worker thread, ``transports.mcap.writer``, so
 in parallel where a core is free), the derived channels 0.03, the 8,361 raw messages re-written
 as read 0.01 (a ``struct.pack`` each; ``mcap``'s writer built each field through a ``BytesIO``).
-Against the code before (b166079), run in turns with this one (CPU, best of 4 x 4 at load 10
-to 12): 0.365 -> 0.324 s without ``--record``, 0.573 -> 0.567 s with it.
+Against the code before (b166079), run in turns with this one in fresh processes (wall, best of
+3 in each of 6 pairs, load 2.9 to 3.5; medians): 0.425 -> 0.399 s without ``--record``, 0.734 ->
+0.692 s with it (the bare pass 0.13 to 0.31 s in the same runs): within the machine's noise.
 """
 
 from __future__ import annotations
