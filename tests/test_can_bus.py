@@ -17,6 +17,7 @@ from transports.can import bus as bus_module
 from transports.can.bus import CanBusTransport, parse_can_spec
 from transports.errors import TransportError
 from transports.testing.memory import MemoryTransport
+from transports.testing.null_modem import null_modem
 
 
 def test_spec_forms() -> None:
@@ -177,3 +178,52 @@ def test_an_slcan_port_is_read_ahead_with_the_same_bytes() -> None:
     assert ahead.read(1) == b""
     ahead.timeout = 0.5  # everything else is the port's
     assert port.timeout == 0.5
+
+
+def _sample(seq: int) -> list[RawFrame]:
+    """One sample's frames as can.md sends them: ACC_RAW, MAG_RAW, then AUX, which closes it."""
+    return [
+        RawFrame(float(seq), "can", bytes([seq] * 8), can_id) for can_id in (0x110, 0x111, 0x112)
+    ]
+
+
+def test_a_gather_ends_at_the_frame_that_closes_a_sample() -> None:
+    """The AUX frame closes a sample: the gather takes what is already waiting behind it and
+    returns, without waiting out ``gap_s`` (here far longer than the test allows)."""
+    with (
+        open_transport("can:virtual:t-aux?batch_s=5&gap_s=2") as rx,
+        open_transport("can:virtual:t-aux") as tx,
+    ):
+        for f in _sample(1):
+            tx.send(f)
+        t0 = time.monotonic()
+        first = rx.receive_batch(timeout_s=1.0)
+        waited_s = time.monotonic() - t0
+        for f in _sample(2) + _sample(3):  # two samples waiting: one gather takes both
+            tx.send(f)
+        time.sleep(0.05)
+        second = rx.receive_batch(timeout_s=1.0)
+    assert [len(b) for b in first if isinstance(b, FrameBlock)] == [3]
+    assert waited_s < 1.0  # not the 2 s gap after the AUX frame
+    assert [len(b) for b in second if isinstance(b, FrameBlock)] == [6]
+
+
+def test_an_slcan_gather_does_not_wait_for_the_port_after_a_whole_sample() -> None:
+    """On an slcan adapter a read of an empty port blocks for its timeout: after the AUX frame
+    the gather looks at what the port holds instead, and returns at once when it is empty."""
+    with null_modem(poll_s=0.001) as (tool_side, pipeline_side):
+        rx = CanBusTransport(f"slcan:{pipeline_side}?sleep_after_open=0&batch_s=5&gap_s=2")
+        tx = CanBusTransport(f"slcan:{tool_side}?sleep_after_open=0")
+        try:
+            for f in _sample(1):
+                tx.send(f)
+            t0 = time.monotonic()
+            got = rx.receive_batch(timeout_s=1.0)
+            waited_s = time.monotonic() - t0
+        finally:
+            rx.close()
+            tx.close()
+    blocks = [b for b in got if isinstance(b, FrameBlock)]
+    assert sum(len(b) for b in blocks) == 3
+    assert [int(i) for i in blocks[0].can_id] == [0x110, 0x111, 0x112]
+    assert waited_s < 1.0

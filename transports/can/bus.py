@@ -8,7 +8,9 @@ python-can's own configuration fill them in (``~/can.conf``, ``can.ini``, the ``
 ``can:socketcan`` only the channel; ``?context=NAME`` picks a section of the config file.
 ``?stream=NAME`` names the tool on this bus (default: the channel python-can reports, if any).
 ``?batch_s=S`` gathers frames for up to S seconds after the first (default 0.2), ``?gap_s=G``
-stops gathering sooner, once the bus has been quiet G seconds (default: never).
+stops gathering sooner, once the bus has been quiet G seconds (default: never). A gather also
+ends at a frame that closes a sample (can.md: AUX), once the frames already waiting are taken:
+nothing more of that sample is to come, so a live sample goes on without waiting out the gap.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import can
 
 from transports.base import FrameBlock, Item, RawFrame, Transport
 from transports.can.candump import BlockBuilder, stream_name
+from transports.can.dbc import mwd_database
 from transports.can.logs import message_fields, to_message
 from transports.errors import TransportError
 
@@ -114,8 +117,10 @@ class CanBusTransport(Transport):
             where = "can:" + rest.partition("?")[0]
             raise TransportError(f"{where}: cannot open the bus: {exc}") from None
         port = getattr(self.bus, "serialPortOrig", None)  # an slcan adapter's serial port
-        if port is not None:
-            setattr(self.bus, "serialPortOrig", _ReadAhead(port))  # noqa: B010 - not in BusABC
+        self._port = None if port is None else _ReadAhead(port)
+        if self._port is not None:
+            setattr(self.bus, "serialPortOrig", self._port)  # noqa: B010 - not in BusABC
+        self._closing_id = mwd_database()["AUX"].frame_id
         self._closed = False
 
     def _stream(self, msg: can.Message) -> str:
@@ -131,6 +136,12 @@ class CanBusTransport(Transport):
         except (can.CanError, OSError, ValueError) as exc:
             raise TransportError(f"{self.spec}: receive failed: {exc}") from None
 
+    def _waiting(self) -> bool:
+        """Whether a frame may be read without waiting for one to come: on an slcan adapter,
+        whether its port holds bytes (its read would otherwise block for the port's timeout, a
+        millisecond, to find nothing); other buses answer a read without a timeout at once."""
+        return self._port is None or self._port.in_waiting > 0
+
     def receive(self, timeout_s: float | None = None) -> RawFrame | None:
         msg = self._recv(timeout_s)
         if msg is None:
@@ -140,11 +151,13 @@ class CanBusTransport(Transport):
 
     def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
         """Frames for up to ``batch_s`` after the first one, or until the bus has been quiet
-        ``gap_s``: blocks, one per stream.
+        ``gap_s``, or up to a frame that closes a sample and what is waiting behind it: blocks,
+        one per stream.
 
         Gathering a fraction of a second keeps blocks (and recorded messages) a useful size on
         a slow bus without adding latency a driller would notice; a gap ends the gather at the
-        end of what the tool sent together (a sample's frames), not later.
+        end of what the tool sent together (a sample's frames), not later, and the frame that
+        closes a sample ends it at once when nothing else has come.
         """
         first = self._recv(timeout_s)
         if first is None:
@@ -166,7 +179,10 @@ class CanBusTransport(Transport):
             remaining = deadline - time.monotonic()
             if n >= max_frames or remaining <= 0:
                 break
-            msg = self._recv(min(remaining, self.gap_s))
+            if can_id == self._closing_id:  # the sample is whole: only what is there already
+                msg = self._recv(0.0) if self._waiting() else None
+            else:
+                msg = self._recv(min(remaining, self.gap_s))
         out: list[Item] = []
         for s in order:
             block = builders[s].build()
