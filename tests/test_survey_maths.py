@@ -8,6 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from estimators.core.attitude import earth_field_ned, tool_vectors
+from estimators.core.sensor_model import temperature_powers
 from estimators.core.survey import (
     azimuth_rad,
     compute_surveys,
@@ -15,6 +16,7 @@ from estimators.core.survey import (
     gravity_toolface_rad,
     inclination_rad,
     magnetic_toolface_rad,
+    total,
     true_azimuth_deg,
     wrap_deg,
 )
@@ -160,3 +162,22 @@ def test_one_station_is_a_view_of_the_solution() -> None:
         np.testing.assert_array_equal(getattr(one, name)[0], getattr(sv, name)[3])
     np.testing.assert_array_equal(sv.station(-1).G[0], sv.G[4])
     assert len(sv.select(np.array([0, 2, 4]))) == 3
+
+
+def test_totals_dip_and_temperature_powers_are_numpys_to_the_bit() -> None:
+    """``total``, ``dip_rad`` and ``temperature_powers`` skip numpy's general-purpose wrappers
+    (norm, cross, stack: most of their cost on the few rows a live station has) and give
+    their numbers exactly, one row or many, at every scale."""
+    rng = np.random.default_rng(15)
+    for n, scale in ((1, 1.0), (3, 1e-3), (50, 1.0), (400, 5e4)):
+        a, b = rng.normal(size=(n, 3)) * scale, rng.normal(size=(n, 3)) * 5e4
+        np.testing.assert_array_equal(total(a), np.linalg.norm(a, axis=1))
+        np.testing.assert_array_equal(total(a[0]), np.linalg.norm(a[:1], axis=1))
+        across = np.linalg.norm(np.cross(a, b), axis=1)
+        np.testing.assert_array_equal(
+            dip_rad(a, b), np.arctan2(np.einsum("ij,ij->i", a, b), across)
+        )
+        temp_c = 25.0 + rng.normal(size=n) * 30.0
+        dT = temp_c - 25.0
+        powers = np.stack([np.ones_like(dT), dT, dT**2, dT**3], axis=-1)
+        np.testing.assert_array_equal(temperature_powers(temp_c, 25.0), powers)

@@ -71,7 +71,12 @@ def coefficient_names(kind: TriadKind) -> list[str]:
 def temperature_powers(temp_c: ArrayLike, T_C: float) -> FloatArray:
     """``[1, dT, dT^2, dT^3]`` per sample, shape ``(N, 4)``."""
     dT = np.atleast_1d(np.asarray(temp_c, dtype=np.float64)) - T_C
-    return np.stack([np.ones_like(dT), dT, dT**2, dT**3], axis=-1)
+    out = np.empty((*dT.shape, 4))  # filled column by column: np.stack costs more, live
+    out[..., 0] = 1.0
+    out[..., 1] = dT
+    out[..., 2] = dT**2
+    out[..., 3] = dT**3
+    return out
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,9 @@ def _vec(a: ArrayLike) -> FloatArray:
 
 def total(v: ArrayLike) -> FloatArray:
     """Eqs (9), (10): magnitude of each row."""
-    return np.asarray(np.linalg.norm(_vec(v), axis=1))
+    x = _vec(v)
+    # np.linalg.norm(x, axis=1)'s own sum, without its checks: a few rows a call, live
+    return np.asarray(np.sqrt(np.add.reduce(x * x, axis=1)))
 
 
 def inclination_rad(G: ArrayLike) -> FloatArray:
@@ -81,8 +83,18 @@ def dip_rad(G: ArrayLike, H: ArrayLike) -> FloatArray:
     """Dip, positive down: ``sin(dip) = G.H / (G_L H_L)``, computed by atan2 for accuracy."""
     G, H = _vec(G), _vec(H)
     along = np.einsum("ij,ij->i", G, H)
-    across = np.linalg.norm(np.cross(G, H), axis=1)
+    across = total(_cross(G, H))
     return np.asarray(np.arctan2(along, across), dtype=np.float64)
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``np.cross`` of rows of 3-vectors, its products and differences in its order (the same
+    numbers), without its axis handling (most of its cost on a few rows)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def true_azimuth_deg(azi_mag_deg: ArrayLike, declination_deg: float) -> FloatArray:
