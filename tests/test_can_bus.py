@@ -227,3 +227,29 @@ def test_an_slcan_gather_does_not_wait_for_the_port_after_a_whole_sample() -> No
     assert sum(len(b) for b in blocks) == 3
     assert [int(i) for i in blocks[0].can_id] == [0x110, 0x111, 0x112]
     assert waited_s < 1.0
+
+
+def test_a_quiet_moment_comes_at_most_every_quiet_s_and_only_when_nothing_waits() -> None:
+    """``quiet_s``: a gather hands over nothing at once when due and no frame is waiting (the
+    runtime's quiet moment), a waiting frame is never held back for one, and between two of
+    them the gather waits for frames as ever."""
+    with (
+        open_transport("can:virtual:t-quiet?quiet_s=0.2") as rx,
+        open_transport("can:virtual:t-quiet") as tx,
+    ):
+        assert isinstance(rx, CanBusTransport)
+        time.sleep(0.25)
+        t0 = time.monotonic()
+        assert rx.receive_batch(timeout_s=5.0) == []  # due, nothing waiting: at once
+        quiet_s = time.monotonic() - t0
+        t0 = time.monotonic()
+        assert rx.receive_batch(timeout_s=0.1) == []  # not due: the timeout waited out
+        waited_s = time.monotonic() - t0
+        time.sleep(0.25)
+        for f in _sample(4):
+            tx.send(f)
+        time.sleep(0.05)
+        got = rx.receive_batch(timeout_s=1.0)  # due, but a frame waits: it comes
+    assert quiet_s < 0.05
+    assert waited_s >= 0.09
+    assert [len(b) for b in got if isinstance(b, FrameBlock)] == [3]

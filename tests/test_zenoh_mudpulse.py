@@ -110,6 +110,30 @@ def test_zenoh_source_through_a_router_session(router: str) -> None:
     ]
 
 
+def test_a_quiet_moment_hands_over_nothing_at_once_unless_something_waits(router: str) -> None:
+    """``quiet_s``: when due and nothing has come, ``receive_batch`` returns nothing at once
+    (the runtime's quiet moment); what has come is never held back for one."""
+    with open_transport(f"zenoh:{router}@mwd/rig1/**") as source:
+        assert isinstance(source, ZenohTransport)
+        _wait_until_subscribed(source, router, "mwd/rig1/probe/frames/probe")
+        source.quiet_s = 0.2
+        time.sleep(0.25)
+        t0 = time.monotonic()
+        assert source.receive_batch(timeout_s=5.0) == []
+        quiet_s = time.monotonic() - t0
+        pub = ZenohTransport([router], subscribe=False)
+        try:
+            pub.send(RawFrame(0.0, "mudpulse/toolface", b'{"a":1}', stream="rig1/t7"))
+        finally:
+            pub.close()
+        time.sleep(0.3)  # due again, and the frame has come
+        got = source.receive_batch(timeout_s=1.0)
+    assert quiet_s < 0.05
+    assert [(f.channel, f.data) for f in got if isinstance(f, RawFrame)] == [
+        ("mudpulse/toolface", b'{"a":1}')
+    ]
+
+
 def test_a_router_session_routes_between_two_clients(router: str) -> None:
     # the stand-in for zenohd really is a router: two clients meet only through it
     session = open_session([router])

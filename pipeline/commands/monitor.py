@@ -67,6 +67,9 @@ COMMAND = "monitor"
 DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
 CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
 CAN_GAP_S = 0.0005  # and no longer than this after the last: the sample is whole
+# a live source's quiet moment at most this often: the sinks' periodic work (rerun's queue,
+# logged every 0.5 s) done between frames, not on one; under rerun's 0.5 s, so it falls there
+QUIET_S = 0.4
 
 
 def monitor_stages(
@@ -243,14 +246,22 @@ def _keyed(args: argparse.Namespace) -> str:
 
 def open_live(spec: str) -> Transport:
     """A live source as the monitor opens it (CAN frames gathered for 2 ms at most, 0.5 ms
-    after the last)."""
+    after the last; a quiet moment every ``QUIET_S`` at most, CAN and Zenoh)."""
     from transports.base import open_transport  # noqa: PLC0415
 
     if spec.startswith("can:") and "batch_s=" not in spec:
         spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
     if spec.startswith("can:") and "gap_s=" not in spec:
         spec += f"&gap_s={CAN_GAP_S}"
-    return open_transport(spec)
+    if spec.startswith("can:") and "quiet_s=" not in spec:
+        spec += f"&quiet_s={QUIET_S}"
+    source = open_transport(spec)
+    if spec.startswith("zenoh:"):  # zenoh is imported by now
+        from transports.zenoh import ZenohTransport  # noqa: PLC0415
+
+        if isinstance(source, ZenohTransport):
+            source.quiet_s = QUIET_S
+    return source
 
 
 # --- outputs -----------------------------------------------------------------------------------

@@ -11,6 +11,9 @@ python-can's own configuration fill them in (``~/can.conf``, ``can.ini``, the ``
 stops gathering sooner, once the bus has been quiet G seconds (default: never). A gather also
 ends at a frame that closes a sample (can.md: AUX), once the frames already waiting are taken:
 nothing more of that sample is to come, so a live sample goes on without waiting out the gap.
+``?quiet_s=Q``: at most every Q seconds, when no frame is waiting, a gather hands over nothing
+at once (the runtime's quiet moment: its sinks do their periodic work between frames, not on
+one; default: never).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from transports.can.dbc import mwd_database
 from transports.can.logs import message_fields, to_message
 from transports.errors import TransportError
 
-_OUR_KEYS = ("stream", "context", "batch_s", "gap_s")
+_OUR_KEYS = ("stream", "context", "batch_s", "gap_s", "quiet_s")
 
 
 def _value(text: str) -> Any:
@@ -105,6 +108,9 @@ class CanBusTransport(Transport):
         self.stream_override: str | None = ours.get("stream")
         self.batch_s = float(ours.get("batch_s", 0.2))
         self.gap_s = float(ours.get("gap_s", self.batch_s))
+        self.quiet_s: float | None = float(ours["quiet_s"]) if "quiet_s" in ours else None
+        self._t_quiet = time.monotonic()
+        self._held: can.Message | None = None  # read to see that one had come, not yet taken
         try:
             self.bus = can.Bus(
                 channel=channel,
@@ -131,16 +137,31 @@ class CanBusTransport(Transport):
     def _recv(self, timeout_s: float | None) -> can.Message | None:
         if self._closed:
             return None
+        if self._held is not None:
+            msg, self._held = self._held, None
+            return msg
         try:
             return self.bus.recv(timeout=timeout_s)
         except (can.CanError, OSError, ValueError) as exc:
             raise TransportError(f"{self.spec}: receive failed: {exc}") from None
 
-    def _waiting(self) -> bool:
-        """Whether a frame may be read without waiting for one to come: on an slcan adapter,
-        whether its port holds bytes (its read would otherwise block for the port's timeout, a
-        millisecond, to find nothing); other buses answer a read without a timeout at once."""
-        return self._port is None or self._port.in_waiting > 0
+    def _come(self) -> can.Message | None:
+        """A frame that has come already, read without waiting for one (None: none has). On
+        an slcan adapter only where its port holds bytes: its read would otherwise block for
+        the port's timeout, a millisecond, to find none; other buses answer at once."""
+        if self._port is not None and self._held is None and self._port.in_waiting == 0:
+            return None
+        return self._recv(0.0)
+
+    def _quiet(self) -> bool:
+        """Whether this gather is a quiet moment (``quiet_s``): due, and no frame waiting."""
+        if self.quiet_s is None or time.monotonic() - self._t_quiet < self.quiet_s:
+            return False
+        self._held = self._come()
+        if self._held is not None:
+            return False
+        self._t_quiet = time.monotonic()
+        return True
 
     def receive(self, timeout_s: float | None = None) -> RawFrame | None:
         msg = self._recv(timeout_s)
@@ -152,13 +173,15 @@ class CanBusTransport(Transport):
     def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
         """Frames for up to ``batch_s`` after the first one, or until the bus has been quiet
         ``gap_s``, or up to a frame that closes a sample and what is waiting behind it: blocks,
-        one per stream.
+        one per stream; nothing at once at a quiet moment (``quiet_s``).
 
         Gathering a fraction of a second keeps blocks (and recorded messages) a useful size on
         a slow bus without adding latency a driller would notice; a gap ends the gather at the
         end of what the tool sent together (a sample's frames), not later, and the frame that
         closes a sample ends it at once when nothing else has come.
         """
+        if self._quiet():
+            return []
         first = self._recv(timeout_s)
         if first is None:
             return []
@@ -180,7 +203,7 @@ class CanBusTransport(Transport):
             if n >= max_frames or remaining <= 0:
                 break
             if can_id == self._closing_id:  # the sample is whole: only what is there already
-                msg = self._recv(0.0) if self._waiting() else None
+                msg = self._come()
             else:
                 msg = self._recv(min(remaining, self.gap_s))
         out: list[Item] = []

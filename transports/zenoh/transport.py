@@ -148,6 +148,9 @@ class ZenohTransport(Transport):
     Samples are queued by Zenoh's callback thread and never dropped; publishers block rather
     than drop when the link is congested. ``history`` (default on): a publisher keeps what it
     sent for subscribers that come late, a subscriber takes each tool's history first.
+    ``quiet_s``: at most every that many seconds, when nothing is waiting, ``receive_batch``
+    hands over nothing at once (the runtime's quiet moment: its sinks do their periodic work
+    between frames, not on one; None, the default: never).
     """
 
     scheme = "zenoh"
@@ -175,6 +178,8 @@ class ZenohTransport(Transport):
         self._cache: PublicationCache | None = None
         self._catch_up = CatchUp(self._fetch) if history else None
         self._closed = False
+        self.quiet_s: float | None = None
+        self._t_quiet = time.monotonic()
 
     @property
     def duplicates(self) -> int:
@@ -262,10 +267,13 @@ class ZenohTransport(Transport):
         return self._pending.pop(0) if self._pending else None
 
     def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
-        """Whatever has arrived (CAN blocks as they came, one item each), up to ``max_frames``."""
+        """Whatever has arrived (CAN blocks as they came, one item each), up to ``max_frames``;
+        nothing at once at a quiet moment (``quiet_s``)."""
         if self._closed:
             return []
         self.open()
+        if self._quiet():
+            return []
         out: list[Item] = list(self._pending)
         self._pending = []
         if not out:
@@ -281,6 +289,15 @@ class ZenohTransport(Transport):
             out.append(item)
             n += len(item) if isinstance(item, FrameBlock) else 1
         return out
+
+    def _quiet(self) -> bool:
+        """Whether this call is a quiet moment (``quiet_s``): due, and nothing waiting."""
+        if self.quiet_s is None or time.monotonic() - self._t_quiet < self.quiet_s:
+            return False
+        if self._pending or self._ready or not self._queue.empty():
+            return False
+        self._t_quiet = time.monotonic()
+        return True
 
     @property
     def at_end(self) -> bool:
