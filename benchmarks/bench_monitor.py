@@ -24,12 +24,28 @@ detection's close 12 (``still_mask`` over the station's samples, the run re-join
 stage 9 (the rotation circle fitted over the drilling stretch, the tracker's update), MCAP 6.
 Now the rerun sink logs its queue every 0.5 s, never on the frame that completes a survey
 (:mod:`pipeline.runtime.sinks.rerun_log`); the circle is fitted when the drilling ends; the
-still mask is worked out as the run grows (:class:`estimators.core.stations.StillMask`); such
-a frame costs some 5 ms of CPU: the drift tracker's update 1.5, station detection's close 1,
-MCAP 0.6, the bench survey 0.4, decoding 0.45. An ordinary frame costs some 0.9 ms, half of it
-the CAN decoder's fixed cost per block; the p99 of ordinary frames is set by periodic work (the
-rerun flush every 0.5 s, the MCAP flush every 2 s, the doctor's scan) and by the machine's
-load: on a shared machine the bare medium's own p99 is several ms.
+still mask is worked out as the run grows (:class:`estimators.core.stations.StillMask`).
+
+Issue 15's round 18 profile (thread CPU time, load 4 to 8 on 2 shared cores): the station
+frame 5.3 to 5.7 ms: drift stage 1.85 (the tracker's update 0.85, the stretch's circle taken
+0.3), station detection's close 1.24, live attitude 0.76 (the frame also ends a 0.5 s interval
+of the view), MCAP 0.69, the bench survey 0.41, the survey CSV 0.23, QC 0.12, alerts 0.10,
+decoding and the runtime about 1. The three ``compute_surveys`` of a station are three
+solutions (the bench calibration's, the tracked one's, the live view's samples), none a
+repeat. An ordinary frame p50 0.93 ms, p99 2.6 ms; the slowest 1.5 % (2.3 ms and more) carry
+the rerun sink's 0.5 s flush (1.6 ms), the still mask's step every 256 samples (0.7), a view
+interval (0.3), the doctor's scan (0.24). A station's cost is some 700 numpy calls of a few
+rows each: ``total``, ``dip_rad`` and the temperature powers without numpy's wrappers (norm,
+cross, stack) took the tracker's update from 0.84 to 0.70 ms, the bench survey from 0.21 to
+0.14 ms, a view interval from 0.39 to 0.31 ms (min of three A/B runs), to the bit. The media:
+on slcan a gather waited out its 0.5 ms gap after a sample's AUX frame, 1 ms in fact (an
+empty port's read blocks for the port's timeout); it now ends at the AUX frame: frame sent
+to gather returned p50 3.74 -> 2.30 ms at load 10 (the bare ``recv`` 0.40 ms at load 7).
+Zenoh's transport adds 0.3 ms at p50 to the bare subscriber (0.95 against 0.68 ms, load 8:
+the callback's parse and the queue; zenoh-python's handler channels have no timed receive,
+so the callback stays). A live source now hands over a quiet moment (nothing waiting) at most
+every 0.4 s (``monitor.QUIET_S``), where the runtime ticks its sinks: rerun's flush falls
+between frames, not on one. On a shared machine the bare medium's own p99 is several ms.
 """
 
 from __future__ import annotations
