@@ -69,7 +69,7 @@ from estimators.core.samples import FLOW
 from estimators.core.stations import detect_stations
 from estimators.drift.rotation_circle import rotation_reading
 from estimators.drift.tracker import DriftTracker
-from pipeline.commands.monitor import MonitorPipeline, build_pipeline, open_live
+from pipeline.commands.monitor import MonitorPipeline, build_pipeline, freeze_start_up, open_live
 from pipeline.runtime import MonitorTerminal, RunContext, StreamBatch, WellDepth
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
@@ -194,6 +194,7 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         source = open_live(spec)
         pipe, probe = _monitor(folder)
         sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
+        freeze_start_up()  # as the monitor does before its live loop
         with source:
             # the idle timeout counts from the start: the sender's start-up is inside it
             summary = pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)

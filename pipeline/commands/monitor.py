@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import gc
 import json
 import signal
 import sys
@@ -242,6 +243,14 @@ def _keyed(args: argparse.Namespace) -> str:
     if not args.source.startswith("zenoh:") or "@" in args.source:
         raise InputError(f"--key {args.key!r} is for a zenoh:ENDPOINT source, not {args.source}")
     return f"{args.source}@{args.key}"
+
+
+def freeze_start_up() -> None:
+    """Everything made so far (modules, the chain, rerun's and the simulated run's objects) left
+    out of the garbage collector's passes from now on: a full pass over them took 310 ms, on
+    one frame, in a 140 s live run; what the run itself makes is still collected."""
+    gc.collect()
+    gc.freeze()
 
 
 def open_live(spec: str) -> Transport:
@@ -601,6 +610,7 @@ def _run_until_stopped(
         info(COMMAND, f"listening on {where}", args.quiet and not viewer)
         if viewer is not None:
             info(COMMAND, f"web viewer: {viewer.web_url}")
+        freeze_start_up()
         with live.source:
             summary = runtime.run(
                 live.source,
