@@ -10,7 +10,9 @@ Rows:
   blocks over Zenoh through a router (one block a sample). Latency is each frame's, from the
   moment the sender wrote it to the moment the monitor had it through every stage and every
   sink (rerun included), p50 and p99 over all frames; and from the frame that completed a
-  station to its survey logged (the last station waits for the end of input and is left out).
+  station to its survey logged (the last station waits for the end of input and is left out);
+  and the medium's share: frame sent to the monitor's source handing it over, nothing
+  processed (10 s).
   The peer is the bare medium measured the same way in the
   same run: python-can's slcan ``recv`` alone, a plain Zenoh subscriber alone;
 - the per-station numpy work (a drift tracker over the latency run's stations, the circle
@@ -208,7 +210,11 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         assert summary.frames == len(sent), (summary.frames, len(sent))
         # the bare medium, 15 s of the same telemetry
         bare = _bare(kind, pipeline_side, tool_side, bare_file, sent_file)
+        # the medium's share of the monitor's: its source alone, 10 s, nothing processed
+        gathered = _gathered(kind, spec, tool_side, folder / f"{kind}-gather.npy")
     return {
+        "gather_p50": float(np.percentile(gathered, 50)),
+        "gather_p99": float(np.percentile(gathered, 99)),
         "p50": float(np.percentile(frames, 50)),
         "p99": float(np.percentile(frames, 99)),
         "survey_p99": float(np.percentile(surveys, 99)) if surveys.size else float("nan"),
@@ -216,6 +222,29 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         "bare_p50": float(np.percentile(bare, 50)),
         "bare_p99": float(np.percentile(bare, 99)),
     }
+
+
+def _gathered(kind: str, spec: str, tool_side: str, out: Path) -> np.ndarray:
+    """Each frame's time from sent to the monitor's source handing it over (``open_live``'s
+    gather, quiet moments and all), with no processing between two gathers."""
+    source = open_live(spec)
+    got: list[tuple[int, float]] = []  # frames so far, when handed over
+    n = 0
+    with source:
+        sender = _sender(kind, _tool_spec(kind, tool_side), out, 10.0)
+        last = time.monotonic()
+        while time.monotonic() - last < 2.0:
+            items = source.receive_batch(65536, 0.5)
+            if items:
+                n += sum(len(i) if isinstance(i, FrameBlock) else 1 for i in items)
+                got.append((n, time.time()))
+                last = time.monotonic()
+        sender.wait(timeout=60)
+    sent = np.asarray(np.load(out), dtype=np.float64)
+    starts = [0, *(k for k, _ in got[:-1])]
+    return np.concatenate(
+        [t - sent[a:b] for a, (b, t) in zip(starts, got, strict=True) if b <= len(sent)]
+    )
 
 
 def _tool_spec(kind: str, tool_side: str) -> str:
@@ -389,6 +418,14 @@ def rows() -> Iterable[Row]:
                 peer,
                 r["bare_p99"],
                 goal="< 3 ms",
+            )
+            yield Row(
+                f"live latency p50, {label}, 100 Hz: frame sent -> the monitor's source hands "
+                "it over (the medium's share, nothing processed)",
+                r["gather_p50"],
+                peer,
+                r["bare_p50"],
+                goal="",
             )
             yield Row(
                 f"live latency p99, {label}: frame completing a station -> survey logged, "
