@@ -48,9 +48,10 @@ the callback's parse and the queue; zenoh-python's handler channels have no time
 so the callback stays). A live source now hands over a quiet moment (nothing waiting) at most
 every 0.4 s (``monitor.QUIET_S``), where the runtime ticks its sinks: rerun's flush falls
 between frames, not on one. On a shared machine the bare medium's own p99 is several ms.
-After all of it, at load 2.9 (the quietest moment of the round): slcan every frame p50 2.09
-and p99 6.41 ms, station -> survey p99 11.25 ms, the medium's share p50 0.54 ms (bare recv
-0.26); Zenoh p50 2.08 and p99 8.39 ms, station -> survey p99 8.55 ms (4 surveys each).
+After all of it, at load 0.6 to 1.1 (the round's one quiet run): slcan every frame p50 1.86
+and p99 19.6 ms (7.5 to 8.8 in three runs at load 2 to 3), station -> survey p99 7.79 ms, the
+medium's share p50 0.51 ms (bare recv 0.27); Zenoh p50 1.50 and p99 4.24 ms, station ->
+survey p99 5.40 ms, the medium's share p50 0.55 ms (bare subscriber 0.80); 4 surveys each.
 """
 
 from __future__ import annotations
