@@ -10,7 +10,9 @@ Rows:
   blocks over Zenoh through a router (one block a sample). Latency is each frame's, from the
   moment the sender wrote it to the moment the monitor had it through every stage and every
   sink (rerun included), p50 and p99 over all frames; and from the frame that completed a
-  station to its survey logged (the last station waits for the end of input and is left out).
+  station to its survey logged (the last station waits for the end of input and is left out);
+  and the medium's share: frame sent to the monitor's source handing it over, nothing
+  processed (10 s).
   The peer is the bare medium measured the same way in the
   same run: python-can's slcan ``recv`` alone, a plain Zenoh subscriber alone;
 - the per-station numpy work (a drift tracker over the latency run's stations, the circle
@@ -24,12 +26,32 @@ detection's close 12 (``still_mask`` over the station's samples, the run re-join
 stage 9 (the rotation circle fitted over the drilling stretch, the tracker's update), MCAP 6.
 Now the rerun sink logs its queue every 0.5 s, never on the frame that completes a survey
 (:mod:`pipeline.runtime.sinks.rerun_log`); the circle is fitted when the drilling ends; the
-still mask is worked out as the run grows (:class:`estimators.core.stations.StillMask`); such
-a frame costs some 5 ms of CPU: the drift tracker's update 1.5, station detection's close 1,
-MCAP 0.6, the bench survey 0.4, decoding 0.45. An ordinary frame costs some 0.9 ms, half of it
-the CAN decoder's fixed cost per block; the p99 of ordinary frames is set by periodic work (the
-rerun flush every 0.5 s, the MCAP flush every 2 s, the doctor's scan) and by the machine's
-load: on a shared machine the bare medium's own p99 is several ms.
+still mask is worked out as the run grows (:class:`estimators.core.stations.StillMask`).
+
+Issue 15's round 18 profile (thread CPU time, load 4 to 8 on 2 shared cores): the station
+frame 5.3 to 5.7 ms: drift stage 1.85 (the tracker's update 0.85, the stretch's circle taken
+0.3), station detection's close 1.24, live attitude 0.76 (the frame also ends a 0.5 s interval
+of the view), MCAP 0.69, the bench survey 0.41, the survey CSV 0.23, QC 0.12, alerts 0.10,
+decoding and the runtime about 1. The three ``compute_surveys`` of a station are three
+solutions (the bench calibration's, the tracked one's, the live view's samples), none a
+repeat. An ordinary frame p50 0.93 ms, p99 2.6 ms; the slowest 1.5 % (2.3 ms and more) carry
+the rerun sink's 0.5 s flush (1.6 ms), the still mask's step every 256 samples (0.7), a view
+interval (0.3), the doctor's scan (0.24). A station's cost is some 700 numpy calls of a few
+rows each: ``total``, ``dip_rad`` and the temperature powers without numpy's wrappers (norm,
+cross, stack) took the tracker's update from 0.84 to 0.70 ms, the bench survey from 0.21 to
+0.14 ms, a view interval from 0.39 to 0.31 ms (min of three A/B runs), to the bit. The media:
+on slcan a gather waited out its 0.5 ms gap after a sample's AUX frame, 1 ms in fact (an
+empty port's read blocks for the port's timeout); it now ends at the AUX frame: frame sent
+to gather returned p50 3.74 -> 2.30 ms at load 10 (the bare ``recv`` 0.40 ms at load 7).
+Zenoh's transport adds 0.3 ms at p50 to the bare subscriber (0.95 against 0.68 ms, load 8:
+the callback's parse and the queue; zenoh-python's handler channels have no timed receive,
+so the callback stays). A live source now hands over a quiet moment (nothing waiting) at most
+every 0.4 s (``monitor.QUIET_S``), where the runtime ticks its sinks: rerun's flush falls
+between frames, not on one. On a shared machine the bare medium's own p99 is several ms.
+After all of it, at load 0.6 to 1.1 (the round's one quiet run): slcan every frame p50 1.86
+and p99 19.6 ms (7.5 to 8.8 in three runs at load 2 to 3), station -> survey p99 7.79 ms, the
+medium's share p50 0.51 ms (bare recv 0.27); Zenoh p50 1.50 and p99 4.24 ms, station ->
+survey p99 5.40 ms, the medium's share p50 0.55 ms (bare subscriber 0.80); 4 surveys each.
 """
 
 from __future__ import annotations
@@ -53,7 +75,7 @@ from estimators.core.samples import FLOW
 from estimators.core.stations import detect_stations
 from estimators.drift.rotation_circle import rotation_reading
 from estimators.drift.tracker import DriftTracker
-from pipeline.commands.monitor import MonitorPipeline, build_pipeline, open_live
+from pipeline.commands.monitor import MonitorPipeline, build_pipeline, freeze_start_up, open_live
 from pipeline.runtime import MonitorTerminal, RunContext, StreamBatch, WellDepth
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
@@ -178,6 +200,7 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         source = open_live(spec)
         pipe, probe = _monitor(folder)
         sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
+        freeze_start_up()  # as the monitor does before its live loop
         with source:
             # the idle timeout counts from the start: the sender's start-up is inside it
             summary = pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
@@ -191,7 +214,11 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         assert summary.frames == len(sent), (summary.frames, len(sent))
         # the bare medium, 15 s of the same telemetry
         bare = _bare(kind, pipeline_side, tool_side, bare_file, sent_file)
+        # the medium's share of the monitor's: its source alone, 10 s, nothing processed
+        gathered = _gathered(kind, spec, tool_side, folder / f"{kind}-gather.npy")
     return {
+        "gather_p50": float(np.percentile(gathered, 50)),
+        "gather_p99": float(np.percentile(gathered, 99)),
         "p50": float(np.percentile(frames, 50)),
         "p99": float(np.percentile(frames, 99)),
         "survey_p99": float(np.percentile(surveys, 99)) if surveys.size else float("nan"),
@@ -199,6 +226,29 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         "bare_p50": float(np.percentile(bare, 50)),
         "bare_p99": float(np.percentile(bare, 99)),
     }
+
+
+def _gathered(kind: str, spec: str, tool_side: str, out: Path) -> np.ndarray:
+    """Each frame's time from sent to the monitor's source handing it over (``open_live``'s
+    gather, quiet moments and all), with no processing between two gathers."""
+    source = open_live(spec)
+    got: list[tuple[int, float]] = []  # frames so far, when handed over
+    n = 0
+    with source:
+        sender = _sender(kind, _tool_spec(kind, tool_side), out, 10.0)
+        last = time.monotonic()
+        while time.monotonic() - last < 2.0:
+            items = source.receive_batch(65536, 0.5)
+            if items:
+                n += sum(len(i) if isinstance(i, FrameBlock) else 1 for i in items)
+                got.append((n, time.time()))
+                last = time.monotonic()
+        sender.wait(timeout=60)
+    sent = np.asarray(np.load(out), dtype=np.float64)
+    starts = [0, *(k for k, _ in got[:-1])]
+    return np.concatenate(
+        [t - sent[a:b] for a, (b, t) in zip(starts, got, strict=True) if b <= len(sent)]
+    )
 
 
 def _tool_spec(kind: str, tool_side: str) -> str:
@@ -372,6 +422,14 @@ def rows() -> Iterable[Row]:
                 peer,
                 r["bare_p99"],
                 goal="< 3 ms",
+            )
+            yield Row(
+                f"live latency p50, {label}, 100 Hz: frame sent -> the monitor's source hands "
+                "it over (the medium's share, nothing processed)",
+                r["gather_p50"],
+                peer,
+                r["bare_p50"],
+                goal="",
             )
             yield Row(
                 f"live latency p99, {label}: frame completing a station -> survey logged, "
