@@ -9,7 +9,9 @@ from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose
 from estimators.doctor.live_watch import JOIN_BLOCKS, Alert, ImpactWatch
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.run import SimulatedRun
-from tests.doctor_cases import short_scenario
+from tests.doctor_cases import short_run, short_scenario
+
+_B_JUMP = FaultSpec("B", "bias_jump", 0.009)
 
 
 def _replay(run: SimulatedRun, watch: ImpactWatch, block_s: float = 20.0) -> list[Alert]:
@@ -127,3 +129,49 @@ def test_a_long_run_keeps_only_the_last_keep_s_of_samples() -> None:
     kept = watch._blocks  # what it holds is the point
     assert kept[-1].t_s[-1] == run.samples.t_s[-1]
     assert kept[-1].t_s[-1] - kept[0].t_s[0] <= keep_s + block_s
+
+
+def test_a_quiet_run_keeps_a_few_stations_of_samples_whatever_its_length() -> None:
+    """Memory flat in run length: with no impact the watch holds the window a judgement of an
+    impact now would look at (``max_before`` stations back and the rotating stretches between),
+    not ``keep_s`` (6 h) of samples."""
+    run = simulate_run(short_run(8105, n=24, drill_s=60.0, impact_after=None))
+    watch = ImpactWatch(run.tool.calibration(), run.reference)
+    assert watch.keep_s > run.samples.t_s[-1]  # so keep_s lets go of nothing here
+    _replay(run, watch)
+    stations = detect_stations(run.samples, STATION_CRITERIA)
+    n_before = watch.config.max_before
+    kept = watch._blocks
+    assert kept[-1].t_s[-1] == run.samples.t_s[-1]
+    # the window is whole: from the first of the last max_before + 1 stations on ...
+    assert kept[0].t_s[0] <= stations[-(n_before + 1)].t_start_s
+    # ... and no more than a station cycle before it (a rotating stretch while drilling)
+    assert kept[0].t_s[0] >= stations[-(n_before + 2)].t_start_s
+    assert sum(len(b) for b in kept) < len(run.samples) / 2
+
+
+def test_letting_go_before_the_impact_changes_no_judgement() -> None:
+    """What the watch lets go of before an impact is what no judgement looks at: each alert's
+    diagnosis is the doctor's on every sample and station up to it."""
+    run = simulate_run(short_run(8106, n=16, drill_s=60.0, impact_after=11, fault=_B_JUMP))
+    cal = run.tool.calibration()
+    stations = detect_stations(run.samples, STATION_CRITERIA)
+    watch = ImpactWatch(cal, run.reference, max_after=3)
+    t = run.samples.t_s
+    block_s, sent, judged = 20.0, 0, 0
+    for t0 in np.arange(0.0, t[-1] + block_s, block_s):
+        ready = [s for s in stations[sent:] if s.t_end_s < t0 + block_s]
+        sent += len(ready)
+        for a in watch.push(run.samples.select((t >= t0) & (t < t0 + block_s)), ready):
+            if a.kind != "judgement":
+                continue
+            assert a.diagnosis is not None
+            whole = diagnose(
+                run.samples.select(t < t0 + block_s), stations[:sent], cal, run.reference,
+                impacts=a.diagnosis.impacts,
+            )  # fmt: skip
+            assert a.diagnosis.to_mapping() == whole.to_mapping()
+            judged += 1
+    assert judged == 3
+    # samples were let go before the impact: the check above is not of a whole buffer
+    assert watch._blocks[0].t_s[0] > stations[3].t_start_s

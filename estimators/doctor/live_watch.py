@@ -19,7 +19,14 @@ status improved, with what the earlier judgement and the final one found. A dril
 told to pull the tool and then, one station later and on a few more readings, to continue
 without the reason.
 
-It keeps the samples of the last ``keep_s`` seconds and every station; nothing is written.
+It keeps every station and, of the samples, what a judgement will look at; nothing is
+written. Until the first impact that is the window a judgement of an impact now would take
+its evidence from (:func:`estimators.doctor.diagnosis.diagnose`): the ``max_before`` stations
+before it, the last ``max_stretches`` rotating stretches before it, and every sample since, at
+full rate; older samples are let go as each station comes, so a run without an impact holds
+a few stations' worth whatever its length. From the first impact on it keeps every sample (a
+later impact's judgement judges the earlier ones again, on every station and rotating stretch
+between them), back to ``keep_s`` seconds before the newest.
 A drift tracker's records (``drift``: a callable returning
 :attr:`estimators.drift.tracker.DriftTracker.history`) give each judgement what they give
 ``pipeline doctor`` (:func:`estimators.doctor.drift_evidence.drift_inputs`): its residual baseline,
@@ -41,6 +48,7 @@ from estimators.core.reference import Reference
 from estimators.core.samples import Samples
 from estimators.core.sheets import SHEETS
 from estimators.core.stations import StationReading
+from estimators.doctor.channel_stats import rotating_stretches
 from estimators.doctor.diagnosis import Diagnosis, DoctorConfig, diagnose
 from estimators.doctor.drift_evidence import JumpConfig, drift_inputs
 from estimators.doctor.fault_fit import EvidenceBlock
@@ -137,6 +145,7 @@ class ImpactWatch:
     _latest: Diagnosis | None = None
     _told: Told | None = None  # what the judgement alerts after the last impact have told
     _seen_samples: bool = False
+    _keep_from_s: float = -np.inf  # samples before it were let go: no judgement looks at them
 
     @property
     def impacts(self) -> list[Impact]:
@@ -168,7 +177,40 @@ class ImpactWatch:
             if not self._seen_samples:
                 alerts += self._from_reading()
             alerts += self._judge(st)
+        if stations and self._blocks and not self._impacts and not self._pending:
+            newest = float(self._blocks[-1].t_s[-1])
+            self._forget_before(max(self._needed_from(), newest - self.keep_s))
         return alerts
+
+    def _needed_from(self) -> float:
+        """Where the evidence of an impact still to come would start: the first of the
+        ``max_before`` stations before it (one more, for an impact before the newest station
+        that is not reported yet) and of the last ``max_stretches`` rotating stretches (found as
+        :func:`estimators.doctor.diagnosis.diagnose` finds them, on the samples kept)."""
+        cfg = self.config
+        if len(self._stations) <= cfg.max_before:
+            return -np.inf
+        first = self._stations[-(cfg.max_before + 1)].t_start_s
+        if not cfg.max_stretches:
+            return first
+        kept = Samples.concatenate(self._blocks)
+        H = self.cal.field(kept.mag_v, kept.temp_c)
+        gaps = [(g.start_s, g.end_s) for g in find_gaps(kept.t_s)]
+        stretches = rotating_stretches(kept, H, gaps)
+        if len(stretches) < cfg.max_stretches:
+            return float(kept.t_s[0])
+        return min(first, float(kept.t_s[stretches[-cfg.max_stretches].start]))
+
+    def _forget_before(self, t_s: float) -> None:
+        """The samples before ``t_s`` let go (the buffer only ever moves on)."""
+        if t_s <= self._keep_from_s:
+            return
+        self._keep_from_s = t_s
+        while self._blocks and self._blocks[0].t_s[-1] < t_s:
+            self._blocks.pop(0)
+        if self._blocks and self._blocks[0].t_s[0] < t_s:
+            self._blocks[0] = self._blocks[0].select(self._blocks[0].t_s >= t_s)
+        self._n_tail = min(self._n_tail, len(self._blocks))
 
     def _from_reading(self) -> list[Alert]:
         """A shock known only from the newest reading's peak (no samples to time it by)."""
