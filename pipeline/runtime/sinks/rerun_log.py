@@ -12,8 +12,11 @@ The entity tree and the layout are :mod:`pipeline.runtime.sinks.rerun_blueprint`
   QC bands, every drift state with its 1-sigma band, NIS and its gate, the well path again
   (minimum curvature through every station so far) in 3D, in plan view and in the vertical
   section with the projection to the bit, the distance to the plan and the dogleg severity,
-  the status document: one log call a plot (the values that share a plot are instances of one
-  entity), some 35 in all; the plan itself once, at the start;
+  the status document (the values that share a plot are instances of one entity), some 35
+  entities in all: the plots' rows buffered like the live rows and sent as one ``send_columns``
+  call per entity every ``flush_s`` (rerun 0.41's cost is per chunk: a flush that holds several
+  surveys pays it once), the paths and the status one log call each; the plan itself once, at
+  the start;
 - per event: a line in the events log and, for stations, QC failures, rejected surveys, shocks,
   warnings and alerts (kind ``EventKind.ALERT``, from whichever stage raises them), a marker.
 
@@ -124,6 +127,7 @@ _STATE_INDEX = {
 # the tracker's optional states of each optional plot (bp.OPTIONAL_DRIFT_GROUPS), in its order
 _OPTIONAL_STATES = {"soft_iron": SOFT_IRON_NAMES, "ref_offset": REFERENCE_OFFSET_NAMES}
 OPTIONAL_COLORS = [(230, 150, 60), (60, 200, 200), (180, 100, 220)]
+MARKDOWN = "text/markdown"  # the status document's media type
 TOOL_LENGTH_M = 60.0  # drawn far larger than life: a 10 m tool would vanish on a 2 km path
 TOOL_RADIUS_M = 4.0
 
@@ -193,6 +197,7 @@ class ToolRecording:
     queue: list[StreamBatch] = field(default_factory=list)  # batches not yet logged
     last_flush: float = 0.0
     md_m: float = math.nan  # the last survey's MD: where the live rows sit on the md timeline
+    _now: tuple[float, float] = (0.0, math.nan)  # the time and MD :meth:`_at` last set
 
     def __post_init__(self) -> None:
         self.gate = float(chi2.ppf(self.ctx.drift.tracker.gate_confidence, 3))
@@ -203,15 +208,20 @@ class ToolRecording:
 
     # --- time --------------------------------------------------------------------------------
     def _times(self, t_s: FloatArray, md_m: FloatArray) -> list[rr.TimeColumn]:
+        """The rows' times as :meth:`_at` sets them: to the nearest nanosecond (a float array
+        given to ``TimeColumn`` would be cut to the nanosecond below)."""
+        ns = np.rint(t_s * 1e9).astype(np.int64)
+        clock_ns = np.rint((self.t0_s + t_s) * 1e9).astype(np.int64)
         return [
             rr.TimeColumn(bp.MD, sequence=np.rint(md_m).astype(np.int64)),
-            rr.TimeColumn(bp.TIMELINE, duration=t_s),
-            rr.TimeColumn(bp.CLOCK, timestamp=self.t0_s + t_s),
+            rr.TimeColumn(bp.TIMELINE, duration=ns.astype("timedelta64[ns]")),
+            rr.TimeColumn(bp.CLOCK, timestamp=clock_ns.astype("datetime64[ns]")),
         ]
 
     def _at(self, t_s: float, md_m: float | None = None) -> None:
         """The time (and MD: the last survey's unless given) of what is logged next."""
         md = self.md_m if md_m is None or not math.isfinite(md_m) else md_m
+        self._now = (t_s, md)
         self.rec.set_time(bp.MD, sequence=round(md))
         self.rec.set_time(bp.TIMELINE, duration=t_s)
         self.rec.set_time(bp.CLOCK, timestamp=self.t0_s + t_s)
@@ -227,27 +237,47 @@ class ToolRecording:
             self.pending.setdefault(path, []).append((t_s[ok], md, values[ok]))
 
     def flush(self) -> None:
-        """Every queued batch logged, in order, then every buffered live series as one
-        ``send_columns`` call each. Logging a batch later than it came changes nothing in the
-        recording: every row carries its own times, and the batches are taken in order."""
+        """Every queued batch logged, in order, then every buffered series (live rows and
+        the surveys' plots) as one ``send_columns`` call each. Logging a batch later than it
+        came changes nothing in the recording: every row carries its own times, and the
+        batches are taken in order."""
         queue, self.queue = self.queue, []
         for batch in queue:
             self._write(batch)
         for path, parts in self.pending.items():
             t = np.concatenate([p[0] for p in parts])
             md = np.concatenate([p[1] for p in parts])
+            columns: Any
             if path == bp.TOOL:
                 q = np.concatenate([p[2] for p in parts])
                 xyz = np.concatenate([p[3] for p in parts])
                 columns = rr.Transform3D.columns(translation=xyz, quaternion=q)
+            elif path == bp.STATUS:
+                texts = [p[2] for p in parts]
+                columns = rr.TextDocument.columns(text=texts, media_type=[MARKDOWN] * len(texts))
+            elif path == bp.EVENTS_LOG:
+                lines, levels = [p[2] for p in parts], [p[3] for p in parts]
+                columns = rr.TextLog.columns(text=lines, level=levels)
             else:
                 columns = rr.Scalars.columns(scalars=np.concatenate([p[2] for p in parts]))
             self.rec.send_columns(path, indexes=self._times(t, md), columns=columns)
         self.pending = {}
         self.last_flush = time.monotonic()
 
-    def _scalar(self, path: str, value: float) -> None:
-        self.rec.log(path, rr.Scalars(value))
+    def _scalar(self, path: str, value: float | FloatArray) -> None:
+        """A row of a plot (one value, or the instances of one entity) at the time :meth:`_at`
+        set, sent with the next :meth:`flush` with the entity's other rows: one chunk per
+        entity and flush, not per survey (rerun 0.41's cost is per chunk, some 35 us an entity).
+        """
+        t_s, md = self._now
+        v = np.asarray(value, dtype=np.float64)
+        row = v.reshape(1) if v.size == 1 else v.reshape(1, -1)
+        self.pending.setdefault(path, []).append((np.array([t_s]), np.array([md]), row))
+
+    def _text(self, path: str, text: str, level: str = "") -> None:
+        """A line of the events log (``level``) or the status document, as :meth:`_scalar`."""
+        t_s, md = self._now
+        self.pending.setdefault(path, []).append((np.array([t_s]), np.array([md]), text, level))
 
     # --- static parts -------------------------------------------------------------------------
     def start(self) -> None:
@@ -409,7 +439,7 @@ class ToolRecording:
         if counts and batch.problems:
             self._at(batch.problems[0].t_s)
             text = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in sorted(counts.items()))
-            self.rec.log(bp.EVENTS_LOG, rr.TextLog(f"bad frames: {text}", level="WARN"))
+            self._text(bp.EVENTS_LOG, f"bad frames: {text}", "WARN")
 
     def _rows(self, rows: LiveRows) -> None:
         t, att = rows.t_s, rows.attitude
@@ -448,9 +478,9 @@ class ToolRecording:
         ref, tol = self.ctx.reference, self.ctx.tolerances
         self._at(t)
         # one log call per plot: each is a batch of the rerun SDK, the cost of a survey
-        self.rec.log(f"{bp.INC}/survey", rr.Scalars([s.inc_deg, s.inc_bench_deg]))
+        self._scalar(f"{bp.INC}/survey", np.array([s.inc_deg, s.inc_bench_deg]))
         azi_bench_true = np.mod(s.azi_bench_deg + s.declination_deg, 360.0)
-        self.rec.log(f"{bp.AZI}/survey", rr.Scalars([s.azi_true_deg, azi_bench_true]))
+        self._scalar(f"{bp.AZI}/survey", np.array([s.azi_true_deg, azi_bench_true]))
         self._scalar(f"{bp.TOOLFACE}/survey", s.gtf_deg)
         bench = s.bench
         gl_bench, hl_bench, dip_bench = bench.gl_g[0], bench.hl_nt[0], bench.dip_deg[0]
@@ -466,8 +496,8 @@ class ToolRecording:
             (bp.HL, s.hl_nt - field_nt, hl_bench - field_nt, tol.hl_nt),
             (bp.DIP, s.dip_deg - dip_ref, dip_bench - dip_ref, tol.dip_deg),
         ):
-            self.rec.log(f"{path}/value", rr.Scalars([value, bench]))
-            self.rec.log(f"{path}/band", rr.Scalars([band, -band]))
+            self._scalar(f"{path}/value", np.array([value, bench]))
+            self._scalar(f"{path}/band", np.array([band, -band]))
         self._scalar(f"{bp.TEMP}/station", s.temp_c)
         self._scalar(f"{bp.SHOCK}/limit", self.ctx.live_view.shock_event_g)
         if s.drift is not None:
@@ -483,7 +513,7 @@ class ToolRecording:
             self.clearance.survey(s.station, s.clearance)
         p = s.plan
         if p is not None:
-            self.rec.log(bp.TO_PLAN, rr.Scalars([p.plan_high_m, p.plan_right_m, p.plan_dist_m]))
+            self._scalar(bp.TO_PLAN, np.array([p.plan_high_m, p.plan_right_m, p.plan_dist_m]))
 
     def _drift(self, x: FloatArray, sigma: FloatArray, nis: float) -> None:
         """Every drift state with its 1-sigma band, one plot a group, and the NIS with its gate."""
@@ -495,8 +525,8 @@ class ToolRecording:
         }
         for g, index in {**_STATE_INDEX, **optional}.items():
             xg, sd = x[index], sigma[index]
-            self.rec.log(bp.drift_path(g), rr.Scalars(xg))
-            self.rec.log(bp.drift_path(g, "band"), rr.Scalars(np.concatenate([xg + sd, xg - sd])))
+            self._scalar(bp.drift_path(g), xg)
+            self._scalar(bp.drift_path(g, "band"), np.concatenate([xg + sd, xg - sd]))
         self._scalar(f"{bp.NIS}/value", float(nis))
         self._scalar(f"{bp.NIS}/gate", self.gate)
 
@@ -605,7 +635,7 @@ class ToolRecording:
         if kind is EventKind.ALERT:  # as bad as what it tells: a HEALTHY judgement is no alarm
             told = str(e.data.get("verdict") or e.data.get("level") or "")
             level = ALERT_LEVELS.get(told, level)
-        self.rec.log(bp.EVENTS_LOG, rr.TextLog(f"{kind}: {e.text}", level=level))
+        self._text(bp.EVENTS_LOG, f"{kind}: {e.text}", level)
         if kind is EventKind.ALERT:
             self._status(e.t_s)
 
@@ -661,7 +691,7 @@ class ToolRecording:
         )
         self._at(t_s)
         text = head + "\n\n" + "\n".join(f"- {line}" for line in lines)
-        self.rec.log(bp.STATUS, rr.TextDocument(text, media_type="text/markdown"))
+        self._text(bp.STATUS, text)
 
     def _survey_lines(self, s: Survey) -> list[str]:
         """The status document's lines on the last survey."""
