@@ -30,6 +30,17 @@ MCAP 0.6, the bench survey 0.4, decoding 0.45. An ordinary frame costs some 0.9 
 the CAN decoder's fixed cost per block; the p99 of ordinary frames is set by periodic work (the
 rerun flush every 0.5 s, the MCAP flush every 2 s, the doctor's scan) and by the machine's
 load: on a shared machine the bare medium's own p99 is several ms.
+
+Rerun's cost (issue 15: 1.16x a round before, 1.37x on the merged tree). The tree of the round
+before (61cfab0) and the merged one, measured in turns on the same machine (load 7 to 9, best of
+3 each, wall and CPU): the old tree 1.41x and 1.89x wall, 1.52x and 1.56x CPU; the merged tree
+1.16x and 1.50x wall, 1.33x and 1.41x CPU. The old tree was no cheaper: on a shared machine the
+ratio moves by more than the rise. What the sink paid for was the number of rerun calls, some 32
+a survey (1,519 log calls and 48 ``send_columns`` in the run; under load a log call took 2 ms of
+wall time), each a chunk to encode. The surveys' plots, the status document and the events log
+now go with the live rows, one ``send_columns`` per entity every ``flush_s``: 319 log calls
+(the paths and the static styles) and 248 ``send_columns``, 290 chunks in the file against 429;
+the sink's CPU 338 to 494 ms against 385 to 586 ms in turns at load 8 to 12.
 """
 
 from __future__ import annotations

@@ -10,6 +10,23 @@ Rows:
   (1.4 M samples): planned and its first chunk made (``plan_run``, ``chunk_frames``), against
   what the monitor did before, the whole run made and encoded first (``simulate_run``,
   ``run_frames``) (goal: it falls).
+
+What grows with the run in the monitor (in-process RSS at every 50th station of the 400-station
+run above, and tracemalloc's growth from station 50 to 400; load 8 to 10):
+
+- before: 260 MB at station 50, 319 MB at 400; without the rerun sink 243 and 264 MB;
+- the doctor's live watch, 10.5 MB of samples: it kept 6 h of them (``ImpactWatch.keep_s``),
+  the whole 6.7 h run, though a run without an impact never judges; now, until the first
+  impact, only what a judgement would look at (:mod:`estimators.doctor.live_watch`);
+- the drift tracker's history, 3 MB (the filter's step at every station and rotating
+  stretch, kept for the RTS pass and the doctor's drift evidence: some 7 KB a station);
+- rerun's native buffers, some 30 MB, given back when the recording is closed: the file
+  sink's manifest of every chunk for the footer (9 MB less with ``write_footer=False``, which
+  rerun 0.41 warns about on stderr for every file, so not used), and the well path each
+  survey logs whole (3D path and stations with their labels, the plan view and the section:
+  the run grows 29 MB instead of 57 without them);
+- CAN decoding (4 MB): a feed's working arrays, not kept;
+- after: 257 MB at station 50, 296 MB at 400.
 """
 
 from __future__ import annotations
