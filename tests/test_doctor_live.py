@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.core.stations import StationReading, detect_stations
+from estimators.doctor.channel_stats import rotating_stretches
 from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose
+from estimators.doctor.gaps import find_gaps
 from estimators.doctor.live_watch import JOIN_BLOCKS, Alert, ImpactWatch
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.run import SimulatedRun
@@ -175,3 +177,17 @@ def test_letting_go_before_the_impact_changes_no_judgement() -> None:
     assert judged == 3
     # samples were let go before the impact: the check above is not of a whole buffer
     assert watch._blocks[0].t_s[0] > stations[3].t_start_s
+
+
+def test_the_rotating_stretches_it_keeps_room_for_are_the_doctors() -> None:
+    """Each pumps-on stretch is looked at once, as it ends: the starts the watch keeps are those
+    of the last ``max_stretches`` rotating stretches the doctor finds in the whole run."""
+    run = simulate_run(short_run(8105, n=12, drill_s=60.0, impact_after=None))
+    cal, s = run.tool.calibration(), run.samples
+    watch = ImpactWatch(cal, run.reference)
+    _replay(run, watch, block_s=7.0)  # stretches cut across blocks
+    gaps = [(g.start_s, g.end_s) for g in find_gaps(s.t_s)]
+    found = rotating_stretches(s, cal.field(s.mag_v, s.temp_c), gaps)
+    k = watch.config.max_stretches
+    assert len(found) > k
+    assert watch._rotating_s == [float(s.t_s[sl.start]) for sl in found[-k:]]

@@ -23,10 +23,12 @@ It keeps every station and, of the samples, what a judgement will look at; nothi
 written. Until the first impact that is the window a judgement of an impact now would take
 its evidence from (:func:`estimators.doctor.diagnosis.diagnose`): the ``max_before`` stations
 before it, the last ``max_stretches`` rotating stretches before it, and every sample since, at
-full rate; older samples are let go as each station comes, so a run without an impact holds
-a few stations' worth whatever its length. From the first impact on it keeps every sample (a
-later impact's judgement judges the earlier ones again, on every station and rotating stretch
-between them), back to ``keep_s`` seconds before the newest.
+full rate (each pumps-on stretch is looked at for rotation once, as it ends); older samples
+are let go as each station comes, so a run without an impact holds a few stations' worth
+whatever its length. From the first impact on it keeps every sample (a later impact's
+judgement judges the earlier ones again, on every station and rotating stretch between them),
+back to ``keep_s`` seconds before the newest.
+
 A drift tracker's records (``drift``: a callable returning
 :attr:`estimators.drift.tracker.DriftTracker.history`) give each judgement what they give
 ``pipeline doctor`` (:func:`estimators.doctor.drift_evidence.drift_inputs`): its residual baseline,
@@ -146,6 +148,9 @@ class ImpactWatch:
     _told: Told | None = None  # what the judgement alerts after the last impact have told
     _seen_samples: bool = False
     _keep_from_s: float = -np.inf  # samples before it were let go: no judgement looks at them
+    _flow_on: bool = False  # the pumps were on at the newest sample
+    _flow_since_s: float | None = None  # where the pumps-on stretch still going on started
+    _rotating_s: list[float] = field(default_factory=list)  # starts of the last that turned
 
     @property
     def impacts(self) -> list[Impact]:
@@ -172,6 +177,8 @@ class ImpactWatch:
                 self._blocks[-n:] = [Samples.concatenate(self._blocks[-n:])]
                 self._n_tail = 0
             alerts += self._scan(samples)
+            if not self._impacts:
+                self._track_rotation(samples)
         for st in sorted(stations, key=lambda s: s.t_start_s):
             self._stations.append(st)
             if not self._seen_samples:
@@ -185,21 +192,40 @@ class ImpactWatch:
     def _needed_from(self) -> float:
         """Where the evidence of an impact still to come would start: the first of the
         ``max_before`` stations before it (one more, for an impact before the newest station
-        that is not reported yet) and of the last ``max_stretches`` rotating stretches (found as
-        :func:`estimators.doctor.diagnosis.diagnose` finds them, on the samples kept)."""
+        that is not reported yet) and of the last ``max_stretches`` rotating stretches."""
         cfg = self.config
         if len(self._stations) <= cfg.max_before:
             return -np.inf
         first = self._stations[-(cfg.max_before + 1)].t_start_s
-        if not cfg.max_stretches:
-            return first
-        kept = Samples.concatenate(self._blocks)
-        H = self.cal.field(kept.mag_v, kept.temp_c)
-        gaps = [(g.start_s, g.end_s) for g in find_gaps(kept.t_s)]
-        stretches = rotating_stretches(kept, H, gaps)
-        if len(stretches) < cfg.max_stretches:
-            return float(kept.t_s[0])
-        return min(first, float(kept.t_s[stretches[-cfg.max_stretches].start]))
+        return min([first, *self._rotating_s]) if cfg.max_stretches else first
+
+    def _track_rotation(self, new: Samples) -> None:
+        """Each pumps-on stretch looked at once, as it ends (a plain frame, never the one that
+        completes a station), for the rotation :func:`estimators.doctor.diagnosis.diagnose`
+        would find in it: the starts of the last ``max_stretches`` that turned."""
+        flow = new.flow
+        edges = np.diff(flow.astype(np.int8), prepend=np.int8(self._flow_on))
+        for i in np.flatnonzero(edges):
+            if edges[i] > 0:
+                self._flow_since_s = float(new.t_s[i])
+            elif self._flow_since_s is not None:
+                if self._turned(self._flow_since_s, float(new.t_s[i])):
+                    keep = self.config.max_stretches
+                    self._rotating_s = [*self._rotating_s, self._flow_since_s][-keep:]
+                self._flow_since_s = None
+        self._flow_on = bool(flow[-1])
+
+    def _turned(self, start_s: float, end_s: float) -> bool:
+        """Whether the pumps-on stretch from ``start_s`` to ``end_s`` holds a rotating stretch,
+        with the gaps in it left out or not (the doctor finds the gaps over the whole buffer:
+        either way, the stretch is kept if it might count)."""
+        run = self._recent(start_s)
+        run = run.select(run.t_s < end_s)
+        if not self.config.max_stretches or len(run) < 2:
+            return False
+        H = self.cal.field(run.mag_v, run.temp_c)
+        gaps = [(g.start_s, g.end_s) for g in find_gaps(run.t_s)]
+        return bool(rotating_stretches(run, H) or rotating_stretches(run, H, gaps))
 
     def _forget_before(self, t_s: float) -> None:
         """The samples before ``t_s`` let go (the buffer only ever moves on)."""
