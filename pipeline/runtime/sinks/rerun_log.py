@@ -13,10 +13,10 @@ The entity tree and the layout are :mod:`pipeline.runtime.sinks.rerun_blueprint`
   (minimum curvature through every station so far) in 3D, in plan view and in the vertical
   section with the projection to the bit, the distance to the plan and the dogleg severity,
   the status document (the values that share a plot are instances of one entity), some 35
-  entities in all: the plots' rows buffered like the live rows and sent as one ``send_columns``
-  call per entity every ``flush_s`` (rerun 0.41's cost is per chunk: a flush that holds several
-  surveys pays it once), the paths and the status one log call each; the plan itself once, at
-  the start;
+  entities in all, each survey's rows buffered like the live rows (the paths as the component
+  batches one log call of them would send) and sent as one ``send_columns`` call per entity
+  every ``flush_s`` (rerun 0.41's cost is per call and chunk: a flush that holds several
+  surveys pays it once); the plan itself once, at the start;
 - per event: a line in the events log and, for stations, QC failures, rejected surveys, shocks,
   warnings and alerts (kind ``EventKind.ALERT``, from whichever stage raises them), a marker.
 
@@ -53,6 +53,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 from scipy.stats import chi2
 
@@ -194,6 +195,8 @@ class ToolRecording:
     counts: _Counts = field(default_factory=_Counts)
     flush_s: float = 0.5
     pending: dict[str, list[tuple[Any, ...]]] = field(default_factory=dict)
+    # the well path's entities, as the component batches of each row (see :meth:`_spatial`)
+    spatial: dict[str, list[tuple[float, float, list[Any]]]] = field(default_factory=dict)
     queue: list[StreamBatch] = field(default_factory=list)  # batches not yet logged
     last_flush: float = 0.0
     md_m: float = math.nan  # the last survey's MD: where the live rows sit on the md timeline
@@ -262,6 +265,11 @@ class ToolRecording:
                 columns = rr.Scalars.columns(scalars=np.concatenate([p[2] for p in parts]))
             self.rec.send_columns(path, indexes=self._times(t, md), columns=columns)
         self.pending = {}
+        for path, rows in self.spatial.items():
+            self.rec.send_columns(
+                path, indexes=self._times(*_row_times(rows)), columns=_stacked(rows)
+            )
+        self.spatial = {}
         self.last_flush = time.monotonic()
 
     def _scalar(self, path: str, value: float | FloatArray) -> None:
@@ -273,6 +281,13 @@ class ToolRecording:
         v = np.asarray(value, dtype=np.float64)
         row = v.reshape(1) if v.size == 1 else v.reshape(1, -1)
         self.pending.setdefault(path, []).append((np.array([t_s]), np.array([md]), row))
+
+    def _spatial(self, path: str, *archetypes: Any) -> None:
+        """A row of the well path's entities (the archetypes' component batches, as one log
+        call of them would send), sent with the next :meth:`flush` as :meth:`_scalar`'s."""
+        t_s, md = self._now
+        batches = [b for a in archetypes for b in a.as_component_batches()]
+        self.spatial.setdefault(path, []).append((t_s, md, batches))
 
     def _text(self, path: str, text: str, level: str = "") -> None:
         """A line of the events log (``level``) or the status document, as :meth:`_scalar`."""
@@ -559,12 +574,12 @@ class ToolRecording:
         if len(xyz) > 1:  # one segment a course, as one (n, 2, 3) array: 6x cheaper to log
             strips = np.stack([xyz[:-1], xyz[1:]], axis=1)
             rgb = np.array(colors[1:], dtype=np.uint8)
-            self.rec.log(bp.PATH, rr.LineStrips3D(strips, colors=rgb, radii=1.5))
+            self._spatial(bp.PATH, rr.LineStrips3D(strips, colors=rgb, radii=1.5))
         labels = [
             f"{st.station}: MD {m:.0f} TVD {v:.0f} inc {st.inc_deg:.1f} azi {st.azi_true_deg:.1f}"
             for st, m, v in zip(stations, md, well.path.tvd_m, strict=True)
         ]
-        self.rec.log(
+        self._spatial(
             bp.STATIONS,
             rr.Points3D(
                 xyz, colors=colors, radii=[3.0] * len(xyz), labels=labels, show_labels=False
@@ -597,7 +612,7 @@ class ToolRecording:
             xy, bit_xy = to_2d(xyz), to_2d(bit[None, :])
             # one entity, one log call a view: the path and its projection to the bit (strips),
             # the stations coloured by QC and the bit, labelled (points)
-            self.rec.log(
+            self._spatial(
                 f"{path}/well",
                 rr.LineStrips2D(
                     [xy, np.vstack([xy[-1:], bit_xy])],
@@ -730,6 +745,34 @@ def attitude_quaternions(
     return np.column_stack([-si * np.sin(d), si * np.cos(d), ci * np.sin(s), ci * np.cos(s)])
 
 
+@dataclass(frozen=True)
+class _Arrow:
+    """An arrow array as rerun's column constructor takes a component batch."""
+
+    array: pa.Array
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+def _row_times(rows: list[tuple[float, float, list[Any]]]) -> tuple[FloatArray, FloatArray]:
+    return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+
+
+def _stacked(rows: list[tuple[float, float, list[Any]]]) -> list[rr.ComponentColumn]:
+    """The rows' component batches as columns, a row each: every row of an entity here has
+    the same components (one archetype call's), of any length."""
+    arrays: dict[str, tuple[Any, list[pa.Array]]] = {}
+    for _, _, batches in rows:
+        for b in batches:
+            d = b.component_descriptor()
+            arrays.setdefault(d.component, (d, []))[1].append(b.as_arrow_array())
+    return [
+        rr.ComponentColumn(d, _Arrow(pa.concat_arrays(a)), lengths=[len(x) for x in a])
+        for d, a in arrays.values()
+    ]
+
+
 def _plan_view(xyz: FloatArray) -> FloatArray:
     """North, east, down as a 2D view's x (east, right) and y (2D views point y down: -north)."""
     return np.column_stack([xyz[:, 1], -xyz[:, 0]])
@@ -837,7 +880,7 @@ class RerunSink(Sink):
 
     def tick(self) -> None:
         for stream, view in self.tools.items():
-            if (view.pending or view.queue) and stream not in self.broken:
+            if (view.pending or view.spatial or view.queue) and stream not in self.broken:
                 self._guarded(stream, view.flush)
 
     def close(self, summary: RunSummary) -> None:
