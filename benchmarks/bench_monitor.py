@@ -37,10 +37,13 @@ before (61cfab0) and the merged one, measured in turns on the same machine (load
 1.16x and 1.50x wall, 1.33x and 1.41x CPU. The old tree was no cheaper: on a shared machine the
 ratio moves by more than the rise. What the sink paid for was the number of rerun calls, some 32
 a survey (1,519 log calls and 48 ``send_columns`` in the run; under load a log call took 2 ms of
-wall time), each a chunk to encode. The surveys' plots, the status document and the events log
-now go with the live rows, one ``send_columns`` per entity every ``flush_s``: 319 log calls
-(the paths and the static styles) and 248 ``send_columns``, 290 chunks in the file against 429;
-the sink's CPU 338 to 494 ms against 385 to 586 ms in turns at load 8 to 12.
+wall time), each a chunk to encode. Every survey's entities (the plots, the status document,
+the events log, the well path's) now go with the live rows, one ``send_columns`` per entity
+every ``flush_s``: 128 log calls in the run (the static styles and the plan), the
+``send_columns`` one per entity and flush (70 to 140, by how many flushes the run took). On a
+quiet machine (load 0.7 to 0.9, best of 4, in turns): rerun logging 1.27x and 1.25x wall
+(1.28x and 1.27x CPU), its cost 0.22 s, against 1.27x and 1.28x (1.31x and 1.32x CPU), 0.29 s,
+before.
 """
 
 from __future__ import annotations

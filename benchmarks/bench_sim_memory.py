@@ -26,7 +26,9 @@ run above, and tracemalloc's growth from station 50 to 400; load 8 to 10):
   survey logs whole (3D path and stations with their labels, the plan view and the section:
   the run grows 29 MB instead of 57 without them);
 - CAN decoding (4 MB): a feed's working arrays, not kept;
-- after: 257 MB at station 50, 296 MB at 400.
+- after: 257 MB at station 50, 281 to 288 MB at 400; without the rerun sink 240 and 244 MB,
+  flat; the process's peak (302 MB, sampled every 5 ms) comes while the simulated tool makes
+  a chunk of its run.
 """
 
 from __future__ import annotations
