@@ -52,6 +52,20 @@ After all of it, at load 0.6 to 1.1 (the round's one quiet run): slcan every fra
 and p99 19.6 ms (7.5 to 8.8 in three runs at load 2 to 3), station -> survey p99 7.79 ms, the
 medium's share p50 0.51 ms (bare recv 0.27); Zenoh p50 1.50 and p99 4.24 ms, station ->
 survey p99 5.40 ms, the medium's share p50 0.55 ms (bare subscriber 0.80); 4 surveys each.
+
+Rerun's cost (issue 15: 1.16x a round before, 1.37x on the merged tree). The tree of the round
+before (61cfab0) and the merged one, measured in turns on the same machine (load 7 to 9, best of
+3 each, wall and CPU): the old tree 1.41x and 1.89x wall, 1.52x and 1.56x CPU; the merged tree
+1.16x and 1.50x wall, 1.33x and 1.41x CPU. The old tree was no cheaper: on a shared machine the
+ratio moves by more than the rise. What the sink paid for was the number of rerun calls, some 32
+a survey (1,519 log calls and 48 ``send_columns`` in the run; under load a log call took 2 ms of
+wall time), each a chunk to encode. Every survey's entities (the plots, the status document,
+the events log, the well path's) now go with the live rows, one ``send_columns`` per entity
+every ``flush_s``: 128 log calls in the run (the static styles and the plan), the
+``send_columns`` one per entity and flush (70 to 140, by how many flushes the run took). On a
+quiet machine (load 0.7 to 0.9, best of 4, in turns): rerun logging 1.27x and 1.25x wall
+(1.28x and 1.27x CPU), its cost 0.22 s, against 1.27x and 1.28x (1.31x and 1.32x CPU), 0.29 s,
+before.
 """
 
 from __future__ import annotations
