@@ -4,6 +4,8 @@ use, each with ``--key`` for a quarter of the key space. Every tool's survey CSV
 for byte those of the same tool processed alone; one monitor is stopped (SIGINT) in the middle
 of the run and started again: the new one takes its tools' history from their publishers and
 has every station of them once, the same rows again; what the stopped one wrote is a prefix.
+The publishers stay up after the run, as surface decoders do, so the restarted monitor has its
+tools whether it comes back before their run ends or, on a loaded machine, after.
 """
 
 from __future__ import annotations
@@ -71,7 +73,7 @@ def test_fleet_over_two_routers_and_four_monitors(
             start_monitor(mon_router, quarter_key(m), cals, tmp_path / f"m{m}", IDLE_S)
             for m in range(QUARTERS)
         ]
-        publishers = [start_publisher(pub_router, f, SPEED) for f in files]
+        publishers = [start_publisher(pub_router, f, SPEED, linger=True) for f in files]
         procs += [*monitors, *publishers]
         _wait_for_a_survey(tmp_path / "m0" / "surveys.csv")
         monitors[0].send_signal(signal.SIGINT)
@@ -80,10 +82,10 @@ def test_fleet_over_two_routers_and_four_monitors(
         time.sleep(DOWN_S)
         again = start_monitor(mon_router, quarter_key(0), cals, tmp_path / "m0-again", IDLE_S)
         procs.append(again)
-        sent = [publisher_result(p, 300) for p in publishers]
         for m in [*monitors[1:], again]:
-            _, err = m.communicate(timeout=120)
+            _, err = m.communicate(timeout=300)
             assert m.returncode == 0, err
+        sent = [publisher_result(p, 60) for p in publishers]
 
     assert sum(int(str(s["published"])) for s in sent) == sum(len(t.messages) for t in tools)
     outputs = {q: tmp_path / f"m{q}" / "surveys.csv" for q in range(1, QUARTERS)}

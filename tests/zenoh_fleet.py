@@ -10,6 +10,8 @@ blocks, each decoded frame once the block holding its last pulse is in.
 session per tool (as one decoder per rig would), at SPEED times real time, once every tool's
 publisher sees a subscriber; it prints ``ready`` when all sessions are open and, at the end, one
 JSON line: ``{"published": N, "surveys": [[stream, wall_time_s], ...]}`` (the survey frames).
+With ``--linger`` last, the sessions stay open after the run, serving their history, until
+stdin closes (a surface decoder stays up after its tool's run).
 """
 
 from __future__ import annotations
@@ -95,7 +97,7 @@ def write_messages(fleet: Sequence[Telemetry], path: Path, stagger_s: float = 3.
     return len(rows)
 
 
-def main(endpoint: str, path: str, speed: float) -> int:
+def main(endpoint: str, path: str, speed: float, linger: bool = False) -> int:
     rows = [json.loads(line) for line in Path(path).read_text().splitlines()]
     streams = sorted({r["stream"] for r in rows})
     sessions = {s: ZenohTransport([endpoint], subscribe=False) for s in streams}
@@ -119,6 +121,8 @@ def main(endpoint: str, path: str, speed: float) -> int:
         if r["key"].endswith("/frames/survey"):
             surveys.append([r["stream"], time.time()])
     time.sleep(1.0)  # let the last samples leave before the sessions close
+    if linger:
+        sys.stdin.read()
     for t in sessions.values():
         t.close()
     print(json.dumps({"published": len(rows), "surveys": surveys}), flush=True)
@@ -126,4 +130,4 @@ def main(endpoint: str, path: str, speed: float) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], sys.argv[2], float(sys.argv[3])))
+    sys.exit(main(sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4:] == ["--linger"]))

@@ -196,9 +196,17 @@ def start_monitor(
     )
 
 
-def start_publisher(endpoint: str, path: Path, speed: float) -> subprocess.Popen[str]:
+def start_publisher(
+    endpoint: str, path: Path, speed: float, *, linger: bool = False
+) -> subprocess.Popen[str]:
+    """A publisher process; ``linger``: it serves its history after the run until
+    :func:`publisher_result` closes its stdin."""
     return subprocess.Popen(
-        [sys.executable, "-m", "tests.zenoh_fleet", endpoint, str(path), f"{speed:g}"],
+        [
+            *(sys.executable, "-m", "tests.zenoh_fleet", endpoint, str(path), f"{speed:g}"),
+            *(["--linger"] if linger else []),
+        ],
+        stdin=subprocess.PIPE if linger else subprocess.DEVNULL,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

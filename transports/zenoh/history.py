@@ -8,15 +8,18 @@ the mud-pulse frames, a run's worth, and ``HISTORY_BULK`` of the bulky raw chann
 blocks and CAN blocks, ten minutes at a block a second) and answers queries for it, as
 Zenoh's publication cache does, with every sample's original timestamp.
 
-A subscriber (``CatchUp``) takes a stream (``<rig>/<tool>``) into the run at the first live
-sample it sees of it: it asks every publisher of that stream for its history (one query across
-the mesh, ``mwd/<rig>/<tool>/**`` within the subscription), gives the history first, in
-timestamp order, then the live samples, dropping those the history already held (the same key
-and timestamp: Zenoh timestamps are unique per session). The samples of a stream are then in
-the order they were published, nothing is given twice and nothing is lost that the publisher
-still holds, however long the subscriber was away; the monitor picks each tool up at its next
-sample (a pressure block a second). Why not the router's storage: it needs zenohd's storage
-plugin, and the publisher is where a tool's history naturally lives and ends with the tool.
+A subscriber (``CatchUp``) asks, once it has subscribed, for the history of every stream
+(``<rig>/<tool>``) within its subscription, so a tool that has gone quiet (pumps off, or its run
+over while its publisher still serves it) is taken in at once, not at a next sample that may
+never come. A stream that is not yet held anywhere is taken in at the first live sample seen of
+it: one query across the mesh, ``mwd/<rig>/<tool>/**`` within the subscription. Either way the
+history comes first, in timestamp order, then the live samples, dropping those the history
+already held (the same key and timestamp: Zenoh timestamps are unique per session; the
+subscriber is declared before the first query, so a sample published between the two is in one
+or both, never in neither). The samples of a stream are then in the order they were published,
+nothing is given twice and nothing is lost that the publisher still holds, however long the
+subscriber was away. Why not the router's storage: it needs zenohd's storage plugin, and the
+publisher is where a tool's history naturally lives and ends with the tool.
 """
 
 from __future__ import annotations
@@ -66,12 +69,21 @@ class PublicationCache:
         prefix = stream_prefix(key) or key
         if prefix not in self._queryables:
             selector = f"{prefix}/**" if prefix != key else key
-            self._queryables[prefix] = self._session.declare_queryable(selector, self._reply)
+            own = zenoh.KeyExpr(selector)
+            self._queryables[prefix] = self._session.declare_queryable(
+                selector, lambda query: self._reply(query, own)
+            )
 
-    def _reply(self, query: Any) -> None:
+    def _reply(self, query: Any, own: zenoh.KeyExpr) -> None:
+        """The samples of this queryable's own stream that the query asks for: a query across
+        streams reaches every stream's queryable, and each must answer only for its own."""
         asked = query.key_expr
         with self._lock:
-            held = [(k, list(d)) for k, d in self._samples.items() if asked.intersects(k)]
+            held = [
+                (k, list(d))
+                for k, d in self._samples.items()
+                if asked.intersects(k) and own.intersects(k)
+            ]
         for key, samples in held:
             for data, stamp in samples:
                 query.reply(key, data, timestamp=stamp)
@@ -101,6 +113,20 @@ class CatchUp:
     fetch: Callable[[str], list[Arrival]]
     duplicates: int = 0
     _from_history: dict[str, set[tuple[int, str]]] = field(default_factory=dict)
+
+    def start(self, selector: str) -> list[Any]:
+        """Every stream's history within ``selector`` (the subscription), each in timestamp
+        order; those streams are then caught up, their live samples only deduplicated."""
+        per_stream: dict[str, list[Arrival]] = {}
+        for p in self.fetch(selector):
+            if p.stream is not None and p.order is not None:
+                per_stream.setdefault(p.stream, []).append(p)
+        out: list[Any] = []
+        for stream, past in sorted(per_stream.items()):
+            past.sort(key=lambda p: p.order or (0, ""))
+            self._from_history[stream] = {p.order for p in past if p.order is not None}
+            out += [p.item for p in past]
+        return out
 
     def admit(self, a: Arrival) -> list[Any]:
         """What to give on after ``a`` arrived: its stream's history first if it is new."""

@@ -33,6 +33,7 @@ import os
 import queue
 import re
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -170,7 +171,7 @@ class ZenohTransport(Transport):
         self._subscribe = subscribe
         self._history = history
         self._queue: queue.SimpleQueue[Arrival] = queue.SimpleQueue()
-        self._ready: list[Item] = []  # admitted, not yet taken
+        self._ready: deque[Item] = deque()  # admitted, not yet taken
         self._pending: list[RawFrame] = []
         self._session: zenoh.Session | None = None
         self._subscriber: Any = None
@@ -194,6 +195,8 @@ class ZenohTransport(Transport):
             self._cache = PublicationCache(self._session, _bulky)
         if self._subscribe:
             self._subscriber = self._session.declare_subscriber(self.key_expr, self._on_sample)
+            if self._catch_up is not None:
+                self._ready.extend(self._catch_up.start(self.key_expr))
 
     def _on_sample(self, sample: Any) -> None:
         key = str(sample.key_expr)
@@ -252,8 +255,8 @@ class ZenohTransport(Transport):
                 a = self._queue.get(timeout=timeout_s) if timeout_s else self._queue.get_nowait()
             except queue.Empty:
                 return None
-            self._ready = self._catch_up.admit(a) if self._catch_up is not None else [a.item]
-        return self._ready.pop(0)
+            self._ready.extend(self._catch_up.admit(a) if self._catch_up is not None else [a.item])
+        return self._ready.popleft()
 
     def receive(self, timeout_s: float | None = None) -> RawFrame | None:
         if self._closed:
