@@ -156,11 +156,28 @@ def test_overflow_samples_are_left_out_unless_asked_for() -> None:
     s = r.samples
     st1 = r.stations[1]
     inside = (s.t_s >= st1.t_start_s) & (s.t_s <= st1.t_end_s)
-    clipped = _modified(s, inside, status=s.status[inside] | OVERFLOW_BITS["A"])
+    two = OVERFLOW_BITS["A"] | OVERFLOW_BITS["Z"]
+    clipped = _modified(s, inside, status=s.status[inside] | two)
     assert len(detect_stations(clipped)) == len(r.stations) - 1
     kept = detect_stations(clipped, StationCriteria(reject_overflow=False))
     assert len(kept) == len(r.stations)
-    assert kept[1].status & OVERFLOW_BITS["A"]
+    assert kept[1].status & two == two
+
+
+def test_one_pinned_sensor_does_not_hide_the_station() -> None:
+    """A sensor overflowing at a station (pinned at its rail) keeps the station, its bit in
+    the station's status, unless ``one_pinned_channel`` is off."""
+    r = run()
+    s = r.samples
+    st1 = r.stations[1]
+    inside = (s.t_s >= st1.t_start_s) & (s.t_s <= st1.t_end_s)
+    pinned = _modified(s, inside, status=s.status[inside] | OVERFLOW_BITS["B"])
+    found = detect_stations(pinned)
+    assert len(found) == len(r.stations)
+    assert found[1].status & OVERFLOW_BITS["B"]
+    assert not found[0].status & OVERFLOW_BITS["B"]
+    strict = StationCriteria(one_pinned_channel=False)
+    assert len(detect_stations(pinned, strict)) == len(r.stations) - 1
 
 
 def test_a_still_tool_across_a_weak_lateral_field_is_still() -> None:

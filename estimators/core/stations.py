@@ -95,6 +95,11 @@ class StationCriteria:
     channel then does not measure the turn rate (see ``_rotation_ok``), the other pair does.
     ``reject_overflow``: samples with an ADC-overflow bit are no candidates (the default: a
     clipped average is no survey); the doctor keeps them, as evidence of a saturated sensor.
+    ``one_pinned_channel``: as with a noisy channel, one sensor overflowing does not hide the
+    stations (a jar can leave a sensor pinned at its rail for the rest of the run, and the
+    survey without it is still good): a sample whose overflow bits name one sensor stays a
+    candidate, the station's ``status`` carrying the bit, and the field QC fails every survey
+    that uses that sensor there; two or more sensors overflowing, and it is no candidate.
 
     Defaults: 5 mg and 150 nT at the sheets' nominal scale factors (3 V/g, 8e-5 V/nT): far above
     sensor noise, far below drilling vibration or any rotation.
@@ -114,6 +119,7 @@ class StationCriteria:
     max_gap_s: float = 5.0
     one_noisy_channel: bool = True
     reject_overflow: bool = True
+    one_pinned_channel: bool = True
 
 
 def candidates(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
@@ -124,10 +130,10 @@ def candidates(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
     if c.require_power_good:
         ok &= (samples.status & POWER_GOOD) != 0
     if c.reject_overflow:
-        overflow = 0
+        n_over = np.zeros(len(samples.status), dtype=np.int64)
         for bit in OVERFLOW_BITS.values():
-            overflow |= bit
-        ok &= (samples.status & overflow) == 0
+            n_over += (samples.status & bit) != 0
+        ok &= n_over <= (1 if c.one_pinned_channel else 0)
     return np.asarray(ok)
 
 

@@ -4,6 +4,11 @@ The best estimate is the solution the doctor's verdict put in force (``Survey.so
 QC is that solution's: a survey without a failed sensor has its G_L, H_L and dip from the
 rebuilt vectors, and fails ``solution`` where the rebuild does not hold at its station
 (``note`` says why). The survey's line names a solution other than the full one.
+
+A station may hold one sensor pinned at its rail (station detection keeps it, so that a sensor a
+jar left saturated does not stop every survey after it): a survey whose solution uses a sensor
+that overflowed at its station fails ``overflow``; once the doctor has judged that sensor failed,
+the survey without it does not use it, and passes on its own checks.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import math
 
 import numpy as np
 
+from estimators.core import OVERFLOW_BITS
 from estimators.core.reference import qc_flags, qc_text
 from estimators.doctor import FULL
 from pipeline.runtime.records import StreamBatch, Survey
@@ -44,9 +50,21 @@ class FieldQC(Stage):
                 failed["solution"] = not s.solution_holds
                 if not s.solution_holds:
                     qc = "solution" if qc == "pass" else f"{qc};solution"
+            over = overflowed_in_use(s)
+            if over:
+                failed["overflow"] = True
+                qc = "overflow" if qc == "pass" else f"{qc};overflow"
             checked = dataclasses.replace(s, qc=qc, qc_flags=failed)
             batch.surveys[k] = checked
             batch.events.append(_event(checked))
+
+
+def overflowed_in_use(s: Survey) -> list[str]:
+    """The sensors whose ADC overflowed at the survey's station and that its solution uses
+    (all but the one a ``without X`` solution leaves out)."""
+    left_out = {part.removeprefix("without ") for part in s.solution.split("; ")}
+    status = s.reading.status
+    return [x for x, bit in OVERFLOW_BITS.items() if status & bit and x not in left_out]
 
 
 def _event(s: Survey) -> Event:
