@@ -5,8 +5,9 @@ accelerometer pinned at its rail after a jar (the simulator's ``bias_jump`` of 5
 sheet's 2 g range) left the run with no station after the impact: no survey, and no judgement
 either, since the doctor judges at the next stations. Now one pinned sensor keeps the stations;
 the doctor judges B failed (saturated) at the first of them, every survey after the jar is the
-survey without B, against the simulated tool's truth within the tolerances below; a survey
-whose solution uses a sensor that overflowed at its station fails QC (``overflow``).
+survey without B, against the simulated tool's truth within the tolerances below, and the drift
+tracker learns on from H_L (it had rejected every clipped station); a survey whose solution uses
+a sensor that overflowed at its station fails QC (``overflow``).
 """
 
 from __future__ import annotations
@@ -52,7 +53,13 @@ def test_a_pinned_accelerometer_after_a_jar_is_surveyed_without(tmp_path: Path) 
         assert abs(float(row["inc_deg"]) - true["inc_deg"]) < INC_TOL_DEG, k
         d_azi = (float(row["azi_deg"]) - true["azi_deg"] + 180.0) % 360.0 - 180.0
         assert abs(d_azi) < AZI_TOL_DEG, k
-    assert sum(row["qc"] == "pass" for row in rows[IMPACT_AFTER + 1 :]) >= 4
+    after = rows[IMPACT_AFTER + 1 :]
+    assert sum(row["qc"] == "pass" for row in after) >= 4
+    # the tracker learns on from H_L, which B does not enter: B's clipping rejects nothing
+    assert all(row["drift"] in ("accepted", "frozen") for row in after)
+    learnt = [row for row in after if row["drift"] == "accepted"]
+    assert len(learnt) >= 4
+    assert all(r["drift_reason"].startswith("hl_nt alone") for r in learnt)
 
 
 def _survey(status: int, solution: str) -> Survey:

@@ -19,7 +19,9 @@ At each station, in this order:
    station-to-station uncertainty (:class:`ReferenceSigma`).
 3. **Guards**, each recorded with its reason, none silent:
 
-   - an overflow bit in the station's status: the average is of clipped readings. *Rejected.*
+   - an overflow bit in the station's status: the average is of clipped readings. *Rejected*,
+     unless the clipped sensors are all of a triad held as failed (:meth:`DriftTracker.hold`),
+     whose readings the station's update then does not use.
    - a shock above ``shock_limit_g`` since the previous station (a jar impact): the sensors may
      have shifted, learning is *frozen* for this station and ``freeze_stations_after_shock - 1``
      more, the survey carried on the pre-shock state; so is any :meth:`DriftTracker.hold`
@@ -579,13 +581,15 @@ class DriftTracker:
         status: Status = "accepted"
         reason = ""
         saturated = [s for s in ALL_SENSORS if station.status & OVERFLOW_BITS[s]]
-        if saturated:
+        triad = self._hold_triad if self._hold_reason is not None else None
+        # under a hold of one failed triad the station teaches through the one measurement
+        # that triad does not enter: its own sensors' clipping does not reach that
+        if saturated and not (triad is not None and {triad_of(s) for s in saturated} == {triad}):
             status, reason = "rejected", f"saturated ({', '.join(saturated)} overflow)"
         elif station.shock_max_g > self.config.shock_limit_g:
             self._freeze_left = max(self.config.freeze_stations_after_shock, 1)
             number = station.seq if station.seq >= 0 else index
             self._freeze_reason = f"shock of {station.shock_max_g:.0f} g before station {number}"
-        triad = self._hold_triad if self._hold_reason is not None else None
         if status == "accepted" and triad is not None and self._freeze_left == 0:
             status, reason, inn, inhibited = self._learn_without(triad, inn, Hj, R)
         else:
