@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimators.core.sheets import SHEETS
 from estimators.core.stations import StationReading, detect_stations
 from estimators.doctor.channel_stats import rotating_stretches
 from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose
 from estimators.doctor.gaps import find_gaps
+from estimators.doctor.impacts import detect_impacts
 from estimators.doctor.live_watch import JOIN_BLOCKS, Alert, ImpactWatch
 from pipeline.sim import FaultSpec, simulate_run
 from pipeline.sim.run import SimulatedRun
@@ -191,3 +193,23 @@ def test_the_rotating_stretches_it_keeps_room_for_are_the_doctors() -> None:
     k = watch.config.max_stretches
     assert len(found) > k
     assert watch._rotating_s == [float(s.t_s[sl.start]) for sl in found[-k:]]
+
+
+def test_a_pinned_accelerometer_is_one_event_live_as_in_the_whole_run() -> None:
+    """B pinned at its rail by the jar (5 g of bias, past its 4 g range) clips again each time
+    the tool moves: live, in small blocks or large, the watch raises the one impact that
+    :func:`detect_impacts` finds in the whole run, and judges B saturated after it."""
+    run = simulate_run(short_scenario(8107, FaultSpec("B", "bias_jump", 5.0)))
+    cal = run.tool.calibration()
+    rail_v = np.abs(cal.require("accel").sf[:, 0]) * SHEETS["accel"].range
+    whole = detect_impacts(run.samples, rail_v)
+    assert [i.kind for i in whole] == ["jar"]
+    for block_s in (1.0, 20.0):
+        watch = ImpactWatch(cal, run.reference, max_after=3)
+        alerts = _replay(run, watch, block_s)
+        impacts = [a.impact for a in alerts if a.kind == "impact"]
+        assert impacts == whole, block_s
+        judgements = [a for a in alerts if a.kind == "judgement"]
+        assert judgements, block_s
+        assert judgements[-1].diagnosis is not None
+        assert judgements[-1].diagnosis.sensors["B"].fault == "saturated"

@@ -10,7 +10,7 @@ import pytest
 from estimators.core.samples import FLOW, OVERFLOW_BITS, POWER_GOOD, Samples
 from estimators.core.stations import StationReading, detect_stations
 from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose
-from estimators.doctor.impacts import detect_impacts, impacts_from_readings
+from estimators.doctor.impacts import detect_impacts, impacts_from_readings, pinned_channels
 from pipeline.sim import FaultSpec, ImpactSpec, simulate_run
 from tests.doctor_cases import short_scenario
 
@@ -64,6 +64,24 @@ def test_overflow_without_a_shock_reading_is_reported_but_a_rail_held_for_long_i
     assert found[0].kind == "saturation"
     assert found[0].saturated == ("C",)
     assert found[0].time_s == pytest.approx(30.0)
+
+
+def test_a_channel_held_at_its_rail_raises_no_event_when_it_clips_again() -> None:
+    """A pinned channel coming off its rail and back (the tool moving) is the same fault, not
+    a new saturation event; another channel's short overflow still is one. Live, the channels
+    seen pinned before a scan's samples are passed in (``pinned``)."""
+    s = _synthetic()
+    s.status[3000:3010] |= OVERFLOW_BITS["C"]  # before B is pinned: an event
+    s.status[5000:6000] |= OVERFLOW_BITS["B"]  # 10 s at the rail
+    for lo in (7000, 9000, 11000):
+        s.status[lo : lo + 200] |= OVERFLOW_BITS["B"]  # 2 s each: B back on its rail
+    s.status[15000:15010] |= OVERFLOW_BITS["A"]
+    found = detect_impacts(s)
+    assert [(round(i.time_s, 2), i.saturated) for i in found] == [(30.0, ("C",)), (150.0, ("A",))]
+    assert pinned_channels(s) == {"B"}
+    later = s.select(s.t_s >= 65.0)
+    assert len(detect_impacts(later)) == 4  # alone, B's short clips look like events
+    assert [i.saturated for i in detect_impacts(later, pinned=frozenset("B"))] == [("A",)]
 
 
 def test_rail_voltage_counts_as_saturation_without_status_bits() -> None:

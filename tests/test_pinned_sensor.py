@@ -7,7 +7,9 @@ either, since the doctor judges at the next stations. Now one pinned sensor keep
 the doctor judges B failed (saturated) at the first of them, every survey after the jar is the
 survey without B, against the simulated tool's truth within the tolerances below, and the drift
 tracker learns on from H_L (it had rejected every clipped station); a survey whose solution uses
-a sensor that overflowed at its station fails QC (``overflow``).
+a sensor that overflowed at its station fails QC (``overflow``). B coming off its rail and back
+while drilling raised a new saturation event at every stretch, each restarting the judgement;
+now the jar is the one event.
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ def test_a_pinned_accelerometer_after_a_jar_is_surveyed_without(tmp_path: Path) 
     )
     assert r.returncode == 0, r.stderr
     assert "B failed (saturated" in r.stderr
+    # one event, the jar: B clipping again as the tool moves is the same fault, no new impact
+    assert r.stderr.count("judging the sensors at the next stations") == 1
+    assert "FINAL (6 of 6 stations after the jar)" in r.stderr
     with (out / "surveys.csv").open() as f:
         rows = list(csv.DictReader(f))
     truth = json.loads((out / "truth.json").read_text())["stations"]

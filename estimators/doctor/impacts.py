@@ -14,7 +14,9 @@ the rail). Samples closer than ``merge_s`` belong to one event. For each event:
 An event is a ``jar`` impact when its peak reaches ``jar_g``, else a ``shock``. Overflow with no
 shock reading at all (a shock sensor that missed it) is still reported, as ``saturation``,
 when it is short; a channel that stays at its rail is a sensor fault, not an impact, and is
-left to the channel checks.
+left to the channel checks. So is every later overflow of that channel: a sensor pinned at its
+rail comes off it and back as the tool moves while drilling, and each of those is the same
+fault, not a new event to judge the sensors after.
 """
 
 from __future__ import annotations
@@ -92,19 +94,36 @@ def may_hold_impact(
     return bool((shock >= config.shock_g).any() or accel_overflow(samples, rail_v).any())
 
 
-def detect_impacts(
+def pinned_channels(
     samples: Samples, rail_v: FloatArray | None = None, config: ImpactConfig = ImpactConfig()
+) -> frozenset[str]:
+    """The accelerometers held at their rail for longer than ``config.max_saturation_s`` at
+    some point of the samples (a stuck rail: module docstring)."""
+    flags = accel_overflow(samples, rail_v)
+    longest = _longest_runs_s(flags, samples.t_s)
+    return frozenset(
+        s for j, s in enumerate(SENSORS["accel"]) if longest[j] > config.max_saturation_s
+    )
+
+
+def detect_impacts(
+    samples: Samples,
+    rail_v: FloatArray | None = None,
+    config: ImpactConfig = ImpactConfig(),
+    pinned: frozenset[str] = frozenset(),
 ) -> list[Impact]:
     """Every shock event in the samples, in time order (vectorised; no per-sample loop).
 
     ``rail_v`` (3,) is each accelerometer's full-scale voltage, ``|SF| x range``, when known;
-    without it only the status bits tell saturation.
+    without it only the status bits tell saturation. ``pinned``: accelerometers already held at
+    their rail before these samples (:func:`pinned_channels` of the samples before: a live
+    scan's), whose overflow is no event.
     """
     if len(samples) == 0:
         return []
     t = samples.t_s
     shock = np.nan_to_num(samples.shock_g, nan=0.0)
-    over = _drop_long_runs(accel_overflow(samples, rail_v), t, config.max_saturation_s)
+    over = _drop_long_runs(accel_overflow(samples, rail_v), t, config.max_saturation_s, pinned)
     any_over = over.any(axis=1)
     hit = (shock >= config.shock_g) | any_over
     dt_typ = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
@@ -144,17 +163,40 @@ def detect_impacts(
     return events
 
 
-def _drop_long_runs(
-    flags: NDArray[np.bool_], t_s: FloatArray, longest_s: float
-) -> NDArray[np.bool_]:
-    """Clear each channel's runs of flags lasting longer than ``longest_s``: a channel held at
-    its rail is a sensor fault for the channel checks, not part of a shock."""
-    out = flags.copy()
+def _run_bounds(flags: NDArray[np.bool_]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Starts and ends (exclusive) of the runs of one channel's flags."""
+    edges = np.diff(flags.astype(np.int8), prepend=0, append=0)
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+
+
+def _longest_runs_s(flags: NDArray[np.bool_], t_s: FloatArray) -> FloatArray:
+    """Per channel, how long its longest run of flags lasts, s (0 without one)."""
+    out = np.zeros(flags.shape[1])
     for j in range(flags.shape[1]):
-        edges = np.diff(flags[:, j].astype(np.int8), prepend=0, append=0)
-        for lo, hi in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        lo, hi = _run_bounds(flags[:, j])
+        if lo.size:
+            out[j] = float(np.max(t_s[hi - 1] - t_s[lo]))
+    return out
+
+
+def _drop_long_runs(
+    flags: NDArray[np.bool_],
+    t_s: FloatArray,
+    longest_s: float,
+    pinned: frozenset[str] = frozenset(),
+) -> NDArray[np.bool_]:
+    """Clear each channel's flags from its first run lasting longer than ``longest_s`` on, and
+    all of a ``pinned`` channel's: a channel held at its rail is a sensor fault for the channel
+    checks, not part of a shock, and so is its clipping after (module docstring)."""
+    out = flags.copy()
+    for j, name in enumerate(SENSORS["accel"][: flags.shape[1]]):
+        if name in pinned:
+            out[:, j] = False
+            continue
+        for lo, hi in zip(*_run_bounds(flags[:, j]), strict=True):
             if t_s[hi - 1] - t_s[lo] > longest_s:
-                out[lo:hi, j] = False
+                out[lo:, j] = False
+                break
     return out
 
 

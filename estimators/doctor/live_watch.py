@@ -56,7 +56,13 @@ from estimators.doctor.drift_evidence import JumpConfig, drift_inputs
 from estimators.doctor.fault_fit import EvidenceBlock
 from estimators.doctor.faults import SEVERITY, Verdict
 from estimators.doctor.gaps import find_gaps
-from estimators.doctor.impacts import Impact, detect_impacts, impacts_from_readings, may_hold_impact
+from estimators.doctor.impacts import (
+    Impact,
+    detect_impacts,
+    impacts_from_readings,
+    may_hold_impact,
+    pinned_channels,
+)
 from estimators.doctor.sensor_judgement import SensorJudgement
 from estimators.drift.tracker import TrackedSurvey
 
@@ -143,6 +149,7 @@ class ImpactWatch:
     _impacts: list[Impact] = field(default_factory=list)
     _scanned_to: float = -np.inf
     _pending: bool = False  # an event was still going on at the end of the last scan
+    _pinned: frozenset[str] = frozenset()  # accelerometers seen held at their rail: no events
     _n_tail: int = 0  # blocks pushed since the last join (the last ones of _blocks)
     _latest: Diagnosis | None = None
     _told: Told | None = None  # what the judgement alerts after the last impact have told
@@ -297,7 +304,8 @@ class ImpactWatch:
         start = self._scanned_to - 2 * cfg.merge_s
         tail = self._recent(start)
         self._scanned_to = float(self._blocks[-1].t_s[-1])
-        found = detect_impacts(tail, rail_v, cfg)
+        found = detect_impacts(tail, rail_v, cfg, self._pinned)
+        self._pinned |= pinned_channels(tail, rail_v, cfg)
         alerts = []
         self._pending = False
         for imp in found:
