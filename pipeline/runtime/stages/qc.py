@@ -76,7 +76,7 @@ def _event(s: Survey) -> Event:
         f" azi {deg_text(s.azi_true_deg, 2)} true"
         f" (mag {deg_text(s.azi_deg, 2)}, decl {s.declination_deg:.2f})"
         f" gtf {deg_text(s.gtf_deg, 3)} G_L {s.gl_g:.5f} g H_L {s.hl_nt:.0f} nT"
-        f" dip {s.dip_deg:.3f}  {s.qc}"
+        f" dip {s.dip_deg:.3f}  QC {s.qc}"
         f"{'' if s.solution == FULL else '  solution: ' + s.solution}",
         s.stream,
         {
