@@ -25,6 +25,14 @@ doctor's residual fit looks at.
   Its state is then the jump ``x_a`` (from the tracked calibration before), with covariance
   ``P_a``; ``CoefficientJumps`` scores a hypothesis by ``(x_a - predicted) / sqrt(diag P_a)``.
 
+  The tracker has no state for an axis tilt, so a tilt is learnt as bias and scale jumps, by
+  amounts that depend on the attitudes of the stations after the impact (C tilted towards A
+  moves A's bias and C's scale factor). What it would learn, ``T d`` for a tilt ``d``, is
+  found from the same stations: the jump tracker again around the calibration with a small
+  tilt of each sensor folded in, whose state differs from ``x_a`` by ``T`` times that tilt
+  (:class:`_FreshJump`). Predicting no jump for a tilt had made the jump evidence always count
+  against it: C tilts of 0.2 to 0.4 deg were judged A bias shifts.
+
 Units of the jumps: ``B_*`` in g (accelerometers) or nT, ``SF_*`` relative, as
 ``CoefficientJumps`` and :class:`estimators.doctor.faults.Correction` take them.
 
@@ -50,6 +58,7 @@ from estimators.core.sensor_model import ALL_SENSORS, FloatArray
 from estimators.core.stations import StationReading
 from estimators.core.survey import dip_rad, total, wrap_deg
 from estimators.doctor.fault_fit import CoefficientJumps
+from estimators.doctor.faults import Correction, corrected_calibration
 from estimators.doctor.gaps import Gap, station_cadence_s, station_slots
 from estimators.doctor.impacts import Impact
 from estimators.drift.model import (
@@ -113,6 +122,7 @@ class JumpConfig:
     max_after: int = 8
     information_share: float = 0.5
     config: TrackerConfig = field(default_factory=TrackerConfig)
+    tilt_step_rad: float = 1e-3
 
 
 def _model(bench: Calibration, n_states: int) -> DriftModel:
@@ -221,33 +231,90 @@ def impact_jumps(
         if not after:
             continue
         n = rec.x.size
-        model = _model(bench, n)
         # around the state before: its sensor and soft-iron terms folded into the calibration,
         # its reference offsets into the references
-        base = model.corrected(rec.x)
+        base = _model(bench, n).corrected(rec.x)
         q_shock = np.diag(np.concatenate([shock_var, np.zeros(n - N_STATES)]))
-        fresh = DriftTracker(
-            base,
-            tracked_reference(ref, rec.x),
-            _fresh_config(config.config, n),
-            P0=rec.P + q_shock,
+        fresh = _FreshJump(
+            tracked_reference(ref, rec.x), _fresh_config(config.config, n), rec.P + q_shock, after
         )
-        used = [fresh.update(s) for s in after]
-        if not any(u.accepted for u in used):
+        found = fresh.first(base)
+        if found is None:
             continue
-        # the state at the first station after the impact, smoothed (RTS) with the later
-        # ones: the change at the impact, the drift since told apart by the random walk
-        first = next(r for r in fresh.smooth() if r.accepted or r.status == "frozen")
+        first, taken = found
         var = np.diag(first.P)[:N_STATES]
+        jump = first.x[:N_STATES] * _TO_JUMP
         out.append(
             CoefficientJumps(
                 JUMP_NAMES,
-                first.x[:N_STATES] * _TO_JUMP,
+                jump,
                 np.sqrt(var / config.information_share) * _TO_JUMP,
                 t_s=float(t0),
+                tilt_response=fresh.tilt_response(
+                    base, first.station.t_end_s, taken, config.tilt_step_rad
+                ),
             )
         )
     return out
+
+
+@dataclass(frozen=True)
+class _FreshJump:
+    """The tracker started afresh at an impact (see the module docstring), on the stations
+    after it, around a calibration."""
+
+    ref: Reference
+    config: TrackerConfig
+    P0: FloatArray
+    after: Sequence[StationReading]
+
+    def _smoothed(
+        self, cal: Calibration, stations: Sequence[StationReading], config: TrackerConfig
+    ) -> tuple[list[TrackedSurvey], list[TrackedSurvey]]:
+        """The records as filtered and as smoothed (RTS)."""
+        fresh = DriftTracker(cal, self.ref, config, P0=self.P0)
+        used = [fresh.update(s) for s in stations]
+        return used, fresh.smooth()
+
+    def first(self, cal: Calibration) -> tuple[TrackedSurvey, list[StationReading]] | None:
+        """The state at the first station after the impact, smoothed (RTS) with the later
+        ones (the change at the impact, the drift since told apart by the random walk), and
+        the stations that entered the filter; None if none did."""
+        used, smoothed = self._smoothed(cal, self.after, self.config)
+        if not any(u.accepted for u in used):
+            return None
+        first = next(r for r in smoothed if r.accepted or r.status == "frozen")
+        return first, [s for s, u in zip(self.after, used, strict=True) if u.accepted]
+
+    def tilt_response(
+        self, base: Calibration, first_t_s: float, taken: Sequence[StationReading], step_rad: float
+    ) -> dict[str, FloatArray]:
+        """What a tilt of each sensor makes this tracker learn as jumps at the station that
+        ended at ``first_t_s`` (units of :data:`JUMP_NAMES` per rad), by differences: a tilt
+        ``d`` of the readings after the impact is accounted for by a calibration whose row of
+        ``m`` has it (:func:`estimators.doctor.faults.corrected_calibration`), and a tracker
+        around that calibration learns ``jump - T d`` from the same stations, to first order
+        in ``d``. The same stations: those ``taken`` by the tracker the jump came from, with
+        its gate open, since a gate deciding otherwise for a slightly tilted calibration would
+        make the differences a station's whole weight, not a slope."""
+        open_gate = replace(self.config, gate_confidence=1.0)
+        k = next(i for i, s in enumerate(taken) if s.t_end_s >= first_t_s)
+
+        def state(cal: Calibration) -> FloatArray:
+            x = self._smoothed(cal, taken, open_gate)[1][k].x[:N_STATES]
+            return np.asarray(x * _TO_JUMP, dtype=np.float64)
+
+        plain = state(base)
+        out: dict[str, FloatArray] = {}
+        for sensor in ALL_SENSORS:
+            cols = []
+            for j in range(2):
+                d = [0.0, 0.0]
+                d[j] = step_rad
+                tilted = corrected_calibration(base, [Correction(sensor, "misalignment", tuple(d))])
+                cols.append((plain - state(tilted)) / step_rad)
+            out[sensor] = np.column_stack(cols)
+        return out
 
 
 def _residuals(cal: Calibration, ref: Reference, v: FloatArray, temp_c: FloatArray) -> FloatArray:

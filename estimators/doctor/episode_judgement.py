@@ -266,7 +266,15 @@ def _find_changes(
         cands2 = [s for s in candidates if triad_of(s) == other]
         if cands2:
             held = (*fixed, *out.found)
-            extra2 = [replace(b, fixed=held) if isinstance(b, RotationBlock) else b for b in extra]
+            # the jumps the first change made at this impact are not the second's to explain
+            extra2 = [
+                replace(b, fixed=held)
+                if isinstance(b, RotationBlock)
+                else replace(b, fixed=tuple(out.found))
+                if isinstance(b, CoefficientJumps)
+                else b
+                for b in extra
+            ]
             ranked = rank_hypotheses([check.block(sigma, held, common), *extra2], t0, cands2)
             _take_best(ranked, block, window, check, cfg, out)
     out.ok_confidence = _ok_confidences(ranking, cfg, ref)

@@ -27,7 +27,7 @@ hypothesis predicts. Any other evidence is a class with a ``residuals(correction
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Protocol
@@ -208,16 +208,28 @@ class CoefficientJumps:
     ``names`` are coefficient names (``B_A`` in g or nT, ``SF_A`` as a *relative* jump
     ``dSF / SF``, ``m_AB`` in rad); ``jump`` and ``sigma`` are ``(n,)``; ``t_s``, when given,
     ties the block to the impact it was measured across (it joins only that judgement).
+
+    ``tilt_response``: for a tracker with no ``m`` states, what a tilt of a sensor makes it
+    learn as bias and scale jumps instead: sensor -> ``(n, 2)`` matrix ``T`` with the jumps
+    ``T d`` for a tilt ``d`` (rad, the misalignment's two params). It depends on the attitudes
+    of the stations the jump was learnt from, so it comes with the block
+    (:func:`estimators.doctor.drift_evidence.impact_jumps`); without it a tilt predicts no jump
+    of these coefficients. ``fixed``: changes already found at the same impact, whose jumps
+    are predicted before the hypothesis' (a second change is scored on what the first leaves).
     """
 
     names: tuple[str, ...]
     jump: FloatArray
     sigma: FloatArray
     t_s: float | None = None
+    tilt_response: Mapping[str, FloatArray] = field(default_factory=dict)
+    fixed: tuple[Correction, ...] = ()
 
     def predicted(self, corrections: Sequence[Correction]) -> FloatArray:
         out = np.zeros(len(self.names))
-        for c in corrections:
+        for c in (*self.fixed, *corrections):
+            if c.fault == "misalignment" and c.sensor in self.tilt_response:
+                out += self.tilt_response[c.sensor] @ np.asarray(c.params)
             others = [s for s in SENSORS[c.kind] if s != c.sensor]
             if c.fault == "bias_jump":
                 want = {f"B_{c.sensor}": c.params[0]}
@@ -238,7 +250,12 @@ class CoefficientJumps:
         others)."""
         keep = [i for i, n in enumerate(self.names) if n.split("_", 1)[1][:1] not in sensors]
         return CoefficientJumps(
-            tuple(self.names[i] for i in keep), self.jump[keep], self.sigma[keep], self.t_s
+            tuple(self.names[i] for i in keep),
+            self.jump[keep],
+            self.sigma[keep],
+            self.t_s,
+            {s: T[keep] for s, T in self.tilt_response.items()},
+            self.fixed,
         )
 
 
