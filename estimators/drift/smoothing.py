@@ -15,7 +15,9 @@ the last entries are unused.
 
 A filter restarted around a known step (:meth:`estimators.drift.tracker.DriftTracker.restart`)
 is smoothed a segment at a time (:func:`rts_smooth_segments`): the step is not drift, and a
-pass across it would spread it back over the stations before.
+pass across it would spread it back over the stations before. So is one cut at a jar the
+doctor judged unchanged (:meth:`estimators.drift.tracker.DriftTracker.cut`): a change too small
+to judge is no drift either.
 
 Why not filterpy's ``KalmanFilter.rts_smoother``: it gives the same result (to 5e-15 of its
 size, seen; tested to 1e-9) and is about 1.35 times faster (``python -m benchmarks.run --only

@@ -415,6 +415,7 @@ class DriftTracker:
         self._second_shots: list[TrackedSecondShot] = []
         self._gain: StationUpdate | None = None
         self._restarts: dict[float, Restart] = {}
+        self._cuts: set[float] = set()  # where the smoother stops (:meth:`cut`)
         self.repairs = 0
 
     # --- state ------------------------------------------------------------------------------
@@ -495,6 +496,12 @@ class DriftTracker:
         if np.any(dx) or np.any(var):
             self._restarts[t_s] = Restart(t_s, dx, var, reason, first)
         return self._rerun(first)
+
+    def cut(self, t_s: float) -> None:
+        """Smooth either side of ``t_s`` on its own, the state left as it is: a jar the doctor
+        saw, whatever it judged, may have changed a sensor by less than it can tell, and the
+        stations before it must not take that from the stations after (a restart cuts too)."""
+        self._cuts.add(t_s)
 
     def _rerun(self, first: int) -> list[TrackedSurvey]:
         """The filter from before step ``first`` again, each restart applied where it starts."""
@@ -875,7 +882,8 @@ class DriftTracker:
         n = self.model.n_states
         Fs = np.array([s.F for s in self._steps[1:]] + [np.eye(n)])
         Qs = np.array([s.Q for s in self._steps[1:]] + [np.zeros((n, n))])
-        starts = sorted({r.first for r in self._restarts.values()})
+        cut_at = [next((k for k, s in enumerate(self._steps) if s.t_s > t), 0) for t in self._cuts]
+        starts = sorted({r.first for r in self._restarts.values()} | set(cut_at))
         x_s, P_s = rts_smooth_segments(xs, Ps, Fs, Qs, starts)
         by_index = {}
         for k, step in enumerate(self._steps):

@@ -14,7 +14,8 @@ After an impact, each survey is made by the doctor's verdict (``state.solutions`
 alert stage keeps: :mod:`estimators.doctor.solution`). A bias or scale change the doctor fitted
 restarts the tracker around it (:meth:`estimators.drift.tracker.DriftTracker.restart`: ``x``
 moved by the fitted size, ``P`` given its variance, from the impact on) instead of being learnt
-as drift, and the RTS pass smooths either side of the restart on its own; with a sensor judged
+as drift, and the RTS pass smooths either side of the restart on its own (either side of every
+impact the doctor judged, whatever it found: :meth:`DriftTracker.cut`); with a sensor judged
 failed, the survey is the solution without it, from the tracked calibration. Whenever the
 verdict after an impact changes, the surveys since it are made again by the new one and added
 as ``revision`` 1.
@@ -151,6 +152,7 @@ class DriftTracking(Stage):
             if self._followed.get(t_s) == plan:
                 continue
             self._followed[t_s] = plan
+            self.tracker.cut(t_s)  # judged or not, the jar is no drift to smooth across
             dx, var = restart_step(plan, self.tracker.x)
             old = next((r for r in self.tracker.restarts if r.t_s == t_s), None)
             unchanged = (
