@@ -1,0 +1,100 @@
+"""Issue 16: the bias and scale jumps a tilted sensor makes the doctor's jump tracker learn are
+predicted from the stations after the impact, so that evidence no longer counts against a tilt
+(C tilted towards A had been read as an A bias shift).
+
+Oracles: the simulator's truth (the tilted sensor, its direction and size), chi-square quantiles
+for the jump block's degrees of freedom, and the same prediction made with another step (the
+response is a slope, not an artefact of its step).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from estimators.core.sensor_model import SENSORS, triad_of
+from estimators.doctor.drift_evidence import JumpConfig, drift_inputs
+from estimators.doctor.fault_fit import CoefficientJumps
+from estimators.doctor.faults import Correction
+from estimators.doctor.impacts import detect_impacts
+from estimators.doctor.sensor_judgement import DoctorConfig, rails
+from pipeline.sim import FaultSpec
+from tests.verdict_runs import Streamed, streamed
+
+CONSISTENT = 0.999  # chi-square quantile a right prediction stays under
+SLOPE_RTOL = 0.05  # the response at half the step, relative to its largest entry
+
+
+def true_tilt(fault: FaultSpec) -> Correction:
+    """The simulator's tilt as the doctor's correction: the sensor tilted towards the next one of
+    its triad (:func:`pipeline.sim.forward_model.tilted`), by ``fault.size`` deg."""
+    triad = SENSORS[triad_of(fault.sensor)]
+    i = triad.index(fault.sensor)
+    others = [s for s in triad if s != fault.sensor]
+    d = [0.0, 0.0]
+    d[others.index(triad[(i + 1) % 3])] = math.radians(fault.size)
+    return Correction(fault.sensor, "misalignment", (d[0], d[1]))
+
+
+def jump_block(s: Streamed, config: JumpConfig | None = None) -> CoefficientJumps:
+    """The jump across the run's one impact, as ``pipeline doctor`` measures it."""
+    cal = s.run.tool.calibration()
+    impacts = detect_impacts(s.run.samples, rails(cal)[0][:3], DoctorConfig().impact)
+    stations = [v.reading for v in s.live]
+    inputs = drift_inputs(s.tracker.history, cal, s.run.reference, stations, impacts, config)
+    (block,) = inputs.evidence
+    return block
+
+
+def _chi2(block: CoefficientJumps, corrections: list[Correction]) -> float:
+    y = block.residuals(corrections)
+    return float(y @ y)
+
+
+@pytest.mark.parametrize(
+    ("fault", "seen"),
+    [
+        (FaultSpec("C", "misalignment", 0.4), True),
+        (FaultSpec("C", "misalignment", 0.2), True),
+        (FaultSpec("A", "misalignment", 0.3), True),
+        # X towards Y moves little the tracker has states for: nothing to see, nothing to spoil
+        (FaultSpec("X", "misalignment", 0.4), False),
+    ],
+    ids=lambda v: f"{v.sensor}-{v.size}" if isinstance(v, FaultSpec) else "",
+)
+def test_the_jumps_a_true_tilt_predicts_are_the_jumps_learnt(fault: FaultSpec, seen: bool) -> None:
+    s = streamed(1, fault)
+    block = jump_block(s)
+    tilt = true_tilt(fault)
+    limit = float(chi2.ppf(CONSISTENT, len(block.names)))
+    told = _chi2(block, [tilt])
+    untold = _chi2(block, [])
+    assert told < limit, (told, limit)
+    if seen:  # predicting no jump for the tilt (as before) is far off
+        assert untold > limit, (untold, limit)
+        assert told < untold / 4
+
+
+def test_the_response_is_a_slope() -> None:
+    s = streamed(1, FaultSpec("C", "misalignment", 0.3))
+    a = jump_block(s).tilt_response
+    b = jump_block(s, JumpConfig(tilt_step_rad=0.5e-3)).tilt_response
+    assert set(a) == set(b) == {"A", "B", "C", "X", "Y", "Z"}
+    for sensor, T in a.items():
+        scale = float(np.max(np.abs(T)))
+        np.testing.assert_allclose(b[sensor], T, atol=SLOPE_RTOL * scale, err_msg=sensor)
+
+
+def test_a_sensor_left_out_takes_its_rows_of_the_response_and_the_fixed_changes() -> None:
+    T = {"C": np.arange(8.0).reshape(4, 2)}
+    first = Correction("A", "bias_jump", (1.0,))
+    j = CoefficientJumps(("B_A", "SF_A", "B_C", "SF_C"), np.ones(4), np.ones(4), 5.0, T, (first,))
+    tilt = Correction("C", "misalignment", (1.0, -1.0))
+    np.testing.assert_allclose(j.predicted([tilt]), [1.0 - 1.0, -1.0, -1.0, -1.0])
+    kept = j.without({"A"})
+    assert kept.names == ("B_C", "SF_C")
+    np.testing.assert_allclose(kept.tilt_response["C"], T["C"][2:])
+    np.testing.assert_allclose(kept.predicted([tilt]), [-1.0, -1.0])
