@@ -9,19 +9,26 @@ response is a slope, not an artefact of its step).
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.stats import chi2
 
 from estimators.core.sensor_model import SENSORS, triad_of
-from estimators.doctor.drift_evidence import JumpConfig, drift_inputs
+from estimators.doctor.drift_evidence import JumpConfig, drift_inputs, impact_jumps
 from estimators.doctor.fault_fit import CoefficientJumps
 from estimators.doctor.faults import Correction
 from estimators.doctor.impacts import detect_impacts
 from estimators.doctor.sensor_judgement import DoctorConfig, rails
-from pipeline.sim import FaultSpec
+from pipeline.commands.doctor import find_impacts
+from pipeline.runtime.recording import load_recording
+from pipeline.sim import FaultSpec, ImpactSpec, Scenario, simulate_run
+from pipeline.sim.can_outputs import write_mcap
+from pipeline.sim.run import SimulatedRun
 from tests.verdict_runs import Streamed, streamed
 
 CONSISTENT = 0.999  # chi-square quantile a right prediction stays under
@@ -98,3 +105,49 @@ def test_a_sensor_left_out_takes_its_rows_of_the_response_and_the_fixed_changes(
     assert kept.names == ("B_C", "SF_C")
     np.testing.assert_allclose(kept.tilt_response["C"], T["C"][2:])
     np.testing.assert_allclose(kept.predicted([tilt]), [-1.0, -1.0])
+
+
+SHIPPED = Path(__file__).resolve().parents[1] / "recordings" / "jar-damaged"
+B_TILT_DEG = -0.372  # B towards C: the B tilt the doctor fits best on the shipped run, 2nd
+
+
+def _through_mcap(run: SimulatedRun, folder: Path) -> CoefficientJumps:
+    """The jump across the run's impact as ``pipeline doctor`` measures it on its MCAP."""
+    folder.mkdir()
+    path = write_mcap(run, folder)[0]
+    stream = load_recording(path, run.tool.calibration(), run.reference).streams["can0"]
+    assert stream.tracker is not None
+    cal = run.tool.calibration()
+    impacts = find_impacts(stream, cal, DoctorConfig())
+    (block,) = impact_jumps(stream.tracker.history, cal, run.reference, stream.stations, impacts)
+    return block
+
+
+def test_on_the_jar_damaged_run_a_b_tilt_would_be_learnt_as_its_bias_shift(
+    tmp_path: Path,
+) -> None:
+    """Why the shipped doctor JSON's next best (a tilt of B) is now 6, not 38, worse than the
+    truth's bias shift of B: on those stations a B tilt makes the jump tracker learn a B bias
+    shift too, which the old score charged the tilt for.
+
+    The shipped run is remade (its truth.json's scenario, checked), then again with B tilted by
+    the doctor's second-best fit instead of the bias shift: the jumps learnt on the tilted run
+    are what the shipped run's tilt response predicts for that tilt, a B bias shift among them.
+    """
+    truth = json.loads((SHIPPED / "truth.json").read_text())
+    shipped = Scenario(
+        seed=1, n_stations=12, impacts=(ImpactSpec(5),), fault=FaultSpec("B", "bias_jump", 0.005)
+    ).at_default_drift_rate()
+    bias_run = simulate_run(shipped)
+    # the shipped run: its truth.json as written (tuples as JSON lists)
+    assert json.loads(json.dumps(bias_run.truth_mapping()["scenario"])) == truth["scenario"]
+    bias = _through_mcap(bias_run, tmp_path / "bias")
+    tilt = FaultSpec("B", "misalignment", B_TILT_DEG)
+    tilted = _through_mcap(simulate_run(replace(shipped, fault=tilt)), tmp_path / "tilt")
+    predicted = bias.predicted([true_tilt(tilt)])
+    y = (tilted.jump - predicted) / tilted.sigma
+    assert float(y @ y) < chi2.ppf(CONSISTENT, len(y))
+    k = tilted.names.index("B_B")
+    # a bias shift of B as large as the truth's, from the tilt alone (g)
+    assert abs(predicted[k] - truth["fault"]["size"]) < 3 * tilted.sigma[k]
+    assert abs(tilted.jump[k] - predicted[k]) < 3 * tilted.sigma[k]
