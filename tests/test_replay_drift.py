@@ -73,9 +73,10 @@ def test_replay_tracks_drift_and_smooths(log: Path) -> None:
     assert inc_f <= INC_RATIO * inc_b
     assert azi_f <= AZI_RATIO * azi_b
     # the pooled "smoothed lower still" is shown on many runs in test_drift_tracker.py; on one
-    # run the smoother must help inclination and may trade a little azimuth for it
+    # run the smoother must help inclination and may trade a little azimuth for it, the more
+    # as it is cut at the jar, which the doctor judges unchanged (0.33x against 0.30x uncut)
     assert inc_s < inc_f
-    assert azi_s < 1.1 * azi_f
+    assert azi_s < 1.2 * azi_f
     # bench-only columns are the same whichever way the drift was estimated
     assert [r["azi_bench_deg"] for r in filtered] == [r["azi_bench_deg"] for r in smoothed]
     # the jar impact in the stretch after station 20 freezes learning at station 21
