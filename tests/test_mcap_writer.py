@@ -7,6 +7,8 @@ with the compression on the worker thread and without it."""
 from __future__ import annotations
 
 import io
+import shutil
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -15,7 +17,10 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from transports.mcap.source import ScanStatus, _Copy, recover, scan
 from transports.mcap.writer import ChunkedWriter
+
+RECORDING = Path(__file__).parent.parent / "recordings" / "jar-damaged" / "run.mcap"
 
 _name = st.text(st.characters(codec="utf-8", exclude_categories=["Cs"]), max_size=12)
 _ns = st.integers(0, 2**63 - 1)
@@ -101,3 +106,25 @@ def test_a_failed_compression_is_raised_not_lost(monkeypatch: pytest.MonkeyPatch
     writer.add_message(cid, 1, b"x" * 20, 1, 1)
     with pytest.raises(MemoryError, match="no room"):  # the chunk closed, compressed, written
         writer.flush()
+
+
+def test_recover_writes_the_file_mcaps_writer_gives(tmp_path: Path) -> None:
+    """``recover`` writes through this writer: what it saves of a cut recording (its schemas,
+    channels, metadata and messages) is, byte for byte, the file ``mcap``'s own writer made of
+    the same records, as recover wrote it before (a cut chunk's records: ``test_mcap``)."""
+    whole = tmp_path / "whole.mcap"
+    shutil.copy(RECORDING, whole)
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    ours = tmp_path / "ours.mcap"
+    status = recover(cut, ours)
+    assert not status.complete
+    assert status.messages > 1000
+    theirs = io.BytesIO()
+    copy = _Copy(Writer(theirs, compression=CompressionType.ZSTD))  # type: ignore[arg-type]
+    with cut.open("rb") as f:
+        for rec in scan(f, ScanStatus(size=cut.stat().st_size)):
+            copy.record(rec)
+    copy.writer.finish()
+    assert ours.read_bytes() == theirs.getvalue()

@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import IO, NamedTuple
 
 import zstandard
-from mcap.writer import CompressionType, Writer
 
 from transports.base import Item, RawFrame, Transport
 from transports.errors import RecordingError
@@ -30,6 +29,7 @@ from transports.frame_json import decode_can_block, decode_can_blocks, decode_ra
 from transports.mcap.chunk_index import ChunkIndex, IndexedChunk, read_chunk_index
 from transports.mcap.format import RAW_KIND
 from transports.mcap.recorder import LIBRARY, PROFILE
+from transports.mcap.writer import ChunkedWriter
 from transports.unparsed import problem_frame
 
 try:  # lz4 chunks only where the optional lz4 package is installed (the pipeline writes zstd)
@@ -54,6 +54,9 @@ BLOCK_S = math.inf
 # a loaded live run records late (after the frames of the stations they date), so that every
 # station finds the depth at its time whatever the lines' place in the file
 AHEAD = ("wits",)
+# the chunks ``recover`` writes: ``mcap.writer.Writer``'s default size, so that its file is the one
+# that writer gave (``ChunkedWriter`` writes it byte for byte)
+RECOVER_CHUNK_BYTES = 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -740,10 +743,10 @@ def recover(src: str | Path, dst: str | Path) -> ScanStatus:
         except RecordingError as exc:
             raise RecordingError(exc.message, where=str(src)) from None
         with dst.open("wb") as g:
-            copy = _Copy(Writer(g, compression=CompressionType.ZSTD))
+            copy = _Copy(ChunkedWriter(g, RECOVER_CHUNK_BYTES))
             for rec in itertools.chain([first] if first is not None else [], records):
                 copy.record(rec)
-            copy.writer.finish()  # type: ignore[no-untyped-call]
+            copy.writer.finish()
     if copy.orphans:
         status.orphans = copy.orphans
         status.problems.append(f"{copy.orphans} messages of channels whose definition was lost")
@@ -753,7 +756,7 @@ def recover(src: str | Path, dst: str | Path) -> ScanStatus:
 class _Copy:
     """Records into a new MCAP file, with the schema and channel ids its writer gives them."""
 
-    def __init__(self, writer: Writer) -> None:
+    def __init__(self, writer: ChunkedWriter) -> None:
         self.writer = writer
         self.writer.start(profile=PROFILE, library=LIBRARY)
         self.schemas: dict[int, int] = {}
