@@ -132,56 +132,90 @@ def decode_can_blocks(messages: Sequence[bytes]) -> FrameBlock | None:
 
     Each column of each message is unpacked where it lies (``binascii`` reads the hex through a
     view of the message, never a copy of it) and the binary columns joined: the hex of a
-    replay is 25 MB, whose every extra copy costs more than its unpacking.
+    replay is 25 MB, whose every extra copy costs more than its unpacking. After the first
+    message, one match of a head with its stream, channel and width written in says that a
+    message is of the same block, and the columns' places are worked out once per frame count
+    (:func:`_layout`): a message's own cost is a match, its length and the five separators
+    checked, and the five columns unpacked.
 
     Only messages exactly as :func:`encode_can_block` writes them, of one stream, channel and
     width, are taken; for anything else (another writer, a damaged message) the answer is
     None, and the caller reads them one by one with :func:`decode_can_block`, which says what is
     wrong with which. The block keeps the messages (``encoded``).
     """
-    cols: tuple[list[bytes], ...] = ([], [], [], [], [])
-    first: re.Match[bytes] | None = None
+    first = _BLOCK_HEAD.match(messages[0]) if messages else None
+    if first is None or int(first[4]) < 8:
+        return None
+    width = int(first[4])
+    same = re.compile(re.escape(messages[0][: first.start(3)]) + _SAME_HEAD_REST % first[4])
+    layouts: dict[int, _Layout] = {}
+    t_s: list[bytes] = []
+    can_id: list[bytes] = []
+    dlc: list[bytes] = []
+    flags: list[bytes] = []
+    data: list[bytes] = []
     counts = []
     unhex = binascii.unhexlify
+    sep0, sep1, sep2, sep3, sep4 = _SEPARATORS
     try:
         for raw in messages:
-            head = _BLOCK_HEAD.match(raw)
+            head = same.match(raw)
             if head is None:
                 return None
-            if first is None:
-                first = head
-            elif head.group(1, 2, 4) != first.group(1, 2, 4):
+            n = int(head[1])
+            layout = layouts.get(n)
+            if layout is None:
+                layout = layouts[n] = _layout(n, width)
+            ((a0, b0), (a1, b1), (a2, b2), (a3, b3), (a4, b4)), size = layout
+            e = head.end()
+            if not (
+                len(raw) == e + size
+                and raw.startswith(sep0, e + b0)
+                and raw.startswith(sep1, e + b1)
+                and raw.startswith(sep2, e + b2)
+                and raw.startswith(sep3, e + b3)
+                and raw.startswith(sep4, e + b4)
+            ):
                 return None
-            n, width = int(head[3]), int(head[4])
-            view, pos = memoryview(raw), head.end()
-            for col, size, sep in zip(cols, (16, 8, 2, 2, 2 * width), _SEPARATORS, strict=True):
-                end = pos + size * n
-                if not raw.startswith(sep, end):
-                    return None
-                col.append(unhex(view[pos:end]))
-                pos = end + len(sep)
-            if pos != len(raw):
-                return None
+            view = memoryview(raw)
+            t_s.append(unhex(view[e + a0 : e + b0]))
+            can_id.append(unhex(view[e + a1 : e + b1]))
+            dlc.append(unhex(view[e + a2 : e + b2]))
+            flags.append(unhex(view[e + a3 : e + b3]))
+            data.append(unhex(view[e + a4 : e + b4]))
             counts.append(n)
-        if first is None:
-            return None
         stream, channel = json.loads(first[1]), json.loads(first[2])
     except (binascii.Error, ValueError):
         return None
-    width = int(first[4])
-    if width < 8:
-        return None
-    t_s, can_id, dlc, flags, data = (b"".join(c) for c in cols)
+    join = b"".join
     return FrameBlock(
-        np.frombuffer(t_s, dtype="<f8").astype(np.float64),
-        np.frombuffer(can_id, dtype="<u4").astype(np.uint32),
-        np.frombuffer(dlc, dtype=np.uint8),
-        np.frombuffer(data, dtype=np.uint8).reshape(-1, width),
-        np.frombuffer(flags, dtype=np.uint8),
+        np.frombuffer(join(t_s), dtype="<f8").astype(np.float64),
+        np.frombuffer(join(can_id), dtype="<u4").astype(np.uint32),
+        np.frombuffer(join(dlc), dtype=np.uint8),
+        np.frombuffer(join(data), dtype=np.uint8).reshape(-1, width),
+        np.frombuffer(join(flags), dtype=np.uint8),
         str(stream),
         str(channel),
         encoded=tuple(zip(counts, messages, strict=True)),
     )
+
+
+# the rest of ``_BLOCK_HEAD`` after the count, the width (``%`` it in) written in
+_SAME_HEAD_REST = rb'(\d+), "t_first_s": [^,]+, "t_last_s": [^,]+, "width": %b,"t_s":"'
+# hex characters a frame takes in the columns before ``data`` (t_s, can_id, dlc, flags)
+_HEX_PER_FRAME = (16, 8, 2, 2)
+# where each column of a message of n frames lies after its head, (start, end), and the length
+# of what follows the head
+_Layout = tuple[tuple[tuple[int, int], ...], int]
+
+
+def _layout(n: int, width: int) -> _Layout:
+    spans = []
+    pos = 0
+    for size, sep in zip((*_HEX_PER_FRAME, 2 * width), _SEPARATORS, strict=True):
+        spans.append((pos, pos + size * n))
+        pos += size * n + len(sep)
+    return tuple(spans), pos
 
 
 def encode_raw_frame(frame: RawFrame) -> bytes:

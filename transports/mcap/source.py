@@ -645,7 +645,10 @@ class McapTransport(Transport):
     def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
         """Up to about ``max_frames`` frames in file order; consecutive messages of one raw CAN
         channel come as one block (:meth:`_blocks`), so that everything after the read sees
-        a few large blocks, as from a log, not one per message."""
+        a few large blocks, as from a log, not one per message. A block that took the batch's
+        frames ends it: what its frame count (estimated from the messages' sizes) left over
+        goes to the next batch, not to a small block of its own, each of which costs the
+        decoder and the stages a block's fixed work."""
         out: list[Item] = list(self._frames)
         self._frames.clear()
         n = len(out)
@@ -656,9 +659,10 @@ class McapTransport(Transport):
                 self._ahead = []
                 out.extend(self._end_items())
                 break
+            full = False
             if isinstance(rec, Message) and self._raw.get(rec.channel_id, ("", "", False))[2]:
                 # the first message alone when the lines read ahead follow it
-                items = self._blocks(rec, 0 if self._ahead else max_frames - n)
+                items, full = self._blocks(rec, 0 if self._ahead else max_frames - n)
             else:
                 item = self._item(rec)
                 items = [] if item is None else [item]
@@ -668,12 +672,15 @@ class McapTransport(Transport):
                 out += self._ahead
                 n += len(self._ahead)
                 self._ahead = []
+            if full:
+                break
         return out
 
-    def _blocks(self, first: Message, max_frames: int) -> list[Item]:
+    def _blocks(self, first: Message, max_frames: int) -> tuple[list[Item], bool]:
         """``first`` and the messages of its channel right after it (up to about
         ``max_frames`` frames), decoded together; where one of them is not as the recorder
-        writes them (damaged), each on its own, as ``_item`` reads it."""
+        writes them (damaged), each on its own, as ``_item`` reads it. Also whether the
+        messages taken reached ``max_frames``."""
         run = [first]
         frames = 0
         until_ns = (
@@ -692,14 +699,15 @@ class McapTransport(Transport):
                 break
             run.append(rec)
             frames += len(rec.data) // _HEX_BYTES_PER_FRAME
+        full = max_frames > 0 and frames >= max_frames
         block = decode_can_blocks([m.data for m in run])
         if block is None:
-            return [item for m in run if (item := self._item(m)) is not None]
+            return [item for m in run if (item := self._item(m)) is not None], full
         self.raw_messages += len(run)
         if len(block) == 0:
-            return []
+            return [], full
         self._last_t = float(block.t_s[-1])
-        return [block]
+        return [block], full
 
     def receive(self, timeout_s: float | None = None) -> RawFrame | None:
         while not self._frames:
