@@ -14,18 +14,26 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pipeline.runtime import RunContext, WellDepth, open_rig
 from pipeline.runtime.replay import replay
-from pipeline.sim import Scenario, simulate_mudpulse, simulate_run
+from pipeline.sim import Scenario, plan_run, simulate_mudpulse, simulate_run
 from pipeline.sim.can_outputs import run_epoch_s
-from pipeline.sim.rig import write_wits
+from pipeline.sim.rig import (
+    _RECORDS_AT_ONCE,
+    WITS_PERIOD_S,
+    bit_depth_m,
+    iter_depth_records,
+    write_wits,
+)
 from transports.base import RawFrame
 from transports.mudpulse import decode_pressure
 from transports.mudpulse.frames import frame_json
 from transports.mudpulse.surface_decoder import MudpulseDecoder
 from transports.testing.memory import MemoryTransport
+from transports.wits import depth_record
 
 STREAM = "rig1/5101"
 PUBLISH_LAG_S = 0.05  # a frame reaches the source this long after its last pulse
@@ -90,3 +98,21 @@ def test_the_first_survey_frame_comes_long_after_its_station_began() -> None:
     dec = MudpulseDecoder(mp.rate_hz, mp.t_start_s)
     first = next(f for f in dec.push(mp.pressure_psi) + dec.flush() if f["type"] == "survey")
     assert float(first["time_s"]) - run.stations[0].t_end_s > 60.0
+
+
+@pytest.mark.parametrize("n_stations", [3, 230])
+def test_the_rig_makes_its_records_in_pieces_as_the_whole_run_would(n_stations: int) -> None:
+    """The WITS records, made ``_RECORDS_AT_ONCE`` at a time as the rig sends them (230
+    stations: 16,501 records, 17 pieces), are those of the whole run made at once: times
+    every ``WITS_PERIOD_S`` from 0, hole depth the deepest the bit has been."""
+    run = plan_run(Scenario(n_stations=n_stations)).truth
+    t = np.arange(0.0, run.stations[-1].t_end_s + WITS_PERIOD_S / 2, WITS_PERIOD_S)
+    bit = bit_depth_m(run, t)
+    hole = np.maximum.accumulate(bit)
+    epoch = run_epoch_s(run)
+    whole = [
+        (epoch + float(tk), depth_record(epoch + float(tk), float(b), float(h)))
+        for tk, b, h in zip(t, bit, hole, strict=True)
+    ]
+    assert len(whole) > (10 * _RECORDS_AT_ONCE if n_stations > 3 else 0)
+    assert list(iter_depth_records(run)) == whole

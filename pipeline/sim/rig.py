@@ -15,9 +15,11 @@ LF); :class:`RigServer` serves the same lines on 127.0.0.1 in step with a live
 from __future__ import annotations
 
 import contextlib
+import math
 import socket
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +33,7 @@ from pipeline.sim.run import RunTruth, SimulatedRun
 from transports.wits import depth_record
 
 WITS_PERIOD_S = 5.0  # a depth system's usual record 01 rate is 1-10 s
+_RECORDS_AT_ONCE = 1000
 
 
 def bit_depth_m(run: RunTruth, t_s: FloatArray) -> FloatArray:
@@ -42,15 +45,24 @@ def bit_depth_m(run: RunTruth, t_s: FloatArray) -> FloatArray:
 
 def depth_records(run: RunTruth) -> list[tuple[float, bytes]]:
     """Record 01 every ``WITS_PERIOD_S`` over the run: (its time on the logger's clock, bytes)."""
+    return list(iter_depth_records(run))
+
+
+def iter_depth_records(run: RunTruth) -> Iterator[tuple[float, bytes]]:
+    """:func:`depth_records`, made ``_RECORDS_AT_ONCE`` at a time as they are asked for (a
+    day's run has 17,000): what the rig's server holds is flat in the run's length."""
     t_end = run.stations[-1].t_end_s
-    t = np.arange(0.0, t_end + WITS_PERIOD_S / 2, WITS_PERIOD_S)
-    bit = bit_depth_m(run, t)
-    hole = np.maximum.accumulate(bit)
+    # the times np.arange(0, t_end + WITS_PERIOD_S / 2, WITS_PERIOD_S) gives, a piece at a time
+    n = max(0, math.ceil((t_end + WITS_PERIOD_S / 2) / WITS_PERIOD_S))
     epoch = run_epoch_s(run)
-    return [
-        (epoch + float(tk), depth_record(epoch + float(tk), float(b), float(h)))
-        for tk, b, h in zip(t, bit, hole, strict=True)
-    ]
+    hole_before = -math.inf
+    for i0 in range(0, n, _RECORDS_AT_ONCE):
+        t = np.arange(i0, min(n, i0 + _RECORDS_AT_ONCE)) * WITS_PERIOD_S
+        bit = bit_depth_m(run, t)
+        hole = np.maximum(np.maximum.accumulate(bit), hole_before)
+        hole_before = float(hole[-1])
+        for tk, b, h in zip(t.tolist(), bit.tolist(), hole.tolist(), strict=True):
+            yield epoch + tk, depth_record(epoch + tk, b, h)
 
 
 @register("wits")
@@ -58,7 +70,7 @@ def write_wits(run: SimulatedRun, folder: Path) -> list[Path]:
     """``depth.wits``: the rig's WITS depth feed of the run (record 01, CR LF lines)."""
     path = folder / "depth.wits"
     with replacing(path, binary=True) as f:
-        for _, data in depth_records(run):
+        for _, data in iter_depth_records(run):
             f.write(data)
     return [path]
 
@@ -72,13 +84,13 @@ class RigServer:
     """
 
     def __init__(self, run: RunTruth, source: SimulatedSource) -> None:
-        self.records = depth_records(run)
+        self._records = iter_depth_records(run)
+        self._record = next(self._records, None)  # the next to send
         self.source = source
         self.server = socket.create_server(("127.0.0.1", 0))
         self.server.settimeout(0.2)
         self.port: int = self.server.getsockname()[1]
         self._stop = threading.Event()
-        self._next = 0
         self._thread = threading.Thread(target=self._serve, name="sim-rig-wits", daemon=True)
         self._thread.start()
 
@@ -87,7 +99,7 @@ class RigServer:
         return f"wits:tcp:127.0.0.1:{self.port}"
 
     def _serve(self) -> None:
-        while not self._stop.is_set() and self._next < len(self.records):
+        while not self._stop.is_set() and self._record is not None:
             try:
                 conn, _ = self.server.accept()
             except TimeoutError:
@@ -98,8 +110,8 @@ class RigServer:
                 self._send(conn)
 
     def _send(self, conn: socket.socket) -> None:
-        while not self._stop.is_set() and self._next < len(self.records):
-            t, data = self.records[self._next]
+        while not self._stop.is_set() and self._record is not None:
+            t, data = self._record
             due = self.source.wall_time_of(t)
             if not self.source.started or (due is not None and due > time.monotonic()):
                 wait = 0.02 if due is None else min(0.05, due - time.monotonic())
@@ -109,7 +121,7 @@ class RigServer:
                 conn.sendall(data)
             except OSError:
                 return
-            self._next += 1
+            self._record = next(self._records, None)
 
     def close(self) -> None:
         self._stop.set()
