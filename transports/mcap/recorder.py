@@ -166,11 +166,16 @@ class McapRecorder:
 
     def _block(self, cid: int, block: FrameBlock) -> None:
         """A block as messages of at most ``max_message_s``: those it was read from, written as
-        they were where each is that short, the rest encoded here."""
+        they were where each is that short, the rest encoded here. The messages read are
+        written in one pass over the block (a replay re-records some 8,000 of them): their
+        times taken at once, ``_add`` and ``_chunk_by_time`` inlined where they change
+        nothing but the counts."""
         if not block.encoded:
             for part in by_time(block, self.max_message_s):
                 self._message(cid, part, encode_can_block(part))
             return
+        if self.closed:
+            raise RecordingError("the recording is closed", where=str(self.path))
         counts = np.array([count for count, _ in block.encoded])
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
         full = counts > 0
@@ -178,16 +183,34 @@ class McapRecorder:
         t_max = np.zeros(len(counts))
         t_first[full] = block.t_s[starts[full]]
         t_max[full] = np.maximum.reduceat(block.t_s, starts[full])
-        rows = zip(starts.tolist(), counts.tolist(), t_first.tolist(), t_max.tolist(), strict=True)
-        for (start, count, first, last), (_, data) in zip(rows, block.encoded, strict=True):
+        # to_ns of each first time: rint rounds half to even as round() does, exactly
+        t_ns = np.maximum(np.rint(t_first * 1e9), 0.0).astype(np.int64)
+        fits = t_max - t_first <= self.max_message_s
+        rows = zip(
+            starts.tolist(),
+            counts.tolist(),
+            t_first.tolist(),
+            t_max.tolist(),
+            t_ns.tolist(),
+            fits.tolist(),
+            strict=True,
+        )
+        add = self._writer.add_message
+        for (start, count, first, last, ns, short), (_, data) in zip(
+            rows, block.encoded, strict=True
+        ):
             if not count:
                 continue
-            if last - first <= self.max_message_s:
-                self._chunk_by_time(first, last)
-                self._add(cid, first, data)
+            if not short:
+                for part in by_time(block.select(slice(start, start + count)), self.max_message_s):
+                    self._message(cid, part, encode_can_block(part))
                 continue
-            for part in by_time(block.select(slice(start, start + count)), self.max_message_s):
-                self._message(cid, part, encode_can_block(part))
+            chunk_t0 = self._chunk_t0
+            if chunk_t0 is None or last - chunk_t0 > self.max_chunk_s:
+                self._chunk_by_time(first, last)
+            seq = self._sequence[cid] = self._sequence[cid] + 1
+            add(cid, ns, data, ns, seq)
+            self.messages += 1
 
     def _message(self, cid: int, part: FrameBlock, data: bytes) -> None:
         self._chunk_by_time(part.t_first_s, float(part.t_s.max()))
