@@ -42,6 +42,7 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 
 OP_ATTACHMENT, OP_METADATA, OP_DATA_END = 9, 12, 15
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _MSG_HEAD = struct.Struct("<HIQQ")
+_RECORD_MSG_HEAD = struct.Struct("<BQHIQQ")  # a record's opcode and length, a message's head
 _MAX_RECORD = 1 << 31  # a length beyond this is a damaged file, not a record
 # hex characters of a classic frame in a raw CAN block (time 16, id 8, dlc 2, flags 2, data
 # 16): a message's length over it is about its frames, enough to size a batch
@@ -201,22 +202,26 @@ def _inner(
     """
     buf = memoryview(data)
     pos, size = 0, len(buf)
+    head = _RECORD_MSG_HEAD.unpack_from
+    last_full = size - _RECORD_MSG_HEAD.size  # a whole message head fits before it
     while pos + 9 <= size:
-        op = buf[pos]
-        (n,) = _U64.unpack_from(buf, pos + 1)
+        if pos <= last_full:  # a record's head and, if it is a message, its fields: one call
+            op, n, cid, seq, log_time, pub = head(data, pos)
+        else:  # near the end: a message here (22 bytes of head at least) runs past it, below
+            op = buf[pos]
+            (n,) = _U64.unpack_from(buf, pos + 1)
         end = pos + 9 + n
         if end > size:
             if not partial:
                 status.problems.append(f"chunk record at {pos} runs past the chunk's end")
             return
         if op == OP_MESSAGE and n >= _MSG_HEAD.size:  # most records: parsed here, at once
-            cid, seq, log_time, pub = _MSG_HEAD.unpack_from(buf, pos + 9)
             if status.t0_ns is None:
                 status.t0_ns = log_time
             status.messages += 1
             status.salvaged += partial
             if wanted is None or cid in wanted:
-                yield Message(cid, seq, log_time, pub, bytes(buf[pos + 9 + _MSG_HEAD.size : end]))
+                yield Message(cid, seq, log_time, pub, data[pos + _RECORD_MSG_HEAD.size : end])
             pos = end
             continue
         if (  # a message too short to parse, of a channel not wanted: counted, left unread
