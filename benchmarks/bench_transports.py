@@ -20,24 +20,26 @@ goals are measured against that floor, on the same file. (A row that timed the b
 another file, the same frames one message a frame, compared two files; it is gone.)
 
 MCAP replay reads blocks as large as the runtime asks (65,536 frames: no 15 s cap since the
-runtime takes every batch one station at a time). Where its time goes (issue 15): CPU seconds of
-the replay without ``--record`` on a machine at load 6 to 12 (wall times there swing twofold
-from run to run, CPU times by a fifth; a profiler's figures, as this note gave before, inflate
-the Python parts), each part timed in one process, best of several: 0.31 to 0.34 s in all, the
-bare pass 0.13 to 0.15. Reading the file 0.14: the walk over its records 0.06 (zstd, CRC-32,
-the records) and the hex columns to arrays (``frame_json.decode_can_blocks``) 0.07, of which
-``binascii`` itself is 0.011: the rest is a few calls per column of each of the 8,361 messages;
-CAN decoding 0.11 (``_merge`` 0.05, the DBC's bit fields ``raw_matrix`` 0.03, classifying
-0.01); station detection 0.055 to 0.06 (the still mask 0.044: turn rate 0.016, window
-statistics 0.01, prefix sums 0.01; the stations' means 0.009), numpy's own work on 28,800
-samples, not its calls: both sensor pairs in one call measured no faster; bench survey 0.017;
-depth, QC and the engine 0.015. ``--record`` adds 0.24 s of CPU, most of it zstd at level 3 over
-the 25 MB of chunk records (0.2 s; on the writer's worker thread, ``transports.mcap.writer``, so
-in parallel where a core is free), the derived channels 0.03, the 8,361 raw messages re-written
-as read 0.01 (a ``struct.pack`` each; ``mcap``'s writer built each field through a ``BytesIO``).
-Against the code before (b166079), run in turns with this one in fresh processes (wall, best of
-3 in each of 6 pairs, load 2.9 to 3.5; medians): 0.425 -> 0.399 s without ``--record``, 0.734 ->
-0.692 s with it (the bare pass 0.13 to 0.31 s in the same runs): within the machine's noise.
+runtime takes every batch one station at a time); a block that takes a batch's frames ends it, so
+the 48-station file is 11 blocks (it was 26: the frames a block's estimate left over went to a
+small block of their own). The MCAP rows time ours and the bare pass in turns
+(``best_of_pair``). Where the time goes (issue 15), CPU seconds of the replay without
+``--record``, each part timed in one process, best of five (load 5 to 8; a profiler's figures
+inflate the Python parts): 0.20 s in all against the bare pass's 0.12 to 0.13 (it was 0.24).
+Reading the file 0.096: the walk over its records 0.054 (zstd 0.02 and CRC-32 0.01 of it; a
+record's head and a message's fields are one ``struct`` call, its payload one slice), the hex
+columns to arrays (``frame_json.decode_can_blocks``) 0.043 (0.057 before: a head matched with
+the block's stream, channel and width written in, the columns placed once per frame count; what
+is left is ``binascii`` and five separators checked a message); CAN decoding 0.040 (0.050 in 26
+blocks), numpy's work on the frames; the stages (stations, surveys, QC) and the engine about
+0.065. ``--record`` adds 0.17 s of CPU: zstd at level 3 and CRC-32 over the 25 MB of chunk
+records 0.10 (on the writer's worker thread, ``transports.mcap.writer``: in parallel where a
+core is free; the level is ``mcap``'s, whose bytes the files keep), the recorder writing the
+8,361 raw messages as read 0.025 (0.030: their times taken at once, each straight to the
+writer), the derived channels (``pipeline.runtime.sinks.mcap_record``) about 0.03, and the
+file's fsync. The bare pass itself is 0.12 s of CPU for 171,780 samples (1.4e6 samples/s at
+best), so the throughput goals (2e6, 1e6 with ``--record``) are beyond this machine whatever the
+replay costs.
 """
 
 from __future__ import annotations
@@ -139,14 +141,19 @@ def rows() -> Iterable[Row]:
             goal="<= 1.5",
         )
 
-        ours_rec = best_of(lambda: _replay(mcap, cal, folder / "again.mcap"), repeat=5)
-        ours_plain = best_of(lambda: _replay(mcap, cal, None), repeat=5)
-        bare = best_of(lambda: _bare_mcap(mcap), repeat=5)
+        # each against the bare pass in turns: the ratio is what the goals read, and the load
+        # from elsewhere on the machine then falls on both alike
+        ours_plain, bare = best_of_pair(
+            lambda: _replay(mcap, cal, None), lambda: _bare_mcap(mcap), repeat=6
+        )
+        ours_rec, bare_rec = best_of_pair(
+            lambda: _replay(mcap, cal, folder / "again.mcap"), lambda: _bare_mcap(mcap), repeat=4
+        )
         yield Row(
             f"replay MCAP, record MCAP ({label})",
             ours_rec,
             "mcap iter_messages pass",
-            bare,
+            bare_rec,
             goal="none: its goal is the throughput row's (>= 1e6 samples/s)",
         )
         yield Row(
@@ -169,7 +176,7 @@ def rows() -> Iterable[Row]:
             "replay MCAP throughput, record MCAP",
             samples / ours_rec,
             "iter_messages pass, same file",
-            samples / bare,
+            samples / bare_rec,
             unit="samples/s",
             goal=">= 1e6 samples/s",
             higher_is_better=True,
