@@ -29,6 +29,17 @@ run above, and tracemalloc's growth from station 50 to 400; load 8 to 10):
 - after: 257 MB at station 50, 281 to 288 MB at 400; without the rerun sink 240 and 244 MB,
   flat; the process's peak (302 MB, sampled every 5 ms) comes while the simulated tool makes
   a chunk of its run.
+
+The chunk does not set the peak (issue 15, load 7 to 8): made 30 s of tool time at a time
+instead of 300, the row reads the same (400 against 48 stations: 306.8 / 258.4 and
+306.2 / 255.1 MB, 1.187x and 1.200x, against 307.6 / 259.2 and 309.7 / 258.7 MB, 1.187x and
+1.197x). In-process, RSS sampled every 5 ms: both runs peak at their end (the stages' finish and
+rerun's close), and with the rerun sink's logging left out the peaks are 230 and 247 MB
+(1.07x): of the 50 MB the 400-station run grows by, some 35 MB are rerun's. What the simulator
+itself keeps that grows with the run (tracemalloc, 400 stations): the plan 1.2 MB (the stations'
+truth, the 1 s thermal history) and the rig's WITS records, 0.8 MB when made whole, now made a
+thousand at a time as they are sent (:func:`pipeline.sim.rig.iter_depth_records`); a chunk's
+samples and frames add about 2 MB while it is made.
 """
 
 from __future__ import annotations
