@@ -118,10 +118,12 @@ def decode_can_block(data: bytes | memoryview) -> FrameBlock:
 
 
 # what ``encode_can_block`` writes before the columns (json.dumps' separators, its key order)
+# the head after the count, its width to be put in (``%``): any width here, one given in
+# ``decode_can_blocks``' match of a block's later messages
+_HEAD_AFTER_COUNT = rb'(\d+), "t_first_s": [^,]+, "t_last_s": [^,]+, "width": %b,"t_s":"'
 _BLOCK_HEAD = re.compile(
     rb'\{"format": "' + re.escape(CAN_BLOCK_FORMAT.encode()) + rb'", "stream": ("[^"\\]*"), '
-    rb'"channel": ("[^"\\]*"), "count": (\d+), "t_first_s": [^,]+, "t_last_s": [^,]+, '
-    rb'"width": (\d+),"t_s":"'
+    rb'"channel": ("[^"\\]*"), "count": ' + _HEAD_AFTER_COUNT % rb"(\d+)"
 )
 _SEPARATORS = (b'","can_id":"', b'","dlc":"', b'","flags":"', b'","data":"', b'"}')
 
@@ -147,7 +149,7 @@ def decode_can_blocks(messages: Sequence[bytes]) -> FrameBlock | None:
     if first is None or int(first[4]) < 8:
         return None
     width = int(first[4])
-    same = re.compile(re.escape(messages[0][: first.start(3)]) + _SAME_HEAD_REST % first[4])
+    same = re.compile(re.escape(messages[0][: first.start(3)]) + _HEAD_AFTER_COUNT % first[4])
     layouts: dict[int, _Layout] = {}
     t_s: list[bytes] = []
     can_id: list[bytes] = []
@@ -200,8 +202,6 @@ def decode_can_blocks(messages: Sequence[bytes]) -> FrameBlock | None:
     )
 
 
-# the rest of ``_BLOCK_HEAD`` after the count, the width (``%`` it in) written in
-_SAME_HEAD_REST = rb'(\d+), "t_first_s": [^,]+, "t_last_s": [^,]+, "width": %b,"t_s":"'
 # hex characters a frame takes in the columns before ``data`` (t_s, can_id, dlc, flags)
 _HEX_PER_FRAME = (16, 8, 2, 2)
 # where each column of a message of n frames lies after its head, (start, end), and the length
