@@ -117,10 +117,10 @@ def decode_can_block(data: bytes | memoryview) -> FrameBlock:
     )
 
 
-# what ``encode_can_block`` writes before the columns (json.dumps' separators, its key order)
-# the head after the count, its width to be put in (``%``): any width here, one given in
-# ``decode_can_blocks``' match of a block's later messages
+# the head after the count, its width to be put in (``%``): any width in ``_BLOCK_HEAD``, the
+# first message's in ``decode_can_blocks``' match of a block's later messages
 _HEAD_AFTER_COUNT = rb'(\d+), "t_first_s": [^,]+, "t_last_s": [^,]+, "width": %b,"t_s":"'
+# what ``encode_can_block`` writes before the columns (json.dumps' separators, its key order)
 _BLOCK_HEAD = re.compile(
     rb'\{"format": "' + re.escape(CAN_BLOCK_FORMAT.encode()) + rb'", "stream": ("[^"\\]*"), '
     rb'"channel": ("[^"\\]*"), "count": ' + _HEAD_AFTER_COUNT % rb"(\d+)"
