@@ -168,8 +168,8 @@ class McapRecorder:
         """A block as messages of at most ``max_message_s``: those it was read from, written as
         they were where each is that short, the rest encoded here. The messages read are
         written in one pass over the block (a replay re-records some 8,000 of them): their
-        times taken at once, ``_add`` and ``_chunk_by_time`` inlined where they change
-        nothing but the counts."""
+        times taken at once, each handed straight to the writer (what ``_add`` does), and
+        ``_chunk_by_time`` called only where it opens or closes a chunk."""
         if not block.encoded:
             for part in by_time(block, self.max_message_s):
                 self._message(cid, part, encode_can_block(part))
