@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import IO, NamedTuple
 
 import zstandard
-from mcap.writer import CompressionType, Writer
 
 from transports.base import Item, RawFrame, Transport
 from transports.errors import RecordingError
@@ -30,6 +29,7 @@ from transports.frame_json import decode_can_block, decode_can_blocks, decode_ra
 from transports.mcap.chunk_index import ChunkIndex, IndexedChunk, read_chunk_index
 from transports.mcap.format import RAW_KIND
 from transports.mcap.recorder import LIBRARY, PROFILE
+from transports.mcap.writer import ChunkedWriter
 from transports.unparsed import problem_frame
 
 try:  # lz4 chunks only where the optional lz4 package is installed (the pipeline writes zstd)
@@ -42,6 +42,7 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 
 OP_ATTACHMENT, OP_METADATA, OP_DATA_END = 9, 12, 15
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _MSG_HEAD = struct.Struct("<HIQQ")
+_RECORD_MSG_HEAD = struct.Struct("<BQHIQQ")  # a record's opcode and length, a message's head
 _MAX_RECORD = 1 << 31  # a length beyond this is a damaged file, not a record
 # hex characters of a classic frame in a raw CAN block (time 16, id 8, dlc 2, flags 2, data
 # 16): a message's length over it is about its frames, enough to size a batch
@@ -54,6 +55,9 @@ BLOCK_S = math.inf
 # a loaded live run records late (after the frames of the stations they date), so that every
 # station finds the depth at its time whatever the lines' place in the file
 AHEAD = ("wits",)
+# the chunks ``recover`` writes: ``mcap.writer.Writer``'s default size, so that its file is the one
+# that writer gave (``ChunkedWriter`` writes it byte for byte)
+RECOVER_CHUNK_BYTES = 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -198,22 +202,26 @@ def _inner(
     """
     buf = memoryview(data)
     pos, size = 0, len(buf)
+    head = _RECORD_MSG_HEAD.unpack_from
+    last_full = size - _RECORD_MSG_HEAD.size  # a whole message head fits before it
     while pos + 9 <= size:
-        op = buf[pos]
-        (n,) = _U64.unpack_from(buf, pos + 1)
+        if pos <= last_full:  # a record's head and, if it is a message, its fields: one call
+            op, n, cid, seq, log_time, pub = head(data, pos)
+        else:  # near the end: a message here (22 bytes of head at least) runs past it, below
+            op = buf[pos]
+            (n,) = _U64.unpack_from(buf, pos + 1)
         end = pos + 9 + n
         if end > size:
             if not partial:
                 status.problems.append(f"chunk record at {pos} runs past the chunk's end")
             return
         if op == OP_MESSAGE and n >= _MSG_HEAD.size:  # most records: parsed here, at once
-            cid, seq, log_time, pub = _MSG_HEAD.unpack_from(buf, pos + 9)
             if status.t0_ns is None:
                 status.t0_ns = log_time
             status.messages += 1
             status.salvaged += partial
             if wanted is None or cid in wanted:
-                yield Message(cid, seq, log_time, pub, bytes(buf[pos + 9 + _MSG_HEAD.size : end]))
+                yield Message(cid, seq, log_time, pub, data[pos + _RECORD_MSG_HEAD.size : end])
             pos = end
             continue
         if (  # a message too short to parse, of a channel not wanted: counted, left unread
@@ -642,7 +650,10 @@ class McapTransport(Transport):
     def receive_batch(self, max_frames: int = 4096, timeout_s: float | None = None) -> list[Item]:
         """Up to about ``max_frames`` frames in file order; consecutive messages of one raw CAN
         channel come as one block (:meth:`_blocks`), so that everything after the read sees
-        a few large blocks, as from a log, not one per message."""
+        a few large blocks, as from a log, not one per message. A block that took the batch's
+        frames ends it: what its frame count (estimated from the messages' sizes) left over
+        goes to the next batch, not to a small block of its own, each of which costs the
+        decoder and the stages a block's fixed work."""
         out: list[Item] = list(self._frames)
         self._frames.clear()
         n = len(out)
@@ -653,9 +664,10 @@ class McapTransport(Transport):
                 self._ahead = []
                 out.extend(self._end_items())
                 break
+            full = False
             if isinstance(rec, Message) and self._raw.get(rec.channel_id, ("", "", False))[2]:
                 # the first message alone when the lines read ahead follow it
-                items = self._blocks(rec, 0 if self._ahead else max_frames - n)
+                items, full = self._blocks(rec, 0 if self._ahead else max_frames - n)
             else:
                 item = self._item(rec)
                 items = [] if item is None else [item]
@@ -665,12 +677,15 @@ class McapTransport(Transport):
                 out += self._ahead
                 n += len(self._ahead)
                 self._ahead = []
+            if full:
+                break
         return out
 
-    def _blocks(self, first: Message, max_frames: int) -> list[Item]:
+    def _blocks(self, first: Message, max_frames: int) -> tuple[list[Item], bool]:
         """``first`` and the messages of its channel right after it (up to about
         ``max_frames`` frames), decoded together; where one of them is not as the recorder
-        writes them (damaged), each on its own, as ``_item`` reads it."""
+        writes them (damaged), each on its own, as ``_item`` reads it. Also whether the
+        messages taken reached ``max_frames``."""
         run = [first]
         frames = 0
         until_ns = (
@@ -689,14 +704,15 @@ class McapTransport(Transport):
                 break
             run.append(rec)
             frames += len(rec.data) // _HEX_BYTES_PER_FRAME
+        full = max_frames > 0 and frames >= max_frames
         block = decode_can_blocks([m.data for m in run])
         if block is None:
-            return [item for m in run if (item := self._item(m)) is not None]
+            return [item for m in run if (item := self._item(m)) is not None], full
         self.raw_messages += len(run)
         if len(block) == 0:
-            return []
+            return [], full
         self._last_t = float(block.t_s[-1])
-        return [block]
+        return [block], full
 
     def receive(self, timeout_s: float | None = None) -> RawFrame | None:
         while not self._frames:
@@ -740,10 +756,10 @@ def recover(src: str | Path, dst: str | Path) -> ScanStatus:
         except RecordingError as exc:
             raise RecordingError(exc.message, where=str(src)) from None
         with dst.open("wb") as g:
-            copy = _Copy(Writer(g, compression=CompressionType.ZSTD))
+            copy = _Copy(ChunkedWriter(g, RECOVER_CHUNK_BYTES))
             for rec in itertools.chain([first] if first is not None else [], records):
                 copy.record(rec)
-            copy.writer.finish()  # type: ignore[no-untyped-call]
+            copy.writer.finish()
     if copy.orphans:
         status.orphans = copy.orphans
         status.problems.append(f"{copy.orphans} messages of channels whose definition was lost")
@@ -753,7 +769,7 @@ def recover(src: str | Path, dst: str | Path) -> ScanStatus:
 class _Copy:
     """Records into a new MCAP file, with the schema and channel ids its writer gives them."""
 
-    def __init__(self, writer: Writer) -> None:
+    def __init__(self, writer: ChunkedWriter) -> None:
         self.writer = writer
         self.writer.start(profile=PROFILE, library=LIBRARY)
         self.schemas: dict[int, int] = {}
