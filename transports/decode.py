@@ -35,6 +35,7 @@ class EventKind(StrEnum):
     WARNING = "warning"  # something a person should know (a serial mismatch, a rejected survey)
     DRIFT = "drift"  # drift tracking did not learn from a station (frozen)
     BHA = "bha"  # the drift tracker took a new BHA the run was told of (--bha-change)
+    PAIR = "pair"  # a second shot's pair with its first was rejected (--second-shots)
     SHOCK = "shock"  # a shock episode in the samples, or a mud-pulse SHOCK frame
     ALERT = "alert"  # the doctor's impact and judgement alerts
     TOOLFACE = "toolface"  # a mud-pulse TOOLFACE frame

@@ -10,33 +10,44 @@ the attitude (a half turn doubles them; the attitude cancels).
 
 Measurement
 -----------
-With the deviation ``x_s`` of each shot's time applied to its readings,
+The first shot was a station like any other: its ``G_L``, ``H_L`` and dip against the
+references. The second adds only what the first did not have, its difference from the first:
 
 .. math::
 
-    h(x_1, x_2) = \\begin{bmatrix} I_2(x_2) - I_1(x_1) \\\\ A_2(x_2) - A_1(x_1) \\end{bmatrix},
-    \\qquad z = 0
+    h(x_1, x_2) = f(x_2, u_2) - f(x_1, u_1), \\qquad
+    f = [G_L\\ (mG),\\ H_L\\ (nT),\\ dip,\\ I,\\ A\\ (deg)], \\qquad z = 0
 
-(inclination and eq 12 azimuth, deg, the azimuth difference wrapped), ``J_s = d(I_s, A_s)/dx``
-by central differences of the survey maths (smooth at these scales: steps of ``DIFF_STEP``
-state units). A bias state moves its axis reading by ``-kappa`` (:mod:`estimators.drift.model`),
-so the bias columns of ``J_s`` also give ``d(I_s, A_s)/du``, and each shot's readings' noise
-enters as ``R = J_u diag(sigma_u^2) J_u^T``. No reference enters: the shots share the place
-and the minute, so neither the field model's error nor its station-to-station variation does.
+(eq 12 azimuth, the difference wrapped). The references do not enter: the shots share the
+place and the minute, so their error is the first shot's, counted once, there. Set against
+the references again, the second shot would count it twice. ``J_s = df/dx`` at each shot's
+state (the analytic ``G_L, H_L, dip`` rows of :meth:`estimators.drift.model.DriftModel.linearise`,
+central differences of the survey maths for ``I, A``, steps of ``DIFF_STEP`` state units);
+``J_u,s = df/du`` (a bias state moves its axis reading by ``-kappa``,
+:mod:`estimators.drift.model`, so the ``I, A`` rows come from the bias columns) and the
+readings' noise of the difference is ``w = J_u,2 n_2 - J_u,1 n_1``,
+``R_w = J_u,1 Sigma_1 J_u,1^T + J_u,2 Sigma_2 J_u,2^T``.
 
-The filter holds the second shot's state; the first shot's is in the past. Its estimate
-``m_1``, covariance ``P_1`` and cross-covariance with the present ``C_21`` are those of a
-copy of the state made at the first shot, carried through the predict to the second
-(``P_1 + Q``, ``P_1``) and the second shot's own update (:func:`first_shot_now`). Given the
-second shot's state, the first's is ``N(m_1 + G (x_2 - m_2), P_1 - G C_21)`` with
-``G = C_21^T P_2^-1``, so the pair is a measurement of ``x_2`` alone (:meth:`ShotPair.of_second`),
+The filter holds the second shot's state; the first shot's is in the past, its estimate
+``m_1`` and covariance ``P_1`` those the first shot's update left (:class:`FirstShot`). With
+``e = x_est - x_true``, the predict and any restart between the shots (the doctor's step,
+``dx`` added to the estimate, ``var`` to ``P``) give ``e_2 = e_1 + q``, ``q`` independent of
+the rest: ``Cov(e_2, e_1) = P_1``, ``Var(e_2) = P_2`` (the filter's own prior), so a pair
+across a restart compares the stepped state with the unstepped one and stays exact. The
+first shot's update used its readings, ``e_1 = (I - K_1 H_1) e_1^- - K_1 (J^u_1 n_1 + e_ref)``,
+so its estimate is correlated with the noise the pair takes again:
+``C = Cov(e_1, w) = K_1 J^u_1 Sigma_1 J_{u,1}^T`` (``J^u_1`` the rows of ``dz/du`` the update
+used). The pair's innovation ``y = -(J_2 e_2 - J_1 e_1 + w)`` then has
 
 .. math::
 
-    H = J_2 - J_1 G, \\qquad R' = R + J_1 (P_1 - G C_{21}) J_1^T,
+    B = Cov(J_2 e_2 - J_1 e_1 + w,\\ e_2) = J_2 P_2 - J_1 P_1 + C^T, \\qquad
+    S = J_2 P_2 J_2^T + J_1 P_1 J_1^T - J_2 P_1 J_1^T - J_1 P_1 J_2^T + R_w
+        + (J_2 - J_1) C + C^T (J_2 - J_1)^T
 
-exact for a linear model (the stochastic clone of the first state, marginalised), and the
-drift between the shots is in it through ``P_2``, counted once.
+and is a measurement of ``x_2`` alone (:meth:`ShotPair.of_second`) with ``H = B P_2^-1`` and
+``R = S - H P_2 H^T`` (the first shot's state marginalised, as a stochastic clone): for a
+linear model the same as conditioning on both shots at once (``tests/test_second_shot_maths.py``).
 """
 
 from __future__ import annotations
@@ -49,7 +60,9 @@ from estimators.core.sensor_model import FloatArray
 from estimators.core.survey import wrap_deg
 from estimators.drift.model import BIAS_SCALE, DriftModel, StationTerms
 
-SECOND_SHOT_NAMES = ("d_inc_deg", "d_azi_deg")
+SECOND_SHOT_NAMES = ("d_gl_mg", "d_hl_nt", "d_dip_deg", "d_inc_deg", "d_azi_deg")
+SECOND_SHOT_UNITS = ("mG", "nT", "deg", "deg", "deg")
+N_PAIR = len(SECOND_SHOT_NAMES)
 DIFF_STEP = 1e-2  # state units (mG, nT, ppm): truncation far below the readings' noise
 # two stations with no pumping between them and their starts at most this far apart are two
 # shots at one depth: a turn on bottom takes a minute, a stand drilled far longer
@@ -57,60 +70,53 @@ MAX_SHOT_GAP_S = 600.0
 
 
 @dataclass(frozen=True)
+class FirstShot:
+    """What the first shot's station update left: its posterior ``P`` (n, n), the gain ``K``
+    (n, m) it applied (consider rows zero; None: nothing learnt) and ``J_u`` (m, 6), the rows
+    of ``dz/du`` that update used, with the axis noise ``sigma_u`` (6,) of its readings."""
+
+    P: FloatArray
+    K: FloatArray | None
+    J_u: FloatArray
+    sigma_u: FloatArray
+
+
+@dataclass(frozen=True)
 class ShotPair:
-    """The two shots' agreement at their states' estimates: ``h`` (2,) the second shot's
-    ``(I, A)`` less the first's, ``J1``, ``J2`` (2, n) each shot's Jacobian, ``R`` (2, 2) the
-    readings' noise, deg."""
+    """The two shots' difference at their states' estimates: ``h`` (5,) the second shot's
+    ``f`` less the first's, ``J1``, ``J2`` (5, n) each shot's ``df/dx``, ``J_u1``, ``J_u2``
+    (5, 6) each shot's ``df/du``, ``R`` (5, 5) the readings' noise ``R_w``."""
 
     h: FloatArray
     J1: FloatArray
     J2: FloatArray
+    J_u1: FloatArray
+    J_u2: FloatArray
     R: FloatArray
 
-    def of_second(
-        self, P1: FloatArray, P2: FloatArray, C21: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        """``H`` (2, n) and ``R`` (2, 2) of the pair as a measurement of the second shot's
-        state (the module docstring): ``P1`` the first shot's covariance, ``P2`` the second's,
-        ``C21`` the second's cross-covariance with the first."""
-        G = np.linalg.solve(P2, C21).T
-        H = self.J2 - self.J1 @ G
-        R = self.R + self.J1 @ (P1 - G @ C21) @ self.J1.T
+    def of_second(self, first: FirstShot, P2: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``H`` (5, n) and ``R`` (5, 5) of the pair as a measurement of the second shot's
+        state, ``P2`` its prior covariance (the module docstring)."""
+        C = (
+            np.zeros((P2.shape[0], N_PAIR))
+            if first.K is None
+            else first.K @ first.J_u @ np.diag(first.sigma_u**2) @ self.J_u1.T
+        )
+        J1, J2, P1 = self.J1, self.J2, first.P
+        B = J2 @ P2 - J1 @ P1 + C.T
+        D = J2 - J1
+        S = (
+            J2 @ P2 @ J2.T
+            + J1 @ P1 @ J1.T
+            - J2 @ P1 @ J1.T
+            - J1 @ P1 @ J2.T
+            + self.R
+            + D @ C
+            + C.T @ D.T
+        )
+        H = np.linalg.solve(P2, B.T).T
+        R = S - H @ B.T
         return np.asarray(H, dtype=np.float64), np.asarray(0.5 * (R + R.T), dtype=np.float64)
-
-
-@dataclass(frozen=True)
-class StationUpdate:
-    """What a station's update did: ``H``, ``R``, the gain ``K`` applied (consider rows zero),
-    the innovation ``y`` and its covariance ``S``."""
-
-    H: FloatArray
-    R: FloatArray
-    K: FloatArray
-    y: FloatArray
-    S: FloatArray
-
-
-def first_shot_now(
-    m1: FloatArray, P1: FloatArray, Q: FloatArray, update: StationUpdate | None
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The first shot's state as the second shot's update leaves it: ``(m_1, P_1, C_21)``.
-
-    The copy ``[x_2; x_1]`` starts at ``[m_1; m_1]`` with ``[[P_1 + Q, P_1], [P_1, P_1]]``
-    (the predict, ``F = I``); the second shot's update acts on ``x_2`` with its own gain and
-    on the copy with the optimal one, ``P_1 H^T S^-1``, in Joseph form (``update`` None: the
-    station was not learnt from).
-    """
-    n = m1.size
-    A = np.block([[P1 + Q, P1], [P1, P1]])
-    if update is not None:
-        K1 = np.linalg.solve(update.S.T, (P1 @ update.H.T).T).T
-        K = np.vstack([update.K, K1])
-        I_KH = np.eye(2 * n) - K @ np.hstack([update.H, np.zeros_like(update.H)])
-        A = I_KH @ A @ I_KH.T + K @ update.R @ K.T
-        m1 = m1 + K1 @ update.y
-    A = 0.5 * (A + A.T)
-    return m1, A[n:, n:], A[:n, n:]
 
 
 def _shot_surveys(model: DriftModel, terms: StationTerms, X: FloatArray) -> FloatArray:
@@ -126,13 +132,23 @@ def _shot_surveys(model: DriftModel, terms: StationTerms, X: FloatArray) -> Floa
 def shot_jacobian(
     model: DriftModel, terms: StationTerms, x: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """``(I, A)`` of one shot at ``x`` (2,) and its Jacobian ``(2, n)`` by central differences."""
+    """``(I, A)`` of one shot at ``x`` (n,) and its Jacobian ``(2, n)`` by central differences."""
     n = x.size
     steps = DIFF_STEP * np.eye(n)
     f = _shot_surveys(model, terms, np.vstack([x[None, :], x + steps, x - steps]))
     up, down = f[1 : n + 1], f[n + 1 :]
     J = np.column_stack([up[:, 0] - down[:, 0], wrap_deg(up[:, 1] - down[:, 1])]).T
     return f[0], J / (2.0 * DIFF_STEP)
+
+
+def shot_values(
+    model: DriftModel, terms: StationTerms, x: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``f`` (5,) of one shot at ``x``, ``df/dx`` (5, n) and ``df/du`` (5, 6)."""
+    h, H, J_u = (a[0] for a in model.linearise(terms, x))
+    f_ia, J_ia = shot_jacobian(model, terms, x)
+    J_u_ia = -J_ia[:, :6] / BIAS_SCALE
+    return np.concatenate([h, f_ia]), np.vstack([H, J_ia]), np.vstack([J_u, J_u_ia])
 
 
 def shot_pair(
@@ -142,14 +158,16 @@ def shot_pair(
     x: tuple[FloatArray, FloatArray],
     sigma_u: tuple[FloatArray, FloatArray],
 ) -> ShotPair:
-    """The two shots' agreement: ``first``, ``second`` the shots' terms (one station each),
+    """The two shots' difference: ``first``, ``second`` the shots' terms (one station each),
     ``x`` each shot's state estimate, ``sigma_u`` each shot's axis noise (6,) as
     :func:`estimators.drift.model.axis_noise` gives it."""
-    (f1, J1), (f2, J2) = (
-        shot_jacobian(model, t, xs) for t, xs in zip((first, second), x, strict=True)
+    (f1, J1, Ju1), (f2, J2, Ju2) = (
+        shot_values(model, t, xs) for t, xs in zip((first, second), x, strict=True)
     )
-    R = reading_R(J1, sigma_u[0]) + reading_R(J2, sigma_u[1])
-    return ShotPair(shot_difference(f1, f2), J1, J2, R)
+    R = Ju1 @ np.diag(sigma_u[0] ** 2) @ Ju1.T + Ju2 @ np.diag(sigma_u[1] ** 2) @ Ju2.T
+    h = f2 - f1
+    h[-1] = float(wrap_deg(h[-1]))
+    return ShotPair(h, J1, J2, Ju1, Ju2, np.asarray(0.5 * (R + R.T), dtype=np.float64))
 
 
 def shot_difference(f1: FloatArray, f2: FloatArray) -> FloatArray:
@@ -159,7 +177,7 @@ def shot_difference(f1: FloatArray, f2: FloatArray) -> FloatArray:
 
 def reading_R(J: FloatArray, sigma_u: FloatArray) -> FloatArray:
     """What one shot's axis noise ``sigma_u`` (6,) puts on its ``(I, A)``, ``(2, 2)`` deg^2:
-    its bias columns of ``J`` are ``-kappa`` times ``d(I, A)/du``."""
+    its bias columns of ``J`` (2, n) are ``-kappa`` times ``d(I, A)/du``."""
     J_u = -J[:, :6] / BIAS_SCALE
     return np.asarray(J_u @ np.diag(sigma_u**2) @ J_u.T, dtype=np.float64)
 
@@ -167,12 +185,14 @@ def reading_R(J: FloatArray, sigma_u: FloatArray) -> FloatArray:
 __all__ = [
     "DIFF_STEP",
     "MAX_SHOT_GAP_S",
+    "N_PAIR",
     "SECOND_SHOT_NAMES",
+    "SECOND_SHOT_UNITS",
+    "FirstShot",
     "ShotPair",
-    "StationUpdate",
-    "first_shot_now",
     "reading_R",
     "shot_difference",
     "shot_jacobian",
     "shot_pair",
+    "shot_values",
 ]

@@ -78,7 +78,7 @@ from estimators.drift.model import (
     walk_sigma_per_sqrt_h,
 )
 from estimators.drift.rotation_circle import RotationReading
-from estimators.drift.second_shot import StationUpdate, first_shot_now, shot_pair
+from estimators.drift.second_shot import N_PAIR, SECOND_SHOT_UNITS, FirstShot, shot_pair
 from estimators.drift.smoothing import rts_smooth_segments
 from estimators.drift.update import (
     Innovation,
@@ -89,6 +89,8 @@ from estimators.drift.update import (
 from estimators.errors import ReferenceValueError
 
 Status = Literal["accepted", "rejected", "frozen"]
+# why a second shot is not taken with its first: the pair's status, reason and innovation
+_Refusal = tuple[Status, str, "Innovation | None"]
 
 # ISCWSA MWD error model, Rev 5, 1 sigma (conventions.md): what is left of a bench calibration
 # in the field, before any multi-station correction. State units: mG, nT, ppm.
@@ -225,8 +227,10 @@ class TrackedSurvey:
     P : (12, 12) its covariance
     status : "accepted" (learnt from), "rejected" (not learnt: reading or gate), "frozen"
     reason : why, when not accepted
-    nis : normalised innovation squared (NaN when it could not be formed)
-    y : (3,) innovation ``z_ref - h(x)`` before the update: G_L mG, H_L nT, dip deg
+    nis : normalised innovation squared (NaN when it could not be formed); a second shot
+        taken with its first (:meth:`DriftTracker.update_second_shot`): the pair's, 5 dof
+    y : (3,) innovation ``z_ref - h(x)`` before the update: G_L mG, H_L nT, dip deg (a second
+        shot taken with its first: the first's G_L, H_L and dip less its own)
     y_sigma : (3,) 1-sigma of the innovation (``sqrt(diag S)``)
     inhibited : states held as consider states at this station
     observed : states the run has determined so far (variance below ``observed_fraction``)
@@ -295,9 +299,10 @@ class TrackedRotation:
 @dataclass(frozen=True)
 class TrackedSecondShot:
     """Two shots at one depth as the drift tracker saw them (``update_second_shot``):
-    ``first`` and ``second`` the shots' station indices; ``y`` (2,) the inclination and
-    azimuth of the first shot less the second's, deg (:mod:`estimators.drift.second_shot`);
-    the state after it."""
+    ``first`` and ``second`` the shots' station indices; ``y`` (5,) the first shot's G_L (mG),
+    H_L (nT), dip, inclination and azimuth (deg) less the second's
+    (:mod:`estimators.drift.second_shot`); the state after it. Not accepted, the second shot
+    was taken as a station on its own (``reason`` says why)."""
 
     index: int
     first: int
@@ -325,7 +330,8 @@ class _Step:
     t_s: float = -math.inf
     rotation: TrackedRotation | None = None  # the rotating stretch's record
     bha_change: str | None = None  # a BHA change came before it (taken again by a restart)
-    second_shot: TrackedSecondShot | None = None  # the two shots' agreement, after the second
+    second_shot: TrackedSecondShot | None = None  # this station is a second shot: its pair
+    shot: FirstShot | None = None  # what its update left, for a shot after it at its depth
 
 
 @dataclass(frozen=True)
@@ -405,7 +411,8 @@ class DriftTracker:
         self._hold_circles = False  # the circles are learnt around the hold (:meth:`hold`)
         self._gate_streak: dict[str, int] = {}
         self._gates = {
-            dof: float(chi2.ppf(self.config.gate_confidence, dof)) for dof in (1, 2, N_MEASUREMENTS)
+            dof: float(chi2.ppf(self.config.gate_confidence, dof))
+            for dof in (1, 2, N_MEASUREMENTS, N_PAIR)
         }
         self._stream: str | None = None
         self._held = np.zeros(n, dtype=bool)
@@ -413,7 +420,7 @@ class DriftTracker:
         self._steps: list[_Step] = []
         self._rotations: list[TrackedRotation] = []
         self._second_shots: list[TrackedSecondShot] = []
-        self._gain: StationUpdate | None = None
+        self._gain: FloatArray | None = None  # the gain the last update applied
         self._restarts: dict[float, Restart] = {}
         self.repairs = 0
 
@@ -526,12 +533,12 @@ class DriftTracker:
             self._bha_change = step.bha_change
             if step.rotation is not None:
                 self._rotation(step.rotation.reading, step.rotation.index)
+            elif step.record is not None and step.second_shot is not None:
+                out.append(
+                    self._second(step.record.station, step.record.index, step.second_shot.index)
+                )
             elif step.record is not None:
                 out.append(self._station(step.record.station, step.record.index))
-            elif step.second_shot is not None:
-                pair = step.second_shot
-                rec = self._pair(self._history[pair.first], self._history[pair.second], pair.index)
-                out = [r for r in out if r.index != rec.index] + [rec]
         self._bha_change = pending
         return out
 
@@ -586,8 +593,10 @@ class DriftTracker:
             number = station.seq if station.seq >= 0 else index
             self._freeze_reason = f"shock of {station.shock_max_g:.0f} g before station {number}"
         triad = self._hold_triad if self._hold_reason is not None else None
+        used = list(range(N_MEASUREMENTS))
         if status == "accepted" and triad is not None and self._freeze_left == 0:
             status, reason, inn, inhibited = self._learn_without(triad, inn, Hj, R)
+            used = [_KEPT_MEASUREMENT[triad]]
         else:
             if status == "accepted":
                 status, reason, inn = self._guard(inn, Hj, R, "station")
@@ -597,8 +606,21 @@ class DriftTracker:
 
         rec = self._record(index, station, terms, status, reason, inn, inhibited)
         self._keep(self._history, index, rec)
+        gain = self._gain if status == "accepted" else None
+        shot = FirstShot(self.P.copy(), gain, J_u[used], sigma_u)
         self._steps.append(
-            _Step(Q, self.kf.F.copy(), self.x.copy(), self.P.copy(), rec, terms, t, None, bha)
+            _Step(
+                Q,
+                self.kf.F.copy(),
+                self.x.copy(),
+                self.P.copy(),
+                rec,
+                terms,
+                t,
+                None,
+                bha,
+                shot=shot,
+            )
         )
         return rec
 
@@ -655,80 +677,135 @@ class DriftTracker:
         """Take a second shot: ``station`` at the depth of the station taken last, the tool
         turned on bottom between them (the caller knows: no pumping between, the same MD).
 
-        The station is taken as any (:meth:`update`); then the two shots' agreement on the
-        attitude (:mod:`estimators.drift.second_shot`), gated with 2 degrees of freedom,
-        frozen like a station, the states the station's geometry held kept held. Returns the
-        second shot's record with the state after both (:attr:`history` holds it); the first
-        shot's stays as it was streamed.
+        Where the station taken last was learnt from and nothing came between (no other
+        measurement, BHA change, hold or freeze), the station is taken as its difference from
+        that one, not against the references again (:mod:`estimators.drift.second_shot`),
+        gated with 5 degrees of freedom, the states the last station's geometry held kept
+        held; else, and where the pair fails its gate, as a station on its own
+        (:meth:`update`). Either way :attr:`second_shots` records the pair, and a restart
+        between the two shots is in it (the pair compares the stepped state with the
+        unstepped one). Returns the second shot's record; the first shot's stays as it was
+        streamed.
         """
-        first = self._history[-1] if self._history else None
-        rec = self.update(station)
-        if first is None or "rejected" in (first.status, rec.status):
-            return rec
-        return self._pair(first, rec, len(self._second_shots))
+        if not self._history:
+            return self.update(station)
+        return self._second(station, len(self._history), len(self._second_shots))
 
-    def _pair(self, first: TrackedSurvey, second: TrackedSurvey, index: int) -> TrackedSurvey:
-        """:meth:`update_second_shot`'s measurement after the second shot's station, the
-        record kept as pair ``index``; returns the second shot's record again."""
-        t = second.time_s
-        shot1, shot2 = self._steps[-2] if len(self._steps) > 1 else None, self._steps[-1]
-        bha = self._bha_change
-        Q = self._predict(t)
-        inn: Innovation | None = None
-        status: Status
-        if (
-            shot1 is None
-            or shot1.record is None
-            or shot1.terms is None
-            or shot2.terms is None
-            or shot1.record.index != first.index
-        ):
-            status, reason = "rejected", "a measurement came between the two shots"
-        elif shot2.bha_change is not None:
-            status, reason = "rejected", "a BHA change came between the two shots"
-        else:
-            update = self._gain if second.status == "accepted" else None
-            m1, P1, C21 = first_shot_now(shot1.x, shot1.P, shot2.Q, update)
-            terms = (shot1.terms, shot2.terms)
-            noise = [
-                axis_noise(
-                    tm, _v_std(r.station)[None, :], r.station.n_samples, r.station.quantum_v
-                )[0]
-                for tm, r in zip(terms, (first, second), strict=True)
-            ]
-            pair = shot_pair(self.model, *terms, (m1, self.x), (noise[0], noise[1]))
-            Hj, R = pair.of_second(P1, self.P, C21)
+    def _second(self, station: StationReading, index: int, pair_index: int) -> TrackedSurvey:
+        """:meth:`update_second_shot`, the records kept as station ``index`` and pair
+        ``pair_index`` (a restart takes them again)."""
+        first = self._history[index - 1]
+        last = self._steps[-1] if self._steps else None
+        t = station.t_mid_s
+        refused: _Refusal | None = self._not_a_pair(station, first, last)
+        if refused is None:
+            # _not_a_pair has seen to these
+            assert last is not None
+            assert last.terms is not None
+            assert last.shot is not None
+            before = (self.x.copy(), self.P.copy(), self._t_last, self._open_var.copy())
+            Q = self._predict(t)
+            terms = self.model.terms(station.v[None, :], np.array([station.temp_c]))
+            sigma_u = axis_noise(
+                terms, _v_std(station)[None, :], station.n_samples, station.quantum_v
+            )[0]
+            pair = shot_pair(
+                self.model, last.terms, terms, (last.x, self.x), (last.shot.sigma_u, sigma_u)
+            )
+            Hj, R = pair.of_second(last.shot, self.P)
             inn = innovation(self.P, Hj, R, -pair.h)
             status, reason, inn = self._guard(inn, Hj, R, "second shot")
             if status == "accepted":
-                self._apply(inn, Hj, R, consider=self._held)
+                inhibited = self._apply(inn, Hj, R, consider=self._held)
+                own = replace(
+                    inn, y=inn.y[:N_MEASUREMENTS], S=inn.S[:N_MEASUREMENTS, :N_MEASUREMENTS]
+                )
+                rec = self._record(index, station, terms, status, reason, own, inhibited)
+                record = self._pair_record(pair_index, first, rec, status, reason, inn)
+                self._keep(self._history, index, rec)
+                self._steps.append(
+                    _Step(
+                        Q,
+                        self.kf.F.copy(),
+                        self.x.copy(),
+                        self.P.copy(),
+                        rec,
+                        terms,
+                        t,
+                        second_shot=record,
+                        shot=FirstShot(self.P.copy(), self._gain, pair.J_u2, sigma_u),
+                    )
+                )
+                return rec
+            # the two shots disagree: not a pair after all, the station on its own
+            self.kf.x, self.kf.P, self._t_last, self._open_var = before
+            refused = (status, f"{reason}: taken as a station on its own", inn)
+        rec = self._station(station, index)
+        if not self._steps or self._steps[-1].record is not rec:
+            return rec  # unreadable: not in the filter's time line
+        status, reason, inn_pair = refused
+        record = self._pair_record(pair_index, first, rec, status, reason or rec.reason, inn_pair)
+        self._steps[-1].second_shot = record
+        return rec
+
+    def _not_a_pair(
+        self, station: StationReading, first: TrackedSurvey, last: _Step | None
+    ) -> _Refusal | None:
+        """Why the station is not taken as its difference from the station taken last, as a
+        pair's status and reason (None: it is)."""
+        frozen = (
+            self._hold_reason is not None
+            or self._freeze_left > 0
+            or station.shock_max_g > self.config.shock_limit_g
+        )
+        if frozen:
+            return ("frozen", "", None)  # the station's own record says why
+        if (
+            last is None
+            or last.record is None
+            or last.record.index != first.index
+            or last.terms is None
+            or last.shot is None
+        ):
+            return ("rejected", "a measurement came between the two shots", None)
+        if self._bha_change is not None:
+            return ("rejected", "a BHA change came between the two shots", None)
+        if first.status != "accepted":
+            return (first.status, f"the first shot was not learnt from ({first.status})", None)
+        saturated = any(station.status & OVERFLOW_BITS[s] for s in ALL_SENSORS)
+        problem = _reading_problem(station) or self._order_problem(station.t_mid_s)
+        if problem is None and saturated:
+            problem = "saturated"
+        if problem is None and station.stream != self._stream:
+            problem = f"stream {station.stream!r} is not this tracker's {self._stream!r}"
+        if problem is not None:
+            return ("rejected", f"the second shot was not learnt from: {problem}", None)
+        return None
+
+    def _pair_record(
+        self,
+        index: int,
+        first: TrackedSurvey,
+        second: TrackedSurvey,
+        status: Status,
+        reason: str,
+        inn: Innovation | None,
+    ) -> TrackedSecondShot:
         record = TrackedSecondShot(
             index,
             first.index,
             second.index,
-            t,
+            second.time_s,
             status,
             reason,
             math.nan if inn is None else inn.nis,
-            np.full(2, np.nan) if inn is None else inn.y.copy(),
-            np.full(2, np.nan) if inn is None else np.sqrt(np.diag(inn.S)),
+            np.full(N_PAIR, np.nan) if inn is None else inn.y.copy(),
+            np.full(N_PAIR, np.nan) if inn is None else np.sqrt(np.diag(inn.S)),
             self.x.copy(),
             np.sqrt(np.diag(self.P)),
         )
         self._keep(self._second_shots, index, record)
-        rec = second
-        if inn is not None and shot2.terms is not None:
-            rec = replace(
-                self._resurvey(second, shot2.terms, self.x, self.P, smoothed=False),
-                observed=self._observed(self.P),
-            )
-        self._keep(self._history, second.index, rec)
-        self._steps.append(
-            _Step(
-                Q, self.kf.F.copy(), self.x.copy(), self.P.copy(), None, None, t, None, bha, record
-            )
-        )
-        return rec
+        return record
 
     @property
     def second_shots(self) -> list[TrackedSecondShot]:
@@ -825,9 +902,9 @@ class DriftTracker:
                 innovation(self.P, Hj, R, inn.y),
             )
         self._gate_streak[kind] = streak + 1
-        units = ("mG", "nT", "deg") if dof == N_MEASUREMENTS else ("nT", "nT")
+        units: tuple[str, ...] = ("mG", "nT", "deg") if dof == N_MEASUREMENTS else ("nT", "nT")
         if kind == "second shot":
-            units = ("deg", "deg")
+            units = SECOND_SHOT_UNITS
         off = ", ".join(f"{v:+.3g} {u}" for v, u in zip(inn.y, units, strict=True))
         return (
             "rejected",
@@ -852,7 +929,7 @@ class DriftTracker:
             consider = np.asarray(inn.excitation < self.config.consider_fraction)
             self._held = consider
         x_post, P_post, K = schmidt_joseph_update(self.x, self.P, Hj, R, inn.y, consider)
-        self._gain = StationUpdate(Hj, R, K, inn.y, inn.S)  # what a second shot's pair needs
+        self._gain = K  # what a second shot after this one needs
         P_post, repaired = ensure_positive_definite(P_post)
         self.repairs += int(repaired)
         kf = self.kf

@@ -78,9 +78,11 @@ def monitor_stages(
     clearance: bool = False,
     plan: bool = False,
     tracker: TrackerConfig | None = None,
+    second_shots: bool = False,
 ) -> list[StageFactory]:
     """Each tool's chain: stations, the doctor's impact alerts, bench survey, drift tracking
-    (``track``; ``tracker``: the run's ``ctx.drift.tracker`` where it has optional states), QC,
+    (``track``; ``tracker``: the run's ``ctx.drift.tracker`` where it has optional states;
+    ``second_shots``: its ``ctx.drift.second_shots``, the pairs' columns), QC,
     the well plan (``plan``: ``--plan``), position uncertainty and clearance (``clearance``:
     ``--offsets``, ``--error-model``), live view.
 
@@ -98,7 +100,7 @@ def monitor_stages(
     )
     from pipeline.runtime.stages.live_attitude import LiveAttitude  # noqa: PLC0415
 
-    stages = with_alerts(tracking_stages(track, tracker))
+    stages = with_alerts(tracking_stages(track, tracker, second_shots))
     if plan:
         stages = with_plan(stages)
     if clearance:
@@ -381,7 +383,11 @@ def build_pipeline(
     sinks += [s for s in (rerun_sink, terminal, latency) if s is not None]
     taps: list[RawTap] = [mcap, terminal, latency]
     chain = monitor_stages(
-        track, ctx.clearance is not None, ctx.plan.plan is not None, ctx.drift.tracker
+        track,
+        ctx.clearance is not None,
+        ctx.plan.plan is not None,
+        ctx.drift.tracker,
+        ctx.drift.second_shots,
     )
     runtime = Runtime(ctx, stages=[ToolChains(book, chain)], sinks=sinks, taps=taps)
     return MonitorPipeline(runtime, latency, terminal, mcap, rerun_sink)

@@ -230,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
         reorder_s=REORDER_WINDOW_S,
         plan=PlanSettings(plan, str(args.plan or "")),
     )
-    stages = tracking_stages(track, ctx.drift.tracker)
+    stages = tracking_stages(track, ctx.drift.tracker, ctx.drift.second_shots)
     stages = with_alerts(stages) if alerts else stages
     if plan is not None:
         stages = with_plan(stages)

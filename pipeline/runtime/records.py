@@ -22,7 +22,7 @@ from estimators.core.sensor_model import FloatArray
 from estimators.core.stations import StationReading
 from estimators.core.survey import Surveys, true_azimuth_deg
 from estimators.doctor.solution import FULL, SolutionPlan
-from estimators.drift.tracker import DriftTracker, TrackedSurvey
+from estimators.drift.tracker import DriftTracker, TrackedSecondShot, TrackedSurvey
 from transports.decode import Event, FrameProblem, ToolIdentity
 
 # the survey CSV's columns, in order (bench-csv.md's first, then the record's own); the tracker's
@@ -55,6 +55,11 @@ ROW_COLUMNS: tuple[str, ...] = (
     "solution",
 )
 
+
+# the drift stage's columns of a run that looks for second shots (``--second-shots``), after the
+# tracker's: which shot at its depth the row is (1, 2, ...), and for a second shot its pair
+# with the shot before it, as the tracker took it (accepted, rejected or frozen) with its NIS
+PAIR_COLUMNS: tuple[str, ...] = ("shot", "pair", "pair_nis")
 
 # the clearance stage's columns (pipeline.runtime.stages.clearance), after the tracker's where it
 # ran: the station's position (north, east, TVD from the run's tie-on), the 1-sigma highside,
@@ -231,6 +236,9 @@ class Survey:
     md_source : where ``md_m`` came from (cli.md): ``wits`` (the rig's depth feed, bit depth
         at the station's mid-time less the sensor offset), ``input`` (given with the station)
         or ``estimated`` (the course-length estimate, :class:`pipeline.runtime.context.WellDepth`)
+    shot : which shot at its depth the station is (1, 2, ...; ``PAIR_COLUMNS``) where the run
+        looks for second shots (``ctx.drift.second_shots``), else 0 (no such columns)
+    pair : for a second shot, its pair with the shot before it as the tracker took it
 
     A field a later issue adds (a degraded solution beside the full one, position
     covariance) goes here, and into ``ROW_COLUMNS`` and :meth:`row` or
@@ -254,6 +262,8 @@ class Survey:
     md_source: str = ""
     solution: str = FULL
     solution_holds: bool = True
+    shot: int = 0
+    pair: TrackedSecondShot | None = None
 
     @property
     def key(self) -> tuple[str, int]:
@@ -328,8 +338,9 @@ class Survey:
         return None if self.drift is None else self.drift.status
 
     def row(self) -> dict[str, Any]:
-        """The survey CSV row: ``ROW_COLUMNS``, then the tracker's columns where it ran, then
-        the clearance columns where a clearance stage ran, the plan's where a plan stage ran."""
+        """The survey CSV row: ``ROW_COLUMNS``, then the tracker's columns where it ran (and
+        ``PAIR_COLUMNS`` where it looked for second shots), then the clearance columns where a
+        clearance stage ran, the plan's where a plan stage ran."""
         r = self.reading
         values = (
             self.station,
@@ -360,6 +371,13 @@ class Survey:
         out = dict(zip(ROW_COLUMNS, values, strict=True))
         if self.drift is not None:
             out.update(self.drift.state_row())
+        if self.shot:
+            pair = self.pair
+            out.update(
+                shot=self.shot,
+                pair="" if pair is None else pair.status,
+                pair_nis=math.nan if pair is None else pair.nis,
+            )
         if self.clearance is not None:
             out.update(self.clearance.row())
         if self.plan is not None:

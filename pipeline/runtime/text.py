@@ -20,3 +20,12 @@ def md_text(s: Survey) -> str:
     if math.isfinite(s.md_m):
         return f"md {s.md_m:.2f} m ({s.md_source})"
     return f"md - ({s.md_source or 'none'})"
+
+
+def shot_text(s: Survey) -> str:
+    """Which shot at its depth a survey is, and its pair's verdict: ``shot 2, pair accepted``
+    (empty where the run does not look for second shots)."""
+    if not s.shot:
+        return ""
+    pair = "" if s.pair is None else f", pair {s.pair.status}"
+    return f"shot {s.shot}{pair}"

@@ -21,7 +21,7 @@ from pipeline.runtime.context import LiveViewSettings, RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.summary_text import BAD_INPUT
-from pipeline.runtime.text import deg_text, md_text
+from pipeline.runtime.text import deg_text, md_text, shot_text
 from transports.base import FrameBlock, Item
 from transports.decode import Event, EventKind
 
@@ -34,9 +34,10 @@ SHOWN = (
     EventKind.TOOL,
     EventKind.RATE,
     EventKind.BHA,
+    EventKind.PAIR,
     EventKind.SHOCK,
 )
-TAGS = {EventKind.WARNING: "warning: ", EventKind.ALERT: "ALERT: "}
+TAGS = {EventKind.WARNING: "warning: ", EventKind.PAIR: "warning: ", EventKind.ALERT: "ALERT: "}
 
 
 @dataclass
@@ -67,6 +68,8 @@ class ToolStatus:
             )
             if s.solution != FULL:
                 survey += f" ({s.solution})"
+            if s.shot:
+                survey += f" {shot_text(s)}"
             if s.drift is not None:
                 nis = s.drift.nis
                 survey += f" | drift {s.drift.status}" + (

@@ -14,10 +14,11 @@ SHOWN = (
     EventKind.TOOL,
     EventKind.RATE,
     EventKind.BHA,
+    EventKind.PAIR,
     EventKind.WARNING,
     EventKind.ALERT,
 )
-TAGS = {EventKind.WARNING: "warning: ", EventKind.ALERT: "ALERT: "}
+TAGS = {EventKind.WARNING: "warning: ", EventKind.PAIR: "warning: ", EventKind.ALERT: "ALERT: "}
 
 
 class TerminalSink(Sink):

@@ -25,14 +25,19 @@ def default_stages() -> list[StageFactory]:
     return [StationDetection, BenchSurvey, MeasuredDepth, FieldQC]
 
 
-def tracking_stages(track: bool, tracker: TrackerConfig | None = None) -> list[StageFactory]:
+def tracking_stages(
+    track: bool, tracker: TrackerConfig | None = None, second_shots: bool = False
+) -> list[StageFactory]:
     """The default chain, with drift tracking between the bench survey and the depth if
     ``track`` (the depth stage sees every revision the tracker makes, so each keeps its MD);
-    ``tracker``: the run's ``ctx.drift.tracker`` where it has optional states (their columns)."""
+    ``tracker``: the run's ``ctx.drift.tracker`` where it has optional states (their columns);
+    ``second_shots``: the run's ``ctx.drift.second_shots`` (the pairs' columns)."""
     stages = default_stages()
     if not track:
         return stages
-    stage = DriftTracking if tracker is None else drift_stage(tracker)
+    if tracker is None and not second_shots:
+        return insert_before(stages, "depth", DriftTracking)
+    stage = drift_stage(tracker or TrackerConfig(), second_shots)
     return insert_before(stages, "depth", stage)
 
 

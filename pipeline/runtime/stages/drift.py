@@ -30,9 +30,12 @@ trip, so it is not taken.
 
 With ``ctx.drift.second_shots`` (the monitor's simulated ``--second-shot``), a station that
 follows the last one within ``MAX_SHOT_GAP_S`` with no pumping between is a second shot at the
-same depth, the tool turned on bottom: the tracker takes it with the two shots' agreement
+same depth, the tool turned on bottom: the tracker takes it as its difference from the first
 (:meth:`estimators.drift.tracker.DriftTracker.update_second_shot`), and its survey is the
-better for it; the first shot's survey was streamed before it and stays as it was.
+better for it; the first shot's survey was streamed before it and stays as it was. Each row
+then says which shot it is and, for a second shot, how its pair was taken (``PAIR_COLUMNS``:
+the chain takes :class:`DriftStage` with ``second_shots``); a rejected pair (the two shots
+disagree: the second taken as a station on its own) is an ``EventKind.PAIR`` line.
 
 The stream's tracker is published in the per-stream state as ``state.drift``, so that later work
 can read it and other stages can steer it: the doctor's alert stage
@@ -58,12 +61,13 @@ from estimators.drift.second_shot import MAX_SHOT_GAP_S
 from estimators.drift.tracker import (
     TRACKED_COLUMNS,
     DriftTracker,
+    TrackedSecondShot,
     TrackedSurvey,
     TrackerConfig,
     tracked_columns,
 )
 from pipeline.runtime.context import BhaChange, RunContext
-from pipeline.runtime.records import StreamBatch, StreamState, Survey
+from pipeline.runtime.records import PAIR_COLUMNS, StreamBatch, StreamState, Survey
 from pipeline.runtime.stages.base import Stage
 from pipeline.runtime.stages.survey import with_solution
 from transports.decode import Event, EventKind
@@ -107,6 +111,9 @@ class DriftTracking(Stage):
             if survey.revision:
                 continue
             second_shot = self._is_second_shot(survey)
+            if self.ctx.drift.second_shots:
+                shot = self._surveys[-1].shot + 1 if second_shot else 1
+                survey = dataclasses.replace(survey, shot=shot)
             bha = self._bha_change(survey)
             self._rotation_before(survey, take=bha is None)
             if bha is not None:
@@ -122,6 +129,8 @@ class DriftTracking(Stage):
             event = self._event(tracked)
             if event is not None:
                 batch.events.append(event)
+            if tracked.pair is not None and tracked.pair.status == "rejected":
+                batch.events.append(self._pair_event(tracked, tracked.pair))
         if len(new) and self._use_rotation and (int(new.status[-1]) & FLOW) == 0:
             self._fit_at_drilling_end()
 
@@ -170,8 +179,12 @@ class DriftTracking(Stage):
         return out
 
     def _solved(self, survey: Survey, rec: TrackedSurvey) -> Survey:
-        """The survey with the tracker's solution under the verdict in force at its time."""
+        """The survey with the tracker's solution under the verdict in force at its time (and
+        a second shot's pair as the tracker took it last)."""
         tracked = _tracked(survey, rec)
+        if survey.shot > 1:
+            pair = next((p for p in self.tracker.second_shots if p.second == rec.index), None)
+            tracked = dataclasses.replace(tracked, pair=pair)
         plans = self.state.solutions
         if not plans:
             return tracked
@@ -194,6 +207,21 @@ class DriftTracking(Stage):
         t = samples.t_s
         between = (t > last.t_end_s) & (t < survey.reading.t_start_s)
         return bool(between.any()) and not bool(np.any(between & ((samples.status & FLOW) != 0)))
+
+    def _pair_event(self, survey: Survey, pair: TrackedSecondShot) -> Event:
+        return Event(
+            survey.time_s,
+            EventKind.PAIR,
+            f"station {survey.station} (shot {survey.shot}): its pair with shot "
+            f"{survey.shot - 1} rejected: {pair.reason}",
+            self.state.stream,
+            {
+                "station": survey.station,
+                "shot": survey.shot,
+                "status": pair.status,
+                "nis": float(pair.nis) if math.isfinite(pair.nis) else None,
+            },
+        )
 
     # --- BHA changes --------------------------------------------------------------------------
     def _bha_change(self, survey: Survey) -> str | None:
@@ -299,24 +327,32 @@ class _Circle:
 @dataclass(frozen=True)
 class DriftStage:
     """The drift stage of a chain whose tracker is ``config`` (the run's ``ctx.drift.tracker``):
-    its survey columns are that tracker's states (:func:`drift_stage`)."""
+    its survey columns are that tracker's states (:func:`drift_stage`), then ``PAIR_COLUMNS``
+    where it looks for second shots (``second_shots``: the run's ``ctx.drift.second_shots``)."""
 
     config: TrackerConfig
+    second_shots: bool = False
     name: ClassVar[str] = DriftTracking.name
 
     @property
     def extra_columns(self) -> tuple[str, ...]:
-        return tracked_columns(self.config.n_states)
+        pairs = PAIR_COLUMNS if self.second_shots else ()
+        return tracked_columns(self.config.n_states) + pairs
 
     def __call__(self, ctx: RunContext, state: StreamState) -> DriftTracking:
-        if ctx.drift.tracker != self.config:
+        if ctx.drift.tracker != self.config or ctx.drift.second_shots != self.second_shots:
             raise ValueError("the drift stage's columns were made for another tracker")
         return DriftTracking(ctx, state)
 
 
-def drift_stage(config: TrackerConfig) -> type[DriftTracking] | DriftStage:
-    """The drift stage for a tracker: :class:`DriftTracking` itself for the 12 states."""
-    return DriftTracking if config.n_states == N_STATES else DriftStage(config)
+def drift_stage(
+    config: TrackerConfig, second_shots: bool = False
+) -> type[DriftTracking] | DriftStage:
+    """The drift stage for a tracker: :class:`DriftTracking` itself for the 12 states and no
+    second shots."""
+    if config.n_states == N_STATES and not second_shots:
+        return DriftTracking
+    return DriftStage(config, second_shots)
 
 
 def _tracked(survey: Survey, rec: TrackedSurvey) -> Survey:

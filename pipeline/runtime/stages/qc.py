@@ -17,7 +17,7 @@ from estimators.core.reference import qc_flags, qc_text
 from estimators.doctor import FULL
 from pipeline.runtime.records import StreamBatch, Survey
 from pipeline.runtime.stages.base import Stage
-from pipeline.runtime.text import deg_text, md_text
+from pipeline.runtime.text import deg_text, md_text, shot_text
 from transports.decode import Event, EventKind
 
 
@@ -59,7 +59,8 @@ def _event(s: Survey) -> Event:
         f" (mag {deg_text(s.azi_deg, 2)}, decl {s.declination_deg:.2f})"
         f" gtf {deg_text(s.gtf_deg, 3)} G_L {s.gl_g:.5f} g H_L {s.hl_nt:.0f} nT"
         f" dip {s.dip_deg:.3f}  {s.qc}"
-        f"{'' if s.solution == FULL else '  solution: ' + s.solution}",
+        f"{'' if s.solution == FULL else '  solution: ' + s.solution}"
+        f"{'  ' + shot_text(s) if s.shot else ''}",
         s.stream,
         {
             "station": s.station,
@@ -68,5 +69,6 @@ def _event(s: Survey) -> Event:
             "md_m": s.md_m if math.isfinite(s.md_m) else None,
             "md_source": s.md_source,
         }
-        | ({} if s.solution == FULL else {"solution": s.solution}),
+        | ({} if s.solution == FULL else {"solution": s.solution})
+        | ({"shot": s.shot} if s.shot else {}),
     )
