@@ -32,6 +32,7 @@ from pipeline.runtime import (
     WellDepth,
     tracking_stages,
 )
+from pipeline.runtime.records import PAIR_COLUMNS
 from pipeline.runtime.sinks.mcap_record import DRIFT_SCHEMA, SURVEY_SCHEMA
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames
@@ -149,7 +150,7 @@ def test_the_survey_csv_columns_and_the_mcap_schema_are_the_record_s(tmp_path: P
         for _, channel, message in make_reader(f).iter_messages():
             if not channel.topic.startswith("/raw"):
                 docs[channel.topic].append(json.loads(message.data))
-    survey_keys = set(SURVEY_SCHEMA["properties"])
+    survey_keys = set(SURVEY_SCHEMA["properties"]) - set(PAIR_COLUMNS)  # no second shots here
     for doc in docs["/surveys/can0"]:
         assert set(doc) - set(TRACKED_COLUMNS) == survey_keys
     drift_keys = set(DRIFT_SCHEMA["properties"])

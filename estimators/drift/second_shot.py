@@ -70,22 +70,61 @@ MAX_SHOT_GAP_S = 600.0
 
 
 @dataclass(frozen=True)
-class FirstShot:
-    """What the first shot's station update left: its posterior ``P`` (n, n), the gain ``K``
-    (n, m) it applied (consider rows zero; None: nothing learnt) and ``J_u`` (m, 6), the rows
-    of ``dz/du`` that update used, with the axis noise ``sigma_u`` (6,) of its readings."""
+class StationUpdate:
+    """One update the filter applied: the prior ``P`` (n, n), ``H`` (m, n), the gain ``K``
+    (n, m) applied (consider rows zero), the innovation ``y`` (m,) and its covariance ``S``."""
 
     P: FloatArray
-    K: FloatArray | None
-    J_u: FloatArray
+    H: FloatArray
+    K: FloatArray
+    y: FloatArray
+    S: FloatArray
+
+
+@dataclass(frozen=True)
+class FirstShot:
+    """What a shot's update left for the shot after it at its depth: the posterior ``P``
+    (n, n), its readings' noise ``n`` (6,) as that update estimated it (``n_hat``), what is
+    left of it (``n_cov``, (6, 6)), the state error's covariance with that rest (``cross``,
+    (n, 6)), and the readings' own noise ``sigma_u`` (6,)."""
+
+    P: FloatArray
+    n_hat: FloatArray
+    n_cov: FloatArray
+    cross: FloatArray
     sigma_u: FloatArray
+
+
+def first_shot(
+    update: StationUpdate | None, P: FloatArray, J_u: FloatArray, sigma_u: FloatArray
+) -> FirstShot:
+    """The :class:`FirstShot` of a shot whose update was ``update`` (None: nothing learnt),
+    ``P`` after it, ``J_u`` (m, 6) the rows of ``dz/du`` it used, ``sigma_u`` its axis noise.
+
+    The update's innovation carries ``-J_u n``: ``Cov(n, y) = -Sigma J_u^T``, so
+    ``n_hat = L y`` and ``n_cov = Sigma - L S L^T`` with ``L = Cov(n, y) S^-1``; the state
+    error after it, ``e = e^- + K y``, has ``Cov(e, n) = -K J_u Sigma`` and
+    ``Cov(e, y) = K S - P^- H^T`` (zero for the optimal gain), so
+    ``cross = Cov(e, n) - Cov(e, y) L^T``.
+    """
+    Sigma = np.diag(sigma_u**2)
+    if update is None:
+        return FirstShot(
+            P, np.zeros(sigma_u.size), Sigma, np.zeros((P.shape[0], sigma_u.size)), sigma_u
+        )
+    cov_ny = -Sigma @ J_u.T
+    L = np.linalg.solve(update.S.T, cov_ny.T).T
+    n_cov = Sigma - L @ update.S @ L.T
+    cov_ey = update.K @ update.S - update.P @ update.H.T
+    cross = -update.K @ J_u @ Sigma - cov_ey @ L.T
+    return FirstShot(P, L @ update.y, 0.5 * (n_cov + n_cov.T), cross, sigma_u)
 
 
 @dataclass(frozen=True)
 class ShotPair:
     """The two shots' difference at their states' estimates: ``h`` (5,) the second shot's
     ``f`` less the first's, ``J1``, ``J2`` (5, n) each shot's ``df/dx``, ``J_u1``, ``J_u2``
-    (5, 6) each shot's ``df/du``, ``R`` (5, 5) the readings' noise ``R_w``."""
+    (5, 6) each shot's ``df/du``, ``R`` (5, 5) both shots' readings' noise."""
 
     h: FloatArray
     J1: FloatArray
@@ -94,29 +133,28 @@ class ShotPair:
     J_u2: FloatArray
     R: FloatArray
 
-    def of_second(self, first: FirstShot, P2: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """``H`` (5, n) and ``R`` (5, 5) of the pair as a measurement of the second shot's
-        state, ``P2`` its prior covariance (the module docstring)."""
-        C = (
-            np.zeros((P2.shape[0], N_PAIR))
-            if first.K is None
-            else first.K @ first.J_u @ np.diag(first.sigma_u**2) @ self.J_u1.T
-        )
+    def of_second(
+        self, first: FirstShot, P2: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``H`` (5, n), ``R`` (5, 5) and the innovation ``y`` (5,) of the pair as a
+        measurement of the second shot's state, ``P2`` its prior covariance, given what the
+        first shot's update left (the module docstring)."""
+        Ju1 = self.J_u1
+        h = self.h + Ju1 @ first.n_hat
+        R_w = self.R - Ju1 @ (np.diag(first.sigma_u**2) - first.n_cov) @ Ju1.T
+        C = -first.cross @ Ju1.T
         J1, J2, P1 = self.J1, self.J2, first.P
         B = J2 @ P2 - J1 @ P1 + C.T
         D = J2 - J1
-        S = (
-            J2 @ P2 @ J2.T
-            + J1 @ P1 @ J1.T
-            - J2 @ P1 @ J1.T
-            - J1 @ P1 @ J2.T
-            + self.R
-            + D @ C
-            + C.T @ D.T
-        )
+        S = J2 @ P2 @ J2.T + J1 @ P1 @ J1.T - J2 @ P1 @ J1.T - J1 @ P1 @ J2.T + R_w
+        S = S + D @ C + C.T @ D.T
         H = np.linalg.solve(P2, B.T).T
         R = S - H @ B.T
-        return np.asarray(H, dtype=np.float64), np.asarray(0.5 * (R + R.T), dtype=np.float64)
+        return (
+            np.asarray(H, dtype=np.float64),
+            np.asarray(0.5 * (R + R.T), dtype=np.float64),
+            np.asarray(-h, dtype=np.float64),
+        )
 
 
 def _shot_surveys(model: DriftModel, terms: StationTerms, X: FloatArray) -> FloatArray:
@@ -190,6 +228,8 @@ __all__ = [
     "SECOND_SHOT_UNITS",
     "FirstShot",
     "ShotPair",
+    "StationUpdate",
+    "first_shot",
     "reading_R",
     "shot_difference",
     "shot_jacobian",

@@ -78,7 +78,14 @@ from estimators.drift.model import (
     walk_sigma_per_sqrt_h,
 )
 from estimators.drift.rotation_circle import RotationReading
-from estimators.drift.second_shot import N_PAIR, SECOND_SHOT_UNITS, FirstShot, shot_pair
+from estimators.drift.second_shot import (
+    N_PAIR,
+    SECOND_SHOT_UNITS,
+    FirstShot,
+    StationUpdate,
+    first_shot,
+    shot_pair,
+)
 from estimators.drift.smoothing import rts_smooth_segments
 from estimators.drift.update import (
     Innovation,
@@ -332,6 +339,7 @@ class _Step:
     bha_change: str | None = None  # a BHA change came before it (taken again by a restart)
     second_shot: TrackedSecondShot | None = None  # this station is a second shot: its pair
     shot: FirstShot | None = None  # what its update left, for a shot after it at its depth
+    held: NDArray[np.bool_] | None = None  # the states its geometry held (a station's)
 
 
 @dataclass(frozen=True)
@@ -420,7 +428,7 @@ class DriftTracker:
         self._steps: list[_Step] = []
         self._rotations: list[TrackedRotation] = []
         self._second_shots: list[TrackedSecondShot] = []
-        self._gain: FloatArray | None = None  # the gain the last update applied
+        self._gain: StationUpdate | None = None  # the last update applied
         self._restarts: dict[float, Restart] = {}
         self.repairs = 0
 
@@ -510,8 +518,12 @@ class DriftTracker:
         if first:
             prev = self._steps[first - 1]
             self.kf.x, self.kf.P, self._t_last = prev.x.copy(), prev.P.copy(), prev.t_s
+            # the states the geometry held as it was then (a pair or a circle next keeps them)
+            held = next((s.held for s in reversed(self._steps) if s.held is not None), None)
+            self._held = np.zeros(self.x.size, dtype=bool) if held is None else held.copy()
         else:
             self.kf.x, self.kf.P, self._t_last = np.zeros_like(self.x), self._P0.copy(), None
+            self._held = np.zeros(self.x.size, dtype=bool)
         self._open_var = np.diag(self._P0) + sum(
             (np.diag(s.Q) for s in self._steps), np.zeros(self.x.size)
         )
@@ -607,7 +619,7 @@ class DriftTracker:
         rec = self._record(index, station, terms, status, reason, inn, inhibited)
         self._keep(self._history, index, rec)
         gain = self._gain if status == "accepted" else None
-        shot = FirstShot(self.P.copy(), gain, J_u[used], sigma_u)
+        shot = first_shot(gain, self.P.copy(), J_u[used], sigma_u)
         self._steps.append(
             _Step(
                 Q,
@@ -620,6 +632,7 @@ class DriftTracker:
                 None,
                 bha,
                 shot=shot,
+                held=self._held.copy(),
             )
         )
         return rec
@@ -712,8 +725,8 @@ class DriftTracker:
             pair = shot_pair(
                 self.model, last.terms, terms, (last.x, self.x), (last.shot.sigma_u, sigma_u)
             )
-            Hj, R = pair.of_second(last.shot, self.P)
-            inn = innovation(self.P, Hj, R, -pair.h)
+            Hj, R, y = pair.of_second(last.shot, self.P)
+            inn = innovation(self.P, Hj, R, y)
             status, reason, inn = self._guard(inn, Hj, R, "second shot")
             if status == "accepted":
                 inhibited = self._apply(inn, Hj, R, consider=self._held)
@@ -733,7 +746,7 @@ class DriftTracker:
                         terms,
                         t,
                         second_shot=record,
-                        shot=FirstShot(self.P.copy(), self._gain, pair.J_u2, sigma_u),
+                        shot=first_shot(self._gain, self.P.copy(), pair.J_u2, sigma_u),
                     )
                 )
                 return rec
@@ -929,7 +942,7 @@ class DriftTracker:
             consider = np.asarray(inn.excitation < self.config.consider_fraction)
             self._held = consider
         x_post, P_post, K = schmidt_joseph_update(self.x, self.P, Hj, R, inn.y, consider)
-        self._gain = K  # what a second shot after this one needs
+        self._gain = StationUpdate(self.P, Hj, K, inn.y, inn.S)  # for a shot after this one
         P_post, repaired = ensure_positive_definite(P_post)
         self.repairs += int(repaired)
         kf = self.kf

@@ -117,6 +117,16 @@ SURVEY_SCHEMA: dict[str, Any] = {
             "full, without X, corrected B +4.1 mg",
         },
         "revision": {"type": "integer"},
+        "shot": {
+            "type": "integer",
+            "description": "with --second-shots: which shot at its depth the station is (1, 2)",
+        },
+        "pair": {
+            "type": "string",
+            "enum": ["accepted", "rejected", "frozen", ""],
+            "description": "a second shot's pair with the shot before it, as the tracker took it",
+        },
+        "pair_nis": _NUM,
     },
     "required": ["station", "stream", "time_s", "qc"],
 }
