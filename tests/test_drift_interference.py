@@ -30,6 +30,7 @@ from estimators.core.survey import compute_surveys, wrap_deg
 from estimators.drift.model import (
     BIAS_SCALE,
     GL_SCALE,
+    N_MEASUREMENTS,
     N_STATES,
     SF_SCALE,
     DriftModel,
@@ -40,7 +41,7 @@ from estimators.drift.model import (
 )
 from estimators.drift.msa import msa_runs
 from estimators.drift.rotation_circle import RotationReading, rotation_reading
-from estimators.drift.second_shot import reading_R, shot_difference, shot_jacobian
+from estimators.drift.second_shot import N_PAIR, shot_pair
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.tracker import (
     REFERENCE_OFFSET_SIGMA,
@@ -319,31 +320,38 @@ def _sigma_u(t: Tracked, terms: StationTerms, k: int, oracle: Oracle) -> FloatAr
 
 
 def _pair_rows(
-    t: Tracked, times: FloatArray, truth: FloatArray, terms: StationTerms, oracle: Oracle
+    t: Tracked,
+    times: FloatArray,
+    truth: FloatArray,
+    terms: StationTerms,
+    oracle: Oracle,
+    stations: list[_Row],
 ) -> list[_Row]:
-    """Each second shot's agreement with the first (``estimators.drift.second_shot``), each
-    shot's states at its own time (no drift between them to allow for), linearised at the
-    truth."""
+    """Each second shot the tracker took with its first: its difference from the first
+    (``estimators.drift.second_shot``: G_L, H_L, dip, inclination and azimuth), each shot's
+    states at its own time (no drift between them to allow for), linearised at the truth, in
+    place of its own station row (``stations``, one per station); made independent of the
+    first shot's station row, which the first shot's readings enter too (their part the
+    station row explains taken out)."""
     model, n, T = t.tracker.model, t.tracker.model.n_states, times.size
     rows: list[_Row] = []
-    for k1 in np.setdiff1d(np.arange(len(t.filtered)), t.last_shots):
-        k2 = k1 + 1
-        (f1, J1), (f2, J2) = (
-            shot_jacobian(
-                model,
-                StationTerms(terms.v[[k]], terms.sf_star[[k]], terms.bias_star[[k]]),
-                truth[k],
-            )
-            for k in (k1, k2)
-        )
-        A = np.zeros((2, n * T))
-        A[:, k2 + T * np.arange(n)] = J2
-        A[:, k1 + T * np.arange(n)] = -J1
-        y = -shot_difference(f1, f2) + J2 @ truth[k2] - J1 @ truth[k1]
-        R = reading_R(J1, _sigma_u(t, terms, k1, oracle)) + reading_R(
-            J2, _sigma_u(t, terms, k2, oracle)
-        )
-        rows.append((times[k2], A, y, R))
+    for k2 in sorted(p.second for p in t.tracker.second_shots if p.status == "accepted"):
+        k1 = k2 - 1
+        sigma = (_sigma_u(t, terms, k1, oracle), _sigma_u(t, terms, k2, oracle))
+        one = [
+            StationTerms(terms.v[[k]], terms.sf_star[[k]], terms.bias_star[[k]]) for k in (k1, k2)
+        ]
+        pair = shot_pair(model, one[0], one[1], (truth[k1], truth[k2]), sigma)
+        A = np.zeros((N_PAIR, n * T))
+        A[:, k2 + T * np.arange(n)] = pair.J2
+        A[:, k1 + T * np.arange(n)] = -pair.J1
+        y = -pair.h + pair.J2 @ truth[k2] - pair.J1 @ truth[k1]
+        _, A1, y1, R1 = stations[k1]
+        # the station row's noise is -(J_u n_1 + ref), the pair's -(J_u,2 n_2 - J_u,1 n_1)
+        M = np.linalg.solve(
+            R1, -(pair.J_u1 @ np.diag(sigma[0] ** 2) @ pair.J_u1[:N_MEASUREMENTS].T).T
+        ).T
+        rows.append((times[k2], A - M @ A1, y - M @ y1, pair.R - M @ R1 @ M.T))
     return rows
 
 
@@ -387,8 +395,11 @@ def _bound(t: Tracked, oracle: Oracle) -> tuple[FloatArray, FloatArray]:
     times = np.array([r.time_s for r in t.filtered] + [r.t_mid_s for r in rots])
     stations = [r.station for r in t.filtered]
     terms = model.terms(np.array([s.v for s in stations]), np.array([s.temp_c for s in stations]))
-    rows = _station_rows(t, times, truth, terms, oracle) + _circle_rows(t, times, rots, oracle)
-    rows += _pair_rows(t, times, truth, terms, oracle)
+    stations_rows = _station_rows(t, times, truth, terms, oracle)
+    pairs = _pair_rows(t, times, truth, terms, oracle, stations_rows)
+    paired = {p.second for p in t.tracker.second_shots if p.status == "accepted"}
+    rows = [r for k, r in enumerate(stations_rows) if k not in paired]
+    rows += _circle_rows(t, times, rots, oracle) + pairs
     rows.sort(key=lambda r: r[0])
     t_row = np.concatenate([np.full(r[2].size, r[0]) for r in rows])
     A = np.concatenate([r[1] for r in rows])
@@ -804,7 +815,7 @@ def test_the_azimuth_goals_are_met_with_a_second_shot_near_vertical(
     pairs = [p for t in runs for p in t.tracker.second_shots]
     report(
         f"  {len(pairs)} pairs, {sum(p.status == 'accepted' for p in pairs)} accepted, mean "
-        f"NIS {np.mean([p.nis for p in pairs]):.2f} (2 degrees of freedom)"
+        f"NIS {np.mean([p.nis for p in pairs]):.2f} ({N_PAIR} degrees of freedom)"
     )
     report("  the best linear estimator with the pairs, azimuth x bench-only, pooled (worst run):")
     for name, oracle in BOUND_ORACLES.items():

@@ -1,9 +1,9 @@
 """A second shot at another toolface near vertical (issue 16's healthy-run azimuth).
 
 The simulator turns the tool on bottom between two shots at one depth (``--second-shot``), the
-station detection makes them two stations at one MD, and the tracker takes the second as one
-more station plus the two shots' agreement on the attitude
-(:mod:`estimators.drift.second_shot`). The goals it reaches are in
+station detection makes them two stations at one MD, and the tracker takes the second as its
+difference from the first (:mod:`estimators.drift.second_shot`): G_L, H_L, dip, inclination and
+azimuth, the references not again. The goals it reaches are in
 ``tests/test_drift_interference.py``; here, each piece against its own truth.
 """
 

@@ -35,9 +35,12 @@ The filter holds the second shot's state; the first shot's is in the past, its e
 the rest: ``Cov(e_2, e_1) = P_1``, ``Var(e_2) = P_2`` (the filter's own prior), so a pair
 across a restart compares the stepped state with the unstepped one and stays exact. The
 first shot's update used its readings, ``e_1 = (I - K_1 H_1) e_1^- - K_1 (J^u_1 n_1 + e_ref)``,
-so its estimate is correlated with the noise the pair takes again:
-``C = Cov(e_1, w) = K_1 J^u_1 Sigma_1 J_{u,1}^T`` (``J^u_1`` the rows of ``dz/du`` the update
-used). The pair's innovation ``y = -(J_2 e_2 - J_1 e_1 + w)`` then has
+so it has already told something of the noise the pair takes again. Given it, ``n_1`` is
+``N(n_hat, n_cov)`` with ``n_hat = L y_1``, ``L = -Sigma_1 J^u_1^T S_1^-1`` (``J^u_1`` the rows
+of ``dz/du`` the update used): the pair's prediction takes ``J_u,1 n_hat`` off ``h``, ``R_w``
+has ``n_cov`` in place of ``Sigma_1``, and the state error's covariance with what is left of
+``w`` is ``C`` (:func:`first_shot`; ``K_1 J^u_1 Sigma_1 J_u,1^T`` for the optimal gain). The
+pair's innovation ``y = -(J_2 e_2 - J_1 e_1 + w)`` then has
 
 .. math::
 
@@ -47,7 +50,9 @@ used). The pair's innovation ``y = -(J_2 e_2 - J_1 e_1 + w)`` then has
 
 and is a measurement of ``x_2`` alone (:meth:`ShotPair.of_second`) with ``H = B P_2^-1`` and
 ``R = S - H P_2 H^T`` (the first shot's state marginalised, as a stochastic clone): for a
-linear model the same as conditioning on both shots at once (``tests/test_second_shot_maths.py``).
+linear model the same as conditioning on both shots at once, the references counted once
+(``tests/test_second_shot_pairs.py``). A third shot at the depth pairs with the second the
+same way, the second's pair update in the place of a station's.
 """
 
 from __future__ import annotations

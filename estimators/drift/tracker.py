@@ -693,8 +693,8 @@ class DriftTracker:
         Where the station taken last was learnt from and nothing came between (no other
         measurement, BHA change, hold or freeze), the station is taken as its difference from
         that one, not against the references again (:mod:`estimators.drift.second_shot`),
-        gated with 5 degrees of freedom, the states the last station's geometry held kept
-        held; else, and where the pair fails its gate, as a station on its own
+        gated with 5 degrees of freedom, with consider states of its own as a station's;
+        else, and where the pair fails its gate, as a station on its own
         (:meth:`update`). Either way :attr:`second_shots` records the pair, and a restart
         between the two shots is in it (the pair compares the stepped state with the
         unstepped one). Returns the second shot's record; the first shot's stays as it was
@@ -729,7 +729,9 @@ class DriftTracker:
             inn = innovation(self.P, Hj, R, y)
             status, reason, inn = self._guard(inn, Hj, R, "second shot")
             if status == "accepted":
-                inhibited = self._apply(inn, Hj, R, consider=self._held)
+                # its own consider states: it sees the lateral states a station near
+                # vertical holds, which is what it is for
+                inhibited = self._apply(inn, Hj, R)
                 own = replace(
                     inn, y=inn.y[:N_MEASUREMENTS], S=inn.S[:N_MEASUREMENTS, :N_MEASUREMENTS]
                 )
@@ -747,6 +749,7 @@ class DriftTracker:
                         t,
                         second_shot=record,
                         shot=first_shot(self._gain, self.P.copy(), pair.J_u2, sigma_u),
+                        held=self._held.copy(),
                     )
                 )
                 return rec
