@@ -23,9 +23,13 @@ from pipeline.runtime.records import PAIR_COLUMNS
 from pipeline.runtime.sinks.terminal import TerminalSink
 from pipeline.runtime.stages.base import stage_columns
 from pipeline.sim.can_outputs import run_frames
+from pipeline.sim.mudpulse import simulate_mudpulse
 from pipeline.sim.run import simulate_run
 from tests.drift_helpers import scenario, track
+from transports.base import RawFrame
 from transports.decode import EventKind
+from transports.mudpulse import decode_pressure
+from transports.mudpulse.frames import frame_json
 from transports.testing.memory import MemoryTransport
 
 EXACT_RTOL = 1e-8  # the sequential pair against the joint conditioning: rounding only
@@ -33,6 +37,7 @@ LINEAR_RTOL = 0.02  # a restart's step through the pair against its Jacobian's
 RERUN_ATOL = 1e-9
 N, M, U = 6, 3, 6  # states, a station's measurements, axis readings
 BELOW_DEG = 10.0
+MUDPULSE_BELOW_DEG = 25.0  # a second shot at the first few depths
 
 
 def _spd(rng: np.random.Generator, n: int, scale: float = 1.0) -> FloatArray:
@@ -203,3 +208,40 @@ def test_a_rejected_pair_is_an_event_and_the_rows_say_which_shot() -> None:
         assert row["shot"] == s.shot
         assert row["pair"] == ("" if s.pair is None else s.pair.status)
         assert any(f"station {s.station} " in ln and f"shot {s.shot}" in ln for ln in lines)
+
+
+def test_a_mud_pulse_tool_s_two_shots_at_one_depth_are_a_pair() -> None:
+    """A mud-pulse tool shot twice at a depth sends both SURVEY frames in the pumping period
+    after it; the surface decoder names the one pumps-off stretch both were taken in, and the
+    drift stage takes them as a pair (the frames do not time the shots apart: the drift over
+    the whole stretch allowed for): every second shot's pair accepted, the shots at every
+    other depth paired with nothing."""
+    run = simulate_run(scenario(4, n_stations=8, second_shot_below_deg=MUDPULSE_BELOW_DEG))
+    mp = simulate_mudpulse(run)
+    sent = [f.station for f in mp.frames if f.type == "survey"]
+    assert sent == list(range(len(run.stations)))  # every shot's survey is sent, in order
+    frames = decode_pressure(mp.pressure_psi, mp.rate_hz)
+    stream = "rig1/4242"
+    raw = [
+        RawFrame(f["time_s"], f"mudpulse/{f['type']}", frame_json(f), stream=stream)
+        for f in frames
+        if f["valid"]
+    ]
+    ctx = RunContext(
+        calibration=run.tool.calibration(),
+        reference=run.reference,
+        drift=DriftSettings(second_shots=True),
+    )
+    got = CollectSink()
+    Runtime(ctx, stages=tracking_stages(True, second_shots=True), sinks=[got]).run(
+        MemoryTransport(raw)
+    )
+    surveys = sorted(got.surveys.values(), key=lambda s: s.station)
+    assert [s.reading.source for s in surveys] == ["mudpulse"] * len(run.stations)
+    depth = [s.station for s in run.stations]
+    assert [s.shot for s in surveys] == [
+        2 if k and depth[k] == depth[k - 1] else 1 for k in range(len(depth))
+    ]
+    seconds = [s for s in surveys if s.shot == 2]
+    assert len(seconds) == len(run.scenario.second_shots) > 0
+    assert all(s.pair is not None and s.pair.status == "accepted" for s in seconds)

@@ -718,6 +718,14 @@ class DriftTracker:
             assert last.shot is not None
             before = (self.x.copy(), self.P.copy(), self._t_last, self._open_var.copy())
             Q = self._predict(t)
+            stretch = (station.t_start_s, station.t_end_s)
+            if stretch == (first.station.t_start_s, first.station.t_end_s):
+                # the readings do not time the two shots apart (a mud-pulse tool's frames name
+                # only the pumps-off stretch both were taken in): the drift over all of it
+                Q_shots = process_noise(stretch[1] - stretch[0], self._walk)
+                self.kf.P = self.P + Q_shots
+                self._open_var = self._open_var + np.diag(Q_shots)
+                Q = Q + Q_shots
             terms = self.model.terms(station.v[None, :], np.array([station.temp_c]))
             sigma_u = axis_noise(
                 terms, _v_std(station)[None, :], station.n_samples, station.quantum_v

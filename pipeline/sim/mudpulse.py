@@ -3,7 +3,9 @@
 After each static station, once the pumps are back on and flow is detected, the tool sends a
 SURVEY frame (the station's averaged readings), then a SHOCK frame, then TOOLFACE frames with a
 SHOCK frame after every ``toolface_per_shock`` of them, until the next frame would not end
-before the pumps go off. The last station's survey goes out in a short pumping period after the
+before the pumps go off. A depth shot twice (``Scenario.second_shot_below_deg``: the tool
+turned on bottom, the pumps still off) sends both shots' SURVEY frames, in shot order, before
+the SHOCK frame. The last station's survey goes out in a short pumping period after the
 run. The truth (every frame's fields, nibbles and pulse times) is kept beside the pressure.
 """
 
@@ -138,13 +140,25 @@ class _Tool:
         return encode_frame(kind, seq, values)
 
 
-def _periods(run: SimulatedRun, spec: PressureSpec, plan: MudpulsePlan) -> list[PumpingPeriod]:
+def _periods(
+    run: SimulatedRun, spec: PressureSpec, plan: MudpulsePlan
+) -> list[tuple[PumpingPeriod, list[int]]]:
+    """Each pumping period and the stations (shots) whose surveys go out in it: those since
+    the last period (the shots of one depth: no pumping between them)."""
     st = run.stations
-    out = [
-        PumpingPeriod(st[k].t_end_s, st[k + 1].t_start_s - spec.ramp_down_s)
-        for k in range(len(st) - 1)
-    ]
-    out.append(PumpingPeriod(st[-1].t_end_s, st[-1].t_end_s + plan.tail_s))
+    out: list[tuple[PumpingPeriod, list[int]]] = []
+    shots: list[int] = []
+    for k in range(len(st)):
+        shots.append(k)
+        if k + 1 < len(st) and st[k + 1].station == st[k].station:
+            continue
+        t_off = (
+            st[k + 1].t_start_s - spec.ramp_down_s
+            if k + 1 < len(st)
+            else st[k].t_end_s + plan.tail_s
+        )
+        out.append((PumpingPeriod(st[k].t_end_s, t_off), shots))
+        shots = []
     return out
 
 
@@ -155,10 +169,11 @@ def simulate_mudpulse(
     spec = spec or PressureSpec()
     plan = plan or MudpulsePlan()
     tool = _Tool(run)
-    periods = _periods(run, spec, plan)
+    periods_and_shots = _periods(run, spec, plan)
+    periods = [per for per, _ in periods_and_shots]
     edges: list[FloatArray] = []
     truth: list[SentFrameTruth] = []
-    for k, per in enumerate(periods):
+    for per, shots in periods_and_shots:
         t_open = per.t_on_s + spec.ramp_up_s + plan.flow_delay_s
         stop = per.t_off_s - plan.stop_margin_s
         t = t_open
@@ -166,8 +181,8 @@ def simulate_mudpulse(
         kinds: list[tuple[str, int | None]] = []
         n_tf = 0
         while True:
-            if not frames:
-                kind, values = "survey", tool.survey(k)
+            if len(frames) < len(shots):
+                kind, values = "survey", tool.survey(shots[len(frames)])
             elif kinds[-1][0] == "survey" or n_tf == plan.toolface_per_shock:
                 kind, values, n_tf = "shock", tool.shock_frame(t), 0
             else:
@@ -179,7 +194,7 @@ def simulate_mudpulse(
             if t + frame_duration_s(nib) > stop:
                 break
             frames.append(tool.frame(kind, values))
-            kinds.append((kind, k if kind == "survey" else None))
+            kinds.append((kind, shots[len(frames) - 1] if kind == "survey" else None))
             t += frame_duration_s(nib)
         if not frames:
             continue

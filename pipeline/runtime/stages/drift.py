@@ -195,13 +195,25 @@ class DriftTracking(Stage):
         """With ``ctx.drift.second_shots``: whether the station follows the last one within
         ``MAX_SHOT_GAP_S`` and with no pumping between (no drilling: the same depth, the tool
         turned on bottom), as the samples between say (none: not a second shot). Called before
-        ``_rotation_before`` drops the samples between."""
+        ``_rotation_before`` drops the samples between.
+
+        A mud-pulse tool's stations come without samples: the surface decoder names the
+        pumps-off stretch each SURVEY frame's readings were taken in (its ``t_start_s`` to
+        ``t_end_s``), so two from one stretch had no pumping between them. A frame without
+        it (its times the frame's own) is never a second shot."""
         if not self.ctx.drift.second_shots or not self._surveys:
             return False
-        last = self._surveys[-1].reading
-        if survey.reading.t_start_s - last.t_end_s > MAX_SHOT_GAP_S:
+        last, r = self._surveys[-1].reading, survey.reading
+        if r.source == "mudpulse":
+            stretch = (r.t_start_s, r.t_end_s)
+            return (
+                last.source == r.source
+                and stretch == (last.t_start_s, last.t_end_s)
+                and stretch[1] > stretch[0]
+            )
+        if r.t_start_s - last.t_end_s > MAX_SHOT_GAP_S:
             return False
-        if not len(self._stretch):  # no samples (a mud-pulse tool's stations): nothing to tell by
+        if not len(self._stretch):  # no samples between: nothing to tell by
             return False
         samples = self._stretch.samples()
         t = samples.t_s
