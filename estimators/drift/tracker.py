@@ -784,6 +784,8 @@ class DriftTracker:
         )
         if frozen:
             return ("frozen", "", None)  # the station's own record says why
+        if first.status != "accepted":
+            return (first.status, f"the first shot was not learnt from ({first.status})", None)
         if (
             last is None
             or last.record is None
@@ -794,8 +796,6 @@ class DriftTracker:
             return ("rejected", "a measurement came between the two shots", None)
         if self._bha_change is not None:
             return ("rejected", "a BHA change came between the two shots", None)
-        if first.status != "accepted":
-            return (first.status, f"the first shot was not learnt from ({first.status})", None)
         saturated = any(station.status & OVERFLOW_BITS[s] for s in ALL_SENSORS)
         problem = _reading_problem(station) or self._order_problem(station.t_mid_s)
         if problem is None and saturated:
