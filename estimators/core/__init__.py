@@ -2,7 +2,8 @@
 
 Owns the sensor model both ways (eqs 1-8, ``sensor_model``), the calibration value
 (``calibration``), attitude to tool-frame vectors (``attitude``) and back (``survey``: G_L, H_L,
-inclination, the corrected eq 12 azimuth, toolfaces, dip), minimum-curvature well paths
+inclination, the corrected eq 12 azimuth, toolfaces, dip; one station in plain floats, to the
+bit, ``survey_one``), minimum-curvature well paths
 (``wellpath``) and the well against its plan (``plan_compare``: closest point, high/low and
 left/right, projection to the bit), reference values and field QC (``reference``), the
 sensors' data sheets (``sheets``), raw samples as arrays (``samples``) and static survey stations

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from estimators.core.sensor_model import FloatArray
+from estimators.core.survey_one import one_station
 
 DEFAULT_MIN_INC_DEG = 0.0
 
@@ -147,9 +148,15 @@ def compute_surveys(
 ) -> Surveys:
     """All survey quantities at once from G ``(N, 3)`` in g and H ``(N, 3)`` in nT.
 
-    Each station's result depends on that station alone, whatever else is in the call.
+    Each station's result depends on that station alone, whatever else is in the call: one
+    station alone (a live station) goes the scalar way, :func:`estimators.core.survey_one.
+    one_station`, to the same bits.
     """
     G, H = _vec(G), _vec(H)
+    if G.shape == H.shape == (1, 3):
+        values = np.array(one_station(G[0].tolist(), H[0].tolist(), min_inc_deg))
+        inc, azi, gtf, mtf, gl, hl, dip = (values[k : k + 1] for k in range(7))
+        return Surveys(G, H, inc, azi, gtf, mtf, gl, hl, dip)
     return Surveys(
         G=G,
         H=H,

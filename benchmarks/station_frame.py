@@ -1,0 +1,196 @@
+"""Where a station frame's time goes (issue 15): the monitor's whole pipeline fed in process,
+one sample a time, and each stage's and sink's thread CPU time on the frames that complete a
+station, against an ordinary frame's.
+
+    python -m benchmarks.station_frame [--repeat N] [--profile]
+
+The input is the latency rows' run (:func:`benchmarks.live_sender.latency_run`: 100 Hz, five
+stations) through the monitor's pipeline as the latency rows build it (MCAP, survey CSV, rerun
+to a file, the terminal quiet). A frame's cost is its ``Runtime.feed``; a stage's is its
+``process`` less the stages it hands pieces on to, a sink's its ``write``. ``--profile`` adds
+cProfile's top functions over the station frames alone. Prints a table on stdout; asserts
+nothing (the timed rows are in ``bench_station``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import itertools
+import pstats
+import tempfile
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.live_sender import latency_run
+from pipeline.commands.monitor import MonitorPipeline, build_pipeline
+from pipeline.runtime import MonitorTerminal, RunContext
+from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.sinks.rerun_log import RerunTarget
+from pipeline.runtime.stages.base import Stage
+from pipeline.runtime.tool_chains import CalibrationBook
+from pipeline.sim.can_outputs import run_frames
+from pipeline.sim.run import scenario_reference
+from transports.base import FrameBlock
+
+
+def sample_blocks() -> list[FrameBlock]:
+    """The latency run's CAN frames, one block a sample (ACC_RAW starts one, can.md)."""
+    frames = run_frames(latency_run(), "")
+    starts = [*np.flatnonzero(frames.can_id == frames.can_id[0]).tolist(), len(frames)]
+    return [frames.select(slice(a, b)) for a, b in itertools.pairwise(starts)]
+
+
+def monitor(folder: Path) -> MonitorPipeline:
+    """The monitor's pipeline for the latency run's tool, as the latency rows build it."""
+    run = latency_run()
+    cal = run.tool.calibration()
+    ctx = RunContext(calibration=cal, reference=scenario_reference(run.scenario), live=True)
+    return build_pipeline(
+        ctx,
+        CalibrationBook([("cal", cal)]),
+        True,
+        record=folder / "live.mcap",
+        surveys=str(folder / "live.csv"),
+        rerun=RerunTarget(rrd=lambda s: folder / "live.rrd"),
+        wall_clock_stamps=True,
+        terminal=MonitorTerminal(quiet=True),
+    )
+
+
+class _Clock:
+    """Thread CPU time per name, with the time of what a stage calls inside it taken out."""
+
+    def __init__(self) -> None:
+        self.spent: dict[str, float] = defaultdict(float)
+        self._stack: list[float] = []  # per open call: the time its callees took
+
+    @contextmanager
+    def timing(self, name: str) -> Iterator[None]:
+        self._stack.append(0.0)
+        t0 = time.thread_time()
+        try:
+            yield
+        finally:
+            total = time.thread_time() - t0
+            inner = self._stack.pop()
+            self.spent[name] += total - inner
+            if self._stack:
+                self._stack[-1] += total
+
+
+def _wrap(clock: _Clock, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        with clock.timing(name):
+            return fn(*args, **kwargs)
+
+    return timed
+
+
+def _instrument(pipe: MonitorPipeline, clock: _Clock) -> None:
+    """Every stage class's ``process`` and every sink's ``write`` timed by ``clock``."""
+    seen: set[type] = set()
+
+    def stages(cls: type) -> Iterator[type]:
+        sub: type
+        for sub in cls.__subclasses__():
+            yield sub
+            yield from stages(sub)
+
+    for cls in stages(Stage):
+        if cls in seen or "process" not in cls.__dict__:
+            continue
+        seen.add(cls)
+        setattr(cls, "process", _wrap(clock, f"stage {cls.__name__}", cls.__dict__["process"]))  # noqa: B010
+    sinks: list[Sink] = pipe.runtime.sinks
+    for sink in sinks:
+        setattr(sink, "write", _wrap(clock, f"sink {type(sink).__name__}", sink.write))  # noqa: B010
+
+
+def profile(repeat: int, with_cprofile: bool) -> str:
+    blocks = sample_blocks()
+    station_ms: list[float] = []
+    other_ms: list[float] = []
+    per_station: dict[str, list[float]] = defaultdict(list)
+    per_other: dict[str, float] = defaultdict(float)
+    n_other = 0
+    kept: list[cProfile.Profile] = []
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory() as tmp:
+            pipe = monitor(Path(tmp))
+            clock = _Clock()
+            _instrument(pipe, clock)
+            runtime = pipe.runtime
+            runtime.start()
+            for block in blocks:
+                before = dict(clock.spent)
+                n_surveys = len(runtime.summary.surveys)
+                prof = cProfile.Profile() if with_cprofile else None
+                if prof is not None:
+                    prof.enable()
+                t0 = time.thread_time()
+                runtime.feed([block])
+                dt_ms = 1e3 * (time.thread_time() - t0)
+                if prof is not None:
+                    prof.disable()
+                spent = {k: 1e3 * (v - before.get(k, 0.0)) for k, v in clock.spent.items()}
+                if len(runtime.summary.surveys) > n_surveys:
+                    if prof is not None:
+                        kept.append(prof)
+                    station_ms.append(dt_ms)
+                    for k, v in spent.items():
+                        per_station[k].append(v)
+                else:
+                    other_ms.append(dt_ms)
+                    n_other += 1
+                    for k, v in spent.items():
+                        per_other[k] += v
+            runtime.finish()
+    out = io.StringIO()
+    st = np.array(station_ms)
+    print(
+        f"station frames: {st.size}, thread CPU ms: median {np.median(st):.2f}, "
+        f"min {st.min():.2f}, max {st.max():.2f}; each: {' '.join(f'{v:.2f}' for v in st)}",
+        file=out,
+    )
+    oth = np.array(other_ms)
+    print(
+        f"other frames: {oth.size}, thread CPU ms: p50 {np.percentile(oth, 50):.3f}, "
+        f"p99 {np.percentile(oth, 99):.3f}",
+        file=out,
+    )
+    head = f"{'where':<36} {'station frame ms (median)':>26} {'other frame ms (mean)':>22}"
+    print(head, file=out)
+    names = sorted(per_station, key=lambda k: -float(np.median(per_station[k])))
+    for k in names:
+        print(
+            f"{k:<36} {np.median(per_station[k]):>26.3f} {per_other.get(k, 0.0) / n_other:>22.4f}",
+            file=out,
+        )
+    accounted = sum(float(np.median(per_station[k])) for k in names)
+    rest = float(np.median(st)) - accounted
+    print(f"{'not in a stage or sink (decode, runtime)':<36} {rest:>26.3f}", file=out)
+    if kept:
+        s = io.StringIO()
+        pstats.Stats(*kept, stream=s).sort_stats("cumulative").print_stats(45)
+        out.write(s.getvalue())
+    return out.getvalue()
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.station_frame")
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--profile", action="store_true")
+    args = p.parse_args()
+    print(profile(args.repeat, args.profile), end="")
+
+
+if __name__ == "__main__":
+    main()
