@@ -23,6 +23,11 @@ interval), except:
 Shock episodes, intervals whose peak exceeds ``shock_event_g`` (100 g, the drift tracker's
 freeze level) back to back, become one ``shock`` event each when they end, with their peak.
 The rows go to the sinks as ``batch.live`` (:class:`pipeline.runtime.records.LiveRows`).
+
+Live (``ctx.live``), the frame that completes a station is the one a driller waits on: its
+survey goes out first, and the intervals it completes are reduced with the next batch (a
+sample later: 10 ms at 100 Hz), the same rows with the survey's toolface offset; a replay
+reduces them where they complete.
 """
 
 from __future__ import annotations
@@ -118,14 +123,19 @@ class LiveAttitude(Stage):
         self._carry: Samples | None = None
         self._episode: tuple[float, float] | None = None  # start time, peak
         self._tf_offset_deg = float("nan")
+        self._deferred = False  # the last batch's intervals were left for this one
 
     def process(self, batch: StreamBatch) -> None:
-        self._reduce(batch, final=False)
+        station = any(not sv.revision for sv in batch.surveys)
+        # never twice in a row: a view is never more than a batch behind
+        defer = self.ctx.live and station and not self._deferred
+        self._reduce(batch, final=False, defer=defer)
+        self._deferred = defer
 
     def finish(self, batch: StreamBatch) -> None:
         self._reduce(batch, final=True)
 
-    def _reduce(self, batch: StreamBatch, final: bool) -> None:
+    def _reduce(self, batch: StreamBatch, final: bool, defer: bool = False) -> None:
         for sv in batch.surveys:  # this stage runs after the survey stages
             if not sv.revision and np.isfinite(sv.gtf_deg - sv.mtf_deg):
                 self._tf_offset_deg = float(np.mod(sv.gtf_deg - sv.mtf_deg, 360.0))
@@ -136,6 +146,9 @@ class LiveAttitude(Stage):
                 self._end_episode(batch, None)
             return
         s = Samples.concatenate(parts) if len(parts) > 1 else parts[0]
+        if defer:
+            self._carry = s
+            return
         if not final:
             idx = np.floor(s.t_s / self.view.dt_s)
             done = int(np.searchsorted(idx, idx[-1], side="left"))  # the last interval may go on
