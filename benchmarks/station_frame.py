@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.live_sender import latency_run
-from pipeline.commands.monitor import MonitorPipeline, build_pipeline
+from pipeline.commands.monitor import MonitorPipeline, build_pipeline, freeze_start_up
 from pipeline.runtime import MonitorTerminal, RunContext
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
@@ -128,6 +128,7 @@ def profile(repeat: int, with_cprofile: bool) -> str:
             clock = _Clock()
             _instrument(pipe, clock)
             runtime = pipe.runtime
+            freeze_start_up()  # as the monitor does before its live loop
             runtime.start()
             for block in blocks:
                 before = dict(clock.spent)
@@ -179,7 +180,7 @@ def profile(repeat: int, with_cprofile: bool) -> str:
     print(f"{'not in a stage or sink (decode, runtime)':<36} {rest:>26.3f}", file=out)
     if kept:
         s = io.StringIO()
-        pstats.Stats(*kept, stream=s).sort_stats("cumulative").print_stats(45)
+        pstats.Stats(*kept, stream=s).sort_stats("cumulative").print_stats(120)
         out.write(s.getvalue())
     return out.getvalue()
 

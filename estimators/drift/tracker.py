@@ -329,6 +329,26 @@ class _Step:
 
 
 @dataclass(frozen=True)
+class Checkpoint:
+    """:meth:`DriftTracker.checkpoint`: the tracker's and its filter's attributes, each list
+    and dict copied (the arrays are never changed in place: every step makes new ones)."""
+
+    tracker: dict[str, Any]
+    kf: dict[str, Any]
+
+
+# what the tracker is told from outside (hold / resume), not what its measurements make
+_TOLD = ("_hold_reason", "_hold_triad", "_hold_circles")
+
+
+def _shallow(attributes: dict[str, Any]) -> dict[str, Any]:
+    return {
+        k: list(v) if isinstance(v, list) else dict(v) if isinstance(v, dict) else v
+        for k, v in attributes.items()
+    }
+
+
+@dataclass(frozen=True)
 class Restart:
     """A known step of the states at ``t_s`` (a jar's damage, as the doctor estimated it):
     ``dx`` (state units) added to ``x`` and ``var`` to the diagonal of ``P`` before step
@@ -460,6 +480,25 @@ class DriftTracker:
         self._hold_reason = None
         self._hold_triad = None
         self._hold_circles = False
+
+    @property
+    def hold_state(self) -> tuple[str | None, TriadKind | None, bool]:
+        """What :meth:`hold` set (the reason, the failed triad, the circles learnt around it)."""
+        return (self._hold_reason, self._hold_triad, self._hold_circles)
+
+    def checkpoint(self) -> Checkpoint:
+        """The whole filter as it stands, for :meth:`rollback` (a measurement taken ahead of
+        time, kept only if nothing it depends on changes before its turn)."""
+        return Checkpoint(_shallow(self.__dict__), _shallow(self.kf.__dict__))
+
+    def rollback(self, checkpoint: Checkpoint) -> None:
+        """Back to ``checkpoint``: every measurement since is forgotten, as if never taken; a
+        :meth:`hold` or :meth:`resume` told since stays told."""
+        told = {k: self.__dict__[k] for k in _TOLD}
+        self.__dict__.clear()
+        self.__dict__.update(_shallow(checkpoint.tracker), **told)
+        self.kf.__dict__.clear()
+        self.kf.__dict__.update(_shallow(checkpoint.kf))
 
     @property
     def restarts(self) -> list[Restart]:
@@ -1010,6 +1049,7 @@ __all__ = [
     "STATE_NAMES",
     "STEEL_BHA_SOFT_IRON_PPM",
     "TRACKED_COLUMNS",
+    "Checkpoint",
     "DriftTracker",
     "ReferenceSigma",
     "Restart",

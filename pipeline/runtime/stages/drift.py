@@ -2,13 +2,13 @@
 
 It sits between the bench survey and field QC. Per station it feeds the stream's
 ``DriftTracker`` (between stations, when the string rotated, the lateral magnetometer circle of
-the stretch first: fitted when the drilling ends, the pumps going off, so that the frame
-completing the next station does not carry the fit), and makes the survey's best estimate the
-tracker's corrected solution (its vectors and survey, computed once, by the tracker); the bench
-solution stays as it was. The tracker's record of the station (state, 1-sigma, NIS, accepted /
-rejected / frozen with the reason) goes into the survey as ``drift``. At the end of input,
-where ``ctx.drift.smooth`` is set (replay), a Rauch-Tung-Striebel pass over the whole run
-revises every survey (``revision`` 1).
+the stretch first: fitted and taken by the tracker when the drilling ends, the pumps going
+off, so that the frame completing the next station carries neither; see ``_Ahead``), and
+makes the survey's best estimate the tracker's corrected solution (its vectors and survey,
+computed once, by the tracker); the bench solution stays as it was. The tracker's record of
+the station (state, 1-sigma, NIS, accepted / rejected / frozen with the reason) goes into the
+survey as ``drift``. At the end of input, where ``ctx.drift.smooth`` is set (replay), a
+Rauch-Tung-Striebel pass over the whole run revises every survey (``revision`` 1).
 
 After an impact, each survey is made by the doctor's verdict (``state.solutions``, which the
 alert stage keeps: :mod:`estimators.doctor.solution`). A bias or scale change the doctor fitted
@@ -57,6 +57,7 @@ from estimators.drift.rotation_circle import RotationReading, rotation_reading
 from estimators.drift.second_shot import MAX_SHOT_GAP_S
 from estimators.drift.tracker import (
     TRACKED_COLUMNS,
+    Checkpoint,
     DriftTracker,
     TrackedSurvey,
     TrackerConfig,
@@ -91,11 +92,14 @@ class DriftTracking(Stage):
         self._t_flow_s = -np.inf  # the last sample with the pumps on
         # the circle fitted when the drilling stretch ended: (its window, the reading)
         self._circle: _Circle | None = None
+        self._ahead: _Ahead | None = None  # that circle taken by the tracker already
         self._use_rotation = ctx.calibration.mag is not None
         self._followed: dict[float, SolutionPlan] = {}
         self._bha_due: list[BhaChange] = list(ctx.drift.bha_changes)
 
     def process(self, batch: StreamBatch) -> None:
+        if self._ahead is not None and self._ahead_changed():
+            self._roll_back_ahead()
         batch.surveys += self._follow_verdicts()
         new = batch.samples
         if len(new) and self._use_rotation:
@@ -127,6 +131,7 @@ class DriftTracking(Stage):
 
     def finish(self, batch: StreamBatch) -> None:
         self.process(batch)
+        self._roll_back_ahead()  # a stretch no station came after: never taken
         for change in self._bha_due:  # told, but no station came after it
             batch.events.append(
                 Event(
@@ -255,10 +260,16 @@ class DriftTracking(Stage):
             else self._fit(samples, *key)
         )
         self._circle = None
+        ahead, self._ahead = self._ahead, None
         if take and circle is not None and circle.reading is not None:
-            shock = samples.shock_g[window & (t >= circle.t_from_s)]
-            reading = dataclasses.replace(circle.reading, shock_max_g=float(shock.max()))
-            self.tracker.update_rotation(reading)
+            shock_g = float(samples.shock_g[window & (t >= circle.t_from_s)].max())
+            if ahead is None or ahead.circle is not circle or ahead.shock_max_g != shock_g:
+                if ahead is not None:
+                    self.tracker.rollback(ahead.checkpoint)
+                reading = dataclasses.replace(circle.reading, shock_max_g=shock_g)
+                self.tracker.update_rotation(reading)
+        elif ahead is not None:
+            self.tracker.rollback(ahead.checkpoint)
         self._stretch.keep(t > survey.reading.t_end_s)
         self._t_last_end = survey.reading.t_end_s
 
@@ -268,7 +279,35 @@ class DriftTracking(Stage):
         for; the station takes it if no pumping came between (else it is fitted again)."""
         key = (self._t_last_end, self._t_flow_s)
         if key[1] > key[0] and (self._circle is None or self._circle.key != key):
+            self._roll_back_ahead()
             self._circle = self._fit(self._stretch.samples(), *key)
+            self._take_ahead(self._circle)
+
+    # --- the circle taken ahead of its station ------------------------------------------------
+    def _take_ahead(self, circle: _Circle) -> None:
+        """The tracker takes ``circle`` now, with the largest shock of the stretch so far; the
+        station after it keeps that if it would have taken the same (``_rotation_before``)."""
+        if circle.reading is None:
+            return
+        samples = self._stretch.samples()
+        t = samples.t_s
+        shock_g = float(samples.shock_g[(t > self._t_last_end) & (t >= circle.t_from_s)].max())
+        checkpoint = self.tracker.checkpoint()
+        self.tracker.update_rotation(dataclasses.replace(circle.reading, shock_max_g=shock_g))
+        self._ahead = _Ahead(circle, shock_g, self.tracker.hold_state, checkpoint)
+
+    def _ahead_changed(self) -> bool:
+        """Whether what the circle taken ahead depends on has changed since: a hold or resume,
+        a verdict the tracker is to follow (its restart comes before the circle's turn)."""
+        assert self._ahead is not None
+        if self.tracker.hold_state != self._ahead.hold_state:
+            return True
+        return any(self._followed.get(t_s) != plan for t_s, plan in self.state.solutions.items())
+
+    def _roll_back_ahead(self) -> None:
+        if self._ahead is not None:
+            self.tracker.rollback(self._ahead.checkpoint)
+            self._ahead = None
 
     def _fit(self, samples: Samples, t_after_s: float, t_flow_s: float) -> _Circle:
         """The circle of the samples after ``t_after_s`` up to the last with the pumps on
@@ -294,6 +333,19 @@ class _Circle:
     key: tuple[float, float]
     t_from_s: float
     reading: RotationReading | None
+
+
+@dataclasses.dataclass(frozen=True)
+class _Ahead:
+    """A drilling stretch's circle the tracker took when the drilling ended, before its
+    station: with the largest shock so far and the hold then in force. The station keeps it
+    where it would take the same reading under the same hold, with nothing between; else the
+    tracker goes back to ``checkpoint`` and the station takes the circle as it is then."""
+
+    circle: _Circle
+    shock_max_g: float
+    hold_state: tuple[object, ...]
+    checkpoint: Checkpoint
 
 
 @dataclass(frozen=True)
