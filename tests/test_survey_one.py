@@ -13,6 +13,7 @@ import pytest
 
 from estimators.core.attitude import earth_field_ned, tool_vectors
 from estimators.core.survey import Surveys, compute_surveys
+from estimators.drift.model import _dz_dvectors, np_measure
 
 ROUND_OFF_ULP = 0  # units in the last place allowed between the scalar and vectorised paths
 QUANTITIES = ("inc_deg", "azi_deg", "gtf_deg", "mtf_deg", "gl_g", "hl_nt", "dip_deg")
@@ -100,3 +101,23 @@ def test_one_station_is_a_surveys_of_one_row() -> None:
     assert sv.G.shape == sv.H.shape == (1, 3)
     for name in QUANTITIES:
         assert getattr(sv, name).shape == (1,), name
+
+
+def test_the_drift_models_measurement_of_one_station_is_the_vectorised_one() -> None:
+    """The tracker's ``h(x)`` and ``dz/d(G, H)`` of one station go the scalar way too
+    (:func:`estimators.core.survey_one.totals_and_dip`): the same bits as over many rows."""
+    rng = np.random.default_rng(23)
+    n = 3000
+    inc = np.arccos(rng.uniform(-0.999, 0.999, n))
+    G, H = tool_vectors(
+        inc, rng.uniform(0, 2 * np.pi, n), rng.uniform(0, 2 * np.pi, n), 1.0,
+        earth_field_ned(46639.0, 49.01),
+    )  # fmt: skip
+    G = G * rng.uniform(0.9, 1.1, (n, 1))
+    z, (dG, dH) = np_measure(G, H), _dz_dvectors(G, H)
+    for k in range(n):
+        one = slice(k, k + 1)
+        assert int(_ulps(np_measure(G[one], H[one]), z[one]).max()) <= ROUND_OFF_ULP, k
+        dG1, dH1 = _dz_dvectors(G[one], H[one])
+        assert int(_ulps(dG1, dG[one]).max()) <= ROUND_OFF_ULP, k
+        assert int(_ulps(dH1, dH[one]).max()) <= ROUND_OFF_ULP, k

@@ -60,6 +60,7 @@ from estimators.core.survey import (
     true_azimuth_deg,
     wrap_deg,
 )
+from estimators.core.survey_one import totals_and_dip
 from estimators.core.wellpath import minimum_curvature
 
 __all__ = [
@@ -111,6 +112,7 @@ __all__ = [
     "temperature_powers",
     "tool_vectors",
     "total",
+    "totals_and_dip",
     "triad_of",
     "true_azimuth_deg",
     "vector_to_axes",

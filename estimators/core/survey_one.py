@@ -18,8 +18,9 @@ the same order on Python floats, so every number is the vectorised path's:
 - ``hypot`` stays numpy's, the C library's: Python's ``math.hypot`` rounds its own way and
   differs in the last bit about once in a thousand.
 
-:func:`estimators.core.survey.compute_surveys` calls :func:`one_station` for a single row; the
-vectorised path stays for batches (``tests/test_survey_one.py`` holds them equal).
+:func:`estimators.core.survey.compute_surveys` calls :func:`one_station` for a single row (the
+drift tracker's measurement, :func:`totals_and_dip`); the vectorised path stays for batches
+(``tests/test_survey_one.py`` holds them equal).
 """
 
 from __future__ import annotations
@@ -40,6 +41,21 @@ def sin_limit(min_inc_deg: float) -> float:
     return float(np.sin(np.radians(min_inc_deg)))
 
 
+def totals_and_dip(g: Sequence[float], h: Sequence[float]) -> tuple[float, float, float]:
+    """G_L (g), H_L (nT) and the dip (rad) of one station: ``total`` twice and ``dip_rad``."""
+    g0, g1, g2 = g
+    h0, h1, h2 = h
+    c0 = g1 * h2 - g2 * h1
+    c1 = g2 * h0 - g0 * h2
+    c2 = g0 * h1 - g1 * h0
+    along = (g0 * h0 + g2 * h2) + g1 * h1  # einsum's order: see the module docstring
+    return (
+        math.sqrt(g0 * g0 + g1 * g1 + g2 * g2),
+        math.sqrt(h0 * h0 + h1 * h1 + h2 * h2),
+        math.atan2(along, math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)),
+    )
+
+
 def one_station(
     g: Sequence[float], h: Sequence[float], min_inc_deg: float
 ) -> tuple[float, float, float, float, float, float, float]:
@@ -53,8 +69,7 @@ def one_station(
     """
     g0, g1, g2 = g
     h0, h1, h2 = h
-    gl = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-    hl = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+    gl, hl, dip = totals_and_dip(g, h)
     across_g = float(np.hypot(g0, g1))
     inc = math.atan2(across_g, g2)
     s = across_g / gl if gl != 0.0 else math.nan  # numpy's 0 / 0
@@ -64,11 +79,6 @@ def one_station(
     azi = math.nan if vertical or (num == 0.0 and den == 0.0) else math.atan2(num, den) % _TWO_PI
     gtf = math.nan if vertical else math.atan2(g1, -g0) % _TWO_PI
     mtf = math.nan if h0 == 0.0 and h1 == 0.0 else math.atan2(-h1, h0) % _TWO_PI
-    c0 = g1 * h2 - g2 * h1
-    c1 = g2 * h0 - g0 * h2
-    c2 = g0 * h1 - g1 * h0
-    along = (g0 * h0 + g2 * h2) + g1 * h1  # einsum's order: see the module docstring
-    dip = math.atan2(along, math.sqrt(c0 * c0 + c1 * c1 + c2 * c2))
     return (
         math.degrees(inc),
         math.degrees(azi),

@@ -82,6 +82,7 @@ sensor drift, and through the dip it moves the accelerometer states, and the inc
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -99,6 +100,7 @@ from estimators.core.sensor_model import (
 )
 from estimators.core.sheets import SHEETS
 from estimators.core.survey import Surveys, compute_surveys, dip_rad, total
+from estimators.core.survey_one import totals_and_dip
 
 N_STATES = 12  # the core states; soft iron adds N_SOFT_IRON
 N_MEASUREMENTS = 3
@@ -179,7 +181,9 @@ class StationTerms:
 
 def _rows(x: ArrayLike, n: int) -> FloatArray:
     out = np.asarray(x, dtype=np.float64)
-    return np.broadcast_to(out, (n, out.shape[-1])) if out.ndim == 1 else out
+    if out.ndim != 1:
+        return out
+    return out[None, :] if n == 1 else np.broadcast_to(out, (n, out.shape[-1]))
 
 
 class DriftModel:
@@ -199,6 +203,7 @@ class DriftModel:
         n_ref = N_REFERENCE_OFFSETS if reference_offsets else 0
         self._ref = slice(self._soft.stop, self._soft.stop + n_ref)
         self.n_states = self._ref.stop
+        self.soft_iron = soft_iron
         self.names = state_names(self.n_states)
         # dG/du_a and dH/du_m: eqs (3)-(8) are linear in u
         self._M_a = SIGN["accel"][:, None] * (np.eye(3) - self.accel.m)
@@ -231,6 +236,8 @@ class DriftModel:
         u, _, _ = self._axes(t, x)
         G = axes_to_vector(u[:, :3], self.accel.m, SIGN["accel"])
         H = axes_to_vector(u[:, 3:], self.mag.m, SIGN["mag"])
+        if not self.soft_iron:  # a scale of ones: dividing by it changes no bit
+            return G, H
         return G, H / self._soft_scale(_rows(x, len(t)))
 
     def measure(self, t: StationTerms, x: ArrayLike) -> FloatArray:
@@ -261,11 +268,14 @@ class DriftModel:
         """``h(x)`` (N, 3), ``H = dh/dx`` (N, 3, n) and ``dz/du`` (N, 3, 6) in one pass."""
         u, _, b = self._axes(t, x)
         X = _rows(x, len(t))
-        scale = self._soft_scale(X)
         G = axes_to_vector(u[:, :3], self.accel.m, SIGN["accel"])
-        H = axes_to_vector(u[:, 3:], self.mag.m, SIGN["mag"]) / scale
+        H = axes_to_vector(u[:, 3:], self.mag.m, SIGN["mag"])
+        scale = self._soft_scale(X)
+        if self.soft_iron:  # else a scale of ones: dividing by it changes no bit
+            H = H / scale
         dz_dG, dz_dH = _dz_dvectors(G, H)
-        J_u = np.concatenate([dz_dG @ self._M_a, (dz_dH / scale[:, None, :]) @ self._M_m], axis=2)
+        dz_dH_m = dz_dH / scale[:, None, :] if self.soft_iron else dz_dH
+        J_u = np.concatenate([dz_dG @ self._M_a, dz_dH_m @ self._M_m], axis=2)
         du_db = -BIAS_SCALE  # (6,)
         du_ds = -SF_SCALE * (u + b) / (1.0 + SF_SCALE * X[:, 6:N_STATES])  # (N, 6)
         blocks = [J_u * du_db, J_u * du_ds[:, None, :]]
@@ -301,12 +311,19 @@ class DriftModel:
 
 
 def np_measure(G: FloatArray, H: FloatArray) -> FloatArray:
-    """``[G_L mG, H_L nT, dip deg]`` from vectors, ``(N, 3)``."""
+    """``[G_L mG, H_L nT, dip deg]`` from vectors, ``(N, 3)``; one station in plain floats
+    (:func:`estimators.core.survey_one.totals_and_dip`: the same bits)."""
+    if G.shape == H.shape == (1, 3):
+        gl, hl, dip = totals_and_dip(G[0].tolist(), H[0].tolist())
+        return np.array([[GL_SCALE * gl, hl, _DEG * dip]])
     return np.column_stack([GL_SCALE * total(G), total(H), _DEG * dip_rad(G, H)])
 
 
 def _dz_dvectors(G: FloatArray, H: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``dz/dG`` and ``dz/dH``, ``(N, 3, 3)`` each (rows G_L, H_L, dip)."""
+    one = _dz_dvectors_one(G[0].tolist(), H[0].tolist()) if G.shape == H.shape == (1, 3) else None
+    if one is not None:
+        return one
     GL, HL = total(G)[:, None], total(H)[:, None]
     g, h = G / GL, H / HL
     sin_d = np.einsum("ij,ij->i", g, h)[:, None]
@@ -317,6 +334,41 @@ def _dz_dvectors(G: FloatArray, H: FloatArray) -> tuple[FloatArray, FloatArray]:
     dz_dH[:, 1] = h
     dz_dG[:, 2] = _DEG * (h - sin_d * g) / (GL * cos_d)
     dz_dH[:, 2] = _DEG * (g - sin_d * h) / (HL * cos_d)
+    return dz_dG, dz_dH
+
+
+def _dz_dvectors_one(G: list[float], H: list[float]) -> tuple[FloatArray, FloatArray] | None:
+    """:func:`_dz_dvectors` of one station in plain floats, the same operations in the same
+    order (the dot product in ``einsum``'s, :mod:`estimators.core.survey_one`); None where a
+    total or the dip's cosine is not positive (the vectorised path's infinities then)."""
+    GL, HL, _ = totals_and_dip(G, H)
+    if not (GL > 0.0 and HL > 0.0):
+        return None
+    g0, g1, g2 = (c / GL for c in G)
+    h0, h1, h2 = (c / HL for c in H)
+    sin_d = (g0 * h0 + g2 * h2) + g1 * h1
+    cos_d = math.sqrt(max(1.0 - sin_d * sin_d, 0.0))
+    if not cos_d > 0.0:
+        return None
+    a, b = GL * cos_d, HL * cos_d
+    dz_dG = np.array(
+        [
+            [
+                [GL_SCALE * g0, GL_SCALE * g1, GL_SCALE * g2],
+                [0.0, 0.0, 0.0],
+                [_DEG * (h - sin_d * g) / a for g, h in ((g0, h0), (g1, h1), (g2, h2))],
+            ]
+        ]
+    )
+    dz_dH = np.array(
+        [
+            [
+                [0.0, 0.0, 0.0],
+                [h0, h1, h2],
+                [_DEG * (g - sin_d * h) / b for g, h in ((g0, h0), (g1, h1), (g2, h2))],
+            ]
+        ]
+    )
     return dz_dG, dz_dH
 
 

@@ -1,0 +1,60 @@
+"""Each station's latency in the live rows' run (issue 15), not only their p99.
+
+    python -m benchmarks.station_latency [can|zenoh ...]
+
+The run of ``bench_monitor``'s latency rows (a 100 Hz simulated tool sending in real time from
+another process, over slcan on a pseudo-terminal pair or as CAN blocks over a Zenoh router; the
+monitor's whole pipeline, rerun included), without its bare-medium and medium's-share parts:
+prints, per medium, the frame completing each station to its survey logged (the last station
+waits for the end of input and is left out), and every frame's p50 and p99. Asserts nothing;
+the table's rows are ``bench_monitor``'s.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.bench_monitor import _monitor, _null_modem_process, _router, _sender, _tool_spec
+from pipeline.commands.monitor import freeze_start_up, open_live
+
+
+def station_latencies(kind: str, folder: Path) -> tuple[list[float], float, float]:
+    """Per station, frame sent to survey logged (ms), and every frame's p50 and p99 (ms)."""
+    sent_file = folder / f"{kind}-sent.npy"
+    with _null_modem_process() if kind == "can" else _router() as (tool_side, pipeline_side):
+        spec = (
+            f"can:slcan:{pipeline_side}?sleep_after_open=0"
+            if kind == "can"
+            else f"zenoh:{pipeline_side}"
+        )
+        source = open_live(spec)
+        pipe, probe = _monitor(folder)
+        sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
+        freeze_start_up()
+        with source:
+            pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
+        sender.wait(timeout=60)
+    sent = np.load(sent_file)
+    last = max((st for st, _, _ in probe.surveys), default=-1)
+    surveys = [1e3 * (done - sent[i]) for st, i, done in probe.surveys if st != last]
+    frames = 1e3 * probe.latencies(sent)
+    return surveys, float(np.percentile(frames, 50)), float(np.percentile(frames, 99))
+
+
+def main(kinds: list[str]) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in kinds or ["can", "zenoh"]:
+            surveys, p50, p99 = station_latencies(kind, Path(tmp))
+            each = " ".join(f"{v:.2f}" for v in surveys)
+            print(
+                f"{kind}: station -> survey logged ms: {each} (max {max(surveys):.2f}); "
+                f"every frame p50 {p50:.2f} p99 {p99:.2f} ms"
+            )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
