@@ -9,7 +9,17 @@ stations) through the monitor's pipeline as the latency rows build it (MCAP, sur
 to a file, the terminal quiet). A frame's cost is its ``Runtime.feed``; a stage's is its
 ``process`` less the stages it hands pieces on to, a sink's its ``write``. ``--profile`` adds
 cProfile's top functions over the station frames alone. Prints a table on stdout; asserts
-nothing (the timed rows are in ``bench_station``).
+nothing (the timed rows are ``bench_monitor``'s).
+
+Round 19, the base (b726bbc) and this tree run in turns (load 1.6 to 2.1, each the median of 8
+station frames): a station frame 4.42 -> 3.55 ms of thread CPU. The drift stage 1.33 -> 0.87
+(the stretch's circle taken by the tracker when the drilling ends; one station's measurement
+and its derivatives in plain floats), the live view 0.44 -> 0.04 (a live station frame's
+intervals reduced with the next batch), the bench survey 0.29 -> 0.17 (the survey maths of one
+station in plain floats). As they were: station detection's close 0.92 (the still mask's
+last windows and the station's mean and scatter), the MCAP sink 0.45, the survey CSV 0.16,
+the doctor's alerts 0.13, QC 0.10, decoding and the runtime about 0.55. Ordinary frames p50
+0.82 and p99 1.41 ms either way.
 """
 
 from __future__ import annotations
@@ -115,6 +125,7 @@ def _instrument(pipe: MonitorPipeline, clock: _Clock) -> None:
 
 
 def profile(repeat: int, with_cprofile: bool) -> str:
+    """The table (and with ``with_cprofile`` cProfile's) over ``repeat`` runs."""
     blocks = sample_blocks()
     station_ms: list[float] = []
     other_ms: list[float] = []
@@ -154,6 +165,21 @@ def profile(repeat: int, with_cprofile: bool) -> str:
                     for k, v in spent.items():
                         per_other[k] += v
             runtime.finish()
+    out = _table(station_ms, other_ms, per_station, per_other, n_other)
+    if kept:
+        s = io.StringIO()
+        pstats.Stats(*kept, stream=s).sort_stats("cumulative").print_stats(120)
+        out.write(s.getvalue())
+    return out.getvalue()
+
+
+def _table(
+    station_ms: list[float],
+    other_ms: list[float],
+    per_station: dict[str, list[float]],
+    per_other: dict[str, float],
+    n_other: int,
+) -> io.StringIO:
     out = io.StringIO()
     st = np.array(station_ms)
     print(
@@ -178,11 +204,7 @@ def profile(repeat: int, with_cprofile: bool) -> str:
     accounted = sum(float(np.median(per_station[k])) for k in names)
     rest = float(np.median(st)) - accounted
     print(f"{'not in a stage or sink (decode, runtime)':<36} {rest:>26.3f}", file=out)
-    if kept:
-        s = io.StringIO()
-        pstats.Stats(*kept, stream=s).sort_stats("cumulative").print_stats(120)
-        out.write(s.getvalue())
-    return out.getvalue()
+    return out
 
 
 def main() -> None:
