@@ -88,4 +88,3 @@ def one_station(
         hl,
         math.degrees(dip),
     )
-
