@@ -230,7 +230,13 @@ class McapRecorder:
             create_time=ns, log_time=ns, name=name, media_type=media_type, data=data
         )
 
+    @property
+    def since_flush_s(self) -> float:
+        """Wall time since the file was last flushed (or opened)."""
+        return time.monotonic() - self._last_flush
+
     def maybe_flush(self) -> None:
+        """The flush, if ``flush_interval_s`` has passed since the last (a live file)."""
         if self.flush_interval_s is not None:
             now = time.monotonic()
             if now - self._last_flush >= self.flush_interval_s:

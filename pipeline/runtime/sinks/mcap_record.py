@@ -21,13 +21,16 @@ summary carries the run's totals (``mwd.summary`` metadata at the end).
 
 A live run's file (``live``: monitor, record) is written in place while the run goes on,
 flushed every ``flush_interval_s`` (a kill -9 loses at most that much, and ``pipeline recover``
-saves the rest); a replay's is written to a temporary beside it and renamed into place when it
-is closed (:mod:`pipeline.files.outputs`): whole, or the old file left as it was.
+saves the rest): at the live source's quiet moment before the flush is due, not on a frame, and
+on a frame only where no quiet moment came in time (:mod:`pipeline.runtime.sinks.quiet`); a
+replay's is written to a temporary beside it and renamed into place when it is closed
+(:mod:`pipeline.files.outputs`): whole, or the old file left as it was.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +43,7 @@ from pipeline.files.outputs import PendingFile
 from pipeline.runtime.context import BhaChange, RunContext
 from pipeline.runtime.records import CLEARANCE_COLUMNS, RunSummary, StreamBatch
 from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.sinks.quiet import Periodic
 from transports.base import Item
 from transports.errors import RecordingError
 from transports.mcap.recorder import McapRecorder
@@ -284,8 +288,11 @@ class McapSink(Sink):
                     f"cannot write the recording: {exc.strerror}", where=str(path)
                 ) from None
             self.recorder = McapRecorder(self._pending.temp, flush_interval_s=None)
-        self._t0 = 0.0
-        self._carry: dict[str, Samples] = {}
+        self._flush = Periodic(flush_interval_s)
+        # per stream, the samples of the period still open, in the pieces they came in, and
+        # that period where they all lie in one (a live run's sample a batch is only appended)
+        self._carry: dict[str, list[Samples]] = {}
+        self._carry_period: dict[str, int] = {}
 
     # raw tap
     def record(self, items: list[Item]) -> None:
@@ -314,14 +321,26 @@ class McapSink(Sink):
         return (self._ctx.t0_s or 0.0) + time_s
 
     def _periods(self, stream: str, samples: Samples, final: bool) -> None:
-        carry = self._carry.pop(stream, None)
-        s = Samples.concatenate([carry, samples]) if carry is not None else samples
+        period = self._carry_period.get(stream)
+        if period is not None and len(samples) and not final:
+            t_s = samples.t_s
+            first = math.floor(float(t_s.min()) / self.samples_period_s)
+            last = math.floor(float(t_s.max()) / self.samples_period_s)
+            if first == last == period:  # the open period goes on: nothing to join
+                self._carry[stream].append(samples)
+                return
+        pieces = self._carry.pop(stream, [])
+        self._carry_period.pop(stream, None)
+        s = Samples.concatenate([*pieces, samples]) if pieces else samples
         if len(s) == 0:
             return
         sec = np.floor(s.t_s / self.samples_period_s).astype(np.int64)
         done = len(s) if final else int(np.searchsorted(sec, sec[-1], side="left"))
         if done < len(s):
-            self._carry[stream] = s.select(slice(done, None))
+            self._carry[stream] = [s.select(slice(done, None))]
+            rest = sec[done:]
+            if rest.min() == rest.max():
+                self._carry_period[stream] = int(rest[0])
         if done == 0:
             return
         sec, s = sec[:done], s.select(slice(0, done))
@@ -406,15 +425,19 @@ class McapSink(Sink):
                     "first": [f"{p.what}: {p.detail}" for p in batch.problems[:10]],
                 },
             )
-        self.recorder.maybe_flush()
+        self.recorder.maybe_flush()  # overdue: no quiet moment came in time
 
     def tick(self) -> None:
-        self.recorder.maybe_flush()
+        """A quiet moment: a live file's flush, where waiting for the next quiet moment would
+        take it past ``flush_interval_s`` (:class:`Periodic`)."""
+        if self.recorder.flush_interval_s is not None and self._flush.at_quiet(
+            self.recorder.since_flush_s
+        ):
+            self.recorder.flush()
 
     def close(self, summary: RunSummary) -> None:
-        for stream, carry in list(self._carry.items()):
-            self._carry.pop(stream)
-            self._periods(stream, carry, True)
+        for stream in list(self._carry):
+            self._periods(stream, Samples.concatenate(self._carry.pop(stream)), True)
         totals = {k: str(v) for k, v in sorted(summary.totals.items())}
         self.recorder.add_metadata(
             "mwd.summary",

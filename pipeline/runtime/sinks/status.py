@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import IO
@@ -20,6 +19,7 @@ from estimators.doctor import FULL
 from pipeline.runtime.context import LiveViewSettings, RunContext
 from pipeline.runtime.records import RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.sinks.quiet import Periodic
 from pipeline.runtime.summary_text import BAD_INPUT
 from pipeline.runtime.text import deg_text, md_text
 from transports.base import FrameBlock, Item
@@ -104,7 +104,8 @@ class MonitorTerminal(Sink):
         self.log_every_s = log_every_s
         self.tools: dict[str, ToolStatus] = {}
         self._drawn = 0  # status lines on screen below the log (TTY)
-        self._last_draw = 0.0
+        # the status redrawn (TTY) or logged, at a quiet moment where it can (not on a frame)
+        self._status_due = Periodic(refresh_s if self.tty else log_every_s)
         self._view = LiveViewSettings()
 
     def open(self, ctx: RunContext) -> None:
@@ -133,7 +134,7 @@ class MonitorTerminal(Sink):
             st.rejected += s.drift_status == "rejected"
         lines = [line for e in batch.events if (line := self._event(st, e)) is not None]
         if not self.quiet:
-            self._emit(lines)
+            self._emit(lines, self._status_due.overdue())
 
     def _event(self, st: ToolStatus, e: Event) -> str | None:
         """Count what the status shows of an event; its log line, if it has one."""
@@ -153,20 +154,21 @@ class MonitorTerminal(Sink):
         stream = f"[{e.stream}] " if e.stream else ""
         return f"{self.prefix}: {TAGS.get(e.kind, '')}{stream}{e.text}"
 
-    def _emit(self, lines: list[str]) -> None:
-        now = time.monotonic()
+    def _emit(self, lines: list[str], status: bool) -> None:
+        """The log ``lines``, and the status where it is due (``status``); on a terminal the
+        status block is redrawn below any new line."""
         if self.tty:
-            if lines or now - self._last_draw >= self.refresh_s:
+            if lines or status:
                 self._clear()
                 for line in lines:
                     print(line, file=self.out)
                 self._draw()
-                self._last_draw = now
+                self._status_due.done()
         else:
             for line in lines:
                 print(line, file=self.out)
-            if now - self._last_draw >= self.log_every_s:
-                self._last_draw = now
+            if status:
+                self._status_due.done()
                 for st in self.tools.values():
                     print(f"{self.prefix}: status: {st.line()}", file=self.out)
         self.out.flush()
@@ -183,7 +185,7 @@ class MonitorTerminal(Sink):
 
     def tick(self) -> None:
         if not self.quiet:
-            self._emit([])
+            self._emit([], self._status_due.at_quiet())
 
     def close(self, summary: RunSummary) -> None:
         if not self.quiet and self.tty:

@@ -1,0 +1,197 @@
+"""Periodic sink work at a live source's quiet moments, not on a frame (issue 15).
+
+A live run's MCAP file is flushed at the quiet moment before the flush is due, and on a frame
+only where no quiet moment came in time: either way at most ``flush_interval_s`` apart, the
+bound of what a crash loses (``test_mcap.py::test_a_crash_loses_at_most_the_last_flush_interval``
+holds it for the recorder; these hold it for the sink as a live run drives it). The clock is
+the test's, so the schedule is exact.
+"""
+
+from __future__ import annotations
+
+import io
+import itertools
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.runtime import McapSink, MonitorTerminal, RunContext, RunSummary, StreamBatch
+from pipeline.runtime.sinks.quiet import Periodic
+from pipeline.sim import Scenario, simulate_run
+from pipeline.sim.can_outputs import run_frames
+from transports.base import FrameBlock
+from transports.mcap.source import McapTransport
+
+FRAME_S = 0.01  # a sample's frames every 10 ms (100 Hz)
+QUIET_S = 0.4  # as the monitor's sources hand over quiet moments (monitor.QUIET_S)
+FLUSH_S = 2.0
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now_s = 1000.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+@pytest.fixture
+def clock(monkeypatch: pytest.MonkeyPatch) -> Clock:
+    c = Clock()
+    monkeypatch.setattr(time, "monotonic", c)
+    return c
+
+
+def test_periodic_work_waits_for_the_last_quiet_moment_before_it_is_due(clock: Clock) -> None:
+    p = Periodic(2.0)
+    assert p.overdue()  # due from the start
+    p.done()
+    seen = []
+    for _ in range(7):  # quiet moments 0.4 s apart
+        clock.now_s += 0.4
+        seen.append(p.at_quiet())
+    # at 1.6 s the next (2.0 s) would be just in time, so not yet; due at 2.0 s itself
+    assert seen == [False, False, False, False, True, True, True]
+    p.done()
+    clock.now_s += 0.3  # the next comes sooner than the last did: it waits for the one after
+    assert not p.at_quiet()
+    clock.now_s += 1.5
+    assert not p.overdue()
+    assert p.at_quiet()  # 1.8 s: the next, 1.5 s off, would be late
+    assert not p.at_quiet(since_s=0.0)  # where something else has just done it
+
+
+def _blocks() -> list[FrameBlock]:
+    run = simulate_run(Scenario(n_stations=2, station_s=10.0, drill_s=5.0, rate_hz=100.0))
+    frames = run_frames(run, "")
+    starts = np.flatnonzero(frames.can_id == frames.can_id[0])  # ACC_RAW starts a sample
+    edges = [*starts.tolist(), len(frames)][:1501]  # 15 s at 100 Hz
+    return [frames.select(slice(a, b)) for a, b in itertools.pairwise(edges)]
+
+
+def _live_run(
+    sink: McapSink, clock: Clock, blocks: list[FrameBlock], quiet: bool
+) -> Iterator[tuple[float, str]]:
+    """Drive ``sink`` as the runtime does on a live source: each sample's frames recorded and
+    written every 10 ms; with ``quiet``, a quiet moment after a sample every ``QUIET_S``.
+    Yields (time, where) for every flush of the file."""
+    rec = sink.recorder
+    where = ["frame"]
+    flushed: list[tuple[float, str]] = []
+    real_flush = rec.flush
+
+    def flush() -> None:
+        flushed.append((clock.now_s, where[0]))
+        real_flush()
+
+    rec.flush = flush  # type: ignore[method-assign]
+    sink.open(RunContext(live=True))
+    t_quiet = clock.now_s
+    for block in blocks:
+        clock.now_s += FRAME_S
+        where[0] = "frame"
+        sink.record([block])
+        sink.write(StreamBatch(block.stream))
+        if quiet and clock.now_s - t_quiet >= QUIET_S:
+            t_quiet = clock.now_s
+            where[0] = "quiet"
+            sink.tick()
+    yield from flushed
+
+
+def test_a_live_recording_is_flushed_at_quiet_moments_within_its_interval(
+    tmp_path: Path, clock: Clock
+) -> None:
+    sink = McapSink(tmp_path / "live.mcap", flush_interval_s=FLUSH_S)
+    t_open = clock.now_s
+    flushes = list(_live_run(sink, clock, _blocks(), quiet=True))
+    assert [w for _, w in flushes] == ["quiet"] * len(flushes)  # none on a frame
+    times = np.array([t_open] + [t for t, _ in flushes])
+    # never further apart than the interval: what a crash loses is bounded as before
+    assert np.diff(times).max() <= FLUSH_S + 1e-9
+    # and not much more often: a quiet moment early at most
+    assert np.diff(times).min() >= FLUSH_S - QUIET_S - 2 * FRAME_S
+    sink.close(RunSummary())
+    assert _frames_in(tmp_path / "live.mcap") == sum(len(b) for b in _blocks())
+
+
+def test_without_quiet_moments_a_frame_flushes_once_the_interval_has_passed(
+    tmp_path: Path, clock: Clock
+) -> None:
+    sink = McapSink(tmp_path / "busy.mcap", flush_interval_s=FLUSH_S)
+    t_open = clock.now_s
+    flushes = list(_live_run(sink, clock, _blocks(), quiet=False))
+    assert {w for _, w in flushes} == {"frame"}
+    times = np.array([t_open] + [t for t, _ in flushes])
+    assert np.diff(times).max() <= FLUSH_S + FRAME_S + 1e-9
+    assert np.diff(times).min() >= FLUSH_S - 1e-9
+    sink.close(RunSummary())
+
+
+def test_a_replay_recording_is_not_flushed_at_quiet_moments(tmp_path: Path, clock: Clock) -> None:
+    sink = McapSink(tmp_path / "replay.mcap", live=False)
+    assert list(_live_run(sink, clock, _blocks()[:500], quiet=True)) == []
+    sink.close(RunSummary())
+    assert _frames_in(tmp_path / "replay.mcap") == sum(len(b) for b in _blocks()[:500])
+
+
+def test_the_status_line_is_logged_at_a_quiet_moment_and_first_at_once(clock: Clock) -> None:
+    out = io.StringIO()
+    term = MonitorTerminal(out, log_every_s=30.0, tty=False)
+    term.open(RunContext(live=True))
+
+    def logged() -> int:
+        return out.getvalue().count("status:")
+
+    term.write(StreamBatch("can0"))
+    assert logged() == 1  # the first frame shows it
+    for _ in range(59):  # quiet moments 0.5 s apart, a frame before each
+        clock.now_s += 0.5
+        term.write(StreamBatch("can0"))
+        term.tick()
+    assert logged() == 2  # at 29.5 s, the quiet moment before it was due
+    for _ in range(60):  # no quiet moment: a frame logs it once overdue, at 30 s
+        clock.now_s += 0.5
+        term.write(StreamBatch("can0"))
+    assert logged() == 3
+    clock.now_s += 0.5
+    term.write(StreamBatch("can0"))
+    assert logged() == 3
+
+
+def _frames_in(path: Path) -> int:
+    t = McapTransport(path)
+    n = 0
+    while not t.at_end:
+        n += sum(len(i) for i in t.receive_batch() if isinstance(i, FrameBlock))
+    assert t.status.complete
+    return n
+
+
+def test_the_sample_means_do_not_depend_on_how_the_samples_came(tmp_path: Path) -> None:
+    """A live run's sample a batch is appended to the open period, not joined to it each time:
+    the ``/samples`` messages are those of the whole run in one batch, byte for byte."""
+    run = simulate_run(Scenario(n_stations=2, station_s=10.0, drill_s=5.0, rate_hz=100.0))
+    s = run.samples
+
+    def messages(step: int) -> list[tuple[str, float, bytes]]:
+        sink = McapSink(tmp_path / f"{step}.mcap", live=False)
+        got: list[tuple[str, float, bytes]] = []
+        sink.recorder.write_json = (  # type: ignore[method-assign]
+            lambda topic, schema, t_s, message, metadata=None: got.append(
+                (topic, t_s, bytes(message))  # type: ignore[arg-type]
+            )
+        )
+        sink.open(RunContext())
+        for a in range(0, len(s), step):
+            sink.write(StreamBatch("can0", s.select(slice(a, a + step))))
+        sink.close(RunSummary())
+        return got
+
+    whole = messages(len(s))
+    assert len(whole) == int(np.ceil(s.t_s[-1] / 10.0))
+    assert messages(1) == whole
+    assert messages(777) == whole
