@@ -70,14 +70,17 @@ before.
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import subprocess
 import sys
 import tempfile
 import time
+from collections import defaultdict
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -93,7 +96,8 @@ from pipeline.commands.monitor import MonitorPipeline, build_pipeline, freeze_st
 from pipeline.runtime import MonitorTerminal, RunContext, StreamBatch, WellDepth
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
-from pipeline.runtime.tool_chains import CalibrationBook
+from pipeline.runtime.stages.base import Stage
+from pipeline.runtime.tool_chains import CalibrationBook, ToolChain
 from pipeline.sim import Scenario, SimulatedRun, simulate_run
 from pipeline.sim.live import SimulatedSource
 from pipeline.sim.run import scenario_reference
@@ -131,38 +135,153 @@ def _throughput(sim: SimulatedRun, folder: Path, rerun: bool) -> float:
 
 
 # --- latency ---------------------------------------------------------------------------------
-class SentProbe(Sink):
-    """Per feed: the frames it held (by arrival order) and when every sink was done with them."""
+class StepClock:
+    """Wall time per step of the live loop: each stage's ``process``, each sink's ``write``
+    and ``tick``, each raw tap's ``record`` (installed on their classes for the latency run
+    only; a pair of clock reads a step, some 20 a frame)."""
 
     def __init__(self) -> None:
+        self.steps: dict[str, float] = defaultdict(float)
+
+    def take(self) -> dict[str, float]:
+        out = dict(self.steps)
+        self.steps.clear()
+        return out
+
+    def _timed(self, name: str, fn: Callable[..., None]) -> Callable[..., None]:
+        steps = self.steps
+
+        def step(*args: object) -> None:
+            t0 = time.perf_counter()
+            try:
+                fn(*args)
+            finally:
+                steps[name] += time.perf_counter() - t0
+
+        return step
+
+    @contextmanager
+    def installed(self) -> Iterator[StepClock]:
+        classes = [*_subclasses(Stage), *_subclasses(Sink)]
+        saved = [(c, m, c.__dict__[m]) for c in classes for m in _TIMED if m in c.__dict__]
+        for cls, method, fn in saved:
+            if cls not in (ToolChain, SentProbe):  # the tool's chain times its own stages
+                setattr(cls, method, self._timed(f"{cls.__name__}.{method}", fn))
+        try:
+            yield self
+        finally:
+            for cls, method, fn in saved:
+                setattr(cls, method, fn)
+
+
+_TIMED = ("process", "write", "tick", "record")
+
+
+def _subclasses(cls: type) -> Iterator[type]:
+    subs: list[type] = cls.__subclasses__()
+    for sub in subs:
+        yield sub
+        yield from _subclasses(sub)
+
+
+@dataclass
+class Feed:
+    """One batch the runtime took in: its frames (by arrival order), when it was handed over
+    and when every sink was done with it, where its time went, and where the loop's went
+    between the feed before it and this one (its quiet moments' work)."""
+
+    first: int
+    end: int
+    t_fed: float
+    t_done: float = math.nan  # a feed that gave no sample yet is done with the next that does
+    steps: dict[str, float] = field(default_factory=dict)
+    t_free: float = 0.0  # when the loop was next free to take frames: after this feed and ticks
+    cpu_s: float = 0.0  # the loop thread's CPU time in it (wall time beyond it: the machine's)
+    cpu0_s: float = 0.0
+    before: dict[str, float] = field(default_factory=dict)
+
+
+class SentProbe(Sink):
+    """Per feed (:class:`Feed`), with the step clock's figures: the first raw tap (when the
+    feed was handed over) and the last sink (when every sink was done with it)."""
+
+    def __init__(self, clock: StepClock) -> None:
+        self.clock = clock
         self.count = 0
-        self.feeds: list[tuple[int, int, float]] = []  # first frame, end, time all sinks done
+        self.feeds: list[Feed] = []
         # per survey: its station, the newest frame so far, when logged
         self.surveys: list[tuple[int, int, float]] = []
-        self._open: tuple[int, int] | None = None
-        self._done = 0.0
+        self._ticks: dict[str, float] = defaultdict(float)
+        self._unwritten = 0  # feeds from here on have not been written yet
 
     def record(self, items: list[Item]) -> None:
-        self._close()
+        now = time.time()
+        if self.feeds:
+            self.feeds[-1].steps = {**self.feeds[-1].steps, **self.clock.take()}
         n = sum(len(i) if isinstance(i, FrameBlock) else 1 for i in items)
-        self._open = (self.count, self.count + n)
+        feed = Feed(self.count, self.count + n, now, before=dict(self._ticks))
+        feed.cpu0_s = time.thread_time()
+        self.feeds.append(feed)
+        self._ticks.clear()
         self.count += n
 
     def write(self, batch: StreamBatch) -> None:
-        self._done = time.time()
-        self.surveys += [
-            (s.station, self.count - 1, self._done) for s in batch.surveys if s.revision == 0
-        ]
+        now = time.time()
+        self.feeds[-1].t_free = now
+        self.feeds[-1].cpu_s = time.thread_time() - self.feeds[-1].cpu0_s
+        for feed in self.feeds[self._unwritten :]:
+            feed.t_done = now
+        self._unwritten = len(self.feeds)
+        self.surveys += [(s.station, self.count - 1, now) for s in batch.surveys if s.revision == 0]
 
-    def _close(self) -> None:
-        if self._open is not None:
-            self.feeds.append((*self._open, self._done))
-            self._open = None
+    def tick(self) -> None:
+        """After every other sink's tick: what the quiet moment cost the loop. A feed not yet
+        written waits for frames to come, not for the loop: it is left out (as the monitor's
+        latency sink leaves it out), and so is what the end of input writes."""
+        if self.feeds:
+            self.feeds[-1].steps = {**self.feeds[-1].steps, **self.clock.take()}
+        for name, s in self.clock.take().items():
+            self._ticks[name] += s
+        if self.feeds:
+            self.feeds[-1].t_free = time.time()
+        self._unwritten = len(self.feeds)
+
+    def _written(self, sent: np.ndarray) -> list[Feed]:
+        return [f for f in self.feeds if f.end <= len(sent) and not math.isnan(f.t_done)]
 
     def latencies(self, sent: np.ndarray) -> np.ndarray:
-        self._close()
-        out = [done - sent[a:b] for a, b, done in self.feeds if b <= len(sent)]
+        out = [f.t_done - sent[f.first : f.end] for f in self._written(sent)]
         return np.concatenate(out) if out else np.zeros(0)
+
+    def worst(self, sent: np.ndarray) -> str:
+        """Where the slowest frame's time went: the medium, waiting for the loop (what it was
+        doing: the feed before or a quiet moment's work), its own feed (its largest step)."""
+        feeds = self._written(sent)
+        if not feeds:
+            return "no frame"
+        k, i = max(
+            ((k, i) for k, f in enumerate(feeds) for i in range(f.first, f.end)),
+            key=lambda ki: feeds[ki[0]].t_done - sent[ki[1]],
+        )
+        f, prev = feeds[k], feeds[k - 1] if k else None
+        free = prev.t_free if prev is not None else sent[i]
+        wait = max(0.0, free - sent[i])
+        medium = f.t_fed - max(sent[i], free)
+        own = f.t_done - f.t_fed
+        busy = {**prev.steps, **f.before} if prev is not None else {}
+        return (
+            f"{1e3 * (f.t_done - sent[i]):.1f} ms: medium {1e3 * medium:.1f}, "
+            f"waiting for the loop {1e3 * wait:.1f} ({_largest(busy)}), "
+            f"own feed of {f.end - f.first} frames {1e3 * own:.1f} ({_largest(f.steps)}; "
+            f"CPU {1e3 * f.cpu_s:.1f} ms)"
+        )
+
+
+def _largest(steps: dict[str, float]) -> str:
+    if not steps:
+        return "nothing"
+    name, s = max(steps.items(), key=lambda kv: kv[1])
+    return f"most in {name} {1e3 * s:.1f} ms"
 
 
 def _sender(kind: str, where: str, out: Path, seconds: float | None) -> subprocess.Popen[str]:
@@ -176,8 +295,9 @@ def _sender(kind: str, where: str, out: Path, seconds: float | None) -> subproce
     return proc
 
 
-def _monitor(folder: Path) -> tuple[MonitorPipeline, SentProbe]:
-    """The monitor's pipeline for the latency run's tool, with the probe last."""
+def _monitor(folder: Path, clock: StepClock) -> tuple[MonitorPipeline, SentProbe]:
+    """The monitor's pipeline for the latency run's tool, with the probe first among the taps
+    and last among the sinks."""
     run = latency_run()
     cal = run.tool.calibration()
     ctx = RunContext(
@@ -195,14 +315,15 @@ def _monitor(folder: Path) -> tuple[MonitorPipeline, SentProbe]:
         wall_clock_stamps=True,
         terminal=MonitorTerminal(quiet=True),
     )
-    probe = SentProbe()
-    pipe.runtime.taps.append(probe)
+    probe = SentProbe(clock)
+    pipe.runtime.taps.insert(0, probe)  # handed over: before the recording takes it
     pipe.runtime.sinks.append(probe)
     return pipe, probe
 
 
-def _latency(kind: str, folder: Path) -> dict[str, float]:
-    """Monitor and bare medium, frame sent to done, over one medium."""
+def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str]:
+    """Monitor and bare medium, frame sent to done, over one medium; and where the slowest
+    frame's time went (:meth:`SentProbe.worst`)."""
     sent_file, bare_file = folder / f"{kind}-sent.npy", folder / f"{kind}-bare.npy"
     with _null_modem_process() if kind == "can" else _router() as (tool_side, pipeline_side):
         # the monitor
@@ -212,15 +333,19 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
             else f"zenoh:{pipeline_side}"
         )
         source = open_live(spec)
-        pipe, probe = _monitor(folder)
-        sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
-        freeze_start_up()  # as the monitor does before its live loop
-        with source:
-            # the idle timeout counts from the start: the sender's start-up is inside it
-            summary = pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
+        with StepClock().installed() as clock:
+            pipe, probe = _monitor(folder, clock)
+            sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
+            freeze_start_up()  # as the monitor does before its live loop
+            with source:
+                # the idle timeout counts from the start: the sender's start-up is inside it
+                summary = pipe.runtime.run(
+                    source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1
+                )
         sender.wait(timeout=60)
         sent = np.load(sent_file)
         frames = probe.latencies(sent)
+        worst = probe.worst(sent)
         # the run's last station has no frame that completes it: the end of input does (the
         # idle timeout), in a piece of the final batch, so its survey is not a frame's latency
         last = max((st for st, _, _ in probe.surveys), default=-1)
@@ -235,11 +360,13 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         "gather_p99": float(np.percentile(gathered, 99)),
         "p50": float(np.percentile(frames, 50)),
         "p99": float(np.percentile(frames, 99)),
+        "max": float(frames.max()),
         "survey_p99": float(np.percentile(surveys, 99)) if surveys.size else float("nan"),
         "n_surveys": float(surveys.size),
         "bare_p50": float(np.percentile(bare, 50)),
         "bare_p99": float(np.percentile(bare, 99)),
-    }
+        "bare_max": float(bare.max()),
+    }, worst
 
 
 def _gathered(kind: str, spec: str, tool_side: str, out: Path) -> np.ndarray:
@@ -422,7 +549,7 @@ def rows() -> Iterable[Row]:
             ("can", "CAN slcan over a pty", "bare python-can slcan recv"),
             ("zenoh", "CAN blocks over Zenoh (router)", "bare Zenoh subscriber"),
         ):
-            r = _latency(kind, folder)
+            r, worst = _latency(kind, folder)
             yield Row(
                 f"live latency p50, {label}, 100 Hz: frame sent -> through every stage and sink",
                 r["p50"],
@@ -436,6 +563,13 @@ def rows() -> Iterable[Row]:
                 peer,
                 r["bare_p99"],
                 goal="< 3 ms",
+            )
+            yield Row(
+                f"live latency max, {label}: the slowest frame, {worst}",
+                r["max"],
+                peer + " (max)",
+                r["bare_max"],
+                goal="none: the p99 row's goal; this row says what the slowest frame waited for",
             )
             yield Row(
                 f"live latency p50, {label}, 100 Hz: frame sent -> the monitor's source hands "
