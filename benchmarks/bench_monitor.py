@@ -211,26 +211,26 @@ class SentProbe(Sink):
         self.feeds: list[Feed] = []
         # per survey: its station, the newest frame so far, when logged
         self.surveys: list[tuple[int, int, float]] = []
-        self._ticks: dict[str, float] = defaultdict(float)
+        self._ticks: dict[str, float] = {}  # the quiet moments' steps since the last feed
         self._unwritten = 0  # feeds from here on have not been written yet
 
     def record(self, items: list[Item]) -> None:
         now = time.time()
-        if self.feeds:
-            self.feeds[-1].steps = {**self.feeds[-1].steps, **self.clock.take()}
         n = sum(len(i) if isinstance(i, FrameBlock) else 1 for i in items)
-        feed = Feed(self.count, self.count + n, now, before=dict(self._ticks))
+        feed = Feed(self.count, self.count + n, now, before=self._ticks)
+        self._ticks = {}
         feed.cpu0_s = time.thread_time()
         self.feeds.append(feed)
-        self._ticks.clear()
         self.count += n
 
     def write(self, batch: StreamBatch) -> None:
         now = time.time()
-        self.feeds[-1].t_free = now
-        self.feeds[-1].cpu_s = time.thread_time() - self.feeds[-1].cpu0_s
-        for feed in self.feeds[self._unwritten :]:
-            feed.t_done = now
+        feed = self.feeds[-1]
+        feed.t_free = now
+        feed.cpu_s = time.thread_time() - feed.cpu0_s
+        _add_steps(feed.steps, self.clock.take())
+        for waited in self.feeds[self._unwritten :]:
+            waited.t_done = now
         self._unwritten = len(self.feeds)
         self.surveys += [(s.station, self.count - 1, now) for s in batch.surveys if s.revision == 0]
 
@@ -238,10 +238,7 @@ class SentProbe(Sink):
         """After every other sink's tick: what the quiet moment cost the loop. A feed not yet
         written waits for frames to come, not for the loop: it is left out (as the monitor's
         latency sink leaves it out), and so is what the end of input writes."""
-        if self.feeds:
-            self.feeds[-1].steps = {**self.feeds[-1].steps, **self.clock.take()}
-        for name, s in self.clock.take().items():
-            self._ticks[name] += s
+        _add_steps(self._ticks, self.clock.take())
         if self.feeds:
             self.feeds[-1].t_free = time.time()
         self._unwritten = len(self.feeds)
@@ -268,13 +265,19 @@ class SentProbe(Sink):
         wait = max(0.0, free - sent[i])
         medium = f.t_fed - max(sent[i], free)
         own = f.t_done - f.t_fed
-        busy = {**prev.steps, **f.before} if prev is not None else {}
+        busy = dict(prev.steps) if prev is not None else {}
+        _add_steps(busy, f.before)
         return (
             f"{1e3 * (f.t_done - sent[i]):.1f} ms: medium {1e3 * medium:.1f}, "
             f"waiting for the loop {1e3 * wait:.1f} ({_largest(busy)}), "
             f"own feed of {f.end - f.first} frames {1e3 * own:.1f} ({_largest(f.steps)}; "
             f"CPU {1e3 * f.cpu_s:.1f} ms)"
         )
+
+
+def _add_steps(into: dict[str, float], steps: dict[str, float]) -> None:
+    for name, s in steps.items():
+        into[name] = into.get(name, 0.0) + s
 
 
 def _largest(steps: dict[str, float]) -> str:
