@@ -77,7 +77,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections import defaultdict
+from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -213,6 +213,7 @@ class SentProbe(Sink):
         self.surveys: list[tuple[int, int, float]] = []
         self._ticks: dict[str, float] = {}  # the quiet moments' steps since the last feed
         self._unwritten = 0  # feeds from here on have not been written yet
+        self._open = False  # the last feed's pieces are still being written (no quiet moment)
 
     def record(self, items: list[Item]) -> None:
         now = time.time()
@@ -221,14 +222,19 @@ class SentProbe(Sink):
         self._ticks = {}
         feed.cpu0_s = time.thread_time()
         self.feeds.append(feed)
+        self._open = True
         self.count += n
 
     def write(self, batch: StreamBatch) -> None:
+        if not self.feeds:
+            return
         now = time.time()
         feed = self.feeds[-1]
         feed.t_free = now
-        feed.cpu_s = time.thread_time() - feed.cpu0_s
-        _add_steps(feed.steps, self.clock.take())
+        if self._open:  # its last piece's, once every piece is written
+            feed.t_done = now
+            feed.cpu_s = time.thread_time() - feed.cpu0_s
+            _add_steps(feed.steps, self.clock.take())
         for waited in self.feeds[self._unwritten :]:
             waited.t_done = now
         self._unwritten = len(self.feeds)
@@ -242,6 +248,7 @@ class SentProbe(Sink):
         if self.feeds:
             self.feeds[-1].t_free = time.time()
         self._unwritten = len(self.feeds)
+        self._open = False
 
     def _written(self, sent: np.ndarray) -> list[Feed]:
         return [f for f in self.feeds if f.end <= len(sent) and not math.isnan(f.t_done)]
@@ -250,16 +257,9 @@ class SentProbe(Sink):
         out = [f.t_done - sent[f.first : f.end] for f in self._written(sent)]
         return np.concatenate(out) if out else np.zeros(0)
 
-    def worst(self, sent: np.ndarray) -> str:
-        """Where the slowest frame's time went: the medium, waiting for the loop (what it was
-        doing: the feed before or a quiet moment's work), its own feed (its largest step)."""
-        feeds = self._written(sent)
-        if not feeds:
-            return "no frame"
-        k, i = max(
-            ((k, i) for k, f in enumerate(feeds) for i in range(f.first, f.end)),
-            key=lambda ki: feeds[ki[0]].t_done - sent[ki[1]],
-        )
+    def _why(self, feeds: list[Feed], k: int, i: int, sent: np.ndarray) -> tuple[str, str]:
+        """Frame ``i`` of feed ``k``: what most of its time went to (for :meth:`tail`), and
+        the whole account (medium, waiting for the loop and on what, its own feed)."""
         f, prev = feeds[k], feeds[k - 1] if k else None
         free = prev.t_free if prev is not None else sent[i]
         wait = max(0.0, free - sent[i])
@@ -267,12 +267,42 @@ class SentProbe(Sink):
         own = f.t_done - f.t_fed
         busy = dict(prev.steps) if prev is not None else {}
         _add_steps(busy, f.before)
-        return (
-            f"{1e3 * (f.t_done - sent[i]):.1f} ms: medium {1e3 * medium:.1f}, "
-            f"waiting for the loop {1e3 * wait:.1f} ({_largest(busy)}), "
-            f"own feed of {f.end - f.first} frames {1e3 * own:.1f} ({_largest(f.steps)}; "
-            f"CPU {1e3 * f.cpu_s:.1f} ms)"
+        most = max(
+            (medium, "the medium"),
+            (wait, "waiting for the loop" + _step_of(busy, wait)),
+            (own, "its own feed" + _step_of(f.steps, own)),
         )
+        text = (
+            f"{1e3 * (f.t_done - sent[i]):.1f} ms, frame {i} ({sent[i] - sent[0]:.1f} s in): "
+            f"medium {1e3 * medium:.1f}, waiting for the loop {1e3 * wait:.1f} "
+            f"({_largest_text(busy)}), own feed of {f.end - f.first} frames "
+            f"{1e3 * own:.1f} ({_largest_text(f.steps)}; CPU {1e3 * f.cpu_s:.1f} ms)"
+        )
+        return most[1], text
+
+    def _frames(self, sent: np.ndarray) -> tuple[list[Feed], list[tuple[int, int]], np.ndarray]:
+        feeds = self._written(sent)
+        at = [(k, i) for k, f in enumerate(feeds) for i in range(f.first, f.end)]
+        lag = np.array([feeds[k].t_done - sent[i] for k, i in at])
+        return feeds, at, lag
+
+    def worst(self, sent: np.ndarray) -> str:
+        """Where the slowest frame's time went (:meth:`_why`)."""
+        feeds, at, lag = self._frames(sent)
+        if not at:
+            return "no frame"
+        k, i = at[int(np.argmax(lag))]
+        return self._why(feeds, k, i, sent)[1]
+
+    def tail(self, sent: np.ndarray, q: float = 99.0) -> str:
+        """What the frames at or above the ``q`` th percentile mostly waited for, the three
+        largest shares."""
+        feeds, at, lag = self._frames(sent)
+        if not at:
+            return "no frame"
+        slow = np.flatnonzero(lag >= np.percentile(lag, q))
+        causes = Counter(self._why(feeds, *at[j], sent)[0] for j in slow)
+        return ", ".join(f"{100 * n / slow.size:.0f} % {c}" for c, n in causes.most_common(3))
 
 
 def _add_steps(into: dict[str, float], steps: dict[str, float]) -> None:
@@ -281,10 +311,20 @@ def _add_steps(into: dict[str, float], steps: dict[str, float]) -> None:
 
 
 def _largest(steps: dict[str, float]) -> str:
-    if not steps:
-        return "nothing"
-    name, s = max(steps.items(), key=lambda kv: kv[1])
-    return f"most in {name} {1e3 * s:.1f} ms"
+    """The step that took longest, or ``nothing``."""
+    return max(steps, key=steps.__getitem__) if steps else "nothing"
+
+
+def _step_of(steps: dict[str, float], s: float) -> str:
+    """``: STEP`` where one step took at least half of ``s``; else that none did (the time
+    went to many steps, or to the machine: another process on the CPU)."""
+    name = _largest(steps)
+    return f": {name}" if steps and steps[name] >= s / 2 else ", no one step"
+
+
+def _largest_text(steps: dict[str, float]) -> str:
+    name = _largest(steps)
+    return f"most in {name} {1e3 * steps[name]:.1f} ms" if steps else name
 
 
 def _sender(kind: str, where: str, out: Path, seconds: float | None) -> subprocess.Popen[str]:
@@ -324,9 +364,9 @@ def _monitor(folder: Path, clock: StepClock) -> tuple[MonitorPipeline, SentProbe
     return pipe, probe
 
 
-def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str]:
-    """Monitor and bare medium, frame sent to done, over one medium; and where the slowest
-    frame's time went (:meth:`SentProbe.worst`)."""
+def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str, str]:
+    """Monitor and bare medium, frame sent to done, over one medium; where the slowest
+    frame's time went and what the slowest 1 % waited for (:meth:`SentProbe.worst`, ``tail``)."""
     sent_file, bare_file = folder / f"{kind}-sent.npy", folder / f"{kind}-bare.npy"
     with _null_modem_process() if kind == "can" else _router() as (tool_side, pipeline_side):
         # the monitor
@@ -348,7 +388,7 @@ def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str]:
         sender.wait(timeout=60)
         sent = np.load(sent_file)
         frames = probe.latencies(sent)
-        worst = probe.worst(sent)
+        worst, tail = probe.worst(sent), probe.tail(sent)
         # the run's last station has no frame that completes it: the end of input does (the
         # idle timeout), in a piece of the final batch, so its survey is not a frame's latency
         last = max((st for st, _, _ in probe.surveys), default=-1)
@@ -358,18 +398,22 @@ def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str]:
         bare = _bare(kind, pipeline_side, tool_side, bare_file, sent_file)
         # the medium's share of the monitor's: its source alone, 10 s, nothing processed
         gathered = _gathered(kind, spec, tool_side, folder / f"{kind}-gather.npy")
-    return {
-        "gather_p50": float(np.percentile(gathered, 50)),
-        "gather_p99": float(np.percentile(gathered, 99)),
-        "p50": float(np.percentile(frames, 50)),
-        "p99": float(np.percentile(frames, 99)),
-        "max": float(frames.max()),
-        "survey_p99": float(np.percentile(surveys, 99)) if surveys.size else float("nan"),
-        "n_surveys": float(surveys.size),
-        "bare_p50": float(np.percentile(bare, 50)),
-        "bare_p99": float(np.percentile(bare, 99)),
-        "bare_max": float(bare.max()),
-    }, worst
+    return (
+        {
+            "gather_p50": float(np.percentile(gathered, 50)),
+            "gather_p99": float(np.percentile(gathered, 99)),
+            "p50": float(np.percentile(frames, 50)),
+            "p99": float(np.percentile(frames, 99)),
+            "max": float(frames.max()),
+            "survey_p99": float(np.percentile(surveys, 99)) if surveys.size else float("nan"),
+            "n_surveys": float(surveys.size),
+            "bare_p50": float(np.percentile(bare, 50)),
+            "bare_p99": float(np.percentile(bare, 99)),
+            "bare_max": float(bare.max()),
+        },
+        worst,
+        tail,
+    )
 
 
 def _gathered(kind: str, spec: str, tool_side: str, out: Path) -> np.ndarray:
@@ -552,7 +596,7 @@ def rows() -> Iterable[Row]:
             ("can", "CAN slcan over a pty", "bare python-can slcan recv"),
             ("zenoh", "CAN blocks over Zenoh (router)", "bare Zenoh subscriber"),
         ):
-            r, worst = _latency(kind, folder)
+            r, worst, tail = _latency(kind, folder)
             yield Row(
                 f"live latency p50, {label}, 100 Hz: frame sent -> through every stage and sink",
                 r["p50"],
@@ -561,7 +605,8 @@ def rows() -> Iterable[Row]:
                 goal="",
             )
             yield Row(
-                f"live latency p99, {label}, 100 Hz: frame sent -> through every stage and sink",
+                f"live latency p99, {label}, 100 Hz: frame sent -> through every stage and sink "
+                f"(the slowest 1 %: {tail})",
                 r["p99"],
                 peer,
                 r["bare_p99"],

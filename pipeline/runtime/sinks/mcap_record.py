@@ -218,6 +218,12 @@ _PROBLEM_KEYS = (
 )
 
 
+# the pieces of an open sample period joined into one every so many (a live run's 10 s at
+# 100 Hz come as 1,000 one-sample batches: joined all at once when the period ends, 1 to 5 ms
+# on one frame; joined at every batch, the period so far copied each time)
+_JOIN_PIECES = 64
+
+
 def _topic(base: str, stream: str) -> str:
     return f"{base}/{stream}" if stream else base
 
@@ -326,8 +332,11 @@ class McapSink(Sink):
             t_s = samples.t_s
             first = math.floor(float(t_s.min()) / self.samples_period_s)
             last = math.floor(float(t_s.max()) / self.samples_period_s)
-            if first == last == period:  # the open period goes on: nothing to join
-                self._carry[stream].append(samples)
+            if first == last == period:  # the open period goes on: nothing to join yet
+                pieces = self._carry[stream]
+                pieces.append(samples)
+                if len(pieces) >= _JOIN_PIECES:  # so that closing the period joins few
+                    self._carry[stream] = [Samples.concatenate(pieces)]
                 return
         pieces = self._carry.pop(stream, [])
         self._carry_period.pop(stream, None)
