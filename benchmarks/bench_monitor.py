@@ -66,6 +66,29 @@ every ``flush_s``: 128 log calls in the run (the static styles and the plan), th
 quiet machine (load 0.7 to 0.9, best of 4, in turns): rerun logging 1.27x and 1.25x wall
 (1.28x and 1.27x CPU), its cost 0.22 s, against 1.27x and 1.28x (1.31x and 1.32x CPU), 0.29 s,
 before.
+
+Every frame (issue 15, round 19). The latency rows now time every stage, sink and raw tap of
+each feed (:class:`StepClock`, some 20 pairs of clock reads a frame) and say where the time of
+the slowest frame went (the medium; waiting for the loop, and for which step; its own feed,
+its largest step and its CPU time: wall time beyond the CPU's went to other processes), and
+what the slowest 1 % mostly waited for. The MCAP sink's 2 s flush used to land on a frame
+(some 80 frames of the 140 s run carried 0.3 to 0.7 ms of it, load 3 to 6); it is now done at
+the quiet moment before it is due (:mod:`pipeline.runtime.sinks.quiet`), as is the status
+line, and a frame flushes only when none came in time. The live sample means appended a
+one-sample batch to the open 10 s period by joining the period so far: 18.5 us a batch at
+p50, 263 ms over the run at 100 Hz; now 3.6 us, 69 ms. The slowest frame of a run is its start
+(the rerun recording's first write, 30 to 45 ms); after it, the slowest are a survey's rerun
+flush, up to 37 ms of CPU at load 2, more than a 100 Hz sample's 10 ms. The medium: the
+gather hands a frame over with its sample's AUX frame, the bare ``recv`` at once (0.42 against
+0.17 ms at p50, quiet); python-can's ``recv`` on a reader thread of its own, with 1 ms of work
+a batch standing in for the chain (load 6), handed frames over at p50 0.46 and 0.54 ms, p99 5.0
+and 12.0 ms, against 0.60 and 0.49, 5.9 and 6.2 in the loop thread: no gain beyond the noise,
+so the loop reads its bus itself. On a quiet machine (load 0.4 to 0.7): slcan every frame
+p50 1.39 and p99 2.62 ms, station -> survey p99 4.95 ms; Zenoh p50 1.57 and p99 3.06 ms,
+station -> survey 7.31 ms (4 surveys each); the slowest 1 % over Zenoh: 48 % their own feed
+with no one step taking half of it, 40 % the medium (its share at p50 0.76 ms against the bare
+subscriber's 0.61). Under load (2 to 7) every frame's p99 is 4 to 17 ms, mostly the medium's
+and the machine's.
 """
 
 from __future__ import annotations
