@@ -66,18 +66,44 @@ every ``flush_s``: 128 log calls in the run (the static styles and the plan), th
 quiet machine (load 0.7 to 0.9, best of 4, in turns): rerun logging 1.27x and 1.25x wall
 (1.28x and 1.27x CPU), its cost 0.22 s, against 1.27x and 1.28x (1.31x and 1.32x CPU), 0.29 s,
 before.
+
+Every frame (issue 15, round 19). The latency rows now time every stage, sink and raw tap of
+each feed (:class:`StepClock`, some 20 pairs of clock reads a frame) and say where the time of
+the slowest frame went (the medium; waiting for the loop, and for which step; its own feed,
+its largest step and its CPU time: wall time beyond the CPU's went to other processes), and
+what the slowest 1 % mostly waited for. The MCAP sink's 2 s flush used to land on a frame
+(some 80 frames of the 140 s run carried 0.3 to 0.7 ms of it, load 3 to 6); it is now done at
+the quiet moment before it is due (:mod:`pipeline.runtime.sinks.quiet`), as is the status
+line, and a frame flushes only when none came in time. The live sample means appended a
+one-sample batch to the open 10 s period by joining the period so far: 18.5 us a batch at
+p50, 263 ms over the run at 100 Hz; now 3.6 us, 69 ms. The slowest frame of a run is its start
+(the rerun recording's first write, 30 to 45 ms); after it, the slowest are a survey's rerun
+flush, up to 37 ms of CPU at load 2, more than a 100 Hz sample's 10 ms. The medium: the
+gather hands a frame over with its sample's AUX frame, the bare ``recv`` at once (0.42 against
+0.17 ms at p50, quiet); python-can's ``recv`` on a reader thread of its own, with 1 ms of work
+a batch standing in for the chain (load 6), handed frames over at p50 0.46 and 0.54 ms, p99 5.0
+and 12.0 ms, against 0.60 and 0.49, 5.9 and 6.2 in the loop thread: no gain beyond the noise,
+so the loop reads its bus itself. On a quiet machine (load 0.4 to 0.7): slcan every frame
+p50 1.39 and p99 2.62 ms, station -> survey p99 4.95 ms; Zenoh p50 1.57 and p99 3.06 ms,
+station -> survey 7.31 ms (4 surveys each); the slowest 1 % over Zenoh: 48 % their own feed
+with no one step taking half of it, 40 % the medium (its share at p50 0.76 ms against the bare
+subscriber's 0.61). Under load (2 to 7) every frame's p99 is 4 to 17 ms, mostly the medium's
+and the machine's.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import socket
 import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -93,7 +119,8 @@ from pipeline.commands.monitor import MonitorPipeline, build_pipeline, freeze_st
 from pipeline.runtime import MonitorTerminal, RunContext, StreamBatch, WellDepth
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
-from pipeline.runtime.tool_chains import CalibrationBook
+from pipeline.runtime.stages.base import Stage
+from pipeline.runtime.tool_chains import CalibrationBook, ToolChain
 from pipeline.sim import Scenario, SimulatedRun, simulate_run
 from pipeline.sim.live import SimulatedSource
 from pipeline.sim.run import scenario_reference
@@ -131,38 +158,196 @@ def _throughput(sim: SimulatedRun, folder: Path, rerun: bool) -> float:
 
 
 # --- latency ---------------------------------------------------------------------------------
-class SentProbe(Sink):
-    """Per feed: the frames it held (by arrival order) and when every sink was done with them."""
+class StepClock:
+    """Wall time per step of the live loop: each stage's ``process``, each sink's ``write``
+    and ``tick``, each raw tap's ``record`` (installed on their classes for the latency run
+    only; a pair of clock reads a step, some 20 a frame)."""
 
     def __init__(self) -> None:
+        self.steps: dict[str, float] = defaultdict(float)
+
+    def take(self) -> dict[str, float]:
+        out = dict(self.steps)
+        self.steps.clear()
+        return out
+
+    def _timed(self, name: str, fn: Callable[..., None]) -> Callable[..., None]:
+        steps = self.steps
+
+        def step(*args: object) -> None:
+            t0 = time.perf_counter()
+            try:
+                fn(*args)
+            finally:
+                steps[name] += time.perf_counter() - t0
+
+        return step
+
+    @contextmanager
+    def installed(self) -> Iterator[StepClock]:
+        classes = [*_subclasses(Stage), *_subclasses(Sink)]
+        saved = [(c, m, c.__dict__[m]) for c in classes for m in _TIMED if m in c.__dict__]
+        for cls, method, fn in saved:
+            if cls not in (ToolChain, SentProbe):  # the tool's chain times its own stages
+                setattr(cls, method, self._timed(f"{cls.__name__}.{method}", fn))
+        try:
+            yield self
+        finally:
+            for cls, method, fn in saved:
+                setattr(cls, method, fn)
+
+
+_TIMED = ("process", "write", "tick", "record")
+
+
+def _subclasses(cls: type) -> Iterator[type]:
+    subs: list[type] = cls.__subclasses__()
+    for sub in subs:
+        yield sub
+        yield from _subclasses(sub)
+
+
+@dataclass
+class Feed:
+    """One batch the runtime took in: its frames (by arrival order), when it was handed over
+    and when every sink was done with it, where its time went, and where the loop's went
+    between the feed before it and this one (its quiet moments' work)."""
+
+    first: int
+    end: int
+    t_fed: float
+    t_done: float = math.nan  # a feed that gave no sample yet is done with the next that does
+    steps: dict[str, float] = field(default_factory=dict)
+    t_free: float = 0.0  # when the loop was next free to take frames: after this feed and ticks
+    cpu_s: float = 0.0  # the loop thread's CPU time in it (wall time beyond it: the machine's)
+    cpu0_s: float = 0.0
+    before: dict[str, float] = field(default_factory=dict)
+
+
+class SentProbe(Sink):
+    """Per feed (:class:`Feed`), with the step clock's figures: the first raw tap (when the
+    feed was handed over) and the last sink (when every sink was done with it)."""
+
+    def __init__(self, clock: StepClock) -> None:
+        self.clock = clock
         self.count = 0
-        self.feeds: list[tuple[int, int, float]] = []  # first frame, end, time all sinks done
+        self.feeds: list[Feed] = []
         # per survey: its station, the newest frame so far, when logged
         self.surveys: list[tuple[int, int, float]] = []
-        self._open: tuple[int, int] | None = None
-        self._done = 0.0
+        self._ticks: dict[str, float] = {}  # the quiet moments' steps since the last feed
+        self._unwritten = 0  # feeds from here on have not been written yet
+        self._open = False  # the last feed's pieces are still being written (no quiet moment)
 
     def record(self, items: list[Item]) -> None:
-        self._close()
+        now = time.time()
         n = sum(len(i) if isinstance(i, FrameBlock) else 1 for i in items)
-        self._open = (self.count, self.count + n)
+        feed = Feed(self.count, self.count + n, now, before=self._ticks)
+        self._ticks = {}
+        feed.cpu0_s = time.thread_time()
+        self.feeds.append(feed)
+        self._open = True
         self.count += n
 
     def write(self, batch: StreamBatch) -> None:
-        self._done = time.time()
-        self.surveys += [
-            (s.station, self.count - 1, self._done) for s in batch.surveys if s.revision == 0
-        ]
+        if not self.feeds:
+            return
+        now = time.time()
+        feed = self.feeds[-1]
+        feed.t_free = now
+        if self._open:  # its last piece's, once every piece is written
+            feed.t_done = now
+            feed.cpu_s = time.thread_time() - feed.cpu0_s
+            _add_steps(feed.steps, self.clock.take())
+        for waited in self.feeds[self._unwritten :]:
+            waited.t_done = now
+        self._unwritten = len(self.feeds)
+        self.surveys += [(s.station, self.count - 1, now) for s in batch.surveys if s.revision == 0]
 
-    def _close(self) -> None:
-        if self._open is not None:
-            self.feeds.append((*self._open, self._done))
-            self._open = None
+    def tick(self) -> None:
+        """After every other sink's tick: what the quiet moment cost the loop. A feed not yet
+        written waits for frames to come, not for the loop: it is left out (as the monitor's
+        latency sink leaves it out), and so is what the end of input writes."""
+        _add_steps(self._ticks, self.clock.take())
+        if self.feeds:
+            self.feeds[-1].t_free = time.time()
+        self._unwritten = len(self.feeds)
+        self._open = False
+
+    def _written(self, sent: np.ndarray) -> list[Feed]:
+        return [f for f in self.feeds if f.end <= len(sent) and not math.isnan(f.t_done)]
 
     def latencies(self, sent: np.ndarray) -> np.ndarray:
-        self._close()
-        out = [done - sent[a:b] for a, b, done in self.feeds if b <= len(sent)]
+        out = [f.t_done - sent[f.first : f.end] for f in self._written(sent)]
         return np.concatenate(out) if out else np.zeros(0)
+
+    def _why(self, feeds: list[Feed], k: int, i: int, sent: np.ndarray) -> tuple[str, str]:
+        """Frame ``i`` of feed ``k``: what most of its time went to (for :meth:`tail`), and
+        the whole account (medium, waiting for the loop and on what, its own feed)."""
+        f, prev = feeds[k], feeds[k - 1] if k else None
+        free = prev.t_free if prev is not None else sent[i]
+        wait = max(0.0, free - sent[i])
+        medium = f.t_fed - max(sent[i], free)
+        own = f.t_done - f.t_fed
+        busy = dict(prev.steps) if prev is not None else {}
+        _add_steps(busy, f.before)
+        most = max(
+            (medium, "the medium"),
+            (wait, "waiting for the loop" + _step_of(busy, wait)),
+            (own, "its own feed" + _step_of(f.steps, own)),
+        )
+        text = (
+            f"{1e3 * (f.t_done - sent[i]):.1f} ms, frame {i} ({sent[i] - sent[0]:.1f} s in): "
+            f"medium {1e3 * medium:.1f}, waiting for the loop {1e3 * wait:.1f} "
+            f"({_largest_text(busy)}), own feed of {f.end - f.first} frames "
+            f"{1e3 * own:.1f} ({_largest_text(f.steps)}; CPU {1e3 * f.cpu_s:.1f} ms)"
+        )
+        return most[1], text
+
+    def _frames(self, sent: np.ndarray) -> tuple[list[Feed], list[tuple[int, int]], np.ndarray]:
+        feeds = self._written(sent)
+        at = [(k, i) for k, f in enumerate(feeds) for i in range(f.first, f.end)]
+        lag = np.array([feeds[k].t_done - sent[i] for k, i in at])
+        return feeds, at, lag
+
+    def worst(self, sent: np.ndarray) -> str:
+        """Where the slowest frame's time went (:meth:`_why`)."""
+        feeds, at, lag = self._frames(sent)
+        if not at:
+            return "no frame"
+        k, i = at[int(np.argmax(lag))]
+        return self._why(feeds, k, i, sent)[1]
+
+    def tail(self, sent: np.ndarray, q: float = 99.0) -> str:
+        """What the frames at or above the ``q`` th percentile mostly waited for, the three
+        largest shares."""
+        feeds, at, lag = self._frames(sent)
+        if not at:
+            return "no frame"
+        slow = np.flatnonzero(lag >= np.percentile(lag, q))
+        causes = Counter(self._why(feeds, *at[j], sent)[0] for j in slow)
+        return ", ".join(f"{100 * n / slow.size:.0f} % {c}" for c, n in causes.most_common(3))
+
+
+def _add_steps(into: dict[str, float], steps: dict[str, float]) -> None:
+    for name, s in steps.items():
+        into[name] = into.get(name, 0.0) + s
+
+
+def _largest(steps: dict[str, float]) -> str:
+    """The step that took longest, or ``nothing``."""
+    return max(steps, key=steps.__getitem__) if steps else "nothing"
+
+
+def _step_of(steps: dict[str, float], s: float) -> str:
+    """``: STEP`` where one step took at least half of ``s``; else that none did (the time
+    went to many steps, or to the machine: another process on the CPU)."""
+    name = _largest(steps)
+    return f": {name}" if steps and steps[name] >= s / 2 else ", no one step"
+
+
+def _largest_text(steps: dict[str, float]) -> str:
+    name = _largest(steps)
+    return f"most in {name} {1e3 * steps[name]:.1f} ms" if steps else name
 
 
 def _sender(kind: str, where: str, out: Path, seconds: float | None) -> subprocess.Popen[str]:
@@ -176,8 +361,9 @@ def _sender(kind: str, where: str, out: Path, seconds: float | None) -> subproce
     return proc
 
 
-def _monitor(folder: Path) -> tuple[MonitorPipeline, SentProbe]:
-    """The monitor's pipeline for the latency run's tool, with the probe last."""
+def _monitor(folder: Path, clock: StepClock) -> tuple[MonitorPipeline, SentProbe]:
+    """The monitor's pipeline for the latency run's tool, with the probe first among the taps
+    and last among the sinks."""
     run = latency_run()
     cal = run.tool.calibration()
     ctx = RunContext(
@@ -195,14 +381,15 @@ def _monitor(folder: Path) -> tuple[MonitorPipeline, SentProbe]:
         wall_clock_stamps=True,
         terminal=MonitorTerminal(quiet=True),
     )
-    probe = SentProbe()
-    pipe.runtime.taps.append(probe)
+    probe = SentProbe(clock)
+    pipe.runtime.taps.insert(0, probe)  # handed over: before the recording takes it
     pipe.runtime.sinks.append(probe)
     return pipe, probe
 
 
-def _latency(kind: str, folder: Path) -> dict[str, float]:
-    """Monitor and bare medium, frame sent to done, over one medium."""
+def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str, str]:
+    """Monitor and bare medium, frame sent to done, over one medium; where the slowest
+    frame's time went and what the slowest 1 % waited for (:meth:`SentProbe.worst`, ``tail``)."""
     sent_file, bare_file = folder / f"{kind}-sent.npy", folder / f"{kind}-bare.npy"
     with _null_modem_process() if kind == "can" else _router() as (tool_side, pipeline_side):
         # the monitor
@@ -212,15 +399,19 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
             else f"zenoh:{pipeline_side}"
         )
         source = open_live(spec)
-        pipe, probe = _monitor(folder)
-        sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
-        freeze_start_up()  # as the monitor does before its live loop
-        with source:
-            # the idle timeout counts from the start: the sender's start-up is inside it
-            summary = pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
+        with StepClock().installed() as clock:
+            pipe, probe = _monitor(folder, clock)
+            sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
+            freeze_start_up()  # as the monitor does before its live loop
+            with source:
+                # the idle timeout counts from the start: the sender's start-up is inside it
+                summary = pipe.runtime.run(
+                    source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1
+                )
         sender.wait(timeout=60)
         sent = np.load(sent_file)
         frames = probe.latencies(sent)
+        worst, tail = probe.worst(sent), probe.tail(sent)
         # the run's last station has no frame that completes it: the end of input does (the
         # idle timeout), in a piece of the final batch, so its survey is not a frame's latency
         last = max((st for st, _, _ in probe.surveys), default=-1)
@@ -230,16 +421,22 @@ def _latency(kind: str, folder: Path) -> dict[str, float]:
         bare = _bare(kind, pipeline_side, tool_side, bare_file, sent_file)
         # the medium's share of the monitor's: its source alone, 10 s, nothing processed
         gathered = _gathered(kind, spec, tool_side, folder / f"{kind}-gather.npy")
-    return {
-        "gather_p50": float(np.percentile(gathered, 50)),
-        "gather_p99": float(np.percentile(gathered, 99)),
-        "p50": float(np.percentile(frames, 50)),
-        "p99": float(np.percentile(frames, 99)),
-        "survey_p99": float(np.percentile(surveys, 99)) if surveys.size else float("nan"),
-        "n_surveys": float(surveys.size),
-        "bare_p50": float(np.percentile(bare, 50)),
-        "bare_p99": float(np.percentile(bare, 99)),
-    }
+    return (
+        {
+            "gather_p50": float(np.percentile(gathered, 50)),
+            "gather_p99": float(np.percentile(gathered, 99)),
+            "p50": float(np.percentile(frames, 50)),
+            "p99": float(np.percentile(frames, 99)),
+            "max": float(frames.max()),
+            "survey_p99": float(np.percentile(surveys, 99)) if surveys.size else float("nan"),
+            "n_surveys": float(surveys.size),
+            "bare_p50": float(np.percentile(bare, 50)),
+            "bare_p99": float(np.percentile(bare, 99)),
+            "bare_max": float(bare.max()),
+        },
+        worst,
+        tail,
+    )
 
 
 def _gathered(kind: str, spec: str, tool_side: str, out: Path) -> np.ndarray:
@@ -422,7 +619,7 @@ def rows() -> Iterable[Row]:
             ("can", "CAN slcan over a pty", "bare python-can slcan recv"),
             ("zenoh", "CAN blocks over Zenoh (router)", "bare Zenoh subscriber"),
         ):
-            r = _latency(kind, folder)
+            r, worst, tail = _latency(kind, folder)
             yield Row(
                 f"live latency p50, {label}, 100 Hz: frame sent -> through every stage and sink",
                 r["p50"],
@@ -431,11 +628,19 @@ def rows() -> Iterable[Row]:
                 goal="",
             )
             yield Row(
-                f"live latency p99, {label}, 100 Hz: frame sent -> through every stage and sink",
+                f"live latency p99, {label}, 100 Hz: frame sent -> through every stage and sink "
+                f"(the slowest 1 %: {tail})",
                 r["p99"],
                 peer,
                 r["bare_p99"],
                 goal="< 3 ms",
+            )
+            yield Row(
+                f"live latency max, {label}: the slowest frame, {worst}",
+                r["max"],
+                peer + " (max)",
+                r["bare_max"],
+                goal="none: the p99 row's goal; this row says what the slowest frame waited for",
             )
             yield Row(
                 f"live latency p50, {label}, 100 Hz: frame sent -> the monitor's source hands "
