@@ -18,7 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.bench_monitor import _monitor, _null_modem_process, _router, _sender, _tool_spec
+from benchmarks.bench_monitor import (
+    StepClock,
+    _monitor,
+    _null_modem_process,
+    _router,
+    _sender,
+    _tool_spec,
+)
 from pipeline.commands.monitor import freeze_start_up, open_live
 
 
@@ -32,11 +39,12 @@ def station_latencies(kind: str, folder: Path) -> tuple[list[float], float, floa
             else f"zenoh:{pipeline_side}"
         )
         source = open_live(spec)
-        pipe, probe = _monitor(folder)
-        sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
-        freeze_start_up()
-        with source:
-            pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
+        with StepClock().installed() as clock:
+            pipe, probe = _monitor(folder, clock)
+            sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
+            freeze_start_up()
+            with source:
+                pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
         sender.wait(timeout=60)
     sent = np.load(sent_file)
     last = max((st for st, _, _ in probe.surveys), default=-1)
