@@ -672,20 +672,15 @@ class DriftTracker:
         shot = first_shot(gain, self.P.copy(), J_u[used], sigma_u)
         self._steps.append(
             _Step(
-                Q,
-                self.kf.F.copy(),
-                self.x.copy(),
-                self.P.copy(),
-                rec,
-                terms,
-                t,
-                None,
-                bha,
-                shot=shot,
-                held=self._held.copy(),
+                Q, *self._filter_now(), rec, terms, t, None, bha, shot=shot, held=self._held.copy()
             )
         )
         return rec
+
+    def _filter_now(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The filter's transition, state and covariance as they now stand, copied: what a
+        :class:`_Step` keeps of the measurement just taken."""
+        return self.kf.F.copy(), self.x.copy(), self.P.copy()
 
     def update_rotation(self, reading: RotationReading) -> TrackedRotation:
         """Take the lateral-magnetometer circle of a rotating stretch (between two stations).
@@ -731,9 +726,7 @@ class DriftTracker:
             self._apply(inn, Hj, reading.centre_cov, consider=consider)
         rot = self._rotation_record(index, reading, status, reason, inn)
         self._keep(self._rotations, index, rot)
-        self._steps.append(
-            _Step(Q, self.kf.F.copy(), self.x.copy(), self.P.copy(), None, None, t, rot, bha)
-        )
+        self._steps.append(_Step(Q, *self._filter_now(), None, None, t, rot, bha))
         return rot
 
     def update_second_shot(self, station: StationReading) -> TrackedSurvey:
@@ -796,17 +789,16 @@ class DriftTracker:
                 rec = self._record(index, station, terms, status, reason, own, inhibited)
                 record = self._pair_record(pair_index, first, rec, status, reason, inn)
                 self._keep(self._history, index, rec)
+                shot = first_shot(self._gain, self.P.copy(), pair.J_u2, sigma_u)
                 self._steps.append(
                     _Step(
                         Q,
-                        self.kf.F.copy(),
-                        self.x.copy(),
-                        self.P.copy(),
+                        *self._filter_now(),
                         rec,
                         terms,
                         t,
                         second_shot=record,
-                        shot=first_shot(self._gain, self.P.copy(), pair.J_u2, sigma_u),
+                        shot=shot,
                         held=self._held.copy(),
                     )
                 )
