@@ -24,9 +24,36 @@ and ageing produce: an offset of the bias and a relative change of the gain.
 
 Process
 -------
-Each state is an independent random walk, ``F = I`` and ``Q = diag(q) dt`` with
+By default each state is an independent random walk, ``F = I`` and ``Q = diag(q) dt`` with
 ``q_i = sigma_walk,i^2 / 3600`` per second, ``sigma_walk`` the sensor sheet's
 ``bias_walk_per_sqrt_h`` / ``sf_walk_per_sqrt_h`` (:mod:`estimators.core.sheets`).
+
+Drift rates (optional, :class:`DriftProcess` with ``rate_tau_s``): a temperature history and
+ageing move a coefficient smoothly over a station, not by independent steps. Each core state
+``x`` then has a rate ``r`` (state units per hour, ``RATE_NAMES``, after every other state), a
+first-order Gauss-Markov process of correlation time ``tau``, and ``x`` is its integral:
+
+.. math::
+
+    \\dot x = r, \\qquad \\dot r = -r / \\tau + w, \\qquad E[w(t) w(s)] = q\\,\\delta(t - s),
+    \\qquad q = \\sigma_{walk}^2 / \\tau^2
+
+so that over times much longer than ``tau`` ``x`` walks at the sheet's ``sigma_walk`` (its
+increments' variance ``q tau^2 dt``), and over a station it moves along its rate. With
+``a = dt / tau`` and ``e = exp(-a)`` the exact discretisation (Van Loan's
+``expm([[-A, G q G^T], [0, A^T]] dt)``, ``tests/test_drift_process.py``) is
+
+.. math::
+
+    F = \\begin{bmatrix} 1 & \\tau (1 - e) \\\\ 0 & e \\end{bmatrix}, \\quad
+    Q = \\sigma_{walk}^2 \\begin{bmatrix}
+        \\tau\\,(a - (1 - e) - (1 - e)^2 / 2) & (1 - e)^2 / 2 \\\\
+        (1 - e)^2 / 2 & (1 - e^2) / (2 \\tau) \\end{bmatrix}
+
+(``tau`` and ``dt`` in hours), the rate's stationary variance ``sigma_walk^2 / (2 tau)`` its
+prior. Over a lag ``L`` the state's increments have ``1 - (tau / L)(1 - exp(-L / tau))`` of a
+random walk's variance: ``tau`` says how smooth the drift is over the time between stations
+(the default, ``DRIFT_RATE_TAU_S`` of :mod:`estimators.drift.tracker`, and why).
 
 Measurement
 -----------
@@ -118,6 +145,8 @@ STATE_NAMES: tuple[str, ...] = tuple(
     + [f"sf_{s}_ppm" for s in ALL_SENSORS]
 )
 MEASUREMENT_NAMES = ("gl_mg", "hl_nt", "dip_deg")
+# the drift rate of each core state (DriftProcess.rate_tau_s), state units per hour
+RATE_NAMES: tuple[str, ...] = tuple(f"rate_{n}_per_h" for n in STATE_NAMES)
 
 # state unit -> physical unit: mG -> g for accelerometer biases, ppm -> relative for SF
 BIAS_SCALE = np.array([1e-3] * 3 + [1.0] * 3)
@@ -147,11 +176,68 @@ def process_noise(dt_s: float, walk: FloatArray | None = None) -> FloatArray:
 
 def state_names(n_states: int) -> tuple[str, ...]:
     """The names of a state of ``n_states`` entries: the core ones, then any soft iron, then
-    any reference offsets (12, 14, 15 and 17 entries tell which)."""
-    extra = n_states - N_STATES
+    any reference offsets (12, 14, 15 and 17 entries tell which), then any drift rates (12
+    more: 24, 26, 27, 29)."""
+    rates = RATE_NAMES if n_states >= 2 * N_STATES else ()
+    extra = n_states - N_STATES - len(rates)
     soft = SOFT_IRON_NAMES if extra in (N_SOFT_IRON, N_SOFT_IRON + N_REFERENCE_OFFSETS) else ()
     ref = REFERENCE_OFFSET_NAMES if extra - len(soft) == N_REFERENCE_OFFSETS else ()
-    return STATE_NAMES + soft + ref
+    return STATE_NAMES + soft + ref + rates
+
+
+@dataclass(frozen=True)
+class DriftProcess:
+    """The drift's process model: ``F`` and ``Q`` of a step (the module docstring).
+
+    Attributes
+    ----------
+    walk : (n,) long-term random-walk intensity of every state, state units per sqrt(hour)
+        (zero: a constant state), the drift rates' entries left out
+    rate_tau_s : correlation time of the drift rates, seconds; None: each state a random walk
+        (``F = I``), no rate states
+    """
+
+    walk: FloatArray
+    rate_tau_s: float | None = None
+
+    @property
+    def n_rates(self) -> int:
+        return 0 if self.rate_tau_s is None else N_STATES
+
+    @property
+    def n_states(self) -> int:
+        """The filter's state: the walking states and any rates after them."""
+        return int(self.walk.size) + self.n_rates
+
+    def rate_prior(self) -> FloatArray:
+        """The rates' stationary 1-sigma, state units per hour (``sigma_walk / sqrt(2 tau)``)."""
+        if self.rate_tau_s is None:
+            return np.zeros(0)
+        tau_h = self.rate_tau_s / _SECONDS_PER_HOUR
+        return np.asarray(self.walk[:N_STATES] / math.sqrt(2.0 * tau_h), dtype=np.float64)
+
+    def transition(self, dt_s: float) -> tuple[FloatArray, FloatArray]:
+        """``F`` and ``Q`` (n, n) of a step of ``dt_s`` seconds (none backwards)."""
+        dt_s = max(dt_s, 0.0)
+        n = self.n_states
+        if self.rate_tau_s is None:
+            return np.eye(n), process_noise(dt_s, self.walk)
+        tau_h = self.rate_tau_s / _SECONDS_PER_HOUR
+        a = dt_s / self.rate_tau_s
+        one_less = -math.expm1(-a)  # 1 - e, exact for small steps
+        w2 = self.walk[:N_STATES] ** 2
+        F: FloatArray = np.eye(n)
+        Q = process_noise(dt_s, np.concatenate([np.zeros(N_STATES), self.walk[N_STATES:]]))
+        Q = np.pad(Q, ((0, N_STATES), (0, N_STATES)))
+        x = np.arange(N_STATES)
+        r = x + self.walk.size
+        F[x, r] = tau_h * one_less
+        F[r, r] = 1.0 - one_less
+        # a - (1 - e) - (1 - e)^2 / 2 is a^3 / 3 to first order: clipped at zero, not negative
+        Q[x, x] = w2 * tau_h * max(a - one_less - 0.5 * one_less**2, 0.0)
+        Q[x, r] = Q[r, x] = w2 * 0.5 * one_less**2
+        Q[r, r] = w2 * one_less * (2.0 - one_less) / (2.0 * tau_h)
+        return F, Q
 
 
 def reference_vector(ref: Reference) -> FloatArray:
@@ -190,11 +276,16 @@ class DriftModel:
     """The measurement function ``h(x)`` and its Jacobian around one bench calibration.
 
     ``soft_iron``: the state carries the two soft-iron terms after the core 12 (see the module
-    docstring).
+    docstring); ``drift_rates``: the 12 drift rates after every other state, which no
+    measurement sees directly (zero columns of the Jacobian).
     """
 
     def __init__(
-        self, bench: Calibration, soft_iron: bool = False, reference_offsets: bool = False
+        self,
+        bench: Calibration,
+        soft_iron: bool = False,
+        reference_offsets: bool = False,
+        drift_rates: bool = False,
     ) -> None:
         self.bench = bench
         self.accel = bench.require("accel")
@@ -202,7 +293,8 @@ class DriftModel:
         self._soft = slice(N_STATES, N_STATES + (N_SOFT_IRON if soft_iron else 0))
         n_ref = N_REFERENCE_OFFSETS if reference_offsets else 0
         self._ref = slice(self._soft.stop, self._soft.stop + n_ref)
-        self.n_states = self._ref.stop
+        self.n_rates = N_STATES if drift_rates else 0
+        self.n_states = self._ref.stop + self.n_rates
         self.soft_iron = soft_iron
         self.names = state_names(self.n_states)
         # dG/du_a and dH/du_m: eqs (3)-(8) are linear in u
@@ -284,6 +376,8 @@ class DriftModel:
             blocks.append(np.einsum("nij,nj,kj->nik", dz_dH, dH_ds, _SOFT_AXES))
         if self._ref.stop > self._ref.start:
             blocks.append(np.broadcast_to(-np.eye(N_MEASUREMENTS), (len(t), 3, 3)))
+        if self.n_rates:
+            blocks.append(np.zeros((len(t), N_MEASUREMENTS, self.n_rates)))
         J = np.concatenate(blocks, axis=2)
         return self._less_offsets(np_measure(G, H), X), J, J_u
 

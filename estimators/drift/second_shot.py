@@ -139,20 +139,30 @@ class ShotPair:
     R: FloatArray
 
     def of_second(
-        self, first: FirstShot, P2: FloatArray
+        self, first: FirstShot, P2: FloatArray, F: FloatArray | None = None
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``H`` (5, n), ``R`` (5, 5) and the innovation ``y`` (5,) of the pair as a
         measurement of the second shot's state, ``P2`` its prior covariance, given what the
-        first shot's update left (the module docstring)."""
+        first shot's update left (the module docstring); ``F`` the transition from the first
+        shot to the second (None: the identity of random walks). With drift rates
+        ``e_2 = F e_1 + q``: ``Cov(e_2, e_1) = F P_1``, and the first shot's state error
+        reaches the second's correlation with the readings' rest as ``F C``."""
         Ju1 = self.J_u1
         h = self.h + Ju1 @ first.n_hat
         R_w = self.R - Ju1 @ (np.diag(first.sigma_u**2) - first.n_cov) @ Ju1.T
         C = -first.cross @ Ju1.T
         J1, J2, P1 = self.J1, self.J2, first.P
-        B = J2 @ P2 - J1 @ P1 + C.T
-        D = J2 - J1
-        S = J2 @ P2 @ J2.T + J1 @ P1 @ J1.T - J2 @ P1 @ J1.T - J1 @ P1 @ J2.T + R_w
-        S = S + D @ C + C.T @ D.T
+        if F is None:
+            B = J2 @ P2 - J1 @ P1 + C.T
+            D = J2 - J1
+            S = J2 @ P2 @ J2.T + J1 @ P1 @ J1.T - J2 @ P1 @ J1.T - J1 @ P1 @ J2.T + R_w
+            S = S + D @ C + C.T @ D.T
+        else:
+            P21, C2 = F @ P1, F @ C  # Cov(e_2, e_1), Cov(e_2, w)
+            B = J2 @ P2 - J1 @ P21.T + C2.T
+            S = J2 @ P2 @ J2.T + J1 @ P1 @ J1.T - J2 @ P21 @ J1.T - J1 @ P21.T @ J2.T + R_w
+            E = J2 @ C2 - J1 @ C
+            S = S + E + E.T
         H = np.linalg.solve(P2, B.T).T
         R = S - H @ B.T
         return (

@@ -12,7 +12,10 @@ in :mod:`estimators.drift.update`. One tracker per tool (``StationReading.stream
 At each station, in this order:
 
 1. **Predict** to the station's mid-time: ``x = F x``, ``P = F P F^T + Q`` with ``F = I`` and the
-   sheets' random walk ``Q`` over the elapsed time (filterpy ``ExtendedKalmanFilter.predict``).
+   sheets' random walk ``Q`` over the elapsed time (filterpy ``ExtendedKalmanFilter.predict``);
+   with ``TrackerConfig.drift_rate_tau_s`` each core state moves along a drift rate of its own
+   (:class:`estimators.drift.model.DriftProcess`: ``F`` and ``Q`` of the integrated
+   Gauss-Markov rate, 12 more filter states that no record or row shows).
 2. **Innovation** ``y = z_ref - h(x)`` of ``[G_L, H_L, dip]`` against the references, with
    ``R = J_u diag(sigma_u^2) J_u^T + diag(sigma_ref^2)``: the averaged axis noise (sheet floor,
    or the station's own scatter) carried through the survey maths, plus the references'
@@ -71,10 +74,10 @@ from estimators.drift.model import (
     N_STATES,
     STATE_NAMES,
     DriftModel,
+    DriftProcess,
     StationTerms,
     axis_noise,
     measurement_R,
-    process_noise,
     reference_vector,
     state_names,
     walk_sigma_per_sqrt_h,
@@ -114,6 +117,14 @@ BHA_HARD_IRON_SIGMA_NT: tuple[float, float, float] = (0.0, 0.0, 220.0)
 # the industry's field QC bands (300 nT, 0.3 deg: conventions.md), a geomagnetic model's error
 # at a site taken as their 2 sigma; gravity 0.1 mG, the project's assumption
 REFERENCE_OFFSET_SIGMA: tuple[float, float, float] = (0.1, 150.0, 0.15)
+# The drift rates' correlation time, s (estimators.drift.model.DriftProcess): a temperature
+# history and ageing move a coefficient smoothly over minutes, not by independent steps. Over
+# the 360 s between a run's stations (60 s surveys, 300 s stands) the simulator's drift (a
+# spline through random-walk knots 600 s apart, pipeline/sim/timeline.py) has 0.52 of a random
+# walk's increment variance; this process at 200 s has 0.54 (1 - (tau/L)(1 - exp(-L/tau))).
+# Shorter is rougher, a random walk in the limit; on the simulator's healthy runs 150 to 250 s
+# do alike (tests/test_drift_interference.py's table), 400 s and longer gate good stations.
+DRIFT_RATE_TAU_S = 200.0
 # a triad judged failed: the measurement its sensors do not enter (G_L has no magnetometer in
 # it, H_L no accelerometer), and the core states of that triad (biases, then scale factors)
 _KEPT_MEASUREMENT: dict[TriadKind, int] = {"mag": 0, "accel": 1}
@@ -175,6 +186,14 @@ class TrackerConfig:
         (gravity mG, total field nT, dip deg: ``REFERENCE_OFFSET_SIGMA``), three more states
         after any soft iron; None (the default) takes the references as exact but for
         ``reference_sigma``'s white part
+    drift_rate_tau_s : correlation time of the drift rates, seconds: each core state moves
+        along a rate of its own (a first-order Gauss-Markov process, :class:`DriftProcess`),
+        12 more filter states after every other, walking at the sheets' rate over times
+        longer than this (``DRIFT_RATE_TAU_S`` matches the simulator's drift); None (the
+        default) makes each state a random walk (``F = I``, 12 fewer states). The rates stay
+        inside the filter: records, rows and ``n_states`` are the other states'. With them a
+        frozen or rejected station's survey is carried on the state predicted along its rates,
+        not on the state before it
     """
 
     reference_sigma: ReferenceSigma = field(default_factory=ReferenceSigma)
@@ -190,9 +209,11 @@ class TrackerConfig:
     soft_iron_prior_ppm: tuple[float, float] | None = None
     bha_hard_iron_sigma_nt: tuple[float, float, float] = BHA_HARD_IRON_SIGMA_NT
     reference_offset_sigma: tuple[float, float, float] | None = None
+    drift_rate_tau_s: float | None = None
 
     @property
     def n_states(self) -> int:
+        """The states a record reports (the filter's, less any drift rates)."""
         soft = 0 if self.soft_iron_prior_ppm is None else N_SOFT_IRON
         ref = 0 if self.reference_offset_sigma is None else N_REFERENCE_OFFSETS
         return N_STATES + soft + ref
@@ -205,6 +226,10 @@ class TrackerConfig:
             else np.asarray(self.walk_per_sqrt_h, dtype=np.float64)
         )
         return np.concatenate([core, np.zeros(self.n_states - N_STATES)])
+
+    def process(self) -> DriftProcess:
+        """The drift's process model (its ``F`` and ``Q`` of a step)."""
+        return DriftProcess(self.walk(), self.drift_rate_tau_s)
 
     def prior(self) -> FloatArray:
         """1-sigma of every state at the first station: with soft iron, the magnetometer biases
@@ -387,7 +412,7 @@ class DriftTracker:
     config : the knobs (:class:`TrackerConfig`)
     P0 : optional (n, n) covariance of the bench solution's deviation, state units; overrides
         ``config.prior_sigma`` (e.g. from the calibration's own covariance); n is 12, or 14 with
-        soft iron
+        soft iron (the reported states: any drift rates take their stationary prior beside it)
     """
 
     def __init__(
@@ -408,11 +433,14 @@ class DriftTracker:
         from filterpy.kalman import ExtendedKalmanFilter  # noqa: PLC0415
         from scipy.stats import chi2  # noqa: PLC0415
 
-        n = self.config.n_states
+        self._process = self.config.process()
+        self._n = self.config.n_states  # the states records report (no drift rates)
+        n = self._process.n_states
         self.model = DriftModel(
             bench,
             soft_iron=self.config.soft_iron_prior_ppm is not None,
             reference_offsets=self.config.reference_offset_sigma is not None,
+            drift_rates=self._process.n_rates > 0,
         )
         self.kf = ExtendedKalmanFilter(dim_x=n, dim_z=N_MEASUREMENTS)
         self.kf.x = np.zeros(n)
@@ -420,6 +448,7 @@ class DriftTracker:
             self.kf.P = np.diag(self.config.prior() ** 2)
         else:
             self.kf.P = np.array(P0, dtype=np.float64)
+        self.kf.P = _with_rate_prior(self.kf.P, self._process.rate_prior(), n)
         if self.kf.P.shape != (n, n):
             raise ValueError(f"P0 must be ({n}, {n}), not {self.kf.P.shape}")
         if not np.allclose(self.kf.P, self.kf.P.T) or ensure_positive_definite(self.kf.P)[1]:
@@ -430,7 +459,6 @@ class DriftTracker:
         self.bha_changes: list[tuple[float, str]] = []
         self._z_ref = reference_vector(reference)
         self._R_ref = self.config.reference_sigma.R()
-        self._walk = self.config.walk()
         self._open_var = np.diag(self.kf.P).copy()
         self._P0 = self.P.copy()
         self._t_last: float | None = None
@@ -723,7 +751,7 @@ class DriftTracker:
                 if self._hold_triad == "mag":  # a tilted Z: X and Y are what the circle sees
                     consider[list(_LATERAL_STATES)] = False
                 reason = f"circle learnt around the hold: {self._hold_reason}"
-            self._apply(inn, Hj, reading.centre_cov, consider=consider)
+            self._apply(inn, Hj, reading.centre_cov, consider=self._with_rates(consider))
         rot = self._rotation_record(index, reading, status, reason, inn)
         self._keep(self._rotations, index, rot)
         self._steps.append(_Step(Q, *self._filter_now(), None, None, t, rot, bha))
@@ -765,7 +793,7 @@ class DriftTracker:
             if stretch == (first.station.t_start_s, first.station.t_end_s):
                 # the readings do not time the two shots apart (a mud-pulse tool's frames name
                 # only the pumps-off stretch both were taken in): the drift over all of it
-                Q_shots = process_noise(stretch[1] - stretch[0], self._walk)
+                Q_shots = self._process.transition(stretch[1] - stretch[0])[1]
                 self.kf.P = self.P + Q_shots
                 self._open_var = self._open_var + np.diag(Q_shots)
                 Q = Q + Q_shots
@@ -776,7 +804,9 @@ class DriftTracker:
             pair = shot_pair(
                 self.model, last.terms, terms, (last.x, self.x), (last.shot.sigma_u, sigma_u)
             )
-            Hj, R, y = pair.of_second(last.shot, self.P)
+            # the first shot's state error reaches the second's through F (I: random walks)
+            F_shots = self.kf.F if self._process.n_rates else None
+            Hj, R, y = pair.of_second(last.shot, self.P, F_shots)
             inn = innovation(self.P, Hj, R, y)
             status, reason, inn = self._guard(inn, Hj, R, "second shot")
             if status == "accepted":
@@ -867,8 +897,8 @@ class DriftTracker:
             math.nan if inn is None else inn.nis,
             np.full(N_PAIR, np.nan) if inn is None else inn.y.copy(),
             np.full(N_PAIR, np.nan) if inn is None else np.sqrt(np.diag(inn.S)),
-            self.x.copy(),
-            np.sqrt(np.diag(self.P)),
+            self.x[: self._n].copy(),
+            np.sqrt(np.diag(self.P))[: self._n],
         )
         self._keep(self._second_shots, index, record)
         return record
@@ -893,8 +923,7 @@ class DriftTracker:
         (``kf.F`` is the transition it used)."""
         dt = 0.0 if self._t_last is None else t - self._t_last
         self._t_last = t
-        Q = process_noise(dt, self._walk)
-        F: FloatArray = np.eye(self.model.n_states)
+        F, Q = self._process.transition(dt)
         if self._bha_change is not None:
             F, Q = self._bha_reset(F, Q)
             self.bha_changes.append((t, self._bha_change))
@@ -933,7 +962,7 @@ class DriftTracker:
         held[list(_TRIAD_STATES[triad])] = True
         if triad == "mag":
             held[N_STATES : N_STATES + len(self.config.soft_iron_prior_ppm or ())] = True
-        consider = held | (used.excitation < self.config.consider_fraction)
+        consider = self._with_rates(held | (used.excitation < self.config.consider_fraction))
         inhibited = self._apply(used, H1, R1, consider=consider)
         return "accepted", f"{name} alone: {self._hold_reason}", recorded, inhibited
 
@@ -992,7 +1021,7 @@ class DriftTracker:
         they are remembered as the states the geometry currently holds.
         """
         if consider is None:
-            consider = np.asarray(inn.excitation < self.config.consider_fraction)
+            consider = self._with_rates(inn.excitation < self.config.consider_fraction)
             self._held = consider
         x_post, P_post, K = schmidt_joseph_update(self.x, self.P, Hj, R, inn.y, consider)
         self._gain = StationUpdate(self.P, Hj, K, inn.y, inn.S)  # for a shot after this one
@@ -1002,7 +1031,8 @@ class DriftTracker:
         kf.x, kf.P, kf.K, kf.R, kf.y, kf.S = x_post, P_post, K, R, inn.y, inn.S
         kf.SI = np.linalg.inv(inn.S)
         kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
-        return tuple(n for n, c in zip(self.model.names, consider, strict=True) if c)
+        reported = self.model.names[: self._n]
+        return tuple(n for n, c in zip(reported, consider[: self._n], strict=True) if c)
 
     # --- the whole run ----------------------------------------------------------------------
     def smooth(self) -> list[TrackedSurvey]:
@@ -1042,7 +1072,8 @@ class DriftTracker:
         y = np.full(N_MEASUREMENTS, np.nan) if inn is None else inn.y
         S = np.full((N_MEASUREMENTS, N_MEASUREMENTS), np.nan) if inn is None else inn.S
         nis = math.nan if inn is None else inn.nis
-        x, P = self.x.copy(), self.P.copy()
+        n = self._n
+        x, P = self.x[:n].copy(), self.P[:n, :n].copy()
         return TrackedSurvey(
             index=index,
             station=station,
@@ -1077,8 +1108,8 @@ class DriftTracker:
             nis=math.nan if inn is None else inn.nis,
             y=np.full(2, np.nan) if inn is None else inn.y.copy(),
             y_sigma=np.full(2, np.nan) if inn is None else np.sqrt(np.diag(inn.S)),
-            x=self.x.copy(),
-            sigma=np.sqrt(np.diag(self.P)),
+            x=self.x[: self._n].copy(),
+            sigma=np.sqrt(np.diag(self.P))[: self._n],
         )
 
     def _resurvey(
@@ -1089,6 +1120,8 @@ class DriftTracker:
         P: FloatArray,
         smoothed: bool = True,
     ) -> TrackedSurvey:
+        n = self._n
+        x, P = x[:n], P[:n, :n]
         return replace(
             rec,
             corrected=self._solution(terms, x),
@@ -1102,10 +1135,19 @@ class DriftTracker:
         """The station's solution through the sensor model with the deviations ``x``."""
         return self.model.surveys(terms, x[None, :], self.config.min_inc_deg)
 
+    def _with_rates(self, consider: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """``consider`` with each drift rate held where its state is: no measurement sees a
+        rate, and one left free would wander on the correlations its state is held from."""
+        out = np.array(consider, dtype=bool)
+        if self._process.n_rates:
+            out[self._n :] = out[:N_STATES]
+        return out
+
     def _observed(self, P: FloatArray) -> tuple[str, ...]:
-        ratio = np.diag(P) / self._open_var
+        ratio = np.diag(P) / self._open_var[: P.shape[0]]
         limit = self.config.observed_fraction
-        return tuple(n for n, r in zip(self.model.names, ratio, strict=True) if r < limit)
+        names = self.model.names[: ratio.size]
+        return tuple(n for n, r in zip(names, ratio, strict=True) if r < limit)
 
 
 def _covariance_scale(
@@ -1148,6 +1190,7 @@ def observed_mask(record: TrackedSurvey) -> NDArray[np.bool_]:
 
 __all__ = [
     "BHA_HARD_IRON_SIGMA_NT",
+    "DRIFT_RATE_TAU_S",
     "ISCWSA_PRIOR_SIGMA",
     "MEASUREMENT_NAMES",
     "REFERENCE_OFFSET_SIGMA",
@@ -1165,6 +1208,18 @@ __all__ = [
     "observed_mask",
     "tracked_columns",
 ]
+
+
+def _with_rate_prior(P: FloatArray, rate_sigma: FloatArray, n: int) -> FloatArray:
+    """A ``P`` given over the reported states (a record's, the doctor's fresh trackers) of a
+    filter of ``n`` states, the drift rates appended from their stationary prior, apart from
+    the rest; any other ``P`` as given (the caller checks its shape)."""
+    k = rate_sigma.size
+    if not k or P.shape != (n - k, n - k):
+        return P
+    out = np.pad(P, ((0, k), (0, k)))
+    out[n - k :, n - k :] = np.diag(rate_sigma**2)
+    return out
 
 
 def _padded(v: FloatArray, n: int) -> FloatArray:
