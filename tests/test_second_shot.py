@@ -15,15 +15,16 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy.stats import chi2
 
 from estimators.core.samples import FLOW
 from estimators.core.sensor_model import FloatArray
 from estimators.core.stations import detect_stations
 from estimators.core.survey import wrap_deg
-from estimators.drift.model import StationTerms
+from estimators.drift.model import N_STATES, StationTerms
 from estimators.drift.second_shot import N_PAIR, shot_pair
-from estimators.drift.tracker import DriftTracker
+from estimators.drift.tracker import DriftTracker, TrackerConfig
 from pipeline.sim.run import plan_run, simulate_run
 from pipeline.sim.scenario import Scenario
 from tests.conftest import run_cli
@@ -51,8 +52,12 @@ NEES_IN_BAND_MIN = 0.90
 # the pairs' mean NIS against its 5 a pair: 4.45 over 20 runs (the band 4.80 to 5.20). The 20 %
 # of the 2-dof pair before it (1.62 of 2) was its readings taken twice (each shot's station
 # update, then the pair) with their correlation left out, and the reference counted at both
-# shots; what is left comes with the drift (4.77 with the truth's drift and the filter's walk
-# both off) and is not found: held from below at this share of 5
+# shots. With the drift off (4.74) the rest is the axis noise: the larger of the sheets' floor
+# and a station's own scatter is biased high, by some 4 % in variance where the two are alike
+# (test_without_drift_the_pairs_shortfall_is_the_noise_floor). The 0.3 that comes with the
+# drift is not the drift between the shots (the truth's increments there are 1.05 of the
+# walk's variance), and lies on all five components alike (0.88 to 0.95 of their variance):
+# not found. Held from below at this share of 5
 PAIR_NIS_MIN_FRACTION = 0.85
 RERUN_ATOL = 1e-9  # a restart that changes nothing takes every step again to rounding
 # the monitor's second shots against its first shots at the same depths (streamed before the
@@ -232,3 +237,41 @@ def test_the_monitor_takes_its_second_shots(tmp_path: Path, report: Report) -> N
     assert again == rows
     plain = _replay(out, tmp_path / "plain.csv", "--no-smooth")
     assert plain[: len(shallow) * 2] != rows[: len(shallow) * 2]
+
+
+def test_without_drift_the_pairs_shortfall_is_the_noise_floor(
+    monkeypatch: pytest.MonkeyPatch, report: Report
+) -> None:
+    """On runs made to the filter's model with the drift off (the truth's and the filter's
+    walk), the pairs' mean NIS is below its 95 % band with the tracker's axis noise (the larger
+    of the sheets' floor and the station's scatter), and in it with the scatter alone: the
+    floor's bias is that part of the shortfall."""
+
+    def scatter_alone(
+        terms: StationTerms, v_std: FloatArray, n_samples: int, quantum_v: FloatArray | None = None
+    ) -> FloatArray:
+        std = np.atleast_2d(np.asarray(v_std, dtype=np.float64))
+        return np.asarray(std / np.abs(terms.sf_star) / np.sqrt(n_samples))
+
+    still = TrackerConfig(walk_per_sqrt_h=(0.0,) * N_STATES)
+    means: dict[str, tuple[float, float, float]] = {}
+    for name in ("floor", "scatter"):
+        if name == "scatter":
+            monkeypatch.setattr("estimators.drift.tracker.axis_noise", scatter_alone)
+        pair_nis: list[float] = []
+        for seed in range(CONSISTENCY_RUNS):
+            sc = matched_scenario(seed, second_shot_below_deg=90.0, turn_s=10.0)
+            run = simulate_run(sc.without_drift())
+            bench = perturbed(run.tool.calibration(), prior_draw(seed))
+            t = track(run, bench, still, circle_floor_nt=0.0, smooth=False)
+            pair_nis += [p.nis for p in t.tracker.second_shots if p.status == "accepted"]
+        n = len(pair_nis)
+        lo, hi = np.asarray(chi2.ppf([0.025, 0.975], N_PAIR * n)) / n
+        means[name] = (float(np.mean(pair_nis)), float(lo), float(hi))
+    report(
+        "pairs without drift, mean NIS of 5: "
+        + "; ".join(f"{k} {m:.3f} in [{lo:.3f}, {hi:.3f}]" for k, (m, lo, hi) in means.items())
+    )
+    floor, scatter = means["floor"], means["scatter"]
+    assert floor[0] < floor[1]
+    assert scatter[1] <= scatter[0] <= scatter[2]
