@@ -36,7 +36,12 @@ from estimators.drift.msa import msa_runs
 from estimators.drift.rotation_circle import rotation_reading
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.smoothing import rts_smooth
-from estimators.drift.tracker import STEEL_BHA_SOFT_IRON_PPM, DriftTracker, TrackerConfig
+from estimators.drift.tracker import (
+    DRIFT_RATE_TAU_S,
+    STEEL_BHA_SOFT_IRON_PPM,
+    DriftTracker,
+    TrackerConfig,
+)
 from estimators.drift.update import innovation, schmidt_joseph_update
 from pipeline.runtime import DriftSettings, RunContext
 from pipeline.runtime.replay import replay
@@ -94,12 +99,27 @@ def rows() -> Iterable[Row]:
             ekf.update(z, HJacobian=lambda _x: H, Hx=lambda x: H @ x)
 
     t_bare = best_of(bare, repeat=5) / REPEATS
+    t_ours = best_of(ours, repeat=5) / REPEATS
     yield Row(
         "drift tracker, one station (model, R, gate, Schmidt/Joseph update, corrected survey)",
-        best_of(ours, repeat=5) / REPEATS,
+        t_ours,
         "filterpy EKF predict+update, 12x3",
         t_bare,
         goal="<= 20 (a station every few minutes)",
+    )
+    rates = TrackerConfig(drift_rate_tau_s=DRIFT_RATE_TAU_S)
+
+    def with_rates() -> None:
+        t = DriftTracker(bench, reference, rates)
+        for r in readings:
+            t.update(r)
+
+    yield Row(
+        "drift tracker with drift rates (24 filter states), one station",
+        best_of(with_rates, repeat=5) / REPEATS,
+        "the random-walk tracker (12 states), one station",
+        t_ours,
+        goal="<= 1.3 (the station frame's 5 ms)",
     )
 
     consider = np.zeros(N_STATES, dtype=bool)

@@ -44,6 +44,7 @@ from estimators.drift.rotation_circle import RotationReading, rotation_reading
 from estimators.drift.second_shot import N_PAIR, shot_pair
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.tracker import (
+    DRIFT_RATE_TAU_S,
     REFERENCE_OFFSET_SIGMA,
     STEEL_BHA_SOFT_IRON_PPM,
     DriftTracker,
@@ -89,21 +90,36 @@ SECOND_BHA = BhaSpec(BHA_CHANGE_AT, (0.0, 0.0, -300.0), -3e-3, 5e-4)
 
 
 SECOND_SHOT = "healthy, second shot"
+# the same runs tracked with drift rates (estimators.drift.model.DriftProcess), the smoother
+# drift process the simulator's is closer to
+RATES = dataclasses.replace(SOFT, drift_rate_tau_s=DRIFT_RATE_TAU_S)
+HEALTHY_RATES, SECOND_SHOT_RATES = "healthy, drift rates", "healthy, second shot, drift rates"
 
 
 @pytest.fixture(scope="module")
 def tracked() -> dict[str, list[Tracked]]:
     """Healthy runs and runs with a typical steel BHA, tracked with soft-iron states; healthy
-    runs with a second shot near vertical (``SECOND_SHOT_BELOW_DEG``)."""
-    cases: dict[str, dict[str, Any]] = {
-        "healthy": {},
-        "steel BHA": {"bha": (TYPICAL_STEEL_BHA,)},
-        SECOND_SHOT: {"second_shot_below_deg": SECOND_SHOT_BELOW_DEG},
+    runs with a second shot near vertical (``SECOND_SHOT_BELOW_DEG``); the healthy ones again
+    with drift rates."""
+    shot = {"second_shot_below_deg": SECOND_SHOT_BELOW_DEG}
+    cases: dict[str, tuple[dict[str, Any], TrackerConfig]] = {
+        "healthy": ({}, SOFT),
+        "steel BHA": ({"bha": (TYPICAL_STEEL_BHA,)}, SOFT),
+        SECOND_SHOT: (shot, SOFT),
+        HEALTHY_RATES: ({}, RATES),
+        SECOND_SHOT_RATES: (shot, RATES),
     }
-    return {
-        name: [track(simulate_run(scenario(seed, **knobs)), config=SOFT) for seed in SEEDS]
-        for name, knobs in cases.items()
-    }
+    runs: dict[str, SimulatedRun] = {}
+    out: dict[str, list[Tracked]] = {}
+    for name, (knobs, config) in cases.items():
+        made = []
+        for seed in SEEDS:
+            key = f"{sorted(knobs.items())!r} {seed}"  # a run made once, tracked either way
+            if key not in runs:
+                runs[key] = simulate_run(scenario(seed, **knobs))
+            made.append(track(runs[key], config=config))
+        out[name] = made
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -829,3 +845,25 @@ def test_the_azimuth_goals_are_met_with_a_second_shot_near_vertical(
     assert max(s.smooth_azi) <= SMOOTH_AZI
     assert s.live_inc[0] <= LIVE_INC
     assert s.smooth_inc[0] <= SMOOTH_INC
+
+
+def test_drift_rates_meet_the_inclination_goals_on_the_worst_run(
+    tracked: dict[str, list[Tracked]], report: Report
+) -> None:
+    """Issue 16's inclination goals on the worst healthy run, live <= 0.5x and smoothed <= 0.4x
+    the bench-only error, met with drift rates where the random walk missed them (the runs
+    with a second shot below ``SECOND_SHOT_BELOW_DEG``, the longer runs: 0.51x live), the
+    worst run's live inclination better than the random walk's; the azimuth goals of the
+    second shot kept (pooled and worst run). Without a second shot the healthy azimuth is as
+    the random walk's, short of its goals (``test_azimuth_goals_not_met``): the tables say."""
+    scores = {
+        name: _table(name, tracked[name], report)
+        for name in ("healthy", HEALTHY_RATES, SECOND_SHOT, SECOND_SHOT_RATES)
+    }
+    for name in (HEALTHY_RATES, SECOND_SHOT_RATES):
+        assert max(scores[name].live_inc) <= LIVE_INC
+        assert max(scores[name].smooth_inc) <= SMOOTH_INC
+    with_rates = scores[SECOND_SHOT_RATES]
+    assert with_rates.live_inc[1] < scores[SECOND_SHOT].live_inc[1]
+    assert max(with_rates.live_azi) <= LIVE_AZI
+    assert max(with_rates.smooth_azi) <= SMOOTH_AZI
