@@ -59,9 +59,11 @@ def test_the_pair_is_both_shots_conditioned_on_at_once() -> None:
     error), a restart's step and the walk between the shots, then the pair; the second shot's
     state after it is the joint Gaussian's given the first shot and the pair (mean and
     covariance), the references' error counted once. Also with nothing learnt from the first
-    shot (its gain None): then the pair alone."""
+    shot (its gain None): then the pair alone; and with a transition ``F`` between the shots
+    (drift rates: ``x_2 = F x_1 + step``)."""
     rng = np.random.default_rng(16)
-    for trial in range(6):
+    for trial in range(12):
+        moving = trial >= 6  # the second six: a transition between the shots, not I
         P0, V = _spd(rng, N), _spd(rng, N, 0.3)  # prior; the restart's variance and the walk
         Sigma1, Sigma2 = (np.diag(rng.uniform(0.2, 1.0, U)) for _ in range(2))
         R_ref = np.diag(rng.uniform(0.2, 1.0, M))
@@ -82,7 +84,8 @@ def test_the_pair_is_both_shots_conditioned_on_at_once() -> None:
         xi = mean + np.linalg.cholesky(cov) @ rng.standard_normal(mean.size)
         pick = [np.eye(mean.size)[at[k] : at[k + 1]] for k in range(len(blocks))]
         x1_of, n1_of, ref_of, step_of, n2_of = pick
-        x2_of = x1_of + step_of
+        F = np.eye(N) + 0.3 * rng.standard_normal((N, N)) if moving else np.eye(N)
+        x2_of = F @ x1_of + step_of
         # what each shot reads: the station's measurement less its prediction at the truth
         # (the readings' noise and the references' error), the pair's difference of readings
         o1_of = H1 @ x1_of - Ju1 @ n1_of - ref_of
@@ -98,11 +101,11 @@ def test_the_pair_is_both_shots_conditioned_on_at_once() -> None:
         m1 = m0 + K1 @ y1 if learnt else m0
         I_KH = np.eye(N) - K1 @ H1
         P1 = I_KH @ P0 @ I_KH.T + K1 @ R1 @ K1.T if learnt else P0
-        m2, P2 = m1 + dx, P1 + V
+        m2, P2 = F @ m1 + dx, F @ P1 @ F.T + V
         R_w = Ju1_pair @ Sigma1 @ Ju1_pair.T + Ju2_pair @ Sigma2 @ Ju2_pair.T
         pair = ShotPair(J2 @ m2 - J1 @ m1 - op, J1, J2, Ju1_pair, Ju2_pair, R_w)
         first = first_shot(update, P1, Ju1, np.sqrt(np.diag(Sigma1)))
-        H, R, y = pair.of_second(first, P2)
+        H, R, y = pair.of_second(first, P2, F if moving else None)
         S = H @ P2 @ H.T + R
         K = np.linalg.solve(S, H @ P2).T
         x_post, P_post = m2 + K @ y, P2 - K @ S @ K.T
