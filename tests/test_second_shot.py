@@ -56,8 +56,10 @@ NEES_IN_BAND_MIN = 0.90
 # and a station's own scatter is biased high, by some 4 % in variance where the two are alike
 # (test_without_drift_the_pairs_shortfall_is_the_noise_floor). The 0.3 that comes with the
 # drift is not the drift between the shots (the truth's increments there are 1.05 of the
-# walk's variance), and lies on all five components alike (0.88 to 0.95 of their variance):
-# not found. Held from below at this share of 5
+# walk's variance), nor the state's covariance (mean NEES of the 12 states 12.2 after the first
+# shots), nor the drift within a shot's window in its scatter (1 % of the variance), and lies
+# on all five components alike (0.88 to 0.95 of their variance): not found. Held from below at
+# this share of 5
 PAIR_NIS_MIN_FRACTION = 0.85
 RERUN_ATOL = 1e-9  # a restart that changes nothing takes every step again to rounding
 # the monitor's second shots against its first shots at the same depths (streamed before the
