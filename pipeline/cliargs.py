@@ -14,7 +14,12 @@ from pathlib import Path
 from estimators.core.reference import Reference, Tolerances, normal_gravity_g
 from estimators.core.stations import StationCriteria
 from estimators.drift.second_shot import MAX_SHOT_GAP_S
-from estimators.drift.tracker import REFERENCE_OFFSET_SIGMA, STEEL_BHA_SOFT_IRON_PPM, TrackerConfig
+from estimators.drift.tracker import (
+    DRIFT_RATE_TAU_S,
+    REFERENCE_OFFSET_SIGMA,
+    STEEL_BHA_SOFT_IRON_PPM,
+    TrackerConfig,
+)
 from estimators.errors import ReferenceValueError
 from pipeline.geomag import igrf_field
 
@@ -260,6 +265,21 @@ def add_depth_args(p: argparse.ArgumentParser, *, sim: bool = False) -> None:
     )
 
 
+def _positive_s(what: str) -> Callable[[str], float]:
+    """An argparse ``type``: one time in seconds, > 0 and finite."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"a positive time in seconds, not {text!r}")
+        return value
+
+    return parse
+
+
 def _floats(n: int, what: str) -> Callable[[str], tuple[float, ...]]:
     """An argparse ``type``: ``n`` comma-separated numbers, each > 0."""
 
@@ -292,7 +312,7 @@ def parse_bha_change(text: str) -> tuple[float, str]:
 def add_drift_args(p: argparse.ArgumentParser) -> None:
     """The drift tracker's optional states and the BHA changes a run is told of (replay,
     monitor, doctor): ``--soft-iron[-ppm]``, ``--reference-offsets``/``--reference-offset-sigma``,
-    ``--bha-change``, ``--second-shots``."""
+    ``--bha-change``, ``--drift-rates``, ``--second-shots``."""
     soft, ref = STEEL_BHA_SOFT_IRON_PPM, REFERENCE_OFFSET_SIGMA
     g = p.add_argument_group("drift tracking: drillstring interference, references, BHA changes")
     g.add_argument(
@@ -338,6 +358,17 @@ def add_drift_args(p: argparse.ArgumentParser) -> None:
         "recorded run was told of)",
     )
     g.add_argument(
+        "--drift-rates",
+        nargs="?",
+        type=_positive_s("--drift-rates"),
+        const=DRIFT_RATE_TAU_S,
+        metavar="TAU_S",
+        help="drift as smooth rates (each bias and scale factor moves along a rate of its own, "
+        "a first-order Gauss-Markov process of correlation time TAU_S seconds, default "
+        f"{DRIFT_RATE_TAU_S:g} s) in place of the random walk: over hours it walks at the "
+        "sheets' rate, between stations it moves smoothly (default: the random walk)",
+    )
+    g.add_argument(
         "--second-shots",
         action="store_true",
         help=f"take a station that follows the last one within {MAX_SHOT_GAP_S:g} s with no "
@@ -353,4 +384,6 @@ def tracker_config_from_args(args: argparse.Namespace) -> TrackerConfig:
     ref = args.reference_offset_sigma or (
         REFERENCE_OFFSET_SIGMA if args.reference_offsets else None
     )
-    return TrackerConfig(soft_iron_prior_ppm=soft, reference_offset_sigma=ref)
+    return TrackerConfig(
+        soft_iron_prior_ppm=soft, reference_offset_sigma=ref, drift_rate_tau_s=args.drift_rates
+    )
