@@ -13,17 +13,20 @@ import json
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from scipy.stats import chi2
 
 from estimators.core.sensor_model import SENSORS, triad_of
+from estimators.doctor import drift_evidence
 from estimators.doctor.drift_evidence import JumpConfig, drift_inputs, impact_jumps
 from estimators.doctor.fault_fit import CoefficientJumps
 from estimators.doctor.faults import Correction
 from estimators.doctor.impacts import detect_impacts
 from estimators.doctor.sensor_judgement import DoctorConfig, rails
+from estimators.drift.tracker import DriftTracker
 from pipeline.commands.doctor import find_impacts
 from pipeline.runtime.recording import load_recording
 from pipeline.sim import FaultSpec, ImpactSpec, Scenario, simulate_run
@@ -151,3 +154,50 @@ def test_on_the_jar_damaged_run_a_b_tilt_would_be_learnt_as_its_bias_shift(
     # a bias shift of B as large as the truth's, from the tilt alone (g)
     assert abs(predicted[k] - truth["fault"]["size"]) < 3 * tilted.sigma[k]
     assert abs(tilted.jump[k] - predicted[k]) < 3 * tilted.sigma[k]
+
+
+def test_the_jump_trackers_skip_only_what_they_do_not_use(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The jump trackers run without surveys (``DriftTracker(surveys=False)``) and take the
+    plain jump from the run that found it where the open gate would run the same steps: the
+    evidence is the same to the bit as with surveys on and every tracker run afresh."""
+    s = streamed(2, FaultSpec("C", "misalignment", 0.3))
+    nearest = JumpConfig(max_after=4)  # the judgement at the 4th station after: all taken
+    fast = jump_block(s, nearest)
+    plain_init = DriftTracker.__init__
+
+    def surveying(self: DriftTracker, *args: Any, surveys: bool = True, **kwargs: Any) -> None:
+        plain_init(self, *args, surveys=True, **kwargs)
+
+    first = drift_evidence._FreshJump.first
+
+    def unclean(self: Any, cal: Any) -> Any:
+        found = first(self, cal)
+        assert found is not None
+        assert found[2], "the shortcut is not taken on this run: the test tests nothing"
+        return (*found[:2], False)
+
+    monkeypatch.setattr(DriftTracker, "__init__", surveying)
+    monkeypatch.setattr(drift_evidence._FreshJump, "first", unclean)
+    slow = jump_block(s, nearest)
+    np.testing.assert_array_equal(fast.jump, slow.jump)
+    np.testing.assert_array_equal(fast.sigma, slow.sigma)
+    assert set(fast.tilt_response) == set(slow.tilt_response)
+    for sensor, T in fast.tilt_response.items():
+        np.testing.assert_array_equal(T, slow.tilt_response[sensor], err_msg=sensor)
+
+
+def test_a_tracker_without_surveys_runs_the_same_filter() -> None:
+    s = streamed(2, FaultSpec("A", "misalignment", 0.3))
+    cal, ref = s.run.tool.calibration(), s.run.reference
+    stations = [v.reading for v in s.live]
+    on, off = DriftTracker(cal, ref), DriftTracker(cal, ref, surveys=False)
+    for st in stations:
+        a, b = on.update(st), off.update(st)
+        assert (a.status, a.reason) == (b.status, b.reason)
+        np.testing.assert_array_equal(a.x, b.x)
+        np.testing.assert_array_equal(a.P, b.P)
+        assert len(a.corrected) == 1
+        assert len(b.corrected) == 0  # no survey computed
+    for a, b in zip(on.smooth(), off.smooth(), strict=True):
+        np.testing.assert_array_equal(a.x, b.x)
+        assert len(b.corrected) == 0

@@ -241,9 +241,11 @@ def impact_jumps(
         found = fresh.first(base)
         if found is None:
             continue
-        first, taken = found
+        first, taken, clean = found
         var = np.diag(first.P)[:N_STATES]
         jump = first.x[:N_STATES] * _TO_JUMP
+        # where every station was taken as the gate found it, the open gate's plain run is this
+        plain = jump if clean else None
         out.append(
             CoefficientJumps(
                 JUMP_NAMES,
@@ -251,7 +253,7 @@ def impact_jumps(
                 np.sqrt(var / config.information_share) * _TO_JUMP,
                 t_s=float(t0),
                 tilt_response=fresh.tilt_response(
-                    base, first.station.t_end_s, taken, config.tilt_step_rad
+                    base, first.station.t_end_s, taken, config.tilt_step_rad, plain
                 ),
             )
         )
@@ -271,23 +273,32 @@ class _FreshJump:
     def _smoothed(
         self, cal: Calibration, stations: Sequence[StationReading], config: TrackerConfig
     ) -> tuple[list[TrackedSurvey], list[TrackedSurvey]]:
-        """The records as filtered and as smoothed (RTS)."""
-        fresh = DriftTracker(cal, self.ref, config, P0=self.P0)
+        """The records as filtered and as smoothed (RTS), their states only: the jumps are the
+        states, no survey of these trackers is ever shown."""
+        fresh = DriftTracker(cal, self.ref, config, P0=self.P0, surveys=False)
         used = [fresh.update(s) for s in stations]
         return used, fresh.smooth()
 
-    def first(self, cal: Calibration) -> tuple[TrackedSurvey, list[StationReading]] | None:
+    def first(self, cal: Calibration) -> tuple[TrackedSurvey, list[StationReading], bool] | None:
         """The state at the first station after the impact, smoothed (RTS) with the later
-        ones (the change at the impact, the drift since told apart by the random walk), and
-        the stations that entered the filter; None if none did."""
+        ones (the change at the impact, the drift since told apart by the random walk), the
+        stations that entered the filter, and whether every station entered it as the gate
+        found it (then a tracker with the gate open on them runs the same steps); None if
+        none entered."""
         used, smoothed = self._smoothed(cal, self.after, self.config)
         if not any(u.accepted for u in used):
             return None
         first = next(r for r in smoothed if r.accepted or r.status == "frozen")
-        return first, [s for s, u in zip(self.after, used, strict=True) if u.accepted]
+        clean = all(u.accepted and not u.reason for u in used)
+        return first, [s for s, u in zip(self.after, used, strict=True) if u.accepted], clean
 
     def tilt_response(
-        self, base: Calibration, first_t_s: float, taken: Sequence[StationReading], step_rad: float
+        self,
+        base: Calibration,
+        first_t_s: float,
+        taken: Sequence[StationReading],
+        step_rad: float,
+        plain: FloatArray | None = None,
     ) -> dict[str, FloatArray]:
         """What a tilt of each sensor makes this tracker learn as jumps at the station that
         ended at ``first_t_s`` (units of :data:`JUMP_NAMES` per rad), by differences: a tilt
@@ -296,7 +307,8 @@ class _FreshJump:
         around that calibration learns ``jump - T d`` from the same stations, to first order
         in ``d``. The same stations: those ``taken`` by the tracker the jump came from, with
         its gate open, since a gate deciding otherwise for a slightly tilted calibration would
-        make the differences a station's whole weight, not a slope."""
+        make the differences a station's whole weight, not a slope. ``plain``: the jump
+        around ``base`` itself, where :meth:`first` found it on these very steps."""
         open_gate = replace(self.config, gate_confidence=1.0)
         k = next(i for i, s in enumerate(taken) if s.t_end_s >= first_t_s)
 
@@ -304,7 +316,8 @@ class _FreshJump:
             x = self._smoothed(cal, taken, open_gate)[1][k].x[:N_STATES]
             return np.asarray(x * _TO_JUMP, dtype=np.float64)
 
-        plain = state(base)
+        if plain is None:
+            plain = state(base)
         out: dict[str, FloatArray] = {}
         for sensor in ALL_SENSORS:
             cols = []

@@ -49,6 +49,7 @@ biases by the hard iron a new BHA may bring.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -62,7 +63,7 @@ from estimators.core.samples import OVERFLOW_BITS
 from estimators.core.sensor_model import ALL_SENSORS, FloatArray, TriadKind, triad_of
 from estimators.core.sheets import SEVERE_SHOCK_G
 from estimators.core.stations import StationReading
-from estimators.core.survey import Surveys
+from estimators.core.survey import Surveys, compute_surveys
 from estimators.drift.model import (
     MEASUREMENT_NAMES,
     N_MEASUREMENTS,
@@ -123,6 +124,8 @@ _TRIAD_STATES: dict[TriadKind, tuple[int, ...]] = {
 }
 # what a rotating stretch's lateral circle measures: the X and Y biases and scale factors
 _LATERAL_STATES = tuple(STATE_NAMES.index(n) for n in ("b_X_nt", "b_Y_nt", "sf_X_ppm", "sf_Y_ppm"))
+# the records' solution of a tracker made with ``surveys=False``: no station's
+NO_SURVEYS = compute_surveys(np.zeros((0, 3)), np.zeros((0, 3)))
 
 
 @dataclass(frozen=True)
@@ -388,6 +391,9 @@ class DriftTracker:
     P0 : optional (n, n) covariance of the bench solution's deviation, state units; overrides
         ``config.prior_sigma`` (e.g. from the calibration's own covariance); n is 12, or 14 with
         soft iron
+    surveys : False for a tracker whose states alone are wanted (the doctor's jump trackers,
+        :mod:`estimators.doctor.drift_evidence`): its records' ``corrected`` is then
+        :data:`NO_SURVEYS`, the survey maths skipped
     """
 
     def __init__(
@@ -396,17 +402,19 @@ class DriftTracker:
         reference: Reference,
         config: TrackerConfig | None = None,
         P0: ArrayLike | None = None,
+        *,
+        surveys: bool = True,
     ) -> None:
         self.config = config or TrackerConfig()
+        self._surveys = surveys
         if not reference.has_field:
             raise ReferenceValueError(
                 "drift tracking needs a field reference (total field and dip)"
             )
         self.reference = reference
-        # filterpy and scipy.stats take over a second to import: paid by the run that tracks, not
-        # by every command that names a tracker's type (the doctor's parser, for one)
+        # filterpy takes a second to import: paid by the run that tracks, not by every command
+        # that names a tracker's type (the doctor's parser, for one)
         from filterpy.kalman import ExtendedKalmanFilter  # noqa: PLC0415
-        from scipy.stats import chi2  # noqa: PLC0415
 
         n = self.config.n_states
         self.model = DriftModel(
@@ -441,8 +449,7 @@ class DriftTracker:
         self._hold_circles = False  # the circles are learnt around the hold (:meth:`hold`)
         self._gate_streak: dict[str, int] = {}
         self._gates = {
-            dof: float(chi2.ppf(self.config.gate_confidence, dof))
-            for dof in (1, 2, N_MEASUREMENTS, N_PAIR)
+            dof: _gate(self.config.gate_confidence, dof) for dof in (1, 2, N_MEASUREMENTS, N_PAIR)
         }
         self._stream: str | None = None
         self._held = np.zeros(n, dtype=bool)
@@ -1100,12 +1107,24 @@ class DriftTracker:
 
     def _solution(self, terms: StationTerms, x: FloatArray) -> Surveys:
         """The station's solution through the sensor model with the deviations ``x``."""
+        if not self._surveys:
+            return NO_SURVEYS
         return self.model.surveys(terms, x[None, :], self.config.min_inc_deg)
 
     def _observed(self, P: FloatArray) -> tuple[str, ...]:
         ratio = np.diag(P) / self._open_var
         limit = self.config.observed_fraction
         return tuple(n for n, r in zip(self.model.names, ratio, strict=True) if r < limit)
+
+
+@functools.cache
+def _gate(confidence: float, dof: int) -> float:
+    """The NIS gate: the chi-square quantile of ``dof`` degrees of freedom at ``confidence``
+    (scipy's quantile costs about 0.1 ms, and the doctor starts a dozen trackers a judgement)."""
+    # scipy.stats takes a second to import: paid by the run that tracks (as filterpy)
+    from scipy.stats import chi2  # noqa: PLC0415
+
+    return float(chi2.ppf(confidence, dof))
 
 
 def _covariance_scale(
