@@ -428,10 +428,10 @@ def _changed(
     fault: FaultClass = "other" if unexplained else fit.fault
     tol = tolerance(s, fit.fault, cfg, ref)
     sigma_tol = float(np.linalg.norm(fit.sigma)) / tol
+    accel_tilt = fit.fault == "misalignment" and triad_of(s) == "accel"
+    determined = cfg.well_determined_accel_tilt if accel_tilt else cfg.well_determined
     status: Status = (
-        "failed"
-        if unexplained or in_tol > cfg.gross or sigma_tol > cfg.well_determined
-        else "degraded"
+        "failed" if unexplained or in_tol > cfg.gross or sigma_tol > determined else "degraded"
     )
     text = residual_text + "; " + cv.evidence
     if status == "degraded":

@@ -35,6 +35,13 @@ class DoctorConfig:
     min_z: float = 4.0
     gross: float = 10.0  # a change above this many QC tolerances is not trusted to compensation
     well_determined: float = 0.25  # ... nor one whose sigma exceeds this fraction of a tolerance
+    # ... but for an accelerometer's axis tilt this fraction, from issue 16's tilt sweep (A, B,
+    # C, X, Y, Z tilted 0.2 to 0.4 deg, seeds 1 to 4): every A and C tilt fitted to within it
+    # (0.16 to 0.46) is then corrected, none worse than the bench calibration alone, the pooled
+    # figures better than surveying without the sensor; beyond it (earlier judgements from fewer
+    # stations) corrections made azimuth worse. Magnetometer tilts stay at the quarter: at 0.35
+    # the earlier corrections of a Z tilt took one run to 1.06x the bench-only azimuth
+    well_determined_accel_tilt: float = 0.5
     explained: float = 6.0  # reduced chi-square above which the best fit does not explain it
     residual_floor: tuple[float, float, float] = (0.3e-3, 40.0, 0.04)
     offset_sigma: tuple[float, float, float] = (0.5e-3, 300.0, 0.3)
