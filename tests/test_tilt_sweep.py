@@ -14,14 +14,12 @@ these runs were surveyed ``without A`` or ``without C``, worse on most.
 from __future__ import annotations
 
 import re
-from typing import Any
 
 import pytest
 
-from estimators.doctor.sensor_judgement import DoctorConfig
 from estimators.drift.tracker import DriftTracker
 from pipeline.sim import FaultSpec
-from tests.verdict_runs import Streamed, streamed
+from tests.verdict_runs import Streamed, streamed, tilts_at_the_quarter
 
 MAX_RATIO = 1.0  # the issue's goal: never worse than the bench calibration alone
 TILT_TOL_DEG = 0.05  # a corrected tilt's size against the truth's
@@ -107,14 +105,7 @@ def test_a_well_determined_accelerometer_tilt_is_corrected_not_left_out() -> Non
     (0.55/0.61 -> 0.32/0.36 live on main, inclination/azimuth): both oracles are the truth."""
     fault = FaultSpec("C", "misalignment", 0.4)
     corrected = streamed(3, fault)
-    init, limit = DoctorConfig.__init__, DoctorConfig().well_determined
-
-    def quarter(self: DoctorConfig, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("well_determined_accel_tilt", limit)
-        init(self, *args, **kwargs)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(DoctorConfig, "__init__", quarter)
+    with tilts_at_the_quarter():
         left_out = streamed(3, fault)
     assert _solution_after(corrected).startswith("corrected C tilt")
     assert _solution_after(left_out) == "without C"

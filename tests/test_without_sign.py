@@ -23,7 +23,7 @@ from estimators.core.reference import Reference
 from estimators.core.survey import wrap_deg
 from estimators.doctor.degraded_survey import degraded_surveys
 from pipeline.sim import FaultSpec
-from tests.verdict_runs import Streamed, streamed
+from tests.verdict_runs import Streamed, streamed, tilts_at_the_quarter
 
 REF = Reference(1.0, 46639.0, 49.0, 0.0)
 EXACT_DEG = 1e-6  # exact vectors, the same maths: rounding only
@@ -76,7 +76,9 @@ def test_the_failed_axis_reading_picks_the_root_the_dip_cannot() -> None:
 
 @pytest.fixture(scope="module")
 def tilted_a() -> Streamed:
-    return streamed(2, FaultSpec("A", "misalignment", 0.2))
+    # judged failed at the quarter (its fit's sigma 0.28 of the tolerance); corrected since
+    with tilts_at_the_quarter():
+        return streamed(2, FaultSpec("A", "misalignment", 0.2))
 
 
 def test_a_tilted_accelerometer_judged_failed_is_no_worse_than_the_bench_calibration_alone(

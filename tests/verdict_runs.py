@@ -5,11 +5,16 @@ before and after the impact, live and smoothed, relative to the bench calibratio
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import pytest
 
 from estimators.core.survey import wrap_deg
+from estimators.doctor.sensor_judgement import DoctorConfig
 from estimators.drift.tracker import DriftTracker
 from pipeline.runtime import RunContext, StreamState
 from pipeline.runtime.context import DriftSettings
@@ -97,3 +102,19 @@ def stream(run: SimulatedRun) -> Streamed:
 
 def streamed(seed: int, fault: FaultSpec | None) -> Streamed:
     return stream(simulate_run(fault_scenario(seed, fault)))
+
+
+@contextmanager
+def tilts_at_the_quarter() -> Iterator[None]:
+    """Within it, the doctor corrects an accelerometer's tilt only where its fit's sigma is
+    within a quarter of the tolerance, as every other change (main before issue 16's rule):
+    the runs it leaves out a sensor on, for what surveying without it does there."""
+    init, limit = DoctorConfig.__init__, DoctorConfig().well_determined
+
+    def quarter(self: DoctorConfig, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("well_determined_accel_tilt", limit)
+        init(self, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(DoctorConfig, "__init__", quarter)
+        yield
