@@ -36,11 +36,12 @@ class DoctorConfig:
     gross: float = 10.0  # a change above this many QC tolerances is not trusted to compensation
     well_determined: float = 0.25  # ... nor one whose sigma exceeds this fraction of a tolerance
     # ... but for an accelerometer's axis tilt this fraction, from issue 16's tilt sweep (A, B,
-    # C, X, Y, Z tilted 0.2 to 0.4 deg, seeds 1 to 4): every A and C tilt fitted to within it
-    # (0.16 to 0.46) is then corrected, none worse than the bench calibration alone, the pooled
-    # figures better than surveying without the sensor; beyond it (earlier judgements from fewer
-    # stations) corrections made azimuth worse. Magnetometer tilts stay at the quarter: at 0.35
-    # the earlier corrections of a Z tilt took one run to 1.06x the bench-only azimuth
+    # C, X, Y, Z tilted 0.2 to 0.4 deg, seeds 1 to 4): every A and C tilt judged (0.16 to 0.46
+    # at the final judgement) is then corrected, none worse than the bench calibration alone,
+    # the pooled figures better than surveying without the sensor; with no limit the earlier
+    # judgements' tilts, from fewer stations, are corrected too and azimuth is worse (the README
+    # has the figures). Magnetometer tilts stay at the quarter: at 0.35 the earlier corrections
+    # of a Z tilt took one run to 1.06x the bench-only azimuth
     well_determined_accel_tilt: float = 0.5
     explained: float = 6.0  # reduced chi-square above which the best fit does not explain it
     residual_floor: tuple[float, float, float] = (0.3e-3, 40.0, 0.04)
