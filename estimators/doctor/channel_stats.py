@@ -52,6 +52,21 @@ class StationChannels:
         )  # fmt: skip
 
     @classmethod
+    def stack(cls, rows: Sequence[StationChannels]) -> StationChannels:
+        """The statistics of each of ``rows`` after one another (the frequencies of the first:
+        a run's stations share its sample rate)."""
+        return cls(
+            np.concatenate([r.t_mid_s for r in rows]),
+            np.concatenate([r.n for r in rows]),
+            np.concatenate([r.mean_v for r in rows]),
+            np.concatenate([r.noise_v for r in rows]),
+            np.concatenate([r.ptp_v for r in rows]),
+            np.concatenate([r.lf_ratio for r in rows]),
+            rows[0].psd_freq_hz,
+            np.concatenate([r.psd for r in rows]),
+        )
+
+    @classmethod
     def from_readings(cls, stations: Sequence[StationReading]) -> StationChannels:
         """Only what the readings hold (mud-pulse surveys): means and, where given, spreads."""
         k = len(stations)

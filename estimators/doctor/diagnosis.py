@@ -23,7 +23,7 @@ so drift the tracker follows anyway is not called damage.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -75,8 +75,11 @@ __all__ = [
     "Diagnosis",
     "DoctorConfig",
     "Episode",
+    "SampleSummary",
     "SensorJudgement",
     "diagnose",
+    "rotation_of",
+    "summarise",
 ]
 
 # The doctor's stations: the runtime's detection (one noisy channel tolerated), keeping samples
@@ -175,18 +178,26 @@ def _episodes(
 
 
 @dataclass(frozen=True)
-class _Motion:
-    """What the rotating stretches of the raw samples show: the swing of each channel, and the
-    stretches themselves (magnetometer volts) for the rotation-circle evidence; and the gaps
-    between the samples, which split the stretches and the station windows' counts."""
+class SampleSummary:
+    """What the doctor takes of the raw samples (:func:`summarise`), kept as they come by the
+    live watch (:class:`estimators.doctor.live_watch.ImpactWatch`) in place of the samples:
 
+    - ``channels``: each station's channel statistics, in the order of the stations given;
+    - ``swings``: each rotating stretch's swing per cross-axis channel;
+    - ``stretches``: the rotating stretches themselves (magnetometer volts) for the
+      rotation-circle evidence (a live watch keeps those near an impact, and the last ones);
+    - ``gaps``: the stretches with no samples, which split the rotating stretches and the
+      station windows' counts.
+    """
+
+    channels: StationChannels
     swings: list[RotationSwing] = field(default_factory=list)
     stretches: list[Stretch] = field(default_factory=list)
     gaps: tuple[Gap, ...] = ()
 
 
 def diagnose(
-    samples: Samples | None,
+    samples: Samples | SampleSummary | None,
     stations: Sequence[StationReading],
     cal: Calibration,
     ref: Reference,
@@ -200,7 +211,9 @@ def diagnose(
 
     Parameters
     ----------
-    samples : raw samples in time order, or None where only station averages exist
+    samples : raw samples in time order, or what the doctor takes of them (:func:`summarise`,
+        its channels in the order of ``stations``; then give ``impacts``), or None where only
+        station averages exist
     stations : static station readings (any order)
     cal : the tool's calibration (both triads); ref : gravity and, for the magnetometer checks,
         the field references (without them H_L and dip are judged against their own level
@@ -224,20 +237,17 @@ def diagnose(
     order = sorted(range(len(stations)), key=lambda k: stations[k].t_start_s)
     stations = [stations[k] for k in order]
     baseline = None if drift.baseline is None else np.asarray(drift.baseline, np.float64)[order]
-    have_samples = samples is not None and len(samples) > 0
+    raw = samples if isinstance(samples, Samples) and len(samples) else None
     notes: list[str] = []
-    impacts = _impacts(samples if have_samples else None, stations, cal, impacts, config)
+    impacts = _impacts(raw, stations, cal, impacts, config)
     ref_used = _self_reference(ref, stations, cal, impacts, notes)
-    channels = (
-        station_channels(samples, stations)
-        if samples is not None and have_samples
-        else StationChannels.from_readings(stations)
-    )
-    motion = (
-        _motion(samples, cal, impacts, config)
-        if samples is not None and have_samples
-        else _Motion()
-    )
+    if isinstance(samples, SampleSummary):
+        summary = replace(samples, channels=samples.channels.select(np.array(order)))
+    elif raw is not None:
+        summary = summarise(raw, stations, cal, impacts, config)
+    else:
+        summary = SampleSummary(StationChannels.from_readings(stations))
+    channels = summary.channels
     station_set = StationSet(
         np.array([s.v for s in stations]),
         np.array([s.temp_c for s in stations]),
@@ -246,7 +256,7 @@ def diagnose(
         baseline,
     )
     episodes = _judge_episodes(
-        stations, station_set, impacts, motion, [*evidence, *drift.evidence], cal, ref_used, config
+        stations, station_set, impacts, summary, [*evidence, *drift.evidence], cal, ref_used, config
     )
     sensors = _accumulate(episodes)
     found = [c for ep in episodes for c in ep.found]
@@ -271,11 +281,11 @@ def diagnose(
         residuals=block0.raw_residuals(),
         compensated_residuals=block0.raw_residuals(found),
         channels=channels,
-        swings=motion.swings,
+        swings=summary.swings,
         corrections=tuple(found),
         compensated=corrected_calibration(cal, found),
         notes=tuple(notes),
-        gaps=motion.gaps,
+        gaps=summary.gaps,
     )
 
 
@@ -295,22 +305,39 @@ def _impacts(
     return sorted(impacts, key=lambda i: i.time_s)
 
 
-def _motion(
-    samples: Samples, cal: Calibration, impacts: Sequence[Impact], config: DoctorConfig
-) -> _Motion:
+def summarise(
+    samples: Samples,
+    stations: Sequence[StationReading],
+    cal: Calibration,
+    impacts: Sequence[Impact],
+    config: DoctorConfig,
+) -> SampleSummary:
+    """What :func:`diagnose` takes of time-ordered raw samples (:class:`SampleSummary`)."""
+    # the stretches with no samples are lost evidence (estimators.doctor.gaps says what they do
+    # to the judgement, and why)
+    gaps = find_gaps(samples.t_s)
+    swings, stretches = rotation_of(samples, cal, impacts, gaps, config)
+    return SampleSummary(station_channels(samples, stations), swings, stretches, gaps)
+
+
+def rotation_of(
+    samples: Samples,
+    cal: Calibration,
+    impacts: Sequence[Impact],
+    gaps: Sequence[Gap],
+    config: DoctorConfig,
+) -> tuple[list[RotationSwing], list[Stretch]]:
+    """The rotating stretches of the samples, each stretch's swings and its magnetometer
+    samples; none runs across an impact's burst or a gap: the samples either side of a gap,
+    the last before and the first after, end and start a stretch."""
     G_all = cal.gravity(samples.accel_v, samples.temp_c)
     H_all = cal.field(samples.mag_v, samples.temp_c)
     exclude = [(i.time_s - config.burst_s, i.t_end_s + config.burst_s) for i in impacts]
-    # the stretches with no samples are lost evidence (estimators.doctor.gaps says what they do
-    # to the judgement, and why); a rotating stretch does not run across one: the samples
-    # either side of it, the last before and the first after, end and start a stretch
-    gaps = find_gaps(samples.t_s)
     exclude += [(g.start_s, g.end_s) for g in gaps]
     stretches = rotating_stretches(samples, H_all, exclude)
-    return _Motion(
+    return (
         rotation_swings(samples, G_all, H_all, stretches),
         [Stretch(samples.t_s[sl], samples.mag_v[sl], samples.temp_c[sl]) for sl in stretches],
-        gaps,
     )
 
 
@@ -318,7 +345,7 @@ def _judge_episodes(
     stations: Sequence[StationReading],
     station_set: StationSet,
     impacts: Sequence[Impact],
-    motion: _Motion,
+    motion: SampleSummary,
     evidence: Sequence[EvidenceBlock],
     cal: Calibration,
     ref: Reference,
@@ -370,7 +397,7 @@ def _window(
     station_set: StationSet,
     group: tuple[list[Impact], float, float],
     neighbours: tuple[float, float],
-    motion: _Motion,
+    motion: SampleSummary,
     evidence: Sequence[EvidenceBlock],
     cal: Calibration,
     config: DoctorConfig,
