@@ -2,20 +2,26 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pytest
 
 from estimators.core.sheets import SHEETS
 from estimators.core.stations import StationReading, detect_stations
-from estimators.doctor.channel_stats import rotating_stretches
-from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose
-from estimators.doctor.gaps import find_gaps
+from estimators.doctor.channel_stats import RotationSwing
+from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose, summarise
 from estimators.doctor.impacts import detect_impacts
 from estimators.doctor.live_watch import JOIN_BLOCKS, Alert, ImpactWatch
-from pipeline.sim import FaultSpec, simulate_run
+from pipeline.sim import FaultSpec, ImpactSpec, simulate_run
 from pipeline.sim.run import SimulatedRun
 from tests.doctor_cases import short_run, short_scenario
 
 _B_JUMP = FaultSpec("B", "bias_jump", 0.009)
+
+
+def _swings(swings: list[RotationSwing]) -> list[tuple[float, ...]]:
+    return [(s.t_start_s, s.t_end_s, s.turns, *s.swing, *s.centre) for s in swings]
 
 
 def _replay(run: SimulatedRun, watch: ImpactWatch, block_s: float = 20.0) -> list[Alert]:
@@ -135,23 +141,22 @@ def test_a_long_run_keeps_only_the_last_keep_s_of_samples() -> None:
     assert kept[-1].t_s[-1] - kept[0].t_s[0] <= keep_s + block_s
 
 
-def test_a_quiet_run_keeps_a_few_stations_of_samples_whatever_its_length() -> None:
-    """Memory flat in run length: with no impact the watch holds the window a judgement of an
-    impact now would look at (``max_before`` stations back and the rotating stretches between),
-    not ``keep_s`` (6 h) of samples."""
+def test_a_quiet_run_keeps_a_station_cycle_of_samples_whatever_its_length() -> None:
+    """Memory flat in run length: with no impact the watch holds the samples still to be looked
+    at (the next station's window, the pumps-on stretch going on, the next scan), not
+    ``keep_s`` (6 h) of them; what a judgement takes of the rest is kept as summaries."""
     run = simulate_run(short_run(8105, n=24, drill_s=60.0, impact_after=None))
     watch = ImpactWatch(run.tool.calibration(), run.reference)
     assert watch.keep_s > run.samples.t_s[-1]  # so keep_s lets go of nothing here
     _replay(run, watch)
     stations = detect_stations(run.samples, STATION_CRITERIA)
-    n_before = watch.config.max_before
     kept = watch._blocks
     assert kept[-1].t_s[-1] == run.samples.t_s[-1]
-    # the window is whole: from the first of the last max_before + 1 stations on ...
-    assert kept[0].t_s[0] <= stations[-(n_before + 1)].t_start_s
-    # ... and no more than a station cycle before it (a rotating stretch while drilling)
-    assert kept[0].t_s[0] >= stations[-(n_before + 2)].t_start_s
-    assert sum(len(b) for b in kept) < len(run.samples) / 2
+    # from the newest station's start on at most, and no more than a station cycle before it
+    assert stations[-2].t_start_s <= kept[0].t_s[0] <= stations[-1].t_start_s
+    assert sum(len(b) for b in kept) < len(run.samples) / 10
+    assert len(watch._rows) == len(stations)
+    assert len(watch._stretches) == watch.config.max_stretches
 
 
 def test_letting_go_before_the_impact_changes_no_judgement() -> None:
@@ -181,18 +186,74 @@ def test_letting_go_before_the_impact_changes_no_judgement() -> None:
     assert watch._blocks[0].t_s[0] > stations[3].t_start_s
 
 
-def test_the_rotating_stretches_it_keeps_room_for_are_the_doctors() -> None:
-    """Each pumps-on stretch is looked at once, as it ends: the starts the watch keeps are those
-    of the last ``max_stretches`` rotating stretches the doctor finds in the whole run."""
+def test_the_rotation_it_summarises_is_the_doctors() -> None:
+    """Each pumps-on stretch is summarised once, after it ends: the swings the watch keeps are
+    those the doctor finds in the whole run, and the stretches it keeps the last
+    ``max_stretches`` of them, sample for sample."""
     run = simulate_run(short_run(8105, n=12, drill_s=60.0, impact_after=None))
     cal, s = run.tool.calibration(), run.samples
     watch = ImpactWatch(cal, run.reference)
     _replay(run, watch, block_s=7.0)  # stretches cut across blocks
-    gaps = [(g.start_s, g.end_s) for g in find_gaps(s.t_s)]
-    found = rotating_stretches(s, cal.field(s.mag_v, s.temp_c), gaps)
+    stations = detect_stations(s, STATION_CRITERIA)
+    whole = summarise(s, stations, cal, [], watch.config)
     k = watch.config.max_stretches
-    assert len(found) > k
-    assert watch._rotating_s == [float(s.t_s[sl.start]) for sl in found[-k:]]
+    assert len(whole.stretches) > k
+    assert _swings(watch._swings) == _swings(whole.swings)
+    assert len(watch._stretches) == k
+    for mine, doctors in zip(watch._stretches, whole.stretches[-k:], strict=True):
+        np.testing.assert_array_equal(mine.t_s, doctors.t_s)
+        np.testing.assert_array_equal(mine.v_mag, doctors.v_mag)
+    assert watch._gaps == list(whole.gaps) == []
+
+
+@pytest.mark.parametrize("cuts", [(), ((60.0, 75.0), (800.0, 815.0))], ids=["whole", "gaps"])
+def test_letting_go_after_the_impacts_changes_no_judgement(
+    cuts: tuple[tuple[float, float], ...],
+) -> None:
+    """After an impact too the watch lets go of the samples, keeping summaries (the stations'
+    channel statistics, the rotating stretches' swings, the stretches near each impact, the
+    gaps): each alert's diagnosis, a second impact's (which judges the first again) included,
+    is the doctor's on every sample and station up to it; with stretches of samples lost while
+    drilling, long let go by the judgements, too."""
+    sc = dataclasses.replace(
+        short_run(8108, n=22, drill_s=60.0, impact_after=3, fault=_B_JUMP),
+        impacts=(ImpactSpec(3), ImpactSpec(13)),
+    )
+    run = simulate_run(sc)
+    samples = run.samples
+    for a, b in cuts:
+        samples = samples.select((samples.t_s < a) | (samples.t_s > b))
+    run = dataclasses.replace(run, samples=samples)
+    cal = run.tool.calibration()
+    stations = detect_stations(run.samples, STATION_CRITERIA)
+    watch = ImpactWatch(cal, run.reference, max_after=3)
+    t = run.samples.t_s
+    block_s, sent, judged, held = 20.0, 0, 0, []
+    for t0 in np.arange(0.0, t[-1] + block_s, block_s):
+        ready = [s for s in stations[sent:] if s.t_end_s < t0 + block_s]
+        sent += len(ready)
+        for a in watch.push(run.samples.select((t >= t0) & (t < t0 + block_s)), ready):
+            if a.kind != "judgement":
+                continue
+            assert a.diagnosis is not None
+            whole = diagnose(
+                run.samples.select(t < t0 + block_s), stations[:sent], cal, run.reference,
+                impacts=a.diagnosis.impacts,
+            )  # fmt: skip
+            assert a.diagnosis.to_mapping() == whole.to_mapping()
+            assert _swings(a.diagnosis.swings) == _swings(whole.swings)
+            judged += 1
+        held.append(float(watch._blocks[-1].t_s[-1] - watch._blocks[0].t_s[0]))
+    assert len(watch.impacts) == 2
+    assert judged == 6
+    # a station cycle (30 s station, 60 s drilling) and a block at most, after the impacts as
+    # before them
+    assert max(held) <= 30.0 + 60.0 + block_s
+    assert watch._blocks[0].t_s[0] > stations[-2].t_start_s
+    assert len(watch._stretches) <= 2 * 2 * watch.config.max_stretches + 2
+    assert [(round(g.start_s), round(g.end_s)) for g in watch._gaps] == [
+        (round(a), round(b)) for a, b in cuts
+    ]
 
 
 def test_a_pinned_accelerometer_is_one_event_live_as_in_the_whole_run() -> None:

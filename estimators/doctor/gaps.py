@@ -57,14 +57,20 @@ class Gap:
 
 
 def find_gaps(
-    t_s: FloatArray, factor: float = GAP_FACTOR, min_s: float = GAP_MIN_S
+    t_s: FloatArray,
+    factor: float = GAP_FACTOR,
+    min_s: float = GAP_MIN_S,
+    typical_step_s: float | None = None,
 ) -> tuple[Gap, ...]:
-    """Every gap in time-ordered sample times (see the module docstring)."""
+    """Every gap in time-ordered sample times (see the module docstring), against their own
+    typical step, or ``typical_step_s`` (the recording's, for a piece of it too short to
+    tell)."""
     t = np.asarray(t_s, dtype=np.float64)
-    if t.size < 3:
+    if t.size < (2 if typical_step_s is not None else 3):
         return ()
     step = np.diff(t)
-    threshold = max(min_s, factor * float(np.median(step)))
+    typical = float(np.median(step)) if typical_step_s is None else typical_step_s
+    threshold = max(min_s, factor * typical)
     return tuple(Gap(float(t[i]), float(step[i])) for i in np.flatnonzero(step > threshold))
 
 

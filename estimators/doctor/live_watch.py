@@ -5,7 +5,7 @@ returns alerts:
 
 - ``impact``: right away, from the samples: time, peak, duration, saturated channels;
 - ``judgement``: at each of the first ``max_after`` stations after an impact, the same
-  :func:`estimators.doctor.diagnosis.diagnose` as ``pipeline doctor`` on everything kept so far, so
+  :func:`estimators.doctor.diagnosis.diagnose` as ``pipeline doctor`` on everything so far, so
   the verdict firms up station by station (one station after can already show a dead or stuck
   channel; a bias or scale change needs a few at different toolfaces).
 
@@ -19,15 +19,21 @@ status improved, with what the earlier judgement and the final one found. A dril
 told to pull the tool and then, one station later and on a few more readings, to continue
 without the reason.
 
-It keeps every station and, of the samples, what a judgement will look at; nothing is
-written. Until the first impact that is the window a judgement of an impact now would take
-its evidence from (:func:`estimators.doctor.diagnosis.diagnose`): the ``max_before`` stations
-before it, the last ``max_stretches`` rotating stretches before it, and every sample since, at
-full rate (each pumps-on stretch is looked at for rotation once, as it ends); older samples
-are let go as each station comes, so a run without an impact holds a few stations' worth
-whatever its length. From the first impact on it keeps every sample (a later impact's
-judgement judges the earlier ones again, on every station and rotating stretch between them),
-back to ``keep_s`` seconds before the newest.
+It keeps every station and, of the samples, what a judgement takes of them
+(:class:`estimators.doctor.diagnosis.SampleSummary`), as small summaries made as they come:
+each station's channel statistics when the station arrives, each pumps-on stretch's rotating
+stretches (their swings, and, for the rotation circle, the stretches themselves where a
+judgement may take them: the last ``max_stretches`` before each impact, the first after it,
+and the last ones of all, for an impact to come) once it has ended and the scan has passed
+the burst an impact just after it would cut from it, and the gaps of the samples let go.
+Nothing is written. The samples themselves are let go, before an impact and after it alike,
+as soon as nothing is left to make of them: it holds the newest station's window on (the next
+one's is after it), the pumps-on stretches not summarised yet and the next scan's start, so
+a run holds about a station cycle of samples whatever its length and its impacts, and never
+more than ``keep_s`` seconds of them (a pumps-on stretch hours long). Where the doctor takes a
+typical step over the whole recording, the summaries take that of what they summarise (a
+station's for its spectrum's frequencies, the samples let go for their gaps): the same at the
+tool's steady rate.
 
 A drift tracker's records (``drift``: a callable returning
 :attr:`estimators.drift.tracker.DriftTracker.history`) give each judgement what they give
@@ -48,14 +54,21 @@ import numpy as np
 from estimators.core.calibration import Calibration
 from estimators.core.reference import Reference
 from estimators.core.samples import Samples
+from estimators.core.sensor_model import FloatArray
 from estimators.core.sheets import SHEETS
 from estimators.core.stations import StationReading
-from estimators.doctor.channel_stats import rotating_stretches
-from estimators.doctor.diagnosis import Diagnosis, DoctorConfig, diagnose
+from estimators.doctor.channel_stats import RotationSwing, StationChannels, station_channels
+from estimators.doctor.diagnosis import (
+    Diagnosis,
+    DoctorConfig,
+    SampleSummary,
+    diagnose,
+    rotation_of,
+)
 from estimators.doctor.drift_evidence import JumpConfig, drift_inputs
 from estimators.doctor.fault_fit import EvidenceBlock
 from estimators.doctor.faults import SEVERITY, Verdict
-from estimators.doctor.gaps import find_gaps
+from estimators.doctor.gaps import Gap, find_gaps
 from estimators.doctor.impacts import (
     Impact,
     detect_impacts,
@@ -63,6 +76,7 @@ from estimators.doctor.impacts import (
     may_hold_impact,
     pinned_channels,
 )
+from estimators.doctor.rotation_conic import Stretch
 from estimators.doctor.sensor_judgement import SensorJudgement
 from estimators.drift.tracker import TrackedSurvey
 
@@ -154,10 +168,20 @@ class ImpactWatch:
     _latest: Diagnosis | None = None
     _told: Told | None = None  # what the judgement alerts after the last impact have told
     _seen_samples: bool = False
-    _keep_from_s: float = -np.inf  # samples before it were let go: no judgement looks at them
+    _keep_from_s: float = -np.inf  # samples before it were let go: summarised, or no use
+    _newest_s: float = -np.inf  # the newest sample's time
     _flow_on: bool = False  # the pumps were on at the newest sample
-    _flow_since_s: float | None = None  # where the pumps-on stretch still going on started
-    _rotating_s: list[float] = field(default_factory=list)  # starts of the last that turned
+    # where the pumps-on stretch still going on starts: the sample before its first (a gap
+    # there is one of the doctor's, which starts a rotating stretch)
+    _flow_since_s: float | None = None
+    # pumps-on stretches that have ended but are not summarised yet: (from, first sample off)
+    _ended: list[tuple[float, float]] = field(default_factory=list)
+    # what a judgement takes of the samples that were let go (SampleSummary's parts)
+    _rows: list[StationChannels] = field(default_factory=list)  # one per station
+    _swings: list[RotationSwing] = field(default_factory=list)
+    _stretches: list[Stretch] = field(default_factory=list)  # only those a judgement takes
+    _gaps: list[Gap] = field(default_factory=list)
+    _step_s: float | None = None  # the typical step of the samples let go
 
     @property
     def impacts(self) -> list[Impact]:
@@ -184,66 +208,122 @@ class ImpactWatch:
                 self._blocks[-n:] = [Samples.concatenate(self._blocks[-n:])]
                 self._n_tail = 0
             alerts += self._scan(samples)
-            if not self._impacts:
-                self._track_rotation(samples)
+            self._track_flow(samples)
+            if self._ended and self._summarise_ended():
+                self._forget_before(self._horizon_s())
         for st in sorted(stations, key=lambda s: s.t_start_s):
             self._stations.append(st)
+            window = self._recent(st.t_start_s) if self._blocks else Samples.empty()
+            self._rows.append(station_channels(window, [st]))
             if not self._seen_samples:
                 alerts += self._from_reading()
             alerts += self._judge(st)
-        if stations and self._blocks and not self._impacts and not self._pending:
-            newest = float(self._blocks[-1].t_s[-1])
-            self._forget_before(max(self._needed_from(), newest - self.keep_s))
+        if stations and self._blocks:
+            self._forget_before(self._horizon_s())
         return alerts
 
-    def _needed_from(self) -> float:
-        """Where the evidence of an impact still to come would start: the first of the
-        ``max_before`` stations before it (one more, for an impact before the newest station
-        that is not reported yet) and of the last ``max_stretches`` rotating stretches."""
-        cfg = self.config
-        if len(self._stations) <= cfg.max_before:
-            return -np.inf
-        first = self._stations[-(cfg.max_before + 1)].t_start_s
-        return min([first, *self._rotating_s]) if cfg.max_stretches else first
+    def _horizon_s(self) -> float:
+        """The oldest sample still to be looked at: the next station's window (it starts after
+        the newest station's start), the pumps-on stretches not summarised yet, and where the
+        next scan starts (a little before the last one ended)."""
+        starts = [self._scanned_to - 2 * self.config.impact.merge_s]
+        starts.append(self._stations[-1].t_start_s if self._stations else -np.inf)
+        starts += [a for a, _ in self._ended[:1]]
+        if self._flow_since_s is not None:
+            starts.append(self._flow_since_s)
+        return min(starts)
 
-    def _track_rotation(self, new: Samples) -> None:
-        """Each pumps-on stretch looked at once, as it ends (a plain frame, never the one that
-        completes a station), for the rotation :func:`estimators.doctor.diagnosis.diagnose`
-        would find in it: the starts of the last ``max_stretches`` that turned."""
+    def _track_flow(self, new: Samples) -> None:
+        """The pumps-on stretches as they start and end (each summarised once, when no impact
+        still to be reported could reach into it)."""
         flow = new.flow
         edges = np.diff(flow.astype(np.int8), prepend=np.int8(self._flow_on))
         for i in np.flatnonzero(edges):
             if edges[i] > 0:
-                self._flow_since_s = float(new.t_s[i])
+                self._flow_since_s = float(new.t_s[i - 1]) if i else self._newest_s
             elif self._flow_since_s is not None:
-                if self._turned(self._flow_since_s, float(new.t_s[i])):
-                    keep = self.config.max_stretches
-                    self._rotating_s = [*self._rotating_s, self._flow_since_s][-keep:]
+                self._ended.append((self._flow_since_s, float(new.t_s[i])))
                 self._flow_since_s = None
         self._flow_on = bool(flow[-1])
+        self._newest_s = float(new.t_s[-1])
 
-    def _turned(self, start_s: float, end_s: float) -> bool:
-        """Whether the pumps-on stretch from ``start_s`` to ``end_s`` holds a rotating stretch,
-        with the gaps in it left out or not (the doctor finds the gaps over the whole buffer:
-        either way, the stretch is kept if it might count)."""
-        run = self._recent(start_s)
-        run = run.select(run.t_s < end_s)
-        if not self.config.max_stretches or len(run) < 2:
-            return False
-        H = self.cal.field(run.mag_v, run.temp_c)
-        gaps = [(g.start_s, g.end_s) for g in find_gaps(run.t_s)]
-        return bool(rotating_stretches(run, H) or rotating_stretches(run, H, gaps))
+    def _summarise_ended(self) -> bool:
+        """The ended pumps-on stretches summarised (their rotating stretches' swings and, where
+        a judgement may take them, the stretches) once the scan has passed the burst an impact
+        just after them would cut from them; whether any was."""
+        done = 0
+        for from_s, off_s in self._ended:
+            if self._pending or off_s + self.config.burst_s >= self._scanned_to:
+                break
+            run = self._recent(from_s)
+            run = run.select(run.t_s <= off_s)
+            swings, stretches = rotation_of(
+                run, self.cal, self._impacts, self._all_gaps(), self.config
+            )
+            self._swings += swings
+            self._stretches += stretches
+            done += 1
+        del self._ended[:done]
+        if done:
+            self._stretches = self._needed_stretches()
+        return bool(done)
+
+    def _needed_stretches(self) -> list[Stretch]:
+        """The rotating stretches a judgement may take (``max_stretches`` either side of an
+        impact group, :func:`estimators.doctor.diagnosis.diagnose`): the last ones before
+        each impact and the first after it, and the last ones of all, for an impact to come."""
+        k, kept = self.config.max_stretches, self._stretches
+        if not k:
+            return []
+        keep = set(range(max(len(kept) - k, 0), len(kept)))
+        for imp in self._impacts:
+            keep.update([i for i, r in enumerate(kept) if r.t_s[-1] < imp.time_s][-k:])
+            keep.update([i for i, r in enumerate(kept) if r.t_s[0] > imp.t_end_s][:k])
+        return [r for i, r in enumerate(kept) if i in keep]
+
+    def _all_gaps(self) -> list[Gap]:
+        """The gaps of the samples let go and of those kept."""
+        return [*self._gaps, *find_gaps(self._buffer().t_s)] if self._blocks else self._gaps
+
+    def _summary(self) -> SampleSummary:
+        """What a judgement takes of every sample so far: what was kept of those let go, and
+        the rotation in the samples still held that is not summarised yet."""
+        gaps = self._all_gaps()
+        swings, stretches = self._swings, self._stretches
+        pieces = [a for a, _ in self._ended[:1]]
+        if self._flow_since_s is not None:
+            pieces.append(self._flow_since_s)
+        if pieces:
+            more = rotation_of(self._recent(pieces[0]), self.cal, self._impacts, gaps, self.config)
+            swings, stretches = [*swings, *more[0]], [*stretches, *more[1]]
+        return SampleSummary(StationChannels.stack(self._rows), swings, stretches, tuple(gaps))
 
     def _forget_before(self, t_s: float) -> None:
-        """The samples before ``t_s`` let go (the buffer only ever moves on)."""
+        """The samples before ``t_s`` let go (the buffer only ever moves on), their gaps kept."""
         if t_s <= self._keep_from_s:
             return
         self._keep_from_s = t_s
         while self._blocks and self._blocks[0].t_s[-1] < t_s:
-            self._blocks.pop(0)
+            self._drop_first()
         if self._blocks and self._blocks[0].t_s[0] < t_s:
-            self._blocks[0] = self._blocks[0].select(self._blocks[0].t_s >= t_s)
+            first = self._blocks[0]
+            old = first.t_s < t_s
+            self._note_gaps(first.t_s[: int(np.count_nonzero(old)) + 1])
+            self._blocks[0] = first.select(~old)
         self._n_tail = min(self._n_tail, len(self._blocks))
+
+    def _drop_first(self) -> None:
+        """The oldest block let go, its gaps kept (up to the first sample after it)."""
+        gone = self._blocks.pop(0)
+        after = self._blocks[0].t_s[:1] if self._blocks else np.zeros(0)
+        self._note_gaps(np.concatenate([gone.t_s, after]))
+
+    def _note_gaps(self, t_s: FloatArray) -> None:
+        """The gaps of samples let go (up to the first kept), against their typical step, or,
+        for a piece too short to tell, that of the last piece that was long enough."""
+        if len(t_s) >= 3:
+            self._step_s = float(np.median(np.diff(t_s)))
+        self._gaps += find_gaps(t_s, typical_step_s=self._step_s)
 
     def _from_reading(self) -> list[Alert]:
         """A shock known only from the newest reading's peak (no samples to time it by)."""
@@ -267,18 +347,16 @@ class ImpactWatch:
 
     def _buffer(self) -> Samples:
         buf = Samples.concatenate(self._blocks)
-        if len(buf) and buf.t_s[-1] - buf.t_s[0] > self.keep_s:
-            buf = buf.select(buf.t_s >= buf.t_s[-1] - self.keep_s)
         self._blocks = [buf]
         self._n_tail = 0
         return buf
 
     def _let_go(self) -> None:
         """Blocks wholly older than ``keep_s`` before the newest sample let go, as each block
-        comes (else a long run keeps every sample it had: hours of them per tool)."""
+        comes (a pumps-on stretch hours long is summarised only as it ends)."""
         t_end = float(self._blocks[-1].t_s[-1])
         while len(self._blocks) > 1 and self._blocks[1].t_s[0] < t_end - self.keep_s:
-            self._blocks.pop(0)
+            self._drop_first()
 
     def _recent(self, start: float) -> Samples:
         """The samples from ``start`` on, joining only the blocks that hold them (live blocks
@@ -341,10 +419,10 @@ class ImpactWatch:
         after = [s for s in self._stations if s.t_start_s > last.t_end_s]
         if station.t_start_s <= last.t_end_s or len(after) > self.max_after:
             return []
-        samples = self._buffer() if self._blocks else None
+        samples = self._summary() if self._seen_samples else None
         extra = list(self.evidence()) if self.evidence is not None else []
         history = list(self.drift()) if self.drift is not None else []
-        gaps = find_gaps(samples.t_s) if samples is not None else ()
+        gaps = samples.gaps if samples is not None else ()
         tracked = drift_inputs(
             history, self.cal, self.ref, self._stations, self._impacts, self.jumps, gaps
         )
