@@ -48,7 +48,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from benchmarks.harness import Row
@@ -58,6 +58,8 @@ from pipeline.sim.can_outputs import chunk_frames, run_frames
 
 SHORT, LONG = 48, 400
 PLAY = ("--station-s", "20", "--drill-s", "40", "--speed", "0", "--quiet")
+# a jar after the sixth station, B's bias changed by it: the doctor's live watch judges from then on
+EARLY_IMPACT = ("--impact-after", "5", "--fault", "B:bias_jump:0.005")
 
 # the child's peak RSS (KiB on Linux), as its parent sees it once it has ended
 _PEAK_RSS = (
@@ -68,8 +70,8 @@ _PEAK_RSS = (
 )
 
 
-def _monitor_peak_rss_mb(n_stations: int, folder: Path) -> float:
-    argv = [*pipeline_command(), "monitor", "--stations", str(n_stations), *PLAY]
+def _monitor_peak_rss_mb(n_stations: int, folder: Path, extra: Sequence[str] = ()) -> float:
+    argv = [*pipeline_command(), "monitor", "--stations", str(n_stations), *PLAY, *extra]
     out = subprocess.run(
         [sys.executable, "-c", _PEAK_RSS, *argv, "--out", str(folder / f"m{n_stations}")],
         check=True,
@@ -95,6 +97,16 @@ def rows() -> Iterable[Row]:
             _monitor_peak_rss_mb(LONG, Path(tmp)),
             f"the same, {SHORT} stations",
             _monitor_peak_rss_mb(SHORT, Path(tmp)),
+            unit="MB",
+            goal="<= 1.2",
+        )
+    with tempfile.TemporaryDirectory() as tmp:
+        yield Row(
+            f"`pipeline monitor` (simulated tool) peak RSS, {LONG} stations, a jar after the "
+            "sixth (the doctor judging from then on)",
+            _monitor_peak_rss_mb(LONG, Path(tmp), EARLY_IMPACT),
+            f"the same, {SHORT} stations",
+            _monitor_peak_rss_mb(SHORT, Path(tmp), EARLY_IMPACT),
             unit="MB",
             goal="<= 1.2",
         )

@@ -237,6 +237,11 @@ class ImpactWatch:
         """The pumps-on stretches as they start and end (each summarised once, when no impact
         still to be reported could reach into it)."""
         flow = new.flow
+        t_end_s = float(new.t_s[-1])
+        if flow.all() if self._flow_on else not flow.any():
+            # no edge: the cheap path of almost every live block
+            self._newest_s = t_end_s
+            return
         edges = np.diff(flow.astype(np.int8), prepend=np.int8(self._flow_on))
         for i in np.flatnonzero(edges):
             if edges[i] > 0:
@@ -245,7 +250,7 @@ class ImpactWatch:
                 self._ended.append((self._flow_since_s, float(new.t_s[i])))
                 self._flow_since_s = None
         self._flow_on = bool(flow[-1])
-        self._newest_s = float(new.t_s[-1])
+        self._newest_s = t_end_s
 
     def _summarise_ended(self) -> bool:
         """The ended pumps-on stretches summarised (their rotating stretches' swings and, where
@@ -257,9 +262,9 @@ class ImpactWatch:
                 break
             run = self._recent(from_s)
             run = run.select(run.t_s <= off_s)
-            swings, stretches = rotation_of(
-                run, self.cal, self._impacts, self._all_gaps(), self.config
-            )
+            # only the gaps inside it cut its stretches: found in it, not the whole buffer
+            gaps = find_gaps(run.t_s)
+            swings, stretches = rotation_of(run, self.cal, self._impacts, gaps, self.config)
             self._swings += swings
             self._stretches += stretches
             done += 1
@@ -299,24 +304,29 @@ class ImpactWatch:
         return SampleSummary(StationChannels.stack(self._rows), swings, stretches, tuple(gaps))
 
     def _forget_before(self, t_s: float) -> None:
-        """The samples before ``t_s`` let go (the buffer only ever moves on), their gaps kept."""
+        """The samples before ``t_s`` let go (the buffer only ever moves on)."""
         if t_s <= self._keep_from_s:
             return
         self._keep_from_s = t_s
-        while self._blocks and self._blocks[0].t_s[-1] < t_s:
-            self._drop_first()
-        if self._blocks and self._blocks[0].t_s[0] < t_s:
-            first = self._blocks[0]
-            old = first.t_s < t_s
-            self._note_gaps(first.t_s[: int(np.count_nonzero(old)) + 1])
-            self._blocks[0] = first.select(~old)
-        self._n_tail = min(self._n_tail, len(self._blocks))
+        n = 0
+        while n < len(self._blocks) and self._blocks[n].t_s[-1] < t_s:
+            n += 1
+        self._drop(n, t_s)
 
-    def _drop_first(self) -> None:
-        """The oldest block let go, its gaps kept (up to the first sample after it)."""
-        gone = self._blocks.pop(0)
-        after = self._blocks[0].t_s[:1] if self._blocks else np.zeros(0)
-        self._note_gaps(np.concatenate([gone.t_s, after]))
+    def _drop(self, n: int, t_s: float = -np.inf) -> None:
+        """The first ``n`` blocks let go, and of the next one its samples before ``t_s``; the
+        gaps of all they held kept (up to the first sample kept), found in one pass."""
+        gone = [b.t_s for b in self._blocks[:n]]
+        del self._blocks[:n]
+        if self._blocks:
+            first = self._blocks[0]
+            k = int(np.searchsorted(first.t_s, t_s))
+            gone.append(first.t_s[: k + 1])
+            if k:
+                self._blocks[0] = first.select(slice(k, None))
+        if gone:
+            self._note_gaps(np.concatenate(gone))
+        self._n_tail = min(self._n_tail, len(self._blocks))
 
     def _note_gaps(self, t_s: FloatArray) -> None:
         """The gaps of samples let go (up to the first kept), against their typical step, or,
@@ -355,8 +365,11 @@ class ImpactWatch:
         """Blocks wholly older than ``keep_s`` before the newest sample let go, as each block
         comes (a pumps-on stretch hours long is summarised only as it ends)."""
         t_end = float(self._blocks[-1].t_s[-1])
-        while len(self._blocks) > 1 and self._blocks[1].t_s[0] < t_end - self.keep_s:
-            self._drop_first()
+        n = 0
+        while n + 1 < len(self._blocks) and self._blocks[n + 1].t_s[0] < t_end - self.keep_s:
+            n += 1
+        if n:
+            self._drop(n)
 
     def _recent(self, start: float) -> Samples:
         """The samples from ``start`` on, joining only the blocks that hold them (live blocks
