@@ -155,6 +155,9 @@ def test_a_quiet_run_keeps_a_station_cycle_of_samples_whatever_its_length() -> N
     # from the newest station's start on at most, and no more than a station cycle before it
     assert stations[-2].t_start_s <= kept[0].t_s[0] <= stations[-1].t_start_s
     assert sum(len(b) for b in kept) < len(run.samples) / 10
+    # each station's statistics made on the plain frame after it (the last one's still to come)
+    assert len(watch._rows) == len(stations) - 1
+    watch.push(run.samples.select(slice(-1, None)))
     assert len(watch._rows) == len(stations)
     assert len(watch._stretches) == watch.config.max_stretches
 

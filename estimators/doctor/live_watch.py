@@ -209,25 +209,27 @@ class ImpactWatch:
                 self._n_tail = 0
             alerts += self._scan(samples)
             self._track_flow(samples)
-            if self._ended and self._summarise_ended():
+            # the summaries are made on a plain frame, not on one that completes a station
+            # (station -> survey is the latency that counts); a judgement makes them at once
+            if not stations and (len(self._rows) < len(self._stations) or self._ended):
+                self._summarise_stations()
+                self._summarise_ended()
                 self._forget_before(self._horizon_s())
         for st in sorted(stations, key=lambda s: s.t_start_s):
             self._stations.append(st)
-            window = self._recent(st.t_start_s) if self._blocks else Samples.empty()
-            self._rows.append(station_channels(window, [st]))
             if not self._seen_samples:
                 alerts += self._from_reading()
             alerts += self._judge(st)
-        if stations and self._blocks:
-            self._forget_before(self._horizon_s())
         return alerts
 
     def _horizon_s(self) -> float:
-        """The oldest sample still to be looked at: the next station's window (it starts after
-        the newest station's start), the pumps-on stretches not summarised yet, and where the
-        next scan starts (a little before the last one ended)."""
+        """The oldest sample still to be looked at: the windows of the stations not summarised
+        yet, or the next station's (it starts after the newest station's start), the pumps-on
+        stretches not summarised yet, and where the next scan starts (a little before the last
+        one ended)."""
         starts = [self._scanned_to - 2 * self.config.impact.merge_s]
-        starts.append(self._stations[-1].t_start_s if self._stations else -np.inf)
+        waiting = self._stations[len(self._rows) :] or self._stations[-1:]
+        starts.append(waiting[0].t_start_s if waiting else -np.inf)
         starts += [a for a, _ in self._ended[:1]]
         if self._flow_since_s is not None:
             starts.append(self._flow_since_s)
@@ -252,10 +254,16 @@ class ImpactWatch:
         self._flow_on = bool(flow[-1])
         self._newest_s = t_end_s
 
-    def _summarise_ended(self) -> bool:
+    def _summarise_stations(self) -> None:
+        """Each station's channel statistics, from the samples of its window."""
+        for st in self._stations[len(self._rows) :]:
+            window = self._recent(st.t_start_s) if self._blocks else Samples.empty()
+            self._rows.append(station_channels(window, [st]))
+
+    def _summarise_ended(self) -> None:
         """The ended pumps-on stretches summarised (their rotating stretches' swings and, where
         a judgement may take them, the stretches) once the scan has passed the burst an impact
-        just after them would cut from them; whether any was."""
+        just after them would cut from them."""
         done = 0
         for from_s, off_s in self._ended:
             if self._pending or off_s + self.config.burst_s >= self._scanned_to:
@@ -271,7 +279,6 @@ class ImpactWatch:
         del self._ended[:done]
         if done:
             self._stretches = self._needed_stretches()
-        return bool(done)
 
     def _needed_stretches(self) -> list[Stretch]:
         """The rotating stretches a judgement may take (``max_stretches`` either side of an
@@ -293,6 +300,7 @@ class ImpactWatch:
     def _summary(self) -> SampleSummary:
         """What a judgement takes of every sample so far: what was kept of those let go, and
         the rotation in the samples still held that is not summarised yet."""
+        self._summarise_stations()
         gaps = self._all_gaps()
         swings, stretches = self._swings, self._stretches
         pieces = [a for a, _ in self._ended[:1]]
