@@ -249,10 +249,10 @@ def test_letting_go_after_the_impacts_changes_no_judgement(
         held.append(float(watch._blocks[-1].t_s[-1] - watch._blocks[0].t_s[0]))
     assert len(watch.impacts) == 2
     assert judged == 6
-    # a station cycle (30 s station, 60 s drilling) and a block at most, after the impacts as
-    # before them
-    assert max(held) <= 30.0 + 60.0 + block_s
-    assert watch._blocks[0].t_s[0] > stations[-2].t_start_s
+    # two station cycles (30 s station, 60 s drilling) at most, after the impacts as before
+    # them: from the newest station's start, summarised on the frame after the next station's
+    assert max(held) <= 2 * (30.0 + 60.0)
+    assert watch._blocks[0].t_s[0] >= stations[-2].t_start_s
     assert len(watch._stretches) <= 2 * 2 * watch.config.max_stretches + 2
     assert [(round(g.start_s), round(g.end_s)) for g in watch._gaps] == [
         (round(a), round(b)) for a, b in cuts
