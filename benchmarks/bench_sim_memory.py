@@ -6,6 +6,8 @@ Rows:
   simulated tool (``--stations N --station-s 20 --drill-s 40 --speed 0 --quiet``: short
   stations and stretches, played as fast as it goes, so that 400 stations take half a minute),
   400 stations (240,000 samples) against 48 (goal: within 1.2x);
+- the same after an early impact (``--impact-after 5 --fault B:bias_jump:0.005``), the doctor's
+  live watch judging from the sixth station on (goal: within 1.2x);
 - the time to the run's first CAN frame, 400 stations at the scenario's own timings
   (1.4 M samples): planned and its first chunk made (``plan_run``, ``chunk_frames``), against
   what the monitor did before, the whole run made and encoded first (``simulate_run``,
@@ -40,6 +42,18 @@ itself keeps that grows with the run (tracemalloc, 400 stations): the plan 1.2 M
 truth, the 1 s thermal history) and the rig's WITS records, 0.8 MB when made whole, now made a
 thousand at a time as they are sent (:func:`pipeline.sim.rig.iter_depth_records`); a chunk's
 samples and frames add about 2 MB while it is made.
+
+After an early impact (issue 15, the row above it): the live watch kept every sample from the
+first impact on, up to 6 h of them (``keep_s``), since a judgement judged the stations and
+rotating stretches since then; 400 against 48 stations read 321.9 / 263.1, 322.5 / 261.3 and
+326.6 / 261.3 MB (1.22x, 1.23x, 1.25x, load 6 to 8). It now keeps, as they come, what a judgement
+takes of the samples (:class:`estimators.doctor.diagnosis.SampleSummary`: each station's channel
+statistics, each rotating stretch's swings, the stretches near each impact and the last ones,
+the gaps) and lets the samples go after an impact as before it: 310.7 / 259.9, 310.2 / 258.8 and
+306.2 / 258.8 MB (1.20x, 1.20x, 1.18x, same load), at the limit as the healthy run is. What the
+watch holds at the end of the run (tracemalloc, the same run fed in 1 s blocks): 0.42 MB at 48
+stations and 1.72 MB at 400 (some 3.7 KB a station: its channel statistics and spectrum, its
+stretch's swings), against 2.32 and 16.2 MB before.
 """
 
 from __future__ import annotations
