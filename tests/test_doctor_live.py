@@ -224,14 +224,15 @@ def test_letting_go_after_the_impacts_changes_no_judgement(
     )
     run = simulate_run(sc)
     samples = run.samples
-    for a, b in cuts:
-        samples = samples.select((samples.t_s < a) | (samples.t_s > b))
+    for lo, hi in cuts:
+        samples = samples.select((samples.t_s < lo) | (samples.t_s > hi))
     run = dataclasses.replace(run, samples=samples)
     cal = run.tool.calibration()
     stations = detect_stations(run.samples, STATION_CRITERIA)
     watch = ImpactWatch(cal, run.reference, max_after=3)
     t = run.samples.t_s
-    block_s, sent, judged, held = 20.0, 0, 0, []
+    block_s, sent, judged = 20.0, 0, 0
+    held: list[float] = []
     for t0 in np.arange(0.0, t[-1] + block_s, block_s):
         ready = [s for s in stations[sent:] if s.t_end_s < t0 + block_s]
         sent += len(ready)
