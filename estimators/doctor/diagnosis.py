@@ -1,8 +1,9 @@
 """The doctor: after each shock, which sensor broke, how sure we are, and can we survey on.
 
-:func:`diagnose` takes raw samples (optional: mud-pulse sources only have station averages),
-station readings, the calibration and the references, and for each impact (or group of impacts
-with no station between them) judges every sensor on the stations before and after:
+:func:`diagnose` takes raw samples, or what it takes of them kept as they come (a
+:class:`SampleSummary`, the live watch's), or neither (mud-pulse sources only have station
+averages), station readings, the calibration and the references, and for each impact (or group
+of impacts with no station between them) judges every sensor on the stations before and after:
 
 1. channel checks (:mod:`estimators.doctor.channel_checks`): pinned, dead, at the rail, noisy;
 2. station residuals (:mod:`estimators.doctor.fault_fit`): the best single-sensor change (bias,

@@ -21,19 +21,19 @@ without the reason.
 
 It keeps every station and, of the samples, what a judgement takes of them
 (:class:`estimators.doctor.diagnosis.SampleSummary`), as small summaries made as they come:
-each station's channel statistics when the station arrives, each pumps-on stretch's rotating
-stretches (their swings, and, for the rotation circle, the stretches themselves where a
-judgement may take them: the last ``max_stretches`` before each impact, the first after it,
-and the last ones of all, for an impact to come) once it has ended and the scan has passed
-the burst an impact just after it would cut from it, and the gaps of the samples let go.
-Nothing is written. The samples themselves are let go, before an impact and after it alike,
-as soon as nothing is left to make of them: it holds the newest station's window on (the next
-one's is after it), the pumps-on stretches not summarised yet and the next scan's start, so
-a run holds about a station cycle of samples whatever its length and its impacts, and never
-more than ``keep_s`` seconds of them (a pumps-on stretch hours long). Where the doctor takes a
-typical step over the whole recording, the summaries take that of what they summarise (a
-station's for its spectrum's frequencies, the samples let go for their gaps): the same at the
-tool's steady rate.
+each station's channel statistics (on the frame after the one that brought the station: the
+survey waits on that one), each pumps-on stretch's rotating stretches (their swings, and, for
+the rotation circle, the stretches themselves where a judgement may take them: the last
+``max_stretches`` before each impact, the first after it, and the last ones of all, for an
+impact to come) once it has ended and the scan has passed the burst an impact just after it
+would cut from it, and the gaps of the samples let go. Nothing is written. The samples
+themselves are let go, before an impact and after it alike, as soon as nothing is left to make
+of them: it holds the newest station's window on (the next one's is after it), the pumps-on
+stretches not summarised yet and the next scan's start, so a run holds a station cycle or two
+of samples whatever its length and its impacts, and never more than ``keep_s`` seconds of them
+(a pumps-on stretch hours long). Where the doctor takes a typical step over the whole
+recording, the summaries take that of what they summarise (a station's for its spectrum's
+frequencies, the samples let go for their gaps): the same at the tool's steady rate.
 
 A drift tracker's records (``drift``: a callable returning
 :attr:`estimators.drift.tracker.DriftTracker.history`) give each judgement what they give
