@@ -57,6 +57,17 @@ def test_gaps_are_found_from_the_sample_times() -> None:
     assert find_gaps(np.sort(t + rng.uniform(-0.04, 0.04, t.size))) == ()
 
 
+def test_a_piece_too_short_to_tell_its_step_takes_the_recordings() -> None:
+    """The live watch finds the gaps of the samples it lets go piece by piece: two samples
+    tell no typical step of their own, the recording's (given) does."""
+    t = np.array([100.0, 130.0])
+    assert find_gaps(t) == ()
+    assert [g.to_mapping() for g in find_gaps(t, typical_step_s=0.1)] == [
+        {"start_s": 100.0, "length_s": 30.0}
+    ]
+    assert find_gaps(np.array([100.0, 100.1]), typical_step_s=0.1) == ()
+
+
 def test_a_gap_takes_the_station_slots_of_the_stations_it_hid() -> None:
     starts = np.array([0.0, 360.0, 1080.0, 1440.0, 1800.0])  # the one at 720 s is lost
     gap = Gap(570.0, 360.0)
