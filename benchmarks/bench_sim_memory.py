@@ -51,7 +51,7 @@ takes of the samples (:class:`estimators.doctor.diagnosis.SampleSummary`: each s
 statistics, each rotating stretch's swings, the stretches near each impact and the last ones,
 the gaps) and lets the samples go after an impact as before it: 310.7 / 259.9, 310.2 / 258.8 and
 306.2 / 258.8 MB (1.20x, 1.20x, 1.18x, same load). In three runs of this table (load 3 to 6)
-it read 1.18x, 1.23x and 1.21x with the healthy row beside it at 1.19x, 1.20x and 1.21x; run in
+it read 1.18x, 1.23x and 1.21x with the healthy row beside it at 1.19x, 1.20x and 1.205x; run in
 turns, 400 stations read 310.8, 309.0 and 310.7 MB with the jar and 311.8, 312.7 and 310.3
 without: an impact costs no memory now, and the row is at the limit the healthy run is at,
 not clear of it (what grows is the healthy run's: rerun's buffers above). What the
