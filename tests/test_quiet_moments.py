@@ -19,10 +19,13 @@ import numpy as np
 import pytest
 
 from pipeline.runtime import McapSink, MonitorTerminal, RunContext, RunSummary, StreamBatch
+from pipeline.runtime.records import Survey
 from pipeline.runtime.sinks.quiet import Periodic
+from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, ToolRecording
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from transports.base import FrameBlock
+from transports.decode import Event, EventKind
 from transports.mcap.source import McapTransport
 
 FRAME_S = 0.01  # a sample's frames every 10 ms (100 Hz)
@@ -195,3 +198,69 @@ def test_the_sample_means_do_not_depend_on_how_the_samples_came(tmp_path: Path) 
     assert len(whole) == int(np.ceil(s.t_s[-1] / 10.0))
     assert messages(1) == whole
     assert messages(777) == whole
+
+
+RERUN_FLUSH_S = 0.5  # the rerun sink's default: how stale the viewer may be
+
+
+def _rerun_run(
+    tmp_path: Path, clock: Clock, monkeypatch: pytest.MonkeyPatch, quiet_s: float | None
+) -> tuple[list[tuple[float, str, list[float]]], list[float]]:
+    """A rerun sink driven as a live run drives it, 30 s: a batch every 10 ms (one completing
+    a survey every 0.25 s, so that some fall due), a quiet moment every ``quiet_s`` (none if
+    None). Returns each flush (when, where, when each batch it logged was queued) and when the
+    survey batches were queued."""
+    flushes: list[tuple[float, str, list[float]]] = []
+    where = ["frame"]
+    queued_at: dict[int, float] = {}
+
+    def flush(view: ToolRecording) -> None:  # the schedule is under test, not what is logged
+        flushes.append((clock.now_s, where[0], [queued_at[id(b)] for b in view.queue]))
+        view.queue.clear()
+
+    monkeypatch.setattr(ToolRecording, "flush", flush)
+    sink = RerunSink(RerunTarget(rrd=lambda s: tmp_path / "q.rrd"), flush_s=RERUN_FLUSH_S)
+    sink.open(RunContext(live=True))
+    survey = Survey.__new__(Survey)  # never read: the flush above does not log
+    surveys: list[float] = []
+    t_quiet = clock.now_s
+    for k in range(3000):
+        clock.now_s += FRAME_S
+        where[0] = "frame"
+        event = Event(k * FRAME_S, EventKind.RATE, "frame")
+        batch = StreamBatch("", surveys=[survey] if k % 25 == 24 else [], events=[event])
+        queued_at[id(batch)] = clock.now_s
+        if batch.surveys:
+            surveys.append(clock.now_s)
+        sink.write(batch)
+        if quiet_s is not None and clock.now_s - t_quiet >= quiet_s - 1e-9:
+            t_quiet = clock.now_s
+            where[0] = "quiet"
+            sink.tick()
+    return flushes, surveys
+
+
+def test_the_rerun_queue_is_logged_at_quiet_moments_within_flush_s(
+    tmp_path: Path, clock: Clock, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    flushes, surveys = _rerun_run(tmp_path, clock, monkeypatch, QUIET_S)
+    assert flushes[0][1] == "frame"  # the first batch at once: the viewer shows the tool
+    assert {w for _, w, _ in flushes[1:]} == {"quiet"}  # after it, none on a frame
+    stale = [t - q for t, _, queued in flushes for q in queued]
+    assert max(stale) <= RERUN_FLUSH_S + 1e-9  # the viewer never further behind than flush_s
+    logged = [q for _, _, queued in flushes for q in queued]
+    assert logged == sorted(logged)  # in the order they came, each once
+    assert len(logged) == len(set(logged)) == 3000  # the run ends on a quiet moment
+    assert set(surveys) <= set(logged)
+
+
+def test_without_quiet_moments_the_rerun_queue_waits_for_a_frame_completing_no_survey(
+    tmp_path: Path, clock: Clock, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    flushes, surveys = _rerun_run(tmp_path, clock, monkeypatch, None)
+    assert {w for _, w, _ in flushes} == {"frame"}
+    times = np.array([t for t, _, _ in flushes])
+    assert np.diff(times).min() >= RERUN_FLUSH_S - 1e-9  # once due, not more often
+    stale = [t - q for t, _, queued in flushes for q in queued]
+    assert max(stale) <= RERUN_FLUSH_S + 2 * FRAME_S + 1e-9  # one frame late at most
+    assert not set(times) & set(surveys)  # never on the frame that completes a survey

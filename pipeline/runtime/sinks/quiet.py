@@ -19,13 +19,15 @@ class Periodic:
     """Work due every ``every_s`` of wall time (``time.monotonic``); see the module docstring.
 
     It is due from the start (``done`` not yet called): a status is shown at the first frame.
+    ``first_gap_s``: how far off the next quiet moment is taken to be until two have been seen
+    (0: the first waits for it to be due; ``every_s``: work cheap to do early is done at it).
     """
 
-    def __init__(self, every_s: float) -> None:
+    def __init__(self, every_s: float, first_gap_s: float = 0.0) -> None:
         self.every_s = every_s
         self._done_s = -math.inf
         self._quiet_s: float | None = None
-        self._gap_s = 0.0  # between the last two quiet moments
+        self._gap_s = first_gap_s  # between the last two quiet moments
 
     def at_quiet(self, since_s: float | None = None) -> bool:
         """A quiet moment now: whether to do the work at it. ``since_s``: how long ago the

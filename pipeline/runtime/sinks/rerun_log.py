@@ -20,10 +20,13 @@ The entity tree and the layout are :mod:`pipeline.runtime.sinks.rerun_blueprint`
 - per event: a line in the events log and, for stations, QC failures, rejected surveys, shocks,
   warnings and alerts (kind ``EventKind.ALERT``, from whichever stage raises them), a marker.
 
-Batches are queued and logged together every ``flush_s`` of wall time (at the first batch after
-it that completes no survey, when the source is quiet, and at the end), in the order they came:
-the recording is the same as if each were logged as it came (every row carries its times), a
-viewer sees a survey up to ``flush_s`` later, as it sees the live rows, and the frame that
+Batches are queued and logged together every ``flush_s`` of wall time, in the order they came:
+at a live source's quiet moment, the last before ``flush_s`` has passed
+(:class:`~pipeline.runtime.sinks.quiet.Periodic`; a survey's flush is 10 ms of CPU, a 100 Hz
+sample's frames come every 10 ms); on a frame only where no quiet moment came in time (a
+replay, a source that never pauses), and never on one that completes a survey; and at the
+end. The recording is the same as if each were logged as it came (every row carries its times),
+a viewer sees a survey up to ``flush_s`` later, as it sees the live rows, and the frame that
 completes a station, the one a driller waits for, never carries rerun's cost (some 90 us an
 entity in rerun 0.41, whatever the call: 30 entities a survey).
 
@@ -45,7 +48,6 @@ from __future__ import annotations
 
 import math
 import re
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
@@ -77,6 +79,7 @@ from pipeline.runtime.context import RunContext
 from pipeline.runtime.records import LiveRows, RunSummary, StreamBatch, Survey
 from pipeline.runtime.sinks import rerun_blueprint as bp
 from pipeline.runtime.sinks.base import Sink
+from pipeline.runtime.sinks.quiet import Periodic
 from pipeline.runtime.sinks.rerun_clearance import ClearanceView
 from pipeline.runtime.sinks.rerun_viewer import compact_rrd
 from pipeline.runtime.stages.plan import plan_text
@@ -193,12 +196,10 @@ class ToolRecording:
     last: Survey | None = None
     tool: dict[str, Any] = field(default_factory=dict)
     counts: _Counts = field(default_factory=_Counts)
-    flush_s: float = 0.5
     pending: dict[str, list[tuple[Any, ...]]] = field(default_factory=dict)
     # the well path's entities, as the component batches of each row (see :meth:`_spatial`)
     spatial: dict[str, list[tuple[float, float, list[Any]]]] = field(default_factory=dict)
     queue: list[StreamBatch] = field(default_factory=list)  # batches not yet logged
-    last_flush: float = 0.0
     md_m: float = math.nan  # the last survey's MD: where the live rows sit on the md timeline
     _now: tuple[float, float] = (0.0, math.nan)  # the time and MD :meth:`_at` last set
 
@@ -210,15 +211,15 @@ class ToolRecording:
             self.md_m = self.ctx.depth.md_start_m
 
     # --- time --------------------------------------------------------------------------------
-    def _times(self, t_s: FloatArray, md_m: FloatArray) -> list[rr.TimeColumn]:
+    def _times(self, t_s: FloatArray, md_m: FloatArray) -> list[_Index]:
         """The rows' times as :meth:`_at` sets them: to the nearest nanosecond (a float array
         given to ``TimeColumn`` would be cut to the nanosecond below)."""
         ns = np.rint(t_s * 1e9).astype(np.int64)
         clock_ns = np.rint((self.t0_s + t_s) * 1e9).astype(np.int64)
         return [
-            rr.TimeColumn(bp.MD, sequence=np.rint(md_m).astype(np.int64)),
-            rr.TimeColumn(bp.TIMELINE, duration=ns.astype("timedelta64[ns]")),
-            rr.TimeColumn(bp.CLOCK, timestamp=clock_ns.astype("datetime64[ns]")),
+            _Index(bp.MD, pa.array(np.rint(md_m).astype(np.int64), pa.int64())),
+            _Index(bp.TIMELINE, pa.array(ns, pa.duration("ns"))),
+            _Index(bp.CLOCK, pa.array(clock_ns, pa.timestamp("ns"))),
         ]
 
     def _at(self, t_s: float, md_m: float | None = None) -> None:
@@ -270,7 +271,6 @@ class ToolRecording:
                 path, indexes=self._times(*_row_times(rows)), columns=_stacked(rows)
             )
         self.spatial = {}
-        self.last_flush = time.monotonic()
 
     def _scalar(self, path: str, value: float | FloatArray) -> None:
         """A row of a plot (one value, or the instances of one entity) at the time :meth:`_at`
@@ -434,13 +434,10 @@ class ToolRecording:
             self.rec.log(f"{path}/plan", strip, static=True)
 
     # --- per batch ------------------------------------------------------------------------------
-    def write(self, batch: StreamBatch) -> None:
-        """The batch queued; everything queued logged once ``flush_s`` has passed, except by a
-        batch that completes a survey (see the module docstring)."""
-        self.queue.append(batch)
-        if batch.surveys or time.monotonic() - self.last_flush < self.flush_s:
-            return
-        self.flush()
+    @property
+    def unlogged(self) -> bool:
+        """Whether anything is queued or buffered for the next :meth:`flush`."""
+        return bool(self.queue or self.pending or self.spatial)
 
     def _write(self, batch: StreamBatch) -> None:
         if batch.live is not None and len(batch.live):
@@ -746,6 +743,22 @@ def attitude_quaternions(
 
 
 @dataclass(frozen=True)
+class _Index:
+    """A timeline's column, the arrow array ``rr.TimeColumn`` would make (the same types), made
+    from int64 nanoseconds: ``TimeColumn`` takes numpy's datetime64 through pyarrow's pandas
+    path, 5x the cost, some 0.25 ms an entity and flush (35 entities a survey)."""
+
+    timeline: str
+    array: pa.Array
+
+    def timeline_name(self) -> str:
+        return self.timeline
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+@dataclass(frozen=True)
 class _Arrow:
     """An arrow array as rerun's column constructor takes a component batch."""
 
@@ -816,7 +829,8 @@ class RerunSink(Sink):
         if target.rrd is None and target.url is None:
             raise ValueError("a rerun target is a file per tool, a server URL, or both")
         self.target = target
-        self.flush_s = flush_s
+        # an early flush costs a few more, smaller chunks; a late one lands on a frame
+        self._flush = Periodic(flush_s, first_gap_s=flush_s)
         self.tools: dict[str, ToolRecording] = {}
         self.broken: dict[str, str] = {}
         self.files: dict[str, Path] = {}
@@ -853,7 +867,7 @@ class RerunSink(Sink):
                 rec.set_sinks(*sinks, default_blueprint=blueprint)
         else:
             rec.connect_grpc(self.target.url, default_blueprint=blueprint)
-        view = ToolRecording(stream, rec, self._ctx, self._ctx.t0_s or 0.0, flush_s=self.flush_s)
+        view = ToolRecording(stream, rec, self._ctx, self._ctx.t0_s or 0.0)
         view.start()
         self.tools[stream] = view
         return view
@@ -863,12 +877,16 @@ class RerunSink(Sink):
             return
         stream = batch.stream
 
-        def write() -> None:
+        def queue() -> None:
             view = self._tool(stream)
             if view is not None:
-                view.write(batch)
+                view.queue.append(batch)
 
-        self._guarded(stream, write)
+        self._guarded(stream, queue)
+        # on a frame only once no quiet moment came in time, and never on the one that
+        # completes a survey (the frame a driller waits for)
+        if not batch.surveys and self._flush.overdue():
+            self._flush_all()
 
     def _guarded(self, stream: str, step: Callable[[], None]) -> None:
         """``step`` of one tool's logging: its failing stops that tool's only."""
@@ -879,9 +897,16 @@ class RerunSink(Sink):
             warn("monitor", f"{stream or 'tool'}: rerun logging stopped: {exc}")
 
     def tick(self) -> None:
+        """A quiet moment: every tool's queue logged where the next quiet moment would come
+        after ``flush_s`` (:class:`Periodic`)."""
+        if self._flush.at_quiet():
+            self._flush_all()
+
+    def _flush_all(self) -> None:
         for stream, view in self.tools.items():
-            if (view.pending or view.spatial or view.queue) and stream not in self.broken:
+            if view.unlogged and stream not in self.broken:
                 self._guarded(stream, view.flush)
+        self._flush.done()
 
     def close(self, summary: RunSummary) -> None:
         for stream, view in self.tools.items():
