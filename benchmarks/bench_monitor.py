@@ -46,7 +46,7 @@ to gather returned p50 3.74 -> 2.30 ms at load 10 (the bare ``recv`` 0.40 ms at 
 Zenoh's transport adds 0.3 ms at p50 to the bare subscriber (0.95 against 0.68 ms, load 8:
 the callback's parse and the queue; zenoh-python's handler channels have no timed receive,
 so the callback stays). A live source now hands over a quiet moment (nothing waiting) at most
-every 0.4 s (``monitor.QUIET_S``), where the runtime ticks its sinks: rerun's flush falls
+every 0.4 s (``live_source.QUIET_S``), where the runtime ticks its sinks: rerun's flush falls
 between frames, not on one. On a shared machine the bare medium's own p99 is several ms.
 After all of it, at load 0.6 to 1.1 (the round's one quiet run): slcan every frame p50 1.86
 and p99 19.6 ms (7.5 to 8.8 in three runs at load 2 to 3), station -> survey p99 7.79 ms, the
@@ -115,8 +115,9 @@ from estimators.core.samples import FLOW
 from estimators.core.stations import detect_stations
 from estimators.drift.rotation_circle import rotation_reading
 from estimators.drift.tracker import DriftTracker
-from pipeline.commands.monitor import MonitorPipeline, build_pipeline, freeze_start_up, open_live
+from pipeline.commands.monitor import MonitorPipeline, build_pipeline
 from pipeline.runtime import MonitorTerminal, RunContext, StreamBatch, WellDepth
+from pipeline.runtime.live_source import open_live
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
 from pipeline.runtime.stages.base import Stage
@@ -402,7 +403,6 @@ def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str, str]:
         with StepClock().installed() as clock:
             pipe, probe = _monitor(folder, clock)
             sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
-            freeze_start_up()  # as the monitor does before its live loop
             with source:
                 # the idle timeout counts from the start: the sender's start-up is inside it
                 summary = pipe.runtime.run(

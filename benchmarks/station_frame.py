@@ -40,8 +40,9 @@ from typing import Any
 import numpy as np
 
 from benchmarks.live_sender import latency_run
-from pipeline.commands.monitor import MonitorPipeline, build_pipeline, freeze_start_up
+from pipeline.commands.monitor import MonitorPipeline, build_pipeline
 from pipeline.runtime import MonitorTerminal, RunContext
+from pipeline.runtime.quiet_gc import freeze_start_up
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
 from pipeline.runtime.stages.base import Stage
@@ -139,7 +140,7 @@ def profile(repeat: int, with_cprofile: bool) -> str:
             clock = _Clock()
             _instrument(pipe, clock)
             runtime = pipe.runtime
-            freeze_start_up()  # as the monitor does before its live loop
+            freeze_start_up()  # as a live run's loop does first (QuietCollections)
             runtime.start()
             for block in blocks:
                 before = dict(clock.spent)

@@ -26,7 +26,7 @@ from benchmarks.bench_monitor import (
     _sender,
     _tool_spec,
 )
-from pipeline.commands.monitor import freeze_start_up, open_live
+from pipeline.runtime.live_source import open_live
 
 
 def station_latencies(kind: str, folder: Path) -> tuple[list[float], float, float]:
@@ -42,7 +42,6 @@ def station_latencies(kind: str, folder: Path) -> tuple[list[float], float, floa
         with StepClock().installed() as clock:
             pipe, probe = _monitor(folder, clock)
             sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
-            freeze_start_up()
             with source:
                 pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
         sender.wait(timeout=60)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import itertools
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,18 +19,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.cli import main
 from pipeline.runtime import McapSink, MonitorTerminal, RunContext, RunSummary, StreamBatch
+from pipeline.runtime.live_source import CAN_BATCH_S, CAN_GAP_S, QUIET_S, open_live
 from pipeline.runtime.records import Survey
 from pipeline.runtime.sinks.quiet import Periodic
 from pipeline.runtime.sinks.rerun_log import RerunSink, RerunTarget, ToolRecording
 from pipeline.sim import Scenario, simulate_run
 from pipeline.sim.can_outputs import run_frames
 from transports.base import FrameBlock
+from transports.can.bus import CanBusTransport
 from transports.decode import Event, EventKind
+from transports.mcap.recorder import McapRecorder
 from transports.mcap.source import McapTransport
 
 FRAME_S = 0.01  # a sample's frames every 10 ms (100 Hz)
-QUIET_S = 0.4  # as the monitor's sources hand over quiet moments (monitor.QUIET_S)
 FLUSH_S = 2.0
 
 
@@ -264,3 +268,65 @@ def test_without_quiet_moments_the_rerun_queue_waits_for_a_frame_completing_no_s
     stale = [t - q for t, _, queued in flushes for q in queued]
     assert max(stale) <= RERUN_FLUSH_S + 2 * FRAME_S + 1e-9  # one frame late at most
     assert not set(times) & set(surveys)  # never on the frame that completes a survey
+
+
+def test_a_live_source_hands_over_quiet_moments_and_the_monitor_its_gather() -> None:
+    with (
+        open_live("can:virtual:quiet-gather") as monitor,
+        open_live("can:virtual:quiet-gather", gather=False) as record,
+    ):
+        assert isinstance(monitor, CanBusTransport)
+        assert isinstance(record, CanBusTransport)
+        assert monitor.quiet_s == record.quiet_s == QUIET_S
+        assert (monitor.batch_s, monitor.gap_s) == (CAN_BATCH_S, CAN_GAP_S)
+        bare = CanBusTransport("virtual:quiet-gather")
+        assert (record.batch_s, record.gap_s) == (bare.batch_s, bare.gap_s)
+        bare.close()
+
+
+def test_pipeline_record_flushes_its_file_at_quiet_moments(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A tool at 100 Hz on a virtual bus, recorded for 3 s with a 1 s flush: every flush of the
+    file comes at a quiet moment, none on a frame (issue 15; it used to be every one)."""
+    where: list[str] = []
+    real_flush, real_tick = McapRecorder.flush, McapSink.tick
+    in_tick = [False]
+
+    def flush(self: McapRecorder) -> None:
+        where.append("quiet" if in_tick[0] else "frame")
+        real_flush(self)
+
+    def tick(self: McapSink) -> None:
+        in_tick[0] = True
+        try:
+            real_tick(self)
+        finally:
+            in_tick[0] = False
+
+    monkeypatch.setattr(McapRecorder, "flush", flush)
+    monkeypatch.setattr(McapSink, "tick", tick)
+    blocks = _blocks()[:400]
+    sender = CanBusTransport("virtual:record-quiet")
+    stop = threading.Event()
+
+    def send() -> None:
+        for block in blocks:
+            if stop.wait(FRAME_S):
+                return
+            for frame in block.frames():
+                sender.send(frame)
+
+    thread = threading.Thread(target=send)
+    out = tmp_path / "live.mcap"
+    argv = ["record", "can:virtual:record-quiet", "-o", str(out), "--flush-s", "1"]
+    thread.start()
+    try:
+        assert main([*argv, "--duration", "3", "--quiet"]) == 0
+    finally:
+        stop.set()
+        thread.join()
+        sender.close()
+    assert len(where) >= 2
+    assert set(where) == {"quiet"}
+    assert _frames_in(out) > 0

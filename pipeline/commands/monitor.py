@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import gc
 import json
 import signal
 import sys
@@ -66,11 +65,6 @@ BAD_INPUT = 2
 SOURCE_FAILED = 1  # the source failed while running (an adapter unplugged): the files are whole
 COMMAND = "monitor"
 DEFAULT_SPEED = 300.0  # the default five-hour simulated run in about a minute
-CAN_BATCH_S = 0.002  # gather CAN frames this long at most (a sample's frames come within 0.5 ms)
-CAN_GAP_S = 0.0005  # and no longer than this after the last: the sample is whole
-# a live source's quiet moment at most this often: the sinks' periodic work (rerun's queue,
-# logged every 0.5 s) done between frames, not on one; under rerun's 0.5 s, so it falls there
-QUIET_S = 0.4
 
 
 def monitor_stages(
@@ -245,34 +239,6 @@ def _keyed(args: argparse.Namespace) -> str:
     if not args.source.startswith("zenoh:") or "@" in args.source:
         raise InputError(f"--key {args.key!r} is for a zenoh:ENDPOINT source, not {args.source}")
     return f"{args.source}@{args.key}"
-
-
-def freeze_start_up() -> None:
-    """Everything made so far (modules, the chain, rerun's and the simulated run's objects) left
-    out of the garbage collector's passes from now on: a full pass over them took 310 ms, on
-    one frame, in a 140 s live run; what the run itself makes is still collected."""
-    gc.collect()
-    gc.freeze()
-
-
-def open_live(spec: str) -> Transport:
-    """A live source as the monitor opens it (CAN frames gathered for 2 ms at most, 0.5 ms
-    after the last; a quiet moment every ``QUIET_S`` at most, CAN and Zenoh)."""
-    from transports.base import open_transport  # noqa: PLC0415
-
-    if spec.startswith("can:") and "batch_s=" not in spec:
-        spec += ("&" if "?" in spec else "?") + f"batch_s={CAN_BATCH_S}"
-    if spec.startswith("can:") and "gap_s=" not in spec:
-        spec += f"&gap_s={CAN_GAP_S}"
-    if spec.startswith("can:") and "quiet_s=" not in spec:
-        spec += f"&quiet_s={QUIET_S}"
-    source = open_transport(spec)
-    if spec.startswith("zenoh:"):  # zenoh is imported by now
-        from transports.zenoh import ZenohTransport  # noqa: PLC0415
-
-        if isinstance(source, ZenohTransport):
-            source.quiet_s = QUIET_S
-    return source
 
 
 # --- outputs -----------------------------------------------------------------------------------
@@ -535,7 +501,7 @@ def _scenario(args: argparse.Namespace) -> Scenario | None:
 
 def _open(args: argparse.Namespace, scenario: Scenario | None) -> _Live:
     """The source and the calibrations (the simulated tool's own unless ``--cal``)."""
-    from pipeline.runtime import WellDepth, open_rig  # noqa: PLC0415
+    from pipeline.runtime import WellDepth, open_live, open_rig  # noqa: PLC0415
     from pipeline.runtime.tool_chains import CalibrationBook  # noqa: PLC0415
     from pipeline.sim import RigServer, plan_run  # noqa: PLC0415
     from pipeline.sim.live import SimulatedSource  # noqa: PLC0415
@@ -618,8 +584,7 @@ def _run_until_stopped(
         info(COMMAND, f"listening on {where}", args.quiet and not viewer)
         if viewer is not None:
             info(COMMAND, f"web viewer: {viewer.web_url}")
-        freeze_start_up()
-        with live.source:
+        with live.source:  # the runtime leaves start-up out of the collector's passes
             summary = runtime.run(
                 live.source,
                 stop,

@@ -83,12 +83,12 @@ def run(args: argparse.Namespace) -> int:
         SurveyCsvSink,
         TerminalSink,
         WellDepth,
+        open_live,
         open_rig,
     )
     from pipeline.runtime.stages.chains import default_stages  # noqa: PLC0415
     from pipeline.runtime.stages.stations import StationDetection  # noqa: PLC0415
     from pipeline.runtime.summary_text import count_text  # noqa: PLC0415
-    from transports.base import open_transport  # noqa: PLC0415
 
     # written in place as it records (flushed every --flush-s), so never over an input
     refuse_overwrite(
@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     if args.surveys and cal is None:
         warn(COMMAND, "--surveys needs --cal: no surveys will be written")
     stages: list[StageFactory] = default_stages() if cal is not None else [StationDetection]
-    source = open_transport(args.source)
+    source = open_live(args.source, gather=False)  # quiet moments: flushes off the frames
     ctx = RunContext(
         calibration=cal,
         reference=ref,

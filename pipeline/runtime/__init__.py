@@ -1,13 +1,14 @@
 """The runtime: sources through decoders and per-stream stages into sinks, live and in replay.
 
-Owns the engine (``engine``), what every stage and sink may read (``context``: the run's context
-and its knobs), what flows through it (``records``: the survey record, batches, the live view's
-rows, each stream's state, the summary), the stages (``stages/``: station detection, bench
-survey, drift tracking, QC, the doctor's alerts, position uncertainty and clearance, the live
-view; composed in ``stages/chains``), the sinks (``sinks/``: survey CSV, terminal, memory, MCAP,
-rerun, the monitor's status, latency), many tools on one source (``tool_chains``), a recording
-through it (``replay``, and ``recording`` for the doctor) and the summary as text
-(``summary_text``).
+Owns the engine (``engine``; a live source as the live commands open it, ``live_source``, and a
+live run's full garbage collections at its quiet moments, ``quiet_gc``), what every stage and
+sink may read (``context``: the run's context and its knobs), what flows through it (``records``:
+the survey record, batches, the live view's rows, each stream's state, the summary), the stages
+(``stages/``: station detection, bench survey, drift tracking, QC, the doctor's alerts, position
+uncertainty and clearance, the live view; composed in ``stages/chains``), the sinks (``sinks/``:
+survey CSV, terminal, memory, MCAP, rerun, the monitor's status, latency), many tools on one
+source (``tool_chains``), a recording through it (``replay``, and ``recording`` for the doctor)
+and the summary as text (``summary_text``).
 Imports estimators, transports, :mod:`pipeline.files` and the pipeline's top-level modules.
 """
 
@@ -29,6 +30,7 @@ from pipeline.runtime.context import (
 )
 from pipeline.runtime.depth_feed import open_rig, recorded_depth
 from pipeline.runtime.engine import Runtime, coalesce
+from pipeline.runtime.live_source import open_live
 from pipeline.runtime.recording import Recording, StreamRecording, load_recording, recording_path
 from pipeline.runtime.records import (
     CLEARANCE_COLUMNS,
@@ -138,6 +140,7 @@ __all__ = [
     "insert_after",
     "insert_before",
     "load_recording",
+    "open_live",
     "open_rig",
     "progress_text",
     "recorded_bha_changes",

@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 
 from pipeline.runtime.context import RunContext
+from pipeline.runtime.quiet_gc import QuietCollections
 from pipeline.runtime.records import RunSummary, StreamBatch, StreamState
 from pipeline.runtime.reorder import ReorderBuffer
 from pipeline.runtime.sinks.base import RawTap, Sink
@@ -341,35 +342,41 @@ class Runtime:
         live source (``ctx.live``) that fails while running (an adapter unplugged) ends the run
         like the end of input, with ``summary.source_error`` saying why: what came before is
         kept.
-        Sinks are closed whatever happens, so a recording is always left readable.
+        Sinks are closed whatever happens, so a recording is always left readable. A live
+        run's full garbage collections are made at its quiet moments, after the sinks' work
+        (:class:`~pipeline.runtime.quiet_gc.QuietCollections`).
         """
         self.start()
         t_start = time.monotonic()
         silence = _Silence(t_start, on_quiet, quiet_every_s)
+        collections = QuietCollections(self.ctx.live)
         try:
-            while not (stop is not None and stop.is_set()):
-                try:
-                    items = source.receive_batch(max_frames, poll_s)
-                except TransportError as exc:
-                    if not self.ctx.live:  # a file that fails is the caller's error to report
-                        raise
-                    self.summary.source_error = str(exc)
-                    break
-                now = time.monotonic()
-                if items:
-                    silence.data(now)
-                    self.feed(items)
-                elif source.at_end:
-                    break
-                else:
-                    for sink in self.sinks:
-                        sink.tick()
-                    self._tell()
-                    quiet_s = silence.quiet(now)
-                    if idle_timeout_s is not None and quiet_s > idle_timeout_s:
+            with collections:
+                while not (stop is not None and stop.is_set()):
+                    try:
+                        items = source.receive_batch(max_frames, poll_s)
+                    except TransportError as exc:
+                        if not self.ctx.live:  # a file that fails is the caller's error to report
+                            raise
+                        self.summary.source_error = str(exc)
                         break
-                if duration_s is not None and now - t_start >= duration_s:
-                    break
+                    now = time.monotonic()
+                    if items:
+                        silence.data(now)
+                        self.feed(items)
+                        collections.after_frames()
+                    elif source.at_end:
+                        break
+                    else:
+                        for sink in self.sinks:
+                            sink.tick()
+                        collections.at_quiet()
+                        self._tell()
+                        quiet_s = silence.quiet(now)
+                        if idle_timeout_s is not None and quiet_s > idle_timeout_s:
+                            break
+                    if duration_s is not None and now - t_start >= duration_s:
+                        break
         except KeyboardInterrupt:
             pass
         except BaseException:
