@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
+import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from pipeline.commands.monitor import build_pipeline
@@ -90,3 +91,12 @@ def test_a_batch_completing_a_survey_is_not_logged_at_once(tmp_path: Path) -> No
     view.queue.clear()
     sink.write(StreamBatch("", events=[]))
     assert not view.queue
+
+
+def test_the_views_arrow_arrays_come_from_the_system_allocator(tmp_path: Path) -> None:
+    """pyarrow's mimalloc pool kept what the view's arrays freed (28 MB of a 400-station run,
+    the monitor's memory row); malloc hands it to the next ones."""
+    pa.set_memory_pool(pa.mimalloc_memory_pool())
+    sink = RerunSink(RerunTarget(rrd=lambda s: tmp_path / "pool.rrd"))
+    sink.open(RunContext())
+    assert pa.default_memory_pool().backend_name == "system"

@@ -839,6 +839,10 @@ class RerunSink(Sink):
 
     def open(self, ctx: RunContext) -> None:
         self._ctx = ctx
+        # the view's arrow arrays (rerun's archetypes; the well path, whole at every survey)
+        # from the system allocator: pyarrow's default, mimalloc, kept what they freed, 28 MB
+        # of a 400-station run's 62 MB of rerun's, where malloc gives it to the next arrays
+        pa.set_memory_pool(pa.system_memory_pool())
 
     def _tool(self, stream: str) -> ToolRecording | None:
         view = self.tools.get(stream)
