@@ -40,6 +40,19 @@ itself keeps that grows with the run (tracemalloc, 400 stations): the plan 1.2 M
 truth, the 1 s thermal history) and the rig's WITS records, 0.8 MB when made whole, now made a
 thousand at a time as they are sent (:func:`pipeline.sim.rig.iter_depth_records`); a chunk's
 samples and frames add about 2 MB while it is made.
+
+Rerun's part (issue 15, round 20; in-process peak RSS, load 5 to 8): 400 stations 312 MB with
+the rerun sink, 250 MB with its logging left out (48 stations: 259 and 232). Of the 62 MB, the
+well path logged whole at every survey 30 MB, the queue's batches and the Python side of the
+view 18 MB, what rerun was sent the rest. Most of it was not rerun's own: pyarrow's default
+memory pool (mimalloc) kept what the view's arrow arrays freed (the archetypes', the path's,
+made anew at every survey and flush). From the system allocator (``RerunSink.open`` sets it)
+the 400-station run peaks at 285 to 289 MB, the 48-station one at 256; the row reads 1.11x
+(287.1 / 259.7 MB, load 6 to 7) against 1.18x (306.7 / 259.7) for the tree before, run in
+turns. Rerun's batcher (``RERUN_FLUSH_TICK_SECS=0.02``, ``RERUN_FLUSH_NUM_BYTES=65536``:
+316 MB) and the compaction at the end (``rerun rrd optimize``, a child process, which the row
+counts: 99 MB at most) are not what grows; a served run's buffer is the viewer server's, in its
+own process (``--server-memory-limit 25%``).
 """
 
 from __future__ import annotations
