@@ -89,6 +89,23 @@ station -> survey 7.31 ms (4 surveys each); the slowest 1 % over Zenoh: 48 % the
 with no one step taking half of it, 40 % the medium (its share at p50 0.76 ms against the bare
 subscriber's 0.61). Under load (2 to 7) every frame's p99 is 4 to 17 ms, mostly the medium's
 and the machine's.
+
+Quiet moments, round 20 (issue 15). The rerun sink's flush is scheduled by
+:class:`~pipeline.runtime.sinks.quiet.Periodic`, as the MCAP flush is: at the last quiet moment
+before its 0.5 s is due, on a frame only where none came in time (every flush of a latency run
+but the first now falls at a quiet moment, 347 of 348); its time columns are built from int64
+nanoseconds (a survey's flush 10.6 against 11.7 ms of CPU on average, in-process at load 3; it
+stays more than a 100 Hz sample's 10 ms). A live run's older garbage collections are made at
+its quiet moments (:mod:`pipeline.runtime.quiet_gc`): generation-1 passes on frames, 8 a run
+at up to 4.7 ms (slcan, load 4), are now none; the full passes (none on a frame in either tree
+once start-up is frozen) come at a quiet moment, one a run, 16 ms. `pipeline record` opens its
+source with quiet moments too (:func:`pipeline.runtime.live_source.open_live`). In turns at load
+0.5 to 0.7, this tree against the one before (a19d11b): slcan every frame p99 3.79 against
+4.87 ms (the slowest 1 % waiting for the loop 13 against 18 %), Zenoh 4.09 against 4.22 ms;
+p50 1.96 and 2.38 against 1.89 and 2.02 ms; station -> survey p99 9.14 and 8.44 against 8.38
+and 9.53 ms; rerun logging on against off 1.25x both. The machine was slower than the round
+before's (the tree before gave 2.67 to 3.55 ms then): the goal's misses are the frames' own
+feeds now (50 to 68 % of the slowest 1 %, no one step), not the sinks' periodic work.
 """
 
 from __future__ import annotations

@@ -22,8 +22,8 @@ The entity tree and the layout are :mod:`pipeline.runtime.sinks.rerun_blueprint`
 
 Batches are queued and logged together every ``flush_s`` of wall time, in the order they came:
 at a live source's quiet moment, the last before ``flush_s`` has passed
-(:class:`~pipeline.runtime.sinks.quiet.Periodic`; a survey's flush is 10 ms of CPU, a 100 Hz
-sample's frames come every 10 ms); on a frame only where no quiet moment came in time (a
+(:class:`~pipeline.runtime.sinks.quiet.Periodic`; a survey's flush is 10 to 14 ms of CPU, a
+100 Hz sample's frames come every 10 ms); on a frame only where no quiet moment came in time (a
 replay, a source that never pauses), and never on one that completes a survey; and at the
 end. The recording is the same as if each were logged as it came (every row carries its times),
 a viewer sees a survey up to ``flush_s`` later, as it sees the live rows, and the frame that
@@ -746,7 +746,8 @@ def attitude_quaternions(
 class _Index:
     """A timeline's column, the arrow array ``rr.TimeColumn`` would make (the same types), made
     from int64 nanoseconds: ``TimeColumn`` takes numpy's datetime64 through pyarrow's pandas
-    path, 5x the cost, some 0.25 ms an entity and flush (35 entities a survey)."""
+    path, 5x the cost (the three columns of an entity 331 against 64 us, load 4; a survey's
+    flush, 35 entities, 10.6 against 11.7 ms of CPU on average, load 3)."""
 
     timeline: str
     array: pa.Array
