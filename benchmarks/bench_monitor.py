@@ -96,8 +96,8 @@ before its 0.5 s is due, on a frame only where none came in time (on a quiet mac
 trees flush at 347 quiet moments of a latency run and on its first frame or none: it is the
 loaded machine, quiet moments late, that the schedule is for); its time columns are built
 from int64 nanoseconds (a survey's flush 10.6 against 11.7 ms of CPU on average, in-process at
-load 3; it stays more than a 100 Hz sample's 10 ms). A live run's older garbage collections are made at
-its quiet moments (:mod:`pipeline.runtime.quiet_gc`): generation-1 passes on frames, 8 a run
+load 3; it stays more than a 100 Hz sample's 10 ms). A live run's older garbage collections are
+made at its quiet moments (:mod:`pipeline.runtime.quiet_gc`): generation-1 passes on frames, 8 a run
 at up to 4.7 ms (slcan, load 4), are now none; the full passes (none on a frame in either tree
 once start-up is frozen) come at a quiet moment, one a run, 16 ms. `pipeline record` opens its
 source with quiet moments too (:func:`pipeline.runtime.live_source.open_live`). In turns at load
