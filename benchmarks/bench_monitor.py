@@ -46,7 +46,7 @@ to gather returned p50 3.74 -> 2.30 ms at load 10 (the bare ``recv`` 0.40 ms at 
 Zenoh's transport adds 0.3 ms at p50 to the bare subscriber (0.95 against 0.68 ms, load 8:
 the callback's parse and the queue; zenoh-python's handler channels have no timed receive,
 so the callback stays). A live source now hands over a quiet moment (nothing waiting) at most
-every 0.4 s (``monitor.QUIET_S``), where the runtime ticks its sinks: rerun's flush falls
+every 0.4 s (``live_source.QUIET_S``), where the runtime ticks its sinks: rerun's flush falls
 between frames, not on one. On a shared machine the bare medium's own p99 is several ms.
 After all of it, at load 0.6 to 1.1 (the round's one quiet run): slcan every frame p50 1.86
 and p99 19.6 ms (7.5 to 8.8 in three runs at load 2 to 3), station -> survey p99 7.79 ms, the
@@ -89,6 +89,24 @@ station -> survey 7.31 ms (4 surveys each); the slowest 1 % over Zenoh: 48 % the
 with no one step taking half of it, 40 % the medium (its share at p50 0.76 ms against the bare
 subscriber's 0.61). Under load (2 to 7) every frame's p99 is 4 to 17 ms, mostly the medium's
 and the machine's.
+
+Quiet moments, round 20 (issue 15). The rerun sink's flush is scheduled by
+:class:`~pipeline.runtime.sinks.quiet.Periodic`, as the MCAP flush is: at the last quiet moment
+before its 0.5 s is due, on a frame only where none came in time (on a quiet machine both
+trees flush at 347 quiet moments of a latency run and on its first frame or none: it is the
+loaded machine, quiet moments late, that the schedule is for); its time columns are built
+from int64 nanoseconds (a survey's flush 10.6 against 11.7 ms of CPU on average, in-process at
+load 3; it stays more than a 100 Hz sample's 10 ms). A live run's older garbage collections are
+made at its quiet moments (:mod:`pipeline.runtime.quiet_gc`): generation-1 passes on frames, 8 a run
+at up to 4.7 ms (slcan, load 4), are now none; the full passes (none on a frame in either tree
+once start-up is frozen) come at a quiet moment, one a run, 16 ms. `pipeline record` opens its
+source with quiet moments too (:func:`pipeline.runtime.live_source.open_live`). In turns at load
+0.5 to 0.7, this tree against the one before (a19d11b): slcan every frame p99 3.79 against
+4.87 ms (the slowest 1 % waiting for the loop 13 against 18 %), Zenoh 4.09 against 4.22 ms;
+p50 1.96 and 2.38 against 1.89 and 2.02 ms; station -> survey p99 9.14 and 8.44 against 8.38
+and 9.53 ms; rerun logging on against off 1.25x both. The machine was slower than the round
+before's (the tree before gave 2.67 to 3.55 ms then): the goal's misses are the frames' own
+feeds now (50 to 68 % of the slowest 1 %, no one step), not the sinks' periodic work.
 """
 
 from __future__ import annotations
@@ -115,8 +133,9 @@ from estimators.core.samples import FLOW
 from estimators.core.stations import detect_stations
 from estimators.drift.rotation_circle import rotation_reading
 from estimators.drift.tracker import DriftTracker
-from pipeline.commands.monitor import MonitorPipeline, build_pipeline, freeze_start_up, open_live
+from pipeline.commands.monitor import MonitorPipeline, build_pipeline
 from pipeline.runtime import MonitorTerminal, RunContext, StreamBatch, WellDepth
+from pipeline.runtime.live_source import open_live
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
 from pipeline.runtime.stages.base import Stage
@@ -402,7 +421,6 @@ def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str, str]:
         with StepClock().installed() as clock:
             pipe, probe = _monitor(folder, clock)
             sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
-            freeze_start_up()  # as the monitor does before its live loop
             with source:
                 # the idle timeout counts from the start: the sender's start-up is inside it
                 summary = pipe.runtime.run(
