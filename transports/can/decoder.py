@@ -82,6 +82,62 @@ class _Merged(NamedTuple):
     aux_vals: NDArray[np.float64]  # (4, N_AUX): STATUS, TEMP, SHOCK, TICK (TICK in counts)
 
 
+# the frames of one sample on a healthy bus, in the order the tool sends them (can.md)
+_ONE_KINDS = (ACC, MAG, AUX)
+
+
+class _OneSample(NamedTuple):
+    """What the one-sample path needs of the layouts of ACC_RAW, MAG_RAW and AUX, as Python
+    numbers: each frame's id and length, each signal's (shift, mask, sign half, little-endian,
+    lowest and highest count), the SEQ rows, and the scale and offset of the values read."""
+
+    ids: list[int]
+    lengths: list[int]
+    signals: tuple[tuple[tuple[int, int, int, bool, int, int], ...], ...]
+    seq_rows: tuple[int, ...]
+    aux_rows: tuple[int, ...]  # STATUS, TEMP, SHOCK, TICK
+    aux_physical: tuple[tuple[int, float, float], ...]  # STATUS, TEMP, SHOCK: row, scale, offset
+    # per volts frame: (row, scale, offset) of its three volts, and whether the offsets are
+    # added (the block path adds them only where one of the three is not 0: -0.0 stays -0.0)
+    volts: tuple[tuple[tuple[tuple[int, float, float], ...], bool], ...]
+
+    @classmethod
+    def of(cls, layouts: Sequence[MessageLayout]) -> _OneSample | None:
+        """The table for the layouts of ``_ONE_KINDS``; None where one is an extended frame
+        (its id carries a flag bit: the block path takes those)."""
+        if any(m.extended for m in layouts):
+            return None
+        rows = [{s.name: r for r, s in enumerate(m.signals)} for m in layouts]
+
+        def physical(k: int, names: Sequence[str]) -> tuple[tuple[int, float, float], ...]:
+            sig = layouts[k].signals
+            return tuple((rows[k][n], sig[rows[k][n]].scale, sig[rows[k][n]].offset) for n in names)
+
+        volts = tuple(physical(k, _VOLTS[k]) for k in (ACC, MAG))
+        return cls(
+            ids=[m.frame_id for m in layouts],
+            lengths=[m.length for m in layouts],
+            signals=tuple(
+                tuple(
+                    (
+                        s.shift,
+                        (1 << s.length) - 1,
+                        1 << (s.length - 1) if s.signed else 0,
+                        s.little_endian,
+                        s.raw_min,
+                        s.raw_max,
+                    )
+                    for s in m.signals
+                )
+                for m in layouts
+            ),
+            seq_rows=tuple(r["SEQ"] for r in rows),
+            aux_rows=tuple(rows[AUX][n] for n in _AUX_SIGNALS),
+            aux_physical=physical(AUX, _AUX_SIGNALS[:3]),
+            volts=tuple((v, any(offset for _, _, offset in v)) for v in volts),
+        )
+
+
 class CanDecoder:
     """The decoder of one CAN stream (one tool): stateful across blocks, never raises.
 
@@ -126,7 +182,8 @@ class CanDecoder:
         self._cum_ms = 0  # tool clock of the last AUX, unwrapped
         self._anchor: tuple[float, int] | None = None  # receive time, tool ms
         self._problem_counts: Counter[str] = Counter()
-        self._last_raw: dict[int, NDArray[np.int64]] = {}  # last frame's signals, by kind
+        self._last_raw: dict[int, tuple[int, ...]] = {}  # last frame's signal counts, by kind
+        self._one = _OneSample.of(self.layouts[:TOOL])
 
     # --- public -----------------------------------------------------------------------------
     def decode(self, frames: Sequence[RawFrame]) -> Decoded:
@@ -145,6 +202,15 @@ class CanDecoder:
         return out
 
     def decode_block(self, block: FrameBlock) -> Decoded:
+        n = len(block)
+        if n == len(_ONE_KINDS) and not len(self._pending) and self._one is not None:
+            one = self._one_sample(block, self._one)
+            if one is not None:
+                return one
+        return self._decode_frames(block)
+
+    def _decode_frames(self, block: FrameBlock) -> Decoded:
+        """The block path: any block, whatever it holds."""
         out = Decoded()
         n = len(block)
         if n == 0:
@@ -192,6 +258,89 @@ class CanDecoder:
         _add(counters, "samples", len(out.samples))
         out.counters = {k: v for k, v in counters.items() if v}
         return out
+
+    def _one_sample(self, block: FrameBlock, one: _OneSample) -> Decoded | None:
+        """A block of one healthy sample, what a live bus hands over at every sample: ACC_RAW,
+        MAG_RAW and AUX of one SEQ, in that order, nothing carried from the block before,
+        every signal in range, none a repeat, the tool clock a short step on. Decoded in plain
+        Python to the bits the block path gives (the same operations on the same doubles:
+        counts times scale plus offset, the tool clock's step), without its arrays. Anything
+        else returns None before any state has changed, and the block path takes the block.
+        """
+        raws = self._one_counts(block, one)
+        if raws is None:
+            return None
+        acc, mag, aux = raws
+        seq = aux[one.seq_rows[AUX]]
+        if acc[one.seq_rows[ACC]] != seq or mag[one.seq_rows[MAG]] != seq:
+            return None
+        t_acc, t_mag, t_aux = block.t_s.tolist()
+        if t_aux - t_acc > self.guard_s or t_aux - t_mag > self.guard_s:
+            return None
+        tick = aux[one.aux_rows[3]]
+        if self._prev_aux is None:
+            prev_seq, prev_tick, prev_t = seq - 1, tick, t_aux
+        else:
+            prev_seq, prev_tick, prev_t = self._prev_aux
+        step = (tick - prev_tick) % _TICK_WRAP_MS
+        if (t_aux - prev_t) * 1000.0 > _TICK_WRAP_MS / 2 or step > GAP_REPORT_S * 1000.0:
+            return None  # a gap: the block path counts the wraps and reports it
+        gaps = (seq - prev_seq - 1) % _SEQ_MOD
+
+        self._frames_seen += len(_ONE_KINDS)
+        for k, counts in enumerate(raws):
+            self._last_raw[k] = counts
+        cum = self._cum_ms + step
+        self._cum_ms = cum
+        self._prev_aux = (seq, tick, t_aux)
+        if self._anchor is None:
+            self._anchor = (t_acc, cum)
+        t_anchor, ms0 = self._anchor
+        status, temp, shock = (aux[r] * scale + offset for r, scale, offset in one.aux_physical)
+        v = [
+            [c[r] * scale + offset for r, scale, offset in physical]
+            if add_offset
+            else [c[r] * scale for r, scale, _ in physical]
+            for c, (physical, add_offset) in ((acc, one.volts[ACC]), (mag, one.volts[MAG]))
+        ]
+        counters = {"frames": len(_ONE_KINDS)}
+        _add(counters, "seq_gap", gaps)
+        counters["samples"] = 1
+        return Decoded(
+            samples=Samples(
+                np.array([(t_anchor + (cum - ms0) / 1000.0) - self.t0_s]),
+                np.array([v[0] + v[1]]),
+                np.array([temp]),
+                np.array([shock]),
+                np.array([status]).astype(np.uint16),
+            ),
+            counters=counters,
+        )
+
+    def _one_counts(self, block: FrameBlock, one: _OneSample) -> list[tuple[int, ...]] | None:
+        """The signal counts of the three frames of a one-sample block, each frame's as
+        ``raw_matrix`` makes them; None unless the frames are ACC_RAW, MAG_RAW and AUX with
+        their lengths and no flags, every count in range and none a repeat of its kind's last."""
+        if block.can_id.tolist() != one.ids or block.dlc.tolist() != one.lengths:
+            return None
+        if block.flags.any():
+            return None
+        payload = block.data[:, :8].tobytes()
+        raws = []
+        for k, signals in enumerate(one.signals):
+            word_le = int.from_bytes(payload[8 * k : 8 * k + 8], "little")
+            word_be = int.from_bytes(payload[8 * k : 8 * k + 8], "big")
+            raw = []
+            for shift, mask, half, little, lo, hi in signals:
+                r = ((((word_le if little else word_be) >> shift) & mask) ^ half) - half
+                if not lo <= r <= hi:
+                    return None  # out of range: counted and reported by the block path
+                raw.append(r)
+            counts = tuple(raw)
+            if counts == self._last_raw.get(k):
+                return None  # a repeat: counted and reported by the block path
+            raws.append(counts)
+        return raws
 
     # --- steps ------------------------------------------------------------------------------
     def _problem(self, out: Decoded, t_src_s: float, what: str, detail: str, index: int) -> None:
@@ -288,15 +437,15 @@ class CanDecoder:
         as ``duplicate`` and left out: a tool never sends one twice (SEQ and TICK move on), so
         it is the bus or the log that repeated it, and the sample it belongs to did arrive."""
         for k in (ACC, MAG, AUX):
-            if k not in decoded:
+            if k not in decoded or not decoded[k][0].size:  # none, or each out of range
                 continue
             rows, raw = decoded[k]
             same = np.zeros(rows.size, dtype=bool)
             same[1:] = np.all(raw[:, 1:] == raw[:, :-1], axis=0)
             prev = self._last_raw.get(k)
             if prev is not None:
-                same[0] = bool((raw[:, 0] == prev).all())
-            self._last_raw[k] = raw[:, -1].copy()
+                same[0] = tuple(raw[:, 0].tolist()) == prev
+            self._last_raw[k] = tuple(raw[:, -1].tolist())
             if not same.any():
                 continue
             _add(counters, "duplicate", int(same.sum()))
