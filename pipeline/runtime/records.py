@@ -13,6 +13,7 @@ import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -320,8 +321,9 @@ class Survey:
     def dip_deg(self) -> float:
         return float(self.best.dip_deg[0])
 
-    @property
+    @cached_property
     def azi_true_deg(self) -> float:
+        """``azi_deg`` east of true north; worked out once (every sink reads it)."""
         return float(true_azimuth_deg(self.best.azi_deg, self.declination_deg)[0])
 
     @property
@@ -402,10 +404,18 @@ class Survey:
 
 
 def _json(x: Any) -> Any:
-    if isinstance(x, np.ndarray):
-        return [_json(float(v)) for v in x.ravel()]
+    """``x`` as JSON holds it: a float (numpy's too) as a Python float, NaN and infinities as
+    None, a numpy integer as an int, an array as the flat list of its values as floats.
+
+    A survey's document holds some ninety numbers and goes out at every station of a live
+    run, so each is tested with ``math.isfinite`` on the Python float, not with numpy."""
+    if type(x) is float:  # the common case first
+        return x if math.isfinite(x) else None
     if isinstance(x, float | np.floating):
-        return float(x) if np.isfinite(x) else None
+        f = float(x)
+        return f if math.isfinite(f) else None
+    if isinstance(x, np.ndarray):
+        return [f if math.isfinite(f) else None for f in x.ravel().astype(np.float64).tolist()]
     if isinstance(x, np.integer):
         return int(x)
     return x
