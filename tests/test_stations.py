@@ -11,7 +11,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from estimators.core.samples import FLOW, OVERFLOW_BITS, Samples
-from estimators.core.stations import StationCriteria, StationDetector, detect_stations
+from estimators.core.stations import (
+    StationCriteria,
+    StationDetector,
+    candidates,
+    detect_stations,
+)
 from pipeline.sim import ImpactSpec, Scenario, simulate_run
 from pipeline.sim.run import SimulatedRun
 
@@ -191,3 +196,18 @@ def test_a_still_tool_across_a_weak_lateral_field_is_still() -> None:
     lateral_nt = [float(np.hypot(*st.H[:2])) for st in r.stations]
     assert max(lateral_nt) < 4000.0  # the tool points nearly along the field
     assert len(detect_stations(r.samples)) == len(r.stations)
+
+
+@pytest.mark.parametrize("pinned_ok", [True, False])
+def test_a_candidate_has_at_most_the_overflowing_sensors_allowed(pinned_ok: bool) -> None:
+    """Every 12-bit status word (can.md's STATUS), its overflow bits counted one by one."""
+    status = np.arange(1 << 12, dtype=np.uint16)
+    n = len(status)
+    samples = Samples(
+        np.arange(n, dtype=np.float64), np.zeros((n, 6)), np.zeros(n), np.zeros(n), status
+    )
+    c = StationCriteria(
+        require_pumps_off=False, require_power_good=False, one_pinned_channel=pinned_ok
+    )
+    n_over = [sum(1 for bit in OVERFLOW_BITS.values() if w & bit) for w in status.tolist()]
+    assert candidates(samples, c).tolist() == [k <= (1 if pinned_ok else 0) for k in n_over]

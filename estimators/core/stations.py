@@ -122,6 +122,12 @@ class StationCriteria:
     one_pinned_channel: bool = True
 
 
+_OVERFLOW_MASK = sum(OVERFLOW_BITS.values())
+# how many sensors overflow, by a status word's overflow bits (one lookup, not one test a bit:
+# a live run asks at every sample)
+_N_OVERFLOWING = np.array([(w & _OVERFLOW_MASK).bit_count() for w in range(_OVERFLOW_MASK + 1)])
+
+
 def candidates(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
     """Samples that could belong to a station by their flags and shock alone."""
     ok = samples.shock_g <= c.max_shock_g
@@ -130,9 +136,7 @@ def candidates(samples: Samples, c: StationCriteria) -> NDArray[np.bool_]:
     if c.require_power_good:
         ok &= (samples.status & POWER_GOOD) != 0
     if c.reject_overflow:
-        n_over = np.zeros(len(samples.status), dtype=np.int64)
-        for bit in OVERFLOW_BITS.values():
-            n_over += (samples.status & bit) != 0
+        n_over = _N_OVERFLOWING[samples.status & _OVERFLOW_MASK]
         ok &= n_over <= (1 if c.one_pinned_channel else 0)
     return np.asarray(ok)
 
@@ -141,7 +145,8 @@ class _Sums:
     """Prefix sums over a run's samples, rows ``base`` .. ``n`` (row ``k``: the sum over the
     samples before ``k``): of the volts centred on the run's first sample and of their
     squares, of the squared successive differences (row ``k``: those of samples ``1 .. k-1``),
-    of the sensor pairs as complex numbers (``X + iY``, ``A + iB``) and of the times.
+    of the sensor pairs as complex numbers (``z``: columns ``X + iY``, ``A + iB``) and of the
+    times.
     Extended by carrying the last row into the new samples' cumulative sum, which is the
     same sequential sum as one over the whole run, to the bit."""
 
@@ -151,8 +156,7 @@ class _Sums:
         self.s1 = np.zeros((1, 6))
         self.s2 = np.zeros((1, 6))
         self.d2 = np.zeros((1, 6))
-        self.zm = np.zeros(1, dtype=np.complex128)
-        self.za = np.zeros(1, dtype=np.complex128)
+        self.z = np.zeros((1, 2), dtype=np.complex128)
         self.t = np.zeros(1)
 
     def extend(self, run: Samples) -> None:
@@ -168,8 +172,10 @@ class _Sums:
         self.s1 = _carried(self.s1, x)
         self.s2 = _carried(self.s2, x * x)
         self.d2 = _carried(self.d2, d2)
-        self.zm = _carried(self.zm, v[a:n, 3] + 1j * v[a:n, 4])
-        self.za = _carried(self.za, v[a:n, 0] + 1j * v[a:n, 1])
+        z = np.empty((n - a, 2), dtype=np.complex128)
+        z[:, 0] = v[a:n, 3] + 1j * v[a:n, 4]
+        z[:, 1] = v[a:n, 0] + 1j * v[a:n, 1]
+        self.z = _carried(self.z, z)
         self.t = _carried(self.t, run.t_s[a:n])
         self.n = n
 
@@ -177,7 +183,7 @@ class _Sums:
         """Keep rows ``row`` .. ``n`` only."""
         k = row - self.base
         if k > 0:
-            for name in ("s1", "s2", "d2", "zm", "za", "t"):
+            for name in ("s1", "s2", "d2", "z", "t"):
                 setattr(self, name, getattr(self, name)[k:])
             self.base = row
 
@@ -212,17 +218,21 @@ def _window_noise(s: _Sums, lo: NDArray[np.intp], hi: NDArray[np.intp]) -> Float
     return np.asarray(np.sqrt(np.maximum(total, 0.0) / (2.0 * n)), dtype=np.float64)
 
 
+# the channels of the sensor pairs whose angle gives the turn rate (the columns of ``_Sums.z``)
+_PAIR_CHANNELS = np.array([[3, 4], [0, 1]])
+
+
 def _rotation_ok(
     s: _Sums,
-    cz: NDArray[np.complex128],
     noise_v: FloatArray,
     lo: NDArray[np.intp],
     hi: NDArray[np.intp],
     c: StationCriteria,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """Turn rate about the tool axis from the angle of a sensor pair, where it is measurable.
+    """Turn rate about the tool axis from the angle of each sensor pair (columns: the lateral
+    magnetometers, the lateral accelerometers), where it is measurable.
 
-    With ``z = x + i y`` (``cz``: its prefix sums, rows from ``s.base``), the angle turned over
+    With ``z = x + i y`` (``s.z``: its prefix sums, rows from ``s.base``), the angle turned over
     a window is ``arg(z_2 conj(z_1))`` between the
     means ``z_1``, ``z_2`` of its two halves (no unwrapping), over the time between their mean
     times. Means, not the end samples: one sample's angle carries the sensor noise ``sigma``
@@ -232,9 +242,9 @@ def _rotation_ok(
     with it. The pair *measures* where both halves' amplitude is at least
     ``min_rotation_amplitude_v`` and the rate's own noise,
     ``sqrt(2) sigma / (|z| sqrt(n_half)) / dt``, is below a third of ``max_rotation_deg_s``
-    (``sigma``: the pair's sample noise over the window, ``noise``, from successive
-    differences so that the turn itself does not count as noise; a pair too noisy to tell does
-    not vote). Returns (rate within the limit, measurable).
+    (``sigma``: the pair's sample noise over the window, from ``noise_v``, every channel's
+    from successive differences so that the turn itself does not count as noise; a pair too
+    noisy to tell does not vote). Returns (rate within the limit, measurable), ``(m, 2)``.
     """
     b, ct = s.base, s.t
     mid = (lo + hi) // 2
@@ -242,17 +252,22 @@ def _rotation_ok(
     n2 = (hi - mid).astype(np.float64)
     ok_n = (n1 >= 1) & (n2 >= 1)
     n1, n2 = np.maximum(n1, 1.0), np.maximum(n2, 1.0)
-    z1, z2 = (cz[mid - b] - cz[lo - b]) / n1, (cz[hi - b] - cz[mid - b]) / n2
+    cz = s.z
+    z1 = (cz[mid - b] - cz[lo - b]) / n1[:, None]
+    z2 = (cz[hi - b] - cz[mid - b]) / n2[:, None]
     dt = (ct[hi - b] - ct[mid - b]) / n2 - (ct[mid - b] - ct[lo - b]) / n1
-    dt = np.where(ok_n & (dt > 0), dt, np.inf)
+    dt = np.where(ok_n & (dt > 0), dt, np.inf)[:, None]
     rate = np.degrees(np.abs(np.angle(z2 * np.conj(z1)))) / dt
     amp = np.minimum(np.abs(z1), np.abs(z2))
-    sigma = np.sqrt(0.5 * (noise_v[:, 0] ** 2 + noise_v[:, 1] ** 2))
+    pairs = noise_v[:, _PAIR_CHANNELS]  # (m, pair, its two channels)
+    sigma = np.sqrt(0.5 * (pairs[:, :, 0] ** 2 + pairs[:, :, 1] ** 2))
     noise = np.degrees(
-        np.sqrt(2.0) * sigma / (np.maximum(amp, 1e-12) * np.sqrt(np.minimum(n1, n2)))
+        np.sqrt(2.0) * sigma / (np.maximum(amp, 1e-12) * np.sqrt(np.minimum(n1, n2))[:, None])
     )
     measurable = (
-        ok_n & (amp >= c.min_rotation_amplitude_v) & (noise / dt <= c.max_rotation_deg_s / 3.0)
+        ok_n[:, None]
+        & (amp >= c.min_rotation_amplitude_v)
+        & (noise / dt <= c.max_rotation_deg_s / 3.0)
     )
     return np.asarray(rate <= c.max_rotation_deg_s), np.asarray(measurable)
 
@@ -312,14 +327,11 @@ def _still(
         ok = (quiet[:, :3].sum(axis=1) >= 2) & (quiet[:, 3:].sum(axis=1) >= 2)
     else:
         ok = quiet.all(axis=1)
-    noise = _window_noise(s, lo, hi)
-    mag_rate, mag_meas = _rotation_ok(s, s.zm, noise[:, 3:5], lo, hi, c)
-    acc_rate, acc_meas = _rotation_ok(s, s.za, noise[:, 0:2], lo, hi, c)
+    rate_ok, measurable = _rotation_ok(s, _window_noise(s, lo, hi), lo, hi, c)
     # a pair with a channel over its limit does not vote either (a noisy channel's noise need
     # not be white: its successive differences can understate it)
-    mag_meas &= quiet[:, 3] & quiet[:, 4]
-    acc_meas &= quiet[:, 0] & quiet[:, 1]
-    ok &= (~mag_meas | mag_rate) & (~acc_meas | acc_rate)
+    measurable &= quiet[:, _PAIR_CHANNELS].all(axis=2)
+    ok &= (~measurable | rate_ok).all(axis=1)
     return np.asarray(ok)
 
 
@@ -350,10 +362,12 @@ def stations_in_run(
         return out
     for a, b in _runs(still_mask(run, c) if still is None else still):
         t = run.t_s[a:b]
-        keep = (t >= t[0] + c.trim_s) & (t <= t[-1] - c.trim_s)
-        if keep.sum() < c.min_samples:
+        # the samples trim_s inside both ends: a slice of the (sorted) times, so views
+        lo = a + int(np.searchsorted(t, t[0] + c.trim_s, side="left"))
+        hi = a + int(np.searchsorted(t, t[-1] - c.trim_s, side="right"))
+        if hi - lo < c.min_samples:
             continue
-        s = run.select(slice(a, b)).select(keep)
+        s = run.select(slice(lo, hi))
         if s.t_s[-1] - s.t_s[0] < c.min_duration_s:
             continue
         out.append(
