@@ -22,7 +22,7 @@ from transports.base import FrameBlock, open_transport
 from transports.can.dbc import mwd_database, packaged_dbc_path
 from transports.can.decoder import CanDecoder, _OneSample
 from transports.can.encoder import encode_samples
-from transports.decode import Decoded
+from transports.decode import Decoded, Event
 
 RECORDINGS = ("healthy/run.mcap", "jar-damaged/run.mcap", "short-dump/run.log")
 EPOCH = 1796083200.0
@@ -48,15 +48,21 @@ def _per_sample(block: FrameBlock) -> Iterator[FrameBlock]:
 
 
 class _Counted(CanDecoder):
-    """A decoder that counts the blocks its one-sample path took, and says whether it took
-    the last one."""
+    """A decoder that counts the blocks its one-sample path took, says whether it took the
+    last one, and keeps the events it gave."""
 
     taken = 0
     took_last = False
 
+    def __init__(self, **kw: float) -> None:
+        super().__init__(**kw)  # type: ignore[arg-type]
+        self.events: list[Event] = []
+
     def decode_block(self, block: FrameBlock) -> Decoded:
         self.took_last = False
-        return super().decode_block(block)
+        out = super().decode_block(block)
+        self.events += out.events
+        return out
 
     def _one_sample(self, block: FrameBlock, one: _OneSample) -> Decoded | None:
         got = super()._one_sample(block, one)
@@ -136,32 +142,39 @@ def test_every_message_of_the_shipped_recordings_decodes_as_the_block_path(name:
         want = _whole(block, t0_s)
         _assert_same_samples(got[0], want[0])
         assert got[1:] == want[1:]
-        # the path really is the one taken: every block of one sample alone (the others hold
-        # the tool's TOOL_ID as well)
-        assert dec.taken == sum(len(b) == 3 for b in blocks), stream
+        # the path really is the one taken: by every block but those with a new identity in
+        # their TOOL_ID (the tool's first, a change of rate: events) or a fault
+        faults = sum(v for k, v in got[1].items() if k not in ("frames", "samples", "tool_id"))
+        events = len(dec.events)
+        assert dec.taken >= len(blocks) - events - faults, (stream, dec.taken, len(blocks))
+        assert events >= 1
 
 
 def test_the_one_sample_values_are_cantools_decode() -> None:
     db = cantools.database.load_file(str(packaged_dbc_path()))
     block = next(iter(_recording("healthy/run.mcap").values()))
     dec = _Counted(t0_s=float(block.t_s[0]))
-    checked = alone = 0
+    checked = 0
     for one in itertools.islice(_per_sample(block), 3000):
-        alone += len(one) == 3
         got = dec.decode_block(one)
         if not dec.took_last:
             continue
-        acc, mag, aux = (
+        acc, mag, aux, *tool = (
             cast(Mapping[str, float], db.decode_message(int(i), bytes(d[:n])))  # type: ignore[union-attr]
             for i, d, n in zip(one.can_id, one.data, one.dlc, strict=True)
         )
+        if tool:  # the identity the tool said before
+            said = dec.tool
+            assert said is not None
+            want = (said.serial, said.fw_version, said.rate_hz)
+            assert (tool[0]["SERIAL"], tool[0]["FW_VERSION"], tool[0]["RATE_HZ"]) == want
         want_v = [acc["V_A"], acc["V_B"], acc["V_C"], mag["V_X"], mag["V_Y"], mag["V_Z"]]
         assert got.samples.v[0].tolist() == want_v
         assert got.samples.temp_c[0] == aux["TEMP"]
         assert got.samples.shock_g[0] == aux["SHOCK"]
         assert int(got.samples.status[0]) == aux["STATUS"]
         checked += 1
-    assert checked == alone > 2500
+    assert checked == 2999  # all but the first, the tool's first TOOL_ID
 
 
 def _faulty_bus(seed: int) -> FrameBlock:

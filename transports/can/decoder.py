@@ -82,14 +82,16 @@ class _Merged(NamedTuple):
     aux_vals: NDArray[np.float64]  # (4, N_AUX): STATUS, TEMP, SHOCK, TICK (TICK in counts)
 
 
-# the frames of one sample on a healthy bus, in the order the tool sends them (can.md)
-_ONE_KINDS = (ACC, MAG, AUX)
+# the frames of one sample on a healthy bus, in the order the tool sends them (can.md), and
+# the tool's TOOL_ID after them where it sends one (once a second)
+_ONE_KINDS = (ACC, MAG, AUX, TOOL)
 
 
 class _OneSample(NamedTuple):
-    """What the one-sample path needs of the layouts of ACC_RAW, MAG_RAW and AUX, as Python
-    numbers: each frame's id and length, each signal's (shift, mask, sign half, little-endian,
-    lowest and highest count), the SEQ rows, and the scale and offset of the values read."""
+    """What the one-sample path needs of the layouts of ACC_RAW, MAG_RAW, AUX and TOOL_ID, as
+    Python numbers: each frame's id and length, each signal's (shift, mask, sign half,
+    little-endian, lowest and highest count), the SEQ rows, the scale and offset of the values
+    read, and the rows of the tool's identity."""
 
     ids: list[int]
     lengths: list[int]
@@ -100,6 +102,7 @@ class _OneSample(NamedTuple):
     # per volts frame: (row, scale, offset) of its three volts, and whether the offsets are
     # added (the block path adds them only where one of the three is not 0: -0.0 stays -0.0)
     volts: tuple[tuple[tuple[tuple[int, float, float], ...], bool], ...]
+    tool_rows: tuple[int, ...]  # SERIAL, FW_VERSION, RATE_HZ
 
     @classmethod
     def of(cls, layouts: Sequence[MessageLayout]) -> _OneSample | None:
@@ -131,10 +134,11 @@ class _OneSample(NamedTuple):
                 )
                 for m in layouts
             ),
-            seq_rows=tuple(r["SEQ"] for r in rows),
+            seq_rows=tuple(r["SEQ"] for r in rows[:TOOL]),
             aux_rows=tuple(rows[AUX][n] for n in _AUX_SIGNALS),
             aux_physical=physical(AUX, _AUX_SIGNALS[:3]),
             volts=tuple((v, any(offset for _, _, offset in v)) for v in volts),
+            tool_rows=tuple(rows[TOOL][n] for n in ("SERIAL", "FW_VERSION", "RATE_HZ")),
         )
 
 
@@ -183,7 +187,7 @@ class CanDecoder:
         self._anchor: tuple[float, int] | None = None  # receive time, tool ms
         self._problem_counts: Counter[str] = Counter()
         self._last_raw: dict[int, tuple[int, ...]] = {}  # last frame's signal counts, by kind
-        self._one = _OneSample.of(self.layouts[:TOOL])
+        self._one = _OneSample.of(self.layouts)
 
     # --- public -----------------------------------------------------------------------------
     def decode(self, frames: Sequence[RawFrame]) -> Decoded:
@@ -203,7 +207,8 @@ class CanDecoder:
 
     def decode_block(self, block: FrameBlock) -> Decoded:
         n = len(block)
-        if n == len(_ONE_KINDS) and not len(self._pending) and self._one is not None:
+        # one sample's frames, with or without the tool's TOOL_ID
+        if n in (3, 4) and not len(self._pending) and self._one is not None:
             one = self._one_sample(block, self._one)
             if one is not None:
                 return one
@@ -261,8 +266,9 @@ class CanDecoder:
 
     def _one_sample(self, block: FrameBlock, one: _OneSample) -> Decoded | None:
         """A block of one healthy sample, what a live bus hands over at every sample: ACC_RAW,
-        MAG_RAW and AUX of one SEQ, in that order, nothing carried from the block before,
-        every signal in range, none a repeat, the tool clock a short step on. Decoded in plain
+        MAG_RAW and AUX of one SEQ, in that order (and the tool's TOOL_ID after them, its
+        identity unchanged), nothing carried from the block before, every signal in range,
+        none a repeat, the tool clock a short step on. Decoded in plain
         Python to the bits the block path gives (the same operations on the same doubles:
         counts times scale plus offset, the tool clock's step), without its arrays. Anything
         else returns None before any state has changed, and the block path takes the block.
@@ -270,11 +276,11 @@ class CanDecoder:
         raws = self._one_counts(block, one)
         if raws is None:
             return None
-        acc, mag, aux = raws
+        acc, mag, aux = raws[:TOOL]
         seq = aux[one.seq_rows[AUX]]
         if acc[one.seq_rows[ACC]] != seq or mag[one.seq_rows[MAG]] != seq:
             return None
-        t_acc, t_mag, t_aux = block.t_s.tolist()
+        t_acc, t_mag, t_aux = block.t_s[:TOOL].tolist()
         if t_aux - t_acc > self.guard_s or t_aux - t_mag > self.guard_s:
             return None
         tick = aux[one.aux_rows[3]]
@@ -287,8 +293,8 @@ class CanDecoder:
             return None  # a gap: the block path counts the wraps and reports it
         gaps = (seq - prev_seq - 1) % _SEQ_MOD
 
-        self._frames_seen += len(_ONE_KINDS)
-        for k, counts in enumerate(raws):
+        self._frames_seen += len(raws)
+        for k, counts in enumerate(raws[:TOOL]):
             self._last_raw[k] = counts
         cum = self._cum_ms + step
         self._cum_ms = cum
@@ -303,7 +309,8 @@ class CanDecoder:
             else [c[r] * scale for r, scale, _ in physical]
             for c, (physical, add_offset) in ((acc, one.volts[ACC]), (mag, one.volts[MAG]))
         ]
-        counters = {"frames": len(_ONE_KINDS)}
+        counters = {"frames": len(raws)}
+        _add(counters, "tool_id", len(raws) - TOOL)
         _add(counters, "seq_gap", gaps)
         counters["samples"] = 1
         return Decoded(
@@ -318,16 +325,18 @@ class CanDecoder:
         )
 
     def _one_counts(self, block: FrameBlock, one: _OneSample) -> list[tuple[int, ...]] | None:
-        """The signal counts of the three frames of a one-sample block, each frame's as
-        ``raw_matrix`` makes them; None unless the frames are ACC_RAW, MAG_RAW and AUX with
-        their lengths and no flags, every count in range and none a repeat of its kind's last."""
-        if block.can_id.tolist() != one.ids or block.dlc.tolist() != one.lengths:
+        """The signal counts of the frames of a one-sample block, each frame's as ``raw_matrix``
+        makes them; None unless the frames are ACC_RAW, MAG_RAW, AUX (and TOOL_ID) with their
+        lengths and no flags, every count in range, none a repeat of its kind's last, and the
+        TOOL_ID the identity the tool last sent (a new one is an event of the block path)."""
+        n = len(block)
+        if block.can_id.tolist() != one.ids[:n] or block.dlc.tolist() != one.lengths[:n]:
             return None
         if block.flags.any():
             return None
         payload = block.data[:, :8].tobytes()
         raws = []
-        for k, signals in enumerate(one.signals):
+        for k, signals in enumerate(one.signals[:n]):
             word_le = int.from_bytes(payload[8 * k : 8 * k + 8], "little")
             word_be = int.from_bytes(payload[8 * k : 8 * k + 8], "big")
             raw = []
@@ -337,9 +346,17 @@ class CanDecoder:
                     return None  # out of range: counted and reported by the block path
                 raw.append(r)
             counts = tuple(raw)
-            if counts == self._last_raw.get(k):
+            if k != TOOL and counts == self._last_raw.get(k):
                 return None  # a repeat: counted and reported by the block path
             raws.append(counts)
+        if n > TOOL:
+            tool, said = raws[TOOL], self.tool
+            if said is None or tuple(tool[r] for r in one.tool_rows) != (
+                said.serial,
+                said.fw_version,
+                said.rate_hz,
+            ):
+                return None
         return raws
 
     # --- steps ------------------------------------------------------------------------------
