@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import gc
 import io
 import itertools
 import pstats
@@ -82,18 +83,42 @@ class _Clock:
         self.spent: dict[str, float] = defaultdict(float)
         self._stack: list[float] = []  # per open call: the time its callees took
 
+    def _enter(self) -> float:
+        self._stack.append(0.0)
+        return time.thread_time()
+
+    def _leave(self, name: str, t0: float) -> None:
+        total = time.thread_time() - t0
+        inner = self._stack.pop()
+        self.spent[name] += total - inner
+        if self._stack:
+            self._stack[-1] += total
+
     @contextmanager
     def timing(self, name: str) -> Iterator[None]:
-        self._stack.append(0.0)
-        t0 = time.thread_time()
+        t0 = self._enter()
         try:
             yield
         finally:
-            total = time.thread_time() - t0
-            inner = self._stack.pop()
-            self.spent[name] += total - inner
-            if self._stack:
-                self._stack[-1] += total
+            self._leave(name, t0)
+
+    @contextmanager
+    def collections(self) -> Iterator[None]:
+        """The garbage collector's passes timed too, each by its generation, and taken out of
+        the stage or sink whose allocation set it off."""
+        started: list[float] = []
+
+        def callback(phase: str, info: dict[str, int]) -> None:
+            if phase == "start":
+                started.append(self._enter())
+            elif started:
+                self._leave(f"gc generation {info['generation']}", started.pop())
+
+        gc.callbacks.append(callback)
+        try:
+            yield
+        finally:
+            gc.callbacks.remove(callback)
 
 
 def _wrap(clock: _Clock, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -131,7 +156,6 @@ def profile(repeat: int, with_cprofile: bool) -> str:
     other_ms: list[float] = []
     per_station: dict[str, list[float]] = defaultdict(list)
     per_other: dict[str, float] = defaultdict(float)
-    n_other = 0
     kept: list[cProfile.Profile] = []
     for _ in range(repeat):
         with tempfile.TemporaryDirectory() as tmp:
@@ -141,31 +165,31 @@ def profile(repeat: int, with_cprofile: bool) -> str:
             runtime = pipe.runtime
             freeze_start_up()  # as the monitor does before its live loop
             runtime.start()
-            for block in blocks:
-                before = dict(clock.spent)
-                n_surveys = len(runtime.summary.surveys)
-                prof = cProfile.Profile() if with_cprofile else None
-                if prof is not None:
-                    prof.enable()
-                t0 = time.thread_time()
-                runtime.feed([block])
-                dt_ms = 1e3 * (time.thread_time() - t0)
-                if prof is not None:
-                    prof.disable()
-                spent = {k: 1e3 * (v - before.get(k, 0.0)) for k, v in clock.spent.items()}
-                if len(runtime.summary.surveys) > n_surveys:
+            with clock.collections():
+                for block in blocks:
+                    before = dict(clock.spent)
+                    n_surveys = len(runtime.summary.surveys)
+                    prof = cProfile.Profile() if with_cprofile else None
                     if prof is not None:
-                        kept.append(prof)
-                    station_ms.append(dt_ms)
-                    for k, v in spent.items():
-                        per_station[k].append(v)
-                else:
-                    other_ms.append(dt_ms)
-                    n_other += 1
-                    for k, v in spent.items():
-                        per_other[k] += v
+                        prof.enable()
+                    t0 = time.thread_time()
+                    runtime.feed([block])
+                    dt_ms = 1e3 * (time.thread_time() - t0)
+                    if prof is not None:
+                        prof.disable()
+                    spent = {k: 1e3 * (v - before.get(k, 0.0)) for k, v in clock.spent.items()}
+                    if len(runtime.summary.surveys) > n_surveys:
+                        if prof is not None:
+                            kept.append(prof)
+                        station_ms.append(dt_ms)
+                        for k, v in spent.items():
+                            per_station[k].append(v)
+                    else:
+                        other_ms.append(dt_ms)
+                        for k, v in spent.items():
+                            per_other[k] += v
             runtime.finish()
-    out = _table(station_ms, other_ms, per_station, per_other, n_other)
+    out = _table(station_ms, other_ms, per_station, per_other, len(other_ms))
     if kept:
         s = io.StringIO()
         pstats.Stats(*kept, stream=s).sort_stats("cumulative").print_stats(120)
@@ -193,15 +217,21 @@ def _table(
         f"p99 {np.percentile(oth, 99):.3f}",
         file=out,
     )
-    head = f"{'where':<36} {'station frame ms (median)':>26} {'other frame ms (mean)':>22}"
+    head = (
+        f"{'where':<36} {'station frame ms (median)':>26} {'(max)':>7} "
+        f"{'other frame ms (mean)':>22}"
+    )
     print(head, file=out)
-    names = sorted(per_station, key=lambda k: -float(np.median(per_station[k])))
+    # a name first seen after some station frames (a collector's pass) took nothing on those
+    each = {k: [*v, *[0.0] * (st.size - len(v))] for k, v in per_station.items()}
+    names = sorted(each, key=lambda k: -float(np.median(each[k])))
     for k in names:
         print(
-            f"{k:<36} {np.median(per_station[k]):>26.3f} {per_other.get(k, 0.0) / n_other:>22.4f}",
+            f"{k:<36} {np.median(each[k]):>26.3f} {max(each[k]):>7.3f} "
+            f"{per_other.get(k, 0.0) / n_other:>22.4f}",
             file=out,
         )
-    accounted = sum(float(np.median(per_station[k])) for k in names)
+    accounted = sum(float(np.median(each[k])) for k in names)
     rest = float(np.median(st)) - accounted
     print(f"{'not in a stage or sink (decode, runtime)':<36} {rest:>26.3f}", file=out)
     return out
