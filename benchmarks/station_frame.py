@@ -20,6 +20,21 @@ station in plain floats). As they were: station detection's close 0.92 (the stil
 last windows and the station's mean and scatter), the MCAP sink 0.45, the survey CSV 0.16,
 the doctor's alerts 0.13, QC 0.10, decoding and the runtime about 0.55. Ordinary frames p50
 0.82 and p99 1.41 ms either way.
+
+Round 20, at load 3.6 to 7 (so each figure the median of 4 station frames, in turns):
+
+- What merged main added against the i19-station tip (4592ede: 3.46, 3.71, 3.51, 3.67,
+  3.89, 3.52 ms): the merge before i19-frame (a8179ab) 3.97, 3.80, 3.54; i19-frame's (4b48360)
+  4.06, 3.83, 3.85; main (a19d11b) 3.96, 3.86, 3.84, 3.63, 4.02. By part: the MCAP sink
+  0.43-0.49 -> 0.55-0.64 (i19-frame's periods; its ordinary frames halved, 0.040 -> 0.020; no
+  collector pass on any station frame), the drift stage 0.85-0.94 -> 0.92-1.05 (the pair's
+  bookkeeping), station detection's ordinary frame 0.090 -> 0.111-0.119 (the one-pinned-channel
+  test, 18 numpy operations a sample).
+- This round's branch against main in turns: a station frame 4.45, 4.50, 5.06 -> 3.81, 3.84,
+  3.65 ms; decoding and the runtime 0.74-0.88 -> 0.20-0.26 (the CAN decoder's one-sample path:
+  every station frame of this run ends on a TOOL_ID); ordinary frames p50 0.90-0.98 ->
+  0.50-0.54, p99 1.82-2.21 -> 1.20-1.34; station detection's ordinary frame 0.12-0.14 ->
+  0.11 (its close 0.95 -> 0.87 alone, in `estimators.core.stations`).
 """
 
 from __future__ import annotations
