@@ -268,10 +268,10 @@ class CanDecoder:
         """A block of one healthy sample, what a live bus hands over at every sample: ACC_RAW,
         MAG_RAW and AUX of one SEQ, in that order (and the tool's TOOL_ID after them, its
         identity unchanged), nothing carried from the block before, every signal in range,
-        none a repeat, the tool clock a short step on. Decoded in plain
-        Python to the bits the block path gives (the same operations on the same doubles:
-        counts times scale plus offset, the tool clock's step), without its arrays. Anything
-        else returns None before any state has changed, and the block path takes the block.
+        none a repeat, the tool clock a short step on. Decoded in plain Python to the bits the
+        block path gives (the same operations on the same doubles: counts times scale plus
+        offset, the tool clock's step), without its arrays. Anything else returns None before
+        any state has changed, and the block path takes the block.
         """
         raws = self._one_counts(block, one)
         if raws is None:
