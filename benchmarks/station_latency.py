@@ -8,6 +8,13 @@ monitor's whole pipeline, rerun included), without its bare-medium and medium's-
 prints, per medium, the frame completing each station to its survey logged (the last station
 waits for the end of input and is left out), and every frame's p50 and p99. Asserts nothing;
 the table's rows are ``bench_monitor``'s.
+
+Round 20, main (a19d11b) and the branch in turns, max of each run's stations (slcan / Zenoh):
+at load 0.2 to 0.5, main 6.25 / 7.51 and 8.40 / 8.00 ms, the branch 7.91 / 8.26 and 7.74 /
+5.03 ms; every frame p50 1.88 to 2.53 ms on main, 1.30 to 1.49 on the branch. At load 0.7 to
+6, main 29.78 / 8.79 and 8.06 / 6.94, the branch 10.40 / 6.34 and 6.78 / 6.44. A station frame
+takes some 0.7 ms less CPU on the branch (``benchmarks.station_frame``), yet single stations
+still take 6 to 8 ms either way: what decides the row is not that frame's own work.
 """
 
 from __future__ import annotations
