@@ -113,5 +113,5 @@ def test_prefix_sums_in_pieces_are_the_whole_runs_to_the_bit(cuts: list[int]) ->
     for k in sorted(set(cuts)):
         pieces.extend(run.select(slice(0, k)))
     pieces.extend(run)
-    for name in ("s1", "s2", "d2", "zm", "za", "t"):
+    for name in ("s1", "s2", "d2", "z", "t"):
         np.testing.assert_array_equal(getattr(pieces, name), getattr(whole, name))

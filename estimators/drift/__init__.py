@@ -23,6 +23,7 @@ from estimators.drift.rotation_circle import RotationReading, rotation_reading
 from estimators.drift.second_shot import MAX_SHOT_GAP_S
 from estimators.drift.short_collar import short_collar_surveys
 from estimators.drift.tracker import (
+    DRIFT_RATE_TAU_S,
     REFERENCE_OFFSET_SIGMA,
     STATE_NAMES,
     STEEL_BHA_SOFT_IRON_PPM,
@@ -37,6 +38,7 @@ from estimators.drift.tracker import (
 
 __all__ = [
     "BIAS_SCALE",
+    "DRIFT_RATE_TAU_S",
     "MAX_SHOT_GAP_S",
     "N_STATES",
     "REFERENCE_OFFSET_NAMES",
