@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import pytest
 from estimators.core.sheets import SHEETS
 from estimators.core.stations import StationReading, detect_stations
 from estimators.doctor.channel_stats import RotationSwing
-from estimators.doctor.diagnosis import STATION_CRITERIA, diagnose, summarise
+from estimators.doctor.diagnosis import STATION_CRITERIA, Diagnosis, diagnose, summarise
 from estimators.doctor.impacts import detect_impacts
 from estimators.doctor.live_watch import JOIN_BLOCKS, Alert, ImpactWatch
 from pipeline.sim import FaultSpec, ImpactSpec, simulate_run
@@ -36,6 +37,30 @@ def _replay(run: SimulatedRun, watch: ImpactWatch, block_s: float = 20.0) -> lis
         sent += len(ready)
         alerts += watch.push(block, ready)
     return alerts
+
+
+def _judged_beside_offline(
+    run: SimulatedRun, watch: ImpactWatch, stations: list[StationReading], block_s: float = 20.0
+) -> Iterator[list[tuple[Diagnosis, Diagnosis]]]:
+    """Feed the run in blocks (as :func:`_replay`); after each block, each judgement's diagnosis
+    beside the doctor's offline one on every sample and station up to it."""
+    cal = run.tool.calibration()
+    t = run.samples.t_s
+    sent = 0
+    for t0 in np.arange(0.0, t[-1] + block_s, block_s):
+        ready = [s for s in stations[sent:] if s.t_end_s < t0 + block_s]
+        sent += len(ready)
+        pairs = []
+        for a in watch.push(run.samples.select((t >= t0) & (t < t0 + block_s)), ready):
+            if a.kind != "judgement":
+                continue
+            assert a.diagnosis is not None
+            whole = diagnose(
+                run.samples.select(t < t0 + block_s), stations[:sent], cal, run.reference,
+                impacts=a.diagnosis.impacts,
+            )  # fmt: skip
+            pairs.append((a.diagnosis, whole))
+        yield pairs
 
 
 def test_live_alert_at_the_impact_then_a_judgement_at_each_station_after() -> None:
@@ -169,20 +194,10 @@ def test_letting_go_before_the_impact_changes_no_judgement() -> None:
     cal = run.tool.calibration()
     stations = detect_stations(run.samples, STATION_CRITERIA)
     watch = ImpactWatch(cal, run.reference, max_after=3)
-    t = run.samples.t_s
-    block_s, sent, judged = 20.0, 0, 0
-    for t0 in np.arange(0.0, t[-1] + block_s, block_s):
-        ready = [s for s in stations[sent:] if s.t_end_s < t0 + block_s]
-        sent += len(ready)
-        for a in watch.push(run.samples.select((t >= t0) & (t < t0 + block_s)), ready):
-            if a.kind != "judgement":
-                continue
-            assert a.diagnosis is not None
-            whole = diagnose(
-                run.samples.select(t < t0 + block_s), stations[:sent], cal, run.reference,
-                impacts=a.diagnosis.impacts,
-            )  # fmt: skip
-            assert a.diagnosis.to_mapping() == whole.to_mapping()
+    judged = 0
+    for pairs in _judged_beside_offline(run, watch, stations):
+        for live, whole in pairs:
+            assert live.to_mapping() == whole.to_mapping()
             judged += 1
     assert judged == 3
     # samples were let go before the impact: the check above is not of a whole buffer
@@ -230,22 +245,12 @@ def test_letting_go_after_the_impacts_changes_no_judgement(
     cal = run.tool.calibration()
     stations = detect_stations(run.samples, STATION_CRITERIA)
     watch = ImpactWatch(cal, run.reference, max_after=3)
-    t = run.samples.t_s
-    block_s, sent, judged = 20.0, 0, 0
+    judged = 0
     held: list[float] = []
-    for t0 in np.arange(0.0, t[-1] + block_s, block_s):
-        ready = [s for s in stations[sent:] if s.t_end_s < t0 + block_s]
-        sent += len(ready)
-        for a in watch.push(run.samples.select((t >= t0) & (t < t0 + block_s)), ready):
-            if a.kind != "judgement":
-                continue
-            assert a.diagnosis is not None
-            whole = diagnose(
-                run.samples.select(t < t0 + block_s), stations[:sent], cal, run.reference,
-                impacts=a.diagnosis.impacts,
-            )  # fmt: skip
-            assert a.diagnosis.to_mapping() == whole.to_mapping()
-            assert _swings(a.diagnosis.swings) == _swings(whole.swings)
+    for pairs in _judged_beside_offline(run, watch, stations):
+        for live, whole in pairs:
+            assert live.to_mapping() == whole.to_mapping()
+            assert _swings(live.swings) == _swings(whole.swings)
             judged += 1
         held.append(float(watch._blocks[-1].t_s[-1] - watch._blocks[0].t_s[0]))
     assert len(watch.impacts) == 2
