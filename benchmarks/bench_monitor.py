@@ -134,7 +134,7 @@ from estimators.core.stations import detect_stations
 from estimators.drift.rotation_circle import rotation_reading
 from estimators.drift.tracker import DriftTracker
 from pipeline.commands.monitor import MonitorPipeline, build_pipeline
-from pipeline.runtime import MonitorTerminal, RunContext, StreamBatch, WellDepth
+from pipeline.runtime import MonitorTerminal, RunContext, RunSummary, StreamBatch, WellDepth
 from pipeline.runtime.live_source import open_live
 from pipeline.runtime.sinks.base import Sink
 from pipeline.runtime.sinks.rerun_log import RerunTarget
@@ -380,9 +380,9 @@ def _sender(kind: str, where: str, out: Path, seconds: float | None) -> subproce
     return proc
 
 
-def _monitor(folder: Path, clock: StepClock) -> tuple[MonitorPipeline, SentProbe]:
-    """The monitor's pipeline for the latency run's tool, with the probe first among the taps
-    and last among the sinks."""
+def monitor_pipeline(folder: Path) -> MonitorPipeline:
+    """The monitor's pipeline for the latency run's tool, every sink writing under ``folder``
+    (the latency rows' and the probes' in ``benchmarks.station_*``)."""
     run = latency_run()
     cal = run.tool.calibration()
     ctx = RunContext(
@@ -390,7 +390,7 @@ def _monitor(folder: Path, clock: StepClock) -> tuple[MonitorPipeline, SentProbe
         reference=scenario_reference(run.scenario),
         live=True,
     )
-    pipe = build_pipeline(
+    return build_pipeline(
         ctx,
         CalibrationBook([("cal", cal)]),
         True,
@@ -400,10 +400,39 @@ def _monitor(folder: Path, clock: StepClock) -> tuple[MonitorPipeline, SentProbe
         wall_clock_stamps=True,
         terminal=MonitorTerminal(quiet=True),
     )
+
+
+def _monitor(folder: Path, clock: StepClock) -> tuple[MonitorPipeline, SentProbe]:
+    """:func:`monitor_pipeline` with the probe first among the taps and last among the sinks."""
+    pipe = monitor_pipeline(folder)
     probe = SentProbe(clock)
     pipe.runtime.taps.insert(0, probe)  # handed over: before the recording takes it
     pipe.runtime.sinks.append(probe)
     return pipe, probe
+
+
+def live_spec(kind: str, pipeline_side: str) -> str:
+    """The monitor's ``--source`` for the pipeline's end of the medium (``can``: slcan over the
+    pty, ``zenoh``: the router's endpoint)."""
+    if kind == "can":
+        return f"can:slcan:{pipeline_side}?sleep_after_open=0"
+    return f"zenoh:{pipeline_side}"
+
+
+def monitored_run(
+    kind: str, folder: Path, pipeline_side: str, tool_side: str, sent_file: Path
+) -> tuple[RunSummary, SentProbe]:
+    """The latency run sent in real time over an open medium, through the monitor with the
+    probe; the sender's send times go to ``sent_file``."""
+    source = open_live(live_spec(kind, pipeline_side))
+    with StepClock().installed() as clock:
+        pipe, probe = _monitor(folder, clock)
+        sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
+        with source:
+            # the idle timeout counts from the start: the sender's start-up is inside it
+            summary = pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
+    sender.wait(timeout=60)
+    return summary, probe
 
 
 def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str, str]:
@@ -411,22 +440,7 @@ def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str, str]:
     frame's time went and what the slowest 1 % waited for (:meth:`SentProbe.worst`, ``tail``)."""
     sent_file, bare_file = folder / f"{kind}-sent.npy", folder / f"{kind}-bare.npy"
     with _null_modem_process() if kind == "can" else _router() as (tool_side, pipeline_side):
-        # the monitor
-        spec = (
-            f"can:slcan:{pipeline_side}?sleep_after_open=0"
-            if kind == "can"
-            else f"zenoh:{pipeline_side}"
-        )
-        source = open_live(spec)
-        with StepClock().installed() as clock:
-            pipe, probe = _monitor(folder, clock)
-            sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
-            with source:
-                # the idle timeout counts from the start: the sender's start-up is inside it
-                summary = pipe.runtime.run(
-                    source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1
-                )
-        sender.wait(timeout=60)
+        summary, probe = monitored_run(kind, folder, pipeline_side, tool_side, sent_file)
         sent = np.load(sent_file)
         frames = probe.latencies(sent)
         worst, tail = probe.worst(sent), probe.tail(sent)
@@ -438,7 +452,9 @@ def _latency(kind: str, folder: Path) -> tuple[dict[str, float], str, str]:
         # the bare medium, 15 s of the same telemetry
         bare = _bare(kind, pipeline_side, tool_side, bare_file, sent_file)
         # the medium's share of the monitor's: its source alone, 10 s, nothing processed
-        gathered = _gathered(kind, spec, tool_side, folder / f"{kind}-gather.npy")
+        gathered = _gathered(
+            kind, live_spec(kind, pipeline_side), tool_side, folder / f"{kind}-gather.npy"
+        )
     return (
         {
             "gather_p50": float(np.percentile(gathered, 50)),

@@ -55,16 +55,13 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.bench_monitor import monitor_pipeline
 from benchmarks.live_sender import latency_run
-from pipeline.commands.monitor import MonitorPipeline, build_pipeline
-from pipeline.runtime import MonitorTerminal, RunContext
+from pipeline.commands.monitor import MonitorPipeline
 from pipeline.runtime.quiet_gc import freeze_start_up
 from pipeline.runtime.sinks.base import Sink
-from pipeline.runtime.sinks.rerun_log import RerunTarget
 from pipeline.runtime.stages.base import Stage
-from pipeline.runtime.tool_chains import CalibrationBook
 from pipeline.sim.can_outputs import run_frames
-from pipeline.sim.run import scenario_reference
 from transports.base import FrameBlock
 
 
@@ -73,23 +70,6 @@ def sample_blocks() -> list[FrameBlock]:
     frames = run_frames(latency_run(), "")
     starts = [*np.flatnonzero(frames.can_id == frames.can_id[0]).tolist(), len(frames)]
     return [frames.select(slice(a, b)) for a, b in itertools.pairwise(starts)]
-
-
-def monitor(folder: Path) -> MonitorPipeline:
-    """The monitor's pipeline for the latency run's tool, as the latency rows build it."""
-    run = latency_run()
-    cal = run.tool.calibration()
-    ctx = RunContext(calibration=cal, reference=scenario_reference(run.scenario), live=True)
-    return build_pipeline(
-        ctx,
-        CalibrationBook([("cal", cal)]),
-        True,
-        record=folder / "live.mcap",
-        surveys=str(folder / "live.csv"),
-        rerun=RerunTarget(rrd=lambda s: folder / "live.rrd"),
-        wall_clock_stamps=True,
-        terminal=MonitorTerminal(quiet=True),
-    )
 
 
 class _Clock:
@@ -175,7 +155,7 @@ def profile(repeat: int, with_cprofile: bool) -> str:
     kept: list[cProfile.Profile] = []
     for _ in range(repeat):
         with tempfile.TemporaryDirectory() as tmp:
-            pipe = monitor(Path(tmp))
+            pipe = monitor_pipeline(Path(tmp))
             clock = _Clock()
             _instrument(pipe, clock)
             runtime = pipe.runtime

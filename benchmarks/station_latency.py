@@ -25,33 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.bench_monitor import (
-    StepClock,
-    _monitor,
-    _null_modem_process,
-    _router,
-    _sender,
-    _tool_spec,
-)
-from pipeline.runtime.live_source import open_live
+from benchmarks.bench_monitor import _null_modem_process, _router, monitored_run
 
 
 def station_latencies(kind: str, folder: Path) -> tuple[list[float], float, float]:
     """Per station, frame sent to survey logged (ms), and every frame's p50 and p99 (ms)."""
     sent_file = folder / f"{kind}-sent.npy"
     with _null_modem_process() if kind == "can" else _router() as (tool_side, pipeline_side):
-        spec = (
-            f"can:slcan:{pipeline_side}?sleep_after_open=0"
-            if kind == "can"
-            else f"zenoh:{pipeline_side}"
-        )
-        source = open_live(spec)
-        with StepClock().installed() as clock:
-            pipe, probe = _monitor(folder, clock)
-            sender = _sender(kind, _tool_spec(kind, tool_side), sent_file, None)
-            with source:
-                pipe.runtime.run(source, idle_timeout_s=10.0, max_frames=65536, poll_s=0.1)
-        sender.wait(timeout=60)
+        _, probe = monitored_run(kind, folder, pipeline_side, tool_side, sent_file)
     sent = np.load(sent_file)
     last = max((st for st, _, _ in probe.surveys), default=-1)
     surveys = [1e3 * (done - sent[i]) for st, i, done in probe.surveys if st != last]
